@@ -1,0 +1,294 @@
+"""Rig parameters: the paper's defaults, every one overridable from a manifest's ``[rig]`` table.
+
+Units are in the field names and follow ``shared/specs/rig.md``: angles are pinion angles in rad,
+torques, stiffnesses and dampings act at the pinion (N·m/rad, N·m·s/rad), the contact law is
+linear (N/m, N·s/m) on the racks.
+
+The manifest keys of ``[rig]`` are exactly the field names below (see ``MANIFEST_RIG_KEYS``), so
+``RigParams.from_manifest(table)`` and ``RigParams.to_manifest()`` are inverse mappings.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+__all__ = [
+    "MANIFEST_RIG_KEYS",
+    "MotorParams",
+    "ParameterError",
+    "RigParams",
+    "Trajectory",
+]
+
+
+class ParameterError(ValueError):
+    """A rig parameter or an override of one is invalid (unknown key, wrong type, out of range)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Trajectory:
+    """The environment's commanded trajectory ``θe*(t) = l0 + A·sin(2πft)`` (paper eq. 2)."""
+
+    l0_rad: float = 4.7
+    amplitude_rad: float = 4.97
+    frequency_hz: float = 1.0
+
+    def theta(self, t_s: float) -> float:
+        """Commanded environment angle θe* at ``t_s`` [rad]."""
+        return self.l0_rad + self.amplitude_rad * math.sin(2.0 * math.pi * self.frequency_hz * t_s)
+
+    def omega(self, t_s: float) -> float:
+        """Commanded environment velocity θ̇e* at ``t_s`` [rad/s]."""
+        w = 2.0 * math.pi * self.frequency_hz
+        return self.amplitude_rad * w * math.cos(w * t_s)
+
+    def cycle(self, t_s: float) -> int:
+        """1-based index of the strike cycle that ``t_s`` belongs to.
+
+        A cycle runs from one maximum of θe* (plate farthest from the robot) to the next, so each
+        cycle holds exactly one strike; times before the first maximum are cycle 0.
+        """
+        return math.floor(t_s * self.frequency_hz - 0.25) + 1
+
+    def duration_for(self, n_collisions: int, *, window_s: float = 0.5) -> float:
+        """Simulated time that holds ``n_collisions`` strikes with their full metric windows [s]."""
+        period = 1.0 / self.frequency_hz
+        return (n_collisions - 1) * period + 0.75 * period + window_s + 0.05
+
+
+@dataclass(frozen=True, kw_only=True)
+class MotorParams:
+    """An EPOS-driven motor as the CSV logger sees it (logs.md, Form 3)."""
+
+    counts_per_turn: int = 500
+    gear_ratio: float = 81.0
+    torque_constant_nm_per_a: float = 0.0302
+    environment_contact_qc: int = 0
+
+    def qc_to_rad(self, qc: Any) -> Any:
+        """Motor-shaft quadrature counts → pinion angle [rad]."""
+        return qc * (2.0 * math.pi / (4.0 * self.counts_per_turn * self.gear_ratio))
+
+    def rad_to_qc(self, theta_rad: Any) -> Any:
+        """Pinion angle [rad] → motor-shaft quadrature counts (not rounded)."""
+        return theta_rad * (4.0 * self.counts_per_turn * self.gear_ratio / (2.0 * math.pi))
+
+    def rpm_to_rad_s(self, rpm: Any) -> Any:
+        """Motor-shaft speed [rpm] → pinion angular velocity [rad/s]."""
+        return rpm * (2.0 * math.pi / 60.0) / self.gear_ratio
+
+    def rad_s_to_rpm(self, omega_rad_s: Any) -> Any:
+        """Pinion angular velocity [rad/s] → motor-shaft speed [rpm]."""
+        return omega_rad_s * self.gear_ratio * 60.0 / (2.0 * math.pi)
+
+    def ma_to_nm(self, current_ma: Any) -> Any:
+        """Motor current [mA] → torque at the pinion [N·m]."""
+        return current_ma / 1000.0 * self.torque_constant_nm_per_a * self.gear_ratio
+
+    def nm_to_ma(self, torque_nm: Any) -> Any:
+        """Torque at the pinion [N·m] → motor current [mA]."""
+        return torque_nm * 1000.0 / (self.torque_constant_nm_per_a * self.gear_ratio)
+
+
+_ROBOT_MOTOR = MotorParams()
+_ENVIRONMENT_MOTOR = MotorParams(gear_ratio=1.0, torque_constant_nm_per_a=0.0525)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigParams:
+    """Every physical parameter of the rig (rig.md, "Parameters"), paper defaults.
+
+    ``robot_inertia_kgm2`` / ``environment_inertia_kgm2`` left at ``None`` are computed from the
+    parts, ``J = I_motor + I_pinion + m·r²`` (paper §IV). As in the paper, the robot's rotor
+    inertia is *not* reflected through the 1:81 gearhead; override ``robot_inertia_kgm2`` to
+    include it.
+    """
+
+    pinion_radius_m: float = 0.04
+    kr_nm_per_rad: float = 8.0
+    cir_nms_per_rad: float = 0.8
+    cie_nms_per_rad: float = 0.4
+    ke_nm_per_rad: float = 90.0
+    ce_nms_per_rad: float = 9.0
+    c0_nms_per_rad: float = 0.2
+    cmax_nms_per_rad: float = 5.0
+    contact_stiffness_n_per_m: float = 2.0e3
+    contact_damping_ns_per_m: float = 10.0
+    robot_rotor_inertia_kgm2: float = 1.01e-5
+    pinion_inertia_kgm2: float = 6.4e-4
+    robot_mass_kg: float = 8.2
+    environment_rotor_inertia_kgm2: float = 8.01e-5
+    environment_mass_kg: float = 12.4
+    robot_inertia_kgm2: float | None = None
+    environment_inertia_kgm2: float | None = None
+    load_cell_range_n: float = 50.0
+    trajectory: Trajectory = field(default_factory=Trajectory)
+    robot_motor: MotorParams = field(default_factory=lambda: _ROBOT_MOTOR)
+    environment_motor: MotorParams = field(default_factory=lambda: _ENVIRONMENT_MOTOR)
+    cie_feedforward_nms_per_rad: float | None = None
+    """The environment controller's friction feed-forward ĉie (rig.md, Model 2). ``None``: the
+    plant's own ``cie`` (then free motion equals paper eq. 6). The emulator sets it to the
+    manifest's nominal ``cie`` while the plant's ``cie`` differs."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float | int) and not isinstance(value, bool):
+                if not math.isfinite(value):
+                    raise ParameterError(f"rig parameter {f.name} = {value!r} is not finite")
+                if value < 0 and f.name not in _MAY_BE_NEGATIVE:
+                    raise ParameterError(f"rig parameter {f.name} = {value!r} must be >= 0")
+        if self.pinion_radius_m <= 0:
+            raise ParameterError("rig parameter pinion_radius_m must be > 0")
+        if self.cmax_nms_per_rad < self.c0_nms_per_rad:
+            raise ParameterError(
+                f"cmax_nms_per_rad = {self.cmax_nms_per_rad} is below c0_nms_per_rad = "
+                f"{self.c0_nms_per_rad}; the damping profile needs c0 <= cmax"
+            )
+
+    @property
+    def Jr_kgm2(self) -> float:
+        """Robot inertia at the pinion, ``Jr = Irm + Ip + mr·r²`` unless overridden [kg·m²]."""
+        if self.robot_inertia_kgm2 is not None:
+            return self.robot_inertia_kgm2
+        r = self.pinion_radius_m
+        return self.robot_rotor_inertia_kgm2 + self.pinion_inertia_kgm2 + self.robot_mass_kg * r * r
+
+    @property
+    def Je_kgm2(self) -> float:
+        """Environment inertia at the pinion, ``Je = Iem + Ip + me·r²`` unless overridden."""
+        if self.environment_inertia_kgm2 is not None:
+            return self.environment_inertia_kgm2
+        r = self.pinion_radius_m
+        return (
+            self.environment_rotor_inertia_kgm2
+            + self.pinion_inertia_kgm2
+            + self.environment_mass_kg * r * r
+        )
+
+    @property
+    def cie_ff_nms_per_rad(self) -> float:
+        """The feed-forward ĉie the environment controller uses [N·m·s/rad]."""
+        if self.cie_feedforward_nms_per_rad is None:
+            return self.cie_nms_per_rad
+        return self.cie_feedforward_nms_per_rad
+
+    def with_overrides(self, **overrides: Any) -> RigParams:
+        """A copy with fields replaced; ``trajectory``/motors may be given as mappings."""
+        return RigParams.from_manifest(overrides, base=self, strict=False, where="override")
+
+    # ------------------------------------------------------------------ manifest mapping
+
+    @classmethod
+    def from_manifest(
+        cls,
+        table: Mapping[str, Any],
+        *,
+        base: RigParams | None = None,
+        where: str = "[rig]",
+        strict: bool = True,
+    ) -> RigParams:
+        """Build parameters from a manifest ``[rig]`` table (logs.md), on top of ``base``.
+
+        ``strict`` accepts only the keys logs.md lists (``MANIFEST_RIG_KEYS``); without it every
+        field of this class may be set. Raises ``ParameterError`` naming the key for an unknown
+        key or a value of the wrong type.
+        """
+        base = base or cls()
+        allowed = MANIFEST_RIG_KEYS if strict else _ALL_FIELDS
+        changes: dict[str, Any] = {}
+        for key, value in table.items():
+            if key in _NESTED and key in allowed:
+                if not isinstance(value, Mapping):
+                    raise ParameterError(f"{where}.{key} must be a table, got {value!r}")
+                nested_cls, current = _NESTED[key], getattr(base, key)
+                changes[key] = _replace_checked(current, nested_cls, value, f"{where}.{key}")
+                continue
+            if key not in _SCALAR_FIELDS or key not in allowed:
+                known = ", ".join(sorted(allowed))
+                raise ParameterError(f"{where}: unknown key {key!r}; known keys are {known}")
+            changes[key] = _as_number(value, f"{where}.{key}", allow_none=key in _OPTIONAL)
+        try:
+            return replace(base, **changes)
+        except ParameterError as err:
+            raise ParameterError(f"{where}: {err}") from err
+
+    def to_manifest(self) -> dict[str, Any]:
+        """The manifest ``[rig]`` table (logs.md keys only) that reproduces these parameters.
+
+        The inertias are written as totals, so the environment's parts need no key of their own.
+        """
+        out: dict[str, Any] = {}
+        for key, value in asdict(self).items():
+            if key in MANIFEST_RIG_KEYS and value is not None:
+                out[key] = value
+        out["robot_inertia_kgm2"] = self.Jr_kgm2
+        out["environment_inertia_kgm2"] = self.Je_kgm2
+        return out
+
+    def as_flat_dict(self) -> dict[str, float | int | None]:
+        """Every parameter as one flat mapping (nested tables joined with ``.``), for metadata."""
+        flat: dict[str, float | int | None] = {}
+        for key, value in asdict(self).items():
+            if isinstance(value, dict):
+                for sub, subvalue in value.items():
+                    flat[f"{key}.{sub}"] = subvalue
+            else:
+                flat[key] = value
+        flat["Jr_kgm2"] = self.Jr_kgm2
+        flat["Je_kgm2"] = self.Je_kgm2
+        return flat
+
+
+_MAY_BE_NEGATIVE = frozenset({"l0_rad", "environment_contact_qc"})
+_NESTED: dict[str, type[Trajectory] | type[MotorParams]] = {
+    "trajectory": Trajectory,
+    "robot_motor": MotorParams,
+    "environment_motor": MotorParams,
+}
+_SCALAR_FIELDS = frozenset(f.name for f in fields(RigParams)) - set(_NESTED)
+_OPTIONAL = frozenset({"robot_inertia_kgm2", "environment_inertia_kgm2",
+                       "cie_feedforward_nms_per_rad"})
+MANIFEST_RIG_KEYS = frozenset({
+    # exactly the [rig] keys of shared/specs/logs.md; the other fields are internal
+    "pinion_radius_m", "kr_nm_per_rad", "cir_nms_per_rad", "cie_nms_per_rad", "ke_nm_per_rad",
+    "ce_nms_per_rad", "c0_nms_per_rad", "cmax_nms_per_rad", "contact_stiffness_n_per_m",
+    "contact_damping_ns_per_m", "robot_inertia_kgm2", "robot_rotor_inertia_kgm2",
+    "pinion_inertia_kgm2", "robot_mass_kg", "environment_inertia_kgm2", "load_cell_range_n",
+    "trajectory", "robot_motor", "environment_motor",
+})
+_ALL_FIELDS = frozenset(f.name for f in fields(RigParams))
+_INTEGER_FIELDS = frozenset({"counts_per_turn", "environment_contact_qc"})
+
+
+def _as_number(value: Any, where: str, *, allow_none: bool = False) -> float | None:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{where} must be a number, got {value!r}")
+    return float(value)
+
+
+def _replace_checked(current: Any, cls: type[Any], table: Mapping[str, Any], where: str) -> Any:
+    names = {f.name for f in fields(cls)}
+    changes: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in names:
+            raise ParameterError(
+                f"{where}: unknown key {key!r}; known keys are {', '.join(sorted(names))}"
+            )
+        if key in _INTEGER_FIELDS:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ParameterError(f"{where}.{key} must be an integer, got {value!r}")
+            changes[key] = value
+        else:
+            changes[key] = _as_number(value, f"{where}.{key}")
+    for key, value in changes.items():
+        if key != "environment_contact_qc" and key != "l0_rad" and value is not None and value < 0:
+            raise ParameterError(f"{where}.{key} = {value!r} must be >= 0")
+    if cls is Trajectory and changes.get("frequency_hz", 1.0) == 0:
+        raise ParameterError(f"{where}.frequency_hz must be > 0")
+    return replace(current, **changes)
