@@ -1,0 +1,35 @@
+"""The pipeline's one exception family.
+
+Every message names the file, the field, row or time, and what to do about it. Third-party errors
+are caught at the boundary and re-raised as one of these ``from`` the original.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "DatasetError",
+    "LogFormatError",
+    "ManifestError",
+    "PipelineError",
+    "ReportError",
+]
+
+
+class PipelineError(Exception):
+    """Base of every error the pipeline raises on bad input."""
+
+
+class ManifestError(PipelineError):
+    """The campaign manifest is malformed: unknown or missing key, wrong type, bad path."""
+
+
+class LogFormatError(PipelineError):
+    """A rig log cannot be read as any form of logs.md, or its content is invalid."""
+
+
+class DatasetError(PipelineError):
+    """A Parquet dataset is missing, unreadable, corrupt, or does not hold what was asked."""
+
+
+class ReportError(PipelineError):
+    """A report cannot be made from the given datasets (e.g. no complete collision)."""
