@@ -58,8 +58,7 @@ class LogRecord:
 
 
 def _part(value: object) -> str:
-    text = _SAFE.sub("_", str(value)).strip("._") or "_"
-    return text
+    return _SAFE.sub("_", str(value)).strip("._") or "_"
 
 
 def _eta_part(eta: float) -> str:

@@ -56,7 +56,9 @@ class StrikeVariation:
         rng = np.random.default_rng(self.seed)
         z = rng.standard_normal((n, 3)) if n > 0 else np.zeros((0, 3))
         return StrikeDraws(
-            contact_stiffness_factor=np.clip(1.0 + self.contact_stiffness_rel_std * z[:, 0], 0.5, 1.5),
+            contact_stiffness_factor=np.clip(
+                1.0 + self.contact_stiffness_rel_std * z[:, 0], 0.5, 1.5
+            ),
             friction_factor=np.clip(1.0 + self.friction_rel_std * z[:, 1], 0.5, 1.5),
             contact_offset_rad=self.contact_offset_std_rad * z[:, 2],
         )
