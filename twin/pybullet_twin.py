@@ -1,0 +1,355 @@
+"""The PyBullet twin of the rig: Model 2 (rig.md) stepped on the URDF's one multibody.
+
+Per step (fixed ``dt_s``, semi-implicit Euler as Bullet's Featherstone integrator does it):
+
+1. read the two pinion joints (one ``getJointStates``): θr, θ̇r, θe, θ̇e;
+2. the load-cell model: ``δ = r·(θr − θe + ε)``, ``F = max(0, kc·δ + dc·δ̇)`` while ``δ > 0``
+   (θ0 of the hyperbolic profile latched to θr on the step where δ turns positive);
+3. the robot controller ``τr,cmd = −kr·θr − c(θr)·θ̇r`` and the environment controller
+   ``τe,cmd = ke·(θe* − θe) + ce·(θ̇e* − θ̇e) + ĉie·θ̇e*``;
+4. one ``setJointMotorControlArray(TORQUE_CONTROL)``: pinion torques ``τr,cmd − cir·θ̇r`` and
+   ``τe,cmd − cie·θ̇e`` (controller plus the motor's viscous friction), and the contact force as
+   equal and opposite forces on the carriages' prismatic joints (−F on the robot's, +F on the
+   plate's); the gear constraints carry them to the pinions (``r·F``);
+5. ``stepSimulation``.
+
+rig.md's pitfalls, handled in :func:`connect_rig`: DIRECT client of its own per run (disconnected
+in ``finally``, so runs can go in a process pool); ``URDF_USE_INERTIA_FROM_FILE``; the default
+velocity motors disabled (``VELOCITY_CONTROL`` with force 0); linear/angular damping set to 0
+with ``changeDynamics`` (which also lifts the joint-speed cap far above the rig's and
+disables sleeping, so a robot at rest still feels the first torque); no collision shapes in the
+URDF (the contact is ours); each pinion and its rack coupled by a ``JOINT_GEAR`` constraint
+inside the one body. Bullet's gear constraint is
+``q̇_parent + ratio·q̇_child = 0`` (and, with ``erp ≠ 0``, a drift correction on
+``q_parent + ratio·q_child``); with the carriage as parent and the pinion as child,
+``ratio = −r`` gives ``x = r·θ``. ``erp = 0.2`` removes round-off drift (the test checks
+``|x − r·θ|`` stays below 1e-9 m); it is safe here only because both links are in one body.
+
+Replay (``prescribed``): the environment's two joints are reset every step to the recorded
+``(θe, θ̇e)`` (and ``(r·θe, r·θ̇e)`` for the carriage) — the plate moves kinematically, as an
+infinitely stiff position servo would, and the robot feels ``F`` through its carriage.
+
+Integration. Bullet's multibody step is semi-implicit Euler, ``v⁺ = v + h·a(x, v, t)``,
+``x⁺ = x + h·v⁺``: read as leapfrog, the velocity it stores lives half a step behind the position
+(``v_{n−½}``), and feeding that velocity to the damping terms (``c·θ̇r``, ``ce·θ̇e``, ``dc·δ̇``, the
+friction) makes the whole scheme first order (−2 % peak force at 1 ms). The loop therefore
+evaluates the model with the velocity at ``t_n``, ``v_n ≈ v_{n−½} + (h/2)·a_{n−1}`` (``a`` the
+previous step's net torque over ``Jr``/``Je``), records that velocity, and starts Bullet's velocity
+half a step early (``v_{−½} = v_0 − (h/2)·a_0``). The scheme is then second order: at 1 ms the peak
+force is within 0.01 % of the ODE's and the free motion within 1e-4 rad.
+
+Default time step ``DEFAULT_DT_S`` = 1 ms, one step per 1 kHz sample: halving it moves the
+peak force by ≈ 0.01 % (the convergence test asks < 1 %), and it is the largest step that still
+samples at the logs' 1 kHz.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+import numpy as np
+import numpy.typing as npt
+import pybullet
+
+from twin.damping import Constant, Hyperbolic
+from twin.model2 import CycleSchedule, initial_state, sample_times
+from twin.params import ParameterError, RigParams
+from twin.signals import PrescribedMotion, Signals
+from twin.urdf import ENV_PINION, ENV_RACK, LINKS, ROBOT_PINION, ROBOT_RACK, rig_urdf
+from twin.variation import StrikeVariation
+
+__all__ = [
+    "DEFAULT_DT_S",
+    "GEAR_ERP",
+    "FrameCallback",
+    "PyBulletTwin",
+    "RigHandle",
+    "connect_rig",
+    "render_frame",
+    "simulate_twin",
+]
+
+DEFAULT_DT_S = 1.0e-3
+"""The twin's default fixed time step [s] (see the module docstring for why)."""
+GEAR_ERP = 0.2
+GEAR_MAX_FORCE = 1.0e6
+
+FrameCallback = Callable[[float, npt.NDArray[np.uint8]], None]
+"""``callback(t_s, rgb)`` with an ``(height, width, 3)`` uint8 frame."""
+
+_CONTROLLED = (ROBOT_PINION, ROBOT_RACK, ENV_PINION, ENV_RACK)
+_PINIONS = (ROBOT_PINION, ENV_PINION)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigHandle:
+    """A connected PyBullet client holding the rig (see :func:`connect_rig`)."""
+
+    client: int
+    body: int
+    gears: tuple[int, int]
+    dt_s: float
+
+    def disconnect(self) -> None:
+        pybullet.disconnect(physicsClientId=self.client)
+
+
+def connect_rig(params: RigParams | None = None, *, dt_s: float = DEFAULT_DT_S,
+                urdf_path: Path | None = None) -> RigHandle:
+    """A new DIRECT client with the rig loaded and every rig.md pitfall handled.
+
+    ``urdf_path`` loads that file instead of rendering ``params`` (the tests load the shipped
+    ``urdf/rig.urdf``). The caller must :meth:`RigHandle.disconnect`.
+    """
+    params = params or RigParams()
+    if not (dt_s > 0 and math.isfinite(dt_s)):
+        raise ParameterError(f"dt_s = {dt_s!r} must be finite and > 0")
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        if urdf_path is None:
+            with TemporaryDirectory(prefix="rigtwin-") as tmp:
+                path = Path(tmp) / "rig.urdf"
+                path.write_text(rig_urdf(params), encoding="utf-8")
+                body = _load(path, client)
+        else:
+            body = _load(urdf_path, client)
+        pybullet.setGravity(0.0, 0.0, -9.81, physicsClientId=client)
+        pybullet.setPhysicsEngineParameter(fixedTimeStep=dt_s, numSubSteps=0,
+                                           physicsClientId=client)
+        n = pybullet.getNumJoints(body, physicsClientId=client)
+        pybullet.setJointMotorControlArray(body, list(range(n)), pybullet.VELOCITY_CONTROL,
+                                           forces=[0.0] * n, physicsClientId=client)
+        for link in range(-1, n):
+            pybullet.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0,
+                                    jointDamping=0.0, maxJointVelocity=1.0e4,
+                                    activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING,
+                                    physicsClientId=client)
+        gears = []
+        for rack, pinion in ((ROBOT_RACK, ROBOT_PINION), (ENV_RACK, ENV_PINION)):
+            gear = pybullet.createConstraint(body, rack, body, pinion, pybullet.JOINT_GEAR,
+                                             [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
+                                             physicsClientId=client)
+            pybullet.changeConstraint(gear, gearRatio=-params.pinion_radius_m,
+                                      maxForce=GEAR_MAX_FORCE, erp=GEAR_ERP,
+                                      physicsClientId=client)
+            gears.append(gear)
+    except BaseException:
+        pybullet.disconnect(physicsClientId=client)
+        raise
+    return RigHandle(client=client, body=body, gears=(gears[0], gears[1]), dt_s=dt_s)
+
+
+def _load(path: Path, client: int) -> int:
+    body = pybullet.loadURDF(str(path), useFixedBase=True,
+                             flags=pybullet.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
+    names = [pybullet.getJointInfo(body, j, physicsClientId=client)[1].decode()
+             for j in range(pybullet.getNumJoints(body, physicsClientId=client))]
+    if tuple(names) != LINKS:
+        raise ParameterError(f"{path}: joints {names} are not the rig's {list(LINKS)}")
+    return int(body)
+
+
+def set_state(rig: RigHandle, r_m: float, theta_r: float, omega_r: float,
+              theta_e: float, omega_e: float) -> None:
+    """Put both pinions and their racks at ``(θ, θ̇)`` and ``(r·θ, r·θ̇)``."""
+    pybullet.resetJointStatesMultiDof(
+        rig.body, list(_CONTROLLED),
+        [[theta_r], [r_m * theta_r], [theta_e], [r_m * theta_e]],
+        [[omega_r], [r_m * omega_r], [omega_e], [r_m * omega_e]],
+        physicsClientId=rig.client,
+    )
+
+
+def render_frame(rig: RigHandle, *, width: int = 480, height: int = 270) -> npt.NDArray[np.uint8]:
+    """One TinyRenderer image of the rig seen from the side, ``(height, width, 3)`` uint8."""
+    view = pybullet.computeViewMatrix([0.15, -0.85, 0.30], [0.15, 0.0, 0.0], [0.0, 0.0, 1.0])
+    proj = pybullet.computeProjectionMatrixFOV(40.0, width / height, 0.05, 5.0)
+    _, _, rgba, _, _ = pybullet.getCameraImage(
+        width, height, viewMatrix=view, projectionMatrix=proj,
+        renderer=pybullet.ER_TINY_RENDERER, physicsClientId=rig.client,
+    )
+    return np.reshape(np.asarray(rgba, dtype=np.uint8), (height, width, 4))[:, :, :3].copy()
+
+
+class PyBulletTwin:
+    """The PyBullet twin as a :class:`twin.signals.Simulator` (``source = "twin"``).
+
+    ``dt_s`` is the fixed step; the sample period must be a whole number of steps. Frames for a
+    video: pass ``on_frame`` (called with ``(t_s, rgb)``) and ``frame_rate_hz``; rendering
+    happens only on those sample steps, never in the plain step loop.
+    """
+
+    name = "twin"
+
+    def __init__(self, *, dt_s: float = DEFAULT_DT_S) -> None:
+        self.dt_s = dt_s
+
+    def __call__(
+        self,
+        params: RigParams,
+        profile: Hyperbolic | Constant,
+        *,
+        duration_s: float,
+        variation: StrikeVariation | None = None,
+        sample_rate_hz: float = 1000.0,
+        prescribed: PrescribedMotion | None = None,
+        initial: tuple[float, float, float, float] | None = None,
+        dt_s: float | None = None,
+        on_frame: FrameCallback | None = None,
+        frame_rate_hz: float = 30.0,
+        frame_size: tuple[int, int] = (480, 270),
+    ) -> Signals:
+        """Simulate ``duration_s`` of Model 2 in PyBullet, sampled at ``sample_rate_hz``.
+
+        ``initial`` overrides rig.md's start ``(θr, θ̇r, θe, θ̇e)``.
+        """
+        dt = self.dt_s if dt_s is None else dt_s
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ParameterError(f"dt_s = {dt!r} must be finite and > 0")
+        t = sample_times(duration_s, sample_rate_hz)
+        stride_f = 1.0 / (sample_rate_hz * dt)
+        stride = round(stride_f)
+        if stride < 1 or abs(stride_f - stride) > 1e-6 * stride_f:
+            raise ParameterError(
+                f"sample period 1/{sample_rate_hz} Hz is not a whole number of twin steps of "
+                f"{dt} s; choose dt_s = 1/(k·sample_rate_hz)"
+            )
+        frame_every = 0
+        if on_frame is not None:
+            frame_every = max(1, round(sample_rate_hz / frame_rate_hz))
+        rig = connect_rig(params, dt_s=dt)
+        try:
+            started = time.perf_counter()
+            cols = _step_loop(rig, params, profile, len(t), stride,
+                              CycleSchedule.build(params, variation, duration_s),
+                              initial_state(params, prescribed, initial), prescribed,
+                              on_frame, frame_every, frame_size)
+            wall = time.perf_counter() - started
+        finally:
+            rig.disconnect()
+        return Signals(
+            t_s=t, theta_r_rad=cols[0], omega_r_rad_s=cols[1], theta_e_rad=cols[2],
+            omega_e_rad_s=cols[3], force_n=cols[4], tau_r_nm=cols[5], damping_nms_per_rad=cols[6],
+            info={"model": "twin", "engine": "pybullet", "dt_s": dt, "gear_erp": GEAR_ERP,
+                  "replay": prescribed is not None, "steps": (len(t) - 1) * stride + 1,
+                  "loop_wall_s": wall},
+        )
+
+
+def _step_loop(
+    rig: RigHandle,
+    params: RigParams,
+    profile: Hyperbolic | Constant,
+    n_samples: int,
+    stride: int,
+    schedule: CycleSchedule,
+    start: tuple[float, float, float, float],
+    prescribed: PrescribedMotion | None,
+    on_frame: FrameCallback | None,
+    frame_every: int,
+    frame_size: tuple[int, int],
+) -> list[npt.NDArray[np.float64]]:
+    """The lean step loop: plain floats and ``math``, one read and one command per step."""
+    client, body, dt = rig.client, rig.body, rig.dt_s
+    r = r_force = params.pinion_radius_m
+    kr, cir = params.kr_nm_per_rad, params.cir_nms_per_rad
+    ke, ce, cff = params.ke_nm_per_rad, params.ce_nms_per_rad, params.cie_ff_nms_per_rad
+    traj = params.trajectory
+    l0, amp, w = traj.l0_rad, traj.amplitude_rad, 2.0 * math.pi * traj.frequency_hz
+    w_dt = w * dt
+    if isinstance(profile, Hyperbolic):
+        c0, span, eta = profile.c0_nms_per_rad, (
+            profile.cmax_nms_per_rad - profile.c0_nms_per_rad), profile.eta
+    else:
+        c0, span, eta = profile.c_nms_per_rad, 0.0, 0.0
+    set_state(rig, r, *start)
+
+    # per-cycle values switch on precomputed steps (cycle boundaries)
+    switch_steps = [round(s / dt) for s in schedule.starts_s[1:]] + [-1]
+    values = list(schedule.values)
+    v = values.pop(0)
+    kc, dc, cie, eps = v.kc_n_per_m * r, v.dc_ns_per_m * r, v.cie_nms_per_rad, v.offset_rad
+    next_switch = switch_steps.pop(0)
+
+    n_steps = (n_samples - 1) * stride + 1
+    replay_th: list[float] = []
+    replay_om: list[float] = []
+    if prescribed is not None:
+        ts = np.arange(n_steps) * dt
+        replay_th = np.interp(ts, prescribed.t_s, prescribed.theta_e_rad).tolist()
+        replay_om = np.interp(ts, prescribed.t_s, prescribed.omega_e_rad_s).tolist()
+    reset = pybullet.resetJointStatesMultiDof
+    env_joints = [ENV_PINION, ENV_RACK]
+
+    rows: list[tuple[float, ...]] = [()] * n_samples  # one row per sample, filled in place
+
+    get_states, command, step = (pybullet.getJointStates, pybullet.setJointMotorControlArray,
+                                 pybullet.stepSimulation)
+    torque, pinions, controlled = pybullet.TORQUE_CONTROL, list(_PINIONS), list(_CONTROLLED)
+    sin, cos, exp = math.sin, math.cos, math.exp
+    theta0 = 0.0
+    touching = False
+    sample = 0
+    countdown = 0
+    replay = prescribed is not None
+    # velocity at t_n from Bullet's half-step velocity (see "Integration" in the module docstring)
+    kick_r, kick_e = 0.5 * dt / params.Jr_kgm2, (0.0 if replay else 0.5 * dt / params.Je_kgm2)
+    net_r = net_e = 0.0
+    for i in range(n_steps):
+        if i == next_switch:
+            v = values.pop(0)
+            kc, dc, cie, eps = (v.kc_n_per_m * r, v.dc_ns_per_m * r, v.cie_nms_per_rad,
+                                v.offset_rad)
+            next_switch = switch_steps.pop(0)
+        if replay:
+            th, om = replay_th[i], replay_om[i]
+            reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], physicsClientId=client)
+        (thr, wr, _, _), (the, we, _, _) = get_states(body, pinions, physicsClientId=client)
+        wr += kick_r * net_r
+        we += kick_e * net_e
+        gap = thr - the + eps
+        force = 0.0
+        if gap > 0.0:
+            if not touching:
+                touching = True
+                theta0 = thr
+            force = kc * gap + dc * (wr - we)
+            if force < 0.0:
+                force = 0.0
+        else:
+            touching = False
+        swing = thr - theta0
+        if swing < 0.0:
+            swing = -swing
+        c = c0 + span * (1.0 - exp(-eta * swing))
+        tau_r = -kr * thr - c * wr
+        phase = w_dt * i
+        target_w = amp * w * cos(phase)
+        tau_e = ke * (l0 + amp * sin(phase) - the) + ce * (target_w - we) + cff * target_w
+        drive_r = tau_r - cir * wr
+        drive_e = tau_e - cie * we
+        net_r = drive_r - r_force * force
+        net_e = drive_e + r_force * force
+        if countdown == 0:
+            rows[sample] = (thr, wr, the, we, force, tau_r, c)
+            if i == 0:  # start Bullet's staggered velocity half a step early
+                set_state(rig, r, thr, wr - kick_r * net_r, the, we - kick_e * net_e)
+            if frame_every and sample % frame_every == 0 and on_frame is not None:
+                on_frame(i * dt, render_frame(rig, width=frame_size[0], height=frame_size[1]))
+            sample += 1
+            countdown = stride
+        countdown -= 1
+        command(body, controlled, torque, forces=[drive_r, -force, drive_e, force],
+                physicsClientId=client)
+        step(physicsClientId=client)
+    table = np.asarray(rows, dtype=float).reshape(n_samples, 7)
+    return [np.ascontiguousarray(table[:, k]) for k in range(7)]
+
+
+simulate_twin = PyBulletTwin()
+"""The twin at its default time step, as a ``Simulator``."""
