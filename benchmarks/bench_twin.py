@@ -1,0 +1,83 @@
+"""Benchmarks of the PyBullet twin (issue 2, item 8): step cost against raw ``stepSimulation``.
+
+- ``twin_step_vs_raw``: the twin's wall time per simulated step (its whole step loop: one state
+  read, the load-cell and controller models, one torque command, the step) ÷ the wall time of a
+  bare ``stepSimulation`` on the same URDF, moving, in the same process. Goal ≤ 2.0.
+- ``twin_realtime_factor``: simulated seconds per wall second at ``DEFAULT_DT_S`` (baseline: 1 s
+  of simulated time per wall second, i.e. real time). Goal ≥ 20.
+
+The machines are shared and noisy: the step ratio is the median of many back-to-back pairs, the
+realtime factor the best of a few whole calls.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any
+
+import pybullet
+
+from twin.damping import Hyperbolic
+from twin.params import RigParams
+from twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, connect_rig, set_state
+
+_PARAMS = RigParams()
+_PROFILE = Hyperbolic(c0_nms_per_rad=0.2, cmax_nms_per_rad=5.0, eta=1.0)
+
+
+def _raw_step_s(n_steps: int) -> float:
+    rig = connect_rig(_PARAMS, dt_s=DEFAULT_DT_S)
+    try:
+        traj = _PARAMS.trajectory
+        set_state(rig, _PARAMS.pinion_radius_m, 0.0, 0.0, traj.theta(0.0), traj.omega(0.0))
+        step, client = pybullet.stepSimulation, rig.client
+        started = time.perf_counter()
+        for _ in range(n_steps):
+            step(physicsClientId=client)
+        return (time.perf_counter() - started) / n_steps
+    finally:
+        rig.disconnect()
+
+
+def _twin_run(duration_s: float) -> tuple[float, float]:
+    """(wall time per step of the step loop, wall time of the whole call) [s]."""
+    started = time.perf_counter()
+    signals = PyBulletTwin(dt_s=DEFAULT_DT_S)(_PARAMS, _PROFILE, duration_s=duration_s)
+    whole = time.perf_counter() - started
+    return float(signals.info["loop_wall_s"]) / int(signals.info["steps"]), whole
+
+
+def _repeats(quick: bool) -> tuple[float, int]:
+    return (1.0, 15) if quick else (5.0, 25)
+
+
+def bench_step_vs_raw(quick: bool) -> dict[str, Any]:
+    """Median over back-to-back (raw, twin) pairs of the per-pair ratio: a burst of load on the
+    shared machine spoils one pair, not the verdict."""
+    duration_s, repeats = _repeats(quick)
+    raws, twins, ratios = [], [], []
+    for _ in range(repeats):
+        raw = _raw_step_s(round(duration_s / DEFAULT_DT_S))
+        twin = _twin_run(duration_s)[0]
+        raws.append(raw)
+        twins.append(twin)
+        ratios.append(twin / raw)
+    return {"value": statistics.median(twins) * 1e6, "unit": "us/step",
+            "baseline": statistics.median(raws) * 1e6, "ratio": statistics.median(ratios),
+            "goal": "<= 2.0"}
+
+
+def bench_realtime_factor(quick: bool) -> dict[str, Any]:
+    """Best of five whole calls (client, URDF, loop, outputs) of a few simulated seconds."""
+    duration_s = 2.0 if quick else 10.0
+    wall = min(_twin_run(duration_s)[1] for _ in range(5))
+    factor = duration_s / wall
+    return {"value": factor, "unit": "sim s / wall s", "baseline": 1.0, "ratio": factor / 1.0,
+            "goal": ">= 20"}
+
+
+BENCHMARKS = [
+    ("twin_step_vs_raw", bench_step_vs_raw),
+    ("twin_realtime_factor", bench_realtime_factor),
+]
