@@ -1,0 +1,184 @@
+"""``rigtwin ingest MANIFEST --dataset DIR``: every rig log of a campaign into the dataset.
+
+Each log is read by the reader of its form (:data:`READERS`, a registry of name → reader behind
+the :class:`~pipeline.ingest.base.LogReader` protocol), checked, aligned, resampled and split
+into collisions (``process.py``), and written as one canonical trial table with
+``source = "hardware"`` by :func:`pipeline.dataset.write_log` (atomic, keyed by content).
+
+Every log is validated on its own and every failure of every log is reported, together, at the
+end; good logs land whatever happens to the others, a refused log leaves nothing behind, and the
+exit status is 1 when any log was refused. The key of a log is a hash of its input files, its
+manifest entry, the rig parameters, topics, thresholds and the ingest's own format version, so a
+re-run over the same inputs adds nothing (and skips the work). Inputs are only ever read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+from pipeline import __version__
+from pipeline.dataset import find_key, remove_stale_partials, write_log
+from pipeline.errors import PipelineError
+from pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
+from pipeline.ingest.base import LogReader, LogRefusedError, ReadContext, sha256_file
+from pipeline.ingest.csvtrio import CsvTrioReader
+from pipeline.ingest.process import process
+from pipeline.manifest import LogEntry, Manifest, load_manifest
+from pipeline.schema import LogMeta, content_key
+
+__all__ = ["READERS", "LogResult", "configure", "detect_reader", "ingest", "run"]
+
+INGEST_FORMAT = "ingest/1"
+"""Bumped when ingest would turn the same inputs into a different table."""
+
+READERS: Mapping[str, LogReader] = {
+    "csv": CsvTrioReader(),
+    "mcap": McapFileReader(),
+    "ros1": Ros1BagReader(),
+    "rosbag2": Rosbag2Reader(),
+}
+"""Log forms of logs.md, by name (sorted)."""
+
+
+@dataclass(kw_only=True)
+class LogResult:
+    """What happened to one log: ``status`` is ``written``, ``present`` or ``refused``."""
+
+    entry: LogEntry
+    status: str
+    form: str = ""
+    key: str = ""
+    path: str = ""
+    collisions: int = 0
+    complete: int = 0
+    flags: list[str] = field(default_factory=list)
+    clock_offset_s: float | None = None
+    problems: list[str] = field(default_factory=list)
+
+
+def detect_reader(path: Path) -> LogReader:
+    """The reader for ``path``; raise LogRefusedError when no form matches."""
+    if not path.exists():
+        raise LogRefusedError(str(path), ["no such file or folder (paths are relative to the "
+                                      "manifest's folder); fix [[log]] path"])
+    for reader in READERS.values():
+        if reader.detect(path):
+            return reader
+    raise LogRefusedError(str(path), [
+        "not a log form of logs.md: expected a rosbag2 folder (metadata.yaml), a .mcap or .bag "
+        "file, or a folder with robot.csv, environment.csv, load_cell.csv"])
+
+
+def _key(manifest: Manifest, entry: LogEntry, hashes: Mapping[str, str], rate_hz: float) -> str:
+    return content_key(INGEST_FORMAT, dict(hashes), entry.as_dict(),
+                       manifest.rig.as_flat_dict(), asdict(manifest.topics),
+                       asdict(manifest.thresholds), rate_hz)
+
+
+def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: float = 1000.0,
+               decode: str = "bulk") -> LogResult:
+    """Ingest one log of ``manifest``; never raises for bad input (the result says why)."""
+    path = manifest.log_path(entry)
+    where = f"{path} (manifest line {entry.line})"
+    try:
+        reader = detect_reader(path)
+        files = reader.files(path)
+        hashes = {str(f.relative_to(manifest.root)) if f.is_relative_to(manifest.root)
+                  else str(f): sha256_file(f) for f in files}
+        key = _key(manifest, entry, hashes, rate_hz)
+        existing = find_key(dataset, key)
+        if existing is not None:
+            return LogResult(entry=entry, status="present", form=reader.form, key=key,
+                             path=str(existing))
+        ctx = ReadContext(rig=manifest.rig, topics=asdict(manifest.topics), decode=decode)
+        raw = reader.read(path, ctx)
+        done = process(raw, rig=manifest.rig, profile=entry.profile, eta=entry.eta,
+                       damping_nms_per_rad=entry.damping_nms_per_rad,
+                       thresholds=manifest.thresholds, rate_hz=rate_hz, where=where)
+    except LogRefusedError as err:
+        return LogResult(entry=entry, status="refused",
+                         problems=[f"{where}: {p}" for p in err.problems])
+    except OSError as err:
+        return LogResult(entry=entry, status="refused",
+                         problems=[f"{where}: cannot read ({err}); check the file's permissions"])
+    meta = LogMeta(
+        source="hardware", campaign=manifest.name, log=entry.path, profile=entry.profile,
+        eta=entry.eta, damping_nms_per_rad=entry.damping_nms_per_rad,
+        params=manifest.rig.as_flat_dict(), key=key, software_version=__version__,
+        inputs=hashes, manifest_entry={**entry.as_dict(), "line": entry.line,
+                                       "manifest": str(manifest.path)},
+        clock_offset_s=done.clock_offset_s, quality=done.quality,
+        thresholds=asdict(manifest.thresholds))
+    out, written = write_log(dataset, meta, done.table)
+    return LogResult(entry=entry, status="written" if written else "present", form=raw.form,
+                     key=key, path=str(out), collisions=len(done.collisions),
+                     complete=sum(c.complete for c in done.collisions), flags=done.flags,
+                     clock_offset_s=done.clock_offset_s)
+
+
+def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode: str = "bulk",
+           progress: bool | None = None) -> list[LogResult]:
+    """Ingest every log of ``manifest`` into ``dataset``; one result per log, in manifest order.
+
+    Temporary files a killed earlier run left in ``dataset`` are removed first (do not run two
+    ingests into one dataset at once).
+    """
+    dataset = Path(dataset)
+    dataset.mkdir(parents=True, exist_ok=True)
+    remove_stale_partials(dataset)
+    results = []
+    disable = None if progress is None else not progress  # None: only on a terminal
+    for entry in tqdm(manifest.logs, desc="ingest", unit="log", disable=disable, file=sys.stderr):
+        results.append(ingest_log(manifest, entry, dataset, rate_hz=rate_hz, decode=decode))
+    return results
+
+
+def summary(results: Sequence[LogResult]) -> str:
+    """The end-of-run summary: one line per log, totals, then every refused log and why."""
+    lines = []
+    for r in results:
+        offset = "" if r.clock_offset_s is None else f" clock_offset={r.clock_offset_s:+.4f}s"
+        flags = f" flags={','.join(r.flags)}" if r.flags else ""
+        detail = "" if r.status == "refused" else (
+            f" {r.form} collisions={r.collisions} complete={r.complete}{offset}{flags}")
+        lines.append(f"{r.status:8s} {r.entry.path}{detail}")
+    n = {s: sum(r.status == s for r in results) for s in ("written", "present", "refused")}
+    lines.append(f"logs: {len(results)} ({n['written']} written, {n['present']} already in the "
+                 f"dataset, {n['refused']} refused); collisions: "
+                 f"{sum(r.collisions for r in results)}; flagged logs: "
+                 f"{sum(bool(r.flags) for r in results)}")
+    return "\n".join(lines)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("manifest", type=Path, help="the campaign.toml (logs.md)")
+    parser.add_argument("--dataset", type=Path, required=True, help="the Parquet dataset folder")
+    parser.add_argument("--rate-hz", type=float, default=1000.0,
+                        help="uniform output sample rate [Hz] (default 1000)")
+    parser.add_argument("--decode", choices=("bulk", "rosbags"), default="bulk",
+                        help="decode bag messages in bulk (default) or one by one with rosbags")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.rate_hz > 0:
+        raise PipelineError(f"--rate-hz {args.rate_hz} must be > 0")
+    manifest = load_manifest(args.manifest, require_paths=False)
+    results = ingest(manifest, args.dataset, rate_hz=args.rate_hz, decode=args.decode,
+                     progress=False if args.no_progress else None)
+    print(summary(results))
+    refused = [r for r in results if r.status == "refused"]
+    if refused:
+        print(f"rigtwin: error: {len(refused)} log{'s' if len(refused) > 1 else ''} refused "
+              "(nothing of them was written):", file=sys.stderr)
+        for r in refused:
+            for problem in r.problems:
+                print(f"  {problem}", file=sys.stderr)
+        return 1
+    return 0

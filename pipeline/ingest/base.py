@@ -1,0 +1,127 @@
+"""What every log reader returns, the reader Protocol, and the registry of log forms.
+
+A reader turns one log (logs.md Form 1, 2 or 3) into a :class:`RawLog`: three streams in SI
+units at the pinion, each on its own sample times, nothing resampled or dropped. Everything after
+that (checks, clock offset, resampling, collisions) is common to all forms (``process.py``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from pipeline.errors import LogFormatError
+from twin.params import RigParams
+
+__all__ = [
+    "JointSamples",
+    "LogReader",
+    "LogRefusedError",
+    "RawLog",
+    "ReadContext",
+    "WrenchSamples",
+    "sha256_file",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class LogRefusedError(LogFormatError):
+    """A log refused for one or more reasons; ``problems`` lists each (file, field/row/time,
+    remedy) so that all of them are reported at once."""
+
+    def __init__(self, where: str, problems: list[str]) -> None:
+        self.where = where
+        self.problems = list(problems)
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"{where}: refused ({len(self.problems)} problem"
+                         f"{'s' if len(self.problems) > 1 else ''}):\n{lines}")
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class JointSamples:
+    """One joint as recorded: times [s, relative to the log's reference], θ [rad] at the pinion,
+    θ̇ [rad/s], torque [N·m] (``None``: not recorded). ``where`` names each sample for messages
+    (``"message"`` or ``"row"``), ``index`` its number there (message index or file line)."""
+
+    source: str
+    t_s: FloatArray
+    theta_rad: FloatArray
+    omega_rad_s: FloatArray | None
+    effort_nm: FloatArray | None
+    index: npt.NDArray[np.int64]
+    where: str = "message"
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class WrenchSamples:
+    """The load cell as recorded: times [s], force [N]; ``missing`` marks samples without a
+    reading (an empty CSV field), distinct from a NaN the sensor reported."""
+
+    source: str
+    t_s: FloatArray
+    force_n: FloatArray
+    missing: npt.NDArray[np.bool_]
+    index: npt.NDArray[np.int64]
+    where: str = "message"
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class RawLog:
+    """One log as its reader found it.
+
+    ``force_clock`` is ``"shared"`` when the load cell's times are on the encoders' clock (bags)
+    and ``"own"`` when they are not (CSV: the DAQ clock, offset to be estimated).
+    """
+
+    form: str
+    robot: JointSamples
+    environment: JointSamples
+    load_cell: WrenchSamples
+    files: tuple[Path, ...]
+    force_clock: str = "shared"
+    notes: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReadContext:
+    """What a reader needs from the manifest: topic names and the rig's motor parameters."""
+
+    rig: RigParams
+    topics: Mapping[str, str]
+    decode: str = "bulk"
+    """``"bulk"``: decode only the fields used, vectorised over messages of one layout;
+    ``"rosbags"``: rosbags' deserializer for every message (slower; same result)."""
+
+
+class LogReader(Protocol):
+    """One log form. ``form`` is its registry name."""
+
+    form: str
+
+    def detect(self, path: Path) -> bool:
+        """Whether ``path`` is a log of this form (by its shape on disk, not its content)."""
+        ...
+
+    def files(self, path: Path) -> tuple[Path, ...]:
+        """The files that make up the log (hashed into its provenance)."""
+        ...
+
+    def read(self, path: Path, ctx: ReadContext) -> RawLog:
+        """Read the log; raise :class:`LogRefusedError` naming every problem found."""
+        ...
+
+
+def sha256_file(path: Path) -> str:
+    """SHA-256 of a file's bytes, read in 1 MiB blocks (opened read-only)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while block := handle.read(1 << 20):
+            digest.update(block)
+    return digest.hexdigest()

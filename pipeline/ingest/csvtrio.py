@@ -1,0 +1,187 @@
+"""Reader of the CSV trio of logs.md Form 3 (``robot.csv``, ``environment.csv``,
+``load_cell.csv``), written by the PC logger polling the EPOS and by the DAQ.
+
+Conversions to the pinion (logs.md): ``θ = qc·2π/(4·counts_per_turn·gear_ratio)`` after the int32
+counter is unwrapped exactly; ``θ̇ = rpm·(2π/60)/gear_ratio``; torque ``= mA/1000·kt·gear_ratio``.
+The robot's zero is its first sample; the environment's zero is ``environment_contact_qc``. The
+load cell keeps its own (DAQ) clock here: its offset to the PC clock is estimated later from the
+signals (``pipeline.ingest.clock``). An empty force field is *missing*; ``nan`` is a NaN reading.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, ReadContext, WrenchSamples
+from pipeline.ingest.convert import INT32_MAX, INT32_MIN, unwrap_int32, wrap_difference
+from twin.params import MotorParams
+
+__all__ = ["CsvTrioReader"]
+
+FILES = ("robot.csv", "environment.csv", "load_cell.csv")
+_JOINT_COLUMNS = {"time_s": pa.float64(), "position_qc": pa.int64(),
+                  "velocity_rpm": pa.float64(), "current_ma": pa.float64()}
+_FORCE_COLUMNS = {"time_s": pa.float64(), "force_n": pa.float64()}
+_UNITS = {"time_s": "seconds", "position_qc": "quadrature counts", "velocity_rpm": "rpm",
+          "current_ma": "mA", "force_n": "newtons"}
+
+
+def _clean(path: Path) -> tuple[bytes, list[int]]:
+    """The file without ``#`` comment lines, and the 1-based file line of each kept line."""
+    data = path.read_bytes()
+    lines = data.splitlines(keepends=True)
+    kept = [(i + 1, line) for i, line in enumerate(lines)
+            if not line.lstrip().startswith(b"#") and line.strip()]
+    return b"".join(line for _, line in kept), [n for n, _ in kept]
+
+
+def _locate(data: bytes, numbers: list[int], columns: dict[str, Any], name: str) -> str:
+    """Find the first row that pyarrow refused, for a message naming its line."""
+    reader = csv.reader(io.StringIO(data.decode("utf-8", "replace")))
+    header = next(reader)
+    wanted = {c: header.index(c) for c in columns}
+    for k, row in enumerate(reader, start=1):
+        line = numbers[k] if k < len(numbers) else numbers[-1] + 1
+        if len(row) != len(header):
+            return (f"{name}: line {line} has {len(row)} fields, the header {len(header)}; the "
+                    "file is truncated or damaged there: re-export it from the logger")
+        for column, j in wanted.items():
+            text = row[j].strip()
+            if column == "force_n" and text == "":
+                continue
+            try:
+                if columns[column] == pa.int64():
+                    int(text)
+                else:
+                    float(text)
+            except ValueError:
+                return (f"{name}: line {line}, column {column!r}: {text!r} is not "
+                        f"{'an integer' if columns[column] == pa.int64() else 'a number'}; "
+                        "fix or remove that row")
+    return f"{name}: unreadable CSV; re-export it from the logger"
+
+
+def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tuple[
+        pa.Table, np.ndarray] | None:
+    name = str(path)
+    if not path.is_file():
+        problems.append(f"{name}: file missing; a CSV trio needs {', '.join(FILES)}")
+        return None
+    data, numbers = _clean(path)
+    if not numbers:
+        problems.append(f"{name}: empty file (no header row); re-export it from the logger")
+        return None
+    header = [h.strip() for h in data.split(b"\n", 1)[0].decode("utf-8", "replace").split(",")]
+    bad = False
+    for column in columns:
+        if column in header:
+            continue
+        base = column.rsplit("_", 1)[0]
+        other = [h for h in header if h.startswith(base + "_") or h == base]
+        if other:
+            problems.append(f"{name}: column {other[0]!r} does not have the units of logs.md: "
+                            f"expected {column!r} ({_UNITS[column]}); convert the column and "
+                            f"name it {column!r}")
+        else:
+            problems.append(f"{name}: column {column!r} missing; the header is {header}; "
+                            "logs.md Form 3 lists the columns")
+        bad = True
+    if bad:
+        return None
+    try:
+        table = pacsv.read_csv(
+            io.BytesIO(data),
+            convert_options=pacsv.ConvertOptions(column_types=columns,
+                                                 include_columns=list(columns),
+                                                 null_values=[""], strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowException):
+        problems.append(_locate(data, numbers, columns, name))
+        return None
+    if table.num_rows == 0:
+        problems.append(f"{name}: no data rows; re-export it from the logger")
+        return None
+    for column in columns:
+        if column != "force_n" and table.column(column).null_count:
+            k = int(np.flatnonzero(table.column(column).is_null().to_numpy(
+                zero_copy_only=False))[0])
+            problems.append(f"{name}: line {numbers[k + 1]}, column {column!r} is empty; "
+                            "fix or remove that row")
+            return None
+    return table, np.asarray(numbers[1:], dtype=np.int64)
+
+
+def _joint(path: Path, motor: MotorParams, environment: bool,
+           problems: list[str]) -> tuple[JointSamples, float] | None:
+    got = _read_table(path, _JOINT_COLUMNS, problems)
+    if got is None:
+        return None
+    table, lines = got
+    t = table.column("time_s").to_numpy()
+    qc = table.column("position_qc").to_numpy().astype(np.int64)
+    outside = (qc < INT32_MIN) | (qc > INT32_MAX)
+    if outside.any():
+        k = int(np.argmax(outside))
+        problems.append(f"{path}: line {lines[k]}, position_qc = {qc[k]} is outside the int32 "
+                        "range of the EPOS counter; the column is not a raw counter")
+        return None
+    unwrapped = unwrap_int32(qc)
+    if environment:
+        zero = int(wrap_difference(qc[0] - motor.environment_contact_qc))
+        counts = zero + (unwrapped - unwrapped[0])
+    else:
+        counts = unwrapped - unwrapped[0]
+    theta = np.asarray(motor.qc_to_rad(counts.astype(np.float64)), dtype=np.float64)
+    omega = np.asarray(motor.rpm_to_rad_s(table.column("velocity_rpm").to_numpy()), np.float64)
+    effort = np.asarray(motor.ma_to_nm(table.column("current_ma").to_numpy()), np.float64)
+    wraps = int(np.count_nonzero(np.abs(np.diff(qc)) > 2**31))
+    return (JointSamples(source=str(path), t_s=t, theta_rad=theta, omega_rad_s=omega,
+                         effort_nm=effort, index=lines, where="line"), float(wraps))
+
+
+class CsvTrioReader:
+    """A folder holding ``robot.csv``, ``environment.csv`` and ``load_cell.csv``."""
+
+    form = "csv"
+
+    def detect(self, path: Path) -> bool:
+        return path.is_dir() and any((path / f).is_file() for f in FILES)
+
+    def files(self, path: Path) -> tuple[Path, ...]:
+        return tuple(path / f for f in FILES if (path / f).is_file())
+
+    def read(self, path: Path, ctx: ReadContext) -> RawLog:
+        problems: list[str] = []
+        robot = _joint(path / "robot.csv", ctx.rig.robot_motor, False, problems)
+        env = _joint(path / "environment.csv", ctx.rig.environment_motor, True, problems)
+        force = _read_table(path / "load_cell.csv", _FORCE_COLUMNS, problems)
+        if problems or robot is None or env is None or force is None:
+            raise LogRefusedError(str(path), problems)
+        ref = float(robot[0].t_s[0])
+        table, lines = force
+        t_daq = table.column("time_s").to_numpy()
+        daq_ref = float(t_daq[0])
+        column = table.column("force_n")
+        missing = column.is_null().to_numpy(zero_copy_only=False)
+        values = column.fill_null(np.nan).to_numpy()
+        samples = {}
+        for name, (joint, _wraps) in (("robot", robot), ("environment", env)):
+            samples[name] = JointSamples(source=joint.source, t_s=joint.t_s - ref,
+                                         theta_rad=joint.theta_rad, omega_rad_s=joint.omega_rad_s,
+                                         effort_nm=joint.effort_nm, index=joint.index,
+                                         where="line")
+        load_cell = WrenchSamples(source=str(path / "load_cell.csv"), t_s=t_daq - daq_ref,
+                                  force_n=np.asarray(values, dtype=np.float64),
+                                  missing=np.asarray(missing, dtype=bool), index=lines,
+                                  where="line")
+        notes = {"pc_clock_reference_s": ref, "daq_clock_reference_s": daq_ref,
+                 "counter_wraps": {"robot": int(robot[1]), "environment": int(env[1])}}
+        return RawLog(form="csv", robot=samples["robot"], environment=samples["environment"],
+                      load_cell=load_cell, files=self.files(path), force_clock="own",
+                      notes=notes)

@@ -1,0 +1,242 @@
+"""From a :class:`RawLog` to the canonical trial table: checks, clock, resampling, collisions.
+
+Checks (a failure refuses the log, naming the stream, sample and time): sample times must
+increase strictly (a time that goes backwards or repeats is reported with where it happens);
+encoder readings must be finite. Flags (the log lands, the flag is recorded): gaps longer than
+1.5× a stream's nominal (median) period, with their count and the longest; NaN and saturated
+load-cell readings (``|F| ≥ 98 %`` of ``load_cell_range_n``), per collision; missing readings.
+
+Resampling onto a uniform grid (default 1 kHz) from the first instant both encoders have a
+sample (``t_s = 0`` there) to the last:
+
+- encoders (θ, θ̇, torque): linear interpolation;
+- force: **peaks are preserved exactly**. Grid sample ``k`` owns the bin
+  ``[t_k − T/2, t_k + T/2)``; its value is the *maximum* of the load-cell readings in the bin
+  (NaN if one of them is NaN, null if all are missing). A bin without a reading takes the linear
+  interpolation of its neighbours, or null where it lies in a gap or outside the recording. So
+  every reading falls in exactly one bin, no output exceeds the readings around it, and the
+  maximum over any run of whole bins equals the maximum of the readings in them: a collision's
+  peak force survives resampling unchanged and is displaced by at most T/2.
+
+The damping column is the profile's damping at each sample (paper eq. 1 for the hyperbolic
+profile, ``θ0`` latched at each collision's onset, 0 before the first one; rig.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+
+from pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, WrenchSamples
+from pipeline.ingest.clock import contact_times, estimate_offset, force_onsets
+from pipeline.schema import TRIAL_SCHEMA
+from pipeline.segment import Collision, SegmentThresholds, split_collisions
+from twin.damping import make_profile
+from twin.params import RigParams
+from twin.signals import SIGNAL_COLUMNS
+
+__all__ = ["Processed", "process"]
+
+FloatArray = npt.NDArray[np.float64]
+SATURATION_FRACTION = 0.98
+GAP_FACTOR = 1.5
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Processed:
+    """The canonical table of a log and what was found on the way."""
+
+    table: pa.Table
+    collisions: list[Collision]
+    clock_offset_s: float | None
+    quality: dict[str, Any]
+    flags: list[str]
+
+
+def _times_problems(name: str, s: JointSamples | WrenchSamples) -> list[str]:
+    d = np.diff(s.t_s)
+    problems = []
+    for mask, what in ((d < 0, "go backwards"), (d == 0, "repeat")):
+        where = np.flatnonzero(mask)
+        if len(where) == 0:
+            continue
+        i = int(where[0]) + 1
+        places = ", ".join(f"{s.where} {int(s.index[k + 1])}" for k in where[:5])
+        more = f" (and {len(where) - 5} more)" if len(where) > 5 else ""
+        problems.append(
+            f"{s.source} ({name}): sample times {what} at {len(where)} place"
+            f"{'s' if len(where) > 1 else ''}: {places}{more}; first at {s.where} "
+            f"{int(s.index[i])}: t = {s.t_s[i]:.6f} s after t = {s.t_s[i - 1]:.6f} s (times "
+            "from the log's first robot sample); the recorder's clock stepped: fix or cut the "
+            "log there and ingest it again")
+    return problems
+
+
+def _gaps(s: JointSamples | WrenchSamples) -> dict[str, Any]:
+    d = np.diff(s.t_s)
+    nominal = float(np.median(d)) if len(d) else 0.0
+    big = np.flatnonzero(d > GAP_FACTOR * nominal) if nominal > 0 else np.zeros(0, int)
+    out: dict[str, Any] = {"nominal_period_s": nominal, "count": len(big),
+                           "longest_s": float(d[big].max()) if len(big) else 0.0}
+    if len(big):
+        out["first_at_s"] = float(s.t_s[big[0]])
+        out["spans_s"] = [[float(s.t_s[k]), float(s.t_s[k + 1])] for k in big[:50]]
+    return out
+
+
+def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
+             nominal_s: float, rate_hz: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask."""
+    n = len(grid)
+    b = np.floor((t - grid[0]) * rate_hz + 0.5).astype(np.int64)
+    inside = (b >= 0) & (b < n)
+    out = np.full(n, -np.inf)
+    has = np.zeros(n, dtype=bool)
+    nan_bin = np.zeros(n, dtype=bool)
+    real = inside & ~missing
+    finite = real & ~np.isnan(f)
+    if finite.any():
+        bb, ff = b[finite], f[finite]
+        starts = np.flatnonzero(np.r_[True, bb[1:] != bb[:-1]])
+        out[bb[starts]] = np.maximum.reduceat(ff, starts)
+        has[bb] = True
+    nan_bin[b[real & np.isnan(f)]] = True
+    value = np.where(has, out, np.nan)
+    value[nan_bin] = np.nan
+    null = ~(has | nan_bin)
+    if finite.any():
+        tv, fv = t[finite], f[finite]
+        empty = np.flatnonzero(null)
+        k = np.searchsorted(tv, grid[empty])
+        ok = (k > 0) & (k < len(tv))
+        kk = np.clip(k, 1, len(tv) - 1)
+        ok &= (tv[kk] - tv[kk - 1]) <= GAP_FACTOR * nominal_s
+        fill = empty[ok]
+        value[fill] = np.interp(grid[fill], tv, fv)
+        null[fill] = False
+    value[null] = 0.0
+    return value, null
+
+
+def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
+            damping_nms_per_rad: float | None, thresholds: SegmentThresholds,
+            rate_hz: float = 1000.0, where: str = "") -> Processed:
+    """Check, align, resample and segment one log (module docstring); raise LogRefusedError."""
+    problems: list[str] = []
+    streams: dict[str, JointSamples | WrenchSamples] = {
+        "robot": raw.robot, "environment": raw.environment, "load_cell": raw.load_cell}
+    for name, s in streams.items():
+        if len(s.t_s) < 2:
+            problems.append(f"{s.source} ({name}): {len(s.t_s)} samples; too short to ingest")
+            continue
+        problems += _times_problems(name, s)
+    if problems:
+        raise LogRefusedError(where, problems)
+    quality: dict[str, Any] = {"form": raw.form, "notes": dict(raw.notes)}
+    flags: list[str] = []
+    gaps = {name: _gaps(s) for name, s in streams.items()}
+    quality["gaps"] = gaps
+    for name, g in gaps.items():
+        if g["count"]:
+            flags.append(f"gaps:{name}")
+
+    robot, env, lc = raw.robot, raw.environment, raw.load_cell
+    t_force = lc.t_s
+    offset: float | None = None
+    if raw.force_clock == "own":
+        fit = estimate_offset(contact_times(robot.t_s, robot.theta_rad, env.t_s, env.theta_rad),
+                              force_onsets(lc.t_s, lc.force_n, 0.5 * thresholds.onset_force_n))
+        if fit is None:
+            raise LogRefusedError(where, [
+                f"{lc.source}: the DAQ clock's offset cannot be estimated: no force onset "
+                "pairs with an encoder contact (θr − θe turning positive); check that the "
+                "three files are from the same recording"])
+        t_force = lc.t_s + fit.offset_s
+        ref_pc = float(raw.notes.get("pc_clock_reference_s", 0.0))
+        ref_daq = float(raw.notes.get("daq_clock_reference_s", 0.0))
+        offset = ref_pc - ref_daq + fit.offset_s
+        quality["clock"] = {"method": "force onsets vs encoder contact (θr − θe > 0 begins)",
+                            "offset_pc_minus_daq_s": offset, "relative_offset_s": fit.offset_s,
+                            "pairs": fit.pairs, "contacts": fit.contacts, "onsets": fit.onsets,
+                            "residual_std_s": fit.residual_std_s,
+                            "residual_max_s": fit.residual_max_s}
+        if fit.pairs < min(fit.contacts, fit.onsets):
+            flags.append("clock:unpaired_strikes")
+
+    t0 = max(robot.t_s[0], env.t_s[0])
+    t1 = min(robot.t_s[-1], env.t_s[-1])
+    n = int(np.floor((t1 - t0) * rate_hz + 1e-6)) + 1
+    grid_rel = np.arange(n, dtype=np.float64) / rate_hz
+    grid = t0 + grid_rel
+    theta_r = np.interp(grid, robot.t_s, robot.theta_rad)
+    theta_e = np.interp(grid, env.t_s, env.theta_rad)
+    omega_r = (np.interp(grid, robot.t_s, robot.omega_rad_s) if robot.omega_rad_s is not None
+               else np.gradient(theta_r, grid_rel))
+    omega_e = (np.interp(grid, env.t_s, env.omega_rad_s) if env.omega_rad_s is not None
+               else np.gradient(theta_e, grid_rel))
+    force, null = _bin_max(grid, t_force, lc.force_n, lc.missing,
+                           gaps["load_cell"]["nominal_period_s"], rate_hz)
+    tau = (np.interp(grid, robot.t_s, robot.effort_nm) if robot.effort_nm is not None
+           else None)
+
+    f_split = np.where(null, np.nan, force)
+    collisions = split_collisions(grid_rel, f_split, thresholds)
+    prof = make_profile(profile, eta=eta, params=rig, damping_nms_per_rad=damping_nms_per_rad)
+    theta0 = np.zeros(n)
+    for c in collisions:
+        theta0[c.i_on:] = theta_r[c.i_on]
+    damping = prof.damping_array(theta_r, theta0)
+
+    limit = SATURATION_FRACTION * rig.load_cell_range_n
+    t_in = t_force - t0
+    saturated = np.abs(np.where(np.isnan(lc.force_n), 0.0, lc.force_n)) >= limit
+    nan_in = np.isnan(lc.force_n) & ~lc.missing
+    per: list[dict[str, Any]] = []
+    for c in collisions:
+        lo, hi = np.searchsorted(t_in, [c.t_on_s, c.t_end_s])
+        item = {"number": c.number, "t_on_s": c.t_on_s, "complete": c.complete,
+                "saturated_readings": int(saturated[lo:hi].sum()),
+                "nan_readings": int(nan_in[lo:hi].sum()),
+                "missing_readings": int(lc.missing[lo:hi].sum()),
+                "null_samples": int(null[c.i_on:c.i_end].sum())}
+        item["saturated"] = item["saturated_readings"] > 0
+        item["gap"] = any(a < c.t_end_s + t0 and b > c.t_on_s + t0
+                          for g in gaps.values() for a, b in g.get("spans_s", []))
+        per.append(item)
+    quality["collisions"] = per
+    quality["load_cell"] = {"saturation_limit_n": limit,
+                            "saturated_readings": int(saturated.sum()),
+                            "nan_readings": int(nan_in.sum()),
+                            "missing_readings": int(lc.missing.sum()),
+                            "null_samples": int(null.sum())}
+    if any(c["saturated"] for c in per):
+        flags.append("saturated")
+    if nan_in.any():
+        flags.append("nan_force")
+    if lc.missing.any() or null.any():
+        flags.append("missing_force")
+    quality["resampling"] = {"rate_hz": rate_hz, "encoders": "linear interpolation",
+                             "force": "bin maximum (peaks preserved), gaps null",
+                             "t0_source_s": float(t0)}
+    quality["flags"] = flags
+
+    columns = {"t_s": grid_rel, "theta_r_rad": theta_r, "omega_r_rad_s": omega_r,
+               "theta_e_rad": theta_e, "omega_e_rad_s": omega_e, "force_n": force,
+               "tau_r_nm": tau, "damping_nms_per_rad": damping}
+    arrays = []
+    for name in SIGNAL_COLUMNS:
+        values = columns[name]
+        if values is None:
+            arrays.append(pa.nulls(n, type=pa.float64()))
+        elif name == "force_n":
+            arrays.append(pa.array(values, type=pa.float64(), mask=null, from_pandas=False))
+        else:
+            arrays.append(pa.array(np.asarray(values, dtype=np.float64), type=pa.float64(),
+                                   from_pandas=False))
+    table = pa.Table.from_arrays(arrays, schema=TRIAL_SCHEMA)
+    return Processed(table=table, collisions=collisions, clock_offset_s=offset,
+                     quality=quality, flags=flags)
