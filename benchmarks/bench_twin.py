@@ -42,10 +42,12 @@ def _raw_step_s(n_steps: int) -> float:
 
 def _twin_run(duration_s: float) -> tuple[float, float]:
     """(wall time per step of the step loop, wall time of the whole call) [s]."""
+    twin = PyBulletTwin(dt_s=DEFAULT_DT_S)
     started = time.perf_counter()
-    signals = PyBulletTwin(dt_s=DEFAULT_DT_S)(_PARAMS, _PROFILE, duration_s=duration_s)
+    signals = twin(_PARAMS, _PROFILE, duration_s=duration_s)
     whole = time.perf_counter() - started
-    return float(signals.info["loop_wall_s"]) / int(signals.info["steps"]), whole
+    assert twin.last_loop_wall_s is not None
+    return twin.last_loop_wall_s / int(signals.info["steps"]), whole
 
 
 def _repeats(quick: bool) -> tuple[float, int]:

@@ -188,6 +188,9 @@ class PyBulletTwin:
 
     def __init__(self, *, dt_s: float = DEFAULT_DT_S) -> None:
         self.dt_s = dt_s
+        self.last_loop_wall_s: float | None = None
+        """Wall time of the last run's step loop [s] (for the benchmark; kept out of
+        ``Signals.info`` so that identical runs give identical metadata)."""
 
     def __call__(
         self,
@@ -229,15 +232,14 @@ class PyBulletTwin:
                               CycleSchedule.build(params, variation, duration_s),
                               initial_state(params, prescribed, initial), prescribed,
                               on_frame, frame_every, frame_size)
-            wall = time.perf_counter() - started
+            self.last_loop_wall_s = time.perf_counter() - started
         finally:
             rig.disconnect()
         return Signals(
             t_s=t, theta_r_rad=cols[0], omega_r_rad_s=cols[1], theta_e_rad=cols[2],
             omega_e_rad_s=cols[3], force_n=cols[4], tau_r_nm=cols[5], damping_nms_per_rad=cols[6],
             info={"model": "twin", "engine": "pybullet", "dt_s": dt, "gear_erp": GEAR_ERP,
-                  "replay": prescribed is not None, "steps": (len(t) - 1) * stride + 1,
-                  "loop_wall_s": wall},
+                  "replay": prescribed is not None, "steps": (len(t) - 1) * stride + 1},
         )
 
 
