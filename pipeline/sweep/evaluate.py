@@ -1,0 +1,352 @@
+"""Evaluating a chunk of candidates: N perturbed strikes per profile, then metrics.md statistics.
+
+For every candidate (``pipeline.sweep.grid.Candidate``):
+
+1. the hyperbolic profile ``ch`` (paper eq. 1, the candidate's ``η``, ``c0``, ``cmax``) is run
+   for ``strikes`` strikes with the candidate's :class:`~twin.variation.StrikeVariation`
+   (seeded by :func:`~pipeline.sweep.grid.candidate_seed`);
+2. its derived constants follow the Table I procedure (``pipeline.metrics.derive_constants``):
+   ``cp`` = mean damping at the peak displacement over its complete hyperbolic strikes,
+   ``cm = (cp + c0)/2``; both are run over the *same* strikes (same seed, common random numbers,
+   so the comparison is not blurred by different draws);
+3. per profile: mean and std (ddof = 1) of peak force, displacement, velocity and RMS power,
+   ``cv``, and ``Cvr`` (paper eqs. 7–8) — ``pipeline.metrics.summary_table`` on the candidate's
+   trials, the definitions used for hardware logs.
+
+Models: ``"paper"`` runs Model 1 through the batched, vectorised integrator
+(``twin.paper.simulate_paper_batch``: one call for the chunk's hyperbolic runs, one for its
+constants), whose per-strike metrics follow metrics.md on its own grid. ``"physical"`` and
+``"twin"`` run ``twin.get_simulator(name)`` once per candidate and profile for the whole strike
+series, and segment and measure it with ``pipeline.metrics.log_trials`` (metrics.md exactly).
+
+Everything here is deterministic given the configuration and the chunk (no clock, no global
+random state), so a chunk gives bit-identical rows in any process, on any worker.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from pipeline.errors import PipelineError
+from pipeline.metrics import (
+    METRIC_COLUMNS,
+    SUMMARY_COLUMNS,
+    TRIAL_COLUMNS,
+    derive_constants,
+    log_trials,
+    summary_table,
+)
+from pipeline.schema import LogMeta
+from pipeline.segment import SegmentThresholds
+from pipeline.sweep.grid import PARAM_COLUMNS, Candidate, candidate_seed
+from twin.damping import Constant, Hyperbolic
+from twin.params import RigParams
+from twin.variation import StrikeVariation
+
+__all__ = [
+    "MODELS",
+    "RESULT_SCHEMA",
+    "STAT_COLUMNS",
+    "SweepConfig",
+    "evaluate_chunk",
+]
+
+MODELS: dict[str, str] = {
+    "paper": "paper_model",
+    "physical": "physical",
+    "twin": "twin",
+}
+"""``--model`` name → the ``source`` its rows carry (the simulator's ``name``)."""
+
+PROFILES: tuple[str, ...] = ("hyperbolic", "medium_constant", "peak_constant")
+
+STAT_COLUMNS: tuple[str, ...] = SUMMARY_COLUMNS[SUMMARY_COLUMNS.index("n") + 1:]
+"""The statistics of one (candidate, profile) row: those of ``pipeline.metrics.summary_table``
+(``<q>_mean``, ``<q>_std``, ``<q>_cv`` per quantity, then ``cvr``)."""
+
+SWEEP_FORMAT = 1
+"""Bumped whenever a change to this module changes results, so old chunks are not reused."""
+
+_UNITS = {"peak_force": "N", "peak_displacement": "rad", "peak_velocity": "rad/s",
+          "rms_power": "W"}
+
+
+def _unit(column: str) -> str:
+    quantity, _, statistic = column.rpartition("_")
+    return "1" if column == "cvr" or statistic == "cv" else _UNITS[quantity]
+
+
+RESULT_SCHEMA = pa.schema(
+    [
+        pa.field("candidate", pa.int64(), nullable=False,
+                 metadata={b"doc": b"index of the design in the grid"}),
+        pa.field("candidate_key", pa.string(), nullable=False),
+        *(pa.field(c, pa.float64(), nullable=False) for c in PARAM_COLUMNS),
+        pa.field("seed", pa.int64(), nullable=False,
+                 metadata={b"doc": b"StrikeVariation seed of the candidate"}),
+        pa.field("source", pa.string(), nullable=False),
+        pa.field("profile", pa.string(), nullable=False),
+        pa.field("damping_nms_per_rad", pa.float64(),
+                 metadata={b"unit": b"N*m*s/rad", b"doc": b"constant damping; NaN: hyperbolic"}),
+        pa.field("strikes", pa.int64(), nullable=False),
+        pa.field("n", pa.int64(), nullable=False, metadata={b"doc": b"complete strikes used"}),
+        *(
+            pa.field(c, pa.float64(), metadata={b"unit": _unit(c).encode()})
+            for c in STAT_COLUMNS
+        ),
+    ],
+    metadata={b"rigtwin.schema": b"sweep/1"},
+)
+"""One row per (candidate, profile); explicit, checked when a chunk is written and read."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepConfig:
+    """Everything besides the candidates that a chunk's results depend on.
+
+    ``rig`` is the campaign's (or rig.md's) parameters, on top of which each candidate sets
+    ``c0``, ``cmax`` and the trajectory; ``variation``'s standard deviations apply to every
+    candidate (its seed is replaced per candidate). ``paper_dt_s`` is the batched integrator's
+    fixed step (Model 1 only); ``sample_rate_hz`` the sampling of the physical and twin runs.
+    """
+
+    model: str
+    strikes: int
+    seed: int = 0
+    rig: RigParams = field(default_factory=RigParams)
+    variation: StrikeVariation = field(default_factory=StrikeVariation)
+    thresholds: SegmentThresholds = field(default_factory=SegmentThresholds)
+    campaign: str = "sweep"
+    paper_dt_s: float = 2.5e-4
+    sample_rate_hz: float = 1000.0
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise PipelineError(
+                f"--model {self.model!r} is unknown; choose one of {', '.join(sorted(MODELS))}"
+            )
+        if isinstance(self.strikes, bool) or not isinstance(self.strikes, int) or self.strikes < 2:
+            raise PipelineError(
+                f"--strikes {self.strikes!r}: need a whole number >= 2 (a standard deviation "
+                "needs two strikes)"
+            )
+        if not (self.paper_dt_s > 0 and math.isfinite(self.paper_dt_s)):
+            raise PipelineError(f"--paper-dt {self.paper_dt_s!r}: the step must be > 0")
+        if not (self.sample_rate_hz > 0 and math.isfinite(self.sample_rate_hz)):
+            raise PipelineError(f"sample_rate_hz {self.sample_rate_hz!r} must be > 0")
+
+    @property
+    def source(self) -> str:
+        return MODELS[self.model]
+
+    def fingerprint(self) -> dict[str, Any]:
+        """What the results depend on, JSON-ready (the content key of each chunk uses it)."""
+        variation = asdict(self.variation)
+        variation.pop("seed")
+        return {
+            "format": SWEEP_FORMAT,
+            "model": self.model,
+            "strikes": self.strikes,
+            "seed": self.seed,
+            "rig": self.rig.as_flat_dict(),
+            "variation": variation,
+            "thresholds": self.thresholds.as_dict(),
+            "paper_dt_s": self.paper_dt_s if self.model == "paper" else None,
+            "sample_rate_hz": self.sample_rate_hz if self.model != "paper" else None,
+        }
+
+
+def _variation(config: SweepConfig, candidate: Candidate) -> StrikeVariation:
+    return replace(config.variation, seed=candidate_seed(config.seed, candidate))
+
+
+def _hyperbolic(candidate: Candidate) -> Hyperbolic:
+    return Hyperbolic(c0_nms_per_rad=candidate.c0_nms_per_rad,
+                      cmax_nms_per_rad=candidate.cmax_nms_per_rad, eta=candidate.eta)
+
+
+def _trials_frame(
+    config: SweepConfig,
+    candidate: Candidate,
+    profile: str,
+    damping: float,
+    metrics: dict[str, np.ndarray],
+    onset: np.ndarray,
+    complete: np.ndarray,
+) -> pd.DataFrame:
+    n = len(onset)
+    frame = pd.DataFrame({
+        "source": config.source,
+        "campaign": config.campaign,
+        "log": candidate.key,
+        "collision": np.arange(1, n + 1, dtype=np.int64),
+        "profile": profile,
+        "eta": float(candidate.eta),
+        "damping_nms_per_rad": float(damping),
+        "onset_s": onset.astype(float),
+        "complete": complete.astype(bool),
+        **{c: metrics[c].astype(float) for c in METRIC_COLUMNS},
+    })
+    return frame[list(TRIAL_COLUMNS)]
+
+
+# ---------------------------------------------------------------- Model 1, batched
+
+
+def _paper_trials(
+    config: SweepConfig,
+    rigs: Sequence[RigParams],
+    profiles: Sequence[Hyperbolic | Constant],
+    variations: Sequence[StrikeVariation],
+) -> list[tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]]:
+    from twin.paper import simulate_paper_batch
+
+    if not profiles:
+        return []
+    result = simulate_paper_batch(
+        list(rigs), list(profiles), n_strikes=config.strikes, variations=list(variations),
+        dt_s=config.paper_dt_s, f_on_n=config.thresholds.onset_force_n,
+        window_s=config.thresholds.window_s,
+    )
+    out = []
+    for i in range(len(profiles)):
+        metrics = {c: np.asarray(getattr(result, c)[i], dtype=float) for c in METRIC_COLUMNS}
+        out.append((metrics, np.asarray(result.onset_s[i]), np.asarray(result.complete[i])))
+    return out
+
+
+def _evaluate_paper(config: SweepConfig, candidates: Sequence[Candidate]) -> list[pd.DataFrame]:
+    rigs = [c.rig(config.rig) for c in candidates]
+    variations = [_variation(config, c) for c in candidates]
+    hyper = _paper_trials(config, rigs, [_hyperbolic(c) for c in candidates], variations)
+    trials = [
+        _trials_frame(config, c, "hyperbolic", math.nan, *h)
+        for c, h in zip(candidates, hyper, strict=True)
+    ]
+    jobs: list[tuple[int, str, float]] = []
+    for i, c in enumerate(candidates):
+        constants = _constants(trials[i], c)
+        if constants is not None:
+            jobs += [(i, "medium_constant", constants[1]), (i, "peak_constant", constants[0])]
+    runs = _paper_trials(
+        config,
+        [rigs[i] for i, _, _ in jobs],
+        [Constant(c_nms_per_rad=value) for _, _, value in jobs],
+        [variations[i] for i, _, _ in jobs],
+    )
+    for (i, kind, value), run in zip(jobs, runs, strict=True):
+        trials[i] = pd.concat([trials[i], _trials_frame(config, candidates[i], kind, value, *run)],
+                              ignore_index=True)
+    return trials
+
+
+def _constants(trials: pd.DataFrame, candidate: Candidate) -> tuple[float, float] | None:
+    """``(cp, cm)`` of the candidate (Table I procedure), or ``None`` without a complete strike."""
+    hyper = trials[(trials["profile"] == "hyperbolic") & trials["complete"]]
+    if hyper.empty or hyper["damping_at_peak_nms_per_rad"].isna().all():
+        return None
+    table = derive_constants(trials, c0_nms_per_rad=candidate.c0_nms_per_rad,
+                             etas=[candidate.eta])
+    return float(table["cp_nms_per_rad"].iloc[0]), float(table["cm_nms_per_rad"].iloc[0])
+
+
+# ---------------------------------------------------------------- Model 2: ODE or PyBullet
+
+
+def _simulator(model: str) -> Any:
+    from twin import get_simulator
+
+    return get_simulator(model)
+
+
+def _run_series(
+    config: SweepConfig,
+    sim: Any,
+    candidate: Candidate,
+    rig: RigParams,
+    variation: StrikeVariation,
+    profile_kind: str,
+    profile: Hyperbolic | Constant,
+) -> pd.DataFrame:
+    duration = rig.trajectory.duration_for(config.strikes, window_s=config.thresholds.window_s)
+    signals = sim(rig, profile, duration_s=duration, variation=variation,
+                  sample_rate_hz=config.sample_rate_hz)
+    damping = profile.c_nms_per_rad if isinstance(profile, Constant) else None
+    meta = LogMeta(
+        source=config.source, campaign=config.campaign, log=candidate.key,
+        profile=profile_kind, eta=candidate.eta, damping_nms_per_rad=damping,
+        params=rig.as_flat_dict(), key=candidate.key, thresholds=config.thresholds.as_dict(),
+    )
+    trials = log_trials(signals, meta, thresholds=config.thresholds)
+    return trials[trials["collision"] <= config.strikes].reset_index(drop=True)
+
+
+def _evaluate_series(config: SweepConfig, candidates: Sequence[Candidate]) -> list[pd.DataFrame]:
+    sim = _simulator(config.model)
+    out = []
+    for c in candidates:
+        rig, variation = c.rig(config.rig), _variation(config, c)
+        trials = _run_series(config, sim, c, rig, variation, "hyperbolic", _hyperbolic(c))
+        constants = _constants(trials, c)
+        if constants is not None:
+            cp, cm = constants
+            frames = [trials]
+            for kind, value in (("medium_constant", cm), ("peak_constant", cp)):
+                frames.append(_run_series(config, sim, c, rig, variation, kind,
+                                          Constant(c_nms_per_rad=value)))
+            trials = pd.concat(frames, ignore_index=True)
+        out.append(trials)
+    return out
+
+
+# ---------------------------------------------------------------- rows
+
+
+def _rows(config: SweepConfig, candidate: Candidate, trials: pd.DataFrame) -> list[dict[str, Any]]:
+    summary = summary_table(trials) if len(trials) else pd.DataFrame()
+    by_profile = {row["profile"]: row for row in summary.to_dict("records")}
+    rows = []
+    for profile in PROFILES:
+        found = by_profile.get(profile)
+        row: dict[str, Any] = {
+            "candidate": candidate.index,
+            "candidate_key": candidate.key,
+            **candidate.params(),
+            "seed": candidate_seed(config.seed, candidate),
+            "source": config.source,
+            "profile": profile,
+            "damping_nms_per_rad": math.nan if found is None else found["damping_nms_per_rad"],
+            "strikes": config.strikes,
+            "n": 0 if found is None else int(found["n"]),
+        }
+        for column in STAT_COLUMNS:
+            row[column] = math.nan if found is None else float(found[column])
+        rows.append(row)
+    return rows
+
+
+def evaluate_chunk(config: SweepConfig, candidates: Sequence[Candidate]) -> pa.Table:
+    """The result rows (:data:`RESULT_SCHEMA`) of ``candidates``: three per candidate.
+
+    A candidate whose hyperbolic strikes never collide completely (e.g. a trajectory that does
+    not reach the robot) keeps its rows, with ``n = 0`` and NaN statistics, and its constants
+    are not run.
+    """
+    if config.model == "paper":
+        trials = _evaluate_paper(config, candidates)
+    else:
+        trials = _evaluate_series(config, candidates)
+    rows = [r for c, t in zip(candidates, trials, strict=True) for r in _rows(config, c, t)]
+    columns = {name: [row[name] for row in rows] for name in RESULT_SCHEMA.names}
+    table = pa.Table.from_pydict(columns, schema=RESULT_SCHEMA)
+    meta = dict(RESULT_SCHEMA.metadata or {})
+    meta[b"rigtwin.sweep"] = json.dumps(config.fingerprint(), sort_keys=True).encode()
+    return table.replace_schema_metadata(meta)

@@ -1,0 +1,144 @@
+"""The sweep's result store: one Parquet file per chunk of candidates, keyed by content.
+
+Layout of ``--out DIR``::
+
+    DIR/sweep.json                       what was asked (grid, model, strikes, seed, parameters)
+    DIR/results/chunk-<key>.parquet      rows of one chunk (``RESULT_SCHEMA``)
+    DIR/index.html, DIR/figures/*.png    the page (``pipeline.sweep.page``)
+
+``<key>`` is :func:`chunk_key`: a hash of the sweep's fingerprint (model, strikes, seed,
+parameters, variation, thresholds) and the candidates of the chunk. A chunk whose file exists is
+done, so a re-run after an interruption computes only the missing chunks, and a changed setting
+computes new chunks rather than mixing old rows in. ``DIR/results`` is a plain Parquet dataset
+(``pandas.read_parquet(DIR / "results")``; hidden ``.partial`` files are ignored by readers).
+
+Writes are atomic as in ``pipeline.dataset``: a hidden temporary file in the same folder,
+fsync'ed, renamed into place, then the folder fsync'ed; a killed writer leaves at most a
+``.partial`` file, which the next run removes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import secrets
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline.errors import DatasetError
+from pipeline.schema import content_key
+from pipeline.sweep.evaluate import RESULT_SCHEMA
+from pipeline.sweep.grid import Candidate
+
+__all__ = [
+    "chunk_key",
+    "chunk_path",
+    "done_keys",
+    "read_chunks",
+    "remove_partials",
+    "write_chunk",
+    "write_json",
+]
+
+PARTIAL_SUFFIX = ".partial"
+
+
+def chunk_key(fingerprint: dict[str, Any], candidates: Sequence[Candidate]) -> str:
+    """The content key of a chunk: the sweep's fingerprint and the designs it holds."""
+    return content_key("rigtwin.sweep.chunk", fingerprint, [c.key for c in candidates])
+
+
+def results_dir(out: Path) -> Path:
+    return Path(out) / "results"
+
+
+def chunk_path(out: Path, key: str) -> Path:
+    return results_dir(out) / f"chunk-{key}.parquet"
+
+
+def done_keys(out: Path) -> set[str]:
+    """Keys of the chunks already written in ``out``."""
+    folder = results_dir(out)
+    if not folder.is_dir():
+        return set()
+    return {p.stem.removeprefix("chunk-") for p in folder.glob("chunk-*.parquet")}
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _atomic(final: Path, write: Any) -> None:
+    folder = final.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".{final.name}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}"
+    try:
+        with open(tmp, "wb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+    _fsync_dir(folder)
+
+
+def write_chunk(out: Path, key: str, table: pa.Table) -> Path:
+    """Write one chunk's rows atomically (schema checked first); return its path."""
+    if not table.schema.equals(RESULT_SCHEMA, check_metadata=False):
+        raise DatasetError(f"chunk {key}: rows do not match the sweep result schema")
+    final = chunk_path(out, key)
+    _atomic(final, lambda handle: pq.write_table(
+        table, handle, compression="zstd", write_page_checksum=True))
+    return final
+
+
+def write_json(path: Path, document: Any) -> None:
+    """Write a JSON document atomically (sorted keys, indented)."""
+    text = json.dumps(document, indent=2, sort_keys=True, default=str) + "\n"
+    _atomic(Path(path), lambda handle: handle.write(text.encode()))
+
+
+def remove_partials(out: Path) -> int:
+    """Delete temporary files a killed run left in ``out``; return how many."""
+    count = 0
+    for path in Path(out).rglob(f".*{PARTIAL_SUFFIX}"):
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+            count += 1
+    return count
+
+
+def read_chunks(out: Path, keys: Iterable[str]) -> pd.DataFrame:
+    """The rows of the chunks ``keys``, sorted by candidate and profile (scheduling-free order)."""
+    frames = []
+    for key in keys:
+        path = chunk_path(out, key)
+        try:
+            table = pq.read_table(path, page_checksum_verification=True)
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: chunk missing; re-run the same rigtwin sweep to compute "
+                               "it") from None
+        except (OSError, pa.ArrowException) as err:
+            raise DatasetError(f"{path}: unreadable chunk ({err}); delete it and re-run the same "
+                               "rigtwin sweep (only that chunk is recomputed)") from err
+        if not table.schema.equals(RESULT_SCHEMA, check_metadata=False):
+            raise DatasetError(f"{path}: not a rigtwin sweep chunk (schema differs); delete it "
+                               "and re-run")
+        frames.append(table.to_pandas())
+    if not frames:
+        return RESULT_SCHEMA.empty_table().to_pandas()
+    frame = pd.concat(frames, ignore_index=True)
+    return frame.sort_values(["candidate", "profile"], kind="stable").reset_index(drop=True)
