@@ -104,10 +104,19 @@ class Condition:
         return text
 
 
-def condition_seed(seed: int, condition: Condition) -> int:
-    """A sub-seed for ``condition``: different per condition, fixed by ``seed``."""
-    key = content_key("condition-seed/1", int(seed), condition.profile, condition.eta,
-                      condition.damping_nms_per_rad)
+def condition_seed(seed: int, condition: Condition, *, paired: bool = False) -> int:
+    """A sub-seed for ``condition``: different per ``(profile, eta)``, fixed by ``seed``.
+
+    The constant damping is left out on purpose: it is *derived* (Table I), so two models that
+    agree to within a rounding step still draw the same strikes, and constant runs at one
+    ``(profile, eta)`` that differ only in damping see the same strikes.
+
+    ``paired``: every profile at one η gets the same sub-seed, so the hyperbolic, medium and
+    peak runs meet the same strike-to-strike variation (common random numbers) and their
+    differences are the profiles', not the draws'.
+    """
+    profile = "*" if paired else condition.profile
+    key = content_key("condition-seed/1", int(seed), profile, float(condition.eta))
     return int(key[:8], 16)
 
 
@@ -128,6 +137,8 @@ class RunSpec:
     thresholds: SegmentThresholds = field(default_factory=SegmentThresholds)
     protocol_seed: int | None = None
     """The seed the sub-seed came from (``rigtwin simulate --seed``)."""
+    paired: bool = False
+    """Whether the sub-seed is shared by every profile at this η (:func:`condition_seed`)."""
 
     @property
     def log(self) -> str:
@@ -168,6 +179,7 @@ class RunSpec:
                 "simulator": self.source,
                 "seed": self.seed,
                 "protocol_seed": self.protocol_seed,
+                "paired": self.paired,
                 "variation": asdict(self.variation),
                 "n_collisions": self.n_collisions,
                 "duration_s": self.duration_s,
@@ -206,13 +218,14 @@ def run_spec(
     variation: StrikeVariation | None = None,
     sample_rate_hz: float = 1000.0,
     thresholds: SegmentThresholds | None = None,
+    paired: bool = False,
 ) -> RunSpec:
     """The :class:`RunSpec` of one condition; ``variation`` (default: ``StrikeVariation()``)
-    gets the condition's sub-seed (:func:`condition_seed`)."""
+    gets the condition's sub-seed (:func:`condition_seed`, ``paired`` passed on)."""
     if n_collisions < 1:
         raise PipelineError(f"n_collisions = {n_collisions} must be >= 1")
     cond = Condition.of(condition)
-    sub = condition_seed(seed, cond)
+    sub = condition_seed(seed, cond, paired=paired)
     return RunSpec(
         model=model,
         source=source if source is not None else get_simulator(model).name,
@@ -225,6 +238,7 @@ def run_spec(
         sample_rate_hz=sample_rate_hz,
         thresholds=thresholds or SegmentThresholds(),
         protocol_seed=seed,
+        paired=paired,
     )
 
 
@@ -269,20 +283,21 @@ def run_conditions(
     progress: bool = False,
     simulator: Simulator | None = None,
     desc: str = "simulate",
+    paired: bool = False,
 ) -> list[RunResult]:
     """Run each condition (``(profile, eta, damping)`` or a manifest ``LogEntry``-like) once.
 
     With ``dataset``, a run whose key is already there is read back, the others are written
     (``pipeline.dataset.write_log``, atomic) as they finish. ``processes > 1`` runs conditions
     in a process pool (the simulator is made in each worker from ``model``). ``simulator``
-    replaces the registry's (tests); its ``name`` is the ``source``. Results keep the order of
-    ``conditions``.
+    replaces the registry's (tests); its ``name`` is the ``source``. ``paired``: see
+    :func:`condition_seed`. Results keep the order of ``conditions``.
     """
     source = simulator.name if simulator is not None else None
     specs = [
         run_spec(c, params, model=model, source=source, campaign=campaign,
                  n_collisions=n_collisions, seed=seed, variation=variation,
-                 sample_rate_hz=sample_rate_hz, thresholds=thresholds)
+                 sample_rate_hz=sample_rate_hz, thresholds=thresholds, paired=paired)
         for c in conditions
     ]
     results: list[RunResult | None] = [None] * len(specs)
@@ -352,6 +367,7 @@ def run_protocol(
     progress: bool = False,
     simulator: Simulator | None = None,
     on_constants: Callable[[pd.DataFrame], None] | None = None,
+    paired: bool = False,
 ) -> ProtocolResult:
     """The paper's protocol (§VI, Table I) on one model.
 
@@ -360,14 +376,15 @@ def run_protocol(
        ``cm(η) = (cp + c0)/2`` (rounded to :data:`CONSTANT_DECIMALS`);
     3. the peak- and medium-constant profiles at those dampings.
 
-    ``on_constants`` is called with the constants table between steps 2 and 3.
+    ``on_constants`` is called with the constants table between steps 2 and 3; ``paired``
+    gives every profile at one η the same strikes (:func:`condition_seed`).
     """
     params = params or RigParams()
     common: dict[str, Any] = {
         "model": model, "campaign": campaign, "n_collisions": n_collisions, "seed": seed,
         "dataset": dataset, "variation": variation, "sample_rate_hz": sample_rate_hz,
         "thresholds": thresholds, "processes": processes, "progress": progress,
-        "simulator": simulator,
+        "simulator": simulator, "paired": paired,
     }
     hyper = run_conditions([("hyperbolic", eta, None) for eta in etas], params,
                            desc="hyperbolic", **common)

@@ -3,14 +3,15 @@
 ::
 
     rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--cycles N]
-                     [--seed S] [--jobs J] --dataset DIR
+                     [--seed S] [--paired] [--jobs J] --dataset DIR
 
 Without ``--campaign`` it runs the paper's protocol (§VI; :func:`pipeline.runs.run_protocol`):
 the hyperbolic profile at η ∈ {0, 0.5, 1, 1.5}, then the peak and medium constants derived from
 those runs by the Table I procedure, printed beside the paper's Table I. With ``--campaign`` it
 runs that manifest's conditions with its rig parameters, trajectory and segmentation thresholds
-(:func:`pipeline.runs.run_conditions`). Every run has ``N`` strikes (``--cycles``). A run already
-in the dataset is not simulated again, so re-running adds nothing.
+(:func:`pipeline.runs.run_conditions`). Every run has ``N`` strikes (``--cycles``). Each condition
+gets its own seeded strike-to-strike variation; ``--paired`` gives every profile at one η the
+same one. A run already in the dataset is not simulated again, so re-running adds nothing.
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="collisions per condition (default 10)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="seed of the strike-to-strike variation (default 0)")
+    parser.add_argument("--paired", action="store_true",
+                        help="give every profile at one η the same strike-to-strike variation "
+                             "(common random numbers; default: a sub-seed per condition)")
     parser.add_argument("--jobs", type=_positive_int, default=1, metavar="J",
                         help="conditions simulated in parallel processes (default 1)")
     parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
@@ -80,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     common = {
         "model": args.model, "n_collisions": args.cycles, "seed": args.seed,
         "dataset": args.dataset, "processes": args.jobs, "progress": progress,
+        "paired": args.paired,
     }
     if args.campaign is None:
         result = run_protocol(

@@ -24,14 +24,9 @@ from twin.signals import Signals
 
 def simulate_cli(argv):
     """``rigtwin simulate …`` through the real dispatcher (pipeline.cli.main)."""
-    import pipeline.cli as cli
+    from pipeline.cli import main
 
-    saved = cli.COMMANDS  # TEMPORARY while other stages are half-written
-    cli.COMMANDS = tuple(c for c in saved if c[0] == "simulate")
-    try:
-        return cli.main(["simulate", *argv])
-    finally:
-        cli.COMMANDS = saved
+    return main(["simulate", *argv])
 
 
 class FakeSimulator:
@@ -69,6 +64,16 @@ def test_run_spec_names_seeds_and_keys():
     assert spec.variation.seed == spec.seed
     assert len({spec.seed, const.seed, run_spec(("hyperbolic", 1.0, None), params,
                                                 model="physical", seed=3).seed}) == 3
+    # the derived damping does not change the draws; --paired shares them across profiles
+    assert const.seed == run_spec(("peak_constant", 0.5, 1.02), params, model="physical",
+                                  seed=3).seed
+    paired = [run_spec((p, eta, d), params, model="physical", seed=3, paired=True)
+              for p, eta, d in [("hyperbolic", 0.5, None), ("peak_constant", 0.5, 1.0),
+                                ("medium_constant", 0.5, 0.6), ("hyperbolic", 1.0, None)]]
+    assert len({s.seed for s in paired[:3]}) == 1
+    assert paired[3].seed != paired[0].seed
+    assert paired[0].key != spec.key
+    assert paired[0].meta({}).run["paired"] is True
     assert spec.key == run_spec(("hyperbolic", 0.5, None), params, model="physical", seed=3).key
     assert spec.key != run_spec(("hyperbolic", 0.5, None), params, model="physical", seed=4).key
     assert spec.key != run_spec(("hyperbolic", 0.5, None), params.with_overrides(kr_nm_per_rad=7.0),
@@ -149,13 +154,14 @@ def test_cli_physical_protocol_writes_twelve_logs_once(tmp_path, capsys):
 
 def test_cli_twin_protocol(tmp_path, capsys):
     dataset = tmp_path / "B"
-    assert simulate_cli(["--cycles", "3", "--dataset", str(dataset)]) == 0
+    assert simulate_cli(["--cycles", "3", "--jobs", "2", "--dataset", str(dataset)]) == 0
     records = read_logs(dataset)
     assert len(records) == 12
     assert {r.meta.source for r in records} == {"twin"}
     summary = summary_table(trials_table(records))
     assert summary["n"].eq(3).all()
-    assert simulate_cli(["--cycles", "3", "--dataset", str(dataset)]) == 0
+    capsys.readouterr()
+    assert simulate_cli(["--cycles", "3", "--dataset", str(dataset)]) == 0  # serially: same keys
     assert "0 written" in capsys.readouterr().out
 
 
