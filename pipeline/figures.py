@@ -45,6 +45,9 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 DPI = 100
+PNG_COMPRESSION = 2
+"""zlib level of the PNGs: level 2 saves a fifth of the time of the default 6 for ~15 % more
+bytes (the figures are line art; the page embeds them)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -127,10 +130,15 @@ def _profile_label(profile: str) -> str:
     return PROFILE_LABELS.get(profile, profile)
 
 
-def _new_figure(nrows: int, ncols: int, *, width_in: float, height_in: float) -> tuple[
-        Figure, list[Axes]]:
-    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
-    axes = fig.subplots(nrows, ncols, squeeze=False)
+def _new_figure(nrows: int, ncols: int, *, width_in: float, height_in: float,
+                fixed: bool = False) -> tuple[Figure, list[Axes]]:
+    """A figure and its axes. ``fixed``: fixed margins and a shared time axis instead of
+    constrained layout, which costs a second layout pass per save (used by the per-condition
+    figures, whose number grows with the campaign)."""
+    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout=None if fixed else "constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=fixed)
+    if fixed:
+        fig.subplots_adjust(left=0.12, right=0.97, top=0.93, bottom=0.08, hspace=0.12)
     return fig, [ax for row in axes for ax in row]
 
 
@@ -153,7 +161,7 @@ def atomic_output(path: Path) -> Iterator[Path]:
 def _save(fig: Figure, path: Path) -> Path:
     """Save ``fig`` as PNG at ``path`` atomically and return ``path``."""
     with atomic_output(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
+        fig.savefig(tmp, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     return Path(path)
 
 
@@ -359,7 +367,7 @@ def force_trace_figure(trace: Trace, path: Path, *, title: str = "") -> Path:
 def overlay_figure(traces: Sequence[Trace], path: Path, *, title: str) -> Path:
     """One condition's representative collision from each source, aligned at onset: force,
     robot displacement ``θr − θr(t_on)`` and robot velocity ``θ̇r`` against time."""
-    fig, axes = _new_figure(3, 1, width_in=7.0, height_in=7.0)
+    fig, axes = _new_figure(3, 1, width_in=7.0, height_in=7.0, fixed=True)
     panels = (
         ("force_n", "force F [N]"),
         ("theta_r_rad", "θr − θr(t_on) [rad]"),

@@ -81,6 +81,9 @@ CI_COLUMNS: tuple[str, ...] = (
 """Columns the report adds to ``comparison.csv``. ``significant`` is ``"alpha"``, ``"beta"``,
 ``"alpha;beta"`` or empty: the ratios whose 95 % interval excludes 0."""
 
+PRE_ONSET_S = 0.02
+"""How much of the signals before a collision's onset its traces show [s]."""
+
 TABLE_NAMES: tuple[str, ...] = ("trials", "summary", "comparison", "constants")
 
 
@@ -318,7 +321,8 @@ def _representative(rows: pd.DataFrame) -> pd.Series | None:
 
 
 def _trace(row: pd.Series, trials: pd.DataFrame, record: LogRecord) -> fig.Trace:
-    """The window of one collision, time from onset, angle from its onset value."""
+    """The window of one collision with :data:`PRE_ONSET_S` before it, time from onset, angle
+    from its onset value."""
     signals = record.signals()
     window = metrics.thresholds_of(record.meta).window_s
     onset = float(row["onset_s"])
@@ -327,17 +331,22 @@ def _trace(row: pd.Series, trials: pd.DataFrame, record: LogRecord) -> fig.Trace
     later = same_log["onset_s"].astype(float)
     later = later[later > onset + 1e-12]
     end = min(onset + window, float(later.min()) if len(later) else math.inf)
+    earlier = same_log["onset_s"].astype(float)
+    earlier = earlier[earlier < onset - 1e-12]
+    start = onset - PRE_ONSET_S
+    if len(earlier):  # never reach back into the previous collision's window
+        start = max(start, min(float(earlier.max()) + window, onset))
     t = signals.t_s
+    i_start = int(np.searchsorted(t, start - 1e-9))
     i_on = int(np.searchsorted(t, onset - 1e-9))
     i_end = int(np.searchsorted(t, end - 1e-9))
-    sl = slice(i_on, max(i_end, i_on + 1))
-    theta = signals.theta_r_rad[sl]
+    sl = slice(i_start, max(i_end, i_on + 1))
     return fig.Trace(
         source=str(row["source"]),
         label=f"{row['source']} ({row['log']} #{int(row['collision'])})",
         t_s=t[sl] - onset,
         force_n=signals.force_n[sl],
-        theta_r_rad=theta - theta[0],
+        theta_r_rad=signals.theta_r_rad[sl] - signals.theta_r_rad[i_on],
         omega_r_rad_s=signals.omega_r_rad_s[sl],
         omega_e_rad_s=signals.omega_e_rad_s[sl],
         damping_nms_per_rad=signals.damping_nms_per_rad[sl],
@@ -461,11 +470,12 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
 def _damping_samples(trace: fig.Trace) -> tuple[FloatArray, FloatArray] | None:
     """The damping the controller logged against ``|θr − θ0|``, from onset to the peak angle
     (the part of the profile the collision climbed)."""
-    x = np.abs(trace.theta_r_rad)
+    after = trace.t_s >= -1e-9
+    x = np.abs(trace.theta_r_rad[after])
     if trace.damping_nms_per_rad is None or not np.isfinite(x).any():
         return None
     stop = int(np.nanargmax(x)) + 1
-    x, damping = x[:stop], trace.damping_nms_per_rad[:stop]
+    x, damping = x[:stop], trace.damping_nms_per_rad[after][:stop]
     keep = np.isfinite(x) & np.isfinite(damping)
     if keep.sum() < 2:
         return None

@@ -232,8 +232,10 @@ def test_representative_overlay_traces_align_at_onset(hardware: Path, tmp_path: 
     assert row["peak_force_n"] == pytest.approx(10.0, rel=1e-12)
     trace = report._trace(row, tables.trials, index[(row["source"], row["campaign"],
                                                      row["log"])])
-    assert trace.t_s[0] == pytest.approx(0.0, abs=1e-9)
-    assert trace.theta_r_rad[0] == 0.0
+    at_onset = int(np.argmin(np.abs(trace.t_s)))
+    assert trace.t_s[at_onset] == pytest.approx(0.0, abs=1e-9)
+    assert trace.t_s[0] == pytest.approx(-report.PRE_ONSET_S, abs=1e-9)
+    assert trace.theta_r_rad[at_onset] == 0.0
     assert float(np.max(trace.force_n)) == pytest.approx(10.0, rel=1e-12)
     assert trace.t_s[-1] < 0.5
     assert math.isclose(float(np.max(np.abs(trace.theta_r_rad))), 0.2, rel_tol=1e-12)
