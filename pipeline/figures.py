@@ -93,7 +93,7 @@ _SOURCE_STYLES: Mapping[str, tuple[Any, str, str]] = {
     "hardware": ("-", "o", "#222222"),
     "twin": ("--", "s", "#d62728"),
     "physical": (":", "^", "#9467bd"),
-    "paper_model": ("-.", "D", "#8c564b"),
+    "paper_model": ("-.", "D", "#1f6fb4"),
 }
 _EXTRA_STYLES: tuple[tuple[Any, str, str], ...] = (
     ((0, (5, 1, 1, 1)), "v", "#17becf"),

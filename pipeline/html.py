@@ -104,6 +104,10 @@ def _num(value: Any, digits: int = 4) -> str:
     return f"{x:.{decimals}f}"
 
 
+def _count(value: float) -> str:
+    return "—" if not math.isfinite(value) else str(int(value))
+
+
 def _pct(value: Any) -> str:
     """A percentage with one decimal (−0.0 shown as 0.0)."""
     x = float(value)
@@ -197,22 +201,53 @@ def _provenance(content: PageContent) -> str:
                            "quality / clock"], rows, cls="small") + "</details>")
 
     parts.append(_parameters(content))
-    runs = []
-    for d in content.datasets:
-        for log in d.logs:
-            if log["run"]:
-                runs.append([esc(log["source"]), esc(log["campaign"]), esc(log["log"]),
-                             f"<code>{esc(json.dumps(log['run'], sort_keys=True, default=str))}"
-                             "</code>"])
-    if runs:
-        parts.append("<h3>How the simulated runs were made</h3>")
-        parts.append(_table(["source", "campaign", "run", "settings"], runs, cls="small"))
+    parts.append(_runs(content))
     thresholds = sorted({json.dumps(log["thresholds"], sort_keys=True)
                          for d in content.datasets for log in d.logs})
     parts.append("<p>Segmentation thresholds: "
                  + esc("; ".join(t if t != "{}" else "metrics.md defaults (F_on = 1 N, "
                                  "F_off = 0.5 N, W = 0.5 s)" for t in thresholds)) + "</p>")
     return "\n".join(parts)
+
+
+def _flat(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    out: dict[str, str] = {}
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = json.dumps(value, default=str)
+    return out
+
+
+def _runs(content: PageContent) -> str:
+    """How the simulated runs were made: per source and campaign the settings all its runs
+    share, then (folded) what differs per run (seeds, mostly)."""
+    groups: dict[tuple[str, str], list[tuple[str, dict[str, str]]]] = {}
+    for d in content.datasets:
+        for log in d.logs:
+            if log["run"]:
+                groups.setdefault((log["source"], log["campaign"]), []).append(
+                    (str(log["log"]), _flat(log["run"])))
+    if not groups:
+        return ""
+    shared_rows, own_rows = [], []
+    for (source, campaign), runs in sorted(groups.items()):
+        keys = set.intersection(*(set(r) for _, r in runs))
+        shared = {k: runs[0][1][k] for k in sorted(keys)
+                  if all(r[k] == runs[0][1][k] for _, r in runs)}
+        shared_rows.append([esc(source), esc(campaign), str(len(runs)), "<code>" + esc(
+            ", ".join(f"{k} = {v}" for k, v in shared.items())) + "</code>"])
+        for name, run in runs:
+            own = {k: v for k, v in run.items() if k not in shared}
+            own_rows.append([esc(source), esc(name), "<code>" + esc(
+                ", ".join(f"{k} = {v}" for k, v in sorted(own.items()))) + "</code>"])
+    return ("<h3>How the simulated runs were made</h3>"
+            + _table(["source", "campaign", "runs", "settings shared by all its runs"],
+                     shared_rows, cls="small")
+            + f"<details><summary>per-run settings ({len(own_rows)} runs)</summary>"
+            + _table(["source", "run", "settings of this run"], own_rows, cls="small")
+            + "</details>")
 
 
 def _parameters(content: PageContent) -> str:
@@ -333,6 +368,19 @@ def _ratio_table(content: PageContent, source: str, columns: Sequence[tuple[str,
             f"<tr>{head_ab}</tr></thead><tbody>{''.join(body)}</tbody></table></div>")
 
 
+def _chance_note(comparison: pd.DataFrame) -> str:
+    """How many 'significant' marks chance alone would give, and the η = 0 check."""
+    finite = int(np.isfinite(comparison.get("alpha_ci95_low", pd.Series(dtype=float))).sum()
+                 + np.isfinite(comparison.get("beta_ci95_low", pd.Series(dtype=float))).sum())
+    text = (f"Read the marks with care: of the {finite} α/β intervals in comparison.csv, about "
+            f"{0.05 * finite:.0f} would exclude 0 by chance alone at 95 % even if no profile "
+            "made any difference.")
+    if len(comparison) and np.isclose(comparison["eta"].astype(float), 0.0).any():
+        text += (" At η = 0 the three profiles are the same damping (cp = cm = c0), so marks "
+                 "there are such chance findings: they show the noise level.")
+    return esc(text)
+
+
 def _tables_ii_iii(content: PageContent) -> str:
     columns: list[tuple[str, str, str]] = []
     for q in ("peak_force", "peak_displacement", "peak_velocity"):
@@ -348,6 +396,7 @@ def _tables_ii_iii(content: PageContent) -> str:
         "<span class='sig up'>▲</span> a significant increase (interval excludes 0). "
         "Grey rows: the paper's numbers (Table II, simulation, for simulated sources; Table III, "
         "experiment, for hardware).</p>",
+        f"<p class='note'>{_chance_note(content.comparison)}</p>",
     ]
     for source in _sources(content.comparison):
         paper, name = ((PAPER_TABLE_II, "Table II") if source in SIMULATED_SOURCES
@@ -428,11 +477,11 @@ def _conditions(content: PageContent, out: Path) -> str:
                 label = f"{statistic} {quantity.label} [{quantity.unit}]"
             values = {s: float(by_source[s][column]) if s in by_source else math.nan
                       for s in sources}
-            digits = 9 if column == "n" else 4
-            row = [esc(label), *(_num(values[s], digits) for s in sources)]
+            show = _count if column == "n" else _num
+            row = [esc(label), *(show(values[s]) for s in sources)]
             for s in others:
                 ref, value = values.get(reference, math.nan), values[s]
-                row.append(_num(value - ref, digits))
+                row.append(show(value - ref))
                 row.append(_pct(100 * (value - ref) / ref) if ref else "—")
             rows.append(row)
         title = f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g}"
@@ -484,7 +533,9 @@ display:inline-block;max-width:100%}
 figure img{max-width:100%;height:auto;display:block}
 figcaption{font-size:.85em;color:#444;margin-top:4px;max-width:900px}
 .pair{display:flex;flex-wrap:wrap;gap:16px;align-items:flex-start}
-.pair figure{max-width:600px}table.cond td:first-child{text-align:left}
+.pair>table{flex:0 0 auto}.pair>figure{flex:1 1 420px;max-width:640px}
+.note{background:#fff8e1;border-left:4px solid #f0b400;padding:6px 10px}
+table.cond td:first-child{text-align:left}
 table.ab{font-size:.8em}table.ab th,table.ab td{padding:3px 5px}
 details summary{cursor:pointer;color:#1f3a5f;margin:6px 0}
 """
