@@ -564,6 +564,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
 
 
+def pooling_notes(trials: pd.DataFrame) -> list[str]:
+    """One note per source whose collisions come from several campaigns: metrics.md groups
+    the summary by ``source, profile, η``, so those campaigns are pooled in one row."""
+    notes = []
+    for source, group in trials.groupby("source"):
+        campaigns = sorted(set(group["campaign"]))
+        if len(campaigns) > 1:
+            notes.append(f"source {source!r} pools {len(campaigns)} campaigns "
+                         f"({', '.join(campaigns)}) into one summary row per condition "
+                         "(summary.csv groups by source, profile, eta)")
+    return notes
+
+
 def _command_line(args: argparse.Namespace) -> str:
     """The call in canonical form (every option spelled out), to repeat the report exactly."""
     words = ["rigtwin", "report", *(str(d) for d in args.datasets), "--out", str(args.out),
@@ -580,6 +593,8 @@ def run(args: argparse.Namespace) -> int:
         figures=not args.no_figures, html=not args.no_html, command=command,
         progress=not args.quiet,
     )
+    for note in pooling_notes(result.tables.trials):
+        print(f"rigtwin report: note: {note}", file=sys.stderr)
     if not args.quiet:
         trials = result.tables.trials
         n_figures = len(result.figures.main) + len(result.figures.overlays)

@@ -202,6 +202,19 @@ def test_cli_batch_report_with_figures_and_page(
     assert "https://" not in page
 
 
+def test_pooled_campaigns_are_noted(hardware: Path, tmp_path: Path,
+                                    monkeypatch: pytest.MonkeyPatch,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    other = write_dataset(tmp_path / "other", campaign="second", scale=1.1)
+    code = _rigtwin(["report", str(hardware), str(other), "--out", str(tmp_path / "r"),
+                     "--bootstrap", "20", "--no-figures", "--no-html", "--quiet"], monkeypatch)
+    assert code == 0
+    assert "source 'hardware' pools 2 campaigns (known, second)" in capsys.readouterr().err
+    summary = pd.read_csv(tmp_path / "r" / "summary.csv")
+    assert set(summary["campaign"]) == {"known;second"}
+    assert not (tmp_path / "r" / "index.html").exists()
+
+
 def _inputs_of(dataset: Path) -> set[str]:
     from pipeline.dataset import read_logs
 
