@@ -17,6 +17,7 @@ from the run's seed and the condition, so conditions differ but every run is rep
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
@@ -158,7 +159,7 @@ class RunSpec:
         return content_key(
             "simulate/1", self.model, self.source, self.campaign, self.log, c.profile, c.eta,
             c.damping_nms_per_rad, self.params.as_flat_dict(), asdict(self.variation),
-            self.n_collisions, self.duration_s, self.sample_rate_hz, __version__,
+            self.n_collisions, self.duration_s, self.sample_rate_hz,
         )
 
     def meta(self, info: Mapping[str, Any]) -> LogMeta:
@@ -308,6 +309,12 @@ def run_conditions(
             todo.append(i)
             continue
         record = read_log(existing)
+        if record.meta.software_version != __version__:
+            warnings.warn(
+                f"{existing}: re-using a run made by rigtwin {record.meta.software_version} "
+                f"(this is {__version__}); use a new dataset to recompute it",
+                stacklevel=2,
+            )
         results[i] = RunResult(spec=spec, meta=record.meta, signals=record.signals(),
                                path=existing, written=False)
 

@@ -3,15 +3,18 @@
 ::
 
     rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--cycles N]
-                     [--seed S] [--paired] [--jobs J] --dataset DIR
+                     [--seed S] [--independent] [--jobs J] --dataset DIR
 
 Without ``--campaign`` it runs the paper's protocol (§VI; :func:`pipeline.runs.run_protocol`):
 the hyperbolic profile at η ∈ {0, 0.5, 1, 1.5}, then the peak and medium constants derived from
 those runs by the Table I procedure, printed beside the paper's Table I. With ``--campaign`` it
 runs that manifest's conditions with its rig parameters, trajectory and segmentation thresholds
-(:func:`pipeline.runs.run_conditions`). Every run has ``N`` strikes (``--cycles``). Each condition
-gets its own seeded strike-to-strike variation; ``--paired`` gives every profile at one η the
-same one. A run already in the dataset is not simulated again, so re-running adds nothing.
+(:func:`pipeline.runs.run_conditions`). Every run has ``N`` strikes (``--cycles``) with seeded
+strike-to-strike variation. By default every profile at one η meets the same strikes (common
+random numbers: the hyperbolic-against-constant differences are then the profiles', not the
+draws'; with 10 strikes the draws' spread is larger than the twin's profile effect);
+``--independent`` draws each condition on its own, as separate hardware runs
+would be. A run already in the dataset is not simulated again, so re-running adds nothing.
 """
 
 from __future__ import annotations
@@ -48,9 +51,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="collisions per condition (default 10)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="seed of the strike-to-strike variation (default 0)")
-    parser.add_argument("--paired", action="store_true",
-                        help="give every profile at one η the same strike-to-strike variation "
-                             "(common random numbers; default: a sub-seed per condition)")
+    parser.add_argument("--independent", action="store_true",
+                        help="draw each condition's strike-to-strike variation on its own "
+                             "(default: every profile at one η meets the same strikes, common "
+                             "random numbers, so the profiles' differences are not the draws')")
     parser.add_argument("--jobs", type=_positive_int, default=1, metavar="J",
                         help="conditions simulated in parallel processes (default 1)")
     parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
@@ -84,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     common = {
         "model": args.model, "n_collisions": args.cycles, "seed": args.seed,
         "dataset": args.dataset, "processes": args.jobs, "progress": progress,
-        "paired": args.paired,
+        "paired": not args.independent,
     }
     if args.campaign is None:
         result = run_protocol(
