@@ -222,7 +222,10 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         flags.append("saturated")
     if nan_in.any():
         flags.append("nan_force")
-    if lc.missing.any() or null.any():
+    half = 0.5 / rate_hz
+    uncovered = (grid < t_force[0] - half) | (grid > t_force[-1] + half)
+    quality["load_cell"]["uncovered_samples"] = int(uncovered.sum())
+    if lc.missing.any() or (null & ~uncovered).any():
         flags.append("missing_force")
     quality["resampling"] = {"rate_hz": rate_hz, "encoders": "linear interpolation",
                              "force": "bin maximum (peaks preserved), gaps null",
