@@ -1,0 +1,66 @@
+"""``ingest_vs_anyreader``: messages/s of rigtwin ingest ÷ a plain rosbags loop, same bag, same run.
+
+The bag is a 1 kHz ROS 2 rosbag2 (sqlite3) of the three topics, made here from Model 2. The
+baseline opens it with ``AnyReader`` and deserializes every message (``reader.deserialize``), the
+loop any script would write; ingest reads the same bag and goes on to check, resample, split
+collisions and write the Parquet file. Each side runs alternately ``repeats`` times; the ratio of
+the medians is reported (goal ≥ 1.0).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from pipeline.ingest import ingest_log
+from pipeline.logwriters import recording_from_signals, write_rosbag2
+from pipeline.manifest import load_manifest
+from twin.damping import Hyperbolic
+from twin.params import RigParams
+from twin.physical import simulate_physical
+
+
+def _baseline(bag: Path) -> int:
+    count = 0
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        for conn, _, raw in reader.messages():
+            reader.deserialize(raw, conn.msgtype)
+            count += 1
+    return count
+
+
+def ingest_vs_anyreader(quick: bool) -> dict[str, Any]:
+    rig = RigParams()
+    duration = 5.0 if quick else 20.0
+    repeats = 3 if quick else 5
+    signals = simulate_physical(rig, Hyperbolic(eta=1.0), duration_s=duration)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        write_rosbag2(root / "logs" / "bag", recording_from_signals(signals, t0_s=1000.0))
+        (root / "campaign.toml").write_text(
+            '[campaign]\nname = "bench"\n\n[[log]]\npath = "logs/bag"\nprofile = "hyperbolic"\n'
+            "eta = 1.0\n")
+        manifest = load_manifest(root / "campaign.toml")
+        n = 3 * len(signals)
+        ours, theirs = [], []
+        for k in range(repeats):
+            t0 = time.perf_counter()
+            assert _baseline(root / "logs" / "bag") == n
+            theirs.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            result = ingest_log(manifest, manifest.logs[0], root / f"ds{k}")
+            ours.append(time.perf_counter() - t0)
+            assert result.status == "written", result.problems
+    value = n / statistics.median(ours)
+    baseline = n / statistics.median(theirs)
+    return {"value": round(value), "unit": "messages/s", "baseline": round(baseline),
+            "ratio": round(value / baseline, 3), "goal": ">= 1.0"}
+
+
+BENCHMARKS = [("ingest_vs_anyreader", ingest_vs_anyreader)]
