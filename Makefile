@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out/demo
 
-.PHONY: setup demo test test-fast lint bench data clean
+.PHONY: setup browser demo test test-fast lint bench data clean
 
 $(BIN)/rigtwin: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +17,12 @@ setup: $(BIN)/rigtwin
 demo: setup
 	$(BIN)/rigtwin demo --out $(OUT)
 
-test: setup
+# Headless Chromium for the report's browser test (Debian's package; the test says why it
+# skips where none can be installed).
+browser:
+	-bash tests/setup_browser.sh
+
+test: setup browser
 	$(BIN)/python -m pytest -n 2 tests
 
 test-fast: setup
