@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from pipeline import __version__
+from pipeline._stdout import reserve_stdout
 from pipeline.errors import PipelineError
 
 __all__ = ["COMMANDS", "main"]
@@ -52,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    if argv is None:  # run as a program, not called from Python: keep stdout ours alone
+        reserve_stdout()
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "_run", None) is None:
