@@ -1,7 +1,7 @@
 """``rigtwin sweep``: search damping-profile designs for the smallest ``Cvr`` (paper §V, eq. 9).
 
     rigtwin sweep --grid eta=0:2:21,cmax=2:8:7 --strikes 20 --out out/sweep
-                  [--campaign MANIFEST] [--model paper|physical|twin] [--seed S]
+                  [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
                   [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
                   [--variation stiffness=0.05,drag=0.1,offset=0.02] [--quiet]
 
@@ -45,7 +45,9 @@ __all__ = [
     "run_sweep",
 ]
 
-DEFAULT_MODEL = "paper"
+DEFAULT_MODEL = "twin"
+"""The PyBullet twin, as for ``rigtwin simulate``: its forces are the rig's (≈ 22 N), and a
+200 × 20 sweep takes about as long as with the batched paper model (README, "Design sweeps")."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -58,7 +60,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--strikes", type=int, default=20, metavar="N",
                         help="strikes per candidate and profile (default 20)")
     parser.add_argument("--model", choices=sorted(MODELS), default=DEFAULT_MODEL,
-                        help=f"simulator (default {DEFAULT_MODEL}: the paper's Model 1, batched)")
+                        help=f"simulator (default {DEFAULT_MODEL}: the PyBullet twin; paper = "
+                             "Model 1 through its batched integrator, physical = Model 2 ODE)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="results folder (results/*.parquet, index.html, figures/)")
     where = parser.add_mutually_exclusive_group()

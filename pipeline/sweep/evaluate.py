@@ -25,8 +25,12 @@ random state), so a chunk gives bit-identical rows in any process, on any worker
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import importlib.util
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
@@ -161,7 +165,35 @@ class SweepConfig:
             "thresholds": self.thresholds.as_dict(),
             "paper_dt_s": self.paper_dt_s if self.model == "paper" else None,
             "sample_rate_hz": self.sample_rate_hz if self.model != "paper" else None,
+            "code": code_hash(self.model),
         }
+
+
+_CODE: dict[str, tuple[str, ...]] = {
+    "paper": ("twin.paper",),
+    "physical": ("twin.physical", "twin.model2"),
+    "twin": ("twin.pybullet_twin", "twin.model2", "twin.urdf"),
+}
+_SHARED_CODE = ("twin.damping", "twin.params", "twin.variation", "pipeline.metrics",
+                "pipeline.segment", "pipeline.sweep.evaluate", "pipeline.sweep.grid")
+
+
+@functools.cache
+def code_hash(model: str) -> str:
+    """SHA-256 (16 hex digits) of the source files a model's results come from.
+
+    Part of every chunk's key, so a chunk computed by an older simulator or metric is not
+    reused after the code changed: a resumed sweep never mixes rows of two versions.
+    """
+    digest = hashlib.sha256()
+    for name in (*_CODE.get(model, ()), *_SHARED_CODE):
+        spec = importlib.util.find_spec(name)
+        origin = spec.origin if spec is not None else None
+        digest.update(name.encode())
+        if origin and os.path.isfile(origin):
+            with open(origin, "rb") as handle:
+                digest.update(handle.read())
+    return digest.hexdigest()[:16]
 
 
 def _variation(config: SweepConfig, candidate: Candidate) -> StrikeVariation:

@@ -114,7 +114,7 @@ class DaskCluster:
             ) from err
         self.address = address
         try:
-            self._client: Any = Client(address, timeout=f"{timeout_s}s")
+            self._client: Any = Client(address, timeout=f"{timeout_s}s")  # type: ignore[no-untyped-call]
         except (OSError, TimeoutError, ValueError) as err:
             raise ClusterError(
                 f"--cluster {address!r}: cannot reach a Dask scheduler there ({err}); start one "
@@ -134,7 +134,8 @@ class DaskCluster:
             )
             futures[future.key] = (key, future)
         try:
-            for future, table in as_completed([f for _, f in futures.values()], with_results=True):
+            batch = [f for _, f in futures.values()]
+            for future, table in as_completed(batch, with_results=True):  # type: ignore[no-untyped-call]
                 yield futures[future.key][0], table
         finally:
             self._client.cancel([f for _, f in futures.values()])

@@ -32,7 +32,8 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -285,7 +286,7 @@ def parse_variation(text: str) -> StrikeVariation:
     impact speed. Unnamed ones keep :class:`~twin.variation.StrikeVariation`'s defaults; an empty
     text gives the defaults. The seed is set per candidate (:func:`candidate_seed`).
     """
-    changes: dict[str, float] = {}
+    changes: dict[str, Any] = {}
     for token in (t.strip() for t in text.split(",") if t.strip()):
         name, sep, value = token.partition("=")
         field_name = _VARIATION_NAMES.get(name.strip())
@@ -297,4 +298,4 @@ def parse_variation(text: str) -> StrikeVariation:
         if number < 0:
             raise GridError(f"--variation token {token!r}: a standard deviation must be >= 0")
         changes[field_name] = number
-    return StrikeVariation(**changes)
+    return replace(StrikeVariation(), **changes)

@@ -151,7 +151,9 @@ def test_resume_computes_only_the_missing_chunk(
     assert again.computed == ()
 
 
-def test_a_changed_setting_makes_new_chunks(reference: tuple[Path, pd.DataFrame]) -> None:
+def test_a_changed_setting_makes_new_chunks(
+    reference: tuple[Path, pd.DataFrame], monkeypatch: pytest.MonkeyPatch
+) -> None:
     from dataclasses import replace
 
     from pipeline.sweep.runner import plan_chunks
@@ -162,6 +164,9 @@ def test_a_changed_setting_makes_new_chunks(reference: tuple[Path, pd.DataFrame]
     for changed in (replace(CONFIG, seed=12), replace(CONFIG, strikes=4),
                     replace(CONFIG, model="physical")):
         assert not old & {k for k, _ in plan_chunks(changed, cands, CHUNK)}
+    # a changed simulator or metric (its source) invalidates the chunks too
+    monkeypatch.setattr("pipeline.sweep.evaluate.code_hash", lambda model: "edited")
+    assert not old & {k for k, _ in plan_chunks(CONFIG, cands, CHUNK)}
 
 
 @pytest.mark.slow
@@ -240,8 +245,8 @@ def test_cli_runs_and_reports_the_optimum(
     parser = argparse.ArgumentParser()
     configure(parser)
     args = parser.parse_args(["--grid", "eta=0.5:1:2", "--strikes", "2", "--out",
-                              str(tmp_path), "--workers", "1", "--paper-dt", "1e-3",
-                              "--quiet", "--seed", "3"])
+                              str(tmp_path), "--workers", "1", "--model", "paper",
+                              "--paper-dt", "1e-3", "--quiet", "--seed", "3"])
     assert run(args) == 0
     text = capsys.readouterr().out
     assert "2 of 1 chunks" not in text
@@ -250,3 +255,26 @@ def test_cli_runs_and_reports_the_optimum(
     assert (tmp_path / "index.html").is_file()
     assert (tmp_path / "sweep.json").is_file()
     assert (tmp_path / "optimum.json").is_file()
+
+
+def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
+    manifest = tmp_path / "campaign.toml"
+    manifest.write_text(
+        '[campaign]\nname = "bench-7"\n\n[rig]\nc0_nms_per_rad = 0.3\ncmax_nms_per_rad = 4.0\n\n'
+        '[segmentation]\nwindow_s = 0.4\n\n'
+        '[[log]]\npath = "logs/none"\nprofile = "hyperbolic"\neta = 0.5\n'
+    )
+    parser = argparse.ArgumentParser()
+    configure(parser)
+    out = tmp_path / "out"
+    args = parser.parse_args(["--campaign", str(manifest), "--grid", "eta=1", "--strikes", "2",
+                              "--out", str(out), "--workers", "1", "--model", "paper",
+                              "--paper-dt", "2e-3",
+                              "--quiet"])
+    assert run(args) == 0
+    rows = pd.read_parquet(out / "results")
+    assert (rows["c0_nms_per_rad"] == 0.3).all()
+    assert (rows["cmax_nms_per_rad"] == 4.0).all()
+    settings = (out / "sweep.json").read_text()
+    assert '"window_s": 0.4' in settings
+    assert str(manifest) in settings
