@@ -32,14 +32,16 @@ def reserve_stdout() -> None:
         return
     if fd != 1:
         return
-    sys.stdout.flush()
+    stream = sys.stdout
+    stream.flush()
+    line_buffering = bool(getattr(stream, "line_buffering", False))
     private = os.dup(1)
     os.dup2(2, 1)
     sys.stdout = io.TextIOWrapper(
-        os.fdopen(private, "wb", buffering=0 if sys.stdout.line_buffering else -1),
-        encoding=sys.stdout.encoding,
-        errors=sys.stdout.errors,
-        line_buffering=sys.stdout.line_buffering,
+        os.fdopen(private, "wb"),
+        encoding=stream.encoding,
+        errors=stream.errors,
+        line_buffering=line_buffering,
         write_through=True,
     )
     _done = True
