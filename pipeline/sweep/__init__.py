@@ -3,7 +3,8 @@
     rigtwin sweep --grid eta=0:2:21,cmax=2:8:7 --strikes 20 --out out/sweep
                   [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
                   [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
-                  [--variation stiffness=0.05,drag=0.1,offset=0.02] [--quiet]
+                  [--variation stiffness=0.05,drag=0.1,offset=0.02] [--common-strikes]
+                  [--quiet]
 
 Every candidate of the grid (``pipeline.sweep.grid``) is evaluated over ``--strikes`` strikes
 with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
@@ -72,6 +73,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="sweep seed; each candidate's strikes derive from it and the "
                              "candidate's parameters (default 0)")
+    parser.add_argument("--common-strikes", action="store_true",
+                        help="every candidate sees the same strike draws (common random numbers: "
+                             "designs are compared on equal strikes); default: each candidate's "
+                             "draws derive from --seed and its own parameters")
     parser.add_argument("--chunk-size", type=int, default=None, metavar="N",
                         help="candidates per result file (default: "
                              + ", ".join(f"{m} {n}" for m, n in DEFAULT_CHUNK_SIZE.items()) + ")")
@@ -87,7 +92,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     settings: dict[str, object] = {}
     config = SweepConfig(model=args.model, strikes=args.strikes, seed=args.seed,
-                         paper_dt_s=args.paper_dt, variation=parse_variation(args.variation))
+                         paper_dt_s=args.paper_dt, variation=parse_variation(args.variation),
+                         common_strikes=args.common_strikes)
     if args.campaign is not None:
         from pipeline.manifest import load_manifest
 

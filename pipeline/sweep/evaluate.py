@@ -131,6 +131,8 @@ class SweepConfig:
     campaign: str = "sweep"
     paper_dt_s: float = 2.5e-4
     sample_rate_hz: float = 1000.0
+    common_strikes: bool = False
+    """Every candidate sees the same strike draws (``candidate_seed(common=True)``)."""
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -160,6 +162,7 @@ class SweepConfig:
             "model": self.model,
             "strikes": self.strikes,
             "seed": self.seed,
+            "common_strikes": self.common_strikes,
             "rig": self.rig.as_flat_dict(),
             "variation": variation,
             "thresholds": self.thresholds.as_dict(),
@@ -197,7 +200,11 @@ def code_hash(model: str) -> str:
 
 
 def _variation(config: SweepConfig, candidate: Candidate) -> StrikeVariation:
-    return replace(config.variation, seed=candidate_seed(config.seed, candidate))
+    return replace(config.variation, seed=_seed(config, candidate))
+
+
+def _seed(config: SweepConfig, candidate: Candidate) -> int:
+    return candidate_seed(config.seed, candidate, common=config.common_strikes)
 
 
 def _hyperbolic(candidate: Candidate) -> Hyperbolic:
@@ -352,7 +359,7 @@ def _rows(config: SweepConfig, candidate: Candidate, trials: pd.DataFrame) -> li
             "candidate": candidate.index,
             "candidate_key": candidate.key,
             **candidate.params(),
-            "seed": candidate_seed(config.seed, candidate),
+            "seed": _seed(config, candidate),
             "source": config.source,
             "profile": profile,
             "damping_nms_per_rad": math.nan if found is None else found["damping_nms_per_rad"],

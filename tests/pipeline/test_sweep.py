@@ -278,3 +278,16 @@ def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
     settings = (out / "sweep.json").read_text()
     assert '"window_s": 0.4' in settings
     assert str(manifest) in settings
+
+
+def test_common_strikes_give_equal_designs_equal_results() -> None:
+    from dataclasses import replace
+
+    # at η = 0 the profile is c0 whatever cmax is: with common strikes the rows must coincide
+    cands = parse_grid("eta=0,cmax=3:5:2").candidates()
+    common = evaluate_chunk(replace(CONFIG, strikes=2, common_strikes=True), cands).to_pandas()
+    a, b = (common[common["candidate"] == i].reset_index(drop=True) for i in (0, 1))
+    pd.testing.assert_series_equal(a["cvr"], b["cvr"])
+    assert a["seed"].iloc[0] == b["seed"].iloc[0]
+    independent = evaluate_chunk(replace(CONFIG, strikes=2), cands).to_pandas()
+    assert independent["seed"].nunique() == 2
