@@ -54,8 +54,10 @@ __all__ = [
     "NoiseLevels",
     "collision_windows",
     "contact_offset",
+    "fill_gaps",
     "load_cell_delay",
     "noise_levels",
+    "nrmse",
     "pair_runs",
     "params_from_meta",
     "profile_from_meta",
@@ -205,7 +207,17 @@ class CollisionWindow:
                                 omega_e_rad_s=self.omega_e_rad_s)
 
 
-def _filled(x: FloatArray) -> FloatArray:
+def nrmse(pred: FloatArray, meas: FloatArray) -> float:
+    """RMSE of ``pred`` against ``meas`` divided by the range of ``meas`` (NaN samples left out;
+    NaN when fewer than two remain)."""
+    ok = np.isfinite(pred) & np.isfinite(meas)
+    if ok.sum() < 2:
+        return math.nan
+    span = float(np.ptp(meas[ok])) or 1.0
+    return float(np.sqrt(np.mean((pred[ok] - meas[ok]) ** 2)) / span)
+
+
+def fill_gaps(x: FloatArray) -> FloatArray:
     """``x`` with NaN samples replaced by linear interpolation (for driving signals only)."""
     bad = ~np.isfinite(x)
     if not bad.any():
@@ -241,10 +253,10 @@ def collision_windows(
     if len(t) < 3:
         return []
     cols = {
-        "theta_r_rad": _filled(np.asarray(signals.theta_r_rad, dtype=float)),
-        "omega_r_rad_s": _filled(np.asarray(signals.omega_r_rad_s, dtype=float)),
-        "theta_e_rad": _filled(np.asarray(signals.theta_e_rad, dtype=float)),
-        "omega_e_rad_s": _filled(np.asarray(signals.omega_e_rad_s, dtype=float)),
+        "theta_r_rad": fill_gaps(np.asarray(signals.theta_r_rad, dtype=float)),
+        "omega_r_rad_s": fill_gaps(np.asarray(signals.omega_r_rad_s, dtype=float)),
+        "theta_e_rad": fill_gaps(np.asarray(signals.theta_e_rad, dtype=float)),
+        "omega_e_rad_s": fill_gaps(np.asarray(signals.omega_e_rad_s, dtype=float)),
         "force_n": np.asarray(signals.force_n, dtype=float),
     }
     out: list[CollisionWindow] = []

@@ -68,6 +68,7 @@ from pipeline.align import (
     contact_offset,
     load_cell_delay,
     noise_levels,
+    nrmse,
     params_from_meta,
     profile_from_meta,
     xcorr_delay,
@@ -394,8 +395,8 @@ _ROBOT_KEYS = ("kr_nm_per_rad", "cir_nms_per_rad", "contact_stiffness_n_per_m",
 class _LogTask:
     params: RigParams
     profile: Hyperbolic | Constant
+    signals: Signals
     windows: tuple[CollisionWindow, ...]
-    train: tuple[bool, ...]
     delay_s: float
     offset_n: float
     sample_rate_hz: float
@@ -411,53 +412,24 @@ def _init_worker(tasks: dict[int, _LogTask], model: str) -> None:
     _MODEL[0] = model
 
 
-def _twin_step(fs: float) -> float:
-    from twin.pybullet_twin import DEFAULT_DT_S
+def _simulate_log(job: tuple[int, tuple[tuple[str, float], ...]]) -> FloatArray:
+    """Worker: one twin replay of a whole log (``pipeline.replay.replay_run``) with the
+    robot-side values ``job[1]``: an array ``(3, n)`` of θr, θ̇r and F on the log's samples up
+    to its last window's end."""
+    from pipeline.replay import replay_run
 
-    k = max(1, math.ceil(1.0 / (fs * DEFAULT_DT_S) - 1e-9))
-    return 1.0 / (k * fs)
-
-
-def simulate_window(
-    window: CollisionWindow,
-    params: RigParams,
-    profile: Hyperbolic | Constant,
-    *,
-    offset_rad: float,
-    sample_rate_hz: float,
-    model: str = "twin",
-) -> Signals:
-    """The twin's run of one collision window: plate driven by ``θe − ε``, robot from the log."""
-    import twin
-
-    sim = twin.get_simulator(model)
-    kwargs: dict[str, Any] = {}
-    if model == "twin":
-        kwargs["dt_s"] = _twin_step(sample_rate_hz)
-    return sim(params, profile, duration_s=window.duration_s + 0.5 / sample_rate_hz,
-               sample_rate_hz=sample_rate_hz, prescribed=window.prescribed(offset_rad),
-               initial=window.initial(offset_rad), **kwargs)
-
-
-def _simulate_log(job: tuple[int, bool, tuple[tuple[str, float], ...]]) -> list[FloatArray]:
-    """Worker: the training (or held-out) windows of one log with the robot-side values
-    ``job[2]``; per window an array ``(3, n)`` of θr, θ̇r and F on the window's samples."""
-    index, held_out, values = job
+    index, values = job
     task = _TASKS[index]
+    given = dict(values)
     overrides = {k: v for k, v in values if k not in ("load_cell_delay_s", _EPS_SHIFT)}
-    delay = dict(values).get("load_cell_delay_s", task.delay_s)
-    shift = dict(values).get(_EPS_SHIFT, 0.0)
     params = task.params.with_overrides(**overrides) if overrides else task.params
-    out = []
-    for w, tr in zip(task.windows, task.train, strict=True):
-        if tr == held_out:
-            continue
-        eps = contact_offset(w, delay, offset_n=task.offset_n, params=params) + shift
-        sig = simulate_window(w, params, task.profile, offset_rad=eps,
-                              sample_rate_hz=task.sample_rate_hz, model=_MODEL[0])
-        n = len(w.t_s)
-        out.append(np.vstack([sig.theta_r_rad[:n], sig.omega_r_rad_s[:n], sig.force_n[:n]]))
-    return out
+    last = task.windows[-1]
+    stop = last.index + len(last.t_s)
+    sig, _ = replay_run(task.signals, task.windows, params, task.profile,
+                        delay_s=given.get("load_cell_delay_s", task.delay_s),
+                        offset_n=task.offset_n, shift_rad=given.get(_EPS_SHIFT, 0.0),
+                        stop=stop, model=_MODEL[0], sample_rate_hz=task.sample_rate_hz)
+    return np.vstack([sig.theta_r_rad[:stop], sig.omega_r_rad_s[:stop], sig.force_n[:stop]])
 
 
 # ---------------------------------------------------------------- the evaluator
@@ -477,7 +449,7 @@ class _Evaluator:
     problem: Problem
     executor: Executor | None
     progress: Any = None
-    cache: OrderedDict[tuple[Any, ...], list[FloatArray]] = field(default_factory=OrderedDict)
+    cache: OrderedDict[tuple[Any, ...], FloatArray] = field(default_factory=OrderedDict)
     trace: list[TracePoint] = field(default_factory=list)
     twin_runs: int = 0
     which: str = "train"
@@ -513,16 +485,16 @@ class _Evaluator:
             out += ((_EPS_SHIFT, float(vals[_EPS_SHIFT])),)
         return out
 
-    def prefetch(self, all_vals: Sequence[Mapping[str, float]], *, held_out: bool = False,
+    def prefetch(self, all_vals: Sequence[Mapping[str, float]], *,
                  only: int | None = None) -> None:
-        """Run (in the pool, all at once) the twin windows missing from the cache."""
-        jobs: list[tuple[int, bool, tuple[tuple[str, float], ...]]] = []
+        """Run (in the pool, all at once) the twin replays missing from the cache."""
+        jobs: list[tuple[int, tuple[tuple[str, float], ...]]] = []
         for vals in all_vals:
             rv = self._robot_values(vals)
             for log in self.problem.logs:
                 if only is not None and log.index != only:
                     continue
-                job = (log.index, held_out, rv)
+                job = (log.index, rv)
                 if job not in self.cache and job not in jobs:
                     jobs.append(job)
         if not jobs:
@@ -533,13 +505,13 @@ class _Evaluator:
             results = list(self.executor.map(_simulate_log, jobs))
         for job, res in zip(jobs, results, strict=True):
             self.cache[job] = res
-            self.twin_runs += len(res)
-        limit = 4 * len(self.problem.logs) * (len(self.problem.specs) + 2)
+            self.twin_runs += 1
+        limit = 2 * len(self.problem.logs) * (len(self.problem.specs) + 2)
         pinned = self._robot_values(self.problem.initial)  # the "before" of the fit page
         for key in list(self.cache):
             if len(self.cache) <= limit:
                 break
-            if key[2] != pinned:
+            if key[1] != pinned:
                 del self.cache[key]
         if self.progress is not None:
             self.progress.update(len(jobs))
@@ -547,11 +519,13 @@ class _Evaluator:
     def robot_outputs(self, log: LogData, vals: Mapping[str, float], *,
                       held_out: bool = False) -> list[FloatArray]:
         """The twin's ``(θr, θ̇r, F)`` of the log's training (or held-out) windows."""
-        key = (log.index, held_out, self._robot_values(vals))
+        key = (log.index, self._robot_values(vals))
         if key not in self.cache:
-            self.prefetch([vals], held_out=held_out, only=log.index)
+            self.prefetch([vals], only=log.index)
         self.cache.move_to_end(key)
-        return self.cache[key]
+        whole = self.cache[key]
+        return [whole[:, w.index:w.index + len(w.t_s)] for w in self.selected(
+            log, held_out=held_out)]
 
     def selected(self, log: LogData, *, held_out: bool) -> list[CollisionWindow]:
         return [w for w, tr in zip(log.windows, log.train, strict=True) if tr != held_out]
@@ -625,24 +599,32 @@ class _Evaluator:
             self.progress.set_postfix(cost=f"{cost:.4g}", refresh=False)
         return r
 
-    def jac(self, x: FloatArray, *_: Any) -> FloatArray:
+    def jac_fd(self, x: FloatArray, columns: Sequence[int] | None = None) -> FloatArray:
+        """Forward differences at ``x`` (all ``columns`` by default), the twin runs of every
+        robot-side column in one batch."""
         _lo, hi = self.bounds()
-        steps = []
-        for i in range(len(x)):
+        cols_wanted = list(range(len(x))) if columns is None else list(columns)
+        steps, perturbed = [], []
+        for i in cols_wanted:
             h = 1e-3 * max(abs(x[i]), 1.0)
             if x[i] + h > hi[i]:
                 h = -h
-            steps.append(h)
-        perturbed = []
-        for i, h in enumerate(steps):
             xp = x.copy()
             xp[i] += h
+            steps.append(h)
             perturbed.append(self.values(xp))
         base = self.values(x)
         self.prefetch([base, *perturbed])
         r0 = self.residuals(base)
-        cols = [(self.residuals(v) - r0) / h for v, h in zip(perturbed, steps, strict=True)]
-        return np.column_stack(cols)
+        J = np.zeros((len(r0), len(x)))
+        for i, v, h in zip(cols_wanted, perturbed, steps, strict=True):
+            J[:, i] = (self.residuals(v) - r0) / h
+        return J
+
+    def jac(self, x: FloatArray, *_: Any) -> FloatArray:
+        """The solver's Jacobian: forward differences (:meth:`jac_fd`). (Broyden updates of the
+        robot columns were tried: they stall the trust region short of the optimum.)"""
+        return self.jac_fd(x)
 
 
 # ---------------------------------------------------------------- fit, intervals, validation
@@ -702,7 +684,7 @@ class FitResult:
             "seed": p.seed,
             "workers": self.workers,
             "seconds": self.seconds,
-            "twin_window_runs": self.twin_runs,
+            "twin_runs": self.twin_runs,
             "software_version": __version__,
         }
 
@@ -839,14 +821,6 @@ def _intervals(
     return out
 
 
-def _nrmse(pred: FloatArray, meas: FloatArray) -> float:
-    ok = np.isfinite(pred) & np.isfinite(meas)
-    if ok.sum() < 2:
-        return math.nan
-    span = float(np.ptp(meas[ok])) or 1.0
-    return float(np.sqrt(np.mean((pred[ok] - meas[ok]) ** 2)) / span)
-
-
 def _collision_scores(ev: _Evaluator, vals: Mapping[str, float], *, held_out: bool
                       ) -> list[dict[str, Any]]:
     rows = []
@@ -860,10 +834,10 @@ def _collision_scores(ev: _Evaluator, vals: Mapping[str, float], *, held_out: bo
             peak_twin = float(np.nanmax(f_pred))
             rows.append({
                 "log": log.name, "collision": w.collision,
-                "nrmse_theta_r": _nrmse(out[0], w.theta_r_rad),
-                "nrmse_omega_r": _nrmse(out[1], w.omega_r_rad_s),
-                "nrmse_theta_e": _nrmse(theta_e[sl], log.signals.theta_e_rad[sl]),
-                "nrmse_force": _nrmse(f_pred, w.force_n),
+                "nrmse_theta_r": nrmse(out[0], w.theta_r_rad),
+                "nrmse_omega_r": nrmse(out[1], w.omega_r_rad_s),
+                "nrmse_theta_e": nrmse(theta_e[sl], log.signals.theta_e_rad[sl]),
+                "nrmse_force": nrmse(f_pred, w.force_n),
                 "peak_force_log_n": peak_log, "peak_force_twin_n": peak_twin,
                 "peak_force_error_pct": 100.0 * (peak_twin - peak_log) / peak_log,
             })
@@ -888,7 +862,7 @@ def _validation(ev: _Evaluator, vals: Mapping[str, float]) -> dict[str, Any]:
     if p.n_holdout == 0:
         return {"n_collisions": 0, "note": "no held-out collisions (--holdout 0, or one "
                 "collision per log): nothing to validate on"}
-    ev.prefetch([p.initial, vals], held_out=True)
+    ev.prefetch([p.initial, vals])
     before = _collision_scores(ev, p.initial, held_out=True)
     after = _collision_scores(ev, vals, held_out=True)
     return {
@@ -942,8 +916,8 @@ def _executor(problem: Problem, workers: int) -> Executor | None:
 
 
 def _tasks(problem: Problem) -> dict[int, _LogTask]:
-    return {log.index: _LogTask(params=log.params, profile=log.profile, windows=log.windows,
-                                train=log.train, delay_s=log.delay_s,
+    return {log.index: _LogTask(params=log.params, profile=log.profile, signals=log.signals,
+                                windows=log.windows, delay_s=log.delay_s,
                                 offset_n=log.force_offset_n,
                                 sample_rate_hz=log.sample_rate_hz)
             for log in problem.logs}
@@ -955,17 +929,21 @@ def fit(
     workers: int = 2,
     max_nfev: int | None = None,
     progress: bool = False,
-    ftol: float = 1e-6,
-    xtol: float = 1e-6,
+    ftol: float = 1e-4,
+    xtol: float = 1e-4,
 ) -> FitResult:
-    """Fit ``problem`` (see the module docstring); never raises for a fit that fails to converge."""
+    """Fit ``problem`` (see the module docstring); never raises for a fit that fails to converge.
+
+    ``ftol``/``xtol`` (relative change of the cost / of the parameters) stop the solver once it
+    moves the parameters by less than a hundredth of a per cent, far inside their intervals.
+    """
     started = time.perf_counter()
     executor = _executor(problem, workers)
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(desc="identify: twin runs (per log)", unit="log", file=sys.stderr,
+        bar = tqdm(desc="identify: twin replays", unit="log", file=sys.stderr,
                    dynamic_ncols=True)
     try:
         ev = _Evaluator(problem=problem, executor=executor, progress=bar)
@@ -989,6 +967,7 @@ def fit(
             parameters = {s.key: second.get(s.key, parameters[s.key]) for s in problem.specs}
             ev = ev2
         validation = _validation(ev, vals)
+        validation["training"] = _summary(_collision_scores(ev, vals, held_out=False))
         alignment = _alignment(ev, vals)
     finally:
         if bar is not None:
@@ -1017,7 +996,7 @@ def _solve(ev: _Evaluator, start: Mapping[str, float], max_nfev: int | None, fto
     vals = ev.values(sol.x)
     groups: list[FloatArray] = []
     r = ev.residuals(vals, groups=groups)
-    J = np.asarray(sol.jac, dtype=float)  # trf's Jacobian is the one at sol.x
+    J = np.asarray(sol.jac, dtype=float)  # trf's last Jacobian is the one at sol.x
     return sol, vals, _intervals(ev, sol.x, J, r, np.concatenate(groups)), r
 
 
@@ -1135,6 +1114,12 @@ def _print_summary(result: FitResult, out: Path) -> None:
         print(f"  held out: {v['n_collisions']} collisions, NRMSE(F) {f['before']['mean']:.3f} → "
               f"{f['after']['mean']:.3f}, |peak-force error| {pk['before']['mean_abs']:.1f} % → "
               f"{pk['after']['mean_abs']:.1f} %")
+    train = result.validation.get("training", {}).get("peak_force_error_pct", {})
+    fitted = {s.short for s in result.problem.specs}
+    if train and abs(train["mean"]) > 5.0 and not {"kc", "dc"} <= fitted:
+        print(f"identify: note: the fitted twin's peak forces are {train['mean']:+.1f} % off the "
+              "log's on average: the contact may differ from its nominal stiffness/damping; "
+              "try --params kr,cir,cie,kc,dc", file=sys.stderr)
     print(f"identify: wrote {out / 'identification.json'}, {out / 'identified.toml'}, "
           f"{out / 'index.html'}")
 

@@ -1,0 +1,138 @@
+"""``rigtwin demo``: the shipped (emulated) campaign end to end, in one command.
+
+1. **ingest** ``data/campaign/campaign.toml`` (found beside the package in a checkout, or given
+   with ``--campaign``) into ``OUT/dataset-hardware``;
+2. **identify** the twin's ``kr``, ``cir``, ``cie`` and the contact's stiffness and damping
+   (``--params``; the shipped campaign's contact differs from its nominal values, so fitting
+   only the three gains would bend them to make up for it) → ``OUT/identify``;
+3. **twin runs** with the identified parameters for the same conditions
+   (``pipeline.runs.run_conditions``; the controller's friction feed-forward stays the
+   campaign's nominal ``cie``, as on the rig) → ``OUT/dataset-twin``;
+4. **report** the hardware beside the twin (``pipeline.report.make_report``) → ``OUT/report``;
+
+and prints where to open the pages. Every stage is safe to repeat (datasets are keyed by
+content: a re-run re-uses what is there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from pipeline.errors import PipelineError
+
+__all__ = ["DemoResult", "configure", "demo", "find_campaign", "run"]
+
+DEMO_PARAMS = "kr,cir,cie,kc,dc"
+
+
+class DemoError(PipelineError):
+    """The demo cannot run: no shipped campaign, or a stage refused its input."""
+
+
+def find_campaign() -> Path:
+    """``data/campaign/campaign.toml`` of the checkout this package runs from."""
+    here = Path(__file__).resolve().parent.parent
+    path = here / "data" / "campaign" / "campaign.toml"
+    if not path.is_file():
+        raise DemoError(f"{path}: the shipped campaign is not there (an installed package does "
+                        "not carry data/); run from a checkout, pass --campaign MANIFEST, or "
+                        "regenerate it with `make data`")
+    return path
+
+
+class DemoResult:
+    """Where the demo left its outputs."""
+
+    def __init__(self, out: Path, identification: Path, report: Path, seconds: float) -> None:
+        self.out = out
+        self.identification = identification
+        self.report = report
+        self.seconds = seconds
+
+
+def _say(step: int, text: str) -> None:
+    print(f"demo [{step}/4] {text}", flush=True)
+
+
+def demo(
+    out: Path,
+    *,
+    campaign: Path | None = None,
+    params: str = DEMO_PARAMS,
+    workers: int = 2,
+    progress: bool = True,
+) -> DemoResult:
+    """Run the four stages into ``out`` (see the module docstring)."""
+    from pipeline.identify import identified_params, identify
+    from pipeline.ingest import ingest, summary
+    from pipeline.manifest import load_manifest
+    from pipeline.report import make_report
+    from pipeline.runs import run_conditions
+
+    started = time.perf_counter()
+    out = Path(out)
+    manifest_path = Path(campaign) if campaign is not None else find_campaign()
+    manifest = load_manifest(manifest_path)
+    hardware = out / "dataset-hardware"
+    _say(1, f"ingest {manifest_path} ({len(manifest.logs)} logs) → {hardware}")
+    results = ingest(manifest, hardware, progress=progress)
+    refused = [r for r in results if r.status == "refused"]
+    print(summary(results), flush=True)
+    if len(refused) == len(results):
+        raise DemoError(f"{manifest_path}: every log was refused; see the problems above")
+
+    _say(2, f"identify {params} on {hardware} ({workers} workers) → {out / 'identify'}")
+    fit = identify(hardware, out / "identify", params=params, workers=workers,
+                   progress=progress)
+    status = "converged" if fit.converged else "NOT converged"
+    print(f"demo: identification {status} in {fit.seconds:.1f} s", flush=True)
+    for key, entry in fit.parameters.items():
+        ci = entry["ci95"]
+        interval = f"[{ci[0]:.4g}, {ci[1]:.4g}]" if ci else "not identifiable"
+        print(f"  {key:28s} {entry['initial']:>9.4g} → {entry['value']:<9.4g} 95 % CI "
+              f"{interval}", flush=True)
+
+    identified = replace(identified_params(fit),
+                         cie_feedforward_nms_per_rad=manifest.rig.cie_nms_per_rad)
+    twin_dataset = out / "dataset-twin"
+    n_collisions = max(log.windows[-1].collision for log in fit.problem.logs)
+    _say(3, f"twin runs with the identified parameters, {len(manifest.conditions())} conditions "
+            f"× {n_collisions} strikes → {twin_dataset}")
+    run_conditions(manifest.conditions(), identified, model="twin", campaign=manifest.name,
+                   n_collisions=n_collisions, thresholds=manifest.thresholds,
+                   dataset=twin_dataset, processes=workers, progress=progress,
+                   desc="twin runs")
+
+    report = out / "report"
+    _say(4, f"report, hardware beside twin → {report}")
+    command = "rigtwin demo --out " + shlex.quote(str(out))
+    made = make_report([hardware, twin_dataset], report, command=command, progress=progress)
+    page = made.index_html or report
+    seconds = time.perf_counter() - started
+    print(f"demo: done in {seconds:.0f} s. Open\n  {page}\n  {out / 'identify' / 'index.html'}"
+          " (the fit)", flush=True)
+    return DemoResult(out=out, identification=out / "identify", report=page, seconds=seconds)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--campaign", type=Path, default=None, metavar="MANIFEST",
+                        help="another campaign.toml (default: the shipped data/campaign)")
+    parser.add_argument("--params", default=DEMO_PARAMS,
+                        help=f"parameters to identify (default {DEMO_PARAMS})")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="processes for identification and twin runs (default 2)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        raise DemoError(f"--workers {args.workers}: must be >= 1")
+    demo(args.out, campaign=args.campaign, params=args.params, workers=args.workers,
+         progress=not args.quiet)
+    return 0
+

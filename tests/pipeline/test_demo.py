@@ -1,0 +1,37 @@
+"""The demo end to end on the shipped campaign (the one slow test of identification)."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from pipeline.cli import main
+from pipeline.demo import find_campaign
+
+REL_TOL = {"kr_nm_per_rad": 0.03, "cir_nms_per_rad": 0.10, "cie_nms_per_rad": 0.10}
+
+
+@pytest.mark.slow
+def test_demo_end_to_end_recovers_the_emulated_plant(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    campaign = find_campaign()
+    truth = tomllib.loads((campaign.parent / "TRUTH.toml").read_text())["plant"]
+    assert main(["demo", "--out", str(tmp_path), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert str(tmp_path / "report" / "index.html") in printed
+    doc = json.loads((tmp_path / "identify" / "identification.json").read_text())
+    assert doc["converged"] is True
+    assert doc["n_collisions"] >= 100
+    for key, tol in REL_TOL.items():
+        entry = doc["parameters"][key]
+        assert entry["value"] == pytest.approx(truth[key], rel=tol), key
+        lo, hi = entry["ci95"]
+        assert lo <= truth[key] <= hi, (key, lo, hi, truth[key])
+    assert (tmp_path / "identify" / "index.html").is_file()
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "twin" in page
+    assert "hardware" in page
+    assert any(tmp_path.glob("dataset-twin/source=twin/**/*.parquet"))
