@@ -19,8 +19,10 @@ from __future__ import annotations
 import argparse
 import shlex
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from pipeline.errors import PipelineError
 
@@ -67,6 +69,7 @@ def demo(
     progress: bool = True,
 ) -> DemoResult:
     """Run the four stages into ``out`` (see the module docstring)."""
+    from pipeline.dataset import read_logs
     from pipeline.identify import identified_params, identify
     from pipeline.ingest import ingest, summary
     from pipeline.manifest import load_manifest
@@ -102,10 +105,15 @@ def demo(
     n_collisions = max(log.windows[-1].collision for log in fit.problem.logs)
     _say(3, f"twin runs with the identified parameters, {len(manifest.conditions())} conditions "
             f"× {n_collisions} strikes → {twin_dataset}")
-    run_conditions(manifest.conditions(), identified, model="twin", campaign=manifest.name,
-                   n_collisions=n_collisions, thresholds=manifest.thresholds,
-                   dataset=twin_dataset, processes=workers, progress=progress,
-                   desc="twin runs")
+    runs = run_conditions(manifest.conditions(), identified, model="twin",
+                          campaign=manifest.name, n_collisions=n_collisions,
+                          thresholds=manifest.thresholds, dataset=twin_dataset,
+                          processes=workers, progress=progress, desc="twin runs")
+    pairs = write_pairs(out / "alignment.json",
+                        [(r.meta, r.signals()) for r in read_logs(hardware)],
+                        [(r.meta, r.signals) for r in runs], manifest.thresholds)
+    print(f"demo: {pairs} hardware collisions paired with the twin run of their condition, "
+          f"residual delays in {out / 'alignment.json'}", flush=True)
 
     report = out / "report"
     _say(4, f"report, hardware beside twin → {report}")
@@ -116,6 +124,33 @@ def demo(
     print(f"demo: done in {seconds:.0f} s. Open\n  {page}\n  {out / 'identify' / 'index.html'}"
           " (the fit)", flush=True)
     return DemoResult(out=out, identification=out / "identify", report=page, seconds=seconds)
+
+
+def write_pairs(path: Path, hardware: Sequence[tuple[Any, Any]], runs: Sequence[tuple[Any, Any]],
+                thresholds: Any) -> int:
+    """Pair every hardware collision with the twin run of its condition
+    (``pipeline.align.pair_runs``; ``(meta, signals)`` pairs) and write each pair's residual
+    delay and peak forces to ``path``; return the number of pairs."""
+    import json
+
+    import numpy as np
+
+    from pipeline.align import pair_runs
+
+    pairs = pair_runs(hardware, runs, thresholds)
+    rows: list[dict[str, Any]] = [
+        {"log": p.hardware.log, "collision": p.hardware.collision, "twin_run": p.twin.log,
+         "twin_collision": p.twin.collision, "residual_delay_ms": 1e3 * p.delay_s,
+         "peak_force_hardware_n": float(np.nanmax(p.hardware.force_n)),
+         "peak_force_twin_n": float(np.nanmax(p.twin.force_n))} for p in pairs]
+    delays = [abs(1e3 * p.delay_s) for p in pairs] or [0.0]
+    doc = {"about": "each hardware collision beside the free twin run of its condition "
+                    "(identified parameters, commanded trajectory), aligned at the onsets; the "
+                    "residual delay is the cross-correlation lag of the forces after that",
+           "n_pairs": len(rows), "residual_delay_ms_median_abs": float(np.median(delays)),
+           "pairs": rows}
+    path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    return len(rows)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

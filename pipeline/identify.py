@@ -5,12 +5,14 @@ every hardware collision of a dataset, from the campaign's nominal values (``met
 
 What one evaluation simulates, and why (rig.md, Model 2):
 
-- **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): per collision window
-  (``pipeline.align``: 30 ms before the onset to the end of the metrics window), the PyBullet
-  twin with its plate driven by the *recorded* plate motion (``prescribed=``, shifted by the
-  strike's contact offset ε), started from the recorded robot state. Its θr and F are
-  compared with the log. Driving the plate with its recording removes everything on the
-  environment side from the robot's fit, and a window run is 1/20 of a whole log.
+- **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): per log, one PyBullet twin
+  replay (``pipeline.replay.replay_run``): the plate driven by the *recorded* plate motion
+  (``prescribed=``, each strike's cycle shifted by its contact offset ε, ``pipeline.align``),
+  the robot started from the recorded state. Its θr and F in every collision window
+  (``pipeline.align.collision_windows``: 30 ms before the onset to the end of the metrics
+  window) are compared with the log. Driving the plate with its recording takes everything on
+  the environment side out of the robot's fit. (One run per log rather than one per window:
+  a PyBullet client costs as much to set up as half a second of stepping.)
 - **The environment side** (``cie``): the plate's motion under its PD controller and
   feed-forward (``ĉie`` nominal), pushed by the *recorded* contact force, over the whole log.
   Model 2's environment equation is linear,
@@ -27,17 +29,22 @@ What one evaluation simulates, and why (rig.md, Model 2):
 Residuals on θr, F (each collision window) and θe (the whole log) are divided by each log's
 noise level (``pipeline.align.noise_levels``). Parameters are scaled by their initial values.
 The Jacobian is by forward differences, computed by block: a robot-side parameter needs one
-twin evaluation of every log, a load-cell or environment parameter none. Twin evaluations run in
-a process pool across logs (``--workers``, 2 by default) and are cached by parameter values.
+twin replay of every log, a load-cell or environment parameter none. Twin replays run in a
+process pool across logs (``--workers``, 2 by default; a Jacobian's replays go to the pool in
+one batch) and are cached by parameter values.
 
 95 % intervals come from the Jacobian at the optimum: ``(JᵀJ)⁻¹`` scaled by the residual
 variance, and — since the residuals of one strike are correlated (unseen strike-to-strike
 variation) — the cluster-robust ("sandwich", one cluster per collision) estimate; the wider of
-the two is reported. A parameter whose column is negligible, which lies in a near-null direction
-of ``J``, or whose interval spans more than ±50 % of its value is flagged
-``"identifiable": false`` with no interval. Held-out collisions (``--holdout``, a seeded split
-per log) validate the fit: NRMSE of θr, θ̇r, θe and F, and the peak-force error, before and
-after.
+the two is reported, widened by the alignment's own uncertainty (each strike's ε is estimated,
+not fitted: :func:`_alignment_covariance`). A parameter whose column is negligible, which lies
+in a near-null direction of ``J``, or whose interval spans more than ±50 % of its value is
+flagged ``"identifiable": false`` with no interval, held at its initial value, and the others
+are refitted without it. Held-out collisions (``--holdout``, a seeded split per log) validate
+the fit: NRMSE of θr, θ̇r, θe and F, and the peak-force error, before and after.
+
+Speed: the default fit of the shipped campaign (12 logs, 132 collisions) takes about 20
+evaluations, each a twin replay of every log; the replays are the whole cost.
 """
 
 from __future__ import annotations
@@ -1009,7 +1016,7 @@ def identified_params(result: FitResult) -> RigParams:
     base = result.problem.logs[0].params
     changes = {s.key: result.values[s.key] for s in result.problem.specs
                if s.rig and result.parameters[s.key]["identifiable"]}
-    return replace(base, **changes)
+    return base.with_overrides(**changes)
 
 
 def _toml(result: FitResult) -> str:

@@ -128,7 +128,8 @@ def replay_run(
     offsets = [contact_offset(w, delay_s, offset_n=offset_n, params=params) + shift_rad
                for w in windows]
     motion = prescribed_motion(signals, windows, offsets, start=start, stop=stop)
-    sim = twin.get_simulator(model)
+    # the Simulator protocol has no ``initial``; the twin and the physical ODE both take it
+    sim: Any = twin.get_simulator(model)
     kwargs: dict[str, Any] = dict(frames)
     if model == "twin":
         kwargs["dt_s"] = twin_step(sample_rate_hz)
@@ -385,8 +386,8 @@ def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: 
     ax.set_ylabel("F [N]", fontsize=7)
     ax.tick_params(labelsize=6)
     ax.legend(fontsize=6, loc="upper right")
-    canvas.draw()
-    panel = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+    canvas.draw()  # type: ignore[no-untyped-call]
+    panel = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()  # type: ignore[no-untyped-call]
     y0, y1 = (h - np.array(ax.transAxes.transform([(0, 1), (0, 0)]))[:, 1]).astype(int)
     images = []
     for tt, rgb in frames:
