@@ -269,6 +269,8 @@ def write_fit_page(result: Any, out: Path) -> Path:
         f"cost {_num(result.initial_cost)} → {_num(result.cost)} over {result.n_residuals} "
         f"residuals from {p.n_train} collisions of {len(p.logs)} logs "
         f"({p.n_holdout} held out). Model: {_esc(p.model)}. rigtwin {_esc(__version__)}.</p>")
+    for warning in result.warnings:
+        parts.append(f'<p class="bad"><b>Note:</b> {_esc(warning)}</p>')
     parts.append("<h2>Parameters</h2>")
     parts.append(_table(["parameter", "unit", "initial", "identified", "change", "95 % CI",
                          "s.e. (JᵀJ)", "s.e. (cluster)"], _parameter_rows(result)))

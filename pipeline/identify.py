@@ -661,6 +661,22 @@ class FitResult:
     twin_runs: int
     evaluator: Any = None
 
+    @property
+    def warnings(self) -> list[str]:
+        """What a reader of the result should know before trusting it."""
+        out = []
+        if not self.converged:
+            out.append(f"not converged ({self.message}); the values are the last iterate's")
+        train = self.validation.get("training", {}).get("peak_force_error_pct", {})
+        fitted = {s.short for s in self.problem.specs}
+        if train and abs(train["mean"]) > 5.0:
+            hint = ("the contact may differ from its nominal stiffness/damping: try --params "
+                    "kr,cir,cie,kc,dc" if not {"kc", "dc"} <= fitted else
+                    "the model does not explain the logs' peaks")
+            out.append(f"the fitted twin's peak forces are {train['mean']:+.1f} % off the logs' "
+                       f"on average, so the fit is biased and its intervals too narrow; {hint}")
+        return out
+
     def as_json(self) -> dict[str, Any]:
         p = self.problem
         return {
@@ -677,6 +693,7 @@ class FitResult:
             "n_logs": len(p.logs),
             "n_residuals": self.n_residuals,
             "validation": self.validation,
+            "warnings": self.warnings,
             "alignment": self.alignment,
             "noise": {log.name: log.noise.as_dict() for log in p.logs},
             "trace": [{"evaluation": t.evaluation, "cost": t.cost,
@@ -1121,12 +1138,8 @@ def _print_summary(result: FitResult, out: Path) -> None:
         print(f"  held out: {v['n_collisions']} collisions, NRMSE(F) {f['before']['mean']:.3f} → "
               f"{f['after']['mean']:.3f}, |peak-force error| {pk['before']['mean_abs']:.1f} % → "
               f"{pk['after']['mean_abs']:.1f} %")
-    train = result.validation.get("training", {}).get("peak_force_error_pct", {})
-    fitted = {s.short for s in result.problem.specs}
-    if train and abs(train["mean"]) > 5.0 and not {"kc", "dc"} <= fitted:
-        print(f"identify: note: the fitted twin's peak forces are {train['mean']:+.1f} % off the "
-              "log's on average: the contact may differ from its nominal stiffness/damping; "
-              "try --params kr,cir,cie,kc,dc", file=sys.stderr)
+    for warning in result.warnings:
+        print(f"identify: note: {warning}", file=sys.stderr)
     print(f"identify: wrote {out / 'identification.json'}, {out / 'identified.toml'}, "
           f"{out / 'index.html'}")
 
