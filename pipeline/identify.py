@@ -420,9 +420,9 @@ def _init_worker(tasks: dict[int, _LogTask], model: str) -> None:
 
 
 def _simulate_log(job: tuple[int, tuple[tuple[str, float], ...]]) -> FloatArray:
-    """Worker: one twin replay of a whole log (``pipeline.replay.replay_run``) with the
-    robot-side values ``job[1]``: an array ``(3, n)`` of θr, θ̇r and F on the log's samples up
-    to its last window's end."""
+    """Worker: one twin replay of a log (``pipeline.replay.replay_run``) from its first window's
+    start to its last one's end, with the robot-side values ``job[1]``: an array ``(3, n)`` of
+    θr, θ̇r and F on the log's samples up to the last window's end."""
     from pipeline.replay import replay_run
 
     index, values = job
@@ -430,13 +430,17 @@ def _simulate_log(job: tuple[int, tuple[tuple[str, float], ...]]) -> FloatArray:
     given = dict(values)
     overrides = {k: v for k, v in values if k not in ("load_cell_delay_s", _EPS_SHIFT)}
     params = task.params.with_overrides(**overrides) if overrides else task.params
-    last = task.windows[-1]
+    start, last = task.windows[0].index, task.windows[-1]
     stop = last.index + len(last.t_s)
     sig, _ = replay_run(task.signals, task.windows, params, task.profile,
                         delay_s=given.get("load_cell_delay_s", task.delay_s),
                         offset_n=task.offset_n, shift_rad=given.get(_EPS_SHIFT, 0.0),
-                        stop=stop, model=_MODEL[0], sample_rate_hz=task.sample_rate_hz)
-    return np.vstack([sig.theta_r_rad[:stop], sig.omega_r_rad_s[:stop], sig.force_n[:stop]])
+                        start=start, stop=stop, model=_MODEL[0],
+                        sample_rate_hz=task.sample_rate_hz)
+    out = np.full((3, stop), np.nan)  # before the first window: not simulated
+    n = stop - start
+    out[:, start:] = np.vstack([sig.theta_r_rad[:n], sig.omega_r_rad_s[:n], sig.force_n[:n]])
+    return out
 
 
 # ---------------------------------------------------------------- the evaluator
