@@ -8,11 +8,13 @@
 - ``sweep_scaling_2_workers``: strikes per second with a local pool of 2 workers ÷ with 1
   (in-process), the same chunks, the pool warmed up first (its start-up is paid once per
   sweep, not per chunk). Goal ≥ 1.8 on two otherwise idle cores; on a shared machine it says
-  how much of two cores the sweep got.
+  how much of two cores the sweep got, so the baseline also states what two processes of pure
+  CPU work get over one on the same machine in the same run (the ceiling).
 """
 
 from __future__ import annotations
 
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -54,22 +56,53 @@ def sweep_strikes_per_second(quick: bool) -> dict[str, Any]:
     }
 
 
+def _spin(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i
+    return total
+
+
+def _cpu_ceiling(n: int) -> float:
+    """What two processes of pure CPU work get over one, on this machine, now."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    started = time.perf_counter()
+    _spin(n)
+    one = time.perf_counter() - started
+    with ProcessPoolExecutor(2) as pool:
+        list(pool.map(_spin, [1, 1]))  # start both
+        started = time.perf_counter()
+        list(pool.map(_spin, [n, n]))
+        two = time.perf_counter() - started
+    return 2 * one / two
+
+
 def sweep_scaling_2_workers(quick: bool) -> dict[str, Any]:
-    grid, strikes, dt = ("eta=0:1.5:4", 3, 1e-3) if quick else ("eta=0:2:8", 6, 2.5e-4)
+    grid, strikes, dt, repeats = (("eta=0:1.5:4", 3, 1e-3, 2) if quick
+                                  else ("eta=0:2:8", 3, 5e-4, 3))
     config = SweepConfig(model="paper", strikes=strikes, seed=2, paper_dt_s=dt)
+    ones, twos, ratios, ceilings = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        one = _rate(grid, config, InProcess(), 1, Path(tmp) / "one")
         pool = LocalPool(2)
         try:
             _rate("eta=0.1:0.2:2", config, pool, 1, Path(tmp) / "warm")  # start both workers
-            two = _rate(grid, config, pool, 1, Path(tmp) / "two")
+            for r in range(repeats):  # paired and interleaved: the machine's load drifts
+                one = _rate(grid, config, InProcess(), 1, Path(tmp) / f"one{r}")
+                two = _rate(grid, config, pool, 1, Path(tmp) / f"two{r}")
+                ones.append(one)
+                twos.append(two)
+                ratios.append(two / one)
+                ceilings.append(_cpu_ceiling(5_000_000 if quick else 10_000_000))
         finally:
             pool.close()
     return {
-        "value": round(two, 2),
+        "value": round(statistics.median(twos), 2),
         "unit": "strikes/s with 2 workers",
-        "baseline": f"{one:.2f} strikes/s with 1 worker (same chunks, same run)",
-        "ratio": round(two / one, 3),
+        "baseline": f"{statistics.median(ones):.2f} strikes/s with 1 worker (same chunks, "
+                    f"interleaved, median of {repeats} paired ratios); this machine's own "
+                    f"2-process CPU scaling, same run: {statistics.median(ceilings):.2f}",
+        "ratio": round(statistics.median(ratios), 3),
         "goal": ">= 1.8",
     }
 

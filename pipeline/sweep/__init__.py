@@ -25,6 +25,7 @@ from pipeline.sweep.analysis import argmin_cvr, pareto_front
 from pipeline.sweep.evaluate import MODELS, SweepConfig, evaluate_chunk
 from pipeline.sweep.executors import DaskCluster, InProcess, LocalPool, make_executor
 from pipeline.sweep.grid import GridError, GridSpec, parse_grid, parse_variation
+from pipeline.sweep.page import on_edge
 from pipeline.sweep.runner import DEFAULT_CHUNK_SIZE, SweepOutcome, run_sweep
 
 __all__ = [
@@ -121,5 +122,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"argmin Cvr: {params}: Cvr = {float(best['cvr']):.4g}, peak force "
           f"{float(best['peak_force_mean']):.4g} N, "
           f"RMS power {float(best['rms_power_mean']):.4g} W")
+    edges = on_edge(spec, best)
+    if edges:
+        print(f"note: the optimum is on the grid's edge ({', '.join(edges)}); widen that range")
     print(f"Pareto front: {len(outcome.front)} designs; page: {outcome.page}")
     return 0

@@ -21,7 +21,7 @@ import pandas as pd
 from pipeline.sweep.analysis import PARETO_OBJECTIVES
 from pipeline.sweep.grid import AXES, GridSpec
 
-__all__ = ["write_page"]
+__all__ = ["on_edge", "write_page"]
 
 _LABELS = {
     "eta": "η [1/rad]",
@@ -183,6 +183,12 @@ def write_page(
     more = (f"<p>{len(front) - len(shown_front)} more rows in the results.</p>"
             if len(front) > len(shown_front) else "")
     opt_params = ", ".join(f"{a.name} = {float(optimum[a.column]):.4g}" for a in AXES)
+    edges = on_edge(spec, optimum)
+    edge_note = ""
+    if edges:
+        edge_note = (f"<p><b>The optimum lies on the edge of the grid</b> "
+                     f"({html.escape(', '.join(edges))}): the smallest Cvr may lie outside it; "
+                     "widen that range.</p>")
     doc = f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>rigtwin sweep</title>
 <style>
@@ -198,6 +204,7 @@ figure {{ margin: 1em 0; }} img {{ max-width: 100%; }}
 designs: <b>{html.escape(opt_params)}</b>, Cvr = <b>{float(optimum["cvr"]):.4g}</b>
 (mean peak force {float(optimum["peak_force_mean"]):.4g} N, mean RMS power
 {float(optimum["rms_power_mean"]):.4g} W, n = {int(optimum["n"])} strikes).</p>
+{edge_note}
 <h2>The optimum and its derived constants (Table I procedure)</h2>
 {_table(mine)}
 <p>Smallest Cvr over every row, the derived constants included: candidate
@@ -222,6 +229,18 @@ Cvr = {float(best_overall["cvr"]):.4g}.</p>
         "pareto_front_candidates": [int(c) for c in front["candidate"]],
     })
     return page
+
+
+def on_edge(spec: GridSpec, optimum: pd.Series) -> list[str]:
+    """The swept parameters at whose first or last value the optimum sits (``"eta = 2 (max)"``)."""
+    out = []
+    for axis in spec.swept:
+        value = float(optimum[axis.column])
+        if value == min(axis.values):
+            out.append(f"{axis.name} = {value:g} (min)")
+        elif value == max(axis.values):
+            out.append(f"{axis.name} = {value:g} (max)")
+    return out
 
 
 def _plain(value: Any) -> Any:

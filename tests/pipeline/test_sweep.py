@@ -252,6 +252,7 @@ def test_cli_runs_and_reports_the_optimum(
     assert "2 of 1 chunks" not in text
     assert "1 of 1 chunks computed" in text
     assert "argmin Cvr: eta=" in text
+    assert "on the grid's edge (eta = " in text  # two η values: the optimum is at one end
     assert (tmp_path / "index.html").is_file()
     assert (tmp_path / "sweep.json").is_file()
     assert (tmp_path / "optimum.json").is_file()
