@@ -3,7 +3,7 @@
     rigtwin sweep --grid eta=0:2:21,cmax=2:8:7 --strikes 20 --out out/sweep
                   [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
                   [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
-                  [--variation stiffness=0.05,drag=0.1,offset=0.02] [--common-strikes]
+                  [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent-strikes]
                   [--quiet]
 
 Every candidate of the grid (``pipeline.sweep.grid``) is evaluated over ``--strikes`` strikes
@@ -74,19 +74,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="sweep seed; each candidate's strikes derive from it and the "
                              "candidate's parameters (default 0)")
-    parser.add_argument("--common-strikes", action="store_true",
-                        help="every candidate sees the same strike draws (common random numbers: "
-                             "designs are compared on equal strikes); default: each candidate's "
-                             "draws derive from --seed and its own parameters")
+    parser.add_argument("--independent-strikes", action="store_true",
+                        help="draw each candidate's strikes from --seed and its own parameters; "
+                             "default: every candidate sees the same strikes (common random "
+                             "numbers: at 20 strikes the sampling noise of Cvr is larger than "
+                             "the differences between designs)")
     parser.add_argument("--chunk-size", type=int, default=None, metavar="N",
                         help="candidates per result file (default: "
                              + ", ".join(f"{m} {n}" for m, n in DEFAULT_CHUNK_SIZE.items()) + ")")
     parser.add_argument("--variation", default="", metavar="SPEC",
                         help="strike-to-strike standard deviations, e.g. "
                              "stiffness=0.05,drag=0.1,offset=0.02 (the defaults)")
-    parser.add_argument("--paper-dt", type=float, default=2.5e-4, metavar="S",
+    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="S",
                         help="fixed step of the paper model's batched integrator [s] "
-                             "(default 2.5e-4; larger is faster and coarser)")
+                             "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
+                             "is faster and coarser)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -94,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     settings: dict[str, object] = {}
     config = SweepConfig(model=args.model, strikes=args.strikes, seed=args.seed,
                          paper_dt_s=args.paper_dt, variation=parse_variation(args.variation),
-                         common_strikes=args.common_strikes)
+                         common_strikes=not args.independent_strikes)
     if args.campaign is not None:
         from pipeline.manifest import load_manifest
 

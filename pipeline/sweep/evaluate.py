@@ -129,7 +129,7 @@ class SweepConfig:
     variation: StrikeVariation = field(default_factory=StrikeVariation)
     thresholds: SegmentThresholds = field(default_factory=SegmentThresholds)
     campaign: str = "sweep"
-    paper_dt_s: float = 2.5e-4
+    paper_dt_s: float = 1e-3
     sample_rate_hz: float = 1000.0
     common_strikes: bool = False
     """Every candidate sees the same strike draws (``candidate_seed(common=True)``)."""
