@@ -4,19 +4,16 @@ Layout::
 
     DIR/source=<source>/campaign=<campaign>/profile=<profile>/eta=<eta>/<key>.parquet
 
-Writes go to a hidden temporary file in the same folder (``.<key>.<random>.partial``), are
-fsync'ed, renamed into place, and the folder is fsync'ed, so a reader (or a process killed at any
-point) never sees a partial ``.parquet`` file. Files are keyed by content (:func:`content_key`):
+Writes go through :mod:`pipeline.atomic` (a hidden temporary file in the same folder, fsync'ed,
+renamed into place, the folder fsync'ed), so a reader (or a process killed at any point) never
+sees a partial ``.parquet`` file. Files are keyed by content (:func:`content_key`):
 writing a key that is already there adds nothing, so re-running is safe. Page checksums are
 written, and verified on every read.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
 import re
-import secrets
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +21,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.atomic import atomic_write, remove_stale_partials
 from pipeline.errors import DatasetError
 from pipeline.schema import META_KEY, LogMeta, validate_table, with_meta
 from twin.signals import Signals
@@ -40,7 +38,6 @@ __all__ = [
 ]
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-PARTIAL_SUFFIX = ".partial"
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -84,14 +81,6 @@ def find_key(dataset: Path, key: str) -> Path | None:
     return None
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def write_log(dataset: Path, meta: LogMeta, table: pa.Table) -> tuple[Path, bool]:
     """Write one log atomically; return ``(path, written)``.
 
@@ -104,37 +93,9 @@ def write_log(dataset: Path, meta: LogMeta, table: pa.Table) -> tuple[Path, bool
     table = with_meta(table, meta)
     validate_table(table, where=f"log {meta.log!r}")
     final = log_path(dataset, meta)
-    folder = final.parent
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".{final.stem}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}"
-    try:
-        with open(tmp, "wb") as handle:
-            pq.write_table(
-                table,
-                handle,
-                compression="zstd",
-                write_page_checksum=True,
-                write_statistics=True,
-            )
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, final)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-    _fsync_dir(folder)
+    atomic_write(final, lambda handle: pq.write_table(
+        table, handle, compression="zstd", write_page_checksum=True, write_statistics=True))
     return final, True
-
-
-def remove_stale_partials(dataset: Path) -> int:
-    """Delete temporary files a killed writer left behind; return how many."""
-    count = 0
-    for path in Path(dataset).rglob(f".*{PARTIAL_SUFFIX}"):
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
-            count += 1
-    return count
 
 
 def read_log(path: Path) -> LogRecord:

@@ -12,9 +12,6 @@ where one condition is drawn, the source is the colour.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import secrets
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +23,8 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+
+from pipeline.atomic import atomic_output
 
 __all__ = [
     "PROFILE_LABELS",
@@ -140,22 +139,6 @@ def _new_figure(nrows: int, ncols: int, *, width_in: float, height_in: float,
     if fixed:
         fig.subplots_adjust(left=0.12, right=0.97, top=0.93, bottom=0.08, hspace=0.12)
     return fig, [ax for row in axes for ax in row]
-
-
-@contextlib.contextmanager
-def atomic_output(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it onto ``path`` (atomic on
-    one file system), on failure delete it, so a reader never sees a partial file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.partial"
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
 
 
 def _save(fig: Figure, path: Path) -> Path:

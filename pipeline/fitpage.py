@@ -21,7 +21,7 @@ import numpy.typing as npt
 from matplotlib.figure import Figure
 
 from pipeline import __version__
-from pipeline.figures import atomic_output
+from pipeline.atomic import atomic_output
 
 __all__ = ["write_fit_page"]
 

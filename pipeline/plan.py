@@ -22,9 +22,9 @@ from pathlib import Path
 import pandas as pd
 
 from pipeline import __version__, metrics
+from pipeline.atomic import atomic_output
 from pipeline.dataset import read_logs
 from pipeline.errors import PipelineError, ReportError
-from pipeline.figures import atomic_output
 
 __all__ = ["configure", "plan_constants", "render_plan", "run", "write_plan"]
 

@@ -19,10 +19,7 @@ fsync'ed, renamed into place, then the folder fsync'ed; a killed writer leaves a
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import secrets
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +28,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.atomic import atomic_write, remove_stale_partials
 from pipeline.errors import DatasetError
 from pipeline.schema import content_key
 from pipeline.sweep.evaluate import RESULT_SCHEMA
@@ -46,7 +44,6 @@ __all__ = [
     "write_json",
 ]
 
-PARTIAL_SUFFIX = ".partial"
 
 
 def chunk_key(fingerprint: dict[str, Any], candidates: Sequence[Candidate]) -> str:
@@ -70,37 +67,12 @@ def done_keys(out: Path) -> set[str]:
     return {p.stem.removeprefix("chunk-") for p in folder.glob("chunk-*.parquet")}
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _atomic(final: Path, write: Any) -> None:
-    folder = final.parent
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".{final.name}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}"
-    try:
-        with open(tmp, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, final)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-    _fsync_dir(folder)
-
-
 def write_chunk(out: Path, key: str, table: pa.Table) -> Path:
     """Write one chunk's rows atomically (schema checked first); return its path."""
     if not table.schema.equals(RESULT_SCHEMA, check_metadata=False):
         raise DatasetError(f"chunk {key}: rows do not match the sweep result schema")
     final = chunk_path(out, key)
-    _atomic(final, lambda handle: pq.write_table(
+    atomic_write(final, lambda handle: pq.write_table(
         table, handle, compression="zstd", write_page_checksum=True))
     return final
 
@@ -108,17 +80,12 @@ def write_chunk(out: Path, key: str, table: pa.Table) -> Path:
 def write_json(path: Path, document: Any) -> None:
     """Write a JSON document atomically (sorted keys, indented)."""
     text = json.dumps(document, indent=2, sort_keys=True, default=str) + "\n"
-    _atomic(Path(path), lambda handle: handle.write(text.encode()))
+    atomic_write(Path(path), lambda handle: handle.write(text.encode()))
 
 
 def remove_partials(out: Path) -> int:
     """Delete temporary files a killed run left in ``out``; return how many."""
-    count = 0
-    for path in Path(out).rglob(f".*{PARTIAL_SUFFIX}"):
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
-            count += 1
-    return count
+    return remove_stale_partials(out)
 
 
 def read_chunks(out: Path, keys: Iterable[str]) -> pd.DataFrame:

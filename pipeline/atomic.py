@@ -1,0 +1,67 @@
+"""Atomic file output: what every writer of the pipeline uses, so no reader sees a partial file.
+
+A file is written to a hidden temporary name beside its destination
+(``.<name>.<random>.partial``), flushed to disk, renamed onto the destination (atomic on one file
+system) and the folder is flushed too, so the rename survives a power cut. On any failure,
+``KeyboardInterrupt`` included, the temporary file is deleted; a process killed outright leaves
+at most a ``.partial`` file, which :func:`remove_stale_partials` clears and every reader ignores.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+__all__ = ["PARTIAL_SUFFIX", "atomic_output", "atomic_write", "remove_stale_partials"]
+
+PARTIAL_SUFFIX = ".partial"
+
+
+def _fsync_path(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_output(path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` to write to; on success it becomes ``path``.
+
+    The caller writes the temporary file by any means (``savefig``, ``to_parquet``, …); it is
+    then fsync'ed, renamed onto ``path`` and the folder fsync'ed. On failure it is deleted.
+    """
+    path = Path(path)
+    folder = path.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".{path.name}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}"
+    try:
+        yield tmp
+        _fsync_path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+    _fsync_path(folder)
+
+
+def atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
+    """Atomically write ``path`` with ``write(handle)`` on a binary file handle."""
+    with atomic_output(path) as tmp, open(tmp, "wb") as handle:
+        write(handle)
+
+
+def remove_stale_partials(folder: Path) -> int:
+    """Delete the temporary files killed writers left below ``folder``; return how many."""
+    count = 0
+    for path in Path(folder).rglob(f".*{PARTIAL_SUFFIX}"):
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+            count += 1
+    return count
