@@ -14,7 +14,8 @@ Per step (fixed ``dt_s``, semi-implicit Euler as Bullet's Featherstone integrato
 5. ``stepSimulation``.
 
 rig.md's pitfalls, handled in :func:`connect_rig`: DIRECT client of its own per run (disconnected
-in ``finally``, so runs can go in a process pool); ``URDF_USE_INERTIA_FROM_FILE``; the default
+in ``finally``, so runs can go in a process pool), or, with ``PyBulletTwin(reuse=True)``, one of
+this process's cached rigs (:func:`shared_rig`, below); ``URDF_USE_INERTIA_FROM_FILE``; the default
 velocity motors disabled (``VELOCITY_CONTROL`` with force 0); linear/angular damping set to 0
 with ``changeDynamics`` (which also lifts the joint-speed cap far above the rig's and
 disables sleeping, so a robot at rest still feels the first torque); no collision shapes in the
@@ -38,6 +39,18 @@ previous step's net torque over ``Jr``/``Je``), records that velocity, and start
 half a step early (``v_{−½} = v_0 − (h/2)·a_0``). The scheme is then second order: at 1 ms the peak
 force is within 0.01 % of the ODE's and the free motion within 1e-4 rad.
 
+Rig reuse. Connecting a client and loading the URDF costs as much as half a second of
+stepping, which dominates many short runs (identification replays every log at every
+evaluation). :func:`shared_rig` keeps, per process, the connected rigs keyed by
+``(URDF text, dt, pinion radius)`` — everything :func:`connect_rig` builds from ``params``; the
+controller, friction and contact values are not in the rig, they are read by the step loop —
+and :func:`reset_rig` puts a reused rig back where a new one starts: every joint at rest at 0,
+no torque pending. The run's own start (``set_state``, the θ0 latch and the half-step kick, all
+in the step loop) then follows exactly as on a new client; the URDF has no collision shapes and
+sleeping is disabled, so Bullet keeps no other state between steps. A test checks that runs on a
+reused rig are bitwise identical to runs on new clients. The cache is per process (a forked
+worker starts its own) and is released at exit (:func:`release_rigs`).
+
 Default time step ``DEFAULT_DT_S`` = 1 ms, one step per 1 kHz sample: halving it moves the
 peak force by ≈ 0.01 % (the convergence test asks < 1 %), and it is the largest step that still
 samples at the logs' 1 kHz.
@@ -45,8 +58,11 @@ samples at the logs' 1 kHz.
 
 from __future__ import annotations
 
+import atexit
 import math
+import os
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,7 +86,10 @@ __all__ = [
     "PyBulletTwin",
     "RigHandle",
     "connect_rig",
+    "release_rigs",
     "render_frame",
+    "reset_rig",
+    "shared_rig",
     "simulate_twin",
 ]
 
@@ -154,6 +173,76 @@ def _load(path: Path, client: int) -> int:
     return int(body)
 
 
+SHARED_RIGS_MAX = 4
+"""How many rigs :func:`shared_rig` keeps connected per process (least recently used go)."""
+
+_SHARED: OrderedDict[tuple[str, float, float], RigHandle] = OrderedDict()
+_SHARED_PID: list[int] = [os.getpid()]
+
+
+def shared_rig(params: RigParams | None = None, *, dt_s: float = DEFAULT_DT_S) -> RigHandle:
+    """This process's connected rig for ``params`` and ``dt_s``, reset (:func:`reset_rig`).
+
+    Made by :func:`connect_rig` on first use and kept (see "Rig reuse" in the module
+    docstring); the caller must not disconnect it (:func:`release_rigs` does). A forked child
+    does not use its parent's clients: it starts a cache of its own.
+    """
+    params = params or RigParams()
+    if _SHARED_PID[0] != os.getpid():  # forked: the handles are the parent's
+        _SHARED.clear()
+        _SHARED_PID[0] = os.getpid()
+    key = (rig_urdf(params), float(dt_s), float(params.pinion_radius_m))
+    rig = _SHARED.get(key)
+    if rig is not None and not pybullet.isConnected(physicsClientId=rig.client):
+        del _SHARED[key]
+        rig = None
+    if rig is None:
+        rig = connect_rig(params, dt_s=dt_s)
+        _SHARED[key] = rig
+        while len(_SHARED) > SHARED_RIGS_MAX:
+            _, old = _SHARED.popitem(last=False)
+            old.disconnect()
+    else:
+        _SHARED.move_to_end(key)
+    reset_rig(rig)
+    return rig
+
+
+def _drop_shared(rig: RigHandle) -> None:
+    """Forget (and disconnect) a shared rig whose run failed half-way."""
+    for key, held in list(_SHARED.items()):
+        if held is rig:
+            del _SHARED[key]
+    if pybullet.isConnected(physicsClientId=rig.client):
+        rig.disconnect()
+
+
+def release_rigs() -> None:
+    """Disconnect every rig :func:`shared_rig` holds in this process (also run at exit)."""
+    if _SHARED_PID[0] == os.getpid():
+        for rig in _SHARED.values():
+            if pybullet.isConnected(physicsClientId=rig.client):
+                rig.disconnect()
+    _SHARED.clear()
+    _SHARED_PID[0] = os.getpid()
+
+
+atexit.register(release_rigs)
+
+
+def reset_rig(rig: RigHandle) -> None:
+    """Put a used rig back where :func:`connect_rig` leaves a new one: every joint at rest at
+    0, no torque pending on the controlled joints."""
+    n = pybullet.getNumJoints(rig.body, physicsClientId=rig.client)
+    movable = [j for j in range(n) if pybullet.getJointInfo(
+        rig.body, j, physicsClientId=rig.client)[2] != pybullet.JOINT_FIXED]
+    pybullet.resetJointStatesMultiDof(rig.body, movable, [[0.0]] * len(movable),
+                                      [[0.0]] * len(movable), physicsClientId=rig.client)
+    pybullet.setJointMotorControlArray(rig.body, list(_CONTROLLED), pybullet.TORQUE_CONTROL,
+                                       forces=[0.0] * len(_CONTROLLED),
+                                       physicsClientId=rig.client)
+
+
 def set_state(rig: RigHandle, r_m: float, theta_r: float, omega_r: float,
               theta_e: float, omega_e: float) -> None:
     """Put both pinions and their racks at ``(θ, θ̇)`` and ``(r·θ, r·θ̇)``."""
@@ -182,12 +271,17 @@ class PyBulletTwin:
     ``dt_s`` is the fixed step; the sample period must be a whole number of steps. Frames for a
     video: pass ``on_frame`` (called with ``(t_s, rgb)``) and ``frame_rate_hz``; rendering
     happens only on those sample steps, never in the plain step loop.
+
+    ``reuse=True`` runs on this process's cached rig for the run's URDF and step
+    (:func:`shared_rig`, reset before each run) instead of a new client per run: the same
+    signals, bit for bit, without the client's set-up cost.
     """
 
     name = "twin"
 
-    def __init__(self, *, dt_s: float = DEFAULT_DT_S) -> None:
+    def __init__(self, *, dt_s: float = DEFAULT_DT_S, reuse: bool = False) -> None:
         self.dt_s = dt_s
+        self.reuse = reuse
         self.last_loop_wall_s: float | None = None
         """Wall time of the last run's step loop [s] (for the benchmark; kept out of
         ``Signals.info`` so that identical runs give identical metadata)."""
@@ -225,7 +319,8 @@ class PyBulletTwin:
         frame_every = 0
         if on_frame is not None:
             frame_every = max(1, round(sample_rate_hz / frame_rate_hz))
-        rig = connect_rig(params, dt_s=dt)
+        rig = shared_rig(params, dt_s=dt) if self.reuse else connect_rig(params, dt_s=dt)
+        failed = True
         try:
             started = time.perf_counter()
             cols = _step_loop(rig, params, profile, len(t), stride,
@@ -233,8 +328,12 @@ class PyBulletTwin:
                               initial_state(params, prescribed, initial), prescribed,
                               on_frame, frame_every, frame_size)
             self.last_loop_wall_s = time.perf_counter() - started
+            failed = False
         finally:
-            rig.disconnect()
+            if not self.reuse:
+                rig.disconnect()
+            elif failed:
+                _drop_shared(rig)
         return Signals(
             t_s=t, theta_r_rad=cols[0], omega_r_rad_s=cols[1], theta_e_rad=cols[2],
             omega_e_rad_s=cols[3], force_n=cols[4], tau_r_nm=cols[5], damping_nms_per_rad=cols[6],

@@ -115,7 +115,9 @@ def test_replay_follows_the_recorded_plate() -> None:
     assert np.max(np.abs(tw.theta_r_rad - ode.theta_r_rad)) < 1e-3
 
 
-def test_frames_and_disconnect(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.fixture
+def connects(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """Every rig :func:`twin.pybullet_twin.connect_rig` connects during the test."""
     handles: list[Any] = []
     real = pbt.connect_rig
 
@@ -124,6 +126,11 @@ def test_frames_and_disconnect(monkeypatch: pytest.MonkeyPatch) -> None:
         return handles[-1]
 
     monkeypatch.setattr(pbt, "connect_rig", spy)
+    return handles
+
+
+def test_frames_and_disconnect(connects: list[Any]) -> None:
+    handles = connects
     frames: list[tuple[float, np.ndarray]] = []
     simulate_twin(PARAMS, Constant(c_nms_per_rad=1.0), duration_s=0.2,
                   on_frame=lambda t, rgb: frames.append((t, rgb)), frame_rate_hz=10.0,
@@ -145,3 +152,37 @@ def test_step_must_divide_the_sample_period() -> None:
         PyBulletTwin(dt_s=3e-4)(PARAMS, Constant(c_nms_per_rad=1.0), duration_s=0.1)
     with pytest.raises(ParameterError, match="dt_s"):
         PyBulletTwin(dt_s=-1.0)(PARAMS, Constant(c_nms_per_rad=1.0), duration_s=0.1)
+
+
+def test_reused_rig_runs_are_bitwise_identical_to_new_clients(connects: list[Any]) -> None:
+    """Runs on a reused rig (``reuse=True``), one after another with different gains, profiles,
+    strike variation and a replay, give exactly the signals of runs on new clients."""
+    stiff = RigParams(kr_nm_per_rad=9.5, cir_nms_per_rad=0.6, contact_stiffness_n_per_m=2600.0)
+    free = simulate_physical(PARAMS, Constant(c_nms_per_rad=1.0), duration_s=0.6)
+    motion = PrescribedMotion(t_s=free.t_s, theta_e_rad=free.theta_e_rad,
+                              omega_e_rad_s=free.omega_e_rad_s)
+    runs: list[tuple[RigParams, Hyperbolic | Constant, dict[str, Any]]] = [
+        (PARAMS, Hyperbolic(eta=1.0), {"duration_s": 1.2, "variation": StrikeVariation(
+            contact_stiffness_rel_std=0.05, friction_rel_std=0.1, contact_offset_std_rad=0.02,
+            seed=3)}),
+        (stiff, Constant(c_nms_per_rad=1.0), {"duration_s": 0.6, "prescribed": motion,
+                                               "initial": (0.01, -0.2, 4.0, 1.0)}),
+        (stiff, Hyperbolic(eta=1.5), {"duration_s": 1.2}),
+    ]
+    fresh = [PyBulletTwin()(p, prof, **kw) for p, prof, kw in runs]
+    assert len(connects) == len(runs)
+    pbt.release_rigs()
+    reused_twin = PyBulletTwin(reuse=True)
+    try:
+        for _ in range(2):  # the second round starts each run from a used rig
+            for (p, prof, kw), want in zip(runs, fresh, strict=True):
+                got = reused_twin(p, prof, **kw)
+                for name, column in want.columns().items():
+                    assert np.array_equal(getattr(got, name), column), name
+                assert got.info == want.info
+        assert len(connects) == len(runs) + 1  # one URDF, one step: one client, six runs
+        shared = connects[-1].client
+        assert pybullet.getConnectionInfo(physicsClientId=shared)["isConnected"]
+    finally:
+        pbt.release_rigs()
+    assert pybullet.getConnectionInfo(physicsClientId=shared)["isConnected"] == 0
