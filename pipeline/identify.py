@@ -411,12 +411,18 @@ class _LogTask:
 
 _TASKS: dict[int, _LogTask] = {}
 _MODEL: list[str] = ["twin"]
+_SIMULATOR: list[Any] = [None]
 
 
 def _init_worker(tasks: dict[int, _LogTask], model: str) -> None:
     _TASKS.clear()
     _TASKS.update(tasks)
     _MODEL[0] = model
+    _SIMULATOR[0] = None
+    if model == "twin":  # one PyBullet rig per worker, reset for every replay
+        from twin.pybullet_twin import PyBulletTwin
+
+        _SIMULATOR[0] = PyBulletTwin(reuse=True)
 
 
 def _simulate_log(job: tuple[int, tuple[tuple[str, float], ...]]) -> FloatArray:
@@ -436,7 +442,7 @@ def _simulate_log(job: tuple[int, tuple[tuple[str, float], ...]]) -> FloatArray:
                         delay_s=given.get("load_cell_delay_s", task.delay_s),
                         offset_n=task.offset_n, shift_rad=given.get(_EPS_SHIFT, 0.0),
                         start=start, stop=stop, model=_MODEL[0],
-                        sample_rate_hz=task.sample_rate_hz)
+                        sample_rate_hz=task.sample_rate_hz, simulator=_SIMULATOR[0])
     out = np.full((3, stop), np.nan)  # before the first window: not simulated
     n = stop - start
     out[:, start:] = np.vstack([sig.theta_r_rad[:n], sig.omega_r_rad_s[:n], sig.force_n[:n]])

@@ -115,6 +115,7 @@ def replay_run(
     stop: int | None = None,
     model: str = "twin",
     sample_rate_hz: float = 1000.0,
+    simulator: Any = None,
     **frames: Any,
 ) -> tuple[Signals, list[float]]:
     """One twin run over the log's samples ``start:stop`` driven by the aligned plate motion.
@@ -122,6 +123,8 @@ def replay_run(
     Returns the run (time from the span's start) and each window's ε (plus ``shift_rad``,
     used for the identification's sensitivity to ε). The robot starts from the log's state at
     ``start``. ``frames`` go to the twin (``on_frame``, ``frame_rate_hz``, ``frame_size``).
+    ``simulator`` runs it instead of a new ``twin.get_simulator(model)`` (identification passes
+    a ``PyBulletTwin(reuse=True)``).
     """
     import twin
 
@@ -129,7 +132,7 @@ def replay_run(
                for w in windows]
     motion = prescribed_motion(signals, windows, offsets, start=start, stop=stop)
     # the Simulator protocol has no ``initial``; the twin and the physical ODE both take it
-    sim: Any = twin.get_simulator(model)
+    sim: Any = twin.get_simulator(model) if simulator is None else simulator
     kwargs: dict[str, Any] = dict(frames)
     if model == "twin":
         kwargs["dt_s"] = twin_step(sample_rate_hz)
