@@ -2,9 +2,10 @@
 
 1. **ingest** ``data/campaign/campaign.toml`` (found beside the package in a checkout, or given
    with ``--campaign``) into ``OUT/dataset-hardware``;
-2. **identify** the twin's ``kr``, ``cir``, ``cie`` and the contact's stiffness and damping
-   (``--params``; the shipped campaign's contact differs from its nominal values, so fitting
-   only the three gains would bend them to make up for it) → ``OUT/identify``;
+2. **identify** the twin's ``kr``, ``cir``, ``cie`` (``--params``) with ``rigtwin identify``'s
+   defaults, which fit the contact's stiffness and damping too, as nuisance parameters (the
+   shipped campaign's contact differs from its nominal values; held there, it would bend the
+   three gains) → ``OUT/identify``;
 3. **twin runs** with the identified parameters for the same conditions
    (``pipeline.runs.run_conditions``; the controller's friction feed-forward stays the
    campaign's nominal ``cie``, as on the rig) → ``OUT/dataset-twin``;
@@ -28,7 +29,8 @@ from pipeline.errors import PipelineError
 
 __all__ = ["DemoResult", "configure", "demo", "find_campaign", "run"]
 
-DEMO_PARAMS = "kr,cir,cie,kc,dc"
+DEMO_PARAMS = "kr,cir,cie"
+"""``rigtwin identify``'s default ``--params`` (its default ``--nuisance kc,dc`` comes with it)."""
 
 
 class DemoError(PipelineError):
@@ -93,10 +95,11 @@ def demo(
                    progress=progress)
     status = "converged" if fit.converged else "NOT converged"
     print(f"demo: identification {status} in {fit.seconds:.1f} s", flush=True)
-    for key, entry in fit.parameters.items():
+    for key, entry in fit.entries().items():
         ci = entry["ci95"]
         interval = f"[{ci[0]:.4g}, {ci[1]:.4g}]" if ci else "not identifiable"
-        print(f"  {key:28s} {entry['initial']:>9.4g} → {entry['value']:<9.4g} 95 % CI "
+        role = " (nuisance)" if key in fit.nuisance else ""
+        print(f"  {key + role:40s} {entry['initial']:>9.4g} → {entry['value']:<9.4g} 95 % CI "
               f"{interval}", flush=True)
 
     identified = replace(identified_params(fit),
@@ -158,7 +161,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--campaign", type=Path, default=None, metavar="MANIFEST",
                         help="another campaign.toml (default: the shipped data/campaign)")
     parser.add_argument("--params", default=DEMO_PARAMS,
-                        help=f"parameters to identify (default {DEMO_PARAMS})")
+                        help=f"parameters to identify (default {DEMO_PARAMS}; the contact's "
+                             "kc, dc are fitted too, as rigtwin identify's nuisance parameters)")
     parser.add_argument("--workers", type=int, default=2,
                         help="processes for identification and twin runs (default 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")

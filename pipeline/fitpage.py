@@ -37,7 +37,7 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def _trace_figure(result: Any, path: Path) -> Path:
-    specs = result.problem.specs
+    specs = result.problem.fitted
     fig = Figure(figsize=(8.0, 5.5), dpi=DPI, layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ev = [t.evaluation for t in result.trace]
@@ -197,9 +197,9 @@ figcaption{font-size:13px;color:#555}code{background:#f5f5f5;padding:1px 3px}
 """
 
 
-def _parameter_rows(result: Any) -> list[list[str]]:
+def _parameter_rows(result: Any, entries: dict[str, Any] | None = None) -> list[list[str]]:
     rows = []
-    for key, e in result.parameters.items():
+    for key, e in (result.parameters if entries is None else entries).items():
         ci = e["ci95"]
         change = (100.0 * (e["value"] - e["initial"]) / e["initial"]
                   if abs(e["initial"]) > 1e-12 else math.nan)
@@ -274,6 +274,14 @@ def write_fit_page(result: Any, out: Path) -> Path:
     parts.append("<h2>Parameters</h2>")
     parts.append(_table(["parameter", "unit", "initial", "identified", "change", "95 % CI",
                          "s.e. (JᵀJ)", "s.e. (cluster)"], _parameter_rows(result)))
+    if result.nuisance:
+        parts.append("<h3>Nuisance parameters</h3><p>Fitted with the parameters above (one "
+                     "Jacobian: the intervals above account for them) and reported apart "
+                     "(<code>--nuisance</code>; <code>--nuisance none</code> holds them at their "
+                     "nominal values).</p>")
+        parts.append(_table(["parameter", "unit", "initial", "identified", "change", "95 % CI",
+                             "s.e. (JᵀJ)", "s.e. (cluster)"],
+                            _parameter_rows(result, result.nuisance)))
     parts.append("<p>Intervals: the wider of the classical <code>s²(JᵀJ)⁻¹</code> and the "
                  "cluster-robust (one cluster per collision) estimate at the optimum. A parameter "
                  "is flagged not identifiable, with no interval, when its Jacobian column "

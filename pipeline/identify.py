@@ -3,6 +3,15 @@
 Bounded nonlinear least squares (scipy's trust-region-reflective ``least_squares``) jointly over
 every hardware collision of a dataset, from the campaign's nominal values (``meta.params``).
 
+Nuisance parameters (``--nuisance``, default ``kc,dc``, the contact law's stiffness and
+damping): fitted with the requested ``--params`` and reported apart, under ``"nuisance"`` in
+identification.json (same entries: value, ci95, initial, identifiable). The robot's θr and F
+around an impact depend on the contact as much as on ``kr`` and ``cir``; a contact held at
+nominal values that the plant does not have biases the requested parameters and makes their
+intervals confidently wrong (the shipped campaign: kr 6.9 [6.8, 6.9] against a true 8.64).
+Fitted, they are columns of the same Jacobian, so the requested parameters' intervals include
+their uncertainty. ``--nuisance none`` holds them at nominal.
+
 What one evaluation simulates, and why (rig.md, Model 2):
 
 - **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): per log, one PyBullet twin
@@ -43,8 +52,11 @@ flagged ``"identifiable": false`` with no interval, held at its initial value, a
 are refitted without it. Held-out collisions (``--holdout``, a seeded split per log) validate
 the fit: NRMSE of θr, θ̇r, θe and F, and the peak-force error, before and after.
 
-Speed: the default fit of the shipped campaign (12 logs, 132 collisions) takes about 20
-evaluations, each a twin replay of every log; the replays are the whole cost.
+Speed: the default fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and the
+nuisance kc, dc) takes about 10 evaluations and 8 Jacobians, about 500 twin replays of a log
+(four robot-side columns per Jacobian); the replays are the whole cost. Each worker replays on
+one reused PyBullet rig (``PyBulletTwin(reuse=True)``: bitwise the same runs without a new
+client and URDF load per replay).
 """
 
 from __future__ import annotations
@@ -88,6 +100,7 @@ from twin.params import RigParams
 from twin.signals import Signals
 
 __all__ = [
+    "DEFAULT_NUISANCE",
     "DEFAULT_PARAMS",
     "PARAMETERS",
     "FitResult",
@@ -100,6 +113,7 @@ __all__ = [
     "environment_response",
     "fit",
     "identify",
+    "parse_nuisance",
     "parse_params",
     "run",
     "write_outputs",
@@ -157,9 +171,16 @@ PARAMETERS: Mapping[str, ParamSpec] = {
 """Every parameter ``--params`` accepts, by short name (the ``key`` is accepted too)."""
 
 DEFAULT_PARAMS: tuple[str, ...] = ("kr", "cir", "cie")
+DEFAULT_NUISANCE: tuple[str, ...] = ("kc", "dc")
+"""Fitted alongside ``--params`` by default, reported apart (``"nuisance"``): the contact law's
+stiffness and damping. A plant whose contact differs from the nominal one makes the twin's
+peak forces wrong whatever ``kr``/``cir`` are; held at nominal, the fit bends ``kr`` and ``cir``
+to make up for it and reports them with confident, wrong intervals (the shipped campaign's
+contact is 25 % stiffer: kr 20 % low). Fitted, they take up that difference, and the
+intervals of the requested parameters account for them (one Jacobian)."""
 
 
-def parse_params(text: str | Sequence[str]) -> tuple[ParamSpec, ...]:
+def parse_params(text: str | Sequence[str], *, flag: str = "--params") -> tuple[ParamSpec, ...]:
     """``"kr,cir,cie"`` (short names or keys) → the specs, in the order given, no duplicates."""
     names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text)]
     by_key = {spec.key: spec for spec in PARAMETERS.values()}
@@ -170,12 +191,24 @@ def parse_params(text: str | Sequence[str]) -> tuple[ParamSpec, ...]:
         spec = PARAMETERS.get(name) or by_key.get(name)
         if spec is None:
             known = ", ".join(f"{s.short} ({s.key})" for s in PARAMETERS.values())
-            raise IdentifyError(f"--params: unknown parameter {name!r}; known: {known}")
+            raise IdentifyError(f"{flag}: unknown parameter {name!r}; known: {known}")
         if spec not in out:
             out.append(spec)
     if not out:
-        raise IdentifyError("--params: no parameter given; e.g. --params kr,cir,cie")
+        raise IdentifyError(f"{flag}: no parameter given; e.g. {flag} "
+                            + ("kr,cir,cie" if flag == "--params" else "kc,dc (or none)"))
     return tuple(out)
+
+
+def parse_nuisance(text: str | Sequence[str],
+                   params: Sequence[ParamSpec] = ()) -> tuple[ParamSpec, ...]:
+    """``--nuisance``: ``"kc,dc"`` → the specs, ``"none"`` (or empty) → none; a parameter
+    already in ``params`` is left out (it is requested, so reported as such)."""
+    names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text)]
+    names = [n for n in names if n]
+    if not names or [n.lower() for n in names] == ["none"]:
+        return ()
+    return tuple(s for s in parse_params(names, flag="--nuisance") if s not in params)
 
 
 # ---------------------------------------------------------------- the environment's linear model
@@ -284,10 +317,16 @@ class Problem:
     logs: tuple[LogData, ...]
     specs: tuple[ParamSpec, ...]
     initial: Mapping[str, float]
+    nuisance: tuple[ParamSpec, ...] = ()
     model: str = "twin"
     dataset: str = ""
     holdout: float = 0.0
     seed: int = 0
+
+    @property
+    def fitted(self) -> tuple[ParamSpec, ...]:
+        """Every parameter the solver moves: the requested ones, then the nuisance ones."""
+        return self.specs + self.nuisance
 
     @property
     def n_train(self) -> int:
@@ -318,6 +357,7 @@ def build_problem(
     records: Sequence[LogRecord],
     *,
     specs: Sequence[ParamSpec] = (),
+    nuisance: Sequence[ParamSpec] | None = None,
     holdout: float = 0.2,
     seed: int = 0,
     model: str = "twin",
@@ -328,9 +368,12 @@ def build_problem(
 
     ``logs`` keeps only those logs (manifest ``path`` or content key). ``holdout`` of each log's
     collisions (rounded, at least one training collision per log) is held out by a seeded
-    shuffle.
+    shuffle. ``nuisance`` (default :data:`DEFAULT_NUISANCE`; ``()`` for none) are fitted too
+    and reported apart; any of them in ``specs`` counts as requested.
     """
     specs = tuple(specs) or parse_params(",".join(DEFAULT_PARAMS))
+    nuisance = tuple(s for s in (parse_nuisance(",".join(DEFAULT_NUISANCE)) if nuisance is None
+                                 else nuisance) if s not in specs)
     if not 0.0 <= holdout < 1.0:
         raise IdentifyError(f"--holdout {holdout}: must be in [0, 1)")
     hardware = [r for r in records if r.meta.source == "hardware"]
@@ -375,7 +418,7 @@ def build_problem(
                             "identification needs at least one collision window")
     base = out[0]
     initial: dict[str, float] = {}
-    for spec in specs:
+    for spec in specs + nuisance:
         if spec.rig:
             initial[spec.key] = float(getattr(base.params, spec.key))
         elif spec.short == "delay":
@@ -384,8 +427,8 @@ def build_problem(
             initial[spec.key] = float(np.median([log.force_offset_n for log in out]))
         else:
             initial[spec.key] = 1.0
-    return Problem(logs=tuple(out), specs=specs, initial=initial, model=model,
-                   dataset=dataset, holdout=holdout, seed=seed)
+    return Problem(logs=tuple(out), specs=specs, nuisance=nuisance, initial=initial,
+                   model=model, dataset=dataset, holdout=holdout, seed=seed)
 
 
 # ---------------------------------------------------------------- twin window evaluation
@@ -472,7 +515,7 @@ class _Evaluator:
     which: str = "train"
 
     def __post_init__(self) -> None:
-        self.scales = np.array([self._scale(s) for s in self.problem.specs])
+        self.scales = np.array([self._scale(s) for s in self.problem.fitted])
 
     def _scale(self, spec: ParamSpec) -> float:
         value = abs(self.problem.initial[spec.key])
@@ -481,23 +524,23 @@ class _Evaluator:
     # x (scaled) ↔ values
     def values(self, x: FloatArray) -> dict[str, float]:
         vals = dict(self.problem.initial)
-        for spec, xi, s in zip(self.problem.specs, x, self.scales, strict=True):
+        for spec, xi, s in zip(self.problem.fitted, x, self.scales, strict=True):
             vals[spec.key] = float(xi * s)
         return vals
 
     def x_of(self, values: Mapping[str, float]) -> FloatArray:
-        return np.array([values[s.key] / sc for s, sc in zip(self.problem.specs, self.scales,
+        return np.array([values[s.key] / sc for s, sc in zip(self.problem.fitted, self.scales,
                                                                strict=True)])
 
     def bounds(self) -> tuple[FloatArray, FloatArray]:
-        lo = np.array([s.lower for s in self.problem.specs]) / self.scales
-        hi = np.array([s.upper for s in self.problem.specs]) / self.scales
+        lo = np.array([s.lower for s in self.problem.fitted]) / self.scales
+        hi = np.array([s.upper for s in self.problem.fitted]) / self.scales
         return lo, hi
 
     # robot side
     def _robot_values(self, vals: Mapping[str, float]) -> tuple[tuple[str, float], ...]:
         out = tuple((k, float(vals[k])) for k in _ROBOT_KEYS if k in vals and any(
-            s.key == k for s in self.problem.specs))
+            s.key == k for s in self.problem.fitted))
         if _EPS_SHIFT in vals:
             out += ((_EPS_SHIFT, float(vals[_EPS_SHIFT])),)
         return out
@@ -523,7 +566,7 @@ class _Evaluator:
         for job, res in zip(jobs, results, strict=True):
             self.cache[job] = res
             self.twin_runs += 1
-        limit = 2 * len(self.problem.logs) * (len(self.problem.specs) + 2)
+        limit = 2 * len(self.problem.logs) * (len(self.problem.fitted) + 2)
         pinned = self._robot_values(self.problem.initial)  # the "before" of the fit page
         for key in list(self.cache):
             if len(self.cache) <= limit:
@@ -670,6 +713,12 @@ class FitResult:
     workers: int
     twin_runs: int
     evaluator: Any = None
+    nuisance: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """The nuisance parameters' entries (same shape as ``parameters``)."""
+
+    def entries(self) -> dict[str, dict[str, Any]]:
+        """``parameters`` then ``nuisance``: every fitted parameter's entry."""
+        return {**self.parameters, **self.nuisance}
 
     @property
     def warnings(self) -> list[str]:
@@ -678,10 +727,10 @@ class FitResult:
         if not self.converged:
             out.append(f"not converged ({self.message}); the values are the last iterate's")
         train = self.validation.get("training", {}).get("peak_force_error_pct", {})
-        fitted = {s.short for s in self.problem.specs}
+        fitted = {s.short for s in self.problem.fitted}
         if train and abs(train["mean"]) > 5.0:
-            hint = ("the contact may differ from its nominal stiffness/damping: try --params "
-                    "kr,cir,cie,kc,dc" if not {"kc", "dc"} <= fitted else
+            hint = ("the contact may differ from its nominal stiffness/damping: fit it, "
+                    "--nuisance kc,dc (the default)" if not {"kc", "dc"} <= fitted else
                     "the model does not explain the logs' peaks")
             out.append(f"the fitted twin's peak forces are {train['mean']:+.1f} % off the logs' "
                        f"on average, so the fit is biased and its intervals too narrow; {hint}")
@@ -691,6 +740,10 @@ class FitResult:
         p = self.problem
         return {
             "parameters": self.parameters,
+            "nuisance": self.nuisance,
+            "nuisance_note": ("fitted with the parameters (same Jacobian, so the parameters' "
+                              "intervals account for them) and reported apart; --nuisance none "
+                              "holds them at their nominal values"),
             "converged": self.converged,
             "cost": self.cost,
             "initial_cost": self.initial_cost,
@@ -707,7 +760,7 @@ class FitResult:
             "alignment": self.alignment,
             "noise": {log.name: log.noise.as_dict() for log in p.logs},
             "trace": [{"evaluation": t.evaluation, "cost": t.cost,
-                       **{s.key: t.values[s.key] for s in p.specs}} for t in self.trace],
+                       **{s.key: t.values[s.key] for s in p.fitted}} for t in self.trace],
             "model": p.model,
             "model_note": ("robot side: PyBullet twin window runs with the recorded plate motion; "
                            "environment side: Model 2's linear environment equation driven by "
@@ -749,7 +802,7 @@ def _alignment_covariance(
     bread = np.linalg.pinv(Jk.T @ Jk)
     cov = np.zeros((n, n))
     row = 0
-    delay_fitted = any(spec.short == "delay" for spec in ev.problem.specs)
+    delay_fitted = any(spec.short == "delay" for spec in ev.problem.fitted)
     for log in ev.problem.logs:
         nz = log.noise
         dt = 1.0 / log.sample_rate_hz
@@ -777,8 +830,10 @@ def _intervals(
     ev: _Evaluator, x: FloatArray, J: FloatArray, r: FloatArray, groups: FloatArray,
     *, rel_limit: float = 0.5,
 ) -> dict[str, dict[str, Any]]:
-    """95 % intervals from ``J`` (scaled variables) and identifiability flags (module doc)."""
-    specs = ev.problem.specs
+    """95 % intervals from ``J`` (scaled variables) and identifiability flags (module doc),
+    for every fitted parameter (requested and nuisance: one Jacobian, so each interval
+    accounts for the others)."""
+    specs = ev.problem.fitted
     m, n = J.shape
     norms = np.linalg.norm(J, axis=0)
     reasons: dict[int, str] = {}
@@ -983,13 +1038,16 @@ def fit(
         ev = _Evaluator(problem=problem, executor=executor, progress=bar)
         sol, vals, parameters, r = _solve(ev, problem.initial, max_nfev, ftol, xtol)
         nfev, njev = int(sol.nfev), int(sol.njev or 0)
-        flagged = [s for s in problem.specs if not parameters[s.key]["identifiable"]]
-        if flagged and len(flagged) < len(problem.specs) and sol.status > 0:
+        fitted = problem.fitted
+        flagged = [s for s in fitted if not parameters[s.key]["identifiable"]]
+        if flagged and len(flagged) < len(fitted) and sol.status > 0:
             # hold what the data cannot determine at its initial value, refit the rest
-            rest = tuple(s for s in problem.specs if s not in flagged)
-            ev2 = _Evaluator(problem=replace(problem, specs=rest), executor=executor,
-                             progress=bar, cache=ev.cache, trace=ev.trace,
-                             twin_runs=ev.twin_runs)
+            rest = tuple(s for s in fitted if s not in flagged)
+            ev2 = _Evaluator(problem=replace(
+                problem, specs=tuple(s for s in problem.specs if s not in flagged),
+                nuisance=tuple(s for s in problem.nuisance if s not in flagged)),
+                executor=executor, progress=bar, cache=ev.cache, trace=ev.trace,
+                twin_runs=ev.twin_runs)
             start = {**problem.initial, **{s.key: vals[s.key] for s in rest}}
             sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol)
             nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
@@ -998,7 +1056,7 @@ def fit(
                 entry["fitted_value"] = entry["value"]
                 entry["value"] = problem.initial[spec.key]
                 entry["reason"] += "; held at its initial value and the others refitted"
-            parameters = {s.key: second.get(s.key, parameters[s.key]) for s in problem.specs}
+            parameters = {s.key: second.get(s.key, parameters[s.key]) for s in fitted}
             ev = ev2
         validation = _validation(ev, vals)
         validation["training"] = _summary(_collision_scores(ev, vals, held_out=False))
@@ -1013,7 +1071,9 @@ def fit(
         converged=bool(sol.status > 0), status=int(sol.status), message=str(sol.message),
         cost=float(0.5 * r @ r), initial_cost=ev.trace[0].cost if ev.trace else math.nan,
         iterations=njev, nfev=nfev, n_residuals=len(r),
-        parameters=parameters, validation=validation, alignment=alignment, trace=ev.trace,
+        parameters={s.key: parameters[s.key] for s in problem.specs},
+        nuisance={s.key: parameters[s.key] for s in problem.nuisance},
+        validation=validation, alignment=alignment, trace=ev.trace,
         seconds=time.perf_counter() - started, workers=workers, twin_runs=ev.twin_runs,
         evaluator=ev,
     )
@@ -1039,10 +1099,11 @@ def _solve(ev: _Evaluator, start: Mapping[str, float], max_nfev: int | None, fto
 
 def identified_params(result: FitResult) -> RigParams:
     """The campaign's nominal parameters with the identified rig values put in (only those
-    flagged identifiable)."""
+    flagged identifiable), the nuisance ones too: they are part of the fitted twin."""
     base = result.problem.logs[0].params
-    changes = {s.key: result.values[s.key] for s in result.problem.specs
-               if s.rig and result.parameters[s.key]["identifiable"]}
+    entries = result.entries()
+    changes = {s.key: result.values[s.key] for s in result.problem.fitted
+               if s.rig and entries[s.key]["identifiable"]}
     return base.with_overrides(**changes)
 
 
@@ -1053,11 +1114,12 @@ def _toml(result: FitResult) -> str:
              f"# {result.problem.dataset or 'the dataset'} ({result.problem.n_train} collisions,"
              f" converged = {str(result.converged).lower()}).",
              "# A [rig] table to reuse as a manifest override (logs.md keys).", "#"]
-    for key, entry in result.parameters.items():
+    for key, entry in result.entries().items():
         ci = entry["ci95"]
         interval = (f"95 % CI [{ci[0]:.6g}, {ci[1]:.6g}]" if ci else
                     f"NOT identifiable ({entry.get('reason', '')}); nominal kept")
-        lines.append(f"# {key} = {entry['value']:.6g} {entry['unit']}, initial "
+        role = " (nuisance)" if key in result.nuisance else ""
+        lines.append(f"# {key}{role} = {entry['value']:.6g} {entry['unit']}, initial "
                      f"{entry['initial']:.6g}, {interval}")
     body = tomli_w.dumps({"rig": identified_params(result).to_manifest()})
     return "\n".join(lines) + "\n\n" + body
@@ -1090,6 +1152,7 @@ def identify(
     out: Path,
     *,
     params: str | Sequence[str] = DEFAULT_PARAMS,
+    nuisance: str | Sequence[str] = DEFAULT_NUISANCE,
     holdout: float = 0.2,
     logs: Sequence[str] = (),
     workers: int = 2,
@@ -1100,9 +1163,11 @@ def identify(
     page: bool = True,
 ) -> FitResult:
     """Read ``dataset``, fit, write the outputs to ``out``; return the result."""
+    specs = parse_params(params)
     records = read_logs(Path(dataset))
-    problem = build_problem(records, specs=parse_params(params), holdout=holdout, seed=seed,
-                            model=model, logs=logs, dataset=str(dataset))
+    problem = build_problem(records, specs=specs, nuisance=parse_nuisance(nuisance, specs),
+                            holdout=holdout, seed=seed, model=model, logs=logs,
+                            dataset=str(dataset))
     result = fit(problem, workers=workers, max_nfev=max_nfev, progress=progress)
     write_outputs(result, out, page=page)
     return result
@@ -1117,6 +1182,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", default=",".join(DEFAULT_PARAMS),
                         help="parameters to fit, comma-separated: "
                              + ", ".join(PARAMETERS) + " (default: kr,cir,cie)")
+    parser.add_argument("--nuisance", default=",".join(DEFAULT_NUISANCE),
+                        help="parameters fitted too but reported apart (identification.json's "
+                             "\"nuisance\"), comma-separated, or none to hold them at the "
+                             "nominal values (default: kc,dc, the contact law's stiffness and "
+                             "damping)")
     parser.add_argument("--holdout", type=float, default=0.2,
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")
@@ -1137,10 +1207,11 @@ def _print_summary(result: FitResult, out: Path) -> None:
           f"{'converged' if result.converged else 'NOT converged'} after {result.nfev} "
           f"evaluations ({result.seconds:.1f} s): cost {result.initial_cost:.4g} → "
           f"{result.cost:.4g}")
-    for key, e in result.parameters.items():
+    for key, e in result.entries().items():
         ci = e["ci95"]
         text = f"[{ci[0]:.4g}, {ci[1]:.4g}]" if ci else f"not identifiable: {e.get('reason')}"
-        print(f"  {key:28s} {e['initial']:>10.4g} → {e['value']:<10.4g} 95 % CI {text}")
+        role = " (nuisance)" if key in result.nuisance else ""
+        print(f"  {key + role:40s} {e['initial']:>10.4g} → {e['value']:<10.4g} 95 % CI {text}")
     v = result.validation
     if v.get("n_collisions"):
         f = v["nrmse"]["force"]
@@ -1157,9 +1228,9 @@ def _print_summary(result: FitResult, out: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise IdentifyError(f"--workers {args.workers}: must be >= 1")
-    result = identify(args.dataset, args.out, params=args.params, holdout=args.holdout,
-                      logs=args.logs, workers=args.workers, seed=args.seed, model=args.model,
-                      max_nfev=args.max_nfev, progress=not args.quiet)
+    result = identify(args.dataset, args.out, params=args.params, nuisance=args.nuisance,
+                      holdout=args.holdout, logs=args.logs, workers=args.workers, seed=args.seed,
+                      model=args.model, max_nfev=args.max_nfev, progress=not args.quiet)
     _print_summary(result, args.out)
     return 0
 
@@ -1183,8 +1254,9 @@ def load_identified(path: Path) -> tuple[dict[str, Any], dict[str, float]]:
     beside = path.parent / "identification.json"
     if beside.is_file():
         try:
-            params = json.loads(beside.read_text(encoding="utf-8")).get("parameters", {})
-        except ValueError:
+            fitted = json.loads(beside.read_text(encoding="utf-8"))
+            params = {**fitted.get("nuisance", {}), **fitted.get("parameters", {})}
+        except (ValueError, AttributeError):
             params = {}
         for key in ("load_cell_delay_s", "force_gain", "force_offset_n"):
             if key in params and params[key].get("identifiable"):

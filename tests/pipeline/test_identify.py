@@ -38,6 +38,18 @@ def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return dataset
 
 
+CONTACT_PLANT = replace(PLANT, contact_stiffness_n_per_m=2600.0, contact_damping_ns_per_m=7.0)
+"""The test plant with a contact 30 % stiffer and 30 % less damped than nominal (2000, 10)."""
+
+
+@pytest.fixture(scope="module")
+def contact_campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """As ``campaign``, from :data:`CONTACT_PLANT`: a contact law the fit does not start from."""
+    dataset = tmp_path_factory.mktemp("contact") / "dataset"
+    emulate_dataset(dataset, model="physical", n_collisions=3, seed=6, plant=CONTACT_PLANT)
+    return dataset
+
+
 @pytest.fixture(scope="module")
 def identified(campaign: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("identify")
@@ -155,3 +167,47 @@ def test_bad_input_is_refused_by_name(campaign: Path, tmp_path: Path,
         build_problem(twin_only)
     assert main(["identify", str(campaign), "--out", str(tmp_path), "--params", "kq"]) == 2
     assert "rigtwin: error: --params: unknown parameter 'kq'" in capsys.readouterr().err
+
+
+def test_default_fits_the_contact_as_nuisance_and_recovers_the_plant(
+        contact_campaign: Path, tmp_path: Path) -> None:
+    """The plant's contact is not the nominal one: the default command (``--params kr,cir,cie``,
+    ``--nuisance kc,dc``) still recovers kr, cir, cie, with intervals covering the truth; the
+    contact's kc, dc are reported under "nuisance", not "parameters"."""
+    assert main(["identify", str(contact_campaign), "--out", str(tmp_path), "--holdout", "0",
+                 "--workers", "1", "--quiet"]) == 0
+    doc = json.loads((tmp_path / "identification.json").read_text())
+    assert doc["converged"] is True
+    assert set(doc["parameters"]) == {"kr_nm_per_rad", "cir_nms_per_rad", "cie_nms_per_rad"}
+    assert set(doc["nuisance"]) == {"contact_stiffness_n_per_m", "contact_damping_ns_per_m"}
+    for key, tol in (("kr_nm_per_rad", 0.03), ("cir_nms_per_rad", 0.10),
+                     ("cie_nms_per_rad", 0.10)):
+        truth = getattr(CONTACT_PLANT, key)
+        entry = doc["parameters"][key]
+        assert entry["identifiable"] is True
+        assert entry["value"] == pytest.approx(truth, rel=tol), key
+        lo, hi = entry["ci95"]
+        assert lo <= truth <= hi, (key, lo, hi)
+    kc = doc["nuisance"]["contact_stiffness_n_per_m"]
+    assert kc["initial"] == NOMINAL.contact_stiffness_n_per_m
+    assert set(kc) >= {"value", "ci95", "initial", "identifiable"}
+    assert kc["value"] == pytest.approx(CONTACT_PLANT.contact_stiffness_n_per_m, rel=0.10)
+    rig = tomllib.loads((tmp_path / "identified.toml").read_text())["rig"]
+    assert rig["contact_stiffness_n_per_m"] == pytest.approx(kc["value"])
+    page = (tmp_path / "index.html").read_text()
+    assert "Nuisance parameters" in page
+    assert "contact_damping_ns_per_m" in page
+
+
+def test_holding_the_contact_at_nominal_biases_the_fit(contact_campaign: Path) -> None:
+    """``--nuisance none`` on the same campaign: kr is bent to make up for the contact, and its
+    interval does not cover the truth (what the default's nuisance fitting prevents)."""
+    problem = build_problem(read_logs(contact_campaign), holdout=0.0, nuisance=())
+    assert problem.nuisance == ()
+    result = fit(problem, workers=1)
+    assert result.nuisance == {}
+    for key in ("kr_nm_per_rad", "cir_nms_per_rad"):  # here ≈ −24 % and −31 %
+        entry, truth = result.parameters[key], getattr(CONTACT_PLANT, key)
+        assert entry["value"] < 0.9 * truth, key
+        assert not entry["ci95"][0] <= truth <= entry["ci95"][1], key
+    assert any("peak forces" in w and "--nuisance kc,dc" in w for w in result.warnings)
