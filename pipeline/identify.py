@@ -617,6 +617,8 @@ class _Evaluator:
     # residuals
     def residuals(self, vals: Mapping[str, float], *, held_out: bool = False,
                   groups: list[FloatArray] | None = None) -> FloatArray:
+        # every log's replay in one batch: robot_outputs alone would run them one at a time
+        self.prefetch([vals])
         parts: list[FloatArray] = []
         gid = 0
         for log in self.problem.logs:
