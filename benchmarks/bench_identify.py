@@ -1,10 +1,11 @@
 """Identification benchmarks on the shipped (emulated) campaign.
 
 - ``identify_seconds``: wall time of ``rigtwin identify`` (default ``--params kr,cir,cie``
-  with the default ``--nuisance kc,dc``: five fitted parameters, 2 workers, no fit page) on ``data/campaign`` ingested into a temporary dataset. Its goal,
-  ≤ 60 s on 2 cores, is an absolute budget, NOT a ratio measured in the same run: ``value`` is
-  the time in seconds and ``ratio`` is that same number (``baseline`` null), so the verdict
-  depends on how busy this shared machine is.
+  with the default ``--nuisance kc,dc``: five fitted parameters; 2 workers, no fit page) on
+  ``data/campaign`` ingested into a temporary dataset. Its goal, ≤ 60 s on 2 cores, is an
+  absolute budget, NOT a ratio measured in the same run: ``value`` is the time in seconds
+  and ``ratio`` is that same number (``baseline`` null), so the verdict depends on how busy
+  this shared machine is.
 - ``identify_parallel_speedup``: the same fit with 1 worker ÷ with 2 workers, both in this run
   (goal ≥ 1.7). ``--quick`` fits 4 of the 12 logs and stops after 3 evaluations.
 """
