@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -35,3 +37,18 @@ def test_demo_end_to_end_recovers_the_emulated_plant(tmp_path: Path,
     assert "twin" in page
     assert "hardware" in page
     assert any(tmp_path.glob("dataset-twin/source=twin/**/*.parquet"))
+    _readme_table_matches(doc)
+
+
+def _readme_table_matches(doc: dict[str, Any]) -> None:
+    """The README's table of identified values is what the demo computes (4 significant digits)."""
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    row = r"^\| `(\w+)`(?: \(nuisance\))? \| [\d.]+ \| ([\d.]+) \| \[([\d.]+), ([\d.]+)\]"
+    rows = re.findall(row, readme, re.M)
+    assert len(rows) == 5, rows
+    entries = {**doc["parameters"], **doc.get("nuisance", {})}
+    for key, value, lo, hi in rows:
+        entry = entries[key]
+        for quoted, computed in ((value, entry["value"]), (lo, entry["ci95"][0]),
+                                 (hi, entry["ci95"][1])):
+            assert float(f"{float(computed):.4g}") == float(quoted), (key, quoted, computed)
