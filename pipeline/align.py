@@ -55,6 +55,7 @@ __all__ = [
     "collision_windows",
     "contact_offset",
     "fill_gaps",
+    "force_offset",
     "load_cell_delay",
     "noise_levels",
     "nrmse",
@@ -111,6 +112,14 @@ def profile_from_meta(meta: Any, params: RigParams) -> Hyperbolic | Constant:
                             damping_nms_per_rad=meta.damping_nms_per_rad)
     except ParameterError as err:
         raise PipelineError(f"log {meta.log!r}: {err}") from err
+
+
+def force_offset(signals: Signals, thresholds: SegmentThresholds) -> float:
+    """The load cell's zero offset [N]: the median force over the samples below ``F_off``
+    (out of contact); 0 when there are none."""
+    f = signals.force_n
+    quiet = np.isfinite(f) & (f < thresholds.release_force_n)
+    return float(np.median(f[quiet])) if quiet.any() else 0.0
 
 
 # ---------------------------------------------------------------- noise

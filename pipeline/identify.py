@@ -85,6 +85,7 @@ from pipeline.align import (
     NoiseLevels,
     collision_windows,
     contact_offset,
+    force_offset,
     load_cell_delay,
     noise_levels,
     nrmse,
@@ -347,12 +348,6 @@ def _sample_rate(t: FloatArray, where: str) -> float:
     return 1.0 / dt
 
 
-def _quiet_offset(sig: Signals, thresholds: SegmentThresholds) -> float:
-    f = sig.force_n
-    quiet = np.isfinite(f) & (f < thresholds.release_force_n)
-    return float(np.median(f[quiet])) if quiet.any() else 0.0
-
-
 def build_problem(
     records: Sequence[LogRecord],
     *,
@@ -410,7 +405,7 @@ def build_problem(
             condition=(meta.profile, float(meta.eta), meta.damping_nms_per_rad),
             params=params, profile=profile, signals=sig, noise=noise_levels(sig, params),
             windows=windows, train=tuple(i not in held for i in range(n)),
-            delay_s=delay, delays_s=tuple(delays), force_offset_n=_quiet_offset(sig, th),
+            delay_s=delay, delays_s=tuple(delays), force_offset_n=force_offset(sig, th),
             sample_rate_hz=fs,
         ))
     if not out:

@@ -38,6 +38,7 @@ from pipeline.align import (
     collision_windows,
     contact_offset,
     fill_gaps,
+    force_offset,
     load_cell_delay,
     nrmse,
     params_from_meta,
@@ -219,9 +220,7 @@ def replay(
     fs = 1.0 / float(np.median(np.diff(t)))
     estimated_delay, _ = load_cell_delay(windows, params, profile)
     delay = sensor.get("load_cell_delay_s", estimated_delay)
-    quiet = np.isfinite(sig.force_n) & (sig.force_n < th.release_force_n)
-    offset = sensor.get("force_offset_n", float(np.median(sig.force_n[quiet])) if quiet.any()
-                        else 0.0)
+    offset = sensor.get("force_offset_n", force_offset(sig, th))
     gain = sensor.get("force_gain", 1.0)
     if collision is None:
         start, stop = 0, windows[-1].index + len(windows[-1].t_s)

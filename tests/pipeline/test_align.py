@@ -11,6 +11,7 @@ from emulated_logs import NOMINAL, PLANT, delayed, noisy
 from pipeline.align import (
     collision_windows,
     contact_offset,
+    force_offset,
     load_cell_delay,
     noise_levels,
     pair_runs,
@@ -19,6 +20,7 @@ from pipeline.align import (
 )
 from pipeline.errors import PipelineError
 from pipeline.schema import LogMeta
+from pipeline.segment import SegmentThresholds
 from twin.damping import make_profile
 from twin.params import RigParams
 from twin.physical import PhysicalModel
@@ -53,6 +55,19 @@ def test_noise_levels_recover_white_noise_and_floor_quantised_signals() -> None:
     # a robot that never moves: the encoder's resolution, not zero
     assert nz.theta_r_rad == pytest.approx(2 * math.pi / (4 * 500 * 81) / math.sqrt(12))
     assert nz.theta_e_rad >= q_e / math.sqrt(12) * 0.99
+
+
+def test_force_offset_is_the_median_out_of_contact() -> None:
+    t = np.arange(6) / 1000.0
+    zeros = np.zeros_like(t)
+    force = np.array([0.1, 0.3, np.nan, 20.0, 0.2, 0.4])  # NaN and the contact sample left out
+    sig = Signals(t_s=t, theta_r_rad=zeros, omega_r_rad_s=zeros, theta_e_rad=zeros,
+                  omega_e_rad_s=zeros, force_n=force, tau_r_nm=zeros, damping_nms_per_rad=zeros)
+    assert force_offset(sig, SegmentThresholds()) == pytest.approx(0.25)
+    always_pressed = Signals(t_s=t, theta_r_rad=zeros, omega_r_rad_s=zeros, theta_e_rad=zeros,
+                             omega_e_rad_s=zeros, force_n=zeros + 5.0, tau_r_nm=zeros,
+                             damping_nms_per_rad=zeros)
+    assert force_offset(always_pressed, SegmentThresholds()) == 0.0
 
 
 def test_xcorr_delay_sub_sample() -> None:
