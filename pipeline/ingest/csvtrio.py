@@ -45,7 +45,7 @@ def _clean(path: Path) -> tuple[bytes, list[int]]:
 def _locate(data: bytes, numbers: list[int], columns: dict[str, Any], name: str) -> str:
     """Find the first row that pyarrow refused, for a message naming its line."""
     reader = csv.reader(io.StringIO(data.decode("utf-8", "replace")))
-    header = next(reader)
+    header = [h.strip() for h in next(reader)]
     wanted = {c: header.index(c) for c in columns}
     for k, row in enumerate(reader, start=1):
         line = numbers[k] if k < len(numbers) else numbers[-1] + 1
@@ -98,6 +98,8 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tup
     try:
         table = pacsv.read_csv(
             io.BytesIO(data),
+            # the stripped names the check above accepted, not the raw header text
+            read_options=pacsv.ReadOptions(column_names=header, skip_rows=1),
             convert_options=pacsv.ConvertOptions(column_types=columns,
                                                  include_columns=list(columns),
                                                  null_values=[""], strings_can_be_null=False))

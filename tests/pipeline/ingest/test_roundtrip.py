@@ -99,3 +99,19 @@ def test_reingest_adds_nothing_and_inputs_untouched(tmp_path: Path,
     assert [r.status for r in second] == ["present"]
     assert sorted((tmp_path / "ds").rglob("*")) == files
     assert (bag.read_bytes(), bag.stat().st_mtime_ns) == before
+
+
+def test_csv_header_with_spaces_after_the_commas(tmp_path: Path, campaign: Callable[..., Path],
+                                                 recording: Recording) -> None:
+    """``time_s, position_qc, …`` (a common export style) reads like the plain header; it
+    used to crash the whole ingest run with a ValueError instead."""
+    spaced = {"robot": "time_s, position_qc, velocity_rpm, current_ma",
+              "environment": "time_s , position_qc,velocity_rpm ,current_ma",
+              "load_cell": "time_s, force_n"}
+    write_csv_trio(tmp_path / "logs" / "plain", recording, RIG)
+    write_csv_trio(tmp_path / "logs" / "spaced", recording, RIG, headers=spaced)
+    results = ingest(load_manifest(campaign(["logs/plain", "logs/spaced"])), tmp_path / "ds",
+                     progress=False)
+    assert [r.status for r in results] == ["written", "written"], [r.problems for r in results]
+    tables = {r.meta.log: r.table for r in read_logs(tmp_path / "ds")}
+    assert tables["logs/spaced"].equals(tables["logs/plain"])
