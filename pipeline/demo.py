@@ -25,6 +25,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from pipeline.atomic import atomic_output
 from pipeline.errors import PipelineError
 
 __all__ = ["DemoResult", "configure", "demo", "find_campaign", "run"]
@@ -152,7 +153,8 @@ def write_pairs(path: Path, hardware: Sequence[tuple[Any, Any]], runs: Sequence[
                     "residual delay is the cross-correlation lag of the forces after that",
            "n_pairs": len(rows), "residual_delay_ms_median_abs": float(np.median(delays)),
            "pairs": rows}
-    path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    with atomic_output(path) as tmp:  # as every other output: no reader sees half a file
+        tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     return len(rows)
 
 

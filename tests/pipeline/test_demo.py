@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from pipeline.cli import main
-from pipeline.demo import find_campaign
+from pipeline.demo import find_campaign, write_pairs
 
 REL_TOL = {"kr_nm_per_rad": 0.03, "cir_nms_per_rad": 0.10, "cie_nms_per_rad": 0.10}
 
@@ -52,3 +52,11 @@ def _readme_table_matches(doc: dict[str, Any]) -> None:
         for quoted, computed in ((value, entry["value"]), (lo, entry["ci95"][0]),
                                  (hi, entry["ci95"][1])):
             assert float(f"{float(computed):.4g}") == float(quoted), (key, quoted, computed)
+
+
+def test_write_pairs_replaces_the_file_atomically(tmp_path: Path) -> None:
+    path = tmp_path / "alignment.json"
+    path.write_text("stale", encoding="utf-8")
+    assert write_pairs(path, [], [], None) == 0
+    assert json.loads(path.read_text(encoding="utf-8"))["n_pairs"] == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["alignment.json"]  # no .partial left
