@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import figures as fig
+from pipeline.atomic import atomic_output
 from pipeline.dataset import LogRecord
 from pipeline.metrics import PAPER_TABLE_I
 from pipeline.paper_tables import PAPER_TABLE_II, PAPER_TABLE_III, PAPER_TABLE_IV, PaperAB
@@ -575,6 +576,6 @@ def write_index(content: PageContent, out: Path) -> Path:
     out = Path(out)
     path = out / "index.html"
     text = render_index(content, out)
-    with fig.atomic_output(path) as tmp:
+    with atomic_output(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return path

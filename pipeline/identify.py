@@ -1124,7 +1124,7 @@ def _toml(result: FitResult) -> str:
 
 def write_outputs(result: FitResult, out: Path, *, page: bool = True) -> dict[str, Path]:
     """``identification.json``, ``identified.toml`` and (``page``) the fit page in ``out``."""
-    from pipeline.figures import atomic_output
+    from pipeline.atomic import atomic_output
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

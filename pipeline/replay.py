@@ -319,7 +319,7 @@ def _summary(record: LogRecord, sig: Signals, run: Signals, chosen: Sequence[Col
 def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
            chosen: Sequence[CollisionWindow], start: int, stop: int, f_pred: FloatArray,
            summary: dict[str, Any]) -> dict[str, Path]:
-    from pipeline.figures import atomic_output
+    from pipeline.atomic import atomic_output
 
     n = stop - start
     t = sig.t_s[start:stop]

@@ -44,6 +44,7 @@ from tqdm import tqdm
 
 from pipeline import __version__, metrics
 from pipeline import figures as fig
+from pipeline.atomic import atomic_output
 from pipeline.dataset import LogRecord, read_logs
 from pipeline.errors import PipelineError, ReportError
 from twin.params import RigParams
@@ -290,10 +291,10 @@ def write_tables(tables: Tables, out: Path) -> list[Path]:
     written: list[Path] = []
     for name, frame in tables.as_dict().items():
         csv_path = out / f"{name}.csv"
-        with fig.atomic_output(csv_path) as tmp:
+        with atomic_output(csv_path) as tmp:
             frame.to_csv(tmp, index=False, float_format="%.10g")
         parquet_path = out / f"{name}.parquet"
-        with fig.atomic_output(parquet_path) as tmp:
+        with atomic_output(parquet_path) as tmp:
             frame.to_parquet(tmp, index=False, engine="pyarrow")
         written += [csv_path, parquet_path]
     return written
