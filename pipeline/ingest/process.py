@@ -57,7 +57,7 @@ class Processed:
     flags: list[str]
 
 
-def _times_problems(name: str, s: JointSamples | WrenchSamples) -> list[str]:
+def _times_problems(name: str, s: JointSamples | WrenchSamples, reference: str) -> list[str]:
     d = np.diff(s.t_s)
     problems = []
     for mask, what in ((d < 0, "go backwards"), (d == 0, "repeat")):
@@ -71,8 +71,8 @@ def _times_problems(name: str, s: JointSamples | WrenchSamples) -> list[str]:
             f"{s.source} ({name}): sample times {what} at {len(where)} place"
             f"{'s' if len(where) > 1 else ''}: {places}{more}; first at {s.where} "
             f"{int(s.index[i])}: t = {s.t_s[i]:.6f} s after t = {s.t_s[i - 1]:.6f} s (times "
-            "from the log's first robot sample); the recorder's clock stepped: fix or cut the "
-            "log there and ingest it again")
+            f"from {reference}); the recorder's clock stepped: fix or cut the log there and "
+            "ingest it again")
     return problems
 
 
@@ -133,7 +133,9 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         if len(s.t_s) < 2:
             problems.append(f"{s.source} ({name}): {len(s.t_s)} samples; too short to ingest")
             continue
-        problems += _times_problems(name, s)
+        own = name == "load_cell" and raw.force_clock == "own"
+        problems += _times_problems(name, s, "the load cell's first sample, on its own clock"
+                                    if own else "the log's first robot sample")
     if problems:
         raise LogRefusedError(where, problems)
     quality: dict[str, Any] = {"form": raw.form, "notes": dict(raw.notes)}

@@ -190,6 +190,25 @@ def test_times_backwards_and_repeating(tmp_path: Path, campaign: Callable[..., P
     _only_good_landed(tmp_path)
 
 
+def test_csv_load_cell_times_name_their_own_clock(tmp_path: Path,
+                                                 campaign: Callable[..., Path],
+                                                 capsys: pytest.CaptureFixture[str],
+                                                 recording: Recording) -> None:
+    """The DAQ's times are not on the robot's clock: the message says which reference."""
+    load_cell = recording.load_cell
+    assert load_cell is not None
+    t = load_cell.t_s.copy()
+    t[700] = t[699]
+    write_csv_trio(tmp_path / "logs" / "trio", replace(recording, load_cell=replace(
+        load_cell, t_s=t)), RIG, daq_offset_s=990.0)
+    code, _, err = _ingest(tmp_path, campaign, "logs/trio", capsys, recording)
+    assert code == 1
+    assert "load_cell.csv (load_cell): sample times repeat at 1 place: line 702" in err
+    assert "t = 0.699000 s after t = 0.699000 s (times from the load cell's first sample, on " \
+           "its own clock)" in err
+    _only_good_landed(tmp_path)
+
+
 def test_metadata_count_disagrees(tmp_path: Path, campaign: Callable[..., Path],
                                   capsys: pytest.CaptureFixture[str],
                                   recording: Recording) -> None:
