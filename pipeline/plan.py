@@ -25,6 +25,7 @@ from pipeline import __version__, metrics
 from pipeline.atomic import atomic_output
 from pipeline.dataset import read_logs
 from pipeline.errors import PipelineError, ReportError
+from twin.params import RigParams
 
 __all__ = ["configure", "plan_constants", "render_plan", "run", "write_plan"]
 
@@ -74,7 +75,8 @@ def plan_constants(dataset: Path, *, source: str | None = None) -> tuple[pd.Data
         raise ReportError(f"{dataset}: no collision in any of its {len(records)} log(s)")
     chosen = _choose_source(trials, source, str(dataset))
     mine = [r for r in records if r.meta.source == chosen]
-    c0_values = {float(r.meta.params.get("c0_nms_per_rad", 0.2)) for r in mine}
+    default_c0 = RigParams().c0_nms_per_rad
+    c0_values = {float(r.meta.params.get("c0_nms_per_rad", default_c0)) for r in mine}
     if len(c0_values) != 1:
         raise ReportError(f"{dataset}: the logs of {chosen!r} disagree on c0_nms_per_rad "
                           f"({sorted(c0_values)}); cm = (cp + c0)/2 needs one c0")

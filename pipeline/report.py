@@ -413,11 +413,11 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
                 drawn = None if trace is None else _damping_samples(trace)
                 if drawn is not None:
                     samples[float(eta)] = drawn
-            params = _params_of(datasets, primary)
+            params, nominal = _params_of(datasets, primary), RigParams()
             return fig.damping_profiles_figure(
                 constants,
-                c0_nms_per_rad=float(params.get("c0_nms_per_rad", 0.2)),
-                cmax_nms_per_rad=float(params.get("cmax_nms_per_rad", 5.0)),
+                c0_nms_per_rad=float(params.get("c0_nms_per_rad", nominal.c0_nms_per_rad)),
+                cmax_nms_per_rad=float(params.get("cmax_nms_per_rad", nominal.cmax_nms_per_rad)),
                 theta_max_rad={float(k): float(v) for k, v in theta_max.items()},
                 samples=samples,
                 path=folder / "fig3_damping_profiles.png",
