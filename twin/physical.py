@@ -70,19 +70,9 @@ class PhysicalModel:
                     initial).signals()
 
 
-def simulate_physical(
-    params: RigParams,
-    profile: Hyperbolic | Constant,
-    *,
-    duration_s: float,
-    variation: StrikeVariation | None = None,
-    sample_rate_hz: float = 1000.0,
-    prescribed: PrescribedMotion | None = None,
-    initial: tuple[float, float, float, float] | None = None,
-) -> Signals:
-    """Model 2 integrated by scipy (see the module docstring); :class:`PhysicalModel` defaults."""
-    return PhysicalModel()(params, profile, duration_s=duration_s, variation=variation,
-                           sample_rate_hz=sample_rate_hz, prescribed=prescribed, initial=initial)
+simulate_physical = PhysicalModel()
+"""Model 2 integrated by scipy (see the module docstring) at :class:`PhysicalModel`'s defaults,
+as a ``Simulator``."""
 
 
 class _Run:
