@@ -32,6 +32,7 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from pipeline.ingest.convert import wrap_difference
 from twin.params import MotorParams, RigParams
 from twin.signals import Signals
 
@@ -59,7 +60,6 @@ DEFAULT_TOPICS: Mapping[str, str] = {
     "load_cell": "/load_cell/wrench",
 }
 JOINT_NAMES: Mapping[str, str] = {"robot": "robot_joint", "environment": "environment_joint"}
-_INT32 = 2**32
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -231,9 +231,9 @@ def write_ros1(path: str | Path, rec: Recording, *,
 # ------------------------------------------------------------------------------ CSV trio
 
 def wrap_int32(counts: npt.ArrayLike) -> npt.NDArray[np.int64]:
-    """Integer counts as an int32 counter shows them (wrapping at ±2³¹)."""
-    c = np.asarray(counts, dtype=np.int64)
-    return ((c + 2**31) % _INT32) - 2**31
+    """Integer counts as an int32 counter shows them (wrapping at ±2³¹): the fold the reader
+    applies to each step (``pipeline.ingest.convert.wrap_difference``)."""
+    return wrap_difference(counts)
 
 
 def _joint_rows(stream: JointStream, motor: MotorParams, qc0: int,
