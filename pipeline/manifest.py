@@ -251,7 +251,21 @@ def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
     try:
         return RigParams.from_manifest(table, strict=True)
     except ParameterError as err:
-        text = str(err)
+        first = err
+    # RigParams stops at its first bad value: try each value alone to name every one, on a
+    # base where the one rule across keys (c0 <= cmax) cannot fire
+    lenient = RigParams(c0_nms_per_rad=0.0, cmax_nms_per_rad=1e300)
+    for key, value in table.items():
+        items = value.items() if key in _NESTED_RIG else [("", value)]
+        for sub, subvalue in items:
+            at: tuple[str, ...] = ("rig", key, sub) if sub else ("rig", key)
+            try:
+                RigParams.from_manifest({key: {sub: subvalue}} if sub else {key: value},
+                                        base=lenient, strict=True)
+            except ParameterError as err:
+                p.add(at, f"{err}; fix the value in [rig]")
+    if len(p.items) == before:  # only the rule across keys failed
+        text = str(first)
         found = re.findall(r"\b([a-z][a-z0-9_]*_(?:m|rad|hz|n|kg|kgm2|qc|turn|ratio|a|"
                            r"per_rad|per_m))\b", text)
         at_key: tuple[str | int, ...] = ("rig",)
@@ -262,7 +276,7 @@ def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
             if name in table:
                 at_key = ("rig", name)
         p.add(at_key, f"{text}; fix the value in [rig]")
-        return RigParams()
+    return RigParams()
 
 
 def _topics(p: _Problems, doc: Mapping[str, Any]) -> Topics:

@@ -126,6 +126,23 @@ def test_every_problem_reported_at_once(tmp_path: Path) -> None:
     assert "'peak' is not one of" in str(info.value)
 
 
+def test_every_bad_rig_value_reported_at_once(tmp_path: Path) -> None:
+    """RigParams stops at its first bad value; the manifest names each one with its line."""
+    text = GOOD.replace("kr_nm_per_rad = 8.0", "kr_nm_per_rad = -8.0").replace(
+        "frequency_hz = 1.0", "frequency_hz = 0.0")
+    with pytest.raises(ManifestError, match="2 problems") as info:
+        load_manifest(_write(tmp_path, text))
+    assert "campaign.toml:7: [rig]: rig parameter kr_nm_per_rad = -8.0 must be >= 0" in str(
+        info.value)
+    assert "campaign.toml:12: [rig].trajectory.frequency_hz must be > 0" in str(info.value)
+    # the rule across keys is checked on the values together, not on each alone
+    good = GOOD.replace("kr_nm_per_rad = 8.0", "c0_nms_per_rad = 6.0\ncmax_nms_per_rad = 7.0")
+    assert load_manifest(_write(tmp_path, good)).rig.c0_nms_per_rad == 6.0
+    with pytest.raises(ManifestError, match=r"(?s)1 problem.*cmax_nms_per_rad = 4.0 is below"):
+        load_manifest(_write(tmp_path, good.replace("cmax_nms_per_rad = 7.0",
+                                                    "cmax_nms_per_rad = 4.0")))
+
+
 def test_missing_paths_may_be_left_to_ingest(tmp_path: Path) -> None:
     m = load_manifest(_write(tmp_path, GOOD, make_logs=False), require_paths=False)
     assert len(m.logs) == 2
