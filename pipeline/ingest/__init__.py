@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -107,6 +108,12 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
     except OSError as err:
         return LogResult(entry=entry, status="refused",
                          problems=[f"{where}: cannot read ({err}); check the file's permissions"])
+    except Exception as err:  # a reader's bug must not cost the batch its good logs
+        frame = traceback.extract_tb(err.__traceback__)[-1]
+        return LogResult(entry=entry, status="refused", problems=[
+            f"{where}: unexpected {type(err).__name__} while reading it ({err}) at "
+            f"{Path(frame.filename).name}:{frame.lineno}; nothing of it was written. This is "
+            "a form or a defect rigtwin does not handle yet: please report it with the log"])
     meta = LogMeta(
         source="hardware", campaign=manifest.name, log=entry.path, profile=entry.profile,
         eta=entry.eta, damping_nms_per_rad=entry.damping_nms_per_rad,

@@ -294,3 +294,26 @@ def test_gaps_nan_saturation_and_missing_are_flagged(tmp_path: Path,
     assert np.isnan(values[~nulls]).sum() == 1    # the NaN reading stays NaN …
     assert nulls.sum() >= 1                        # … the empty field and the gap are null
     assert record.meta.clock_offset_s == pytest.approx(0.25, abs=2e-3)
+
+
+def test_an_unexpected_reader_error_refuses_that_log_only(
+        tmp_path: Path, campaign: Callable[..., Path], capsys: pytest.CaptureFixture[str],
+        recording: Recording, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A defect we did not foresee (here injected into processing of one log) refuses that log,
+    names it and the error, and the batch's good logs still land."""
+    import pipeline.ingest as ingest_module
+
+    real = ingest_module.process
+
+    def faulty(raw: object, **kwargs: object) -> object:
+        if "odd.bag" in str(kwargs["where"]):
+            raise ZeroDivisionError("float division by zero")
+        return real(raw, **kwargs)  # type: ignore[arg-type]
+
+    write_ros1(tmp_path / "logs" / "odd.bag", recording)
+    monkeypatch.setattr(ingest_module, "process", faulty)
+    code, _, err = _ingest(tmp_path, campaign, "logs/odd.bag", capsys, recording)
+    assert code == 1
+    assert re.search(r"odd\.bag \(manifest line \d+\): unexpected ZeroDivisionError while "
+                     r"reading it \(float division by zero\) at test_bad_input\.py:\d+", err)
+    _only_good_landed(tmp_path)
