@@ -259,9 +259,18 @@ class Tables:
 
 
 def _c0_of(records: Iterable[LogRecord]) -> float:
-    values = {float(r.meta.params["c0_nms_per_rad"]) for r in records
-              if r.meta.params.get("c0_nms_per_rad") is not None}
-    return values.pop() if len(values) == 1 else RigParams().c0_nms_per_rad
+    """The ``c0`` of Table I's ``cm = (cp + c0)/2``: that of the hyperbolic logs (rig.md's default
+    where none says); where they disagree, their mean, with a note on stderr naming the values."""
+    values = sorted({float(r.meta.params["c0_nms_per_rad"]) for r in records
+                     if r.meta.profile == "hyperbolic"
+                     and r.meta.params.get("c0_nms_per_rad") is not None})
+    if not values:
+        return RigParams().c0_nms_per_rad
+    if len(values) > 1:
+        print(f"rigtwin report: note: the hyperbolic logs disagree on c0 ({values}); Table I's "
+              f"cm uses their mean, {sum(values) / len(values):g}; report such campaigns "
+              "separately for exact constants", file=sys.stderr)
+    return sum(values) / len(values)
 
 
 def build_tables(datasets: Sequence[DatasetInput], *, n_boot: int = DEFAULT_BOOTSTRAP,
