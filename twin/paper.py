@@ -61,10 +61,12 @@ plastic, position  −14 / −24, RMS power α, β > 0 (the contact drags the ro
   ``"force"`` ends it there, as a unilateral contact does. With ``"plastic"`` it chatters (a plastic
   impact followed by instant separation) and drags the robot along; it is kept only as an option.
 
-A 1 kHz grid misses the top of the inception jump (the force relaxes within ≈ 8 ms), so metrics on
-sampled signals read the peak up to ≈ 12 % low depending on where the strike falls between samples;
-``Signals.info["contacts"]`` holds each contact's exact peak from the dense output, and
-:func:`simulate_paper_batch` locates the jump exactly.
+A 1 kHz grid would miss the top of the inception jump (the force relaxes within ≈ 8 ms) and read
+the peak up to ≈ 12 % low, depending on where the strike falls between samples. So ``force_n`` is
+*peak-preserving*, as ingest's resampling of a load cell is: the sample whose bin (± half a period)
+holds a contact's exact peak, found on the dense output, carries that peak; every other sample is
+``F`` at its instant. ``Signals.info["contacts"]`` lists each contact's (start, end, exact peak),
+and :func:`simulate_paper_batch` locates the jump exactly.
 
 The other options stay switchable so the choice can be revisited.
 
@@ -371,11 +373,15 @@ def _sample(
             tau_c = -(c + p.cir) * (xs[1] - xs[3]) - p.kr * (xs[0] - xs[2] + p.eps)
             force[idx] = -tau_c / r
     tau_r = (damping + params.cir_nms_per_rad) * cols[1] + params.kr_nm_per_rad * cols[0]
-    contacts = [
-        (seg.t0, seg.t1, _exact_peak_force(seg, profile, r, full_state))
-        for seg in segments
-        if seg.contact and seg.t1 > seg.t0
-    ]
+    contacts = []
+    for seg in segments:
+        if not (seg.contact and seg.t1 > seg.t0):
+            continue
+        peak, t_peak = _exact_peak_force(seg, profile, r, full_state)
+        contacts.append((seg.t0, seg.t1, peak))
+        k = math.floor(t_peak * sample_rate_hz + 0.5)  # the sample whose bin holds the peak
+        if 0 <= k < n:
+            force[k] = max(force[k], peak)
     return Signals(
         t_s=t_s,
         theta_r_rad=cols[0],
@@ -400,8 +406,9 @@ def _sample(
 
 def _exact_peak_force(
     seg: _Segment, profile: Hyperbolic | Constant, r: float, full_state: Any
-) -> float:
-    """Max of ``F`` over one contact segment from the dense output (not the sampled grid) [N]."""
+) -> tuple[float, float]:
+    """Max of ``F`` over one contact segment from the dense output (not the sampled grid) [N],
+    and when it occurs [s]."""
 
     def force(tt: float) -> float:
         x = full_state(tt, seg.sol(tt))
@@ -410,7 +417,7 @@ def _exact_peak_force(
     grid = np.linspace(seg.t0, seg.t1, max(64, int((seg.t1 - seg.t0) / 2e-5)))
     values = np.array([force(tt) for tt in grid])
     j = int(np.argmax(values))
-    best = float(values[j])
+    best, when = float(values[j]), float(grid[j])
     if 0 < j < len(grid) - 1:
         res = minimize_scalar(
             lambda tt: -force(tt),
@@ -418,8 +425,9 @@ def _exact_peak_force(
             method="bounded",
             options={"xatol": 1e-10},
         )
-        best = max(best, -float(res.fun))
-    return best
+        if -float(res.fun) > best:
+            best, when = -float(res.fun), float(res.x)
+    return best, when
 
 
 @dataclass(frozen=True, kw_only=True)

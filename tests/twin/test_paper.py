@@ -218,3 +218,18 @@ def test_undriven_free_robot_never_gains_energy(
         y = _rk4(y, 2.5e-4, no_contact, (zero, zero, zero), k, hyper)
         energies.append(energy(y))
     assert np.all(np.diff(energies) <= 1e-12 * (1.0 + energies[0]))
+
+
+@pytest.mark.parametrize("rate_hz", [1000.0, 250.0])
+def test_sampled_force_preserves_every_contacts_exact_peak(rate_hz: float) -> None:
+    """The inception jump falls between samples; the sampled force still carries each contact's
+    exact peak (in the sample whose bin holds it), so metrics on it are not read low."""
+    variation = StrikeVariation(seed=4)
+    duration = PARAMS.trajectory.duration_for(3)
+    s = simulate_paper(PARAMS, Constant(c_nms_per_rad=2.18), duration_s=duration,
+                       variation=variation, sample_rate_hz=rate_hz)
+    contacts = s.info["contacts"]
+    assert len(contacts) >= 3
+    for t0, t1, peak in contacts:
+        inside = (s.t_s >= t0 - 0.5 / rate_hz) & (s.t_s <= t1 + 0.5 / rate_hz)
+        assert s.force_n[inside].max() == pytest.approx(peak, rel=1e-12)
