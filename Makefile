@@ -28,9 +28,17 @@ test: setup browser
 test-fast: setup
 	$(BIN)/python -m pytest -n 2 -m "not slow" tests
 
+# mypy and import-linter read the package as it is installed (rigtwin/, rigtwin/twin/,
+# rigtwin/pipeline/); build/lint/rigtwin links the repository's folders into that shape.
 lint: setup
-	$(BIN)/ruff check twin pipeline tests benchmarks
+	$(BIN)/ruff check twin pipeline src tests benchmarks data
+	@mkdir -p build/lint/rigtwin
+	@ln -sfn ../../../src/rigtwin/__init__.py build/lint/rigtwin/__init__.py
+	@ln -sfn ../../../src/rigtwin/py.typed build/lint/rigtwin/py.typed
+	@ln -sfn ../../../twin build/lint/rigtwin/twin
+	@ln -sfn ../../../pipeline build/lint/rigtwin/pipeline
 	$(BIN)/mypy
+	cd build/lint && PYTHONPATH=. ../../$(BIN)/lint-imports --config ../../pyproject.toml
 
 bench: setup
 	$(BIN)/python benchmarks/run.py --quick
@@ -39,4 +47,4 @@ data: setup
 	$(BIN)/python data/make_campaign.py --out data/campaign
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out build .pytest_cache .mypy_cache .ruff_cache

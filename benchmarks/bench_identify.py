@@ -17,11 +17,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pipeline.dataset import read_logs
-from pipeline.demo import find_campaign
-from pipeline.identify import build_problem, fit
-from pipeline.ingest import ingest
-from pipeline.manifest import load_manifest
+from rigtwin.pipeline.demo import find_campaign
+from rigtwin.pipeline.fit.identify import build_problem, fit
+from rigtwin.pipeline.ingest import ingest
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.manifest import load_manifest
 
 _CACHE: dict[str, Any] = {}
 

@@ -18,12 +18,12 @@ from typing import Any
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from pipeline.ingest import ingest_log
-from pipeline.logwriters import recording_from_signals, write_rosbag2
-from pipeline.manifest import load_manifest
-from twin.damping import Hyperbolic
-from twin.params import RigParams
-from twin.physical import simulate_physical
+from rigtwin.pipeline.emulation.logwriters import recording_from_signals, write_rosbag2
+from rigtwin.pipeline.ingest import ingest_log
+from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.twin.damping import Hyperbolic
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.physical import simulate_physical
 
 
 def _baseline(bag: Path) -> int:

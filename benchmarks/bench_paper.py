@@ -1,12 +1,12 @@
 """paper_model_batch_speedup: batched RK4 of Model 1 over many trials ÷ solve_ivp one at a time.
 
 A trial is one condition (profile, η, strike variation seed) run for ``N_STRIKES`` strikes. The
-baseline is :func:`twin.paper.simulate_paper` (solve_ivp DOP853, the module's tight default
+baseline is :func:`rigtwin.twin.paper.simulate_paper` (solve_ivp DOP853, the module's tight default
 tolerances, events at every phase switch), timed trial by trial in this same process; the value is
-:func:`twin.paper.simulate_paper_batch` (fixed-step RK4 at its default step) over many trials at
-once. Matched accuracy is checked, not assumed: the batch's per-strike peak force on the baseline
-trials must agree with solve_ivp's exact (dense-output) peaks within 0.5 %; the worst error is
-reported and a miss raises.
+:func:`rigtwin.twin.paper.simulate_paper_batch` (fixed-step RK4 at its default step) over many
+trials at once. Matched accuracy is checked, not assumed: the batch's per-strike peak force on the
+baseline trials must agree with solve_ivp's exact (dense-output) peaks within 0.5 %; the worst error
+is reported and a miss raises.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from twin.damping import Constant, Hyperbolic
-from twin.paper import simulate_paper, simulate_paper_batch
-from twin.params import RigParams
-from twin.variation import StrikeVariation
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.paper import simulate_paper, simulate_paper_batch
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.variation import StrikeVariation
 
 N_STRIKES = 2
 TOLERANCE = 5e-3

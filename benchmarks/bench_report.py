@@ -4,10 +4,10 @@ Set-up (not timed): the paper's protocol on the PyBullet twin twice, 12 conditio
 (N = 10, ``--quick`` 5), the second run relabelled ``source = "hardware"`` so the report has the
 shape of the shipped campaign's (hardware beside twin: two sources, 12 overlays).
 
-Timed: :func:`pipeline.report.make_report` as the command runs it — reading both datasets,
-segmentation and metrics, the bootstrap (2000 resamples), every table as CSV and Parquet, every
-figure, and ``index.html``. ``value`` = wall seconds ÷ (complete collisions / 100), the best of
-the repeats (these machines are shared; the best is the least disturbed).
+Timed: :func:`rigtwin.pipeline.report.build.make_report` as the command runs it — reading both
+datasets, segmentation and metrics, the bootstrap (2000 resamples), every table as CSV and Parquet,
+every figure, and ``index.html``. ``value`` = wall seconds ÷ (complete collisions / 100), the best
+of the repeats (these machines are shared; the best is the least disturbed).
 
 Honesty about the ratio: issue 4 states an absolute goal (≤ 10 s per 100 collisions), not a
 speed-up, so ``ratio`` is ``value`` itself, in seconds, against the goal ``"<= 10"``; it is a
@@ -28,9 +28,9 @@ GOAL_S_PER_100 = 10.0
 
 
 def _datasets(root: Path, n_collisions: int) -> list[Path]:
-    from pipeline.dataset import read_logs, write_log
-    from pipeline.runs import run_protocol
-    from pipeline.schema import content_key
+    from rigtwin.pipeline.simulation.runs import run_protocol
+    from rigtwin.pipeline.storage.dataset import read_logs, write_log
+    from rigtwin.pipeline.storage.schema import content_key
 
     twin, hardware, staging = root / "twin", root / "hardware", root / "staging"
     run_protocol(model="twin", n_collisions=n_collisions, seed=0, dataset=twin)
@@ -43,7 +43,7 @@ def _datasets(root: Path, n_collisions: int) -> list[Path]:
 
 
 def _timed(datasets: list[Path], out: Path, *, figures: bool) -> tuple[float, int]:
-    from pipeline.report import make_report
+    from rigtwin.pipeline.report.build import make_report
 
     start = time.perf_counter()
     result = make_report(datasets, out, figures=figures, html=figures)

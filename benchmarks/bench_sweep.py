@@ -20,11 +20,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pipeline.sweep import InProcess, LocalPool, SweepConfig, parse_grid, run_sweep
-from twin.damping import Hyperbolic
-from twin.paper import simulate_paper_batch
-from twin.params import RigParams
-from twin.variation import StrikeVariation
+from rigtwin.pipeline.sweep import InProcess, LocalPool, SweepConfig, parse_grid, run_sweep
+from rigtwin.twin.damping import Hyperbolic
+from rigtwin.twin.paper import simulate_paper_batch
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.variation import StrikeVariation
 
 
 def _rate(grid: str, config: SweepConfig, executor: Any, chunk: int | None, out: Path) -> float:

@@ -18,9 +18,9 @@ from typing import Any
 
 import pybullet
 
-from twin.damping import Hyperbolic
-from twin.params import RigParams
-from twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, connect_rig, set_state
+from rigtwin.twin.damping import Hyperbolic
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, connect_rig, set_state
 
 _PARAMS = RigParams()
 _PROFILE = Hyperbolic(c0_nms_per_rad=0.2, cmax_nms_per_rad=5.0, eta=1.0)

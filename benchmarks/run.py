@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="JSON lines only, no table")
     parser.add_argument("--only", default="", help="comma-separated benchmark names")
     args = parser.parse_args(argv)
-    from pipeline._stdout import reserve_stdout
+    from rigtwin.pipeline._stdout import reserve_stdout
 
     reserve_stdout()  # PyBullet's banner goes to stderr, not between the JSON lines
     only = {name for name in args.only.split(",") if name}

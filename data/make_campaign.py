@@ -23,7 +23,7 @@ import tomli_w
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pipeline.emulate import (
+from rigtwin.pipeline.emulation.campaign import (
     PLANT_FACTORS,
     Dress,
     emulate_signals,
@@ -31,15 +31,15 @@ from pipeline.emulate import (
     plant_params,
     to_recording,
 )
-from pipeline.logwriters import (
+from rigtwin.pipeline.emulation.logwriters import (
     write_csv_trio,
     write_mcap,
     write_ros1,
     write_rosbag2,
 )
-from twin.damping import Constant, Hyperbolic
-from twin.params import MotorParams, RigParams
-from twin.variation import StrikeVariation
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.params import MotorParams, RigParams
+from rigtwin.twin.variation import StrikeVariation
 
 ETAS = (0.0, 0.5, 1.0, 1.5)
 FORMS = ("csv", "rosbag2-sqlite3", "ros1", "rosbag2-mcap", "mcap")

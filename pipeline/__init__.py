@@ -1,12 +1,13 @@
-"""rigtwin's data pipeline: rig logs and twin runs → Parquet dataset → metrics → reports."""
+"""rigtwin's data pipeline: rig logs and twin runs → Parquet dataset → metrics → reports.
+
+Stages, each a subpackage (``docs/architecture.md`` draws them): :mod:`.storage` (the trial
+table, the dataset, atomic writes, the manifest), :mod:`.ingest`, :mod:`.analysis`
+(segmentation, metrics, alignment), :mod:`.simulation`, :mod:`.fit` (identification, replay),
+:mod:`.report`, :mod:`.sweep` and :mod:`.emulation` (the synthetic campaign).
+"""
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("rigtwin")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0.0.0+unknown"
+from rigtwin import __version__
 
 __all__ = ["__version__"]

@@ -2,8 +2,8 @@
 
 Each subcommand lives in the module that does the work; the module exposes
 ``configure(parser)`` (adds its arguments) and ``run(args) -> int`` (the exit status).
-Bad input raises a :class:`~pipeline.errors.PipelineError`, printed here as ``rigtwin: error: …``
-with exit status 2; nothing else is caught, so a bug still shows its traceback.
+Bad input raises a :class:`~rigtwin.pipeline.errors.PipelineError`, printed here as ``rigtwin:
+error: …`` with exit status 2; nothing else is caught, so a bug still shows its traceback.
 """
 
 from __future__ import annotations
@@ -13,21 +13,28 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from pipeline import __version__
-from pipeline._stdout import reserve_stdout
-from pipeline.errors import PipelineError
+from rigtwin.pipeline import __version__
+from rigtwin.pipeline._stdout import reserve_stdout
+from rigtwin.pipeline.errors import PipelineError
 
 __all__ = ["COMMANDS", "main"]
 
 COMMANDS: tuple[tuple[str, str, str], ...] = (
-    ("demo", "pipeline.demo", "ingest, identify, simulate and report the shipped campaign"),
-    ("identify", "pipeline.identify", "fit kr, cir, cie (and more) of the twin to hardware logs"),
-    ("ingest", "pipeline.ingest", "read a campaign's rig logs into a Parquet dataset"),
-    ("plan", "pipeline.plan", "derive the next constant-damping runs (Table I) from a dataset"),
-    ("replay", "pipeline.replay", "drive the twin with a recorded plate motion and compare"),
-    ("report", "pipeline.report", "tables, figures and an HTML page from one or more datasets"),
-    ("simulate", "pipeline.simulate", "run the twin, the physical ODE or the paper's model"),
-    ("sweep", "pipeline.sweep", "search damping-profile designs for the smallest Cvr (eq. 9)"),
+    ("demo", "rigtwin.pipeline.demo",
+     "ingest, identify, simulate and report the shipped campaign"),
+    ("identify", "rigtwin.pipeline.fit.identify",
+     "fit kr, cir, cie (and more) of the twin to hardware logs"),
+    ("ingest", "rigtwin.pipeline.ingest", "read a campaign's rig logs into a Parquet dataset"),
+    ("plan", "rigtwin.pipeline.report.plan",
+     "derive the next constant-damping runs (Table I) from a dataset"),
+    ("replay", "rigtwin.pipeline.fit.replay",
+     "drive the twin with a recorded plate motion and compare"),
+    ("report", "rigtwin.pipeline.report.build",
+     "tables, figures and an HTML page from one or more datasets"),
+    ("simulate", "rigtwin.pipeline.simulation.simulate",
+     "run the twin, the physical ODE or the paper's model"),
+    ("sweep", "rigtwin.pipeline.sweep",
+     "search damping-profile designs for the smallest Cvr (eq. 9)"),
 )
 """(name, module, help) of every subcommand, sorted by name."""
 

@@ -7,9 +7,10 @@
    shipped campaign's contact differs from its nominal values; held there, it would bend the
    three gains) → ``OUT/identify``;
 3. **twin runs** with the identified parameters for the same conditions
-   (``pipeline.runs.run_conditions``; the controller's friction feed-forward stays the
-   campaign's nominal ``cie``, as on the rig) → ``OUT/dataset-twin``;
-4. **report** the hardware beside the twin (``pipeline.report.make_report``) → ``OUT/report``;
+   (``rigtwin.pipeline.simulation.runs.run_conditions``; the controller's friction feed-forward
+   stays the campaign's nominal ``cie``, as on the rig) → ``OUT/dataset-twin``;
+4. **report** the hardware beside the twin (``rigtwin.pipeline.report.build.make_report``) →
+``OUT/report``;
 
 and prints where to open the pages. Every stage is safe to repeat (datasets are keyed by
 content: a re-run re-uses what is there).
@@ -25,8 +26,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from pipeline.atomic import atomic_output
-from pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.storage.atomic import atomic_output
 
 __all__ = ["DemoResult", "configure", "demo", "find_campaign", "run"]
 
@@ -72,12 +73,12 @@ def demo(
     progress: bool = True,
 ) -> DemoResult:
     """Run the four stages into ``out`` (see the module docstring)."""
-    from pipeline.dataset import read_logs
-    from pipeline.identify import identified_params, identify
-    from pipeline.ingest import ingest, summary
-    from pipeline.manifest import load_manifest
-    from pipeline.report import make_report
-    from pipeline.runs import run_conditions
+    from rigtwin.pipeline.fit.identify import identified_params, identify
+    from rigtwin.pipeline.ingest import ingest, summary
+    from rigtwin.pipeline.report.build import make_report
+    from rigtwin.pipeline.simulation.runs import run_conditions
+    from rigtwin.pipeline.storage.dataset import read_logs
+    from rigtwin.pipeline.storage.manifest import load_manifest
 
     started = time.perf_counter()
     out = Path(out)
@@ -133,13 +134,13 @@ def demo(
 def write_pairs(path: Path, hardware: Sequence[tuple[Any, Any]], runs: Sequence[tuple[Any, Any]],
                 thresholds: Any) -> int:
     """Pair every hardware collision with the twin run of its condition
-    (``pipeline.align.pair_runs``; ``(meta, signals)`` pairs) and write each pair's residual
-    delay and peak forces to ``path``; return the number of pairs."""
+    (``rigtwin.pipeline.analysis.align.pair_runs``; ``(meta, signals)`` pairs) and write each pair's
+    residual delay and peak forces to ``path``; return the number of pairs."""
     import json
 
     import numpy as np
 
-    from pipeline.align import pair_runs
+    from rigtwin.pipeline.analysis.align import pair_runs
 
     pairs = pair_runs(hardware, runs, thresholds)
     rows: list[dict[str, Any]] = [

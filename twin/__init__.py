@@ -1,14 +1,16 @@
 """rigtwin's physics: the rig's parameters, damping profiles and its three simulators.
 
 ``SIMULATORS`` maps a model name (``rigtwin simulate --model NAME``) to a factory returning a
-:class:`twin.signals.Simulator`; ``sim.name`` is the ``source`` its runs carry:
+:class:`rigtwin.twin.signals.Simulator`; ``sim.name`` is the ``source`` its runs carry:
 
-- ``"paper"`` → :class:`twin.paper.PaperModel`, Model 1, the paper's eqs. 2–6 (``paper_model``);
-- ``"physical"`` → :class:`twin.physical.PhysicalModel`, Model 2 as a scipy ODE (``physical``);
-- ``"twin"`` → :class:`twin.pybullet_twin.PyBulletTwin`, Model 2 in PyBullet (``twin``).
+- ``"paper"`` → :class:`rigtwin.twin.paper.PaperModel`, Model 1, the paper's eqs. 2–6
+(``paper_model``);
+- ``"physical"`` → :class:`rigtwin.twin.physical.PhysicalModel`, Model 2 as a scipy ODE
+  (``physical``);
+- ``"twin"`` → :class:`rigtwin.twin.pybullet_twin.PyBulletTwin`, Model 2 in PyBullet (``twin``).
 
-Each factory imports its module only when called, so ``import twin`` loads neither PyBullet nor
-scipy, and a model whose module is missing fails only when asked for.
+Each factory imports its module only when called, so ``import rigtwin.twin`` loads neither
+PyBullet nor scipy, and a model whose module is missing fails only when asked for.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
-from twin.signals import Simulator, SimulatorFactory
+from rigtwin.twin.signals import Simulator, SimulatorFactory
 
 __all__ = ["SIMULATORS", "UnknownSimulatorError", "get_simulator"]
 
@@ -42,9 +44,9 @@ def _lazy(module: str, attribute: str) -> SimulatorFactory:
 
 SIMULATORS: Mapping[str, SimulatorFactory] = MappingProxyType({
     # sorted by name (a test keeps it so)
-    "paper": _lazy("twin.paper", "PaperModel"),
-    "physical": _lazy("twin.physical", "PhysicalModel"),
-    "twin": _lazy("twin.pybullet_twin", "PyBulletTwin"),
+    "paper": _lazy("rigtwin.twin.paper", "PaperModel"),
+    "physical": _lazy("rigtwin.twin.physical", "PhysicalModel"),
+    "twin": _lazy("rigtwin.twin.pybullet_twin", "PyBulletTwin"),
 })
 
 

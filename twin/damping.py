@@ -13,7 +13,7 @@ from typing import Literal, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-from twin.params import ParameterError, RigParams
+from rigtwin.twin.params import ParameterError, RigParams
 
 __all__ = [
     "PROFILE_KINDS",

@@ -7,9 +7,9 @@ Model 2, the physical rig (rig.md):
   ``τe,cmd = ke·(θe* − θe) + ce·(θ̇e* − θ̇e) + ĉie·θ̇e*``;
 - contact ``δ = r·(θr − θe + ε)``, ``F = max(0, kc·δ + dc·δ̇)`` while ``δ > 0``, else 0.
 
-:mod:`twin.physical` integrates it with scipy, :mod:`twin.pybullet_twin` steps it in PyBullet.
-Both take ``kc``, ``dc``, the plant's ``cie`` and ``ε`` from a :class:`CycleSchedule` (one value per
-strike cycle, ``Trajectory.cycle``), start from :func:`initial_state` and sample on
+:mod:`rigtwin.twin.physical` integrates it with scipy, :mod:`rigtwin.twin.pybullet_twin` steps it in
+PyBullet. Both take ``kc``, ``dc``, the plant's ``cie`` and ``ε`` from a :class:`CycleSchedule` (one
+value per strike cycle, ``Trajectory.cycle``), start from :func:`initial_state` and sample on
 :func:`sample_times`.
 """
 
@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from twin.params import ParameterError, RigParams
-from twin.signals import PrescribedMotion
-from twin.variation import StrikeVariation
+from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.signals import PrescribedMotion
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = ["CycleSchedule", "CycleValues", "initial_state", "sample_times"]
 

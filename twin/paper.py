@@ -9,10 +9,11 @@ State ``x = [θr, θ̇r, θe, θ̇e]``, ``ẋ = A·x + B·τs``, ``B = [0, 0, 0,
   collision torque (eq. 4) ``τc = −(c + cir)·(θ̇r − θ̇e) − kr·(θr − θe)`` (Ac's rows written out);
 - the controller torque (eq. 5) ``τr = (c + cir)·θ̇r + kr·θr`` and the power ``P = τr·θ̇r``.
 
-``c`` is the active damping profile (``twin.damping``); the hyperbolic one uses ``θ0`` latched at
-the inception of each collision (0 before the first one). The model is not physically coherent — in
-contact the robot's PD spring and damper act between robot and plate instead of robot and ground —
-but it is what the paper simulated (with MATLAB's ode113, §VII-A) for Table II, so it is kept as is.
+``c`` is the active damping profile (``rigtwin.twin.damping``); the hyperbolic one uses ``θ0``
+latched at the inception of each collision (0 before the first one). The model is not physically
+coherent — in contact the robot's PD spring and damper act between robot and plate instead of robot
+and ground — but it is what the paper simulated (with MATLAB's ode113, §VII-A) for Table II, so it
+is kept as is.
 
 Sign conventions (rig.md)
 -------------------------
@@ -70,7 +71,7 @@ and :func:`simulate_paper_batch` locates the jump exactly.
 
 The other options stay switchable so the choice can be revisited.
 
-Strike variation (``twin.variation.StrikeVariation``)
+Strike variation (``rigtwin.twin.variation.StrikeVariation``)
 -----------------------------------------------------
 Drawn per cycle (``Trajectory.cycle``): the contact offset ``ε`` shifts the plate's contact surface,
 ``δ = r·(θr − θe + ε)``, and the coupling of eq. 3/4 acts on that shifted surface
@@ -103,10 +104,10 @@ import numpy.typing as npt
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
-from twin.damping import Constant, Hyperbolic
-from twin.params import ParameterError, RigParams
-from twin.signals import PrescribedMotion, Signals
-from twin.variation import StrikeVariation
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.signals import PrescribedMotion, Signals
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "PaperBatchResult",
@@ -208,8 +209,9 @@ def simulate_paper(
 
     Starts with the robot at rest at 0 and the plate at ``θe*(0)``, ``θ̇e*(0)``. Each phase switch
     (contact inception, separation, re-arming) and each cycle boundary ends a solver segment, so
-    the switches are located to the solver's tolerance. Returns :class:`twin.signals.Signals`
-    (``force_n = −τc/r`` in contact, 0 in free motion; ``tau_r_nm`` = eq. 5).
+    the switches are located to the solver's tolerance. Returns
+    :class:`rigtwin.twin.signals.Signals` (``force_n = −τc/r`` in contact, 0 in free motion;
+    ``tau_r_nm`` = eq. 5).
     """
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ParameterError(f"duration_s = {duration_s!r} must be finite and > 0")
@@ -432,7 +434,8 @@ def _exact_peak_force(
 
 @dataclass(frozen=True, kw_only=True)
 class PaperModel:
-    """Model 1 as a :class:`twin.signals.Simulator`; its runs carry ``source = "paper_model"``."""
+    """Model 1 as a :class:`rigtwin.twin.signals.Simulator`; its runs carry
+    ``source = "paper_model"``."""
 
     name: str = field(default="paper_model", init=False)
     options: PaperOptions = field(default_factory=PaperOptions)

@@ -12,9 +12,10 @@ The right-hand side is smooth inside each *phase* (free or in contact), so the i
 split at the phase switches by terminal events on ``g = min(δ, kc·δ + dc·δ̇)`` (contact begins at
 ``g = 0`` rising: at ``δ = 0`` on impact, where ``F`` jumps to ``dc·δ̇``; contact ends at ``g = 0``
 falling: ``δ = 0`` or the ``F = 0`` release) and ``δ = 0`` falling after a release, and at the
-cycle boundaries where ``kc``, ``dc``, ``cie``, ``ε`` change (``twin.model2.CycleSchedule``).
-The hyperbolic profile's θ0 is latched to θr at each collision's inception, the event where δ
-rises through 0. No momentum jumps: the contact is compliant, so the state is continuous.
+cycle boundaries where ``kc``, ``dc``, ``cie``, ``ε`` change
+(``rigtwin.twin.model2.CycleSchedule``). The hyperbolic profile's θ0 is latched to θr at each
+collision's inception, the event where δ rises through 0. No momentum jumps: the contact is
+compliant, so the state is continuous.
 """
 
 from __future__ import annotations
@@ -26,11 +27,11 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from twin.damping import Constant, Hyperbolic
-from twin.model2 import CycleSchedule, CycleValues, initial_state, sample_times
-from twin.params import RigParams
-from twin.signals import PrescribedMotion, Signals
-from twin.variation import StrikeVariation
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.model2 import CycleSchedule, CycleValues, initial_state, sample_times
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.signals import PrescribedMotion, Signals
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = ["PhysicalModel", "simulate_physical"]
 
@@ -38,7 +39,7 @@ _FREE, _CONTACT = 0, 1
 
 
 class PhysicalModel:
-    """The Model 2 ODE as a :class:`twin.signals.Simulator` (``source = "physical"``).
+    """The Model 2 ODE as a :class:`rigtwin.twin.signals.Simulator` (``source = "physical"``).
 
     ``rtol``/``atol`` go to ``solve_ivp`` (DOP853); the defaults keep the result within ~1e-7 of
     the exact solution, far below anything the twin comparison resolves.

@@ -72,12 +72,12 @@ import numpy as np
 import numpy.typing as npt
 import pybullet
 
-from twin.damping import Constant, Hyperbolic
-from twin.model2 import CycleSchedule, initial_state, sample_times
-from twin.params import ParameterError, RigParams
-from twin.signals import PrescribedMotion, Signals
-from twin.urdf import ENV_PINION, ENV_RACK, LINKS, ROBOT_PINION, ROBOT_RACK, rig_urdf
-from twin.variation import StrikeVariation
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.model2 import CycleSchedule, initial_state, sample_times
+from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.signals import PrescribedMotion, Signals
+from rigtwin.twin.urdf import ENV_PINION, ENV_RACK, LINKS, ROBOT_PINION, ROBOT_RACK, rig_urdf
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "DEFAULT_DT_S",
@@ -266,7 +266,7 @@ def render_frame(rig: RigHandle, *, width: int = 480, height: int = 270) -> npt.
 
 
 class PyBulletTwin:
-    """The PyBullet twin as a :class:`twin.signals.Simulator` (``source = "twin"``).
+    """The PyBullet twin as a :class:`rigtwin.twin.signals.Simulator` (``source = "twin"``).
 
     ``dt_s`` is the fixed step; the sample period must be a whole number of steps. Frames for a
     video: pass ``on_frame`` (called with ``(t_s, rgb)``) and ``frame_rate_hz``; rendering

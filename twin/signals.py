@@ -14,9 +14,9 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from twin.damping import Constant, Hyperbolic
-from twin.params import RigParams
-from twin.variation import StrikeVariation
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "SIGNAL_COLUMNS",

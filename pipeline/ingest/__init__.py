@@ -1,9 +1,10 @@
 """``rigtwin ingest MANIFEST --dataset DIR``: every rig log of a campaign into the dataset.
 
 Each log is read by the reader of its form (:data:`READERS`, a registry of name → reader behind
-the :class:`~pipeline.ingest.base.LogReader` protocol), checked, aligned, resampled and split
-into collisions (``process.py``), and written as one canonical trial table with
-``source = "hardware"`` by :func:`pipeline.dataset.write_log` (atomic, keyed by content).
+the :class:`~rigtwin.pipeline.ingest.base.LogReader` protocol), checked, aligned, resampled and
+split into collisions (``process.py``), and written as one canonical trial table with
+``source = "hardware"`` by :func:`rigtwin.pipeline.storage.dataset.write_log` (atomic, keyed by
+content).
 
 Every log is validated on its own and every failure of every log is reported, together, at the
 end; good logs land whatever happens to the others, a refused log leaves nothing behind, and the
@@ -23,15 +24,15 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from pipeline import __version__
-from pipeline.dataset import find_key, remove_stale_partials, write_log
-from pipeline.errors import PipelineError
-from pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
-from pipeline.ingest.base import LogReader, LogRefusedError, ReadContext, sha256_file
-from pipeline.ingest.csvtrio import CsvTrioReader
-from pipeline.ingest.process import process
-from pipeline.manifest import LogEntry, Manifest, load_manifest
-from pipeline.schema import LogMeta, content_key
+from rigtwin.pipeline import __version__
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
+from rigtwin.pipeline.ingest.base import LogReader, LogRefusedError, ReadContext, sha256_file
+from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
+from rigtwin.pipeline.ingest.process import process
+from rigtwin.pipeline.storage.dataset import find_key, remove_stale_partials, write_log
+from rigtwin.pipeline.storage.manifest import LogEntry, Manifest, load_manifest
+from rigtwin.pipeline.storage.schema import LogMeta, content_key
 
 __all__ = ["READERS", "LogResult", "configure", "detect_reader", "ingest", "run"]
 

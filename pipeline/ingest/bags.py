@@ -27,8 +27,14 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
-from pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, ReadContext, WrenchSamples
-from pipeline.ingest.decode import decode_joint_states, decode_wrenches
+from rigtwin.pipeline.ingest.base import (
+    JointSamples,
+    LogRefusedError,
+    RawLog,
+    ReadContext,
+    WrenchSamples,
+)
+from rigtwin.pipeline.ingest.decode import decode_joint_states, decode_wrenches
 
 __all__ = ["McapFileReader", "Ros1BagReader", "Rosbag2Reader"]
 

@@ -16,8 +16,8 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from pipeline.errors import LogFormatError
-from twin.params import RigParams
+from rigtwin.pipeline.errors import LogFormatError
+from rigtwin.twin.params import RigParams
 
 __all__ = [
     "JointSamples",

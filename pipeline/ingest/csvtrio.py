@@ -5,7 +5,8 @@ Conversions to the pinion (logs.md): ``θ = qc·2π/(4·counts_per_turn·gear_ra
 counter is unwrapped exactly; ``θ̇ = rpm·(2π/60)/gear_ratio``; torque ``= mA/1000·kt·gear_ratio``.
 The robot's zero is its first sample; the environment's zero is ``environment_contact_qc``. The
 load cell keeps its own (DAQ) clock here: its offset to the PC clock is estimated later from the
-signals (``pipeline.ingest.clock``). An empty force field is *missing*; ``nan`` is a NaN reading.
+signals (``rigtwin.pipeline.ingest.clock``). An empty force field is *missing*; ``nan`` is a NaN
+reading.
 """
 
 from __future__ import annotations
@@ -19,9 +20,15 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, ReadContext, WrenchSamples
-from pipeline.ingest.convert import INT32_MAX, INT32_MIN, unwrap_int32, wrap_difference
-from twin.params import MotorParams
+from rigtwin.pipeline.ingest.base import (
+    JointSamples,
+    LogRefusedError,
+    RawLog,
+    ReadContext,
+    WrenchSamples,
+)
+from rigtwin.pipeline.ingest.convert import INT32_MAX, INT32_MIN, unwrap_int32, wrap_difference
+from rigtwin.twin.params import MotorParams
 
 __all__ = ["CsvTrioReader"]
 

@@ -31,13 +31,13 @@ import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
 
-from pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, WrenchSamples
-from pipeline.ingest.clock import contact_times, estimate_offset, force_onsets
-from pipeline.schema import TRIAL_SCHEMA
-from pipeline.segment import Collision, SegmentThresholds, split_collisions
-from twin.damping import make_profile
-from twin.params import RigParams
-from twin.signals import SIGNAL_COLUMNS
+from rigtwin.pipeline.analysis.segment import Collision, SegmentThresholds, split_collisions
+from rigtwin.pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, WrenchSamples
+from rigtwin.pipeline.ingest.clock import contact_times, estimate_offset, force_onsets
+from rigtwin.pipeline.storage.schema import TRIAL_SCHEMA
+from rigtwin.twin.damping import make_profile
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.signals import SIGNAL_COLUMNS
 
 __all__ = ["Processed", "process"]
 

@@ -6,13 +6,13 @@
                   [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent-strikes]
                   [--quiet]
 
-Every candidate of the grid (``pipeline.sweep.grid``) is evaluated over ``--strikes`` strikes
-with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
-(``pipeline.sweep.evaluate``), in content-keyed chunks written atomically as Parquet
-(``pipeline.sweep.store``), on this machine's process pool or a Dask cluster
-(``pipeline.sweep.executors``); a re-run computes only the missing chunks
-(``pipeline.sweep.runner``). The page (``pipeline.sweep.page``) shows ``argmin Cvr``, the Pareto
-front of peak force, ``Cvr`` and RMS power, and heat maps over the grid.
+Every candidate of the grid (``rigtwin.pipeline.sweep.grid``) is evaluated over ``--strikes``
+strikes with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
+(``rigtwin.pipeline.sweep.evaluate``), in content-keyed chunks written atomically as Parquet
+(``rigtwin.pipeline.sweep.store``), on this machine's process pool or a Dask cluster
+(``rigtwin.pipeline.sweep.executors``); a re-run computes only the missing chunks
+(``rigtwin.pipeline.sweep.runner``). The page (``rigtwin.pipeline.sweep.page``) shows ``argmin
+Cvr``, the Pareto front of peak force, ``Cvr`` and RMS power, and heat maps over the grid.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from pipeline.sweep.analysis import argmin_cvr, pareto_front
-from pipeline.sweep.evaluate import MODELS, SweepConfig, evaluate_chunk
-from pipeline.sweep.executors import DaskCluster, InProcess, LocalPool, make_executor
-from pipeline.sweep.grid import GridError, GridSpec, parse_grid, parse_variation
-from pipeline.sweep.page import on_edge
-from pipeline.sweep.runner import DEFAULT_CHUNK_SIZE, SweepOutcome, run_sweep
+from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front
+from rigtwin.pipeline.sweep.evaluate import MODELS, SweepConfig, evaluate_chunk
+from rigtwin.pipeline.sweep.executors import DaskCluster, InProcess, LocalPool, make_executor
+from rigtwin.pipeline.sweep.grid import GridError, GridSpec, parse_grid, parse_variation
+from rigtwin.pipeline.sweep.page import on_edge
+from rigtwin.pipeline.sweep.runner import DEFAULT_CHUNK_SIZE, SweepOutcome, run_sweep
 
 __all__ = [
     "DaskCluster",
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
                          paper_dt_s=args.paper_dt, variation=parse_variation(args.variation),
                          common_strikes=not args.independent_strikes)
     if args.campaign is not None:
-        from pipeline.manifest import load_manifest
+        from rigtwin.pipeline.storage.manifest import load_manifest
 
         manifest = load_manifest(args.campaign, require_paths=False)
         config = replace(config, rig=manifest.rig, thresholds=manifest.thresholds,

@@ -1,6 +1,6 @@
 """What a sweep found: the design of smallest ``Cvr`` (paper eq. 9) and the Pareto front.
 
-Both work on the result rows (``pipeline.sweep.evaluate.RESULT_SCHEMA``), by default on the
+Both work on the result rows (``rigtwin.pipeline.sweep.evaluate.RESULT_SCHEMA``), by default on the
 hyperbolic rows — the designs searched; the derived constants are their comparisons. A row takes
 part only if its statistics are finite (``n ≥ 2`` complete strikes).
 """
@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import PipelineError
 
 __all__ = ["PARETO_OBJECTIVES", "argmin_cvr", "pareto_front", "pareto_mask"]
 

@@ -1,23 +1,25 @@
 """Evaluating a chunk of candidates: N perturbed strikes per profile, then metrics.md statistics.
 
-For every candidate (``pipeline.sweep.grid.Candidate``):
+For every candidate (``rigtwin.pipeline.sweep.grid.Candidate``):
 
 1. the hyperbolic profile ``ch`` (paper eq. 1, the candidate's ``η``, ``c0``, ``cmax``) is run
-   for ``strikes`` strikes with the candidate's :class:`~twin.variation.StrikeVariation`
-   (seeded by :func:`~pipeline.sweep.grid.candidate_seed`);
-2. its derived constants follow the Table I procedure (``pipeline.metrics.derive_constants``):
+   for ``strikes`` strikes with the candidate's :class:`~rigtwin.twin.variation.StrikeVariation`
+   (seeded by :func:`~rigtwin.pipeline.sweep.grid.candidate_seed`);
+2. its derived constants follow the Table I procedure
+(``rigtwin.pipeline.analysis.metrics.derive_constants``):
    ``cp`` = mean damping at the peak displacement over its complete hyperbolic strikes,
    ``cm = (cp + c0)/2``; both are run over the *same* strikes (same seed, common random numbers,
    so the comparison is not blurred by different draws);
 3. per profile: mean and std (ddof = 1) of peak force, displacement, velocity and RMS power,
-   ``cv``, and ``Cvr`` (paper eqs. 7–8) — ``pipeline.metrics.summary_table`` on the candidate's
-   trials, the definitions used for hardware logs.
+   ``cv``, and ``Cvr`` (paper eqs. 7–8) — ``rigtwin.pipeline.analysis.metrics.summary_table`` on the
+   candidate's trials, the definitions used for hardware logs.
 
 Models: ``"paper"`` runs Model 1 through the batched, vectorised integrator
-(``twin.paper.simulate_paper_batch``: one call for the chunk's hyperbolic runs, one for its
+(``rigtwin.twin.paper.simulate_paper_batch``: one call for the chunk's hyperbolic runs, one for its
 constants), whose per-strike metrics follow metrics.md on its own grid. ``"physical"`` and
 ``"twin"`` run ``twin.get_simulator(name)`` once per candidate and profile for the whole strike
-series, and segment and measure it with ``pipeline.metrics.log_trials`` (metrics.md exactly).
+series, and segment and measure it with ``rigtwin.pipeline.analysis.metrics.log_trials`` (metrics.md
+exactly).
 
 Everything here is deterministic given the configuration and the chunk (no clock, no global
 random state), so a chunk gives bit-identical rows in any process, on any worker.
@@ -39,8 +41,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from pipeline.errors import PipelineError
-from pipeline.metrics import (
+from rigtwin.pipeline.analysis.metrics import (
     METRIC_COLUMNS,
     SUMMARY_COLUMNS,
     TRIAL_COLUMNS,
@@ -48,12 +49,13 @@ from pipeline.metrics import (
     log_trials,
     summary_table,
 )
-from pipeline.schema import LogMeta
-from pipeline.segment import SegmentThresholds
-from pipeline.sweep.grid import PARAM_COLUMNS, Candidate, candidate_seed
-from twin.damping import Constant, Hyperbolic
-from twin.params import RigParams
-from twin.variation import StrikeVariation
+from rigtwin.pipeline.analysis.segment import SegmentThresholds
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.storage.schema import LogMeta
+from rigtwin.pipeline.sweep.grid import PARAM_COLUMNS, Candidate, candidate_seed
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "MODELS",
@@ -73,8 +75,9 @@ MODELS: dict[str, str] = {
 PROFILES: tuple[str, ...] = ("hyperbolic", "medium_constant", "peak_constant")
 
 STAT_COLUMNS: tuple[str, ...] = SUMMARY_COLUMNS[SUMMARY_COLUMNS.index("n") + 1:]
-"""The statistics of one (candidate, profile) row: those of ``pipeline.metrics.summary_table``
-(``<q>_mean``, ``<q>_std``, ``<q>_cv`` per quantity, then ``cvr``)."""
+"""The statistics of one (candidate, profile) row: those of
+``rigtwin.pipeline.analysis.metrics.summary_table`` (``<q>_mean``, ``<q>_std``, ``<q>_cv`` per
+quantity, then ``cvr``)."""
 
 SWEEP_FORMAT = 1
 """Bumped whenever a change to this module changes results, so old chunks are not reused."""
@@ -173,12 +176,15 @@ class SweepConfig:
 
 
 _CODE: dict[str, tuple[str, ...]] = {
-    "paper": ("twin.paper",),
-    "physical": ("twin.physical", "twin.model2"),
-    "twin": ("twin.pybullet_twin", "twin.model2", "twin.urdf"),
+    "paper": ("rigtwin.twin.paper",),
+    "physical": ("rigtwin.twin.physical", "rigtwin.twin.model2"),
+    "twin": ("rigtwin.twin.pybullet_twin", "rigtwin.twin.model2", "rigtwin.twin.urdf"),
 }
-_SHARED_CODE = ("twin.damping", "twin.params", "twin.variation", "pipeline.metrics",
-                "pipeline.segment", "pipeline.sweep.evaluate", "pipeline.sweep.grid")
+_SHARED_CODE = (
+    "rigtwin.twin.damping", "rigtwin.twin.params", "rigtwin.twin.variation",
+    "rigtwin.pipeline.analysis.metrics", "rigtwin.pipeline.analysis.segment",
+    "rigtwin.pipeline.sweep.evaluate", "rigtwin.pipeline.sweep.grid",
+)
 
 
 @functools.cache
@@ -246,7 +252,7 @@ def _paper_trials(
     profiles: Sequence[Hyperbolic | Constant],
     variations: Sequence[StrikeVariation],
 ) -> list[tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]]:
-    from twin.paper import simulate_paper_batch
+    from rigtwin.twin.paper import simulate_paper_batch
 
     if not profiles:
         return []
@@ -301,7 +307,7 @@ def _constants(trials: pd.DataFrame, candidate: Candidate) -> tuple[float, float
 
 
 def _simulator(model: str) -> Any:
-    from twin import get_simulator
+    from rigtwin.twin import get_simulator
 
     return get_simulator(model)
 

@@ -24,9 +24,9 @@ from typing import Any, Protocol
 
 import pyarrow as pa
 
-from pipeline.errors import PipelineError
-from pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
-from pipeline.sweep.grid import Candidate
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
+from rigtwin.pipeline.sweep.grid import Candidate
 
 __all__ = ["DaskCluster", "Executor", "InProcess", "LocalPool", "make_executor"]
 
@@ -74,7 +74,9 @@ class LocalPool:
             raise PipelineError(f"--workers {workers}: need at least 1")
         self.workers = workers
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["pipeline.sweep.evaluate", "twin.paper", "twin.physical"])
+        ctx.set_forkserver_preload(
+            ["rigtwin.pipeline.sweep.evaluate", "rigtwin.twin.paper", "rigtwin.twin.physical"]
+        )
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
 
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[str, pa.Table]]:

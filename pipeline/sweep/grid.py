@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import PipelineError
-from twin.params import RigParams
-from twin.variation import StrikeVariation
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "AXES",
@@ -286,8 +286,8 @@ def parse_variation(text: str) -> StrikeVariation:
 
     ``stiffness``: relative std of the contact stiffness (and damping); ``drag``: relative std of
     the plate's friction ``cie``; ``offset``: std of the contact offset ε [rad], which changes the
-    impact speed. Unnamed ones keep :class:`~twin.variation.StrikeVariation`'s defaults; an empty
-    text gives the defaults. The seed is set per candidate (:func:`candidate_seed`).
+    impact speed. Unnamed ones keep :class:`~rigtwin.twin.variation.StrikeVariation`'s defaults; an
+    empty text gives the defaults. The seed is set per candidate (:func:`candidate_seed`).
     """
     changes: dict[str, Any] = {}
     for token in (t.strip() for t in text.split(",") if t.strip()):

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.sweep.analysis import PARETO_OBJECTIVES
-from pipeline.sweep.grid import AXES, GridSpec
+from rigtwin.pipeline.sweep.analysis import PARETO_OBJECTIVES
+from rigtwin.pipeline.sweep.grid import AXES, GridSpec
 
 __all__ = ["on_edge", "write_page"]
 
@@ -160,7 +160,7 @@ def write_page(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline.sweep.store import write_json
+    from rigtwin.pipeline.sweep.store import write_json
 
     out = Path(out)
     folder = out / "figures"

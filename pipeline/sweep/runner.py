@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline import __version__
-from pipeline.sweep import store
-from pipeline.sweep.analysis import argmin_cvr, pareto_front
-from pipeline.sweep.evaluate import SweepConfig
-from pipeline.sweep.executors import Executor, InProcess
-from pipeline.sweep.grid import Candidate, GridSpec
+from rigtwin.pipeline import __version__
+from rigtwin.pipeline.sweep import store
+from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front
+from rigtwin.pipeline.sweep.evaluate import SweepConfig
+from rigtwin.pipeline.sweep.executors import Executor, InProcess
+from rigtwin.pipeline.sweep.grid import Candidate, GridSpec
 
 __all__ = ["DEFAULT_CHUNK_SIZE", "SweepOutcome", "plan_chunks", "run_sweep"]
 
@@ -54,7 +54,7 @@ def plan_chunks(
 ) -> list[tuple[str, list[Candidate]]]:
     """``(key, candidates)`` of every chunk, in grid order."""
     if chunk_size < 1:
-        from pipeline.errors import PipelineError
+        from rigtwin.pipeline.errors import PipelineError
 
         raise PipelineError(f"--chunk-size {chunk_size}: need at least 1")
     fingerprint = config.fingerprint()
@@ -78,7 +78,7 @@ def run_sweep(
 ) -> SweepOutcome:
     """Evaluate every chunk of ``spec`` not yet in ``out``, then write the page.
 
-    ``executor`` defaults to :class:`~pipeline.sweep.executors.InProcess`; it is not closed
+    ``executor`` defaults to :class:`~rigtwin.pipeline.sweep.executors.InProcess`; it is not closed
     here. Progress (tqdm, on stderr) counts simulated strikes: candidates × strikes × 3
     profiles.
     """
@@ -128,7 +128,7 @@ def run_sweep(
     front = pareto_front(results)
     path = None
     if page:
-        from pipeline.sweep.page import write_page
+        from rigtwin.pipeline.sweep.page import write_page
 
         info["elapsed_s (this run)"] = f"{elapsed:.1f}"
         info["chunks computed (this run)"] = len(computed)

@@ -4,7 +4,7 @@ Layout of ``--out DIR``::
 
     DIR/sweep.json                       what was asked (grid, model, strikes, seed, parameters)
     DIR/results/chunk-<key>.parquet      rows of one chunk (``RESULT_SCHEMA``)
-    DIR/index.html, DIR/figures/*.png    the page (``pipeline.sweep.page``)
+    DIR/index.html, DIR/figures/*.png    the page (``rigtwin.pipeline.sweep.page``)
 
 ``<key>`` is :func:`chunk_key`: a hash of the sweep's fingerprint (model, strikes, seed,
 parameters, variation, thresholds) and the candidates of the chunk. A chunk whose file exists is
@@ -12,8 +12,8 @@ done, so a re-run after an interruption computes only the missing chunks, and a 
 computes new chunks rather than mixing old rows in. ``DIR/results`` is a plain Parquet dataset
 (``pandas.read_parquet(DIR / "results")``; hidden ``.partial`` files are ignored by readers).
 
-Writes are atomic as in ``pipeline.dataset``: a hidden temporary file in the same folder,
-fsync'ed, renamed into place, then the folder fsync'ed; a killed writer leaves at most a
+Writes are atomic as in ``rigtwin.pipeline.storage.dataset``: a hidden temporary file in the same
+folder, fsync'ed, renamed into place, then the folder fsync'ed; a killed writer leaves at most a
 ``.partial`` file, which the next run removes.
 """
 
@@ -28,11 +28,11 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.atomic import atomic_write, remove_stale_partials
-from pipeline.errors import DatasetError
-from pipeline.schema import content_key
-from pipeline.sweep.evaluate import RESULT_SCHEMA
-from pipeline.sweep.grid import Candidate
+from rigtwin.pipeline.errors import DatasetError
+from rigtwin.pipeline.storage.atomic import atomic_write, remove_stale_partials
+from rigtwin.pipeline.storage.schema import content_key
+from rigtwin.pipeline.sweep.evaluate import RESULT_SCHEMA
+from rigtwin.pipeline.sweep.grid import Candidate
 
 __all__ = [
     "chunk_key",

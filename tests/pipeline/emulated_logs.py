@@ -14,14 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-import twin
-from pipeline.dataset import write_log
-from pipeline.schema import LogMeta, content_key, table_from_signals
-from twin.damping import make_profile
-from twin.params import RigParams
-from twin.physical import PhysicalModel
-from twin.signals import Signals
-from twin.variation import StrikeVariation
+from rigtwin import twin
+from rigtwin.pipeline.storage.dataset import write_log
+from rigtwin.pipeline.storage.schema import LogMeta, content_key, table_from_signals
+from rigtwin.twin.damping import make_profile
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.physical import PhysicalModel
+from rigtwin.twin.signals import Signals
+from rigtwin.twin.variation import StrikeVariation
 
 NOMINAL = RigParams()
 PLANT = RigParams(kr_nm_per_rad=9.2, cir_nms_per_rad=0.92, cie_nms_per_rad=0.5,

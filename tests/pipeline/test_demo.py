@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-from pipeline.cli import main
-from pipeline.demo import find_campaign, write_pairs
+from rigtwin.pipeline.cli import main
+from rigtwin.pipeline.demo import find_campaign, write_pairs
 
 REL_TOL = {"kr_nm_per_rad": 0.03, "cir_nms_per_rad": 0.10, "cie_nms_per_rad": 0.10}
 

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from twin.damping import Constant, Hyperbolic, make_profile
-from twin.params import ParameterError, RigParams
+from rigtwin.twin.damping import Constant, Hyperbolic, make_profile
+from rigtwin.twin.params import ParameterError, RigParams
 
 
 def test_hyperbolic_is_eq_1() -> None:

@@ -10,7 +10,13 @@ import tomli_w
 from hypothesis import given
 from hypothesis import strategies as st
 
-from twin.params import MANIFEST_RIG_KEYS, MotorParams, ParameterError, RigParams, Trajectory
+from rigtwin.twin.params import (
+    MANIFEST_RIG_KEYS,
+    MotorParams,
+    ParameterError,
+    RigParams,
+    Trajectory,
+)
 
 
 def test_paper_inertias() -> None:

@@ -9,12 +9,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin.damping import Constant, Hyperbolic
-from twin.model2 import CycleSchedule, sample_times
-from twin.params import ParameterError, RigParams, Trajectory
-from twin.physical import PhysicalModel, simulate_physical
-from twin.signals import PrescribedMotion
-from twin.variation import StrikeVariation
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.model2 import CycleSchedule, sample_times
+from rigtwin.twin.params import ParameterError, RigParams, Trajectory
+from rigtwin.twin.physical import PhysicalModel, simulate_physical
+from rigtwin.twin.signals import PrescribedMotion
+from rigtwin.twin.variation import StrikeVariation
 
 PARAMS = RigParams()
 FAR = Trajectory(l0_rad=20.0, amplitude_rad=0.0, frequency_hz=1.0)  # no drive, never touches

@@ -10,15 +10,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import twin.pybullet_twin as pbt
-from pipeline.metrics import collision_metrics
-from pipeline.segment import split_collisions
-from twin.damping import Constant, Hyperbolic
-from twin.params import ParameterError, RigParams, Trajectory
-from twin.physical import simulate_physical
-from twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, simulate_twin
-from twin.signals import PrescribedMotion, Signals
-from twin.variation import StrikeVariation
+import rigtwin.twin.pybullet_twin as pbt
+from rigtwin.pipeline.analysis.metrics import collision_metrics
+from rigtwin.pipeline.analysis.segment import split_collisions
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.params import ParameterError, RigParams, Trajectory
+from rigtwin.twin.physical import simulate_physical
+from rigtwin.twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, simulate_twin
+from rigtwin.twin.signals import PrescribedMotion, Signals
+from rigtwin.twin.variation import StrikeVariation
 
 PARAMS = RigParams()
 METRICS = ("peak_force_n", "peak_displacement_rad", "peak_velocity_rad_s", "rms_power_w")
@@ -117,7 +117,7 @@ def test_replay_follows_the_recorded_plate() -> None:
 
 @pytest.fixture
 def connects(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
-    """Every rig :func:`twin.pybullet_twin.connect_rig` connects during the test."""
+    """Every rig :func:`rigtwin.twin.pybullet_twin.connect_rig` connects during the test."""
     handles: list[Any] = []
     real = pbt.connect_rig
 

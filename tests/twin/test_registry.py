@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import pytest
 
-import twin
-from twin import SIMULATORS, UnknownSimulatorError, get_simulator
+from rigtwin import twin
+from rigtwin.twin import SIMULATORS, UnknownSimulatorError, get_simulator
 
 
 def test_registry_is_sorted_and_complete() -> None:
@@ -22,7 +20,6 @@ def test_get_simulator_names_its_source(name: str, source: str) -> None:
     assert callable(sim)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("twin.paper") is None, reason="twin/paper.py absent")
 def test_paper_model_is_registered() -> None:
     assert get_simulator("paper").name == "paper_model"
 

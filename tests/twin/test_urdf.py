@@ -9,9 +9,9 @@ import numpy as np
 import pybullet
 import pytest
 
-from twin.params import ParameterError, RigParams
-from twin.pybullet_twin import RigHandle, connect_rig, render_frame, set_state
-from twin.urdf import (
+from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.pybullet_twin import RigHandle, connect_rig, render_frame, set_state
+from rigtwin.twin.urdf import (
     ENV_PINION,
     ENV_RACK,
     LINKS,
@@ -42,7 +42,7 @@ def test_shipped_urdf_is_the_default_rendering() -> None:
     assert REPO_URDF_PATH.is_file()
     assert shipped_urdf_path() == REPO_URDF_PATH
     assert REPO_URDF_PATH.read_text(encoding="utf-8") == rig_urdf(PARAMS), (
-        "urdf/rig.urdf is stale: regenerate with `python -m twin.urdf > urdf/rig.urdf`"
+        "urdf/rig.urdf is stale: regenerate with `python -m rigtwin.twin.urdf > urdf/rig.urdf`"
     )
 
 

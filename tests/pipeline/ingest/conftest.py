@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.logwriters import Recording, recording_from_signals
-from twin.damping import Hyperbolic
-from twin.params import RigParams
-from twin.physical import simulate_physical
-from twin.signals import Signals
-from twin.variation import StrikeVariation
+from rigtwin.pipeline.emulation.logwriters import Recording, recording_from_signals
+from rigtwin.twin.damping import Hyperbolic
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.physical import simulate_physical
+from rigtwin.twin.signals import Signals
+from rigtwin.twin.variation import StrikeVariation
 
 RIG = RigParams()
 

@@ -14,9 +14,8 @@ import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from pipeline.cli import main
-from pipeline.dataset import read_logs
-from pipeline.logwriters import (
+from rigtwin.pipeline.cli import main
+from rigtwin.pipeline.emulation.logwriters import (
     Recording,
     WrenchStream,
     write_csv_trio,
@@ -24,8 +23,9 @@ from pipeline.logwriters import (
     write_ros1,
     write_rosbag2,
 )
-from twin.params import RigParams
-from twin.signals import Signals
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.signals import Signals
 
 RIG = RigParams()
 
@@ -301,7 +301,7 @@ def test_an_unexpected_reader_error_refuses_that_log_only(
         recording: Recording, monkeypatch: pytest.MonkeyPatch) -> None:
     """A defect we did not foresee (here injected into processing of one log) refuses that log,
     names it and the error, and the batch's good logs still land."""
-    import pipeline.ingest as ingest_module
+    import rigtwin.pipeline.ingest as ingest_module
 
     real = ingest_module.process
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.dataset import read_logs
-from pipeline.emulate import PLANT_FACTORS, plant_params
-from pipeline.ingest import READERS, detect_reader, ingest
-from pipeline.manifest import load_manifest
-from twin.params import RigParams
+from rigtwin.pipeline.emulation.campaign import PLANT_FACTORS, plant_params
+from rigtwin.pipeline.ingest import READERS, detect_reader, ingest
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.twin.params import RigParams
 
 DATA = Path(__file__).resolve().parents[3] / "data"
 CAMPAIGN = DATA / "campaign" / "campaign.toml"

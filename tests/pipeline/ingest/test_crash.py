@@ -14,15 +14,21 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.dataset import read_logs
-from pipeline.logwriters import Recording, write_csv_trio, write_mcap, write_ros1, write_rosbag2
-from twin.params import RigParams
+from rigtwin.pipeline.emulation.logwriters import (
+    Recording,
+    write_csv_trio,
+    write_mcap,
+    write_ros1,
+    write_rosbag2,
+)
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.twin.params import RigParams
 
 pytestmark = pytest.mark.slow
 
 
 def _cmd(manifest: Path, dataset: Path) -> list[str]:
-    return [sys.executable, "-m", "pipeline.cli", "ingest", str(manifest), "--dataset",
+    return [sys.executable, "-m", "rigtwin.pipeline.cli", "ingest", str(manifest), "--dataset",
             str(dataset), "--no-progress"]
 
 

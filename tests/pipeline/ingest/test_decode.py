@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from pipeline.dataset import read_logs
-from pipeline.ingest import ingest
-from pipeline.ingest.decode import decode_joint_states, decode_wrenches
-from pipeline.logwriters import Recording, write_ros1, write_rosbag2
-from pipeline.manifest import load_manifest
+from rigtwin.pipeline.emulation.logwriters import Recording, write_ros1, write_rosbag2
+from rigtwin.pipeline.ingest import ingest
+from rigtwin.pipeline.ingest.decode import decode_joint_states, decode_wrenches
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.manifest import load_manifest
 
 
 @pytest.mark.parametrize("ros1", [False, True])

@@ -6,9 +6,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.ingest.convert import unwrap_int32
-from pipeline.logwriters import wrap_int32
-from twin.params import MotorParams
+from rigtwin.pipeline.emulation.logwriters import wrap_int32
+from rigtwin.pipeline.ingest.convert import unwrap_int32
+from rigtwin.twin.params import MotorParams
 
 motors = st.builds(
     MotorParams,

@@ -8,9 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.dataset import read_logs
-from pipeline.ingest import ingest
-from pipeline.logwriters import (
+from rigtwin.pipeline.emulation.logwriters import (
     Recording,
     recording_from_signals,
     write_csv_trio,
@@ -18,9 +16,11 @@ from pipeline.logwriters import (
     write_ros1,
     write_rosbag2,
 )
-from pipeline.manifest import load_manifest
-from twin.params import RigParams
-from twin.signals import Signals
+from rigtwin.pipeline.ingest import ingest
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.signals import Signals
 
 RIG = RigParams()
 

@@ -1,0 +1,441 @@
+"""``rigtwin replay``: drive the twin's plate with a recorded plate motion and compare.
+
+The twin's environment is *prescribed* (``rigtwin.twin.signals.PrescribedMotion``): the plate
+follows the log's θe, θ̇e while the twin predicts the robot's θr, θ̇r and the contact force ``F``.
+Before that the log is aligned (``rigtwin.pipeline.analysis.align``): the load cell's delay behind
+the encoders and its offset are estimated, and each strike's unseen contact offset ε is measured at
+its impact, so that the prescribed plate is ``θe − ε`` on that strike's cycle (the cycles meet
+half-way between onsets, where the plate is farthest from the robot). The twin's force is compared
+through the same sensor model the identification uses, ``F_log(t) = gain·F(t − delay) + offset``.
+
+:func:`replay_run` is the evaluation both this command and ``rigtwin identify`` use: one twin run
+over a span of the log, from the log's recorded robot state at the span's start.
+
+Outputs in ``--out``: ``replay.json`` (NRMSE of θr, θ̇r and F, peak errors per collision, the
+alignment applied, the parameters used), ``replay_overlay.png`` (the span) and
+``replay_collision_K.png`` (one collision, from its onset), and with ``--video`` an animation of
+the twin (PyBullet's TinyRenderer, headless) beside the force trace: MP4 when ``imageio-ffmpeg``
+is installed, otherwise GIF (needs no ffmpeg).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from matplotlib.figure import Figure
+
+from rigtwin.pipeline.analysis.align import (
+    CollisionWindow,
+    collision_windows,
+    contact_offset,
+    fill_gaps,
+    force_offset,
+    load_cell_delay,
+    nrmse,
+    params_from_meta,
+    profile_from_meta,
+)
+from rigtwin.pipeline.analysis.segment import SegmentThresholds
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.signals import PrescribedMotion, Signals
+
+__all__ = [
+    "ReplayError",
+    "ReplayResult",
+    "configure",
+    "prescribed_motion",
+    "replay",
+    "replay_run",
+    "run",
+    "twin_step",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class ReplayError(PipelineError):
+    """A replay cannot be made: no such log or collision, unreadable parameters."""
+
+
+def twin_step(sample_rate_hz: float) -> float:
+    """The twin's time step for a log sampled at ``sample_rate_hz``: the largest step not above
+    the twin's default that divides the sample period."""
+    from rigtwin.twin.pybullet_twin import DEFAULT_DT_S
+
+    k = max(1, math.ceil(1.0 / (sample_rate_hz * DEFAULT_DT_S) - 1e-9))
+    return 1.0 / (k * sample_rate_hz)
+
+
+def _strike_index(t: FloatArray, windows: Sequence[CollisionWindow]) -> npt.NDArray[np.intp]:
+    """For each time in ``t``, the position of the strike whose cycle it is in (cycles meet
+    half-way between onsets)."""
+    onsets = np.array([w.t_on_s for w in windows])
+    middles = 0.5 * (onsets[1:] + onsets[:-1])
+    return np.searchsorted(middles, t, side="right")
+
+
+def prescribed_motion(
+    signals: Signals, windows: Sequence[CollisionWindow], offsets: Sequence[float],
+    *, start: int = 0, stop: int | None = None,
+) -> PrescribedMotion:
+    """The recorded plate motion over samples ``start:stop``, each strike's cycle moved by its
+    ``−ε``; time from the span's start."""
+    t = signals.t_s[start:stop]
+    theta = np.asarray(signals.theta_e_rad[start:stop], dtype=float)
+    omega = np.asarray(signals.omega_e_rad_s[start:stop], dtype=float)
+    theta = fill_gaps(theta)
+    omega = fill_gaps(omega)
+    if windows:
+        eps = np.asarray(offsets, dtype=float)[_strike_index(t, windows)]
+        theta = theta - eps
+    return PrescribedMotion(t_s=t - t[0], theta_e_rad=theta, omega_e_rad_s=omega)
+
+
+def replay_run(
+    signals: Signals,
+    windows: Sequence[CollisionWindow],
+    params: RigParams,
+    profile: Hyperbolic | Constant,
+    *,
+    delay_s: float,
+    offset_n: float,
+    shift_rad: float = 0.0,
+    start: int = 0,
+    stop: int | None = None,
+    model: str = "twin",
+    sample_rate_hz: float = 1000.0,
+    simulator: Any = None,
+    **frames: Any,
+) -> tuple[Signals, list[float]]:
+    """One twin run over the log's samples ``start:stop`` driven by the aligned plate motion.
+
+    Returns the run (time from the span's start) and each window's ε (plus ``shift_rad``,
+    used for the identification's sensitivity to ε). The robot starts from the log's state at
+    ``start``. ``frames`` go to the twin (``on_frame``, ``frame_rate_hz``, ``frame_size``).
+    ``simulator`` runs it instead of a new ``twin.get_simulator(model)`` (identification passes
+    a ``PyBulletTwin(reuse=True)``).
+    """
+    from rigtwin import twin
+
+    offsets = [contact_offset(w, delay_s, offset_n=offset_n, params=params) + shift_rad
+               for w in windows]
+    motion = prescribed_motion(signals, windows, offsets, start=start, stop=stop)
+    # the Simulator protocol has no ``initial``; the twin and the physical ODE both take it
+    sim: Any = twin.get_simulator(model) if simulator is None else simulator
+    kwargs: dict[str, Any] = dict(frames)
+    if model == "twin":
+        kwargs["dt_s"] = twin_step(sample_rate_hz)
+    theta_r = float(np.nan_to_num(signals.theta_r_rad[start]))
+    omega_r = float(np.nan_to_num(signals.omega_r_rad_s[start]))
+    initial = (theta_r, omega_r, float(motion.theta_e_rad[0]), float(motion.omega_e_rad_s[0]))
+    run = sim(params, profile, duration_s=float(motion.t_s[-1]) + 0.5 / sample_rate_hz,
+              sample_rate_hz=sample_rate_hz, prescribed=motion, initial=initial, **kwargs)
+    return run, offsets
+
+
+# ---------------------------------------------------------------- the command
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ReplayResult:
+    """What ``rigtwin replay`` computed and wrote."""
+
+    record: LogRecord
+    params: RigParams
+    run: Signals
+    start: int
+    stop: int
+    windows: tuple[CollisionWindow, ...]
+    offsets: tuple[float, ...]
+    force_pred_n: FloatArray
+    summary: dict[str, Any]
+    paths: dict[str, Path]
+
+
+def _find_log(records: Sequence[LogRecord], log: str, dataset: Path) -> LogRecord:
+    hardware = [r for r in records if r.meta.source == "hardware"]
+    for r in hardware:
+        if log in (r.meta.log, r.meta.key):
+            return r
+    matches = [r for r in hardware if r.meta.log.rstrip("/").endswith(log.rstrip("/"))]
+    if len(matches) == 1:
+        return matches[0]
+    known = ", ".join(sorted(r.meta.log for r in hardware)) or "none"
+    raise ReplayError(f"{dataset}: no hardware log {log!r} (--log); hardware logs: {known}")
+
+
+def _params(record: LogRecord, params_file: Path | None) -> tuple[RigParams, dict[str, float],
+                                                                   str]:
+    nominal = params_from_meta(record.meta.params, where=str(record.path))
+    if params_file is None:
+        return nominal, {}, "the log's nominal parameters (meta.params)"
+    from rigtwin.pipeline.fit.identify import load_identified
+
+    rig, sensor = load_identified(params_file)
+    try:
+        params = RigParams.from_manifest(rig, base=nominal, where=f"{params_file}: [rig]")
+    except ParameterError as err:
+        raise ReplayError(f"{err}; pass the identified.toml rigtwin identify wrote") from err
+    return params, sensor, str(params_file)
+
+
+def _pct(pred: float, meas: float) -> float:
+    return 100.0 * (pred - meas) / meas if meas else math.nan
+
+
+def replay(
+    dataset: Path,
+    log: str,
+    out: Path,
+    *,
+    collision: int | None = None,
+    params_file: Path | None = None,
+    video: bool = False,
+    model: str = "twin",
+) -> ReplayResult:
+    """Replay one hardware log of ``dataset`` (or one collision of it) and write the outputs."""
+    dataset = Path(dataset)
+    record = _find_log(read_logs(dataset), log, dataset)
+    params, sensor, source = _params(record, params_file)
+    profile = profile_from_meta(record.meta, params)
+    sig = record.signals()
+    th = SegmentThresholds.from_mapping(record.meta.thresholds)
+    windows = collision_windows(record.meta.log, sig, th)
+    if not windows:
+        raise ReplayError(f"{record.path}: log {record.meta.log!r} holds no complete collision "
+                          "to replay")
+    t = sig.t_s
+    fs = 1.0 / float(np.median(np.diff(t)))
+    estimated_delay, _ = load_cell_delay(windows, params, profile)
+    delay = sensor.get("load_cell_delay_s", estimated_delay)
+    offset = sensor.get("force_offset_n", force_offset(sig, th))
+    gain = sensor.get("force_gain", 1.0)
+    if collision is None:
+        start, stop = 0, windows[-1].index + len(windows[-1].t_s)
+        chosen = list(windows)
+    else:
+        numbers = [w.collision for w in windows]
+        if collision not in numbers:
+            raise ReplayError(f"{record.meta.log}: no complete collision {collision} "
+                              f"(--collision); complete collisions: {numbers}")
+        w = windows[numbers.index(collision)]
+        start, stop = w.index, w.index + len(w.t_s)
+        chosen = [w]
+    frames: list[tuple[float, npt.NDArray[np.uint8]]] = []
+    extra: dict[str, Any] = {}
+    if video:
+        extra = {"on_frame": lambda tt, rgb: frames.append((tt, rgb)),
+                 "frame_rate_hz": 200.0 if collision is not None else 15.0,
+                 "frame_size": (320, 180)}
+    run, offsets = replay_run(sig, windows, params, profile, delay_s=delay, offset_n=offset,
+                              start=start, stop=stop, model=model, sample_rate_hz=fs, **extra)
+    if collision is not None:
+        offsets = [offsets[[w.collision for w in windows].index(collision)]]
+    n = stop - start
+    t_rel = t[start:stop] - t[start]
+    f_true = run.force_n[:n]
+    f_pred = gain * np.interp(t_rel - delay, t_rel, f_true) + offset
+    summary = _summary(record, sig, run, chosen, start, stop, f_pred, params, source,
+                       {"load_cell_delay_s": delay, "load_cell_delay_estimated_s": estimated_delay,
+                        "force_offset_n": offset, "force_gain": gain,
+                        "contact_offset_rad": dict(zip([str(w.collision) for w in chosen],
+                                                       offsets, strict=True))}, model)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = _write(out, record, sig, run, chosen, start, stop, f_pred, summary)
+    if video:
+        paths["video"] = _video(out, frames, t[start:stop] - t[start], sig.force_n[start:stop],
+                                f_pred, slow=collision is not None)
+        summary["video"] = paths["video"].name
+        (out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return ReplayResult(record=record, params=params, run=run, start=start, stop=stop,
+                        windows=tuple(chosen), offsets=tuple(offsets), force_pred_n=f_pred,
+                        summary=summary, paths=paths)
+
+
+def _summary(record: LogRecord, sig: Signals, run: Signals, chosen: Sequence[CollisionWindow],
+             start: int, stop: int, f_pred: FloatArray, params: RigParams, source: str,
+             alignment: dict[str, Any], model: str) -> dict[str, Any]:
+    n = stop - start
+    sl = slice(start, stop)
+    rows = []
+    for w in chosen:
+        a, b = w.index - start, w.index - start + len(w.t_s)
+        on = int(np.searchsorted(w.t_s, w.onset_s - 1e-9))
+        th_log = sig.theta_r_rad[w.index:w.index + len(w.t_s)]
+        th_twin = run.theta_r_rad[a:b]
+        disp_log = float(np.nanmax(np.abs(th_log[on:] - th_log[on])))
+        disp_twin = float(np.nanmax(np.abs(th_twin[on:] - th_twin[on])))
+        vel_log = float(np.nanmax(np.abs(sig.omega_r_rad_s[w.index + on:w.index + len(w.t_s)])))
+        vel_twin = float(np.nanmax(np.abs(run.omega_r_rad_s[a + on:b])))
+        pk_log = float(np.nanmax(w.force_n))
+        pk_twin = float(np.nanmax(f_pred[a:b]))
+        rows.append({
+            "collision": w.collision, "onset_s": w.t_on_s,
+            "peak_force_log_n": pk_log, "peak_force_twin_n": pk_twin,
+            "peak_force_error_pct": _pct(pk_twin, pk_log),
+            "peak_displacement_log_rad": disp_log, "peak_displacement_twin_rad": disp_twin,
+            "peak_displacement_error_pct": _pct(disp_twin, disp_log),
+            "peak_velocity_log_rad_s": vel_log, "peak_velocity_twin_rad_s": vel_twin,
+            "peak_velocity_error_pct": _pct(vel_twin, vel_log),
+            "nrmse_theta_r": nrmse(th_twin, th_log),
+            "nrmse_force": nrmse(f_pred[a:b], w.force_n),
+        })
+    errors = np.array([r["peak_force_error_pct"] for r in rows])
+    return {
+        "log": record.meta.log, "key": record.meta.key, "campaign": record.meta.campaign,
+        "condition": {"profile": record.meta.profile, "eta": record.meta.eta,
+                      "damping_nms_per_rad": record.meta.damping_nms_per_rad},
+        "collision": chosen[0].collision if len(chosen) == 1 else None,
+        "span_s": [float(sig.t_s[start]), float(sig.t_s[stop - 1])],
+        "model": model, "params_source": source,
+        "params": {k: getattr(params, k) for k in (
+            "kr_nm_per_rad", "cir_nms_per_rad", "cie_nms_per_rad", "contact_stiffness_n_per_m",
+            "contact_damping_ns_per_m")},
+        "alignment": alignment,
+        "nrmse": {"theta_r": nrmse(run.theta_r_rad[:n], sig.theta_r_rad[sl]),
+                  "omega_r": nrmse(run.omega_r_rad_s[:n], sig.omega_r_rad_s[sl]),
+                  "force": nrmse(f_pred, sig.force_n[sl])},
+        "nrmse_definition": "RMSE / range of the recorded signal over the replayed span",
+        "peak_force_error_pct": {"mean": float(np.mean(errors)),
+                                 "mean_abs": float(np.mean(np.abs(errors))),
+                                 "max_abs": float(np.max(np.abs(errors)))},
+        "collisions": rows,
+    }
+
+
+def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
+           chosen: Sequence[CollisionWindow], start: int, stop: int, f_pred: FloatArray,
+           summary: dict[str, Any]) -> dict[str, Path]:
+    from rigtwin.pipeline.storage.atomic import atomic_output
+
+    n = stop - start
+    t = sig.t_s[start:stop]
+    paths: dict[str, Path] = {}
+    fig = Figure(figsize=(9.0, 7.0), dpi=100, layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    rows = (("θr [rad]", sig.theta_r_rad[start:stop], run.theta_r_rad[:n]),
+            ("θ̇r [rad/s]", sig.omega_r_rad_s[start:stop], run.omega_r_rad_s[:n]),
+            ("F [N]", sig.force_n[start:stop], f_pred))
+    for ax, (label, meas, pred) in zip(axes, rows, strict=True):
+        ax.plot(t, meas, color="#222222", lw=1.0, label="hardware log")
+        ax.plot(t, pred, color="#d62728", lw=1.0, ls="--", label="twin replay")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("log time [s]")
+    fig.suptitle(f"Replay of {record.meta.log} ({record.meta.profile}, η = "
+                 f"{record.meta.eta:g}): NRMSE F {summary['nrmse']['force']:.3f}, "
+                 f"θr {summary['nrmse']['theta_r']:.3f}", fontsize=10)
+    path = out / "replay_overlay.png"
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png")
+    paths["overlay"] = path
+    w = chosen[0]
+    a, b = w.index - start, w.index - start + len(w.t_s)
+    fig = Figure(figsize=(7.0, 7.0), dpi=100, layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    t_ms = (w.t_s - w.onset_s) * 1e3
+    for ax, (label, meas, pred) in zip(axes, rows, strict=True):
+        ax.plot(t_ms, meas[a:b], color="#222222", lw=1.2, label="hardware log")
+        ax.plot(t_ms, pred[a:b], color="#d62728", lw=1.2, ls="--", label="twin replay")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time from collision onset [ms]")
+    row = summary["collisions"][0]
+    fig.suptitle(f"{record.meta.log}, collision {w.collision}: peak force "
+                 f"{row['peak_force_log_n']:.2f} N (log) vs {row['peak_force_twin_n']:.2f} N "
+                 "(twin)", fontsize=10)
+    path = out / f"replay_collision_{w.collision}.png"
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png")
+    paths["collision"] = path
+    with atomic_output(out / "replay.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    paths["json"] = out / "replay.json"
+    return paths
+
+
+def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: FloatArray,
+           force_log: FloatArray, force_twin: FloatArray, *, slow: bool) -> Path:
+    """The twin's frames beside the force trace with a moving cursor: MP4 with imageio-ffmpeg,
+    else GIF."""
+    import imageio.v3 as iio
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if not frames:
+        raise ReplayError("the twin rendered no frame; cannot write a video")
+    h, w = frames[0][1].shape[:2]
+    fig = Figure(figsize=(w / 100, h / 100), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.14, 0.2, 0.82, 0.7))
+    ax.plot(t, force_log, color="#222222", lw=0.8, label="log")
+    ax.plot(t, force_twin, color="#d62728", lw=0.8, ls="--", label="twin")
+    ax.set_xlabel("t [s]", fontsize=7)
+    ax.set_ylabel("F [N]", fontsize=7)
+    ax.tick_params(labelsize=6)
+    ax.legend(fontsize=6, loc="upper right")
+    canvas.draw()  # type: ignore[no-untyped-call]
+    panel = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()  # type: ignore[no-untyped-call]
+    y0, y1 = (h - np.array(ax.transAxes.transform([(0, 1), (0, 0)]))[:, 1]).astype(int)
+    images = []
+    for tt, rgb in frames:
+        x = round(ax.transData.transform((tt, 0.0))[0])
+        side = panel.copy()
+        if 0 <= x < w:
+            side[max(y0, 0):min(y1, h), max(x - 1, 0):x + 1] = (31, 119, 180)
+        images.append(np.concatenate([rgb[:h, :w], side[:h]], axis=1))
+    fps = 20.0 if slow else 15.0
+    if importlib.util.find_spec("imageio_ffmpeg") is not None:
+        path = out / "replay.mp4"
+        iio.imwrite(path, np.stack(images), fps=fps, codec="libx264")
+    else:
+        path = out / "replay.gif"
+        iio.imwrite(path, np.stack(images), duration=1000.0 / fps, loop=0)
+    return path
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", type=Path, help="Parquet dataset holding the hardware log")
+    parser.add_argument("--log", required=True,
+                        help="the hardware log: its manifest path (as ingested) or content key")
+    parser.add_argument("--collision", type=int, default=None, metavar="K",
+                        help="replay only collision K (1-based); default: the whole log")
+    parser.add_argument("--params", type=Path, default=None, metavar="TOML",
+                        help="identified.toml from rigtwin identify (default: the log's nominal "
+                             "parameters)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--video", action="store_true",
+                        help="also render the twin beside the force trace (MP4 with "
+                             "imageio-ffmpeg, else GIF)")
+    parser.add_argument("--model", default="twin", choices=("twin", "physical"),
+                        help="the model replayed (default: the PyBullet twin)")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.video and args.model != "twin":
+        raise ReplayError("--video renders the PyBullet twin: use it with --model twin")
+    result = replay(args.dataset, args.log, args.out, collision=args.collision,
+                    params_file=args.params, video=args.video, model=args.model)
+    s = result.summary
+    pk = s["peak_force_error_pct"]
+    print(f"replay: {s['log']} ({len(result.windows)} collision(s)), NRMSE θr "
+          f"{s['nrmse']['theta_r']:.4f}, θ̇r {s['nrmse']['omega_r']:.4f}, F "
+          f"{s['nrmse']['force']:.4f}; peak force error mean {pk['mean']:+.2f} %, max |·| "
+          f"{pk['max_abs']:.2f} %")
+    for name, path in sorted(result.paths.items()):
+        print(f"replay: wrote {path} ({name})")
+    return 0

@@ -1,0 +1,620 @@
+"""``rigtwin report DATASET [DATASET ...] --out DIR``: the tables, figures and HTML page.
+
+Reads every dataset (``rigtwin.pipeline.storage.dataset.read_logs``), computes the metrics tables
+with ``rigtwin.pipeline.analysis.metrics`` (one set of tables for all datasets, so every dataset's
+sources stand side by side), adds seeded bootstrap 95 % confidence intervals to every α and β, and
+writes::
+
+    DIR/trials.csv      DIR/trials.parquet       one row per collision (metrics.md)
+    DIR/summary.csv     DIR/summary.parquet      one row per source, profile, η
+    DIR/comparison.csv  DIR/comparison.parquet   α, β per source, η, quantity, statistic + CIs
+    DIR/constants.csv   DIR/constants.parquet    Table I: cp(η), cm(η) per source
+    DIR/figures/*.png                            paper Figs. 3–8, overlays, distributions
+    DIR/index.html                               the page a person opens first
+
+Every file is written atomically (temporary file in the same folder, then rename).
+
+Bootstrap (not in the paper): for each condition ``(source, profile, η)`` the complete
+collisions are resampled with replacement ``N`` times (``--bootstrap``, default 2000), the
+statistic (mean, sample std, ``cvr``) recomputed per resample, and α, β computed per resample from
+the three conditions' resampled statistics (conditions are resampled independently: they are
+different collisions). The 95 % interval is the 2.5th–97.5th percentile of those α (β).
+``significant`` names the ratios whose interval excludes 0. Each condition's random stream is
+seeded from ``--seed`` and the condition's name, so adding a dataset does not change the others'
+intervals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import hashlib
+import math
+import shlex
+import sys
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+from tqdm import tqdm
+
+from rigtwin.pipeline import __version__
+from rigtwin.pipeline.analysis import metrics
+from rigtwin.pipeline.errors import PipelineError, ReportError
+from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
+from rigtwin.twin.params import RigParams
+
+__all__ = [
+    "CI_COLUMNS",
+    "DEFAULT_BOOTSTRAP",
+    "DEFAULT_SEED",
+    "DatasetInput",
+    "ReportResult",
+    "Tables",
+    "bootstrap_comparison",
+    "build_tables",
+    "configure",
+    "load_datasets",
+    "make_report",
+    "run",
+    "write_tables",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFAULT_BOOTSTRAP = 2000
+DEFAULT_SEED = 0
+CI_LEVEL = 0.95
+CI_COLUMNS: tuple[str, ...] = (
+    "alpha_ci95_low",
+    "alpha_ci95_high",
+    "beta_ci95_low",
+    "beta_ci95_high",
+    "alpha_significant",
+    "beta_significant",
+    "significant",
+)
+"""Columns the report adds to ``comparison.csv``. ``significant`` is ``"alpha"``, ``"beta"``,
+``"alpha;beta"`` or empty: the ratios whose 95 % interval excludes 0."""
+
+PRE_ONSET_S = 0.02
+"""How much of the signals before a collision's onset its traces show [s]."""
+
+TABLE_NAMES: tuple[str, ...] = ("trials", "summary", "comparison", "constants")
+
+
+# ---------------------------------------------------------------- inputs
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class DatasetInput:
+    """One dataset folder as read: its logs and their collisions."""
+
+    path: Path
+    records: tuple[LogRecord, ...]
+    trials: pd.DataFrame
+
+    @property
+    def n_complete(self) -> int:
+        return int(self.trials["complete"].astype(bool).sum()) if len(self.trials) else 0
+
+
+def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[DatasetInput]:
+    """Read and segment every dataset; raise :class:`ReportError` naming every dataset that is
+    missing, empty or without a complete collision (all are checked before raising)."""
+    missing = [str(p) for p in paths if not Path(p).is_dir()]
+    if missing:
+        raise ReportError(
+            f"dataset folder(s) not found: {', '.join(missing)}; give the folders that "
+            "rigtwin ingest or rigtwin simulate wrote (--dataset DIR)"
+        )
+    loaded: list[DatasetInput] = []
+    problems: list[str] = []
+    bar = tqdm(list(paths), desc="datasets", unit="dataset", disable=not progress,
+               file=sys.stderr, leave=False)
+    for path in bar:
+        path = Path(path)
+        bar.set_postfix_str(path.name)
+        records = tuple(read_logs(path))
+        if not records:
+            problems.append(f"{path}: holds no log (no source=*/campaign=*/…/*.parquet file)")
+            continue
+        try:
+            trials = metrics.trials_table(records)
+        except PipelineError as err:
+            problems.append(f"{path}: {err}")
+            continue
+        item = DatasetInput(path=path, records=records, trials=trials)
+        if item.n_complete == 0:
+            problems.append(
+                f"{path}: holds no complete collision ({len(trials)} collision(s) in "
+                f"{len(records)} log(s), none with its full window); record or simulate longer "
+                "logs, or lower [segmentation] onset_force_n / window_s"
+            )
+            continue
+        loaded.append(item)
+    bar.close()
+    if problems:
+        raise ReportError("cannot report:\n  " + "\n  ".join(problems))
+    return loaded
+
+
+# ---------------------------------------------------------------- bootstrap
+
+
+def _condition_seed(seed: int, key: tuple[Any, ...]) -> list[int]:
+    """Entropy for one condition's stream: the user's seed and a hash of the condition."""
+    text = "|".join(f"{k:.9g}" if isinstance(k, float) else str(k) for k in key)
+    digest = hashlib.sha256(text.encode()).digest()
+    return [int(seed), *(int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4))]
+
+
+def _bootstrap_condition(values: FloatArray, *, n_boot: int, rng: np.random.Generator) -> dict[
+        str, FloatArray]:
+    """Resampled statistics of one condition: ``values`` is collisions × quantities (in
+    ``fig.QUANTITIES`` order); returns summary column → ``n_boot`` resampled values."""
+    n = values.shape[0]
+    idx = rng.integers(0, n, size=(n_boot, n))
+    sample = values[idx]  # n_boot × n × quantities, one gather for all resamples
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if np.isnan(values).any():
+            mean = np.nanmean(sample, axis=1)
+            std = np.nanstd(sample, axis=1, ddof=1)
+        else:
+            mean = sample.mean(axis=1)
+            std = sample.std(axis=1, ddof=1) if n > 1 else np.full_like(mean, np.nan)
+        cv = std / mean
+    out: dict[str, FloatArray] = {}
+    for i, quantity in enumerate(fig.QUANTITIES):
+        out[f"{quantity.name}_mean"] = mean[:, i]
+        out[f"{quantity.name}_std"] = std[:, i]
+        out[f"{quantity.name}_cv"] = cv[:, i]
+    out["cvr"] = out["peak_force_cv"] + out["peak_velocity_cv"] + out["peak_displacement_cv"]
+    return out
+
+
+def _interval(samples: FloatArray) -> tuple[float, float]:
+    finite = samples[np.isfinite(samples)]
+    if finite.size < max(2, samples.size // 2):  # mostly undefined: no honest interval
+        return (math.nan, math.nan)
+    tail = 100.0 * (1.0 - CI_LEVEL) / 2.0
+    low, high = np.percentile(finite, [tail, 100.0 - tail])
+    return (float(low), float(high))
+
+
+def _eta_key(eta: float) -> float:
+    return round(float(eta), 9)
+
+
+def bootstrap_comparison(
+    trials: pd.DataFrame,
+    comparison: pd.DataFrame,
+    *,
+    n_boot: int = DEFAULT_BOOTSTRAP,
+    seed: int = DEFAULT_SEED,
+) -> pd.DataFrame:
+    """``comparison`` with the bootstrap columns :data:`CI_COLUMNS` added (see module doc).
+
+    ``n_boot = 0`` adds the columns empty.
+    """
+    out = comparison.copy()
+    for name in CI_COLUMNS[:4]:
+        out[name] = np.nan
+    done = trials[trials["complete"].astype(bool)]
+    columns = [q.column for q in fig.QUANTITIES]
+    boot: dict[tuple[str, str, float], dict[str, FloatArray]] = {}
+    if n_boot > 0:
+        for (source, profile, eta), group in done.groupby(["source", "profile", "eta"]):
+            key = (str(source), str(profile), _eta_key(float(eta)))
+            rng = np.random.default_rng(_condition_seed(seed, key))
+            boot[key] = _bootstrap_condition(group[columns].to_numpy(np.float64),
+                                             n_boot=n_boot, rng=rng)
+    lows_highs: dict[str, list[float]] = {name: [] for name in CI_COLUMNS[:4]}
+    for source, eta, quantity, statistic in zip(out["source"], out["eta"], out["quantity"],
+                                                out["statistic"], strict=True):
+        column = "cvr" if quantity == "cvr" else f"{quantity}_{statistic}"
+        parts = [boot.get((str(source), profile, _eta_key(eta)), {}).get(column)
+                 for profile in ("hyperbolic", "medium_constant", "peak_constant")]
+        h, cm, cp = parts
+        for ratio, ref in (("alpha", cm), ("beta", cp)):
+            if h is None or ref is None:
+                low = high = math.nan
+            else:
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    low, high = _interval(100.0 * (h - ref) / ref)
+            lows_highs[f"{ratio}_ci95_low"].append(low)
+            lows_highs[f"{ratio}_ci95_high"].append(high)
+    for name, values in lows_highs.items():
+        out[name] = np.asarray(values, dtype=np.float64)
+    for ratio in ("alpha", "beta"):
+        low, high = out[f"{ratio}_ci95_low"], out[f"{ratio}_ci95_high"]
+        out[f"{ratio}_significant"] = ((low > 0) | (high < 0)).astype(bool)
+    out["significant"] = [
+        ";".join(r for r, flag in (("alpha", a), ("beta", b)) if flag)
+        for a, b in zip(out["alpha_significant"], out["beta_significant"], strict=True)
+    ]
+    return out
+
+
+# ---------------------------------------------------------------- tables
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Tables:
+    """The report's tables (metrics.md columns; comparison with :data:`CI_COLUMNS`)."""
+
+    trials: pd.DataFrame
+    summary: pd.DataFrame
+    comparison: pd.DataFrame
+    constants: pd.DataFrame
+
+    def as_dict(self) -> dict[str, pd.DataFrame]:
+        return {name: getattr(self, name) for name in TABLE_NAMES}
+
+
+def _c0_of(records: Iterable[LogRecord]) -> float:
+    """The ``c0`` of Table I's ``cm = (cp + c0)/2``: that of the hyperbolic logs (rig.md's default
+    where none says); where they disagree, their mean, with a note on stderr naming the values."""
+    values = sorted({float(r.meta.params["c0_nms_per_rad"]) for r in records
+                     if r.meta.profile == "hyperbolic"
+                     and r.meta.params.get("c0_nms_per_rad") is not None})
+    if not values:
+        return RigParams().c0_nms_per_rad
+    if len(values) > 1:
+        print(f"rigtwin report: note: the hyperbolic logs disagree on c0 ({values}); Table I's "
+              f"cm uses their mean, {sum(values) / len(values):g}; report such campaigns "
+              "separately for exact constants", file=sys.stderr)
+    return sum(values) / len(values)
+
+
+def build_tables(datasets: Sequence[DatasetInput], *, n_boot: int = DEFAULT_BOOTSTRAP,
+                 seed: int = DEFAULT_SEED) -> Tables:
+    """Trials of all datasets in one table, then summary, comparison (+ CIs) and Table I."""
+    trials = pd.concat([d.trials for d in datasets], ignore_index=True)
+    summary = metrics.summary_table(trials)
+    comparison = bootstrap_comparison(trials, metrics.comparison_table(summary),
+                                      n_boot=n_boot, seed=seed)
+    frames = []
+    for source in sorted(set(trials["source"])):
+        mine = trials[trials["source"] == source]
+        records = [r for d in datasets for r in d.records if r.meta.source == source]
+        hyper = mine[(mine["profile"] == "hyperbolic") & mine["complete"].astype(bool)]
+        if hyper.empty:
+            continue
+        frames.append(metrics.derive_constants(mine, c0_nms_per_rad=_c0_of(records)))
+    constants = (pd.concat(frames, ignore_index=True) if frames
+                 else pd.DataFrame(columns=list(metrics.CONSTANTS_COLUMNS)))
+    return Tables(trials=trials, summary=summary, comparison=comparison, constants=constants)
+
+
+def write_tables(tables: Tables, out: Path) -> list[Path]:
+    """Write every table as CSV and Parquet into ``out``, atomically; return the paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for name, frame in tables.as_dict().items():
+        csv_path = out / f"{name}.csv"
+        with atomic_output(csv_path) as tmp:
+            frame.to_csv(tmp, index=False, float_format="%.10g")
+        parquet_path = out / f"{name}.parquet"
+        with atomic_output(parquet_path) as tmp:
+            frame.to_parquet(tmp, index=False, engine="pyarrow")
+        written += [csv_path, parquet_path]
+    return written
+
+
+# ---------------------------------------------------------------- traces for figures
+
+
+def _record_index(datasets: Sequence[DatasetInput]) -> dict[tuple[str, str, str], LogRecord]:
+    index: dict[tuple[str, str, str], LogRecord] = {}
+    for dataset in datasets:
+        for record in dataset.records:
+            index.setdefault((record.meta.source, record.meta.campaign, record.meta.log), record)
+    return index
+
+
+def _representative(rows: pd.DataFrame) -> pd.Series | None:
+    """The complete collision whose peak force is nearest the condition's median."""
+    done = rows[rows["complete"].astype(bool) & np.isfinite(rows["peak_force_n"].astype(float))]
+    if done.empty:
+        return None
+    force = done["peak_force_n"].astype(float)
+    position = int(np.argmin(np.abs(force.to_numpy() - float(force.median()))))
+    return done.iloc[position]
+
+
+def _trace(row: pd.Series, trials: pd.DataFrame, record: LogRecord) -> fig.Trace:
+    """The window of one collision with :data:`PRE_ONSET_S` before it, time from onset, angle
+    from its onset value."""
+    signals = record.signals()
+    window = metrics.thresholds_of(record.meta).window_s
+    onset = float(row["onset_s"])
+    same_log = trials[(trials["source"] == row["source"]) & (trials["campaign"] == row["campaign"])
+                      & (trials["log"] == row["log"])]
+    later = same_log["onset_s"].astype(float)
+    later = later[later > onset + 1e-12]
+    end = min(onset + window, float(later.min()) if len(later) else math.inf)
+    earlier = same_log["onset_s"].astype(float)
+    earlier = earlier[earlier < onset - 1e-12]
+    start = onset - PRE_ONSET_S
+    if len(earlier):  # never reach back into the previous collision's window
+        start = max(start, min(float(earlier.max()) + window, onset))
+    t = signals.t_s
+    i_start = int(np.searchsorted(t, start - 1e-9))
+    i_on = int(np.searchsorted(t, onset - 1e-9))
+    i_end = int(np.searchsorted(t, end - 1e-9))
+    sl = slice(i_start, max(i_end, i_on + 1))
+    return fig.Trace(
+        source=str(row["source"]),
+        label=f"{row['source']} ({row['log']} #{int(row['collision'])})",
+        t_s=t[sl] - onset,
+        force_n=signals.force_n[sl],
+        theta_r_rad=signals.theta_r_rad[sl] - signals.theta_r_rad[i_on],
+        omega_r_rad_s=signals.omega_r_rad_s[sl],
+        omega_e_rad_s=signals.omega_e_rad_s[sl],
+        damping_nms_per_rad=signals.damping_nms_per_rad[sl],
+    )
+
+
+def _condition_name(profile: str, eta: float) -> str:
+    return f"{profile}_eta{eta:g}".replace(".", "p")
+
+
+def _primary_source(sources: Iterable[str]) -> str:
+    ordered = fig._sorted_sources(sources)
+    return ordered[0]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Figures:
+    """Paths of the figures, relative names as keys (``figures/<name>.png``)."""
+
+    main: Mapping[str, Path] = field(default_factory=dict)
+    """``damping_profiles``, ``means``, ``force_trace``, ``std``, ``cvr``, ``distributions``."""
+    overlays: Mapping[tuple[str, float], Path] = field(default_factory=dict)
+    """``(profile, η)`` → overlay of that condition's representative collisions."""
+
+
+def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
+                 progress: bool = False) -> Figures:
+    """Draw every figure into ``out/figures``."""
+    folder = Path(out) / "figures"
+    trials, summary = tables.trials, tables.summary
+    summary = summary[summary["n"] > 0]
+    index = _record_index(datasets)
+    primary = _primary_source(trials["source"])
+    conditions = sorted({(str(p), float(e)) for p, e in zip(trials["profile"], trials["eta"],
+                                                           strict=True)},
+                        key=lambda c: (c[1], fig.PROFILE_ORDER.index(c[0])
+                                       if c[0] in fig.PROFILE_ORDER else 9, c[0]))
+    jobs: list[tuple[str, Any]] = [
+        ("means", lambda: fig.means_figure(summary, folder / "fig4_6_means.png")),
+        ("std", lambda: fig.std_figure(summary, folder / "fig7_std.png")),
+        ("cvr", lambda: fig.cvr_figure(summary, folder / "fig8_cvr.png")),
+        ("distributions", lambda: fig.distribution_figure(trials, folder / "distributions.png")),
+    ]
+
+    def representative_trace(source: str, profile: str, eta: float) -> fig.Trace | None:
+        rows = trials[(trials["source"] == source) & (trials["profile"] == profile)
+                      & np.isclose(trials["eta"].astype(float), eta)]
+        row = _representative(rows)
+        if row is None:
+            return None
+        record = index.get((str(row["source"]), str(row["campaign"]), str(row["log"])))
+        return None if record is None else _trace(row, trials, record)
+
+    constants = tables.constants[tables.constants["source"] == primary]
+    if not constants.empty:
+        def damping() -> Path:
+            hyper = trials[(trials["source"] == primary) & (trials["profile"] == "hyperbolic")
+                           & trials["complete"].astype(bool)]
+            theta_max = hyper.groupby("eta")["peak_displacement_rad"].mean().to_dict()
+            samples = {}
+            for eta in theta_max:
+                trace = representative_trace(primary, "hyperbolic", float(eta))
+                drawn = None if trace is None else _damping_samples(trace)
+                if drawn is not None:
+                    samples[float(eta)] = drawn
+            params, nominal = _params_of(datasets, primary), RigParams()
+            return fig.damping_profiles_figure(
+                constants,
+                c0_nms_per_rad=float(params.get("c0_nms_per_rad", nominal.c0_nms_per_rad)),
+                cmax_nms_per_rad=float(params.get("cmax_nms_per_rad", nominal.cmax_nms_per_rad)),
+                theta_max_rad={float(k): float(v) for k, v in theta_max.items()},
+                samples=samples,
+                path=folder / "fig3_damping_profiles.png",
+            )
+        jobs.insert(0, ("damping_profiles", damping))
+
+    fig5_condition = ("hyperbolic", 0.0) if ("hyperbolic", 0.0) in conditions else conditions[0]
+
+    def force_trace() -> Path | None:
+        trace = representative_trace(primary, *fig5_condition)
+        if trace is None:
+            return None
+        profile, eta = fig5_condition
+        return fig.force_trace_figure(
+            trace, folder / "fig5_force_trace.png",
+            title=f"Raw force and relative velocity θ̇r − θ̇e: {primary}, "
+                  f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g} (paper Fig. 5)")
+    jobs.insert(3, ("force_trace", force_trace))
+
+    sources = fig._sorted_sources(trials["source"])
+    overlay_jobs = []
+    for profile, eta in conditions:
+        def overlay(profile: str = profile, eta: float = eta) -> Path | None:
+            traces = [t for s in sources if (t := representative_trace(s, profile, eta))]
+            if not traces:
+                return None
+            return fig.overlay_figure(
+                traces, folder / f"overlay_{_condition_name(profile, eta)}.png",
+                title=f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g}: "
+                      "representative collisions")
+        overlay_jobs.append(((profile, eta), overlay))
+
+    main: dict[str, Path] = {}
+    overlays: dict[tuple[str, float], Path] = {}
+    total = len(jobs) + len(overlay_jobs)
+    with tqdm(total=total, desc="figures", unit="fig", disable=not progress, file=sys.stderr,
+              leave=False) as bar:
+        for name, job in jobs:
+            path = job()
+            if path is not None:
+                main[name] = path
+            bar.update()
+        for condition, job in overlay_jobs:
+            path = job()
+            if path is not None:
+                overlays[condition] = path
+            bar.update()
+    return Figures(main=main, overlays=overlays)
+
+
+def _damping_samples(trace: fig.Trace) -> tuple[FloatArray, FloatArray] | None:
+    """The damping the controller logged against ``|θr − θ0|``, from onset to the peak angle
+    (the part of the profile the collision climbed)."""
+    after = trace.t_s >= -1e-9
+    x = np.abs(trace.theta_r_rad[after])
+    if trace.damping_nms_per_rad is None or not np.isfinite(x).any():
+        return None
+    stop = int(np.nanargmax(x)) + 1
+    x, damping = x[:stop], trace.damping_nms_per_rad[after][:stop]
+    keep = np.isfinite(x) & np.isfinite(damping)
+    if keep.sum() < 2:
+        return None
+    return x[keep], damping[keep]
+
+
+def _params_of(datasets: Sequence[DatasetInput], source: str) -> Mapping[str, Any]:
+    for dataset in datasets:
+        for record in dataset.records:
+            if record.meta.source == source:
+                return record.meta.params
+    return {}
+
+
+# ---------------------------------------------------------------- the command
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ReportResult:
+    """What one ``rigtwin report`` call wrote."""
+
+    out: Path
+    tables: Tables
+    table_paths: tuple[Path, ...]
+    figures: Figures
+    index_html: Path | None
+
+
+def make_report(
+    datasets: Sequence[Path],
+    out: Path,
+    *,
+    n_boot: int = DEFAULT_BOOTSTRAP,
+    seed: int = DEFAULT_SEED,
+    figures: bool = True,
+    html: bool = True,
+    command: str | None = None,
+    progress: bool = False,
+) -> ReportResult:
+    """Tables, figures and ``index.html`` of ``datasets`` into ``out`` (see module doc)."""
+    from rigtwin.pipeline.report import (
+        html as page,  # the page needs figures/tables; imported when used
+    )
+
+    if n_boot < 0:
+        raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
+    loaded = load_datasets(datasets, progress=progress)
+    tables = build_tables(loaded, n_boot=n_boot, seed=seed)
+    out = Path(out)
+    table_paths = write_tables(tables, out)
+    drawn = make_figures(loaded, tables, out, progress=progress) if figures else Figures()
+    index_html = None
+    if html:
+        content = page.PageContent(
+            datasets=tuple(page.DatasetInfo.of(d.path, d.records) for d in loaded),
+            trials=tables.trials,
+            summary=tables.summary,
+            comparison=tables.comparison,
+            constants=tables.constants,
+            figures=drawn.main,
+            overlays=drawn.overlays,
+            command=command or "rigtwin report " + " ".join(shlex.quote(str(d))
+                                                            for d in datasets),
+            created_utc=_dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
+            software_version=__version__,
+            n_boot=n_boot,
+            seed=seed,
+        )
+        index_html = page.write_index(content, out)
+    return ReportResult(out=out, tables=tables, table_paths=tuple(table_paths), figures=drawn,
+                        index_html=index_html)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
+                        help="dataset folder(s) written by rigtwin ingest / simulate; all of "
+                             "them go into the same tables, side by side")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="report folder (created; existing report files are replaced)")
+    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
+                        help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
+                             f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                        help=f"seed of the bootstrap (default {DEFAULT_SEED})")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="tables and page only, no figures (faster)")
+    parser.add_argument("--no-html", action="store_true", help="do not write index.html")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+
+
+def pooling_notes(trials: pd.DataFrame) -> list[str]:
+    """One note per source whose collisions come from several campaigns: metrics.md groups
+    the summary by ``source, profile, η``, so those campaigns are pooled in one row."""
+    notes = []
+    for source, group in trials.groupby("source"):
+        campaigns = sorted(set(group["campaign"]))
+        if len(campaigns) > 1:
+            notes.append(f"source {source!r} pools {len(campaigns)} campaigns "
+                         f"({', '.join(campaigns)}) into one summary row per condition "
+                         "(summary.csv groups by source, profile, eta)")
+    return notes
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """The call in canonical form (every option spelled out), to repeat the report exactly."""
+    words = ["rigtwin", "report", *(str(d) for d in args.datasets), "--out", str(args.out),
+             "--bootstrap", str(args.bootstrap), "--seed", str(args.seed)]
+    words += [flag for flag, on in (("--no-figures", args.no_figures),
+                                    ("--no-html", args.no_html)) if on]
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def run(args: argparse.Namespace) -> int:
+    command = _command_line(args)
+    result = make_report(
+        args.datasets, args.out, n_boot=args.bootstrap, seed=args.seed,
+        figures=not args.no_figures, html=not args.no_html, command=command,
+        progress=not args.quiet,
+    )
+    for note in pooling_notes(result.tables.trials):
+        print(f"rigtwin report: note: {note}", file=sys.stderr)
+    if not args.quiet:
+        trials = result.tables.trials
+        n_figures = len(result.figures.main) + len(result.figures.overlays)
+        sources = ", ".join(fig._sorted_sources(trials["source"]))
+        print(f"rigtwin report: {int(trials['complete'].sum())} complete collision(s) of "
+              f"{len(trials)} from {len(args.datasets)} dataset(s) [{sources}] -> {result.out}"
+              f" ({len(result.table_paths)} table files, {n_figures} figures"
+              f"{', index.html' if result.index_html else ''})")
+    return 0

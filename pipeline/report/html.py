@@ -1,0 +1,586 @@
+"""``index.html``: the report page a person opens first, self-contained and offline.
+
+One HTML file, no external resource: the CSS is inline, there is no JavaScript, and every figure
+is embedded as a base64 ``data:`` URI (each also links to its PNG in ``figures/``). Every piece
+of text that comes from data (names, paths, parameters) goes through :func:`html.escape`.
+
+Contents, top to bottom: the campaign(s) and provenance (command line, date, software version,
+every input with its SHA-256, rig parameters per source, how the simulated runs were made);
+Table I (cp, cm derived beside the paper's); Tables II/III (α, β of the mean and the standard
+deviation of each quantity, bootstrap 95 % CIs, significant changes marked, the paper's numbers
+beside); Table IV (Cvr); the figures (paper Figs. 3–8, distributions); and per condition the
+twin beside the hardware (metric table with differences, overlays of force, θr, θ̇r).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from rigtwin.pipeline.analysis.metrics import PAPER_TABLE_I
+from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report.paper_tables import (
+    PAPER_TABLE_II,
+    PAPER_TABLE_III,
+    PAPER_TABLE_IV,
+    PaperAB,
+)
+from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.dataset import LogRecord
+
+__all__ = ["DatasetInfo", "PageContent", "render_index", "write_index"]
+
+SIMULATED_SOURCES = frozenset({"twin", "physical", "paper_model"})
+
+
+@dataclass(frozen=True, kw_only=True)
+class DatasetInfo:
+    """Provenance of one dataset folder, gathered from its logs' metadata."""
+
+    path: str
+    logs: tuple[Mapping[str, Any], ...]
+    """Per log: source, campaign, log, profile, eta, damping, key, software_version, inputs
+    (file → SHA-256), params, run, thresholds, quality, clock_offset_s."""
+
+    @classmethod
+    def of(cls, path: Path, records: Iterable[LogRecord]) -> DatasetInfo:
+        logs = []
+        for record in records:
+            meta = record.meta
+            logs.append({
+                "source": meta.source, "campaign": meta.campaign, "log": meta.log,
+                "profile": meta.profile, "eta": meta.eta,
+                "damping_nms_per_rad": meta.damping_nms_per_rad, "key": meta.key,
+                "software_version": meta.software_version, "inputs": dict(meta.inputs),
+                "params": dict(meta.params), "run": dict(meta.run),
+                "thresholds": dict(meta.thresholds), "quality": dict(meta.quality),
+                "clock_offset_s": meta.clock_offset_s,
+            })
+        return cls(path=str(path), logs=tuple(logs))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PageContent:
+    """Everything the page shows (tables with the columns of metrics.md and report.py)."""
+
+    datasets: tuple[DatasetInfo, ...]
+    trials: pd.DataFrame
+    summary: pd.DataFrame
+    comparison: pd.DataFrame
+    constants: pd.DataFrame
+    figures: Mapping[str, Path]
+    overlays: Mapping[tuple[str, float], Path]
+    command: str
+    created_utc: str
+    software_version: str
+    n_boot: int
+    seed: int
+
+
+# ---------------------------------------------------------------- small helpers
+
+
+def esc(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def _num(value: Any, digits: int = 4) -> str:
+    """``value`` with ``digits`` significant digits (fixed notation; floating-point noise below
+    1e-12 shown as 0); non-finite as an em dash."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return esc(value)
+    if not math.isfinite(x):
+        return "—"
+    if abs(x) < 1e-12:
+        return "0"
+    if abs(x) >= 10 ** digits:
+        return f"{x:.0f}"
+    decimals = min(8, max(0, digits - 1 - math.floor(math.log10(abs(x)))))
+    return f"{x:.{decimals}f}"
+
+
+def _count(value: float) -> str:
+    return "—" if not math.isfinite(value) else str(int(value))
+
+
+def _pct(value: Any) -> str:
+    """A percentage with one decimal (−0.0 shown as 0.0)."""
+    x = float(value)
+    if not math.isfinite(x):
+        return "—"
+    text = f"{x:.1f}"
+    return "0.0" if text == "-0.0" else text
+
+
+def _table(header: Sequence[str], rows: Iterable[Sequence[str]], *, cls: str = "") -> str:
+    """A table from pre-escaped cell HTML."""
+    head = "".join(f"<th>{h}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
+    return f'<table class="{esc(cls)}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
+
+
+def _image(path: Path, alt: str, caption: str, out: Path) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    try:
+        rel = Path(path).resolve().relative_to(out.resolve()).as_posix()
+    except ValueError:
+        rel = Path(path).name
+    return (f'<figure><a href="{esc(rel)}"><img src="data:image/png;base64,{data}" '
+            f'alt="{esc(alt)}"></a><figcaption>{caption}</figcaption></figure>')
+
+
+def _sources(frame: pd.DataFrame) -> list[str]:
+    return fig._sorted_sources(frame["source"]) if len(frame) else []
+
+
+def _eta_match(frame: pd.DataFrame, eta: float) -> pd.DataFrame:
+    return frame[np.isclose(frame["eta"].astype(float), eta)]
+
+
+def _paper_lookup(table: PaperAB, eta: float, quantity: str, statistic: str) -> tuple[
+        float, float] | None:
+    for (e, q, s), value in table.items():
+        if math.isclose(e, eta, abs_tol=1e-9) and q == quantity and s == statistic:
+            return value
+    return None
+
+
+# ---------------------------------------------------------------- sections
+
+
+def _provenance(content: PageContent) -> str:
+    parts = ["<h2 id='provenance'>Provenance</h2>"]
+    meta_rows = [
+        ("command", f"<code>{esc(content.command)}</code>"),
+        ("created (UTC)", esc(content.created_utc)),
+        ("rigtwin version (report)", esc(content.software_version)),
+        ("bootstrap", f"{content.n_boot} resamples per condition, seed {content.seed}; "
+                      "percentile 95 % intervals"),
+    ]
+    versions = sorted({str(log["software_version"]) for d in content.datasets for log in d.logs})
+    meta_rows.append(("rigtwin version (datasets)", esc(", ".join(versions))))
+    parts.append("<table class='kv'><tbody>" + "".join(
+        f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in meta_rows) + "</tbody></table>")
+
+    rows = []
+    for d in content.datasets:
+        trials = content.trials
+        srcs = sorted({log["source"] for log in d.logs})
+        camps = sorted({log["campaign"] for log in d.logs})
+        mine = trials[trials["source"].isin(srcs) & trials["campaign"].isin(camps)]
+        rows.append([f"<code>{esc(d.path)}</code>", esc(", ".join(srcs)), esc(", ".join(camps)),
+                     str(len(d.logs)), f"{int(mine['complete'].sum())} / {len(mine)}"])
+    parts.append("<h3>Datasets</h3>")
+    parts.append(_table(["dataset", "source(s)", "campaign(s)", "logs",
+                         "complete / all collisions"], rows))
+
+    rows = []
+    for d in content.datasets:
+        for log in d.logs:
+            inputs = log["inputs"] or {"(none: simulated run)": ""}
+            quality = {k: v for k, v in log["quality"].items() if v not in (None, 0, [], {}, "")}
+            extra = []
+            if log["clock_offset_s"] is not None:
+                extra.append(f"clock offset {_num(log['clock_offset_s'], 4)} s")
+            if quality:
+                extra.append(json.dumps(quality, sort_keys=True, default=str))
+            for name, digest in inputs.items():
+                rows.append([esc(log["source"]), esc(log["campaign"]), esc(log["log"]),
+                             esc(log["profile"]), _num(log["eta"], 2), f"<code>{esc(name)}</code>",
+                             f"<code class='hash'>{esc(digest)}</code>", esc("; ".join(extra))])
+    parts.append("<h3>Inputs (SHA-256)</h3>")
+    opened = " open" if len(rows) <= 16 else ""
+    parts.append(f"<details{opened}><summary>{len(rows)} input file(s) of "
+                 f"{sum(len(d.logs) for d in content.datasets)} log(s)</summary>"
+                 + _table(["source", "campaign", "log", "profile", "η", "input file", "SHA-256",
+                           "quality / clock"], rows, cls="small") + "</details>")
+
+    parts.append(_parameters(content))
+    parts.append(_runs(content))
+    thresholds = sorted({json.dumps(log["thresholds"], sort_keys=True)
+                         for d in content.datasets for log in d.logs})
+    parts.append("<p>Segmentation thresholds: "
+                 + esc("; ".join(t if t != "{}" else "metrics.md defaults (F_on = 1 N, "
+                                 "F_off = 0.5 N, W = 0.5 s)" for t in thresholds)) + "</p>")
+    return "\n".join(parts)
+
+
+def _flat(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    out: dict[str, str] = {}
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = json.dumps(value, default=str)
+    return out
+
+
+def _runs(content: PageContent) -> str:
+    """How the simulated runs were made: per source and campaign the settings all its runs
+    share, then (folded) what differs per run (seeds, mostly)."""
+    groups: dict[tuple[str, str], list[tuple[str, dict[str, str]]]] = {}
+    for d in content.datasets:
+        for log in d.logs:
+            if log["run"]:
+                groups.setdefault((log["source"], log["campaign"]), []).append(
+                    (str(log["log"]), _flat(log["run"])))
+    if not groups:
+        return ""
+    shared_rows, own_rows = [], []
+    for (source, campaign), runs in sorted(groups.items()):
+        keys = set.intersection(*(set(r) for _, r in runs))
+        shared = {k: runs[0][1][k] for k in sorted(keys)
+                  if all(r[k] == runs[0][1][k] for _, r in runs)}
+        shared_rows.append([esc(source), esc(campaign), str(len(runs)), "<code>" + esc(
+            ", ".join(f"{k} = {v}" for k, v in shared.items())) + "</code>"])
+        for name, run in runs:
+            own = {k: v for k, v in run.items() if k not in shared}
+            own_rows.append([esc(source), esc(name), "<code>" + esc(
+                ", ".join(f"{k} = {v}" for k, v in sorted(own.items()))) + "</code>"])
+    return ("<h3>How the simulated runs were made</h3>"
+            + _table(["source", "campaign", "runs", "settings shared by all its runs"],
+                     shared_rows, cls="small")
+            + f"<details><summary>per-run settings ({len(own_rows)} runs)</summary>"
+            + _table(["source", "run", "settings of this run"], own_rows, cls="small")
+            + "</details>")
+
+
+def _parameters(content: PageContent) -> str:
+    groups: dict[str, dict[str, set[str]]] = {}
+    for d in content.datasets:
+        for log in d.logs:
+            name = f"{log['source']} / {log['campaign']}"
+            for key, value in log["params"].items():
+                groups.setdefault(name, {}).setdefault(key, set()).add(
+                    json.dumps(value, default=str))
+    if not groups:
+        return ""
+    names = sorted(groups)
+    keys = sorted({k for g in groups.values() for k in g})
+    rows = []
+    for key in keys:
+        cells = []
+        for name in names:
+            values = groups[name].get(key, set())
+            shown = ("varies: " + ", ".join(sorted(values))) if len(values) > 1 else (
+                next(iter(values)) if values else "—")
+            cells.append(esc(shown))
+        differs = len(set(cells)) > 1
+        rows.append([f"<code>{esc(key)}</code>" + (" <span class='diff'>≠</span>" if differs
+                                                    else ""), *cells])
+    return ("<h3>Rig parameters (≠: differs between sources)</h3>"
+            "<details><summary>show all parameters</summary>"
+            + _table(["parameter", *(esc(n) for n in names)], rows, cls="small") + "</details>")
+
+
+def _table_i(content: PageContent) -> str:
+    parts = ["<h2 id='table1'>Table I — constant damping parameters</h2>",
+             "<p>cp(η): mean damping at the peak angle of the complete hyperbolic collisions; "
+             "cm(η) = (cp + c0)/2. Units N·m·s/rad (the paper writes Ns/rad).</p>"]
+    constants = content.constants
+    if constants.empty:
+        return "\n".join([*parts, "<p>No hyperbolic collisions: nothing to derive.</p>"])
+    sources = _sources(constants)
+    etas = sorted({float(e) for e in constants["eta"]} | set(PAPER_TABLE_I))
+    header = ["η"]
+    for s in sources:
+        header += [f"cp {esc(s)}", f"cm {esc(s)}", f"n {esc(s)}"]
+    header += ["cp paper", "cm paper"]
+    rows = []
+    for eta in etas:
+        row = [f"{eta:g}"]
+        for s in sources:
+            at = _eta_match(constants[constants["source"] == s], eta)
+            if at.empty:
+                row += ["—", "—", "—"]
+            else:
+                r = at.iloc[0]
+                row += [_num(r["cp_nms_per_rad"], 3), _num(r["cm_nms_per_rad"], 3),
+                        str(int(r["n"]))]
+        paper = PAPER_TABLE_I.get(eta)
+        row += [_num(paper[0], 3), _num(paper[1], 3)] if paper else ["—", "—"]
+        rows.append(row)
+    parts.append(_table(header, rows, cls="num"))
+    return "\n".join(parts)
+
+
+_QUANTITY_TITLES = {
+    "peak_force": "peak collision force",
+    "peak_displacement": "peak displacement",
+    "peak_velocity": "peak velocity",
+    "rms_power": "RMS of power",
+    "cvr": "Cvr",
+}
+
+
+def _ab_cell(row: pd.Series | None, ratio: str) -> str:
+    if row is None:
+        return "—"
+    value = float(row[f"{ratio}_pct"])
+    low, high = float(row.get(f"{ratio}_ci95_low", np.nan)), float(
+        row.get(f"{ratio}_ci95_high", np.nan))
+    significant = bool(row.get(f"{ratio}_significant", False))
+    text = _pct(value)
+    ci = f"<span class='ci'>[{_pct(low)}, {_pct(high)}]</span>" if math.isfinite(
+        low) else ""
+    if significant and value < 0:
+        return f"<span class='sig down' title='95 % CI excludes 0: a reduction'>▼ {text}</span>{ci}"
+    if significant and value > 0:
+        return f"<span class='sig up' title='95 % CI excludes 0: an increase'>▲ {text}</span>{ci}"
+    return f"<span>{text}</span>{ci}"
+
+
+def _paper_cell(value: float | None) -> str:
+    return "—" if value is None else f"<span class='paper'>{_pct(value)}</span>"
+
+
+def _ratio_table(content: PageContent, source: str, columns: Sequence[tuple[str, str, str]],
+                 paper: PaperAB, paper_name: str) -> str:
+    """One source's α/β table: ``columns`` = (quantity, statistic, group title)."""
+    comparison = content.comparison[content.comparison["source"] == source]
+    etas = sorted({float(e) for e in comparison["eta"]})
+    head_groups = "".join(f"<th colspan='2'>{esc(title)}</th>" for _, _, title in columns)
+    head_ab = "".join("<th>α %</th><th>β %</th>" for _ in columns)
+    body = []
+    for eta in etas:
+        at = _eta_match(comparison, eta)
+        cells = []
+        paper_cells = []
+        for quantity, statistic, _ in columns:
+            sel = at[(at["quantity"] == quantity) & (at["statistic"] == statistic)]
+            row = sel.iloc[0] if len(sel) else None
+            cells += [_ab_cell(row, "alpha"), _ab_cell(row, "beta")]
+            ref = _paper_lookup(paper, eta, quantity, statistic)
+            paper_cells += [_paper_cell(ref[0] if ref else None),
+                            _paper_cell(ref[1] if ref else None)]
+        body.append(f"<tr><th>{eta:g}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+        if any(c != "—" for c in paper_cells):
+            body.append(f"<tr class='paperrow'><th title='{esc(paper_name)} of the paper'>"
+                        f"paper</th>"
+                        + "".join(f"<td>{c}</td>" for c in paper_cells) + "</tr>")
+    return ("<div class='scroll'><table class='ab'><thead><tr><th rowspan='2'>η</th>"
+            f"{head_groups}</tr>"
+            f"<tr>{head_ab}</tr></thead><tbody>{''.join(body)}</tbody></table></div>")
+
+
+def _chance_note(comparison: pd.DataFrame) -> str:
+    """How many 'significant' marks chance alone would give, and the η = 0 check."""
+    finite = int(np.isfinite(comparison.get("alpha_ci95_low", pd.Series(dtype=float))).sum()
+                 + np.isfinite(comparison.get("beta_ci95_low", pd.Series(dtype=float))).sum())
+    text = (f"Read the marks with care: of the {finite} α/β intervals in comparison.csv, about "
+            f"{0.05 * finite:.0f} would exclude 0 by chance alone at 95 % even if no profile "
+            "made any difference.")
+    if len(comparison) and np.isclose(comparison["eta"].astype(float), 0.0).any():
+        text += (" At η = 0 the three profiles are the same damping (cp = cm = c0), so marks "
+                 "there are such chance findings: they show the noise level.")
+    return esc(text)
+
+
+def _tables_ii_iii(content: PageContent) -> str:
+    columns: list[tuple[str, str, str]] = []
+    for q in ("peak_force", "peak_displacement", "peak_velocity"):
+        columns.append((q, "mean", f"Magnitude of {_QUANTITY_TITLES[q]}"))
+        columns.append((q, "std", f"Variability of {_QUANTITY_TITLES[q]}"))
+    columns.append(("rms_power", "mean", "RMS of power"))
+    parts = [
+        "<h2 id='table23'>Tables II / III — hyperbolic against constant damping</h2>",
+        "<p>α = 100·(h − cm)/cm, β = 100·(h − cp)/cp of the mean (magnitude) and the sample "
+        "standard deviation (variability) over complete collisions; negative: the hyperbolic "
+        "profile reduced it. Below each value its bootstrap 95 % interval; "
+        "<span class='sig down'>▼</span> a significant reduction, "
+        "<span class='sig up'>▲</span> a significant increase (interval excludes 0). "
+        "Grey rows: the paper's numbers (Table II, simulation, for simulated sources; Table III, "
+        "experiment, for hardware).</p>",
+        f"<p class='note'>{_chance_note(content.comparison)}</p>",
+    ]
+    for source in _sources(content.comparison):
+        paper, name = ((PAPER_TABLE_II, "Table II") if source in SIMULATED_SOURCES
+                       else (PAPER_TABLE_III, "Table III"))
+        parts.append(f"<h3>{esc(source)}</h3>")
+        parts.append(_ratio_table(content, source, columns, paper, name))
+    return "\n".join(parts)
+
+
+def _table_iv(content: PageContent) -> str:
+    parts = ["<h2 id='table4'>Table IV — coefficient of variation of the joint, Cvr</h2>",
+             "<p>Cvr = CvF + Cvv + Cvd (paper eqs. 7–8); grey rows: the paper's Table IV "
+             "(experiment).</p>"]
+    for source in _sources(content.comparison):
+        parts.append(f"<h3>{esc(source)}</h3>")
+        parts.append(_ratio_table(content, source, [("cvr", "value", "Cvr")], PAPER_TABLE_IV,
+                                  "Table IV"))
+    return "\n".join(parts)
+
+
+_FIGURE_CAPTIONS: tuple[tuple[str, str], ...] = (
+    ("damping_profiles", "Fig. 3 — hyperbolic damping profiles ch(θ) per η with the derived "
+                         "cp (×) and cm (+); thin lines: the damping the controller logged in "
+                         "one collision."),
+    ("means", "Figs. 4 and 6 — means against η, error bars ±1 standard deviation; colour = "
+              "profile, line style = source."),
+    ("force_trace", "Fig. 5 — a raw force reading and the relative angular velocity θ̇r − θ̇e."),
+    ("std", "Fig. 7 — standard deviations (variability) against η."),
+    ("cvr", "Fig. 8 — coefficient of variation of the joint Cvr against η."),
+    ("distributions", "Per-collision values of every metric per condition (box: quartiles; "
+                      "points: collisions)."),
+)
+
+
+def _figures(content: PageContent, out: Path) -> str:
+    parts = ["<h2 id='figures'>Figures</h2>"]
+    for name, caption in _FIGURE_CAPTIONS:
+        if name in content.figures:
+            parts.append(_image(content.figures[name], caption, esc(caption), out))
+    if len(parts) == 1:
+        parts.append("<p>No figures were drawn (<code>--no-figures</code>).</p>")
+    return "\n".join(parts)
+
+
+def _conditions(content: PageContent, out: Path) -> str:
+    summary = content.summary
+    sources = _sources(summary)
+    reference = "hardware" if "hardware" in sources else (sources[0] if sources else "")
+    others = [s for s in sources if s != reference]
+    if reference == "hardware" and "twin" in others:
+        heading = "Per condition: the twin beside the hardware"
+    elif others:
+        heading = f"Per condition: {', '.join(others)} beside {reference}"
+    else:
+        heading = f"Per condition: {reference}"
+    parts = [f"<h2 id='conditions'>{esc(heading)}</h2>",
+             "<p>Means and standard deviations over complete collisions"
+             + (f"; Δ = source − {esc(reference)}, Δ % relative to {esc(reference)}" if others
+                else "") + ".</p>"]
+    conditions = sorted({(str(p), float(e)) for p, e in zip(summary["profile"], summary["eta"],
+                                                           strict=True)},
+                        key=lambda c: (c[1], fig.PROFILE_ORDER.index(c[0])
+                                       if c[0] in fig.PROFILE_ORDER else 9, c[0]))
+    for profile, eta in conditions:
+        at = _eta_match(summary[summary["profile"] == profile], eta)
+        by_source = {str(r["source"]): r for _, r in at.iterrows()}
+        header = ["quantity", *(esc(s) for s in sources)]
+        for s in others:
+            header += [f"Δ {esc(s)}", f"Δ % {esc(s)}"]
+        rows = []
+        stats = [(q, s) for q in fig.QUANTITIES for s in ("mean", "std")]
+        for quantity, statistic in [*stats, (None, "cvr"), (None, "n")]:
+            if quantity is None:
+                column, label = statistic, ("Cvr [–]" if statistic == "cvr"
+                                            else "complete collisions n")
+            else:
+                column = f"{quantity.name}_{statistic}"
+                label = f"{statistic} {quantity.label} [{quantity.unit}]"
+            values = {s: float(by_source[s][column]) if s in by_source else math.nan
+                      for s in sources}
+            show = _count if column == "n" else _num
+            row = [esc(label), *(show(values[s]) for s in sources)]
+            for s in others:
+                ref, value = values.get(reference, math.nan), values[s]
+                row.append(show(value - ref))
+                row.append(_pct(100 * (value - ref) / ref) if ref else "—")
+            rows.append(row)
+        title = f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g}"
+        parts.append(f"<section class='condition'><h3>{esc(title)}</h3><div class='pair'>"
+                     + _table(header, rows, cls="num small cond"))
+        if (profile, eta) in content.overlays:
+            parts.append(_image(content.overlays[(profile, eta)], f"overlay {title}",
+                                esc(f"{title}: force, θr − θr(t_on) and θ̇r of a representative "
+                                    "collision (median peak force) of each source, aligned at "
+                                    "onset."), out))
+        parts.append("</div></section>")
+    return "\n".join(parts)
+
+
+def _downloads(out: Path) -> str:
+    links = []
+    for name in ("trials", "summary", "comparison", "constants"):
+        for ext in ("csv", "parquet"):
+            if (out / f"{name}.{ext}").exists():
+                links.append(f"<a href='{name}.{ext}'>{name}.{ext}</a>")
+    return "<h2 id='data'>Data</h2><p>" + " · ".join(links) + "</p>"
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,"DejaVu Sans",sans-serif;margin:0;
+color:#1d1d1f;background:#fafafa;line-height:1.45}
+header{background:#1f3a5f;color:#fff;padding:18px 28px}
+header h1{margin:0 0 4px;font-size:1.5em}header p{margin:0;opacity:.85}
+nav{background:#e8eef5;padding:8px 28px;position:sticky;top:0;border-bottom:1px solid #cdd8e4}
+nav a{margin-right:18px;color:#1f3a5f;text-decoration:none;font-weight:600}
+main{max-width:1400px;margin:0 auto;padding:8px 28px 48px}
+h2{border-bottom:2px solid #1f3a5f;padding-bottom:4px;margin-top:36px}
+h3{margin:22px 0 8px;color:#1f3a5f}
+table{border-collapse:collapse;margin:8px 0 16px;background:#fff;font-size:.9em}
+th,td{border:1px solid #d5dbe3;padding:4px 8px;text-align:left;vertical-align:top}
+thead th{background:#eef2f7}
+table.num td,table.ab td{text-align:right;font-variant-numeric:tabular-nums}
+table.small{font-size:.8em}table.kv td:first-child{font-weight:600}
+table.ab td span{display:block}
+.ci{color:#666;font-size:.85em;white-space:nowrap}.scroll{overflow-x:auto}
+table.ab td{white-space:nowrap}table.kv th{background:#eef2f7;text-align:left}
+.sig{font-weight:700}.sig.down{color:#1a7f37}.sig.up{color:#b42318}
+tr.paperrow td,tr.paperrow th{background:#f4f4f4;color:#777;font-style:italic;font-size:.9em}
+code{font-family:ui-monospace,"DejaVu Sans Mono",monospace;font-size:.92em}
+code.hash{font-size:.8em;word-break:break-all}
+.diff{color:#b42318;font-weight:700}
+figure{margin:12px 0 24px;background:#fff;border:1px solid #d5dbe3;padding:8px;
+display:inline-block;max-width:100%}
+figure img{max-width:100%;height:auto;display:block}
+figcaption{font-size:.85em;color:#444;margin-top:4px;max-width:900px}
+.pair{display:flex;flex-wrap:wrap;gap:16px;align-items:flex-start}
+.pair>table{flex:0 0 auto}.pair>figure{flex:1 1 420px;max-width:640px}
+.note{background:#fff8e1;border-left:4px solid #f0b400;padding:6px 10px}
+table.cond td:first-child{text-align:left}
+table.ab{font-size:.8em}table.ab th,table.ab td{padding:3px 5px}
+details summary{cursor:pointer;color:#1f3a5f;margin:6px 0}
+"""
+
+
+def render_index(content: PageContent, out: Path) -> str:
+    """The page as one HTML string (figures read from disk and embedded)."""
+    campaigns = sorted({str(log["campaign"]) for d in content.datasets for log in d.logs})
+    sources = sorted({str(log["source"]) for d in content.datasets for log in d.logs})
+    title = f"rigtwin report — {', '.join(campaigns)}"
+    n_done = int(content.trials["complete"].sum()) if len(content.trials) else 0
+    body = [
+        f"<header><h1>{esc(title)}</h1><p>sources: {esc(', '.join(sources))} · "
+        f"{n_done} complete collisions · created {esc(content.created_utc)} · "
+        f"rigtwin {esc(content.software_version)}</p></header>",
+        "<nav><a href='#provenance'>Provenance</a><a href='#table1'>Table I</a>"
+        "<a href='#table23'>Tables II/III</a><a href='#table4'>Table IV</a>"
+        "<a href='#figures'>Figures</a><a href='#conditions'>Per condition</a>"
+        "<a href='#data'>Data</a></nav><main>",
+        _provenance(content),
+        _table_i(content),
+        _tables_ii_iii(content),
+        _table_iv(content),
+        _figures(content, out),
+        _conditions(content, out),
+        _downloads(out),
+        "</main>",
+    ]
+    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{esc(title)}</title><style>{_CSS}</style></head><body>\n"
+            + "\n".join(body) + "\n</body></html>\n")
+
+
+def write_index(content: PageContent, out: Path) -> Path:
+    """Write ``out/index.html`` atomically and return its path."""
+    out = Path(out)
+    path = out / "index.html"
+    text = render_index(content, out)
+    with atomic_output(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path

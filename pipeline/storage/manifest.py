@@ -1,0 +1,438 @@
+"""The campaign manifest (``campaign.toml``, shared/specs/logs.md), read strictly.
+
+Every key not listed in logs.md is an error, and so is a missing required key or a value of the
+wrong type. ``tomllib`` gives no positions, so the line of each key is found by scanning the text
+(:func:`_key_lines`); every :class:`~rigtwin.pipeline.errors.ManifestError` names the file, the
+line, the key and what to do. All problems of a manifest are collected and reported at once.
+
+rigtwin's one extension to logs.md is an optional ``[segmentation]`` table with the collision
+thresholds of metrics.md (``onset_force_n``, ``release_force_n``, ``window_s``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from rigtwin.pipeline.errors import ManifestError, PipelineError
+from rigtwin.pipeline.storage.thresholds import SegmentThresholds
+from rigtwin.twin.damping import PROFILE_KINDS
+from rigtwin.twin.params import (
+    MANIFEST_RIG_KEYS,
+    MotorParams,
+    ParameterError,
+    RigParams,
+    Trajectory,
+)
+
+__all__ = ["LogEntry", "Manifest", "Topics", "load_manifest"]
+
+_TOP_KEYS = ("campaign", "log", "rig", "segmentation", "topics")
+_CAMPAIGN_KEYS = {"name": True, "description": False}  # key -> required
+_TOPIC_KEYS = ("environment", "load_cell", "robot")
+_SEGMENTATION_KEYS = ("onset_force_n", "release_force_n", "window_s")
+_LOG_KEYS = {"path": str, "profile": str, "eta": float, "damping_nms_per_rad": float}
+_NESTED_RIG = {"trajectory": Trajectory, "robot_motor": MotorParams,
+               "environment_motor": MotorParams}
+_INT_KEYS = frozenset({"counts_per_turn", "environment_contact_qc"})
+
+
+@dataclass(frozen=True, kw_only=True)
+class Topics:
+    """Topic names of the three streams in a bag (logs.md ``[topics]``, defaults of Form 1)."""
+
+    robot: str = "/robot/joint_states"
+    environment: str = "/environment/joint_states"
+    load_cell: str = "/load_cell/wrench"
+
+
+@dataclass(frozen=True, kw_only=True)
+class LogEntry:
+    """One ``[[log]]`` of the manifest; ``line`` is the line of its ``[[log]]`` header."""
+
+    path: str
+    profile: str
+    eta: float
+    damping_nms_per_rad: float | None
+    line: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """The entry as the manifest states it (for the log's metadata and content key)."""
+        out: dict[str, Any] = {"path": self.path, "profile": self.profile, "eta": self.eta}
+        if self.damping_nms_per_rad is not None:
+            out["damping_nms_per_rad"] = self.damping_nms_per_rad
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class Manifest:
+    """A validated campaign manifest. ``root`` is the folder log paths are relative to."""
+
+    path: Path
+    root: Path
+    name: str
+    description: str
+    rig: RigParams
+    topics: Topics
+    thresholds: SegmentThresholds
+    logs: tuple[LogEntry, ...]
+
+    def conditions(self) -> list[tuple[str, float, float | None]]:
+        """Sorted unique ``(profile, eta, damping_nms_per_rad)`` of the logs."""
+        unique = {(e.profile, e.eta, e.damping_nms_per_rad) for e in self.logs}
+        return sorted(unique, key=lambda c: (c[0], c[1], -1.0 if c[2] is None else c[2]))
+
+    def log_path(self, entry: LogEntry) -> Path:
+        """The file or folder of ``entry`` on disk."""
+        return self.root / entry.path
+
+
+# ---------------------------------------------------------------------------- line finding
+
+_ARRAY_HEADER = re.compile(r"^\s*\[\[\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]")
+_TABLE_HEADER = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]")
+_KEY_LINE = re.compile(r"^\s*([A-Za-z0-9_\-\"'.]+(?:\s*\.\s*[A-Za-z0-9_\-\"']+)*)\s*=")
+_INLINE_KEY = re.compile(r"[{,]\s*([A-Za-z0-9_\-]+)\s*=")
+
+
+def _split_dotted(text: str) -> tuple[str, ...]:
+    return tuple(part.strip().strip("\"'") for part in text.split("."))
+
+
+def _key_lines(text: str) -> dict[tuple[str | int, ...], int]:
+    """Map each key path (``("log", 2, "eta")``, ``("rig", "trajectory")``) to its 1-based line.
+
+    A light scan of table headers, ``key =`` lines and one-line inline tables; enough to point a
+    person at the right line, not a TOML parser (``tomllib`` has already checked the syntax).
+    """
+    lines: dict[tuple[str | int, ...], int] = {}
+    prefix: tuple[str | int, ...] = ()
+    arrays: dict[tuple[str, ...], int] = {}
+    for number, raw in enumerate(text.splitlines(), start=1):
+        if m := _ARRAY_HEADER.match(raw):
+            name = _split_dotted(m.group(1))
+            index = arrays.get(name, -1) + 1
+            arrays[name] = index
+            prefix = (*name, index)
+            lines.setdefault(prefix, number)
+            lines.setdefault(name, number)
+            continue
+        if m := _TABLE_HEADER.match(raw):
+            prefix = _split_dotted(m.group(1))
+            lines.setdefault(prefix, number)
+            continue
+        if m := _KEY_LINE.match(raw):
+            key = (*prefix, *_split_dotted(m.group(1)))
+            lines.setdefault(key, number)
+            rest = raw[m.end():]
+            if "{" in rest:
+                for inner in _INLINE_KEY.finditer(rest):
+                    lines.setdefault((*key, inner.group(1)), number)
+    return lines
+
+
+class _Problems:
+    """Collects the problems of one manifest; raises them together."""
+
+    def __init__(self, path: Path, text: str) -> None:
+        self.path = path
+        self.lines = _key_lines(text)
+        self.items: list[tuple[int, str]] = []
+
+    def line_of(self, key: tuple[str | int, ...]) -> int:
+        while key:
+            if key in self.lines:
+                return self.lines[key]
+            key = key[:-1]
+        return 1
+
+    def add(self, key: tuple[str | int, ...], message: str) -> None:
+        self.items.append((self.line_of(key), message))
+
+    def raise_if_any(self) -> None:
+        if not self.items:
+            return
+        body = "\n".join(f"  {self.path}:{line}: {msg}" for line, msg in sorted(self.items))
+        count = len(self.items)
+        raise ManifestError(
+            f"{self.path}: {count} problem{'s' if count > 1 else ''} in the manifest "
+            f"(shared/specs/logs.md lists every key):\n{body}"
+        )
+
+
+def _name(key: tuple[str | int, ...]) -> str:
+    """``("log", 2, "eta")`` → ``[[log]] #3 key 'eta'``; ``("rig", "kr")`` → ``[rig] key 'kr'``."""
+    if len(key) >= 2 and key[0] == "log" and isinstance(key[1], int):
+        where = f"[[log]] #{key[1] + 1}"
+        rest = [str(k) for k in key[2:]]
+    else:
+        where = f"[{'.'.join(str(k) for k in key[:-1])}]" if len(key) > 1 else "top level"
+        rest = [str(key[-1])]
+    return f"{where} key {'.'.join(rest)!r}" if rest else where
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(value), type(value).__name__)
+
+
+# ---------------------------------------------------------------------------- sections
+
+def _check_unknown(p: _Problems, table: Mapping[str, Any], prefix: tuple[str | int, ...],
+                   known: tuple[str, ...] | frozenset[str] | Mapping[str, Any]) -> None:
+    for key in table:
+        if key not in known:
+            p.add((*prefix, key), f"{_name((*prefix, key))} is unknown; known keys here: "
+                  f"{', '.join(sorted(known))} (remove it or fix its spelling)")
+
+
+def _campaign(p: _Problems, doc: Mapping[str, Any]) -> tuple[str, str]:
+    table = doc.get("campaign")
+    if not isinstance(table, Mapping):
+        p.add(("campaign",), "table [campaign] is missing or not a table; add "
+              "[campaign] with name = \"...\"")
+        return "", ""
+    _check_unknown(p, table, ("campaign",), _CAMPAIGN_KEYS)
+    out = []
+    for key, required in _CAMPAIGN_KEYS.items():
+        value = table.get(key)
+        if value is None:
+            if required:
+                p.add(("campaign",), f"[campaign] key {key!r} is required and missing; "
+                      f"add {key} = \"...\"")
+            out.append("")
+        elif not isinstance(value, str):
+            p.add(("campaign", key), f"[campaign] key {key!r} must be a string, got "
+                  f"{_type_name(value)} {value!r}; quote it")
+            out.append("")
+        else:
+            out.append(value)
+    if out[0] == "" and isinstance(table.get("name"), str):
+        p.add(("campaign", "name"), "[campaign] key 'name' is empty; give the campaign a name")
+    return out[0], out[1]
+
+
+def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
+    table = doc.get("rig", {})
+    if not isinstance(table, Mapping):
+        p.add(("rig",), "[rig] must be a table")
+        return RigParams()
+    before = len(p.items)
+    _check_unknown(p, table, ("rig",), MANIFEST_RIG_KEYS)
+    for key, value in table.items():
+        if key not in MANIFEST_RIG_KEYS:
+            continue
+        if key in _NESTED_RIG:
+            if not isinstance(value, Mapping):
+                p.add(("rig", key), f"{_name(('rig', key))} must be a table "
+                      f"([rig.{key}]), got {_type_name(value)}")
+                continue
+            names = tuple(f.name for f in fields(_NESTED_RIG[key]))
+            _check_unknown(p, value, ("rig", key), names)
+            for sub, subvalue in value.items():
+                if sub not in names:
+                    continue
+                where = ("rig", key, sub)
+                if sub in _INT_KEYS:
+                    if isinstance(subvalue, bool) or not isinstance(subvalue, int):
+                        p.add(where, f"{_name(where)} must be an integer, got "
+                              f"{_type_name(subvalue)} {subvalue!r}")
+                elif not _is_number(subvalue):
+                    p.add(where, f"{_name(where)} must be a number, got "
+                          f"{_type_name(subvalue)} {subvalue!r}")
+        elif not _is_number(value):
+            p.add(("rig", key), f"{_name(('rig', key))} must be a number (SI unit in its "
+                  f"name), got {_type_name(value)} {value!r}")
+    if len(p.items) > before:
+        return RigParams()
+    try:
+        return RigParams.from_manifest(table, strict=True)
+    except ParameterError as err:
+        first = err
+    # RigParams stops at its first bad value: try each value alone to name every one, on a
+    # base where the one rule across keys (c0 <= cmax) cannot fire
+    lenient = RigParams(c0_nms_per_rad=0.0, cmax_nms_per_rad=1e300)
+    for key, value in table.items():
+        items = value.items() if key in _NESTED_RIG else [("", value)]
+        for sub, subvalue in items:
+            at: tuple[str, ...] = ("rig", key, sub) if sub else ("rig", key)
+            try:
+                RigParams.from_manifest({key: {sub: subvalue}} if sub else {key: value},
+                                        base=lenient, strict=True)
+            except ParameterError as err:
+                p.add(at, f"{err}; fix the value in [rig]")
+    if len(p.items) == before:  # only the rule across keys failed
+        text = str(first)
+        found = re.findall(r"\b([a-z][a-z0-9_]*_(?:m|rad|hz|n|kg|kgm2|qc|turn|ratio|a|"
+                           r"per_rad|per_m))\b", text)
+        at_key: tuple[str | int, ...] = ("rig",)
+        for name in found:
+            for nested in _NESTED_RIG:
+                if name in table.get(nested, {}):
+                    at_key = ("rig", nested, name)
+            if name in table:
+                at_key = ("rig", name)
+        p.add(at_key, f"{text}; fix the value in [rig]")
+    return RigParams()
+
+
+def _topics(p: _Problems, doc: Mapping[str, Any]) -> Topics:
+    table = doc.get("topics", {})
+    if not isinstance(table, Mapping):
+        p.add(("topics",), "[topics] must be a table")
+        return Topics()
+    _check_unknown(p, table, ("topics",), _TOPIC_KEYS)
+    values: dict[str, str] = {}
+    for key in _TOPIC_KEYS:
+        if key not in table:
+            continue
+        value = table[key]
+        if not isinstance(value, str) or not value:
+            p.add(("topics", key), f"{_name(('topics', key))} must be a topic name string, got "
+                  f"{_type_name(value)} {value!r}")
+        else:
+            values[key] = value
+    return Topics(**values)
+
+
+def _thresholds(p: _Problems, doc: Mapping[str, Any]) -> SegmentThresholds:
+    table = doc.get("segmentation", {})
+    if not isinstance(table, Mapping):
+        p.add(("segmentation",), "[segmentation] must be a table")
+        return SegmentThresholds()
+    _check_unknown(p, table, ("segmentation",), _SEGMENTATION_KEYS)
+    values: dict[str, float] = {}
+    for key in _SEGMENTATION_KEYS:
+        if key not in table:
+            continue
+        value = table[key]
+        where = ("segmentation", key)
+        if not _is_number(value) or not math.isfinite(value) or value <= 0:
+            p.add(where, f"{_name(where)} must be a positive number, got {value!r}")
+        else:
+            values[key] = float(value)
+    if values.get("release_force_n", 0.5) > values.get("onset_force_n", 1.0):
+        p.add(("segmentation", "release_force_n"), "[segmentation] release_force_n must not "
+              "exceed onset_force_n (metrics.md: F_off <= F_on)")
+    try:
+        return SegmentThresholds(**values)
+    except PipelineError as err:
+        p.add(("segmentation",), f"[segmentation]: {err}")
+        return SegmentThresholds()
+
+
+def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
+          require_paths: bool) -> tuple[LogEntry, ...]:
+    raw = doc.get("log")
+    if raw is None:
+        p.add((), "no [[log]] entries; add one [[log]] table per recording (path, profile, eta)")
+        return ()
+    if not isinstance(raw, list):
+        p.add(("log",), "'log' must be an array of tables: write [[log]], not [log]")
+        return ()
+    entries: list[LogEntry] = []
+    seen: dict[str, int] = {}
+    for i, table in enumerate(raw):
+        key = ("log", i)
+        line = p.line_of(key)
+        if not isinstance(table, Mapping):
+            p.add(key, f"[[log]] #{i + 1} must be a table")
+            continue
+        _check_unknown(p, table, key, _LOG_KEYS)
+        ok = True
+        for name in ("path", "profile", "eta"):
+            if name not in table:
+                p.add(key, f"{_name((*key, name))} is required and missing")
+                ok = False
+        for name, kind in _LOG_KEYS.items():
+            if name not in table:
+                continue
+            value = table[name]
+            good = isinstance(value, str) if kind is str else _is_number(value)
+            if not good:
+                want = "a string" if kind is str else "a number"
+                p.add((*key, name), f"{_name((*key, name))} must be {want}, got "
+                      f"{_type_name(value)} {value!r}")
+                ok = False
+        if not ok:
+            continue
+        path, profile, eta = table["path"], table["profile"], float(table["eta"])
+        damping = table.get("damping_nms_per_rad")
+        if profile not in PROFILE_KINDS:
+            p.add((*key, "profile"), f"{_name((*key, 'profile'))} = {profile!r} is not one of "
+                  "hyperbolic, peak_constant, medium_constant")
+            ok = False
+        if not (math.isfinite(eta) and eta >= 0):
+            p.add((*key, "eta"), f"{_name((*key, 'eta'))} = {eta!r} must be finite and >= 0")
+            ok = False
+        if profile == "hyperbolic" and damping is not None:
+            p.add((*key, "damping_nms_per_rad"), f"{_name((*key, 'damping_nms_per_rad'))} is "
+                  "not allowed for the hyperbolic profile (its damping follows eq. 1); remove it")
+            ok = False
+        if profile in ("peak_constant", "medium_constant"):
+            if damping is None:
+                p.add(key, f"{_name((*key, 'damping_nms_per_rad'))} is required for profile "
+                      f"{profile!r}; add the constant's value (Table I: cp or cm at this eta)")
+                ok = False
+            elif not (math.isfinite(damping) and damping >= 0):
+                p.add((*key, "damping_nms_per_rad"), f"{_name((*key, 'damping_nms_per_rad'))}"
+                      f" = {damping!r} must be finite and >= 0")
+                ok = False
+        if not path:
+            p.add((*key, "path"), f"{_name((*key, 'path'))} is empty")
+            ok = False
+        elif path in seen:
+            p.add((*key, "path"), f"{_name((*key, 'path'))} = {path!r} repeats the log of line "
+                  f"{seen[path]}; list each recording once")
+            ok = False
+        elif require_paths and not (root / path).exists():
+            p.add((*key, "path"), f"{_name((*key, 'path'))}: {root / path} does not exist "
+                  "(paths are relative to the manifest's folder)")
+            ok = False
+        seen.setdefault(path, line)
+        if ok:
+            entries.append(LogEntry(path=path, profile=profile, eta=eta, line=line,
+                                    damping_nms_per_rad=None if damping is None
+                                    else float(damping)))
+    return tuple(entries)
+
+
+def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
+    """Read and validate ``campaign.toml`` (logs.md); raise :class:`ManifestError` listing
+    every problem with its line.
+
+    ``require_paths=False`` skips the check that each log's path exists (``rigtwin ingest``
+    refuses such a log on its own instead, so the others still land).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
+                            "path of a campaign.toml") from err
+    except UnicodeDecodeError as err:
+        raise ManifestError(f"{path}: not UTF-8 text ({err}); save the manifest as UTF-8") from err
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ManifestError(f"{path}: not valid TOML: {err}; fix the syntax there") from err
+    p = _Problems(path, text)
+    _check_unknown(p, doc, (), _TOP_KEYS)
+    name, description = _campaign(p, doc)
+    rig = _rig(p, doc)
+    topics = _topics(p, doc)
+    thresholds = _thresholds(p, doc)
+    root = path.resolve().parent
+    logs = _logs(p, doc, root, require_paths)
+    p.raise_if_any()
+    return Manifest(path=path, root=root, name=name, description=description, rig=rig,
+                    topics=topics, thresholds=thresholds, logs=logs)

@@ -1,0 +1,294 @@
+"""rigtwin sweep: results, local pool = Dask cluster, resume, argmin/Pareto, page, CLI."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.sweep import (
+    InProcess,
+    LocalPool,
+    SweepConfig,
+    argmin_cvr,
+    configure,
+    evaluate_chunk,
+    make_executor,
+    pareto_front,
+    parse_grid,
+    run,
+    run_sweep,
+)
+from rigtwin.pipeline.sweep.analysis import pareto_mask
+from rigtwin.pipeline.sweep.executors import ClusterError, DaskCluster
+from rigtwin.pipeline.sweep.store import chunk_path, done_keys
+
+GRID = "eta=0:1.5:3,cmax=4:5:2"  # 6 candidates
+CONFIG = SweepConfig(model="paper", strikes=3, seed=11, paper_dt_s=2e-3)
+CHUNK = 3
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, pd.DataFrame]:
+    """The small sweep, evaluated in this process: its folder and its rows."""
+    out = tmp_path_factory.mktemp("sweep") / "ref"
+    outcome = run_sweep(parse_grid(GRID), CONFIG, out, executor=InProcess(), chunk_size=CHUNK,
+                        progress=False)
+    assert len(outcome.chunks) == 2
+    assert len(outcome.computed) == 2
+    return out, outcome.results
+
+
+def _same(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True),
+                                  check_exact=True)
+
+
+def test_rows_statistics_and_derived_constants(reference: tuple[Path, pd.DataFrame]) -> None:
+    out, rows = reference
+    assert len(rows) == 6 * 3
+    assert set(rows["profile"]) == {"hyperbolic", "medium_constant", "peak_constant"}
+    assert (rows["n"] == 3).all()
+    assert (rows["strikes"] == 3).all()
+    assert (rows["source"] == "paper_model").all()
+    assert np.isfinite(rows["cvr"]).all()
+    # Cvr = CvF + Cvv + Cvd (eq. 8), cv = std / mean
+    cvr = rows["peak_force_cv"] + rows["peak_velocity_cv"] + rows["peak_displacement_cv"]
+    np.testing.assert_allclose(rows["cvr"], cvr)
+    np.testing.assert_allclose(rows["peak_force_cv"],
+                               rows["peak_force_std"] / rows["peak_force_mean"])
+    # Table I: cm = (cp + c0)/2; at η = 0 all three profiles are c0 and identical
+    for _, one in rows.groupby("candidate"):
+        by = one.set_index("profile")
+        cp, cm = by.loc["peak_constant", "damping_nms_per_rad"], by.loc[
+            "medium_constant", "damping_nms_per_rad"]
+        assert cm == pytest.approx((cp + by.loc["hyperbolic", "c0_nms_per_rad"]) / 2)
+        if by.loc["hyperbolic", "eta"] == 0:
+            assert cp == pytest.approx(0.2)
+            assert by["cvr"].nunique() == 1
+    assert (out / "index.html").is_file()
+    assert (out / "figures" / "pareto.png").is_file()
+    assert (out / "figures" / "heatmap_eta_cmax.png").is_file()
+    text = (out / "index.html").read_text()
+    assert "argmin Cvr" in text
+    assert "Pareto front" in text
+    on_disk = pd.read_parquet(out / "results")  # a plain Parquet dataset
+    assert len(on_disk) == len(rows)
+
+
+def test_chunk_rows_do_not_depend_on_the_chunk(reference: tuple[Path, pd.DataFrame]) -> None:
+    _, rows = reference
+    cands = parse_grid(GRID).candidates()
+    alone = evaluate_chunk(CONFIG, cands[4:5]).to_pandas()
+    _same(alone, rows[rows["candidate"] == 4])
+
+
+@pytest.mark.slow
+def test_local_pool_gives_identical_results(
+    reference: tuple[Path, pd.DataFrame], tmp_path: Path
+) -> None:
+    pool = LocalPool(2)
+    try:
+        outcome = run_sweep(parse_grid(GRID), CONFIG, tmp_path, executor=pool, chunk_size=CHUNK,
+                            progress=False, page=False)
+    finally:
+        pool.close()
+    _same(outcome.results, reference[1])
+    assert done_keys(tmp_path) == done_keys(reference[0])
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_identical_results(
+    reference: tuple[Path, pd.DataFrame], tmp_path: Path
+) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        executor = make_executor(cluster=cluster.scheduler_address)
+        try:
+            assert isinstance(executor, DaskCluster)
+            assert executor.workers == 2
+            outcome = run_sweep(parse_grid(GRID), CONFIG, tmp_path, executor=executor,
+                                chunk_size=CHUNK, progress=False, page=False)
+        finally:
+            executor.close()
+    _same(outcome.results, reference[1])
+    assert done_keys(tmp_path) == done_keys(reference[0])
+
+
+def test_unreachable_cluster_is_a_pipeline_error() -> None:
+    with pytest.raises(ClusterError, match="cannot reach a Dask scheduler"):
+        DaskCluster("tcp://127.0.0.1:9", timeout_s=0.5)
+
+
+def test_resume_computes_only_the_missing_chunk(
+    reference: tuple[Path, pd.DataFrame], tmp_path: Path
+) -> None:
+    out = tmp_path / "resume"
+    shutil.copytree(reference[0], out)
+    keys = sorted(done_keys(out))
+    chunk_path(out, keys[0]).unlink()
+    leftover = out / "results" / f".chunk-{keys[0]}.parquet.dead.partial"
+    leftover.write_bytes(b"half a file")  # what a killed writer leaves
+    outcome = run_sweep(parse_grid(GRID), CONFIG, out, executor=InProcess(), chunk_size=CHUNK,
+                        progress=False, page=False)
+    assert outcome.computed == (keys[0],)
+    assert not leftover.exists()
+    _same(outcome.results, reference[1])
+    again = run_sweep(parse_grid(GRID), CONFIG, out, executor=InProcess(), chunk_size=CHUNK,
+                      progress=False, page=False)
+    assert again.computed == ()
+
+
+def test_a_changed_setting_makes_new_chunks(
+    reference: tuple[Path, pd.DataFrame], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from dataclasses import replace
+
+    from rigtwin.pipeline.sweep.runner import plan_chunks
+
+    cands = parse_grid(GRID).candidates()
+    old = {k for k, _ in plan_chunks(CONFIG, cands, CHUNK)}
+    assert old == done_keys(reference[0])
+    for changed in (replace(CONFIG, seed=12), replace(CONFIG, strikes=4),
+                    replace(CONFIG, model="physical")):
+        assert not old & {k for k, _ in plan_chunks(changed, cands, CHUNK)}
+    # a changed simulator or metric (its source) invalidates the chunks too
+    monkeypatch.setattr("rigtwin.pipeline.sweep.evaluate.code_hash", lambda model: "edited")
+    assert not old & {k for k, _ in plan_chunks(CONFIG, cands, CHUNK)}
+
+
+@pytest.mark.slow
+def test_resume_after_killing_the_process(tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    script = (
+        "from rigtwin.pipeline.sweep import InProcess, SweepConfig, parse_grid, run_sweep\n"
+        f"cfg = SweepConfig(model='paper', strikes=3, seed=11, paper_dt_s=2e-3)\n"
+        f"run_sweep(parse_grid({GRID!r}), cfg, {str(out)!r}, executor=InProcess(),"
+        " chunk_size=1, progress=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=Path(__file__).parents[2])
+    try:
+        deadline = time.monotonic() + 120
+        while len(done_keys(out)) < 2 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    before = done_keys(out)
+    assert 2 <= len(before) < 6, "the process should have been killed mid-sweep"
+    outcome = run_sweep(parse_grid(GRID), CONFIG, out, executor=InProcess(), chunk_size=1,
+                        progress=False, page=False)
+    assert set(outcome.computed) == set(outcome.chunks) - before
+    assert len(outcome.results) == 18
+
+
+def test_argmin_and_pareto_on_a_constructed_table() -> None:
+    rows = pd.DataFrame({
+        "candidate": [0, 1, 2, 3, 4, 5, 5],
+        "profile": ["hyperbolic"] * 6 + ["peak_constant"],
+        "peak_force_mean": [10.0, 12.0, 9.0, 10.0, 12.0, 9.0, 1.0],
+        "cvr": [0.30, 0.10, 0.40, 0.30, 0.10, math.nan, 0.01],
+        "rms_power_mean": [5.0, 5.0, 6.0, 4.0, 6.0, 1.0, 1.0],
+    })
+    best = argmin_cvr(rows)
+    assert best["candidate"] == 1  # tie with 4 goes to the lower index
+    assert argmin_cvr(rows, profile=None)["profile"] == "peak_constant"
+    front = pareto_front(rows)
+    # 0 is dominated by 3 (same force and Cvr, less power); 4 by 1; 5 has no Cvr
+    assert list(front["candidate"]) == [2, 3, 1]
+    with pytest.raises(PipelineError, match="no candidate has a finite Cvr"):
+        argmin_cvr(rows[rows["candidate"] == 5])
+
+
+def test_pareto_mask_keeps_duplicates_and_matches_brute_force() -> None:
+    rng = np.random.default_rng(3)
+    values = rng.integers(0, 4, size=(60, 3)).astype(float)
+    mask = pareto_mask(values)
+    for i, v in enumerate(values):
+        dominated = np.any(np.all(values <= v, axis=1) & np.any(values < v, axis=1))
+        assert mask[i] == (not dominated)
+
+
+def test_physical_model_chunk() -> None:
+    cfg = SweepConfig(model="physical", strikes=2, seed=1)
+    rows = evaluate_chunk(cfg, parse_grid("eta=1").candidates()).to_pandas()
+    assert list(rows["profile"]) == ["hyperbolic", "medium_constant", "peak_constant"]
+    assert (rows["source"] == "physical").all()
+    assert (rows["n"] == 2).all()
+    assert (rows["peak_force_mean"] > 1.0).all()
+
+
+def test_bad_config_is_a_pipeline_error() -> None:
+    with pytest.raises(PipelineError, match="--model 'pybullet' is unknown"):
+        SweepConfig(model="pybullet", strikes=3)
+    with pytest.raises(PipelineError, match="--strikes 1: need a whole number >= 2"):
+        SweepConfig(model="paper", strikes=1)
+    with pytest.raises(PipelineError, match="--workers 0: need at least 1"):
+        make_executor(workers=0)
+
+
+def test_cli_runs_and_reports_the_optimum(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    parser = argparse.ArgumentParser()
+    configure(parser)
+    args = parser.parse_args(["--grid", "eta=0.5:1:2", "--strikes", "2", "--out",
+                              str(tmp_path), "--workers", "1", "--model", "paper",
+                              "--paper-dt", "1e-3", "--quiet", "--seed", "3"])
+    assert run(args) == 0
+    text = capsys.readouterr().out
+    assert "2 of 1 chunks" not in text
+    assert "1 of 1 chunks computed" in text
+    assert "argmin Cvr: eta=" in text
+    assert "on the grid's edge (eta = " in text  # two η values: the optimum is at one end
+    assert (tmp_path / "index.html").is_file()
+    assert (tmp_path / "sweep.json").is_file()
+    assert (tmp_path / "optimum.json").is_file()
+
+
+def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
+    manifest = tmp_path / "campaign.toml"
+    manifest.write_text(
+        '[campaign]\nname = "bench-7"\n\n[rig]\nc0_nms_per_rad = 0.3\ncmax_nms_per_rad = 4.0\n\n'
+        '[segmentation]\nwindow_s = 0.4\n\n'
+        '[[log]]\npath = "logs/none"\nprofile = "hyperbolic"\neta = 0.5\n'
+    )
+    parser = argparse.ArgumentParser()
+    configure(parser)
+    out = tmp_path / "out"
+    args = parser.parse_args(["--campaign", str(manifest), "--grid", "eta=1", "--strikes", "2",
+                              "--out", str(out), "--workers", "1", "--model", "paper",
+                              "--paper-dt", "2e-3",
+                              "--quiet"])
+    assert run(args) == 0
+    rows = pd.read_parquet(out / "results")
+    assert (rows["c0_nms_per_rad"] == 0.3).all()
+    assert (rows["cmax_nms_per_rad"] == 4.0).all()
+    settings = (out / "sweep.json").read_text()
+    assert '"window_s": 0.4' in settings
+    assert str(manifest) in settings
+
+
+def test_common_strikes_give_equal_designs_equal_results() -> None:
+    from dataclasses import replace
+
+    # at η = 0 the profile is c0 whatever cmax is: with common strikes the rows must coincide
+    cands = parse_grid("eta=0,cmax=3:5:2").candidates()
+    common = evaluate_chunk(replace(CONFIG, strikes=2, common_strikes=True), cands).to_pandas()
+    a, b = (common[common["candidate"] == i].reset_index(drop=True) for i in (0, 1))
+    pd.testing.assert_series_equal(a["cvr"], b["cvr"])
+    assert a["seed"].iloc[0] == b["seed"].iloc[0]
+    independent = evaluate_chunk(replace(CONFIG, strikes=2), cands).to_pandas()
+    assert independent["seed"].nunique() == 2
