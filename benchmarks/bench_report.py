@@ -9,7 +9,7 @@ datasets, segmentation and metrics, the bootstrap (2000 resamples), every table 
 every figure, and ``index.html``. ``value`` = wall seconds ÷ (complete collisions / 100), the best
 of the repeats (these machines are shared; the best is the least disturbed).
 
-Honesty about the ratio: issue 4 states an absolute goal (≤ 10 s per 100 collisions), not a
+Honesty about the ratio: the goal is absolute (≤ 10 s per 100 collisions), not a
 speed-up, so ``ratio`` is ``value`` itself, in seconds, against the goal ``"<= 10"``; it is a
 wall time on a shared machine and moves with its load. ``baseline`` is the same report without
 figures and page (tables + bootstrap only), measured in the same run, per 100 collisions, so the

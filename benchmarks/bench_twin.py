@@ -1,4 +1,4 @@
-"""Benchmarks of the PyBullet twin (issue 2, item 8): step cost against raw ``stepSimulation``.
+"""Benchmarks of the PyBullet twin: step cost against raw ``stepSimulation``.
 
 - ``twin_step_vs_raw``: the twin's wall time per simulated step (its whole step loop: one state
   read, the load-cell and controller models, one torque command, the step) ÷ the wall time of a

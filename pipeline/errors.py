@@ -24,7 +24,7 @@ class ManifestError(PipelineError):
 
 
 class LogFormatError(PipelineError):
-    """A rig log cannot be read as any form of logs.md, or its content is invalid."""
+    """A rig log cannot be read as any form of docs/logs.md, or its content is invalid."""
 
 
 class DatasetError(PipelineError):

@@ -1,4 +1,4 @@
-"""Issue 2's "done when", end to end through the command line: the paper model's Table II signs
+"""The paper's question end to end through the command line: the paper model's Table II signs
 and the twin's ranking of mean peak force, both read from ``rigtwin report``'s comparison.csv."""
 
 from __future__ import annotations

@@ -50,7 +50,7 @@ class DampingProfile(Protocol):
 
 @dataclass(frozen=True, kw_only=True)
 class Hyperbolic:
-    """``ch(θ) = c0 + (cmax − c0)·(1 − exp(−η·|θ − θ0|))`` (paper eq. 1, θ0 per rig.md)."""
+    """``ch(θ) = c0 + (cmax − c0)·(1 − exp(−η·|θ − θ0|))`` (paper eq. 1, θ0 per docs/rig.md)."""
 
     c0_nms_per_rad: float = 0.2
     cmax_nms_per_rad: float = 5.0
@@ -115,7 +115,7 @@ def make_profile(
     params: RigParams,
     damping_nms_per_rad: float | None = None,
 ) -> Hyperbolic | Constant:
-    """The profile of a condition ``(kind, eta)`` as the manifest states it (logs.md).
+    """The profile of a condition ``(kind, eta)`` as the manifest states it (docs/logs.md).
 
     Constant profiles need ``damping_nms_per_rad``; the hyperbolic one takes ``c0`` and ``cmax``
     from ``params``.

@@ -1,6 +1,7 @@
-"""What the two realisations of Model 2 (rig.md) share: the per-cycle schedule, the start, the grid.
+"""What the two realisations of Model 2 (docs/rig.md) share: the per-cycle schedule, the start, the
+grid.
 
-Model 2, the physical rig (rig.md):
+Model 2, the physical rig (docs/rig.md):
 
 - robot ``Jr·θ̈r = τr,cmd − cir·θ̇r − r·F`` with ``τr,cmd = −kr·θr − c(θr)·θ̇r``;
 - environment ``Je·θ̈e = τe,cmd − cie·θ̇e + r·F`` with
@@ -99,9 +100,9 @@ def initial_state(
     prescribed: PrescribedMotion | None,
     state: tuple[float, float, float, float] | None,
 ) -> tuple[float, float, float, float]:
-    """``(θr, θ̇r, θe, θ̇e)`` at t = 0: rig.md's start unless ``state`` is given.
+    """``(θr, θ̇r, θe, θ̇e)`` at t = 0: docs/rig.md's start unless ``state`` is given.
 
-    Start (rig.md): robot at rest at 0, environment at ``θe*(0)``, ``θ̇e*(0)``; in a replay the
+    Start (docs/rig.md): robot at rest at 0, environment at ``θe*(0)``, ``θ̇e*(0)``; in a replay the
     environment starts where the recorded motion does.
     """
     if state is not None:

@@ -15,7 +15,7 @@ coherent — in contact the robot's PD spring and damper act between robot and p
 and ground — but it is what the paper simulated (with MATLAB's ode113, §VII-A) for Table II, so it
 is kept as is.
 
-Sign conventions (rig.md)
+Sign conventions (docs/rig.md)
 -------------------------
 ``τc`` is the torque the plate exerts on the robot. Contact means penetration ``δ > 0`` with ``δ =
 r·(θr − θe + ε)``, so ``τc < 0`` during a compressive contact: the plate pushes the robot towards
@@ -23,7 +23,7 @@ r·(θr − θe + ε)``, so ``τc < 0`` during a compressive contact: the plate 
 surfaces push each other apart, so ``force_n = F = −τc/r`` (the magnitude of the paper's ``Fc``).
 ``tau_r_nm`` is eq. 5 as the paper writes it, ``τr = (c + cir)·θ̇r + kr·θr``; it is the negative of
 the torque the PD controller commands (Model 2's ``τr,cmd = −kr·θr − c·θ̇r``), and ``P = τr·θ̇r``
-and its RMS are what metrics.md uses.
+and its RMS are what docs/metrics.md uses.
 
 What the paper leaves open (:class:`PaperOptions`)
 --------------------------------------------------
@@ -37,8 +37,8 @@ What the paper leaves open (:class:`PaperOptions`)
   "inside" the plate by a force separation does not re-collide at once.
 
 Default: ``impact="none", separation="force"``. Why (numbers from ``simulate_paper`` with the
-paper's parameters and Table I's ``cp``, ``cm``, 3 collisions per condition, metrics.md on 1 kHz
-signals; the paper's Table II in brackets):
+paper's parameters and Table I's ``cp``, ``cm``, 3 collisions per condition, docs/metrics.md on 1
+kHz signals; the paper's Table II in brackets):
 
 =================  =======================  =======================  =========================
 options            α / β peak force η=0.5    η=1                      η=1.5
@@ -468,8 +468,8 @@ class PaperModel:
 class PaperBatchResult:
     """Per-strike metrics of :func:`simulate_paper_batch`, arrays ``(n_trials, n_strikes)``.
 
-    Definitions follow metrics.md on the integrator's grid: onset = first step of the strike's cycle
-    with ``F ≥ f_on_n``; ``peak_force_n`` = max ``F`` over the cycle; over the window
+    Definitions follow docs/metrics.md on the integrator's grid: onset = first step of the strike's
+    cycle with ``F ≥ f_on_n``; ``peak_force_n`` = max ``F`` over the cycle; over the window
     ``[onset, onset + window_s)``: ``peak_displacement_rad`` = max ``|θr − θr(onset)|``,
     ``peak_velocity_rad_s`` = max ``|θ̇r|``, ``rms_power_w`` = ``sqrt(mean(P²))``, ``P = τr·θ̇r``
     (eq. 5). A strike without onset is NaN and ``complete`` False.
@@ -534,8 +534,8 @@ def simulate_paper_batch(
     (impact map, θ0 latch) and the rest of the step integrated in the new phase, so the force jump
     at inception (``impact="none"``) is caught exactly. Smooth force maxima between steps are
     refined by a parabola through the last three samples. Metrics use the step grid as the uniform
-    grid of metrics.md, so ``dt_s = 1e-3`` matches a 1 kHz log. At the default ``dt_s`` the peak
-    force agrees with :func:`simulate_paper`'s exact peaks to well within 0.5 %
+    grid of docs/metrics.md, so ``dt_s = 1e-3`` matches a 1 kHz log. At the default ``dt_s`` the
+    peak force agrees with :func:`simulate_paper`'s exact peaks to well within 0.5 %
     (``tests/twin/test_paper.py``). Prescribed plate motion is not supported here.
     """
     n = len(profiles)

@@ -1,6 +1,6 @@
 """Rig parameters: the paper's defaults, every one overridable from a manifest's ``[rig]`` table.
 
-Units are in the field names and follow ``shared/specs/rig.md``: angles are pinion angles in rad,
+Units are in the field names and follow ``docs/rig.md``: angles are pinion angles in rad,
 torques, stiffnesses and dampings act at the pinion (N·m/rad, N·m·s/rad), the contact law is
 linear (N/m, N·s/m) on the racks.
 
@@ -61,7 +61,7 @@ class Trajectory:
 
 @dataclass(frozen=True, kw_only=True)
 class MotorParams:
-    """An EPOS-driven motor as the CSV logger sees it (logs.md, Form 3)."""
+    """An EPOS-driven motor as the CSV logger sees it (docs/logs.md, Form 3)."""
 
     counts_per_turn: int = 500
     gear_ratio: float = 81.0
@@ -99,7 +99,7 @@ _ENVIRONMENT_MOTOR = MotorParams(gear_ratio=1.0, torque_constant_nm_per_a=0.0525
 
 @dataclass(frozen=True, kw_only=True)
 class RigParams:
-    """Every physical parameter of the rig (rig.md, "Parameters"), paper defaults.
+    """Every physical parameter of the rig (docs/rig.md, "Parameters"), paper defaults.
 
     ``robot_inertia_kgm2`` / ``environment_inertia_kgm2`` left at ``None`` are computed from the
     parts, ``J = I_motor + I_pinion + m·r²`` (paper §IV). As in the paper, the robot's rotor
@@ -129,7 +129,7 @@ class RigParams:
     robot_motor: MotorParams = field(default_factory=lambda: _ROBOT_MOTOR)
     environment_motor: MotorParams = field(default_factory=lambda: _ENVIRONMENT_MOTOR)
     cie_feedforward_nms_per_rad: float | None = None
-    """The environment controller's friction feed-forward ĉie (rig.md, Model 2). ``None``: the
+    """The environment controller's friction feed-forward ĉie (docs/rig.md, Model 2). ``None``: the
     plant's own ``cie`` (then free motion equals paper eq. 6). The emulator sets it to the
     manifest's nominal ``cie`` while the plant's ``cie`` differs."""
 
@@ -191,11 +191,11 @@ class RigParams:
         where: str = "[rig]",
         strict: bool = True,
     ) -> RigParams:
-        """Build parameters from a manifest ``[rig]`` table (logs.md), on top of ``base``.
+        """Build parameters from a manifest ``[rig]`` table (docs/logs.md), on top of ``base``.
 
-        ``strict`` accepts only the keys logs.md lists (``MANIFEST_RIG_KEYS``); without it every
-        field of this class may be set. Raises ``ParameterError`` naming the key for an unknown
-        key or a value of the wrong type.
+        ``strict`` accepts only the keys docs/logs.md lists (``MANIFEST_RIG_KEYS``); without it
+        every field of this class may be set. Raises ``ParameterError`` naming the key for an
+        unknown key or a value of the wrong type.
         """
         base = base or cls()
         allowed = MANIFEST_RIG_KEYS if strict else _ALL_FIELDS
@@ -217,7 +217,7 @@ class RigParams:
             raise ParameterError(f"{where}: {err}") from err
 
     def to_manifest(self) -> dict[str, Any]:
-        """The manifest ``[rig]`` table (logs.md keys only) that reproduces these parameters.
+        """The manifest ``[rig]`` table (docs/logs.md keys only) that reproduces these parameters.
 
         The inertias are written as totals, so the environment's parts need no key of their own.
         """
@@ -253,7 +253,7 @@ _SCALAR_FIELDS = frozenset(f.name for f in fields(RigParams)) - set(_NESTED)
 _OPTIONAL = frozenset({"robot_inertia_kgm2", "environment_inertia_kgm2",
                        "cie_feedforward_nms_per_rad"})
 MANIFEST_RIG_KEYS = frozenset({
-    # exactly the [rig] keys of shared/specs/logs.md; the other fields are internal
+    # exactly the [rig] keys of docs/logs.md; the other fields are internal
     "pinion_radius_m", "kr_nm_per_rad", "cir_nms_per_rad", "cie_nms_per_rad", "ke_nm_per_rad",
     "ce_nms_per_rad", "c0_nms_per_rad", "cmax_nms_per_rad", "contact_stiffness_n_per_m",
     "contact_damping_ns_per_m", "robot_inertia_kgm2", "robot_rotor_inertia_kgm2",

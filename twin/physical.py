@@ -1,4 +1,4 @@
-"""Model 2 (rig.md, "the physical rig") as an ODE integrated by scipy — the twin's cross-check.
+"""Model 2 (docs/rig.md, "the physical rig") as an ODE integrated by scipy — the twin's cross-check.
 
 State ``x = [θr, θ̇r, θe, θ̇e]`` (in a replay ``[θr, θ̇r]``, the plate following the recording):
 
@@ -64,7 +64,7 @@ class PhysicalModel:
     ) -> Signals:
         """Simulate ``duration_s`` of Model 2 and sample it at ``sample_rate_hz``.
 
-        ``initial`` overrides rig.md's start ``(θr, θ̇r, θe, θ̇e)``; ``prescribed`` makes the
+        ``initial`` overrides docs/rig.md's start ``(θr, θ̇r, θe, θ̇e)``; ``prescribed`` makes the
         plate follow a recorded motion (replay) instead of its controller.
         """
         return _Run(self, params, profile, duration_s, variation, sample_rate_hz, prescribed,

@@ -1,4 +1,4 @@
-"""The PyBullet twin of the rig: Model 2 (rig.md) stepped on the URDF's one multibody.
+"""The PyBullet twin of the rig: Model 2 (docs/rig.md) stepped on the URDF's one multibody.
 
 Per step (fixed ``dt_s``, semi-implicit Euler as Bullet's Featherstone integrator does it):
 
@@ -13,14 +13,14 @@ Per step (fixed ``dt_s``, semi-implicit Euler as Bullet's Featherstone integrato
    plate's); the gear constraints carry them to the pinions (``r·F``);
 5. ``stepSimulation``.
 
-rig.md's pitfalls, handled in :func:`connect_rig`: DIRECT client of its own per run (disconnected
-in ``finally``, so runs can go in a process pool), or, with ``PyBulletTwin(reuse=True)``, one of
-this process's cached rigs (:func:`shared_rig`, below); ``URDF_USE_INERTIA_FROM_FILE``; the default
-velocity motors disabled (``VELOCITY_CONTROL`` with force 0); linear/angular damping set to 0
-with ``changeDynamics`` (which also lifts the joint-speed cap far above the rig's and
-disables sleeping, so a robot at rest still feels the first torque); no collision shapes in the
-URDF (the contact is ours); each pinion and its rack coupled by a ``JOINT_GEAR`` constraint
-inside the one body. Bullet's gear constraint is
+docs/rig.md's pitfalls, handled in :func:`connect_rig`: DIRECT client of its own per run
+(disconnected in ``finally``, so runs can go in a process pool), or, with
+``PyBulletTwin(reuse=True)``, one of this process's cached rigs (:func:`shared_rig`, below);
+``URDF_USE_INERTIA_FROM_FILE``; the default velocity motors disabled (``VELOCITY_CONTROL`` with
+force 0); linear/angular damping set to 0 with ``changeDynamics`` (which also lifts the joint-speed
+cap far above the rig's and disables sleeping, so a robot at rest still feels the first torque); no
+collision shapes in the URDF (the contact is ours); each pinion and its rack coupled by a
+``JOINT_GEAR`` constraint inside the one body. Bullet's gear constraint is
 ``q̇_parent + ratio·q̇_child = 0`` (and, with ``erp ≠ 0``, a drift correction on
 ``q_parent + ratio·q_child``); with the carriage as parent and the pinion as child,
 ``ratio = −r`` gives ``x = r·θ``. ``erp = 0.2`` removes round-off drift (the test checks
@@ -120,7 +120,7 @@ class RigHandle:
 
 def connect_rig(params: RigParams | None = None, *, dt_s: float = DEFAULT_DT_S,
                 urdf_path: Path | None = None) -> RigHandle:
-    """A new DIRECT client with the rig loaded and every rig.md pitfall handled.
+    """A new DIRECT client with the rig loaded and every docs/rig.md pitfall handled.
 
     ``urdf_path`` loads that file instead of rendering ``params`` (the tests load the shipped
     ``urdf/rig.urdf``). The caller must :meth:`RigHandle.disconnect`.
@@ -303,7 +303,7 @@ class PyBulletTwin:
     ) -> Signals:
         """Simulate ``duration_s`` of Model 2 in PyBullet, sampled at ``sample_rate_hz``.
 
-        ``initial`` overrides rig.md's start ``(θr, θ̇r, θe, θ̇e)``.
+        ``initial`` overrides docs/rig.md's start ``(θr, θ̇r, θe, θ̇e)``.
         """
         dt = self.dt_s if dt_s is None else dt_s
         if not (dt > 0 and math.isfinite(dt)):

@@ -1,4 +1,4 @@
-"""The rig's URDF: one multibody, generated from :class:`RigParams` (rig.md, "Model 2").
+"""The rig's URDF: one multibody, generated from :class:`RigParams` (docs/rig.md, "Model 2").
 
 Layout (x along the racks, the plate approaching from +x, pinion axes along +y):
 
@@ -17,9 +17,10 @@ index   link              joint       what it carries
 Each pinion sits under its rack's pitch line (at height ``r``), so a positive rotation about +y
 drives the rack towards +x: ``x = r·θ``. The twin couples each pinion to its rack with a
 ``JOINT_GEAR`` constraint (inside this one body); the inertia seen at the pinion is then
-``J = I_pinion_link + (m_carriage + m_part)·r²``, i.e. rig.md's ``Jr`` and ``Je``. The load-cell
-face and the plate's face coincide when ``θe = θr`` (both joints at zero touch). No link has a
-collision shape: the plate–cell contact is the twin's own model, and PyBullet must not add one.
+``J = I_pinion_link + (m_carriage + m_part)·r²``, i.e. docs/rig.md's ``Jr`` and ``Je``. The
+load-cell face and the plate's face coincide when ``θe = θr`` (both joints at zero touch). No link
+has a collision shape: the plate–cell contact is the twin's own model, and PyBullet must not add
+one.
 
 The shipped ``urdf/rig.urdf`` is :func:`rig_urdf` of the default parameters (a test keeps them
 identical). The twin does not read the shipped file: it renders the URDF of the run's own

@@ -14,7 +14,7 @@ recording line up sample by sample at the collision onset:
   quantised encoders that sit still. They weight the identification's residuals.
 - **load-cell delay** (:func:`load_cell_delay`): the load cell's time lag behind the encoders.
   The encoders alone say when the contact force acts: the robot's equation of motion
-  (rig.md, Model 2), ``r·F(t + d) = −Jr·θ̈r − kr·θr − (c(θr) + cir)·θ̇r``, holds with the
+  (docs/rig.md, Model 2), ``r·F(t + d) = −Jr·θ̈r − kr·θr − (c(θr) + cir)·θ̇r``, holds with the
   recorded θr, θ̇r only at the true lag ``d``. For each trial lag the equation is a linear
   least-squares problem in ``kr`` and ``cir`` (so their nominal values' errors do not bias the
   lag); the lag with the smallest residual is the delay. It is independent of the unseen
@@ -69,7 +69,7 @@ FloatArray = npt.NDArray[np.float64]
 
 PRE_ONSET_S = 0.03
 """Window start before the onset [s]: the contact begins a sample or two before ``F ≥ F_on``,
-and the twin must start free of contact (metrics.md guarantees 0.1 s quiet before an onset)."""
+and the twin must start free of contact (docs/metrics.md guarantees 0.1 s quiet before an onset)."""
 CONTACT_LEVEL_N = 0.25
 """The force level [N] whose first crossing marks the contact instant (above noise, below the
 impact's ``dc·δ̇`` jump)."""

@@ -1,4 +1,4 @@
-"""Per-collision metrics, per-condition statistics and the α/β comparison (``metrics.md``).
+"""Per-collision metrics, per-condition statistics and the α/β comparison (``docs/metrics.md``).
 
 The same definitions apply to a hardware log, a twin run and a run of the paper's model:
 
@@ -64,7 +64,7 @@ ID_COLUMNS: tuple[str, ...] = (
     "onset_s",
     "complete",
 )
-"""Identifying columns of a trial row (metrics.md), in order."""
+"""Identifying columns of a trial row (docs/metrics.md), in order."""
 
 METRIC_COLUMNS: tuple[str, ...] = (
     "peak_force_n",
@@ -73,7 +73,7 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "rms_power_w",
     "damping_at_peak_nms_per_rad",
 )
-"""Per-collision metrics (metrics.md), in order."""
+"""Per-collision metrics (docs/metrics.md), in order."""
 
 TRIAL_COLUMNS: tuple[str, ...] = ID_COLUMNS + METRIC_COLUMNS
 """Columns of ``trials.csv``, in order."""
@@ -87,7 +87,7 @@ QUANTITIES: dict[str, str] = {
 """Summary quantity → trial column, in the order of the summary table."""
 
 SUMMARY_KEYS: tuple[str, ...] = ("source", "profile", "eta")
-"""What one summary row is per (metrics.md)."""
+"""What one summary row is per (docs/metrics.md)."""
 
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "source",
@@ -151,7 +151,7 @@ LogLike = _HasLog | tuple[Signals, LogMeta]
 
 
 def thresholds_of(meta: LogMeta) -> SegmentThresholds:
-    """The log's segmentation thresholds (``meta.thresholds``; empty → metrics.md's defaults)."""
+    """The log's segmentation thresholds (``meta.thresholds``; empty → the defaults)."""
     return SegmentThresholds.from_mapping(meta.thresholds)
 
 
@@ -165,7 +165,7 @@ def _param(params: Mapping[str, Any], name: str) -> float:
 def profile_of(meta: LogMeta) -> Hyperbolic | Constant:
     """The condition's damping profile, with the campaign's nominal ``c0``/``cmax``.
 
-    Parameters missing from ``meta.params`` take rig.md's defaults.
+    Parameters missing from ``meta.params`` take docs/rig.md's defaults.
     """
     params = RigParams(
         c0_nms_per_rad=_param(meta.params, "c0_nms_per_rad"),
@@ -212,7 +212,7 @@ def collision_metrics(
     cir_nms_per_rad: float,
     dt_s: float,
 ) -> dict[str, float]:
-    """The metrics of one collision (metrics.md, "Per collision").
+    """The metrics of one collision (docs/metrics.md, "Per collision").
 
     - ``peak_force_n``: max ``F`` over ``[t_on, t_off]``;
     - ``peak_displacement_rad``: max ``|θr − θr(t_on)|`` over the window;
@@ -441,7 +441,7 @@ def derive_constants(
     c0_nms_per_rad: float = RigParams().c0_nms_per_rad,
     etas: Sequence[float] | None = None,
 ) -> pd.DataFrame:
-    """The peak and medium constants from hyperbolic trials (paper Table I procedure, rig.md).
+    """The peak and medium constants from hyperbolic trials (paper Table I procedure, docs/rig.md).
 
     Per ``source, eta``: ``cp(η)`` = mean of ``damping_at_peak_nms_per_rad`` over the complete
     hyperbolic collisions at that η; ``cm(η) = (cp(η) + c0)/2``. ``c0`` is the campaign's

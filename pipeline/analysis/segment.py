@@ -1,4 +1,4 @@
-"""Splitting a log into collisions (``shared/specs/metrics.md``, "Splitting a log into collisions").
+"""Splitting a log into collisions (``docs/metrics.md``, "Splitting a log into collisions").
 
 The rig strikes once per cycle, so a log holds a series of collisions. With the campaign's
 thresholds ``F_on`` (onset), ``F_off`` (release) and window ``W``:
@@ -91,7 +91,7 @@ def split_collisions(
     force_n: npt.ArrayLike,
     thresholds: SegmentThresholds | None = None,
 ) -> list[Collision]:
-    """The collisions in a force trace, by the rules of metrics.md (see the module docstring).
+    """The collisions in a force trace, by the rules of docs/metrics.md (see the module docstring).
 
     ``t_s`` must increase strictly; ``force_n`` may hold NaN. Returns the collisions in time
     order, numbered from 1.

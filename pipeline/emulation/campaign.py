@@ -1,9 +1,10 @@
-"""An emulated rig campaign: Model 2 runs dressed up as the rig's logs, in every form of logs.md.
+"""An emulated rig campaign: Model 2 runs dressed up as the rig's logs, in every form of
+docs/logs.md.
 
 The *plant* (what "the rig" really is) differs from the manifest's nominal parameters, as a real
 rig does: ``kr`` ×1.08, ``cir`` ×0.85, ``cie`` ×1.2, contact stiffness ×1.25 and contact damping
 ×0.8, while the environment controller's friction feed-forward stays at the nominal ``cie``
-(rig.md, Model 2). Each log adds what a recording adds: strike-to-strike variation the operator
+(docs/rig.md, Model 2). Each log adds what a recording adds: strike-to-strike variation the operator
 cannot see (:class:`rigtwin.twin.variation.StrikeVariation`), encoder quantisation (quadrature
 counts of each motor), velocity, torque and load-cell noise, stamp jitter and receive latency on
 bags, and for CSV trios the DAQ's own clock (unknown offset to the PC clock) and an int32 counter

@@ -1,4 +1,4 @@
-"""Writers of every rig-log form of shared/specs/logs.md, for the emulator and round-trip tests.
+"""Writers of every rig-log form of docs/logs.md, for the emulator and round-trip tests.
 
 A :class:`Recording` holds the three sampled streams (robot joint, environment joint, load cell)
 in SI units at the pinion, each with its own sample times on the recorder's clock [s]. The
@@ -258,7 +258,7 @@ def _write_text(path: Path, header: str, columns: list[list[str]], comment: str)
 def write_csv_trio(folder: str | Path, rec: Recording, rig: RigParams, *,
                    robot_qc0: int = 0, daq_offset_s: float = 0.0, quantise: bool = True,
                    comment: str = "", headers: Mapping[str, str] | None = None) -> Path:
-    """Write the CSV trio of logs.md Form 3 into ``folder``; return it.
+    """Write the CSV trio of docs/logs.md Form 3 into ``folder``; return it.
 
     Positions become motor-shaft quadrature counts (rounded, int32-wrapped): the robot's counter
     starts at ``robot_qc0`` for θr = 0, the environment's reads ``environment_contact_qc`` at

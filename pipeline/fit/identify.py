@@ -12,7 +12,7 @@ intervals confidently wrong (the shipped campaign: kr 6.9 [6.8, 6.9] against a t
 Fitted, they are columns of the same Jacobian, so the requested parameters' intervals include
 their uncertainty. ``--nuisance none`` holds them at nominal.
 
-What one evaluation simulates, and why (rig.md, Model 2):
+What one evaluation simulates, and why (docs/rig.md, Model 2):
 
 - **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): per log, one PyBullet twin
   replay (``rigtwin.pipeline.fit.replay.replay_run``): the plate driven by the *recorded* plate
@@ -134,7 +134,7 @@ class IdentifyError(PipelineError):
 class ParamSpec:
     """One identifiable parameter.
 
-    ``key`` is its name in identification.json (the ``[rig]`` key of logs.md for rig
+    ``key`` is its name in identification.json (the ``[rig]`` key of docs/logs.md for rig
     parameters); ``side`` says what an evaluation must redo when it changes: ``robot`` (the twin
     windows), ``environment`` (the plate's linear model) or ``sensor`` (neither).
     ``scale`` is the unit of the optimiser's variable when the initial value is 0.
@@ -225,7 +225,7 @@ def environment_response(
 ) -> FloatArray:
     """θe of Model 2's environment under its controller, pushed by the contact force ``force_n``.
 
-    ``Je·θ̈e = ke·(θe* − θe) + ce·(θ̇e* − θ̇e) + ĉie·θ̇e* − cie·θ̇e + r·F`` (rig.md) is linear with
+    ``Je·θ̈e = ke·(θe* − θe) + ce·(θ̇e* − θ̇e) + ĉie·θ̇e* − cie·θ̇e + r·F`` (docs/rig.md) is linear with
     one input torque ``u = ke·θe* + (ce + ĉie)·θ̇e* + r·F``. It is discretised exactly for an
     input held over each sample period at its mid-period value (``θe*``, ``θ̇e*`` evaluated at
     ``t + dt/2``, ``F`` the mean of the period's two samples; holding the period's first value
@@ -1110,7 +1110,7 @@ def _toml(result: FitResult) -> str:
     lines = ["# rigtwin identify: the twin's parameters fitted to the hardware logs of",
              f"# {result.problem.dataset or 'the dataset'} ({result.problem.n_train} collisions,"
              f" converged = {str(result.converged).lower()}).",
-             "# A [rig] table to reuse as a manifest override (logs.md keys).", "#"]
+             "# A [rig] table to reuse as a manifest override (docs/logs.md keys).", "#"]
     for key, entry in result.entries().items():
         ci = entry["ci95"]
         interval = (f"95 % CI [{ci[0]:.6g}, {ci[1]:.6g}]" if ci else

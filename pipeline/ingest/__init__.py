@@ -45,7 +45,7 @@ READERS: Mapping[str, LogReader] = {
     "ros1": Ros1BagReader(),
     "rosbag2": Rosbag2Reader(),
 }
-"""Log forms of logs.md, by name (sorted)."""
+"""Log forms of docs/logs.md, by name (sorted)."""
 
 
 @dataclass(kw_only=True)
@@ -73,8 +73,8 @@ def detect_reader(path: Path) -> LogReader:
         if reader.detect(path):
             return reader
     raise LogRefusedError(str(path), [
-        "not a log form of logs.md: expected a rosbag2 folder (metadata.yaml), a .mcap or .bag "
-        "file, or a folder with robot.csv, environment.csv, load_cell.csv"])
+        "not a log form rigtwin reads (docs/logs.md): expected a rosbag2 folder (metadata.yaml), "
+        "a .mcap or .bag file, or a folder with robot.csv, environment.csv, load_cell.csv"])
 
 
 def _key(manifest: Manifest, entry: LogEntry, hashes: Mapping[str, str], rate_hz: float) -> str:
@@ -165,7 +165,7 @@ def summary(results: Sequence[LogResult]) -> str:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("manifest", type=Path, help="the campaign.toml (logs.md)")
+    parser.add_argument("manifest", type=Path, help="the campaign.toml (docs/logs.md)")
     parser.add_argument("--dataset", type=Path, required=True, help="the Parquet dataset folder")
     parser.add_argument("--rate-hz", type=float, default=1000.0,
                         help="uniform output sample rate [Hz] (default 1000)")

@@ -1,4 +1,4 @@
-"""Readers of the bag forms of logs.md: rosbag2 folders (sqlite3, MCAP), bare ``.mcap``, ROS 1.
+"""Readers of the bag forms of docs/logs.md: rosbag2 folders (sqlite3, MCAP), bare ``.mcap``, ROS 1.
 
 Bags are opened with rosbags' ``AnyReader`` (storage plugins, indices, compression) and the
 typestore of the bag's own message definitions (``Stores.ROS2_HUMBLE`` / ``ROS1_NOETIC`` where a
@@ -135,7 +135,7 @@ def _collect(reader: AnyReader, ctx: ReadContext, where: str, problems: list[str
         if not types <= expected:
             problems.append(f"topic {topic!r} ({stream}) has message type "
                             f"{', '.join(sorted(types))}; expected {sorted(expected)[-1]} "
-                            "(logs.md Form 1); point [topics] at the right topic or re-record")
+                            "(docs/logs.md Form 1); point [topics] at the right topic or re-record")
             continue
         try:
             items = [(ts, raw) for _, ts, raw in reader.messages(connections=conns)]
@@ -180,7 +180,7 @@ def _collect(reader: AnyReader, ctx: ReadContext, where: str, problems: list[str
             names = [n for n in decoded.names if _JOINT_NAMES[stream] not in n]
             if names and any(len(n) != 1 for n in names):
                 problems.append(f"topic {topic!r}: JointState names {list(names)} hold no "
-                                f"{_JOINT_NAMES[stream]!r}; logs.md wants name = "
+                                f"{_JOINT_NAMES[stream]!r}; docs/logs.md wants name = "
                                 f"[\"{_JOINT_NAMES[stream]}\"]")
                 continue
             if names:

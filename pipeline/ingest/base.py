@@ -1,6 +1,6 @@
 """What every log reader returns, the reader Protocol, and the registry of log forms.
 
-A reader turns one log (logs.md Form 1, 2 or 3) into a :class:`RawLog`: three streams in SI
+A reader turns one log (docs/logs.md Form 1, 2 or 3) into a :class:`RawLog`: three streams in SI
 units at the pinion, each on its own sample times, nothing resampled or dropped. Everything after
 that (checks, clock offset, resampling, collisions) is common to all forms (``process.py``).
 """

@@ -1,8 +1,8 @@
-"""The DAQ clock's offset to the PC clock, estimated from the signals (logs.md Form 3).
+"""The DAQ clock's offset to the PC clock, estimated from the signals (docs/logs.md Form 3).
 
 The encoders see contact begin when the plate's angle crosses the robot's (``δ = r·(θr − θe)``
-turns positive, rig.md); the load cell sees the force rise at the same instant. Each strike gives
-one pair: the contact time on the PC clock (interpolated zero crossing of ``θr − θe``) and the
+turns positive, docs/rig.md); the load cell sees the force rise at the same instant. Each strike
+gives one pair: the contact time on the PC clock (interpolated zero crossing of ``θr − θe``) and the
 force onset on the DAQ clock. The offset ``PC = DAQ + offset`` is the one that pairs the most
 onsets with a contact (within ``pair_tolerance_s``), the candidate nearest the start-aligned
 guess winning ties (strikes are periodic, so whole periods are ambiguous otherwise), refined to

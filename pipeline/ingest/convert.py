@@ -1,4 +1,4 @@
-"""Unit conversions of logs.md Form 3 and the int32 position counter's exact unwrap.
+"""Unit conversions of docs/logs.md Form 3 and the int32 position counter's exact unwrap.
 
 The conversions themselves are :class:`rigtwin.twin.params.MotorParams` methods (``qc_to_rad``,
 ``rpm_to_rad_s``, ``ma_to_nm`` and their inverses); this module adds the integer side.

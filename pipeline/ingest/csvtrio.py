@@ -1,12 +1,12 @@
-"""Reader of the CSV trio of logs.md Form 3 (``robot.csv``, ``environment.csv``,
+"""Reader of the CSV trio of docs/logs.md Form 3 (``robot.csv``, ``environment.csv``,
 ``load_cell.csv``), written by the PC logger polling the EPOS and by the DAQ.
 
-Conversions to the pinion (logs.md): ``θ = qc·2π/(4·counts_per_turn·gear_ratio)`` after the int32
-counter is unwrapped exactly; ``θ̇ = rpm·(2π/60)/gear_ratio``; torque ``= mA/1000·kt·gear_ratio``.
-The robot's zero is its first sample; the environment's zero is ``environment_contact_qc``. The
-load cell keeps its own (DAQ) clock here: its offset to the PC clock is estimated later from the
-signals (``rigtwin.pipeline.ingest.clock``). An empty force field is *missing*; ``nan`` is a NaN
-reading.
+Conversions to the pinion (docs/logs.md): ``θ = qc·2π/(4·counts_per_turn·gear_ratio)`` after the
+int32 counter is unwrapped exactly; ``θ̇ = rpm·(2π/60)/gear_ratio``; torque ``=
+mA/1000·kt·gear_ratio``. The robot's zero is its first sample; the environment's zero is
+``environment_contact_qc``. The load cell keeps its own (DAQ) clock here: its offset to the PC clock
+is estimated later from the signals (``rigtwin.pipeline.ingest.clock``). An empty force field is
+*missing*; ``nan`` is a NaN reading.
 """
 
 from __future__ import annotations
@@ -93,12 +93,12 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tup
         base = column.rsplit("_", 1)[0]
         other = [h for h in header if h.startswith(base + "_") or h == base]
         if other:
-            problems.append(f"{name}: column {other[0]!r} does not have the units of logs.md: "
+            problems.append(f"{name}: column {other[0]!r} does not have the units of docs/logs.md: "
                             f"expected {column!r} ({_UNITS[column]}); convert the column and "
                             f"name it {column!r}")
         else:
             problems.append(f"{name}: column {column!r} missing; the header is {header}; "
-                            "logs.md Form 3 lists the columns")
+                            "docs/logs.md Form 3 lists the columns")
         bad = True
     if bad:
         return None

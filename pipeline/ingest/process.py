@@ -19,7 +19,7 @@ sample (``t_s = 0`` there) to the last:
   peak force survives resampling unchanged and is displaced by at most T/2.
 
 The damping column is the profile's damping at each sample (paper eq. 1 for the hyperbolic
-profile, ``θ0`` latched at each collision's onset, 0 before the first one; rig.md).
+profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs/rig.md).
 """
 
 from __future__ import annotations

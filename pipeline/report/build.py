@@ -5,7 +5,7 @@ with ``rigtwin.pipeline.analysis.metrics`` (one set of tables for all datasets, 
 sources stand side by side), adds seeded bootstrap 95 % confidence intervals to every α and β, and
 writes::
 
-    DIR/trials.csv      DIR/trials.parquet       one row per collision (metrics.md)
+    DIR/trials.csv      DIR/trials.parquet       one row per collision (docs/metrics.md)
     DIR/summary.csv     DIR/summary.parquet      one row per source, profile, η
     DIR/comparison.csv  DIR/comparison.parquet   α, β per source, η, quantity, statistic + CIs
     DIR/constants.csv   DIR/constants.parquet    Table I: cp(η), cm(η) per source
@@ -249,7 +249,7 @@ def bootstrap_comparison(
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Tables:
-    """The report's tables (metrics.md columns; comparison with :data:`CI_COLUMNS`)."""
+    """The report's tables (docs/metrics.md columns; comparison with :data:`CI_COLUMNS`)."""
 
     trials: pd.DataFrame
     summary: pd.DataFrame
@@ -261,8 +261,9 @@ class Tables:
 
 
 def _c0_of(records: Iterable[LogRecord]) -> float:
-    """The ``c0`` of Table I's ``cm = (cp + c0)/2``: that of the hyperbolic logs (rig.md's default
-    where none says); where they disagree, their mean, with a note on stderr naming the values."""
+    """The ``c0`` of Table I's ``cm = (cp + c0)/2``: that of the hyperbolic logs (docs/rig.md's
+    default where none says); where they disagree, their mean, with a note on stderr naming the
+    values."""
     values = sorted({float(r.meta.params["c0_nms_per_rad"]) for r in records
                      if r.meta.profile == "hyperbolic"
                      and r.meta.params.get("c0_nms_per_rad") is not None})
@@ -579,7 +580,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def pooling_notes(trials: pd.DataFrame) -> list[str]:
-    """One note per source whose collisions come from several campaigns: metrics.md groups
+    """One note per source whose collisions come from several campaigns: docs/metrics.md groups
     the summary by ``source, profile, η``, so those campaigns are pooled in one row."""
     notes = []
     for source, group in trials.groupby("source"):

@@ -1,6 +1,6 @@
 """The report's figures (paper Figs. 3–8, hardware-against-twin overlays, distributions).
 
-Every function draws one figure from the metrics tables (columns of ``shared/specs/metrics.md``)
+Every function draws one figure from the metrics tables (columns of ``docs/metrics.md``)
 or from a few signal traces, saves it as PNG through matplotlib's Agg canvas (no pyplot, no
 display, no global state) atomically (temporary file + rename) and returns the saved path.
 
@@ -71,7 +71,7 @@ QUANTITIES: tuple[Quantity, ...] = (
              label="post-collision peak velocity", unit="rad/s"),
     Quantity(name="rms_power", column="rms_power_w", label="RMS power", unit="W"),
 )
-"""The four metrics of metrics.md, in the paper's panel order (Figs. 4 and 6: a–d)."""
+"""The four metrics of docs/metrics.md, in the paper's panel order (Figs. 4 and 6: a–d)."""
 
 QUANTITY_BY_NAME: Mapping[str, Quantity] = {q.name: q for q in QUANTITIES}
 

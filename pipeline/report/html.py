@@ -70,7 +70,7 @@ class DatasetInfo:
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class PageContent:
-    """Everything the page shows (tables with the columns of metrics.md and report.py)."""
+    """Everything the page shows (tables with the columns of docs/metrics.md and report.py)."""
 
     datasets: tuple[DatasetInfo, ...]
     trials: pd.DataFrame
@@ -211,7 +211,7 @@ def _provenance(content: PageContent) -> str:
     thresholds = sorted({json.dumps(log["thresholds"], sort_keys=True)
                          for d in content.datasets for log in d.logs})
     parts.append("<p>Segmentation thresholds: "
-                 + esc("; ".join(t if t != "{}" else "metrics.md defaults (F_on = 1 N, "
+                 + esc("; ".join(t if t != "{}" else "docs/metrics.md defaults (F_on = 1 N, "
                                  "F_off = 0.5 N, W = 0.5 s)" for t in thresholds)) + "</p>")
     return "\n".join(parts)
 

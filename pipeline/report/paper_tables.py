@@ -2,8 +2,8 @@
 
 Table I (cp, cm) lives beside its procedure: ``rigtwin.pipeline.analysis.metrics.PAPER_TABLE_I``.
 
-Values are transcribed from ``shared/seed/state-dependent-damping-paper.txt``; keys follow
-metrics.md (``quantity`` ∈ peak_force, peak_displacement, peak_velocity, rms_power, cvr;
+Values are transcribed from the paper (Hamid et al., cited in docs/rig.md); keys follow
+docs/metrics.md (``quantity`` ∈ peak_force, peak_displacement, peak_velocity, rms_power, cvr;
 ``statistic`` ∈ mean, std, value). A missing key means the paper gives no such number.
 """
 

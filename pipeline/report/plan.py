@@ -4,7 +4,7 @@ From the complete hyperbolic collisions of one source in the dataset (the hardwa
 default), the Table I procedure (:func:`rigtwin.pipeline.analysis.metrics.derive_constants`) gives
 per η the peak constant ``cp(η)`` (mean damping at the peak angle) and the medium constant
 ``cm(η) = (cp + c0)/2``. They are written as the campaign manifest's ``[[log]]`` entries of the
-constant-damping recordings still to be made (logs.md: ``path``, ``profile``, ``eta``,
+constant-damping recordings still to be made (docs/logs.md: ``path``, ``profile``, ``eta``,
 ``damping_nms_per_rad``), with a placeholder ``path`` to replace by the recording's, and the
 paper's Table I beside them as comments. The file is valid TOML (checked before it is written)
 and is meant to be pasted into, or appended to, ``campaign.toml``.

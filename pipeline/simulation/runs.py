@@ -80,7 +80,7 @@ def get_simulator(model: str) -> Simulator:
 
 @dataclass(frozen=True, kw_only=True)
 class Condition:
-    """A condition as logs.md states it: profile, η, and the constant damping (None: hyperbolic)."""
+    """A condition as a manifest states it: profile, η, the constant damping (None: hyperbolic)."""
 
     profile: str
     eta: float

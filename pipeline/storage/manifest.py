@@ -1,12 +1,12 @@
-"""The campaign manifest (``campaign.toml``, shared/specs/logs.md), read strictly.
+"""The campaign manifest (``campaign.toml``, docs/logs.md), read strictly.
 
-Every key not listed in logs.md is an error, and so is a missing required key or a value of the
+Every key not listed in docs/logs.md is an error, and so is a missing required key or a value of the
 wrong type. ``tomllib`` gives no positions, so the line of each key is found by scanning the text
 (:func:`_key_lines`); every :class:`~rigtwin.pipeline.errors.ManifestError` names the file, the
 line, the key and what to do. All problems of a manifest are collected and reported at once.
 
-rigtwin's one extension to logs.md is an optional ``[segmentation]`` table with the collision
-thresholds of metrics.md (``onset_force_n``, ``release_force_n``, ``window_s``).
+rigtwin's one extension to docs/logs.md is an optional ``[segmentation]`` table with the collision
+thresholds of docs/metrics.md (``onset_force_n``, ``release_force_n``, ``window_s``).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ _INT_KEYS = frozenset({"counts_per_turn", "environment_contact_qc"})
 
 @dataclass(frozen=True, kw_only=True)
 class Topics:
-    """Topic names of the three streams in a bag (logs.md ``[topics]``, defaults of Form 1)."""
+    """Topic names of the three streams in a bag (docs/logs.md ``[topics]``, defaults of Form 1)."""
 
     robot: str = "/robot/joint_states"
     environment: str = "/environment/joint_states"
@@ -161,7 +161,7 @@ class _Problems:
         count = len(self.items)
         raise ManifestError(
             f"{self.path}: {count} problem{'s' if count > 1 else ''} in the manifest "
-            f"(shared/specs/logs.md lists every key):\n{body}"
+            f"(docs/logs.md lists every key):\n{body}"
         )
 
 
@@ -322,7 +322,7 @@ def _thresholds(p: _Problems, doc: Mapping[str, Any]) -> SegmentThresholds:
             values[key] = float(value)
     if values.get("release_force_n", 0.5) > values.get("onset_force_n", 1.0):
         p.add(("segmentation", "release_force_n"), "[segmentation] release_force_n must not "
-              "exceed onset_force_n (metrics.md: F_off <= F_on)")
+              "exceed onset_force_n (docs/metrics.md: F_off <= F_on)")
     try:
         return SegmentThresholds(**values)
     except PipelineError as err:
@@ -407,7 +407,7 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
 
 
 def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
-    """Read and validate ``campaign.toml`` (logs.md); raise :class:`ManifestError` listing
+    """Read and validate ``campaign.toml`` (docs/logs.md); raise :class:`ManifestError` listing
     every problem with its line.
 
     ``require_paths=False`` skips the check that each log's path exists (``rigtwin ingest``

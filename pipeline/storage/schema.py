@@ -96,7 +96,7 @@ class LogMeta:
     run: Mapping[str, Any] = field(default_factory=dict)
     """How a simulated run was made (model, time step, seed, variation); empty for hardware."""
     thresholds: Mapping[str, float] = field(default_factory=dict)
-    """Segmentation thresholds of the campaign (``onset_force_n``, …); empty: metrics.md's."""
+    """Segmentation thresholds of the campaign (``onset_force_n``, …); empty: docs/metrics.md's."""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True, default=_json_default)
@@ -114,7 +114,7 @@ class LogMeta:
 
     @property
     def condition(self) -> tuple[str, float]:
-        """``(profile, eta)`` (logs.md: several logs may share a condition)."""
+        """``(profile, eta)`` (docs/logs.md: several logs may share a condition)."""
         return (self.profile, self.eta)
 
 

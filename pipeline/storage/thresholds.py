@@ -20,7 +20,7 @@ __all__ = ["SegmentThresholds"]
 
 @dataclass(frozen=True, kw_only=True)
 class SegmentThresholds:
-    """A campaign's segmentation thresholds (metrics.md defaults).
+    """A campaign's segmentation thresholds (docs/metrics.md defaults).
 
     ``onset_force_n`` = ``F_on``, ``release_force_n`` = ``F_off``, ``window_s`` = ``W``;
     ``quiet_s`` is the quiet time that must precede an onset and ``release_hold_s`` the time

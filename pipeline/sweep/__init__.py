@@ -55,7 +55,7 @@ DEFAULT_MODEL = "twin"
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
                         help="campaign.toml whose [rig] and [segmentation] the sweep starts from "
-                             "(default: rig.md's parameters)")
+                             "(default: docs/rig.md's parameters)")
     parser.add_argument("--grid", required=True, metavar="SPEC",
                         help="NAME=VALUE or NAME=start:stop:count, comma-separated; names: eta, "
                              "c0, cmax, amplitude, frequency (e.g. eta=0:2:21,cmax=2:8:7)")

@@ -17,7 +17,7 @@ from rigtwin.pipeline.errors import PipelineError
 __all__ = ["PARETO_OBJECTIVES", "argmin_cvr", "pareto_front", "pareto_mask"]
 
 PARETO_OBJECTIVES: tuple[str, ...] = ("peak_force_mean", "cvr", "rms_power_mean")
-"""The trade-off of the issue: peak force, its variability (``Cvr``) and the RMS power, all
+"""The trade-off the lab weighs: peak force, its variability (``Cvr``) and the RMS power, all
 minimised."""
 
 

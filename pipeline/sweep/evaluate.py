@@ -1,4 +1,5 @@
-"""Evaluating a chunk of candidates: N perturbed strikes per profile, then metrics.md statistics.
+"""Evaluating a chunk of candidates: N perturbed strikes per profile, then docs/metrics.md
+statistics.
 
 For every candidate (``rigtwin.pipeline.sweep.grid.Candidate``):
 
@@ -16,10 +17,10 @@ For every candidate (``rigtwin.pipeline.sweep.grid.Candidate``):
 
 Models: ``"paper"`` runs Model 1 through the batched, vectorised integrator
 (``rigtwin.twin.paper.simulate_paper_batch``: one call for the chunk's hyperbolic runs, one for its
-constants), whose per-strike metrics follow metrics.md on its own grid. ``"physical"`` and
+constants), whose per-strike metrics follow docs/metrics.md on its own grid. ``"physical"`` and
 ``"twin"`` run ``twin.get_simulator(name)`` once per candidate and profile for the whole strike
-series, and segment and measure it with ``rigtwin.pipeline.analysis.metrics.log_trials`` (metrics.md
-exactly).
+series, and segment and measure it with ``rigtwin.pipeline.analysis.metrics.log_trials``
+(docs/metrics.md exactly).
 
 Everything here is deterministic given the configuration and the chunk (no clock, no global
 random state), so a chunk gives bit-identical rows in any process, on any worker.
@@ -119,7 +120,7 @@ RESULT_SCHEMA = pa.schema(
 class SweepConfig:
     """Everything besides the candidates that a chunk's results depend on.
 
-    ``rig`` is the campaign's (or rig.md's) parameters, on top of which each candidate sets
+    ``rig`` is the campaign's (or docs/rig.md's) parameters, on top of which each candidate sets
     ``c0``, ``cmax`` and the trajectory; ``variation``'s standard deviations apply to every
     candidate (its seed is replaced per candidate). ``paper_dt_s`` is the batched integrator's
     fixed step (Model 1 only); ``sample_rate_hz`` the sampling of the physical and twin runs.

@@ -18,7 +18,7 @@ name            what                                    result column           
 ==============  ======================================  ==========================  ==========
 
 Every name may also be written as its result column. ``eta`` must be given; the others default
-to the campaign's (or rig.md's) values. The grid is the Cartesian product, in the order of the
+to the campaign's (or docs/rig.md's) values. The grid is the Cartesian product, in the order of the
 table above (η varies slowest); candidate ``i`` of a grid is always the same design.
 
 Each candidate's strike-to-strike variation is seeded by :func:`candidate_seed` from the sweep's

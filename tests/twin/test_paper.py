@@ -24,7 +24,7 @@ N_COLLISIONS = 2
 
 
 def collision_metrics(s: Signals, *, f_on: float = 1.0, f_off: float = 0.5) -> np.ndarray:
-    """Per collision (metrics.md): rows of (peak force, RMS power) from the 1 kHz signals."""
+    """Per collision (docs/metrics.md): rows of (peak force, RMS power) from the 1 kHz signals."""
     force, n_win = s.force_n, round(0.5 * 1000.0)
     rows, quiet_since, i = [], 0, 0
     while i < len(force):

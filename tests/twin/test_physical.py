@@ -52,12 +52,12 @@ def test_contact_law_and_latch() -> None:
     # at inception θ0 = θr, so the hyperbolic damping restarts from c0
     for i in onsets:
         assert out.damping_nms_per_rad[i] == pytest.approx(0.2, abs=0.02)
-    assert 15.0 < out.force_n.max() < 50.0  # inside the load cell's range (rig.md defaults)
+    assert 15.0 < out.force_n.max() < 50.0  # inside the load cell's range (docs/rig.md defaults)
     assert out.info["phase_switches"] >= 4
 
 
 def test_free_environment_follows_eq6() -> None:
-    """With ĉie = cie the free environment obeys paper eq. 6 (rig.md, Model 2)."""
+    """With ĉie = cie the free environment obeys paper eq. 6 (docs/rig.md, Model 2)."""
     traj = Trajectory(l0_rad=10.0)
     params = RigParams(trajectory=traj)
     out = simulate_physical(params, Hyperbolic(eta=0.5), duration_s=2.0)

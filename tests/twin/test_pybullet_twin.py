@@ -25,7 +25,7 @@ METRICS = ("peak_force_n", "peak_displacement_rad", "peak_velocity_rad_s", "rms_
 
 
 def collisions(s: Signals, profile: Hyperbolic | Constant) -> list[dict[str, float]]:
-    """metrics.md's per-collision metrics of the complete collisions in ``s``."""
+    """docs/metrics.md's per-collision metrics of the complete collisions in ``s``."""
     rows = []
     for col in split_collisions(s.t_s, s.force_n):
         if col.complete:

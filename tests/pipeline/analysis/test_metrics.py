@@ -1,4 +1,4 @@
-"""Per-collision metrics, summary, α/β and Table I (metrics.md) on signals with known answers."""
+"""Per-collision metrics, summary, α/β and Table I on signals with known answers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Collision splitting (metrics.md, "Splitting a log into collisions") on hand-built traces."""
+"""Collision splitting (docs/metrics.md, "Splitting a log into collisions") on hand-built traces."""
 
 from __future__ import annotations
 
@@ -182,7 +182,7 @@ def test_bad_time_axis():
 
 
 def reference_split(t, f, th):
-    """The rules of metrics.md as a plain per-sample state machine."""
+    """The rules of docs/metrics.md as a plain per-sample state machine."""
     tol = 1e-9
     n = len(t)
     quiet = [x < th.release_force_n for x in f]  # NaN: False

@@ -140,9 +140,9 @@ def test_csv_header_units_and_all_problems_at_once(tmp_path: Path,
                             "load_cell": "time_ms,force_n"})
     code, _, err = _ingest(tmp_path, campaign, "logs/trio", capsys, recording)
     assert code == 1
-    assert "robot.csv: column 'velocity_rad_s' does not have the units of logs.md: expected " \
+    assert "robot.csv: column 'velocity_rad_s' does not have the units of docs/logs.md: expected " \
            "'velocity_rpm' (rpm)" in err
-    assert "load_cell.csv: column 'time_ms' does not have the units of logs.md: expected " \
+    assert "load_cell.csv: column 'time_ms' does not have the units of docs/logs.md: expected " \
            "'time_s' (seconds)" in err
     _only_good_landed(tmp_path)
 

@@ -16,7 +16,7 @@ def test_ranges_single_values_and_defaults() -> None:
     assert spec.axis("cmax").values == (2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
     assert spec.axis("c0").values == (0.3,)
     assert spec.axis("amplitude").values == (4.0,)
-    assert spec.axis("frequency").values == (1.0,)  # rig.md's default
+    assert spec.axis("frequency").values == (1.0,)  # docs/rig.md's default
     assert spec.size == 147
     assert [a.name for a in spec.swept] == ["eta", "cmax"]
 
