@@ -7,6 +7,7 @@ are caught at the boundary and re-raised as one of these ``from`` the original.
 from __future__ import annotations
 
 __all__ = [
+    "DatasetConflictError",
     "DatasetError",
     "LogFormatError",
     "ManifestError",
@@ -29,6 +30,10 @@ class LogFormatError(PipelineError):
 
 class DatasetError(PipelineError):
     """A Parquet dataset is missing, unreadable, corrupt, or does not hold what was asked."""
+
+
+class DatasetConflictError(DatasetError):
+    """Two datasets (or one) hold different content for the same log of the same campaign."""
 
 
 class ReportError(PipelineError):

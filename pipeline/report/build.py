@@ -48,7 +48,7 @@ from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
 from rigtwin.pipeline.report import figures as fig
 from rigtwin.pipeline.storage.atomic import atomic_output
-from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
+from rigtwin.pipeline.storage.dataset import LogRecord, read_datasets
 from rigtwin.twin.params import RigParams
 
 __all__ = [
@@ -100,29 +100,38 @@ class DatasetInput:
     path: Path
     records: tuple[LogRecord, ...]
     trials: pd.DataFrame
+    duplicates: int = 0
+    """Logs of this dataset left out because an earlier dataset (or this one) held them."""
 
     @property
     def n_complete(self) -> int:
         return int(self.trials["complete"].astype(bool).sum()) if len(self.trials) else 0
 
 
-def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[DatasetInput]:
+def load_datasets(paths: Sequence[Path], *, progress: bool = False,
+                  notes: list[str] | None = None) -> list[DatasetInput]:
     """Read and segment every dataset; raise :class:`ReportError` naming every dataset that is
-    missing, empty or without a complete collision (all are checked before raising)."""
+    missing, empty or without a complete collision (all are checked before raising).
+
+    Each log is counted once (:func:`~rigtwin.pipeline.storage.dataset.read_datasets`): a
+    dataset given twice, or one beside a re-ingest of the same logs, adds no collision; what was
+    left out is said in ``notes`` (when given, the notes are appended to it).
+    """
     missing = [str(p) for p in paths if not Path(p).is_dir()]
     if missing:
         raise ReportError(
             f"dataset folder(s) not found: {', '.join(missing)}; give the folders that "
             "rigtwin ingest or rigtwin simulate wrote (--dataset DIR)"
         )
+    union = read_datasets([Path(p) for p in paths])
     loaded: list[DatasetInput] = []
     problems: list[str] = []
-    bar = tqdm(list(paths), desc="datasets", unit="dataset", disable=not progress,
+    bar = tqdm(union.by_dataset, desc="datasets", unit="dataset", disable=not progress,
                file=sys.stderr, leave=False)
-    for path in bar:
-        path = Path(path)
+    for (path, records), (_, duplicates) in zip(bar, union.duplicates, strict=True):
         bar.set_postfix_str(path.name)
-        records = tuple(read_logs(path))
+        if not records and duplicates:  # every log already read from an earlier dataset
+            continue
         if not records:
             problems.append(f"{path}: holds no log (no source=*/campaign=*/…/*.parquet file)")
             continue
@@ -131,7 +140,7 @@ def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[Data
         except PipelineError as err:
             problems.append(f"{path}: {err}")
             continue
-        item = DatasetInput(path=path, records=records, trials=trials)
+        item = DatasetInput(path=path, records=records, trials=trials, duplicates=duplicates)
         if item.n_complete == 0:
             problems.append(
                 f"{path}: holds no complete collision ({len(trials)} collision(s) in "
@@ -143,6 +152,8 @@ def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[Data
     bar.close()
     if problems:
         raise ReportError("cannot report:\n  " + "\n  ".join(problems))
+    if notes is not None:
+        notes.extend(union.notes)
     return loaded
 
 
@@ -515,6 +526,8 @@ class ReportResult:
     table_paths: tuple[Path, ...]
     figures: Figures
     index_html: Path | None
+    notes: tuple[str, ...] = ()
+    """What the reader should know about the inputs: logs counted once though given twice."""
 
 
 def make_report(
@@ -535,7 +548,8 @@ def make_report(
 
     if n_boot < 0:
         raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
-    loaded = load_datasets(datasets, progress=progress)
+    input_notes: list[str] = []
+    loaded = load_datasets(datasets, progress=progress, notes=input_notes)
     tables = build_tables(loaded, n_boot=n_boot, seed=seed)
     out = Path(out)
     table_paths = write_tables(tables, out)
@@ -559,7 +573,7 @@ def make_report(
         )
         index_html = page.write_index(content, out)
     return ReportResult(out=out, tables=tables, table_paths=tuple(table_paths), figures=drawn,
-                        index_html=index_html)
+                        index_html=index_html, notes=tuple(input_notes))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -608,7 +622,7 @@ def run(args: argparse.Namespace) -> int:
         figures=not args.no_figures, html=not args.no_html, command=command,
         progress=not args.quiet,
     )
-    for note in pooling_notes(result.tables.trials):
+    for note in (*result.notes, *pooling_notes(result.tables.trials)):
         print(f"rigtwin report: note: {note}", file=sys.stderr)
     if not args.quiet:
         trials = result.tables.trials

@@ -25,7 +25,7 @@ from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
 from rigtwin.pipeline.storage.atomic import atomic_output
-from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.dataset import read_datasets
 from rigtwin.twin.params import RigParams
 
 __all__ = ["configure", "plan_constants", "render_plan", "run", "write_plan"]
@@ -68,7 +68,7 @@ def plan_constants(dataset: Path, *, source: str | None = None) -> tuple[pd.Data
     if not dataset.is_dir():
         raise ReportError(f"{dataset}: no such dataset folder; give the folder that rigtwin "
                           "ingest or rigtwin simulate wrote")
-    records = read_logs(dataset)
+    records = read_datasets([dataset]).records  # a log written twice (two campaigns) counts once
     if not records:
         raise ReportError(f"{dataset}: holds no log")
     trials = metrics.trials_table(records)

@@ -14,23 +14,25 @@ written, and verified on every read.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rigtwin.pipeline.errors import DatasetError
+from rigtwin.pipeline.errors import DatasetConflictError, DatasetError
 from rigtwin.pipeline.storage.atomic import atomic_write, remove_stale_partials
 from rigtwin.pipeline.storage.schema import META_KEY, LogMeta, validate_table, with_meta
 from rigtwin.twin.signals import Signals
 
 __all__ = [
+    "DatasetUnion",
     "LogRecord",
     "find_key",
     "iter_logs",
     "log_path",
+    "read_datasets",
     "read_log",
     "read_logs",
     "remove_stale_partials",
@@ -131,3 +133,80 @@ def iter_logs(dataset: Path) -> Iterator[LogRecord]:
 def read_logs(dataset: Path) -> list[LogRecord]:
     """All logs of ``dataset`` as a list (see :func:`iter_logs`)."""
     return list(iter_logs(dataset))
+
+
+@dataclass(frozen=True, kw_only=True)
+class DatasetUnion:
+    """The logs of several datasets with every log counted once.
+
+    ``by_dataset`` keeps, per dataset in the order given, the records that were not already seen in
+    an earlier one (or earlier in the same one); ``duplicates`` counts, per dataset, the records
+    left out because their content key was already taken, and ``notes`` says so in words.
+    """
+
+    by_dataset: tuple[tuple[Path, tuple[LogRecord, ...]], ...]
+    duplicates: tuple[tuple[Path, int], ...]
+    notes: tuple[str, ...]
+
+    @property
+    def records(self) -> list[LogRecord]:
+        """Every unique record, in dataset order."""
+        return [r for _, recs in self.by_dataset for r in recs]
+
+
+def read_datasets(datasets: Sequence[Path]) -> DatasetUnion:
+    """Read ``datasets`` counting each log once.
+
+    A log is the same log when its content key is the same: a dataset given twice, or a re-ingest
+    of the same recordings into another folder, adds nothing. A real conflict — one log (same
+    source, campaign and log path) with *different* content in two places — raises
+    :class:`~rigtwin.pipeline.errors.DatasetConflictError` naming both files: the report cannot
+    know which recording is meant.
+    """
+    seen: dict[str, LogRecord] = {}
+    by_identity: dict[tuple[str, str, str], LogRecord] = {}
+    kept: list[tuple[Path, tuple[LogRecord, ...]]] = []
+    duplicates: list[tuple[Path, int]] = []
+    conflicts: list[str] = []
+    sources_of_dups: dict[Path, set[Path]] = {}
+    for dataset in datasets:
+        dataset = Path(dataset)
+        mine: list[LogRecord] = []
+        dropped = 0
+        for record in iter_logs(dataset):
+            meta = record.meta
+            first = seen.get(meta.key)
+            if first is not None:
+                dropped += 1
+                sources_of_dups.setdefault(dataset, set()).add(_dataset_of(first.path))
+                continue
+            identity = (meta.source, meta.campaign, meta.log)
+            other = by_identity.get(identity)
+            if other is not None:
+                conflicts.append(
+                    f"log {meta.log!r} of campaign {meta.campaign!r} ({meta.source}) has "
+                    f"different content in {other.path} and {record.path}"
+                )
+                continue
+            seen[meta.key] = record
+            by_identity[identity] = record
+            mine.append(record)
+        kept.append((dataset, tuple(mine)))
+        duplicates.append((dataset, dropped))
+    if conflicts:
+        raise DatasetConflictError(
+            "the datasets disagree about a log:\n  " + "\n  ".join(conflicts)
+            + "\nremedy: keep one version of each log (delete the stale file, or give each "
+            "re-recording its own log path or campaign name in the manifest)"
+        )
+    notes = tuple(
+        f"{dataset}: {n} log(s) already read from "
+        f"{', '.join(sorted(map(str, sources_of_dups[dataset])))} (same content) counted once"
+        for dataset, n in duplicates if n
+    )
+    return DatasetUnion(by_dataset=tuple(kept), duplicates=tuple(duplicates), notes=notes)
+
+
+def _dataset_of(path: Path) -> Path:
+    """The dataset folder of a log file (``DIR/source=…/campaign=…/profile=…/eta=…/key``)."""
+    return path.parents[4]

@@ -171,7 +171,7 @@ def test_no_complete_collision_exits_non_zero(
     from tests.pipeline.report import report_data
 
     monkeypatch.setattr(report_data, "PATTERN", np.array([]))
-    write_dataset(dataset, conditions=(short,))
+    write_dataset(dataset, campaign="short", conditions=(short,))
     monkeypatch.undo()
     code = _rigtwin(["report", str(hardware), str(dataset), str(empty_folder), "--out",
                      str(tmp_path / "r"), "--quiet"], monkeypatch)
