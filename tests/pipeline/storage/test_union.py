@@ -44,7 +44,8 @@ def test_distinct_datasets_are_all_kept(tmp_path: Path) -> None:
 def test_same_log_with_different_content_is_a_conflict_naming_both(tmp_path: Path) -> None:
     a = write_dataset(tmp_path / "a")
     b = write_dataset(tmp_path / "b", scale=1.1)  # same campaign and log paths, other content
-    with pytest.raises(DatasetConflictError, match=r"different content in .*/a/.* and .*/b/") as err:
+    with pytest.raises(DatasetConflictError,
+                       match=r"different content in .*/a/.* and .*/b/") as err:
         read_datasets([a, b])
     assert "remedy" in str(err.value)
 
@@ -66,4 +67,5 @@ def test_report_cli_says_what_it_counted_once(tmp_path: Path,
     assert cli.main(["report", str(ds), str(ds), "--out", str(tmp_path / "r"), "--no-figures",
                      "--no-html", "--bootstrap", "20", "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert "note:" in err and "counted once" in err
+    assert "note:" in err
+    assert "counted once" in err
