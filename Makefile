@@ -4,12 +4,12 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out/demo
 
-.PHONY: setup browser demo test test-fast lint bench data clean
+.PHONY: setup browser demo test test-fast lint linktree docs bench data clean
 
 $(BIN)/rigtwin: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,docs]'
 	@touch $@
 
 setup: $(BIN)/rigtwin
@@ -28,17 +28,23 @@ test: setup browser
 test-fast: setup
 	$(BIN)/python -m pytest -n 2 -m "not slow" tests
 
-# mypy and import-linter read the package as it is installed (rigtwin/, rigtwin/twin/,
+# mypy, import-linter and pdoc read the package as it is installed (rigtwin/, rigtwin/twin/,
 # rigtwin/pipeline/); build/lint/rigtwin links the repository's folders into that shape.
-lint: setup
-	$(BIN)/ruff check twin pipeline src tests benchmarks data
+linktree:
 	@mkdir -p build/lint/rigtwin
 	@ln -sfn ../../../src/rigtwin/__init__.py build/lint/rigtwin/__init__.py
 	@ln -sfn ../../../src/rigtwin/py.typed build/lint/rigtwin/py.typed
 	@ln -sfn ../../../twin build/lint/rigtwin/twin
 	@ln -sfn ../../../pipeline build/lint/rigtwin/pipeline
+
+lint: setup linktree
+	$(BIN)/ruff check twin pipeline src tests benchmarks data docs
 	$(BIN)/mypy
 	cd build/lint && PYTHONPATH=. ../../$(BIN)/lint-imports --config ../../pyproject.toml
+
+# The API reference, from the docstrings: build/docs/api/index.html
+docs: setup linktree
+	cd build/lint && PYTHONPATH=. ../../$(BIN)/python ../../docs/build_api.py ../docs/api
 
 bench: setup
 	$(BIN)/python benchmarks/run.py --quick
