@@ -38,6 +38,7 @@ __all__ = [
     "force_trace_figure",
     "means_figure",
     "overlay_figure",
+    "source_groups",
     "source_style",
     "std_figure",
 ]
@@ -148,14 +149,46 @@ def _save(fig: Figure, path: Path) -> Path:
     return Path(path)
 
 
-def _legend_profiles_sources(ax: Axes, profiles: Sequence[str], sources: Sequence[str]) -> None:
+def _profile_source_handles(profiles: Sequence[str], sources: Sequence[str]) -> list[Line2D]:
     handles = [Line2D([], [], color=_profile_colour(p), lw=2, label=_profile_label(p))
                for p in profiles]
     if len(sources) > 1 or sources[:1] != ["hardware"]:
         for source in sources:
             style, marker, _ = source_style(source)
             handles.append(Line2D([], [], color="#555555", ls=style, marker=marker, label=source))
-    ax.legend(handles=handles, fontsize=8, loc="best", framealpha=0.85)
+    return handles
+
+
+def _figure_legend(fig: Figure, profiles: Sequence[str], sources: Sequence[str]) -> None:
+    """The profiles-and-sources legend below the panels, where it covers no data."""
+    handles = _profile_source_handles(profiles, sources)
+    fig.legend(handles=handles, fontsize=8, loc="outside lower center",
+               ncols=min(len(handles), 7), frameon=False)
+
+
+SCALE_RATIO = 10.0
+"""Sources whose typical values of one quantity differ by more than this factor (e.g. the paper's
+model at hundreds of newtons beside the rig at ≈ 25 N) get axes of their own: on one axis the
+smaller one's curves would be flat."""
+
+
+def source_groups(summary: pd.DataFrame, columns: Sequence[str],
+                  sources: Sequence[str]) -> list[list[str]]:
+    """``sources`` split into groups that can share axes: one group when, for every column, the
+    sources' median magnitudes are within :data:`SCALE_RATIO` of each other; one group per
+    source otherwise."""
+    if len(sources) < 2:
+        return [list(sources)]
+    for column in columns:
+        scales = []
+        for source in sources:
+            values = np.abs(summary.loc[summary["source"] == source, column].to_numpy(float))
+            values = values[np.isfinite(values) & (values > 0)]
+            if values.size:
+                scales.append(float(np.median(values)))
+        if len(scales) > 1 and max(scales) > SCALE_RATIO * min(scales):
+            return [[s] for s in sources]
+    return [list(sources)]
 
 
 def _dodge(sources: Sequence[str], profiles: Sequence[str], span: float) -> dict[
@@ -194,16 +227,27 @@ def _stat_against_eta(
     path: Path,
     error_bars: bool,
 ) -> Path:
+    """One panel per quantity against η; sources of very different scale (:func:`source_groups`)
+    get a row of panels each. The legend sits below the panels."""
     sources = _sorted_sources(summary["source"])
     profiles = _sorted_profiles(summary["profile"])
     etas = sorted(summary["eta"].astype(float).unique())
     step = min(np.diff(etas)) if len(etas) > 1 else 1.0
-    dodge = _dodge(sources, profiles, span=0.25 * step)
-    ncols = 2 if len(quantities) > 3 else len(quantities)
-    nrows = int(np.ceil(len(quantities) / ncols))
-    fig, axes = _new_figure(nrows, ncols, width_in=5.2 * ncols, height_in=3.6 * nrows)
-    for ax, quantity, letter in zip(axes, quantities, "abcdefgh", strict=False):
-        for source, profile, rows in _series(summary, sources, profiles):
+    groups = source_groups(summary, [f"{q.name}_{statistic}" for q in quantities], sources)
+    if len(groups) == 1:
+        ncols = 2 if len(quantities) > 3 else len(quantities)
+        nrows = int(np.ceil(len(quantities) / ncols))
+        fig, axes = _new_figure(nrows, ncols, width_in=5.2 * ncols, height_in=3.6 * nrows + 0.4)
+        panels = [(ax, q, letter, sources)
+                  for ax, q, letter in zip(axes, quantities, "abcdefgh", strict=False)]
+    else:
+        ncols, nrows = len(quantities), len(groups)
+        fig, axes = _new_figure(nrows, ncols, width_in=4.0 * ncols, height_in=3.2 * nrows + 0.4)
+        panels = [(axes[r * ncols + c], q, "abcdefgh"[c], group)
+                  for r, group in enumerate(groups) for c, q in enumerate(quantities)]
+    for ax, quantity, letter, shown in panels:
+        dodge = _dodge(shown, profiles, span=0.25 * step)
+        for source, profile, rows in _series(summary, shown, profiles):
             style, marker, _ = source_style(source)
             x = rows["eta"].to_numpy(float) + dodge[(source, profile)]
             y = rows[f"{quantity.name}_{statistic}"].to_numpy(float)
@@ -211,12 +255,13 @@ def _stat_against_eta(
             ax.errorbar(x, y, yerr=yerr, color=_profile_colour(profile), ls=style,
                         marker=marker, ms=5, capsize=3, lw=1.4)
         what = "mean" if statistic == "mean" else "standard deviation of the"
-        ax.set_title(f"({letter}) {what} {quantity.label}", fontsize=10)
+        where = f" — {', '.join(shown)}" if len(groups) > 1 else ""
+        ax.set_title(f"({letter}) {what} {quantity.label}{where}", fontsize=9 if where else 10)
         ax.set_ylabel(f"{quantity.label} [{quantity.unit}]")
         _eta_axis(ax, etas)
-    for ax in axes[len(quantities):]:
+    for ax in axes[len(panels):]:
         ax.set_visible(False)
-    _legend_profiles_sources(axes[0], profiles, sources)
+    _figure_legend(fig, profiles, sources)
     fig.suptitle(title, fontsize=11)
     return _save(fig, path)
 
@@ -242,19 +287,23 @@ def std_figure(summary: pd.DataFrame, path: Path) -> Path:
 
 def cvr_figure(summary: pd.DataFrame, path: Path) -> Path:
     """Fig. 8: the robotic joint's coefficient of variation ``Cvr = CvF + Cvv + Cvd``
-    (paper eqs. 7–8) against η."""
+    (paper eqs. 7–8) against η; sources of very different scale get a panel each."""
     sources = _sorted_sources(summary["source"])
     profiles = _sorted_profiles(summary["profile"])
     etas = sorted(summary["eta"].astype(float).unique())
-    fig, (ax,) = _new_figure(1, 1, width_in=6.0, height_in=4.0)
-    for source, profile, rows in _series(summary, sources, profiles):
-        style, marker, _ = source_style(source)
-        ax.plot(rows["eta"].to_numpy(float), rows["cvr"].to_numpy(float),
-                color=_profile_colour(profile), ls=style, marker=marker, ms=5, lw=1.4)
-    ax.set_ylabel("Cvr = CvF + Cvv + Cvd [–]")
-    _eta_axis(ax, etas)
-    _legend_profiles_sources(ax, profiles, sources)
-    ax.set_title("Coefficient of variation of the robotic joint (paper Fig. 8)", fontsize=10)
+    groups = source_groups(summary, ["cvr"], sources)
+    fig, axes = _new_figure(1, len(groups), width_in=6.0 * len(groups), height_in=4.4)
+    for ax, shown in zip(axes, groups, strict=True):
+        for source, profile, rows in _series(summary, shown, profiles):
+            style, marker, _ = source_style(source)
+            ax.plot(rows["eta"].to_numpy(float), rows["cvr"].to_numpy(float),
+                    color=_profile_colour(profile), ls=style, marker=marker, ms=5, lw=1.4)
+        ax.set_ylabel("Cvr = CvF + Cvv + Cvd [–]")
+        _eta_axis(ax, etas)
+        where = f" — {', '.join(shown)}" if len(groups) > 1 else ""
+        ax.set_title(f"Coefficient of variation of the robotic joint{where}", fontsize=10)
+    _figure_legend(fig, profiles, sources)
+    fig.suptitle("Cvr against η (paper Fig. 8)", fontsize=11)
     return _save(fig, path)
 
 
@@ -276,7 +325,7 @@ def damping_profiles_figure(
     ``samples`` optionally maps η to logged ``(|θr − θ0|, damping)`` of one collision, drawn as
     thin lines (the damping the controller actually applied).
     """
-    fig, (ax,) = _new_figure(1, 1, width_in=6.4, height_in=4.2)
+    fig, (ax,) = _new_figure(1, 1, width_in=9.0, height_in=4.2)
     cmap = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
     etas = sorted({float(e) for e in theta_max_rad} | {float(e) for e in constants["eta"]})
     top = max([*theta_max_rad.values(), 0.05])
@@ -284,11 +333,13 @@ def damping_profiles_figure(
         colour = cmap[i % len(cmap)]
         theta = np.linspace(0.0, 1.15 * top, 200)
         ch = c0_nms_per_rad + (cmax_nms_per_rad - c0_nms_per_rad) * (1 - np.exp(-eta * theta))
-        ax.plot(theta, ch, color=colour, lw=1.6, label=f"ch, η = {eta:g}")
+        row = constants[np.isclose(constants["eta"].astype(float), eta)]
+        values = ("" if row.empty else f"  (cp = {float(row['cp_nms_per_rad'].iloc[0]):.2f}, "
+                  f"cm = {float(row['cm_nms_per_rad'].iloc[0]):.2f})")
+        ax.plot(theta, ch, color=colour, lw=1.6, label=f"ch, η = {eta:g}{values}")
         if samples and eta in samples:
             x, c = samples[eta]
             ax.plot(x, c, color=colour, lw=0.8, alpha=0.5)
-        row = constants[np.isclose(constants["eta"].astype(float), eta)]
         if row.empty:
             continue
         cp = float(row["cp_nms_per_rad"].iloc[0])
@@ -301,14 +352,12 @@ def damping_profiles_figure(
         else:
             theta_m = 0.0
         ax.plot([theta_m], [cm], marker="P", ms=8, color=colour, ls="none", mec="white")
-        ax.annotate(f"cp={cp:.2f}, cm={cm:.2f}", (theta_p, cp), textcoords="offset points",
-                    xytext=(4, 4), fontsize=7, color=colour)
     ax.plot([], [], marker="x", ls="none", color="#444444", label="cp (damping at peak angle)")
     ax.plot([], [], marker="P", ls="none", color="#444444", label="cm = (cp + c0)/2")
     ax.set_xlabel("|θr − θ0| (robot angle from collision onset) [rad]")
     ax.set_ylabel("damping ch [N·m·s/rad]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.set_title("Hyperbolic damping profiles with the derived constants (paper Fig. 3, "
                  "Table I)", fontsize=10)
     return _save(fig, path)

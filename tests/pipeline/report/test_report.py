@@ -259,3 +259,14 @@ def test_representative_overlay_traces_align_at_onset(hardware: Path, tmp_path: 
     assert float(np.max(trace.force_n)) == pytest.approx(10.0, rel=1e-12)
     assert trace.t_s[-1] < 0.5
     assert math.isclose(float(np.max(np.abs(trace.theta_r_rad))), 0.2, rel_tol=1e-12)
+
+
+def test_sources_an_order_of_magnitude_apart_get_axes_of_their_own() -> None:
+    from rigtwin.pipeline.report.figures import source_groups
+
+    rows = pd.DataFrame({"source": ["hardware", "hardware", "paper_model", "twin"],
+                         "peak_force_mean": [11.0, 16.0, 480.0, 22.0]})
+    assert source_groups(rows, ["peak_force_mean"], ["hardware", "paper_model", "twin"]) == [
+        ["hardware"], ["paper_model"], ["twin"]]
+    near = rows[rows["source"] != "paper_model"]
+    assert source_groups(near, ["peak_force_mean"], ["hardware", "twin"]) == [["hardware", "twin"]]
