@@ -13,6 +13,7 @@ written, and verified on every read.
 
 from __future__ import annotations
 
+import hashlib
 import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -23,7 +24,13 @@ import pyarrow.parquet as pq
 
 from rigtwin.pipeline.errors import DatasetConflictError, DatasetError
 from rigtwin.pipeline.storage.atomic import atomic_write, remove_stale_partials
-from rigtwin.pipeline.storage.schema import META_KEY, LogMeta, validate_table, with_meta
+from rigtwin.pipeline.storage.schema import (
+    META_KEY,
+    META_SHA256_KEY,
+    LogMeta,
+    validate_table,
+    with_meta,
+)
 from rigtwin.twin.signals import Signals
 
 __all__ = [
@@ -113,7 +120,14 @@ def read_log(path: Path) -> LogRecord:
     metadata = table.schema.metadata or {}
     if META_KEY not in metadata:
         raise DatasetError(f"{path}: no rigtwin.log metadata; not a rigtwin dataset file")
-    meta = LogMeta.from_json(metadata[META_KEY], where=str(path))
+    text = metadata[META_KEY]
+    if metadata.get(META_SHA256_KEY) != hashlib.sha256(text).hexdigest().encode():
+        raise DatasetError(
+            f"{path}: the rigtwin.log metadata does not match its checksum (the file is corrupt, "
+            "or older than the checksum): delete it and re-run the command that made it (ingest "
+            "and simulate are safe to repeat)"
+        )
+    meta = LogMeta.from_json(text, where=str(path))
     validate_table(table, where=str(path))
     return LogRecord(path=path, meta=meta, table=table)
 

@@ -32,6 +32,7 @@ from rigtwin.twin.signals import SIGNAL_COLUMNS, Signals
 
 __all__ = [
     "META_KEY",
+    "META_SHA256_KEY",
     "NULLABLE_COLUMNS",
     "TRIAL_SCHEMA",
     "LogMeta",
@@ -42,6 +43,9 @@ __all__ = [
 ]
 
 META_KEY = b"rigtwin.log"
+META_SHA256_KEY = b"rigtwin.log.sha256"
+"""SHA-256 (hex) of the ``rigtwin.log`` metadata: Parquet's page checksums cover the data pages,
+not the footer where the metadata lives, so a flipped footer byte would otherwise pass unseen."""
 NULLABLE_COLUMNS = frozenset({"force_n", "tau_r_nm", "damping_nms_per_rad"})
 
 _UNITS = {
@@ -143,7 +147,9 @@ def table_from_signals(signals: Signals, meta: LogMeta) -> pa.Table:
 def with_meta(table: pa.Table, meta: LogMeta) -> pa.Table:
     """``table`` with ``meta`` in its schema metadata (replacing any earlier one)."""
     metadata = dict(TRIAL_SCHEMA.metadata or {})
-    metadata[META_KEY] = meta.to_json().encode()
+    text = meta.to_json().encode()
+    metadata[META_KEY] = text
+    metadata[META_SHA256_KEY] = hashlib.sha256(text).hexdigest().encode()
     return table.replace_schema_metadata(metadata)
 
 
