@@ -110,12 +110,12 @@ def _pair_counts(contacts_s: FloatArray, onsets_s: FloatArray, bin_s: float,
     c_hist = np.bincount(ci).astype(np.float64)
     o_hist = np.bincount(oi).astype(np.float64)
     corr = signal.fftconvolve(c_hist, o_hist[::-1])  # index m ↔ lag bin m − (len(o_hist) − 1)
-    corr = np.rint(corr)  # counts are whole numbers; FFT round-off is ~1e-12
+    corr = np.rint(np.asarray(corr, dtype=np.float64))  # whole counts; FFT round-off ~1e-12
     padded = np.concatenate([np.zeros(half_width + 1), corr, np.zeros(half_width)])
     running = np.cumsum(padded)
     counts = running[2 * half_width + 1:] - running[:len(corr)]  # sum over ±half_width bins
-    lags = c0 - o0 + (np.arange(len(corr)) - (len(o_hist) - 1)) * bin_s
-    return lags, counts
+    lags = c0 - o0 + (np.arange(len(corr), dtype=np.float64) - (len(o_hist) - 1)) * bin_s
+    return lags, np.asarray(counts, dtype=np.float64)
 
 
 def estimate_offset(contacts_s: FloatArray, onsets_s: FloatArray, *, prior_s: float = 0.0,
