@@ -32,6 +32,7 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from rigtwin.pipeline.emulation.mcap_crc import set_chunk_crcs
 from rigtwin.pipeline.ingest.convert import wrap_difference
 from rigtwin.twin.params import MotorParams, RigParams
 from rigtwin.twin.signals import Signals
@@ -193,6 +194,8 @@ def write_rosbag2(path: str | Path, rec: Recording, *, storage: str = "sqlite3",
         }
         for t_ns, name, msg, typ in _merged(per_stream):
             writer.write(conns[name], t_ns, ts.serialize_cdr(msg, typ))
+    for storage_file in path.glob("*.mcap"):
+        set_chunk_crcs(storage_file)
     return path
 
 
