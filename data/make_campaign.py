@@ -4,10 +4,10 @@
 
 The paper's protocol (η ∈ {0, 0.5, 1, 1.5} × hyperbolic, peak constant, medium constant), one
 log per condition, the forms mixed across conditions, each log made from Model 2 with plant
-parameters that differ from the manifest's nominal ones (see pipeline/emulate.py). The constant
-dampings come from the emulated hyperbolic runs by the Table I procedure. TRUTH.toml records the
-true plant and each log's hidden dressing (clock offsets, counter start, seeds) for the tests of
-identification and ingest; campaign.toml holds only what an operator would know.
+parameters that differ from the manifest's nominal ones (see pipeline/emulation/campaign.py).
+The constant dampings come from the emulated hyperbolic runs by the Table I procedure. TRUTH.toml
+records the true plant and each log's hidden dressing (clock offsets, counter start, seeds) for
+the tests of identification and ingest; campaign.toml holds only what an operator would know.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Install a headless browser for tests/pipeline/test_report_browser.py (Debian's chromium).
+# Install a headless browser for tests/pipeline/report/test_report_browser.py (Debian's chromium).
 # Safe to run repeatedly: does nothing when a chromium binary is already on PATH.
 # Called from the Makefile / .ci/run before the tests; needs root (apt-get) on Debian.
 set -euo pipefail

@@ -271,7 +271,7 @@ def log_trials(
     ``thresholds`` defaults to the log's own (``meta.thresholds``). ``kr`` and ``cir`` are the
     campaign's nominal values from ``meta.params``; the RMS power's grid step is the log's
     median sample period. ``onset_s`` is ``t_on`` on the log's time axis, which starts at the
-    log's first encoder sample (pipeline/schema.py).
+    log's first encoder sample (pipeline/storage/schema.py).
     """
     th = thresholds or thresholds_of(meta)
     t = np.asarray(signals.t_s, dtype=np.float64)

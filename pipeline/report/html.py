@@ -70,7 +70,8 @@ class DatasetInfo:
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class PageContent:
-    """Everything the page shows (tables with the columns of docs/metrics.md and report.py)."""
+    """Everything the page shows (tables with the columns of docs/metrics.md and
+    report/build.py)."""
 
     datasets: tuple[DatasetInfo, ...]
     trials: pd.DataFrame

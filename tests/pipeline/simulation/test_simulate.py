@@ -1,4 +1,4 @@
-"""``rigtwin simulate`` and simulated runs → dataset entries (pipeline/runs.py)."""
+"""``rigtwin simulate`` and simulated runs → dataset entries (pipeline/simulation/runs.py)."""
 
 from __future__ import annotations
 
