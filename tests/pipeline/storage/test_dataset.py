@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import io
 import os
+import re
+import secrets
 import signal
 import subprocess
 import sys
-import textwrap
-import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -19,8 +22,15 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from rigtwin.pipeline.errors import DatasetError
+from rigtwin.pipeline.storage.atomic import (
+    PARTIAL_SUFFIX,
+    PAUSE_AT_ENV,
+    PAUSE_POINTS,
+    atomic_write,
+    pause_point,
+)
 from rigtwin.pipeline.storage.dataset import (
-    find_key,
+    log_path,
     read_log,
     read_logs,
     remove_stale_partials,
@@ -138,9 +148,7 @@ def test_foreign_parquet_is_refused(tmp_path: Path) -> None:
         read_logs(tmp_path)
 
 
-@settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+@settings(suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(force=hnp.arrays(np.float64, st.integers(1, 40),
                         elements=st.floats(allow_nan=True, allow_infinity=True, width=64)))
 def test_parquet_round_trip_is_lossless(tmp_path: Path, force: np.ndarray) -> None:
@@ -151,36 +159,148 @@ def test_parquet_round_trip_is_lossless(tmp_path: Path, force: np.ndarray) -> No
     np.testing.assert_array_equal(back, force)  # NaN positions equal too
 
 
-WRITER = textwrap.dedent(
-    """
-    import sys, numpy as np
-    from pathlib import Path
-    sys.path.insert(0, {tests!r})
-    from tests.pipeline.storage.test_dataset import make_meta, make_signals
-    from rigtwin.pipeline.storage.dataset import write_log
-    from rigtwin.pipeline.storage.schema import table_from_signals
-    print("ready", flush=True)
-    for i in range(10_000):
-        meta = make_meta(key=f"run{{i}}", log=f"run-{{i}}")
-        write_log(Path({dataset!r}), meta, table_from_signals(make_signals(20_000), meta))
-    """
-)
+# --- kill -9 at each step of the atomic write ---------------------------------------------------
+# A child process writes KILL_LOGS logs; before the last one it arms the test hook of
+# rigtwin.pipeline.storage.atomic, which stops it (SIGSTOP) at the chosen step. The parent waits
+# for that stop (an event, not a delay), kills it with SIGKILL and inspects the dataset exactly as
+# it was left: nothing is cleaned before the checks.
+
+KILL_LOGS = 2
+KILL_ROWS = 20_000
+REPOSITORY = Path(__file__).resolve().parents[3]
+# Steps at which the protocol has made its hidden temporary file and not yet renamed it.
+TEMP_EXISTS = frozenset({"after-temp-write", "before-fsync", "before-rename"})
 
 
-@pytest.mark.parametrize("delay_s", [0.05, 0.3, 0.9])
-def test_kill_9_never_leaves_a_partial_file(tmp_path: Path, delay_s: float) -> None:
-    dataset = tmp_path / "ds"
-    script = WRITER.format(tests=str(Path(__file__).parents[3]), dataset=str(dataset))
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE)
-    assert proc.stdout is not None
-    assert proc.stdout.readline().strip() == b"ready"
-    time.sleep(delay_s)
+def write_in_place(path: Path, write: Callable[[BinaryIO], object]) -> None:
+    """Negative control: the destination itself is written, no temporary file."""
+    buffer = io.BytesIO()
+    write(buffer)
+    data = buffer.getvalue()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as handle:
+        handle.write(data[: len(data) // 2])
+        handle.flush()
+        pause_point("after-temp-write")  # its write under way: half the bytes are on disk
+        handle.write(data[len(data) // 2 :])
+
+
+def write_unhidden_temp(path: Path, write: Callable[[BinaryIO], object]) -> None:
+    """Negative control: a temporary file and a rename, but under a name no one cleans up."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}")
+    with open(tmp, "wb") as handle:
+        write(handle)
+    pause_point("before-rename")
+    os.replace(tmp, path)
+
+
+WRITERS: dict[str, Callable[[Path, Callable[[BinaryIO], object]], None]] = {
+    "atomic": atomic_write,
+    "in-place": write_in_place,
+    "unhidden-temp": write_unhidden_temp,
+}
+
+KILLED_WRITER = """
+import os, sys
+from pathlib import Path
+from rigtwin.pipeline.storage import dataset
+from rigtwin.pipeline.storage.atomic import PAUSE_AT_ENV
+from tests.pipeline.storage.test_dataset import WRITERS, kill_log
+
+folder, writer, point = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+dataset.atomic_write = WRITERS[writer]
+for i in range(int(sys.argv[4])):
+    if i == int(sys.argv[4]) - 1:
+        os.environ[PAUSE_AT_ENV] = point
+    dataset.write_log(folder, *kill_log(i))
+print("not stopped", flush=True)
+"""
+
+
+def kill_log(i: int) -> tuple[LogMeta, pa.Table]:
+    """The i-th log the killed writer writes (and the checks expect), with its table."""
+    meta = make_meta(key=f"run{i}", log=f"run-{i}")
+    return meta, table_from_signals(make_signals(KILL_ROWS), meta)
+
+
+def kill_writer_at(folder: Path, writer: str, point: str) -> None:
+    """Run the writer in a child, wait until it stops at ``point``, then SIGKILL it."""
+    env = {k: v for k, v in os.environ.items() if k != PAUSE_AT_ENV}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILLED_WRITER, str(folder), writer, point, str(KILL_LOGS)],
+        cwd=REPOSITORY, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _, status = os.waitpid(proc.pid, os.WUNTRACED)
+    if not os.WIFSTOPPED(status):
+        out, err = proc.communicate()
+        pytest.fail(f"the writer ended (status {status}) without stopping at {point!r}:\n"
+                    f"{out.decode()}{err.decode()}")
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    records = read_logs(dataset) if dataset.exists() else []  # every visible file is whole
-    for record in records:
-        assert record.table.num_rows == 20_000
-    remove_stale_partials(dataset) if dataset.exists() else None
-    assert not list(tmp_path.rglob("*.partial"))
-    if records:
-        assert find_key(dataset, records[0].meta.key) is not None
+    assert proc.wait() == -signal.SIGKILL
+
+
+def check_left_as_the_protocol_says(folder: Path, point: str) -> None:
+    """Every visible file is whole; a ``.partial`` is there exactly where the protocol has one."""
+    files = {p for p in folder.rglob("*") if p.is_file()} if folder.exists() else set()
+    last_meta, _ = kill_log(KILL_LOGS - 1)
+    finished = KILL_LOGS - 1 + (point == "after-rename")
+    expected = {log_path(folder, kill_log(i)[0]) for i in range(finished)}
+    partials = {p for p in files if p.name.endswith(PARTIAL_SUFFIX)}
+    for path in sorted(files - partials):
+        try:
+            record = read_log(path)
+        except DatasetError as err:
+            raise AssertionError(f"{path.name} is visible but not whole: {err}") from err
+        assert path in expected, f"{path.name} is visible but no write of it completed"
+        i = int(record.meta.log.removeprefix("run-"))
+        assert record.meta == kill_log(i)[0]
+        back, written = record.signals(), make_signals(KILL_ROWS)
+        for name in SIGNAL_COLUMNS:
+            np.testing.assert_array_equal(getattr(back, name), getattr(written, name))
+    assert files - partials == expected, f"missing: {sorted(expected - files)}"
+    if point not in TEMP_EXISTS:
+        assert not partials, f"{sorted(partials)} left at {point!r}, where there is no temp file"
+        return
+    final = log_path(folder, last_meta)
+    hidden = re.compile(rf"\.{re.escape(final.name)}\.[0-9a-f]{{8}}{re.escape(PARTIAL_SUFFIX)}")
+    assert len(partials) == 1, f"at {point!r} one temporary file, not {sorted(partials)}"
+    (partial,) = partials
+    assert partial.parent == final.parent, f"{partial} is not beside {final.name}"
+    assert hidden.fullmatch(partial.name), (
+        f"{partial.name} is not the protocol's hidden temporary name beside {final.name}: "
+        "readers would not skip it, nor remove_stale_partials remove it")
+
+
+@pytest.mark.parametrize(("writer", "point", "caught"), [
+    *[pytest.param("atomic", point, None, id=point) for point in PAUSE_POINTS],
+    pytest.param("in-place", "after-temp-write", "is visible but not whole",
+                 id="negative-control-in-place"),
+    pytest.param("unhidden-temp", "before-rename", "not the protocol's hidden temporary name",
+                 id="negative-control-unhidden-temp"),
+])
+def test_kill_9_never_leaves_a_partial_file(
+    tmp_path: Path, writer: str, point: str, caught: str | None
+) -> None:
+    folder = tmp_path / "ds"
+    kill_writer_at(folder, writer, point)
+    if caught is not None:  # a writer that breaks the protocol must not pass these checks
+        with pytest.raises(AssertionError, match=caught):
+            check_left_as_the_protocol_says(folder, point)
+        return
+    check_left_as_the_protocol_says(folder, point)
+
+    # what the next run does: clear the killed writer's temporary file, write everything again
+    assert remove_stale_partials(folder) == (point in TEMP_EXISTS)
+    assert not list(tmp_path.rglob(f"*{PARTIAL_SUFFIX}"))
+    rerun = [write_log(folder, *kill_log(i))[1] for i in range(KILL_LOGS)]
+    assert rerun == [*[False] * (KILL_LOGS - 1), point != "after-rename"]
+    reference = tmp_path / "reference"
+    for i in range(KILL_LOGS):
+        write_log(reference, *kill_log(i))
+    assert _tree(folder) == _tree(reference)
+    assert len(read_logs(folder)) == KILL_LOGS
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {p.relative_to(folder).as_posix(): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
