@@ -68,6 +68,10 @@ VOLATILE_PATHS: Mapping[tuple[str, ...], str] = {
     ("fingerprint", "code"): "<code fingerprint>",
     ("chunk_keys",): "<chunk keys>",
 }
+# Metadata computed from other metadata that is compared itself (the checksum of rigtwin.log,
+# which changes with the software version stored in it); read_log verifies it.
+DERIVED_METADATA = frozenset({"rigtwin.log.sha256"})
+
 # The versions pandas writes into its Parquet metadata (``creator``, ``pandas_version``).
 VOLATILE_PANDAS_KEYS = frozenset({"creator", "pandas_version"})
 TIMESTAMP = re.compile(
@@ -152,6 +156,8 @@ def parquet_digest(path: Path, normaliser: Normaliser) -> dict[str, Any]:
     metadata: dict[str, object] = {}
     for raw_key, raw_value in (table.schema.metadata or {}).items():
         key, text = raw_key.decode(), raw_value.decode()
+        if key in DERIVED_METADATA:
+            continue
         try:
             parsed: object = json.loads(text)
         except ValueError:
