@@ -4,7 +4,7 @@
                   [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
                   [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
                   [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent-strikes]
-                  [--quiet]
+                  [--max-force-n N] [--quiet]
 
 Every candidate of the grid (``rigtwin.pipeline.sweep.grid``) is evaluated over ``--strikes``
 strikes with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
@@ -13,6 +13,9 @@ strikes with seeded strike-to-strike variation, for the hyperbolic profile and i
 (``rigtwin.pipeline.sweep.executors``); a re-run computes only the missing chunks
 (``rigtwin.pipeline.sweep.runner``). The page (``rigtwin.pipeline.sweep.page``) shows ``argmin
 Cvr``, the Pareto front of peak force, ``Cvr`` and RMS power, and heat maps over the grid.
+Designs whose peak force exceeds the load cell's range (or ``--max-force-n``) are infeasible;
+``Cvr`` carries a bootstrap interval and the designs indistinguishable from the best are listed
+(``rigtwin.pipeline.sweep.analysis``; ``optimum.json`` for scripts).
 """
 
 from __future__ import annotations
@@ -25,7 +28,6 @@ from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front
 from rigtwin.pipeline.sweep.evaluate import MODELS, SweepConfig, evaluate_chunk
 from rigtwin.pipeline.sweep.executors import DaskCluster, InProcess, LocalPool, make_executor
 from rigtwin.pipeline.sweep.grid import GridError, GridSpec, parse_grid, parse_variation
-from rigtwin.pipeline.sweep.page import on_edge
 from rigtwin.pipeline.sweep.runner import DEFAULT_CHUNK_SIZE, SweepOutcome, run_sweep
 
 __all__ = [
@@ -89,6 +91,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
                              "is faster and coarser)")
+    parser.add_argument("--max-force-n", type=float, default=None, metavar="N",
+                        help="largest peak force a design may reach [N] (any strike, any "
+                             "profile), where lower than the campaign's load_cell_range_n "
+                             "(default: that range); designs above it are infeasible")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -109,11 +115,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         outcome = run_sweep(spec, config, args.out, executor=executor,
                             chunk_size=args.chunk_size, progress=not args.quiet,
-                            settings=settings)
+                            settings=settings, max_force_n=args.max_force_n)
     finally:
         executor.close()
-    best = outcome.optimum
-    params = ", ".join(f"{a.name}={float(best[a.column]):.4g}" for a in spec.axes)
     rate = outcome.strikes_computed / outcome.elapsed_s if outcome.elapsed_s > 0 else 0.0
     print(
         f"sweep: {spec.size} candidates x {config.strikes} strikes x 3 profiles "
@@ -121,11 +125,6 @@ def run(args: argparse.Namespace) -> int:
         f"{len(outcome.computed)} of {len(outcome.chunks)} chunks computed in "
         f"{outcome.elapsed_s:.1f} s ({rate:.0f} strikes/s)"
     )
-    print(f"argmin Cvr: {params}: Cvr = {float(best['cvr']):.4g}, peak force "
-          f"{float(best['peak_force_mean']):.4g} N, "
-          f"RMS power {float(best['rms_power_mean']):.4g} W")
-    edges = on_edge(spec, best)
-    if edges:
-        print(f"note: the optimum is on the grid's edge ({', '.join(edges)}); widen that range")
-    print(f"Pareto front: {len(outcome.front)} designs; page: {outcome.page}")
+    for line in outcome.summary():
+        print(line)
     return 0

@@ -13,7 +13,12 @@ For every candidate (``rigtwin.pipeline.sweep.grid.Candidate``):
    so the comparison is not blurred by different draws);
 3. per profile: mean and std (ddof = 1) of peak force, displacement, velocity and RMS power,
    ``cv``, and ``Cvr`` (paper eqs. 7–8) — ``rigtwin.pipeline.analysis.metrics.summary_table`` on the
-   candidate's trials, the definitions used for hardware logs.
+   candidate's trials, the definitions used for hardware logs;
+4. per profile, what the analysis (``rigtwin.pipeline.sweep.analysis``) needs beyond those
+   statistics: ``peak_force_max``, the largest peak force of any strike (complete or not: the
+   load cell sees them all), for the force constraint; and the per-strike values behind the
+   statistics (``strike_<trial column>`` lists, strike ``k`` at index ``k − 1``, NaN where the
+   strike is incomplete or did not collide), for the bootstrap intervals.
 
 Models: ``"paper"`` runs Model 1 through the batched, vectorised integrator
 (``rigtwin.twin.paper.simulate_paper_batch``: one call for the chunk's hyperbolic runs, one for its
@@ -44,6 +49,7 @@ import pyarrow as pa
 
 from rigtwin.pipeline.analysis.metrics import (
     METRIC_COLUMNS,
+    QUANTITIES,
     SUMMARY_COLUMNS,
     TRIAL_COLUMNS,
     derive_constants,
@@ -62,6 +68,7 @@ __all__ = [
     "MODELS",
     "RESULT_SCHEMA",
     "STAT_COLUMNS",
+    "STRIKE_COLUMNS",
     "SweepConfig",
     "evaluate_chunk",
 ]
@@ -80,7 +87,12 @@ STAT_COLUMNS: tuple[str, ...] = SUMMARY_COLUMNS[SUMMARY_COLUMNS.index("n") + 1:]
 ``rigtwin.pipeline.analysis.metrics.summary_table`` (``<q>_mean``, ``<q>_std``, ``<q>_cv`` per
 quantity, then ``cvr``)."""
 
-SWEEP_FORMAT = 1
+STRIKE_COLUMNS: dict[str, str] = {q: f"strike_{column}" for q, column in QUANTITIES.items()}
+"""Summary quantity → the list column holding its per-strike values (``strike_peak_force_n``, …):
+one float per strike, strike ``k`` at index ``k − 1``, NaN where the strike is incomplete (so the
+complete values reproduce the row's statistics)."""
+
+SWEEP_FORMAT = 2
 """Bumped whenever a change to this module changes results, so old chunks are not reused."""
 
 _UNITS = {"peak_force": "N", "peak_displacement": "rad", "peak_velocity": "rad/s",
@@ -110,8 +122,17 @@ RESULT_SCHEMA = pa.schema(
             pa.field(c, pa.float64(), metadata={b"unit": _unit(c).encode()})
             for c in STAT_COLUMNS
         ),
+        pa.field("peak_force_max", pa.float64(),
+                 metadata={b"unit": b"N", b"doc": b"largest peak force of any strike, complete "
+                                                  b"or not; NaN: no collision"}),
+        *(
+            pa.field(c, pa.list_(pa.float64()), nullable=False,
+                     metadata={b"unit": _UNITS[q].encode(),
+                               b"doc": b"per strike, strike k at index k-1; NaN: incomplete"})
+            for q, c in STRIKE_COLUMNS.items()
+        ),
     ],
-    metadata={b"rigtwin.schema": b"sweep/1"},
+    metadata={b"rigtwin.schema": b"sweep/2"},
 )
 """One row per (candidate, profile); explicit, checked when a chunk is written and read."""
 
@@ -356,12 +377,27 @@ def _evaluate_series(config: SweepConfig, candidates: Sequence[Candidate]) -> li
 # ---------------------------------------------------------------- rows
 
 
+def _per_strike(config: SweepConfig, trials: pd.DataFrame) -> dict[str, Any]:
+    """``peak_force_max`` and the :data:`STRIKE_COLUMNS` lists of one profile's trials."""
+    forces = trials["peak_force_n"].to_numpy(dtype=float)
+    finite = forces[np.isfinite(forces)]
+    out: dict[str, Any] = {"peak_force_max": float(finite.max()) if finite.size else math.nan}
+    done = trials[trials["complete"].astype(bool)]
+    position = done["collision"].to_numpy(dtype=np.int64) - 1
+    for q, column in STRIKE_COLUMNS.items():
+        values = np.full(config.strikes, math.nan)
+        values[position] = done[QUANTITIES[q]].to_numpy(dtype=float)
+        out[column] = values.tolist()
+    return out
+
+
 def _rows(config: SweepConfig, candidate: Candidate, trials: pd.DataFrame) -> list[dict[str, Any]]:
     summary = summary_table(trials) if len(trials) else pd.DataFrame()
     by_profile = {row["profile"]: row for row in summary.to_dict("records")}
     rows = []
     for profile in PROFILES:
         found = by_profile.get(profile)
+        mine = trials[trials["profile"] == profile] if len(trials) else trials
         row: dict[str, Any] = {
             "candidate": candidate.index,
             "candidate_key": candidate.key,
@@ -375,6 +411,7 @@ def _rows(config: SweepConfig, candidate: Candidate, trials: pd.DataFrame) -> li
         }
         for column in STAT_COLUMNS:
             row[column] = math.nan if found is None else float(found[column])
+        row.update(_per_strike(config, mine))
         rows.append(row)
     return rows
 

@@ -4,6 +4,8 @@ Layout of ``--out DIR``::
 
     DIR/sweep.json                       what was asked (grid, model, strikes, seed, parameters)
     DIR/results/chunk-<key>.parquet      rows of one chunk (``RESULT_SCHEMA``)
+    DIR/optimum.json                     what the analysis found, for scripts
+    DIR/designs.csv                      one row per design: feasibility, Cvr interval, verdicts
     DIR/index.html, DIR/figures/*.png    the page (``rigtwin.pipeline.sweep.page``)
 
 ``<key>`` is :func:`chunk_key`: a hash of the sweep's fingerprint (model, strikes, seed,
@@ -41,9 +43,9 @@ __all__ = [
     "read_chunks",
     "remove_partials",
     "write_chunk",
+    "write_csv",
     "write_json",
 ]
-
 
 
 def chunk_key(fingerprint: dict[str, Any], candidates: Sequence[Candidate]) -> str:
@@ -80,6 +82,12 @@ def write_chunk(out: Path, key: str, table: pa.Table) -> Path:
 def write_json(path: Path, document: Any) -> None:
     """Write a JSON document atomically (sorted keys, indented)."""
     text = json.dumps(document, indent=2, sort_keys=True, default=str) + "\n"
+    atomic_write(Path(path), lambda handle: handle.write(text.encode()))
+
+
+def write_csv(path: Path, frame: pd.DataFrame) -> None:
+    """Write a table as CSV atomically (no index; floats in full precision)."""
+    text = frame.to_csv(index=False, float_format="%.10g")
     atomic_write(Path(path), lambda handle: handle.write(text.encode()))
 
 

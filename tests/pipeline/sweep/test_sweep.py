@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import shutil
@@ -81,10 +82,32 @@ def test_rows_statistics_and_derived_constants(reference: tuple[Path, pd.DataFra
     assert (out / "figures" / "pareto.png").is_file()
     assert (out / "figures" / "heatmap_eta_cmax.png").is_file()
     text = (out / "index.html").read_text()
-    assert "argmin Cvr" in text
+    # Model 1's forces (hundreds of N) are far above docs/rig.md's 50 N load cell
+    assert "No recommendation" in text
+    assert "0 of 6 designs are feasible" in text
     assert "Pareto front" in text
     on_disk = pd.read_parquet(out / "results")  # a plain Parquet dataset
     assert len(on_disk) == len(rows)
+
+
+def test_rows_carry_the_strikes_behind_their_statistics(
+    reference: tuple[Path, pd.DataFrame]
+) -> None:
+    _, rows = reference
+    for _, row in rows.iterrows():
+        force = np.asarray(row["strike_peak_force_n"], dtype=float)
+        assert len(force) == row["strikes"] == 3
+        assert force.max() == row["peak_force_max"]
+        for q in ("peak_force", "peak_velocity", "peak_displacement", "rms_power"):
+            values = np.asarray(row[f"strike_{q}_{_UNIT[q]}"], dtype=float)
+            assert values.mean() == pytest.approx(row[f"{q}_mean"], rel=1e-12)
+            assert values.std(ddof=1) == pytest.approx(row[f"{q}_std"], rel=1e-12)
+    # the hyperbolic profile and its constants saw the same strikes, in the same order
+    assert (rows.groupby("candidate")["seed"].nunique() == 1).all()
+
+
+_UNIT = {"peak_force": "n", "peak_velocity": "rad_s", "peak_displacement": "rad",
+         "rms_power": "w"}
 
 
 def test_chunk_rows_do_not_depend_on_the_chunk(reference: tuple[Path, pd.DataFrame]) -> None:
@@ -239,23 +262,63 @@ def test_bad_config_is_a_pipeline_error() -> None:
         make_executor(workers=0)
 
 
+def _big_cell_campaign(folder: Path, load_cell_range_n: float = 1000.0) -> Path:
+    """A campaign whose load cell reads Model 1's forces (hundreds of N)."""
+    manifest = folder / "campaign.toml"
+    manifest.write_text(
+        f'[campaign]\nname = "big-cell"\n\n[rig]\nload_cell_range_n = {load_cell_range_n}\n\n'
+        '[[log]]\npath = "logs/none"\nprofile = "hyperbolic"\neta = 0.5\n'
+    )
+    return manifest
+
+
+def _cli(*argv: str) -> int:
+    parser = argparse.ArgumentParser()
+    configure(parser)
+    return run(parser.parse_args([*argv, "--workers", "1", "--model", "paper", "--quiet"]))
+
+
 def test_cli_runs_and_reports_the_optimum(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    parser = argparse.ArgumentParser()
-    configure(parser)
-    args = parser.parse_args(["--grid", "eta=0.5:1:2", "--strikes", "2", "--out",
-                              str(tmp_path), "--workers", "1", "--model", "paper",
-                              "--paper-dt", "1e-3", "--quiet", "--seed", "3"])
-    assert run(args) == 0
+    out = tmp_path / "out"
+    assert _cli("--grid", "eta=0.5:1:2", "--strikes", "4", "--out", str(out), "--paper-dt",
+                "1e-3", "--seed", "3", "--campaign", str(_big_cell_campaign(tmp_path))) == 0
     text = capsys.readouterr().out
     assert "2 of 1 chunks" not in text
     assert "1 of 1 chunks computed" in text
-    assert "argmin Cvr: eta=" in text
+    assert "feasible: 2 of 2 designs, 0 infeasible (peak force of any strike and profile " \
+           "above 1000 N, the load cell's range (load_cell_range_n))" in text
+    best = json.loads((out / "optimum.json").read_text())["argmin_cvr"]
+    low, high = best["cvr_ci95"]
+    assert f"argmin Cvr: eta={best['eta']:.4g}, " in text
+    assert f"Cvr = {best['cvr']:.4g} (95 % CI {low:.4g} to {high:.4g})" in text
+    assert "indistinguishable from it: " in text
     assert "on the grid's edge (eta = " in text  # two η values: the optimum is at one end
-    assert (tmp_path / "index.html").is_file()
-    assert (tmp_path / "sweep.json").is_file()
-    assert (tmp_path / "optimum.json").is_file()
+    assert (out / "index.html").is_file()
+    assert (out / "sweep.json").is_file()
+    assert (out / "designs.csv").is_file()
+
+
+def test_cli_max_force_below_every_design_gives_no_optimum(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert _cli("--grid", "eta=0.5:1:2", "--strikes", "3", "--out", str(out), "--paper-dt",
+                "2e-3", "--campaign", str(_big_cell_campaign(tmp_path)),
+                "--max-force-n", "100") == 0
+    text = capsys.readouterr().out
+    assert "feasible: 0 of 2 designs, 2 infeasible (peak force of any strike and profile " \
+           "above 100 N, --max-force-n (the load cell's range is 1000 N))" in text
+    assert "argmin Cvr: none: no design is feasible" in text
+    assert "Pareto front: none (no feasible design)" in text
+    document = json.loads((out / "optimum.json").read_text())
+    assert document["argmin_cvr"] is None
+    assert document["force_limit"]["source"] == "--max-force-n"
+    assert "100 N" in document["note"]
+    with pytest.raises(PipelineError, match=r"--max-force-n -5\.0: the force limit must be a "
+                                            r"number > 0 \[N\]"):
+        _cli("--grid", "eta=1", "--strikes", "2", "--out", str(out), "--max-force-n", "-5")
 
 
 def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
