@@ -138,7 +138,7 @@ def _table(frame: pd.DataFrame, columns: Sequence[str], *, tall: bool = False,
     head = "".join(f"<th>{html.escape(COLUMN_LABELS.get(c, c))}</th>" for c in cols)
     body = []
     for row in frame.head(_MAX_ROWS).to_dict("records"):
-        grey = ' class="infeasible"' if row.get("feasible") is False else ""
+        grey = "" if bool(row.get("feasible", True)) else ' class="infeasible"'
         body.append(f"<tr{grey}>" + "".join(f"<td>{_cell(row, c)}</td>" for c in cols)
                     + "</tr>")
     more = (f"<p>{len(frame) - _MAX_ROWS} more rows in <code>designs.csv</code>.</p>"
@@ -363,11 +363,11 @@ def _headline(analysis: SweepAnalysis) -> str:
     best = a.optimum
     counts = (f"{a.n_feasible} of {a.n_designs} designs are feasible: the peak force of every "
               f"strike of every profile stays within {html.escape(a.limit.describe())}. "
-              f"{a.n_infeasible} are not (greyed below: left out of the optimum, the "
+              f"{_are(a.n_infeasible)} not (greyed below: left out of the optimum, the "
               "indistinguishable set and the Pareto front)")
     if a.n_unmeasured:
-        counts += (f"; {a.n_unmeasured} have a profile without a complete strike and are left "
-                   "out too")
+        counts += (f"; {a.n_unmeasured} {'has' if a.n_unmeasured == 1 else 'have'} a profile "
+                   "without a complete strike and so no measured peak force: left out too")
     if best is None:
         return (f'<p class="optimum warning"><b>No recommendation.</b> '
                 f"{html.escape(a.note or '')}</p><p>{counts}.</p>")
@@ -393,6 +393,10 @@ def _headline(analysis: SweepAnalysis) -> str:
         f"{overlap} feasible designs overlap the best's, so tests of {strikes} strikes each on "
         "the rig could not rank those.</p>"
     )
+
+
+def _are(n: int) -> str:
+    return f"{n} is" if n == 1 else f"{n} are"
 
 
 def _unconstrained_note(analysis: SweepAnalysis) -> str:

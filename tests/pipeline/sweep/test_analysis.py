@@ -1,0 +1,265 @@
+"""The sweep's analysis on constructed result tables: the force constraint, bootstrap intervals,
+the indistinguishable set, the Pareto objective pruning, optimum.json and the page."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.sweep.analysis import (
+    ObjectiveNoise,
+    analyse,
+    bootstrap_rows,
+    force_limit,
+    prune_objectives,
+)
+from rigtwin.pipeline.sweep.evaluate import PROFILES, RESULT_SCHEMA, STRIKE_COLUMNS
+from rigtwin.pipeline.sweep.grid import parse_grid
+from rigtwin.pipeline.sweep.page import write_page
+from rigtwin.pipeline.sweep.store import write_json
+
+STRIKES = 12
+LIMIT = force_limit(50.0)  # docs/rig.md's load cell
+_NOMINAL = {"peak_force": 1.0, "peak_velocity": 1.0, "peak_displacement": 0.05, "rms_power": 1.0}
+
+
+def _row(candidate: int, profile: str, strikes: dict[str, np.ndarray], *,
+         seed: int) -> dict[str, object]:
+    """A result row whose statistics follow from its strikes as docs/metrics.md defines them."""
+    row: dict[str, object] = {
+        "candidate": candidate, "candidate_key": f"design-{candidate}", "eta": 0.5 * candidate,
+        "c0_nms_per_rad": 0.2, "cmax_nms_per_rad": 5.0, "amplitude_rad": 4.97,
+        "frequency_hz": 1.0, "seed": seed, "source": "twin", "profile": profile,
+        "damping_nms_per_rad": math.nan if profile == "hyperbolic" else 1.0,
+        "strikes": STRIKES,
+    }
+    cvr = 0.0
+    for q, column in STRIKE_COLUMNS.items():
+        values = np.asarray(strikes[q], dtype=float)
+        done = values[np.isfinite(values)]
+        mean = float(done.mean()) if done.size else math.nan
+        std = float(done.std(ddof=1)) if done.size > 1 else math.nan
+        row.update({f"{q}_mean": mean, f"{q}_std": std, f"{q}_cv": std / mean,
+                    column: values.tolist()})
+        if q != "rms_power":
+            cvr += std / mean
+    forces = np.asarray(strikes["peak_force"], dtype=float)
+    row.update(n=int(np.isfinite(forces).sum()), cvr=cvr,
+               peak_force_max=float(np.nanmax(forces)) if np.isfinite(forces).any()
+               else math.nan)
+    return row
+
+
+def _design(candidate: int, *, seed: int, force_n: float, power_w: float = 5.0,
+            scatter: float = 0.1, constant_force_n: float | None = None,
+            constants: bool = True) -> list[dict[str, object]]:
+    """The three rows of one design; the strikes' scatter is drawn from ``seed`` (the same seed:
+    the same strikes, as under common strikes), the constants' forces peak at
+    ``constant_force_n`` (default: as the hyperbolic profile's)."""
+    z = np.random.default_rng(seed).standard_normal((len(_NOMINAL), STRIKES))
+    rows = []
+    for profile in PROFILES:
+        level = force_n if profile == "hyperbolic" else (constant_force_n or force_n)
+        means = {**_NOMINAL, "peak_force": level, "rms_power": power_w}
+        strikes = {q: means[q] * (1 + scatter * z[i]) for i, q in enumerate(_NOMINAL)}
+        if profile != "hyperbolic" and not constants:  # not run: no complete strike
+            strikes = {q: np.full(STRIKES, math.nan) for q in _NOMINAL}
+        rows.append(_row(candidate, profile, strikes, seed=seed))
+    return rows
+
+
+def _table(*designs: list[dict[str, object]]) -> pd.DataFrame:
+    frame = pd.DataFrame([row for rows in designs for row in rows])
+    return frame[RESULT_SCHEMA.names]
+
+
+def test_infeasible_designs_are_greyed_and_never_recommended(tmp_path: Path) -> None:
+    table = _table(
+        _design(0, seed=1, force_n=30.0, scatter=0.12),
+        # the smallest Cvr of all, but its peak constant overloads the 50 N cell
+        _design(1, seed=2, force_n=30.0, scatter=0.02, constant_force_n=60.0),
+        _design(2, seed=3, force_n=30.0, scatter=0.10, power_w=4.0),
+        # its constants never struck completely: unmeasured, not infeasible
+        _design(3, seed=4, force_n=30.0, scatter=0.01, constants=False),
+    )
+    analysis = analyse(table, limit=LIMIT, n_boot=300, seed=0)
+    assert list(analysis.designs["status"]) == ["feasible", "infeasible", "feasible",
+                                                "unmeasured"]
+    assert (analysis.n_feasible, analysis.n_infeasible, analysis.n_unmeasured) == (2, 1, 1)
+    assert analysis.designs.loc[1, "design_peak_force_max"] > 50.0
+    assert analysis.optimum is not None
+    assert int(analysis.optimum["candidate"]) == 2  # 1 has less scatter but is infeasible
+    assert analysis.unconstrained is not None
+    assert int(analysis.unconstrained["candidate"]) == 3  # the smallest Cvr, but unmeasured
+    assert set(analysis.front["candidate"]) <= {0, 2}
+    assert set(analysis.indistinguishable["candidate"]) <= {0, 2}
+    assert 2 in set(analysis.indistinguishable["candidate"])
+    spec = parse_grid("eta=0:1.5:4")
+    document = analysis.document(spec)
+    assert document["n_infeasible"] == 1
+    assert document["n_feasible"] == 2
+    assert document["argmin_cvr"]["candidate"] == 2
+    assert document["argmin_cvr"]["feasible"] is True
+    low, high = document["argmin_cvr"]["cvr_ci95"]
+    assert low < document["argmin_cvr"]["cvr"] < high
+    assert document["argmin_cvr"]["design_peak_force_max"] <= 50.0
+    assert "strike_peak_force_n" not in document["argmin_cvr"]
+    assert document["note"] is None
+    assert 1 not in document["pareto_front_candidates"]
+
+    page = write_page(tmp_path, analysis, spec=spec, settings={"grid": spec.text}).read_text()
+    assert page.count('<tr class="infeasible">') == 2  # design 1 and 3 in "Every design"
+    assert "2 of 4 designs are feasible" in page
+    assert "1 is not (greyed below" in page
+    assert "1 has a profile without a complete strike" in page
+    assert "peak force, max of all profiles [N]" in page
+
+
+def test_no_feasible_design_gives_null_and_a_note(tmp_path: Path) -> None:
+    table = _table(_design(0, seed=1, force_n=260.0), _design(1, seed=2, force_n=270.0,
+                                                              constant_force_n=700.0))
+    analysis = analyse(table, limit=LIMIT, n_boot=200, seed=0)
+    assert analysis.optimum is None
+    assert analysis.best_including_constants is None
+    assert analysis.front.empty
+    assert analysis.indistinguishable.empty
+    spec = parse_grid("eta=0:0.5:2")
+    document = analysis.document(spec)
+    assert document["argmin_cvr"] is None
+    assert document["best_including_constants"] is None
+    assert document["indistinguishable_candidates"] == []
+    assert document["n_infeasible"] == 2
+    assert document["n_feasible"] == 0
+    note = document["note"]
+    assert note.startswith("no design is feasible: each of the 2 measured designs reaches a "
+                           "peak force above 50 N, the load cell's range (load_cell_range_n)")
+    assert "candidate 0, peaks at" in note
+    # every design still has its interval, for the page and for scripts
+    assert np.isfinite(analysis.designs[["cvr_ci95_low", "cvr_ci95_high"]].to_numpy()).all()
+    write_json(tmp_path / "optimum.json", document)
+    assert json.loads((tmp_path / "optimum.json").read_text())["argmin_cvr"] is None
+    page = write_page(tmp_path, analysis, spec=spec, settings={}).read_text()
+    assert "<b>No recommendation.</b> no design is feasible" in page
+    assert "0 of 2 designs are feasible" in page
+
+
+def test_the_bootstrap_is_deterministic_under_a_seed() -> None:
+    table = _table(_design(0, seed=1, force_n=30.0), _design(1, seed=2, force_n=32.0))
+    first = bootstrap_rows(table, n_boot=400, seed=7)
+    again = bootstrap_rows(table, n_boot=400, seed=7)
+    other = bootstrap_rows(table, n_boot=400, seed=8)
+    for name in ("cvr", "peak_force_mean", "rms_power_mean"):
+        np.testing.assert_array_equal(first[name], again[name])
+        assert not np.array_equal(first[name], other[name])
+    # a row's resamples do not depend on the rows around it or their order
+    reversed_rows = bootstrap_rows(table.iloc[::-1].reset_index(drop=True), n_boot=400, seed=7)
+    np.testing.assert_array_equal(reversed_rows["cvr"][::-1], first["cvr"])
+    alone = bootstrap_rows(table.iloc[3:6].reset_index(drop=True), n_boot=400, seed=7)
+    np.testing.assert_array_equal(alone["cvr"], first["cvr"][3:6])
+    # the resampled statistic is the docs/metrics.md one: a resample mean is a mean of strikes
+    forces = np.asarray(table.loc[0, "strike_peak_force_n"], dtype=float)
+    assert forces.min() <= first["peak_force_mean"][0].min()
+    assert first["peak_force_mean"][0].max() <= forces.max()
+    assert np.mean(first["peak_force_mean"][0]) == pytest.approx(forces.mean(), rel=0.01)
+    analysis = analyse(table, limit=LIMIT, n_boot=400, seed=7)
+    assert analysis.designs["cvr_ci95_low"].equals(
+        analyse(table, limit=LIMIT, n_boot=400, seed=7).designs["cvr_ci95_low"])
+    with pytest.raises(PipelineError, match="bootstrap resamples 0: need at least 1"):
+        bootstrap_rows(table, n_boot=0)
+
+
+def _shifted(rows: list[dict[str, object]], candidate: int,
+             by: float) -> list[dict[str, object]]:
+    """``rows`` as design ``candidate``: the same strikes, each peak raised by ``by`` × its
+    nominal value (the scatter unchanged, so every cv, and Cvr, is a little smaller)."""
+    out = []
+    for row in rows:
+        strikes = {q: np.asarray(row[column], dtype=float)
+                   + (by * _NOMINAL[q] if q != "rms_power" else 0.0)
+                   for q, column in STRIKE_COLUMNS.items()}
+        out.append(_row(candidate, str(row["profile"]), strikes, seed=int(row["seed"])))
+    return out
+
+
+def test_rows_of_the_same_strikes_resample_jointly() -> None:
+    base = _design(0, seed=1, force_n=1.0)
+    table = _table(base, _shifted(base, 1, 0.03))
+    boot = bootstrap_rows(table, n_boot=500, seed=0)
+    assert (boot["cvr"][3] < boot["cvr"][0]).all()  # the same strikes in every resample
+    analysis = analyse(table, limit=LIMIT, n_boot=500, seed=0)
+    assert analysis.optimum is not None
+    assert int(analysis.optimum["candidate"]) == 1
+    # a difference far below either interval's width, which the paired bootstrap resolves
+    assert list(analysis.indistinguishable["candidate"]) == [1]
+    assert list(analysis.overlapping["candidate"]) == [1, 0]
+    low, high = analysis.designs.loc[0, ["cvr_diff_ci95_low", "cvr_diff_ci95_high"]]
+    assert 0 < low < high
+    # the same designs on independent strikes: the difference is lost in the noise
+    other = _design(0, seed=99, force_n=1.0)
+    independent = analyse(_table(other, _shifted(base, 1, 0.03)), limit=LIMIT, n_boot=500,
+                          seed=0)
+    assert len(independent.indistinguishable) == 2
+
+
+def test_pareto_objectives_below_their_noise_are_dropped() -> None:
+    # the peak force differs in the fifth digit, the power by 2 W: only the power separates them
+    table = _table(*(_design(i, seed=1, force_n=30.0 + 1e-4 * i, power_w=5.0 + 2.0 * i)
+                     for i in range(4)))
+    analysis = analyse(table, limit=LIMIT, n_boot=300, seed=0)
+    verdicts = {o.objective: o for o in analysis.objectives}
+    assert not verdicts["peak_force_mean"].kept
+    assert verdicts["peak_force_mean"].spread == pytest.approx(3e-4, rel=0.1)
+    # ≈ 10 % scatter of 30 N over √12 strikes: a thousand times the spread
+    assert verdicts["peak_force_mean"].noise_se > 1000 * verdicts["peak_force_mean"].spread
+    assert verdicts["rms_power_mean"].kept
+    assert "rms_power_mean" in analysis.kept_objectives
+    # Cvr is the same for all four (the same relative scatter): dropped as well
+    assert not verdicts["cvr"].kept
+    assert list(analysis.front["candidate"]) == [0]
+    document = analysis.document(parse_grid("eta=0:1.5:4"))
+    assert document["pareto_objectives"] == ["rms_power_mean"]
+    assert [d["objective"] for d in document["pareto_objectives_dropped"]] == [
+        "peak_force_mean", "cvr"]
+    assert document["pareto_front_candidates"] == [0]
+
+
+def test_with_no_objective_left_no_design_dominates_another() -> None:
+    table = _table(*(_design(i, seed=1, force_n=30.0 + 1e-4 * i) for i in range(3)))
+    analysis = analyse(table, limit=LIMIT, n_boot=200, seed=0)
+    assert analysis.kept_objectives == ()
+    assert sorted(analysis.front["candidate"]) == [0, 1, 2]
+
+
+def test_prune_objectives_compares_spread_with_the_median_error() -> None:
+    designs = pd.DataFrame({
+        "peak_force_mean": [10.0, 10.5, 11.0], "peak_force_mean_se": [0.2, 0.9, 0.3],
+        "cvr": [0.20, 0.21, 0.19], "cvr_se": [0.05, 0.04, 0.06],
+        "rms_power_mean": [1.0, math.nan, 3.0], "rms_power_mean_se": [0.1, 0.1, math.nan],
+    })
+    verdicts = prune_objectives(designs)
+    assert verdicts == (
+        ObjectiveNoise(objective="peak_force_mean", spread=1.0, noise_se=0.3),
+        ObjectiveNoise(objective="cvr", spread=pytest.approx(0.02), noise_se=0.05),
+        ObjectiveNoise(objective="rms_power_mean", spread=2.0, noise_se=0.1),
+    )
+    assert [v.kept for v in verdicts] == [True, False, True]
+
+
+def test_the_force_limit() -> None:
+    assert force_limit(50.0).limit_n == 50.0
+    assert force_limit(50.0).source == "load_cell_range_n"
+    tighter = force_limit(50.0, 40.0)
+    assert (tighter.limit_n, tighter.source) == (40.0, "--max-force-n")
+    assert tighter.describe() == "40 N, --max-force-n (the load cell's range is 50 N)"
+    # a limit above the cell's range cannot make a saturated reading trustworthy
+    assert force_limit(50.0, 80.0).limit_n == 50.0
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(PipelineError, match=r"--max-force-n .*: the force limit must be a "
+                                                r"number > 0"):
+            force_limit(50.0, bad)
