@@ -3,8 +3,10 @@ the indistinguishable set, the Pareto objective pruning, optimum.json and the pa
 
 from __future__ import annotations
 
+import html
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -119,6 +121,26 @@ def test_infeasible_designs_are_greyed_and_never_recommended(tmp_path: Path) -> 
     assert "1 is not (greyed below" in page
     assert "1 has a profile without a complete strike" in page
     assert "peak force, max of all profiles [N]" in page
+
+
+UNITLESS_HEADERS = {"design", "profile", "feasible?", "objective (minimised)", "in the front"}
+
+
+def test_page_headers_carry_units_and_tables_scroll_in_their_box(tmp_path: Path) -> None:
+    table = _table(*(_design(i, seed=1, force_n=30.0 + 10 * i, scatter=0.1 - 0.01 * i)
+                     for i in range(4)))
+    analysis = analyse(table, limit=LIMIT, n_boot=200, seed=0)
+    assert analysis.n_infeasible == 2  # 50 N and 60 N on average: strikes above the cell's range
+    spec = parse_grid("eta=0:1.5:4")
+    text = write_page(tmp_path, analysis, spec=spec, settings={"grid": spec.text}).read_text()
+    data = text.split("<h2>Settings</h2>")[0]  # the settings table's rows are names, not data
+    headers = {html.unescape(h) for h in re.findall(r"<th>(.*?)</th>", data)}
+    assert "Cvr, 95 % CI [1]" in headers
+    missing = sorted(h for h in headers if "[" not in h and h not in UNITLESS_HEADERS
+                     and not h.startswith(("spread", "noise")))
+    assert missing == []
+    assert not any("_" in h for h in headers), "raw field names as headers"
+    assert text.count("<table>") == text.count('<div class="scroll')
 
 
 def test_no_feasible_design_gives_null_and_a_note(tmp_path: Path) -> None:
