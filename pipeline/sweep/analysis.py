@@ -66,6 +66,7 @@ __all__ = [
     "pareto_front",
     "pareto_mask",
     "prune_objectives",
+    "resample_counts",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -87,7 +88,7 @@ INDISTINGUISHABLE_METHOD = (
 
 _SALT = 0x5EEDC0DE  # keeps the bootstrap's stream apart from the strikes' own draws
 
-_BLOCK_ROWS = 32  # rows resampled at once: block × resamples × strikes floats in memory
+_BLOCK_ROWS = 256  # rows resampled at once: a few block × resamples arrays in memory
 
 
 # ---------------------------------------------------------------- the force limit
@@ -218,13 +219,37 @@ def _groups(frame: pd.DataFrame) -> Iterator[tuple[int, npt.NDArray[np.int64]]]:
         yield int(seed), np.flatnonzero(seeds == seed)
 
 
-def _resampled(values: FloatArray, idx: npt.NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
-    """Mean and sample std (ddof = 1) of ``values`` (rows × strikes) under each resample of
-    ``idx`` (resamples × strikes): two arrays rows × resamples; NaN strikes are skipped."""
-    sample = values[:, idx]  # rows × resamples × strikes, one gather
+def resample_counts(seed: int, strike_seed: int, *, n_boot: int,
+                    strikes: int) -> npt.NDArray[np.float64]:
+    """How often each strike is drawn in each resample (``n_boot × strikes``; rows sum to
+    ``strikes``) for the rows of one strike seed: the same for every such row, so their
+    resamples stay paired (module docstring, point 2)."""
+    rng = np.random.default_rng([int(seed), int(strike_seed), _SALT])
+    idx = rng.integers(0, strikes, size=(n_boot, strikes))
+    counts = np.zeros((n_boot, strikes))
+    np.add.at(counts, (np.repeat(np.arange(n_boot), strikes), idx.ravel()), 1.0)
+    return counts
+
+
+def _resampled(values: FloatArray, counts: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Mean and sample std (ddof = 1) of ``values`` (rows × strikes; NaN: no complete strike,
+    skipped) under each resample of ``counts`` (resamples × strikes): rows × resamples each.
+
+    Weighted sums by matrix products rather than a gather of every resample (memory rows ×
+    resamples, not × strikes too); each row is centred on its own mean first, so the sum of
+    squares loses no digits to a large mean.
+    """
+    finite = np.isfinite(values)
     with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
-        warnings.simplefilter("ignore", RuntimeWarning)  # a resample with < 2 finite strikes
-        return np.nanmean(sample, axis=2), np.nanstd(sample, axis=2, ddof=1)
+        warnings.simplefilter("ignore", RuntimeWarning)  # a row without a complete strike
+        centre = np.nanmean(values, axis=1, keepdims=True)
+        x = np.where(finite, values - centre, 0.0)
+        n = finite.astype(float) @ counts.T
+        s1 = x @ counts.T
+        s2 = (x * x) @ counts.T
+        mean = np.where(n > 0, centre + s1 / n, math.nan)
+        var = np.where(n > 1, (s2 - s1 * s1 / n) / (n - 1), math.nan)
+    return mean, np.sqrt(np.clip(var, 0.0, None))
 
 
 def bootstrap_rows(
@@ -236,8 +261,8 @@ def bootstrap_rows(
     """Resampled statistics of every row of ``frame`` (module docstring, point 2).
 
     Returns ``"cvr"``, ``"peak_force_mean"`` and ``"rms_power_mean"``, each ``len(frame) ×
-    n_boot``; resample ``b`` of every row sharing a strike seed used the same strike indices.
-    The same ``seed`` and rows give the same values, in any row order.
+    n_boot``; resample ``b`` of every row sharing a strike seed drew the same strikes
+    (:func:`resample_counts`). The same ``seed`` and rows give the same values, in any row order.
     """
     if n_boot < 1:
         raise PipelineError(f"bootstrap resamples {n_boot}: need at least 1")
@@ -250,13 +275,12 @@ def bootstrap_rows(
     if n == 0 or width == 0:
         return out
     for strike_seed, rows in _groups(frame):
-        rng = np.random.default_rng([int(seed), strike_seed, _SALT])
-        idx = rng.integers(0, width, size=(n_boot, width))
+        counts = resample_counts(seed, strike_seed, n_boot=n_boot, strikes=width)
         for start in range(0, len(rows), _BLOCK_ROWS):
             block = rows[start:start + _BLOCK_ROWS]
             cvr = np.zeros((len(block), n_boot))
             for q in quantities:
-                mean, std = _resampled(values[q][block], idx)
+                mean, std = _resampled(values[q][block], counts)
                 if q == "peak_force":
                     out["peak_force_mean"][block] = mean
                 if q == "rms_power":

@@ -20,6 +20,7 @@ from rigtwin.pipeline.sweep.analysis import (
     bootstrap_rows,
     force_limit,
     prune_objectives,
+    resample_counts,
 )
 from rigtwin.pipeline.sweep.evaluate import PROFILES, RESULT_SCHEMA, STRIKE_COLUMNS
 from rigtwin.pipeline.sweep.grid import parse_grid
@@ -184,16 +185,39 @@ def test_the_bootstrap_is_deterministic_under_a_seed() -> None:
     np.testing.assert_array_equal(reversed_rows["cvr"][::-1], first["cvr"])
     alone = bootstrap_rows(table.iloc[3:6].reset_index(drop=True), n_boot=400, seed=7)
     np.testing.assert_array_equal(alone["cvr"], first["cvr"][3:6])
-    # the resampled statistic is the docs/metrics.md one: a resample mean is a mean of strikes
-    forces = np.asarray(table.loc[0, "strike_peak_force_n"], dtype=float)
-    assert forces.min() <= first["peak_force_mean"][0].min()
-    assert first["peak_force_mean"][0].max() <= forces.max()
-    assert np.mean(first["peak_force_mean"][0]) == pytest.approx(forces.mean(), rel=0.01)
+    # each resample's statistics are docs/metrics.md's, on the strikes it drew
+    counts = resample_counts(7, int(table.loc[4, "seed"]), n_boot=400, strikes=STRIKES)
+    assert (counts.sum(axis=1) == STRIKES).all()
+    for b in (0, 1, 399):
+        drawn = {q: np.repeat(np.asarray(table.loc[4, c], dtype=float), counts[b].astype(int))
+                 for q, c in STRIKE_COLUMNS.items()}
+        cvr = sum(drawn[q].std(ddof=1) / drawn[q].mean()
+                  for q in ("peak_force", "peak_velocity", "peak_displacement"))
+        assert first["cvr"][4, b] == pytest.approx(cvr, rel=1e-12)
+        assert first["rms_power_mean"][4, b] == pytest.approx(drawn["rms_power"].mean(),
+                                                               rel=1e-12)
     analysis = analyse(table, limit=LIMIT, n_boot=400, seed=7)
     assert analysis.designs["cvr_ci95_low"].equals(
         analyse(table, limit=LIMIT, n_boot=400, seed=7).designs["cvr_ci95_low"])
     with pytest.raises(PipelineError, match="bootstrap resamples 0: need at least 1"):
         bootstrap_rows(table, n_boot=0)
+
+
+def test_incomplete_strikes_are_left_out_of_each_resample() -> None:
+    rows = _design(0, seed=3, force_n=30.0)
+    strikes = {q: np.asarray(rows[0][c], dtype=float) for q, c in STRIKE_COLUMNS.items()}
+    for q in strikes:
+        strikes[q][[0, 5]] = math.nan  # two incomplete strikes (docs/metrics.md)
+    table = _table([_row(0, "hyperbolic", strikes, seed=3)])
+    assert table.loc[0, "n"] == STRIKES - 2
+    boot = bootstrap_rows(table, n_boot=50, seed=1)
+    counts = resample_counts(1, 3, n_boot=50, strikes=STRIKES)
+    for b in range(50):
+        drawn = {q: np.repeat(v, counts[b].astype(int)) for q, v in strikes.items()}
+        drawn = {q: v[np.isfinite(v)] for q, v in drawn.items()}
+        cvr = sum(drawn[q].std(ddof=1) / drawn[q].mean()
+                  for q in ("peak_force", "peak_velocity", "peak_displacement"))
+        assert boot["cvr"][0, b] == pytest.approx(cvr, rel=1e-12)
 
 
 def _shifted(rows: list[dict[str, object]], candidate: int,
