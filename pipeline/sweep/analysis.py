@@ -54,6 +54,7 @@ __all__ = [
     "CI_LEVEL",
     "DEFAULT_BOOTSTRAP",
     "INDISTINGUISHABLE_METHOD",
+    "NEAR_LIMIT",
     "PARETO_OBJECTIVES",
     "ForceLimit",
     "ObjectiveNoise",
@@ -85,6 +86,9 @@ INDISTINGUISHABLE_METHOD = (
     "jointly where the designs share strikes): indistinguishable when its 95 % interval reaches 0"
 )
 """How :attr:`SweepAnalysis.indistinguishable` is decided (module docstring, point 3)."""
+
+NEAR_LIMIT = 0.9
+"""Fraction of the force limit above which the optimum's largest peak force gets a warning."""
 
 _SALT = 0x5EEDC0DE  # keeps the bootstrap's stream apart from the strikes' own draws
 
@@ -416,6 +420,18 @@ class SweepAnalysis:
     @property
     def dropped_objectives(self) -> tuple[ObjectiveNoise, ...]:
         return tuple(o for o in self.objectives if not o.kept)
+
+    @property
+    def margin_note(self) -> str | None:
+        """A warning when the optimum's largest peak force is within :data:`NEAR_LIMIT` of the
+        limit: it is the largest of a few strikes, and a longer test meets larger ones."""
+        best = self.optimum
+        if best is None or float(best["design_peak_force_max"]) <= NEAR_LIMIT * self.limit.limit_n:
+            return None
+        return (f"the optimum's largest peak force, {float(best['design_peak_force_max']):.4g} N "
+                f"over {int(best['strikes'])} strikes, is within "
+                f"{100 * (1 - NEAR_LIMIT):.0f} % of the {self.limit.limit_n:g} N limit: a longer "
+                "test will meet larger peaks; give --max-force-n for a margin")
 
     @property
     def note(self) -> str | None:

@@ -70,7 +70,7 @@ COLUMN_LABELS: dict[str, str] = {
 }
 """Table header of each column, with its unit (``[1]``: dimensionless)."""
 
-_UNITS = {"peak_force_mean": "N", "cvr": "1", "rms_power_mean": "W"}
+_UNITS = {"peak_force_mean": " N", "cvr": "", "rms_power_mean": " W"}
 _PARAMS = tuple(a.column for a in AXES)
 _OPTIMUM_COLUMNS = ("profile", "damping_nms_per_rad", "n", "peak_force_mean", "peak_force_std",
                     "peak_force_max", "peak_displacement_mean", "peak_velocity_mean",
@@ -154,7 +154,7 @@ def _objective_table(analysis: SweepAnalysis) -> str:
         unit = _UNITS[o.objective]
         verdict = "kept" if o.kept else "dropped: spread below its noise"
         rows.append(f"<tr><td>{html.escape(COLUMN_LABELS[o.objective])}</td>"
-                    f"<td>{_fmt(o.spread)} {unit}</td><td>{_fmt(o.noise_se)} {unit}</td>"
+                    f"<td>{_fmt(o.spread)}{unit}</td><td>{_fmt(o.noise_se)}{unit}</td>"
                     f"<td>{verdict}</td></tr>")
     head = "".join(f"<th>{html.escape(h)}</th>" for h in
                    ("objective (minimised)", COLUMN_LABELS["spread"], COLUMN_LABELS["noise_se"],
@@ -276,18 +276,21 @@ def _heatmaps(analysis: SweepAnalysis, spec: GridSpec) -> list[Drawn]:
     for a, b in itertools.combinations(spec.swept, 2):
         rows = _slice(analysis.designs, anchor, (a.column, b.column))
         fig, axes = _figure(13.5, 4.2, 3)
-        feasible = _grid(rows, a.values, b.values, a.column, b.column, "feasible")
+        feasible = _grid(rows, a.values, b.values, a.column, b.column, "feasible") > 0.5
         for ax, (q, label) in zip(axes, _HEAT, strict=True):
             values = _grid(rows, a.values, b.values, a.column, b.column, q)
-            if q != "design_peak_force_max":
-                values = np.where(feasible > 0.5, values, np.nan)  # grey: infeasible
+            # grey, on a colour scale of the feasible designs alone; the force map and a
+            # slice without a feasible design keep every value, the infeasible ones hatched
+            masked = q != "design_peak_force_max" and bool(feasible.any())
+            if masked:
+                values = np.where(feasible, values, np.nan)
             ax.set_facecolor(_INFEASIBLE)
             im = ax.pcolormesh(_edges(a.values), _edges(b.values), values, shading="flat",
                                cmap="viridis")
             bar = fig.colorbar(im, ax=ax, label=label)
             bar.ax.yaxis.set_major_locator(MaxNLocator(nbins=6))
-            if q == "design_peak_force_max":
-                _hatch(ax, a.values, b.values, feasible < 0.5)
+            if not masked:
+                _hatch(ax, a.values, b.values, ~feasible)
             _mark(ax, analysis, a.column, b.column, anchor)
             _grid_ticks(ax, a.values, b.values)
             ax.set_xlabel(COLUMN_LABELS[a.column])
@@ -295,7 +298,7 @@ def _heatmaps(analysis: SweepAnalysis, spec: GridSpec) -> list[Drawn]:
             ax.set_title(label.split(" [")[0])
         name = f"heatmap_{a.name}_{b.name}.png"
         fig.suptitle(f"hyperbolic designs over {a.name} × {b.name}, other parameters at the "
-                     f"marked design; grey (hatched on the force map): infeasible. {mark}",
+                     f"marked design; grey or hatched: infeasible. {mark}",
                      fontsize=10)
         out.append((name, fig, f"Heat maps over {a.name} × {b.name}"))
     return out
@@ -361,8 +364,8 @@ def _curves(analysis: SweepAnalysis, spec: GridSpec) -> list[Drawn]:
 def _headline(analysis: SweepAnalysis) -> str:
     a = analysis
     best = a.optimum
-    counts = (f"{a.n_feasible} of {a.n_designs} designs are feasible: the peak force of every "
-              f"strike of every profile stays within {html.escape(a.limit.describe())}. "
+    counts = (f"{a.n_feasible} of {a.n_designs} designs are feasible (the peak force of every "
+              f"strike of every profile within {html.escape(a.limit.describe())}). "
               f"{_are(a.n_infeasible)} not (greyed below: left out of the optimum, the "
               "indistinguishable set and the Pareto front)")
     if a.n_unmeasured:
@@ -409,6 +412,8 @@ def _unconstrained_note(analysis: SweepAnalysis) -> str:
 
 
 def _pareto_section(analysis: SweepAnalysis, swept: Sequence[str]) -> str:
+    if analysis.n_feasible == 0:
+        return "<p>No feasible design, so no front.</p>"
     kept = [COLUMN_LABELS[o] for o in analysis.kept_objectives]
     dropped = [COLUMN_LABELS[o.objective] for o in analysis.dropped_objectives]
     text = (f"<p>{len(analysis.front)} non-dominated feasible designs over "
@@ -461,6 +466,8 @@ def write_page(
             edge_note = (f"<p><b>The optimum lies on the edge of the grid</b> "
                          f"({html.escape(', '.join(edges))}): the smallest Cvr may lie outside "
                          "it; widen that range.</p>")
+        if analysis.margin_note:
+            edge_note += f"<p><b>Close to the limit:</b> {html.escape(analysis.margin_note)}.</p>"
         mine = analysis.rows[analysis.rows["candidate"] == best["candidate"]]
         optimum_section = ("<h2>The optimum and its derived constants (Table I procedure)</h2>"
                            + _table(mine, ("candidate", *swept, *_OPTIMUM_COLUMNS)))

@@ -93,6 +93,8 @@ class SweepOutcome:
                          f"{a.n_feasible} feasible designs, the best included (paired bootstrap "
                          f"of the Cvr difference, 95 %); {len(a.overlapping)} have a Cvr "
                          "interval overlapping its")
+            if a.margin_note:
+                lines.append(f"note: {a.margin_note}")
             edges = on_edge(self.spec, best)
             if edges:
                 lines.append(f"note: the optimum is on the grid's edge ({', '.join(edges)}); "

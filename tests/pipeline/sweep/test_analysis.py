@@ -297,6 +297,17 @@ def test_prune_objectives_compares_spread_with_the_median_error() -> None:
     assert [v.kept for v in verdicts] == [True, False, True]
 
 
+def test_an_optimum_close_to_the_limit_gets_a_warning() -> None:
+    near = analyse(_table(_design(0, seed=1, force_n=47.0, scatter=0.02)), limit=LIMIT,
+                   n_boot=100)
+    assert near.margin_note is not None
+    assert near.margin_note.endswith("is within 10 % of the 50 N limit: a longer test will meet "
+                                     "larger peaks; give --max-force-n for a margin")
+    far = analyse(_table(_design(0, seed=1, force_n=30.0, scatter=0.02)), limit=LIMIT,
+                  n_boot=100)
+    assert far.margin_note is None
+
+
 def test_the_force_limit() -> None:
     assert force_limit(50.0).limit_n == 50.0
     assert force_limit(50.0).source == "load_cell_range_n"
