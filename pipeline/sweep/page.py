@@ -391,11 +391,20 @@ def _headline(analysis: SweepAnalysis) -> str:
         f"{float(best['peak_force_mean']):.4g} N, at most "
         f"{float(best['design_peak_force_max']):.4g} N; mean RMS power "
         f"{float(best['rms_power_mean']):.4g} W; n = {strikes} strikes).<br>{ranked}.</p>"
-        f"<p>{counts}. The designs are compared on common strikes where they share them, which "
-        "resolves smaller differences than separate tests would: the Cvr intervals of "
-        f"{overlap} feasible designs overlap the best's, so tests of {strikes} strikes each on "
-        "the rig could not rank those.</p>"
+        f"<p>{counts}. {html.escape(_pairing(a))} The Cvr intervals of {overlap} feasible "
+        f"designs overlap the best's: separate tests of {strikes} strikes each on the rig could "
+        "not rank those.</p>"
     )
+
+
+def _pairing(analysis: SweepAnalysis) -> str:
+    """How the difference test paired the designs: by their strikes, or not at all."""
+    if analysis.designs["seed"].nunique() == 1:
+        return ("Every design met the same strikes, so the difference to the best is judged on "
+                "the same strikes (paired), which resolves smaller differences than separate "
+                "tests would.")
+    return ("Each design met its own strikes (--independent-strikes), so the difference to the "
+            "best resamples the two independently.")
 
 
 def _are(n: int) -> str:

@@ -122,6 +122,7 @@ def test_infeasible_designs_are_greyed_and_never_recommended(tmp_path: Path) -> 
     assert "1 is not (greyed below" in page
     assert "1 has a profile without a complete strike" in page
     assert "peak force, max of all profiles [N]" in page
+    assert "Each design met its own strikes (--independent-strikes)" in page  # four seeds
 
 
 UNITLESS_HEADERS = {"design", "profile", "feasible?", "objective (minimised)", "in the front"}
@@ -142,6 +143,7 @@ def test_page_headers_carry_units_and_tables_scroll_in_their_box(tmp_path: Path)
     assert missing == []
     assert not any("_" in h for h in headers), "raw field names as headers"
     assert text.count("<table>") == text.count('<div class="scroll')
+    assert "Every design met the same strikes, so the difference to the best is judged" in text
 
 
 def test_no_feasible_design_gives_null_and_a_note(tmp_path: Path) -> None:
