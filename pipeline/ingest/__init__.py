@@ -21,6 +21,7 @@ import traceback
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -28,10 +29,12 @@ from rigtwin.pipeline import __version__
 from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
 from rigtwin.pipeline.ingest.base import LogReader, LogRefusedError, ReadContext, sha256_file
+from rigtwin.pipeline.ingest.channels import describe
 from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
+from rigtwin.pipeline.ingest.files import FilesReader
 from rigtwin.pipeline.ingest.process import process
 from rigtwin.pipeline.storage.dataset import find_key, remove_stale_partials, write_log
-from rigtwin.pipeline.storage.manifest import LogEntry, Manifest, load_manifest
+from rigtwin.pipeline.storage.manifest import Channel, LogEntry, Manifest, load_manifest
 from rigtwin.pipeline.storage.schema import LogMeta, content_key
 
 __all__ = ["READERS", "LogResult", "configure", "detect_reader", "ingest", "run"]
@@ -41,6 +44,7 @@ INGEST_FORMAT = "ingest/1"
 
 READERS: Mapping[str, LogReader] = {
     "csv": CsvTrioReader(),
+    "files": FilesReader(),
     "mcap": McapFileReader(),
     "ros1": Ros1BagReader(),
     "rosbag2": Rosbag2Reader(),
@@ -62,15 +66,21 @@ class LogResult:
     flags: list[str] = field(default_factory=list)
     clock_offset_s: float | None = None
     problems: list[str] = field(default_factory=list)
+    channels: dict[str, Any] = field(default_factory=dict)
+    """The mapping applied to each signal (docs/channels.md), for the ingest report."""
 
 
-def detect_reader(path: Path) -> LogReader:
-    """The reader for ``path``; raise LogRefusedError when no form matches."""
+def detect_reader(path: Path, channels: Mapping[str, Channel] | None = None) -> LogReader:
+    """The reader for ``path`` (a folder log whose channels name files is read by those);
+    raise LogRefusedError when no form matches."""
     if not path.exists():
         raise LogRefusedError(str(path), ["no such file or folder (paths are relative to the "
                                       "manifest's folder); fix [[log]] path"])
-    for reader in READERS.values():
-        if reader.detect(path):
+    bag = READERS["rosbag2"].detect(path)
+    if not bag and path.is_dir() and any(c.is_file for c in (channels or {}).values()):
+        return READERS["files"]
+    for name, reader in READERS.items():
+        if name != "files" and reader.detect(path):
             return reader
     raise LogRefusedError(str(path), [
         "not a log form rigtwin reads (docs/logs.md): expected a rosbag2 folder (metadata.yaml), "
@@ -78,9 +88,20 @@ def detect_reader(path: Path) -> LogReader:
 
 
 def _key(manifest: Manifest, entry: LogEntry, hashes: Mapping[str, str], rate_hz: float) -> str:
-    return content_key(INGEST_FORMAT, dict(hashes), entry.as_dict(),
-                       manifest.rig.as_flat_dict(), asdict(manifest.topics),
-                       asdict(manifest.thresholds), rate_hz)
+    parts: list[Any] = [INGEST_FORMAT, dict(hashes), entry.as_dict(),
+                        manifest.rig.as_flat_dict(), asdict(manifest.topics),
+                        asdict(manifest.thresholds), rate_hz]
+    channels = manifest.channels_for(entry)
+    if any(not c.origin.startswith("[topics]") for c in channels.values()) or manifest.types:
+        parts.append({k: c.as_dict() for k, c in sorted(channels.items())})
+        parts.append(sorted(str(t) for t in manifest.types))
+    return content_key(*parts)
+
+
+def _channel_files(path: Path, channels: Mapping[str, Channel]) -> list[Path]:
+    folder = path if path.is_dir() else path.parent
+    return [folder / str(c.get("file")) for c in channels.values()
+            if c.is_file and (folder / str(c.get("file"))).is_file()]
 
 
 def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: float = 1000.0,
@@ -88,9 +109,14 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
     """Ingest one log of ``manifest``; never raises for bad input (the result says why)."""
     path = manifest.log_path(entry)
     where = f"{path} (manifest line {entry.line})"
+    if entry.problems:
+        return LogResult(entry=entry, status="refused",
+                         problems=[f"{where}: {p}" for p in entry.problems])
+    channels = manifest.channels_for(entry)
     try:
-        reader = detect_reader(path)
-        files = reader.files(path)
+        reader = detect_reader(path, channels)
+        files = tuple(dict.fromkeys([*reader.files(path), *_channel_files(path, channels),
+                                     *manifest.types]))
         hashes = {str(f.relative_to(manifest.root)) if f.is_relative_to(manifest.root)
                   else str(f): sha256_file(f) for f in files}
         key = _key(manifest, entry, hashes, rate_hz)
@@ -98,7 +124,9 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
         if existing is not None:
             return LogResult(entry=entry, status="present", form=reader.form, key=key,
                              path=str(existing))
-        ctx = ReadContext(rig=manifest.rig, topics=asdict(manifest.topics), decode=decode)
+        ctx = ReadContext(rig=manifest.rig, topics=asdict(manifest.topics), decode=decode,
+                          channels=channels, types=manifest.types,
+                          onset_force_n=manifest.thresholds.onset_force_n)
         raw = reader.read(path, ctx)
         done = process(raw, rig=manifest.rig, profile=entry.profile, eta=entry.eta,
                        damping_nms_per_rad=entry.damping_nms_per_rad,
@@ -127,7 +155,8 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
     return LogResult(entry=entry, status="written" if written else "present", form=raw.form,
                      key=key, path=str(out), collisions=len(done.collisions),
                      complete=sum(c.complete for c in done.collisions), flags=done.flags,
-                     clock_offset_s=done.clock_offset_s)
+                     clock_offset_s=done.clock_offset_s,
+                     channels=dict(done.quality.get("channels", {})))
 
 
 def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode: str = "bulk",
@@ -156,6 +185,7 @@ def summary(results: Sequence[LogResult]) -> str:
         detail = "" if r.status == "refused" else (
             f" {r.form} collisions={r.collisions} complete={r.complete}{offset}{flags}")
         lines.append(f"{r.status:8s} {r.entry.path}{detail}")
+        lines.extend(f"         {describe(name, m)}" for name, m in r.channels.items())
     n = {s: sum(r.status == s for r in results) for s in ("written", "present", "refused")}
     lines.append(f"logs: {len(results)} ({n['written']} written, {n['present']} already in the "
                  f"dataset, {n['refused']} refused); collisions: "

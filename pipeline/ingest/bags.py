@@ -23,25 +23,32 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
 from ruamel.yaml import YAML
 
-from rigtwin.pipeline.ingest.base import (
-    JointSamples,
-    LogRefusedError,
-    RawLog,
-    ReadContext,
-    WrenchSamples,
-)
-from rigtwin.pipeline.ingest.decode import decode_joint_states, decode_wrenches
+from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
+from rigtwin.pipeline.ingest.channels import SignalData, assemble
+from rigtwin.pipeline.ingest.decode import decode_fields, numeric_fields
+from rigtwin.pipeline.ingest.files import read_file_signal
+from rigtwin.pipeline.storage.manifest import Channel
 
-__all__ = ["McapFileReader", "Ros1BagReader", "Rosbag2Reader"]
+__all__ = ["DEFAULT_TOPICS", "McapFileReader", "Ros1BagReader", "Rosbag2Reader", "type_name",
+           "typestore_for"]
 
 _JOINT_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
 _WRENCH_TYPES = {"geometry_msgs/msg/WrenchStamped", "geometry_msgs/WrenchStamped"}
+_SCALAR_TYPES = {"std_msgs/msg/Float64", "std_msgs/msg/Float32", "std_msgs/Float64",
+                 "std_msgs/Float32"}
 _JOINT_NAMES = {"robot": "robot_joint", "environment": "environment_joint"}
+DEFAULT_TOPICS = {"robot": "/robot/joint_states", "environment": "/environment/joint_states",
+                  "load_cell": "/load_cell/wrench"}
 _JOURNALS = ("-wal", "-journal")
+
+
+_STORAGE_SUFFIXES = (".db3", ".mcap", ".zstd")
 
 
 def _storage_files(folder: Path) -> list[Path]:
@@ -49,8 +56,8 @@ def _storage_files(folder: Path) -> list[Path]:
         meta = YAML(typ="safe").load((folder / "metadata.yaml").read_text())
         info = meta["rosbag2_bagfile_information"]
         return [folder / Path(p).name for p in info["relative_file_paths"]]
-    except Exception:  # a broken metadata.yaml is reported by the reader itself
-        return sorted(p for p in folder.iterdir() if p.suffix in (".db3", ".mcap", ".zstd"))
+    except Exception:  # no or a broken metadata.yaml (the reader reports a broken one)
+        return sorted(p for p in folder.iterdir() if p.suffix in _STORAGE_SUFFIXES)
 
 
 @contextmanager
@@ -86,28 +93,61 @@ def _remedy(form: str) -> str:
     return "re-copy the bag from the rig PC, or run `ros2 bag reindex` on a copy of the folder"
 
 
+def type_name(path: Path) -> str:
+    """The ROS type a ``.msg`` file defines, from its path: ``.../pkg/msg/Name.msg`` →
+    ``pkg/msg/Name``."""
+    parts = path.with_suffix("").parts
+    return "/".join(parts[-3:])
+
+
+def typestore_for(ros1: bool, definitions: tuple[Path, ...]) -> Typestore:
+    """The default typestore (``ROS2_HUMBLE`` / ``ROS1_NOETIC``) plus ``[types]`` definitions."""
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    for path in definitions:
+        store.register(get_types_from_msg(path.read_text(encoding="utf-8"), type_name(path)))
+    return store
+
+
+def _targets(target: Path) -> list[Path]:
+    """What AnyReader opens: the folder (with ``metadata.yaml``), else its storage files (a split
+    recording whose metadata was lost), else the file itself."""
+    if target.is_dir() and not (target / "metadata.yaml").is_file():
+        return _storage_files(target)
+    return [target]
+
+
 def _read(path: Path, ctx: ReadContext, form: str, files: tuple[Path, ...]) -> RawLog:
     where = str(path)
     problems: list[str] = []
     notes: dict[str, Any] = {}
     ros1 = form == "ros1"
-    default = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    try:
+        default = typestore_for(ros1, ctx.types)
+    except Exception as err:
+        raise LogRefusedError(where, [f"[types] definitions cannot be read ({type(err).__name__}"
+                                      f": {err}); fix the .msg file"]) from err
     with _replayed(path) if form.startswith("rosbag2") else _plain(path) as (target, journals):
         if journals:
             notes["sqlite_journal_replayed"] = journals
+        targets = _targets(target)
+        if len(targets) > 1 or target.is_dir():
+            notes["storage_files"] = [t.name for t in _storage_files(target)]
+            if not (target / "metadata.yaml").is_file():
+                notes["metadata_yaml"] = "absent: storage files read as they are"
         try:
-            reader = AnyReader([target], default_typestore=default)
+            reader = AnyReader(targets, default_typestore=default)
             reader.open()
         except Exception as err:
             raise LogRefusedError(where, [f"cannot open the bag ({type(err).__name__}: {err}); it "
                                       f"is truncated or corrupt: {_remedy(form)}"]) from err
         try:
-            raw = _collect(reader, ctx, where, problems, notes, form)
+            signals, labels = _collect(reader, ctx, path, problems, notes, form)
         finally:
             reader.close()
     if problems:
         raise LogRefusedError(where, problems)
-    return _to_raw(raw, form, files, notes, problems, where)
+    return assemble(signals, ctx.channels, ctx.rig, form=form, files=files, notes=notes,
+                    where=where, onset_force_n=ctx.onset_force_n, labels=labels)
 
 
 @contextmanager
@@ -115,120 +155,260 @@ def _plain(path: Path) -> Iterator[tuple[Path, list[str]]]:
     yield path, []
 
 
-def _collect(reader: AnyReader, ctx: ReadContext, where: str, problems: list[str],
-             notes: dict[str, Any], form: str) -> dict[str, Any]:
+def _fields_text(numeric: dict[str, str]) -> str:
+    shown = [f"{k} ({v})" for k, v in numeric.items() if not k.startswith("header.")]
+    return ", ".join(shown[:24]) + (" ..." if len(shown) > 24 else "") or "none"
+
+
+def _field_problem(topic: str, stream: str, msgtype: str, key: str, path: str,
+                   fielddefs: dict[str, Any], numeric: dict[str, str]) -> str | None:
+    """Why ``path`` cannot be read from ``msgtype`` (``None``: it can)."""
+    kind = numeric.get(path)
+    if kind is not None and (not kind.endswith("]") or kind.endswith("[]")):
+        return None
+    if kind is not None:
+        what = f"a fixed array ({kind}): give one element, e.g. {path}[0]"
+    elif path.rstrip("]").rsplit("[", 1)[0] in numeric and path.endswith("]"):
+        return None
+    elif any(k.startswith(f"{path}.") for k in numeric) or path in ("header", "header.stamp"):
+        what = "a message, not a number: give a path down to a number"
+    else:
+        what = "not in the message"
+    return (f"topic {topic!r} ({stream}): [channels.{stream}] {key} = {path!r} is {what}; "
+            f"{msgtype} holds the numbers: {_fields_text(numeric)}; fix {key}")
+
+
+def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str],
+             notes: dict[str, Any], form: str) -> tuple[dict[str, SignalData], dict[str, str]]:
     by_topic: dict[str, list[Any]] = {}
     for conn in reader.connections:
         by_topic.setdefault(conn.topic, []).append(conn)
-    out: dict[str, Any] = {}
+    cache: dict[str, tuple[npt.NDArray[np.int64], list[bytes]]] = {}
+    out: dict[str, SignalData] = {}
+    labels: dict[str, str] = {}
     ros1 = form == "ros1"
-    for stream, expected in (("robot", _JOINT_TYPES), ("environment", _JOINT_TYPES),
-                             ("load_cell", _WRENCH_TYPES)):
-        topic = ctx.topics[stream]
+    folder = path if path.is_dir() else path.parent
+    for stream in ("robot", "environment", "load_cell"):
+        channel = ctx.channels.get(stream)
+        if channel is not None and channel.is_file:
+            data, found, _ = read_file_signal(folder, channel, str(path))
+            problems += found
+            if data is not None:
+                out[stream] = data
+            continue
+        topic = (channel.get("topic") if channel is not None else None) or ctx.topics.get(
+            stream) or DEFAULT_TOPICS[stream]
         conns = by_topic.get(topic)
         if not conns:
             found = ", ".join(f"{t} ({c[0].msgtype})" for t, c in sorted(by_topic.items()))
+            key = f"[channels.{stream}] topic" if channel is not None and "topic" in \
+                channel.settings and not channel.origin.startswith("[topics]") else \
+                f"[topics] {stream}"
             problems.append(f"topic {topic!r} ({stream}) missing; the bag has: {found or 'none'}"
-                            f"; remap it in the manifest's [topics] {stream} = \"...\"")
+                            f"; remap it in the manifest's {key} = \"...\"")
             continue
-        types = {c.msgtype for c in conns}
-        if not types <= expected:
-            problems.append(f"topic {topic!r} ({stream}) has message type "
-                            f"{', '.join(sorted(types))}; expected {sorted(expected)[-1]} "
-                            "(docs/logs.md Form 1); point [topics] at the right topic or re-record")
-            continue
-        try:
-            items = [(ts, raw) for _, ts, raw in reader.messages(connections=conns)]
-        except Exception as err:
-            problems.append(f"topic {topic!r}: reading messages failed ({type(err).__name__}: "
-                            f"{err}); the bag is truncated or corrupt: {_remedy(form)}")
-            continue
-        declared = sum(max(c.msgcount, 0) for c in conns)
-        if declared and declared != len(items):
-            problems.append(f"topic {topic!r}: the bag's metadata declares {declared} messages "
-                            f"but {len(items)} are present; the bag is incomplete or its "
-                            f"metadata stale: {_remedy(form)}")
-            continue
-        if not items:
-            problems.append(f"topic {topic!r} ({stream}) has no messages; re-record")
-            continue
-        receive = np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
-        raws = [r for _, r in items]
         msgtype = conns[0].msgtype
+        fielddefs = reader.typestore.fielddefs
+        if msgtype not in fielddefs:
+            problems.append(f"topic {topic!r} ({stream}): the bag carries no definition of "
+                            f"{msgtype}; add its .msg file to [types] definitions")
+            continue
+        numeric = numeric_fields(msgtype, fielddefs)
+        paths, joint, ok = _plan(stream, topic, msgtype, channel, numeric, fielddefs, problems)
+        if not ok:
+            continue
+        if topic not in cache:
+            got = _messages(reader, conns, topic, form, problems)
+            if got is None:
+                continue
+            cache[topic] = got
+        receive, raws = cache[topic]
 
         def deserialize(raw: bytes, msgtype: str = msgtype) -> Any:
             return reader.deserialize(raw, msgtype)
 
+        if stream != "load_cell" and joint is None and "name" in dict(fielddefs[msgtype][1]):
+            joint = _default_joint(stream, deserialize(raws[0]))
         try:
-            if stream == "load_cell":
-                decoded: Any = decode_wrenches(raws, ros1=ros1, deserialize=deserialize,
-                                               bulk=ctx.decode == "bulk")
-            else:
-                decoded = decode_joint_states(raws, ros1=ros1, joint=_JOINT_NAMES[stream],
-                                              deserialize=deserialize,
-                                              bulk=ctx.decode == "bulk")
+            decoded = decode_fields(raws, msgtype=msgtype, fielddefs=fielddefs, ros1=ros1,
+                                    paths=list(paths.values()), deserialize=deserialize,
+                                    joint=joint, bulk=ctx.decode == "bulk")
         except Exception as err:
             problems.append(f"topic {topic!r}: a message cannot be decoded as {msgtype} "
                             f"({type(err).__name__}: {err}); the bag is corrupt: {_remedy(form)}")
             continue
-        stamp = decoded.stamp_ns.copy()
-        zero = stamp == 0
-        if zero.any():
-            stamp[zero] = receive[zero]
-            notes.setdefault("zero_stamps", {})[topic] = int(zero.sum())
-        if stream != "load_cell":
-            names = [n for n in decoded.names if _JOINT_NAMES[stream] not in n]
-            if names and any(len(n) != 1 for n in names):
-                problems.append(f"topic {topic!r}: JointState names {list(names)} hold no "
-                                f"{_JOINT_NAMES[stream]!r}; docs/logs.md wants name = "
-                                f"[\"{_JOINT_NAMES[stream]}\"]")
-                continue
-            if names:
-                notes.setdefault("joint_names", {})[topic] = [list(n) for n in names]
-        out[stream] = (topic, stamp, decoded)
         notes.setdefault("bulk_decoded", {})[topic] = decoded.bulk
-    return out
-
-
-def _to_raw(raw: dict[str, Any], form: str, files: tuple[Path, ...], notes: dict[str, Any],
-            problems: list[str], where: str) -> RawLog:
-    ref = int(raw["robot"][1][0])
-    streams: dict[str, Any] = {}
-    for stream in ("robot", "environment"):
-        topic, stamp, d = raw[stream]
-        index = np.arange(len(stamp), dtype=np.int64)
-        bad = ~np.isfinite(d.position)
-        if bad.any():
-            i = int(np.argmax(bad))
-            problems.append(f"topic {topic!r}: position is not finite in {int(bad.sum())} "
-                            f"messages, first message {i} (t = {(stamp[i] - ref) / 1e9:.6f} s); "
-                            "the encoder reading is unusable: re-record")
+        keep = ~decoded.joint_missing
+        if stream != "load_cell" and not keep.any():
+            names = sorted({n for names in decoded.names for n in names})
+            key = "joint" if channel is not None and "joint" in channel.settings else \
+                "joint (not given: the default)"
+            problems.append(f"topic {topic!r} ({stream}): joint {joint!r} ({key}) is in no "
+                            f"message; the messages name: {', '.join(map(repr, names))}; set "
+                            f"joint = \"...\" in [channels.{stream}] (rigtwin inspect shows "
+                            "which joint moves how)")
             continue
-        velocity = d.velocity if np.all(np.isfinite(d.velocity)) else None
-        effort = d.effort if np.all(np.isfinite(d.effort)) else None
-        if velocity is None:
-            notes.setdefault("velocity_derived", []).append(topic)
-        streams[stream] = JointSamples(source=topic, t_s=(stamp - ref) / 1e9,
-                                       theta_rad=d.position, omega_rad_s=velocity,
-                                       effort_nm=effort, index=index)
-    topic, stamp, d = raw["load_cell"]
-    if problems:
-        raise LogRefusedError(where, problems)
-    load_cell = WrenchSamples(source=topic, t_s=(stamp - ref) / 1e9, force_n=d.force_x,
-                              missing=np.zeros(len(stamp), dtype=bool),
-                              index=np.arange(len(stamp), dtype=np.int64))
-    notes["stamp_reference_ns"] = ref
-    return RawLog(form=form, robot=streams["robot"], environment=streams["environment"],
-                  load_cell=load_cell, files=files, force_clock="shared", notes=notes)
+        if stream != "load_cell" and joint is None and any(len(n) > 1 for n in decoded.names):
+            names = sorted({n for names in decoded.names for n in names})
+            problems.append(f"topic {topic!r} ({stream}): JointState names {names} hold no "
+                            f"{_JOINT_NAMES[stream]!r}; name the joint: [channels.{stream}] "
+                            "joint = \"...\" (docs/logs.md Form 4)")
+            continue
+        if not keep.all():
+            notes.setdefault("messages_without_joint", {})[f"{topic} {joint}"] = int(
+                (~keep).sum())
+        stamp_mode = str(channel.get("stamp", "header")) if channel is not None else "header"
+        stamp = decoded.stamp_ns
+        if stamp is None or stamp_mode == "receive":
+            t_ns = receive.copy()
+            how = "receive (the type has no header)" if stamp is None else "receive"
+        else:
+            t_ns = stamp.copy()
+            zero = t_ns == 0
+            how = "header"
+            if zero.any():
+                t_ns[zero] = receive[zero]
+                notes.setdefault("zero_stamps", {})[topic] = int(zero.sum())
+                how = ("receive (header.stamp never set)" if zero.all() else
+                       f"header (receive where zero: {int(zero.sum())})")
+        values = {role: decoded.values[p][keep] for role, p in paths.items()
+                  if role in ("position", "velocity", "effort", "force")}
+        index = np.flatnonzero(keep).astype(np.int64)
+        kinds = {role: numeric.get(p.rstrip("]").rsplit("[", 1)[0], numeric.get(p, ""))
+                 for role, p in paths.items()}
+        mapping: dict[str, Any] = {
+            "source": topic, "type": msgtype, "stamp": how,
+            "origin": channel.origin if channel is not None else "default (docs/logs.md Form 1)"}
+        if stream == "load_cell":
+            mapping["field"] = paths["force"]
+            found = _axis_problem(topic, paths["force"], decoded.values, keep)
+            if found:
+                problems.append(found)
+                continue
+        else:
+            mapping["joint"] = joint
+            mapping["fields"] = {r: p for r, p in paths.items()}
+            labels[stream] = f"field (joint {joint!r}) " if joint else "field "
+        out[stream] = SignalData(
+            signal=stream, source=topic, t_ns=t_ns[keep], values=values, index=index,
+            integer_counter=not kinds.get("position", "float").startswith("float"),
+            mapping=mapping)
+        if stream == "load_cell":
+            labels[stream] = f"field {paths['force']!r}"
+    return out, labels
+
+
+def _default_joint(stream: str, first: Any) -> str | None:
+    names = [str(n) for n in getattr(first, "name", [])]
+    return _JOINT_NAMES[stream] if _JOINT_NAMES[stream] in names else None
+
+
+def _plan(stream: str, topic: str, msgtype: str, channel: Channel | None,
+          numeric: dict[str, str], fielddefs: dict[str, Any],
+          problems: list[str]) -> tuple[dict[str, str], str | None, bool]:
+    """Which field paths to decode for ``stream`` (role → path), the joint, and whether the
+    topic can be read as asked."""
+    get = channel.get if channel is not None else (lambda key, default=None: default)
+    if stream == "load_cell":
+        default = ("wrench.force.x" if msgtype in _WRENCH_TYPES else
+                   "data" if msgtype in _SCALAR_TYPES else None)
+        field = get("field") or default
+        if field is None:
+            problems.append(f"topic {topic!r} (load_cell) has message type {msgtype}; expected "
+                            f"{sorted(_WRENCH_TYPES)[-1]} (docs/logs.md Form 1) or a field path: "
+                            f"[channels.load_cell] field = \"...\", one of the numbers "
+                            f"{_fields_text(numeric)}")
+            return {}, None, False
+        bad = _field_problem(topic, stream, msgtype, "field", field, fielddefs, numeric)
+        if bad:
+            problems.append(bad)
+            return {}, None, False
+        paths = {"force": field}
+        # the other axes, to tell a wrongly mapped axis from a quiet cell
+        for other, kind in numeric.items():
+            if other != field and not other.startswith("header.") and not kind.endswith("]") \
+                    and len(paths) < 12:
+                paths[f"axis:{other}"] = other
+        return paths, None, True
+    paths = {}
+    for role in ("position", "velocity", "effort"):
+        key = f"{role}_field"
+        path = get(key) or role
+        explicit = get(key) is not None
+        bad = _field_problem(topic, stream, msgtype, key, path, fielddefs, numeric)
+        if bad and role == "position" and channel is None and msgtype not in _JOINT_TYPES:
+            problems.append(f"topic {topic!r} ({stream}) has message type {msgtype}; expected "
+                            f"{sorted(_JOINT_TYPES)[-1]} (docs/logs.md Form 1) or the fields of "
+                            f"a [channels.{stream}] table (position_field, ...); it holds the "
+                            f"numbers: {_fields_text(numeric)}")
+            return {}, None, False
+        if bad and (explicit or role == "position"):
+            problems.append(bad)
+            return {}, None, False
+        if not bad:
+            paths[role] = path
+    return paths, get("joint"), True
+
+
+def _messages(reader: AnyReader, conns: list[Any], topic: str, form: str,
+              problems: list[str]) -> tuple[npt.NDArray[np.int64], list[bytes]] | None:
+    """The topic's messages in receive-time order (split storage files may come in any order)."""
+    try:
+        items = [(ts, raw) for _, ts, raw in reader.messages(connections=conns)]
+    except Exception as err:
+        problems.append(f"topic {topic!r}: reading messages failed ({type(err).__name__}: "
+                        f"{err}); the bag is truncated or corrupt: {_remedy(form)}")
+        return None
+    declared = sum(max(c.msgcount, 0) for c in conns)
+    if declared and declared != len(items):
+        problems.append(f"topic {topic!r}: the bag's metadata declares {declared} messages "
+                        f"but {len(items)} are present; the bag is incomplete or its "
+                        f"metadata stale: {_remedy(form)}")
+        return None
+    if not items:
+        problems.append(f"topic {topic!r} has no messages; re-record")
+        return None
+    receive = np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
+    order = np.argsort(receive, kind="stable")
+    if np.any(np.diff(order) != 1):
+        receive = receive[order]
+        items = [items[int(i)] for i in order]
+    return receive, [r for _, r in items]
+
+
+def _axis_problem(topic: str, field: str, values: dict[str, npt.NDArray[np.float64]],
+                  keep: npt.NDArray[np.bool_]) -> str | None:
+    """An axis that is all NaN or all zero while another carries the signal."""
+    mine = values[field][keep]
+    if np.isfinite(mine).any() and np.nanmax(np.abs(mine)) > 0:
+        return None
+    spans = {}
+    for other, v in values.items():
+        v = v[keep]
+        if other == field or not np.isfinite(v).any():
+            continue
+        span = float(np.nanmax(v) - np.nanmin(v))
+        if span > 0:
+            spans[other] = (span, float(np.nanmin(v)), float(np.nanmax(v)))
+    if not spans:
+        return None
+    best = max(spans, key=lambda k: spans[k][0])
+    what = "NaN" if not np.isfinite(mine).any() else "zero"
+    return (f"topic {topic!r} (load_cell): field {field!r} is {what} in every message while "
+            f"{best!r} carries a signal ({spans[best][1]:.3g} to {spans[best][2]:.3g}); the cell "
+            f"is on another axis: set [channels.load_cell] field = \"{best}\"")
 
 
 class Rosbag2Reader:
-    """A rosbag2 folder (``metadata.yaml`` + sqlite3 ``.db3`` or ``.mcap`` storage)."""
+    """A rosbag2 folder (``metadata.yaml`` + sqlite3 ``.db3`` or ``.mcap`` storage; one file or
+    a split recording of several, read in time order; without ``metadata.yaml`` its storage
+    files are read as they are)."""
 
     form = "rosbag2"
 
     def detect(self, path: Path) -> bool:
-        return path.is_dir() and (path / "metadata.yaml").is_file()
+        return path.is_dir() and ((path / "metadata.yaml").is_file() or any(
+            p.suffix in (".db3", ".mcap") for p in path.iterdir()))
 
     def files(self, path: Path) -> tuple[Path, ...]:
         return tuple(sorted(p for p in path.iterdir() if p.is_file()))

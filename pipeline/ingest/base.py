@@ -17,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rigtwin.pipeline.errors import LogFormatError
+from rigtwin.pipeline.storage.manifest import Channel
 from rigtwin.twin.params import RigParams
 
 __all__ = [
@@ -91,13 +92,21 @@ class RawLog:
 
 @dataclass(frozen=True, kw_only=True)
 class ReadContext:
-    """What a reader needs from the manifest: topic names and the rig's motor parameters."""
+    """What a reader needs from the manifest: topic names, the channel of each signal (docs/logs.md
+    Form 4; a signal without one takes its form's default), message definitions and the rig's
+    motor parameters."""
 
     rig: RigParams
     topics: Mapping[str, str]
     decode: str = "bulk"
     """``"bulk"``: decode only the fields used, vectorised over messages of one layout;
     ``"rosbags"``: rosbags' deserializer for every message (slower; same result)."""
+    channels: Mapping[str, Channel] = field(default_factory=dict)
+    types: tuple[Path, ...] = ()
+    """``[types] definitions``: ``.msg`` files for bags that carry no definitions."""
+    onset_force_n: float = 1.0
+    """F_on of the campaign (docs/metrics.md): what counts as a collision for ``tare = auto``
+    and the sign check."""
 
 
 class LogReader(Protocol):

@@ -76,6 +76,21 @@ def _times_problems(name: str, s: JointSamples | WrenchSamples, reference: str) 
     return problems
 
 
+def _sign_problems(lc: WrenchSamples, onset_force_n: float) -> list[str]:
+    """A load cell whose readings beyond ±F_on are mostly negative reads tension positive (or is
+    wired the other way round): docs/logs.md wants compression positive."""
+    f = lc.force_n[np.isfinite(lc.force_n)]
+    strong = np.abs(f) > onset_force_n
+    negative = int(np.count_nonzero(f[strong] < 0))
+    if not strong.any() or negative <= 0.5 * int(strong.sum()):
+        return []
+    return [f"{lc.source} (load_cell): the force is mostly negative ({negative} of "
+            f"{int(strong.sum())} readings beyond ±{onset_force_n:g} N are below "
+            f"-{onset_force_n:g} N, down to {float(f.min()):.3g} N); docs/logs.md wants "
+            "compression positive: set scale = -1 in [channels.load_cell] (or flip the sign "
+            "of the scale it has)"]
+
+
 def _gaps(s: JointSamples | WrenchSamples) -> dict[str, Any]:
     d = np.diff(s.t_s)
     nominal = float(np.median(d)) if len(d) else 0.0
@@ -136,9 +151,14 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         own = name == "load_cell" and raw.force_clock == "own"
         problems += _times_problems(name, s, "the load cell's first sample, on its own clock"
                                     if own else "the log's first robot sample")
+    problems += _sign_problems(raw.load_cell, thresholds.onset_force_n)
     if problems:
         raise LogRefusedError(where, problems)
-    quality: dict[str, Any] = {"form": raw.form, "notes": dict(raw.notes)}
+    notes = dict(raw.notes)
+    channels = notes.pop("channels", None)
+    quality: dict[str, Any] = {"form": raw.form, "notes": notes}
+    if channels is not None:
+        quality["channels"] = channels
     flags: list[str] = []
     gaps = {name: _gaps(s) for name, s in streams.items()}
     quality["gaps"] = gaps
@@ -173,6 +193,8 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                             "residual_max_s": fit.residual_max_s}
         if fit.pairs < min(fit.contacts, fit.onsets):
             flags.append("clock:unpaired_strikes")
+        if channels is not None:
+            channels["load_cell"]["clock_offset_s"] = offset
 
     t0 = max(robot.t_s[0], env.t_s[0])
     t1 = min(robot.t_s[-1], env.t_s[-1])

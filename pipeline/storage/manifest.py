@@ -7,6 +7,13 @@ line, the key and what to do. All problems of a manifest are collected and repor
 
 rigtwin's one extension to docs/logs.md is an optional ``[segmentation]`` table with the collision
 thresholds of docs/metrics.md (``onset_force_n``, ``release_force_n``, ``window_s``).
+
+The channel mapping (docs/logs.md Form 4, explained in docs/channels.md) is read here too: the
+``[channels.robot|environment|load_cell]`` tables, each ``[[log]]``'s own ``[log.channels.*]``
+tables (replacing the campaign's table for that signal, whole) and ``[types] definitions``.
+``[topics]`` stays valid as the short form (a topic per signal); a signal may be given in one of
+the two only. Only the shape and vocabulary are checked here; whether a topic, joint or field
+exists is the ingest's question (it has the log).
 """
 
 from __future__ import annotations
@@ -15,7 +22,7 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -30,13 +37,26 @@ from rigtwin.twin.params import (
     Trajectory,
 )
 
-__all__ = ["LogEntry", "Manifest", "Topics", "load_manifest"]
+__all__ = [
+    "EFFORT_UNITS",
+    "FORCE_UNITS",
+    "POSITION_UNITS",
+    "SIGNALS",
+    "TIME_UNITS",
+    "VELOCITY_UNITS",
+    "Channel",
+    "LogEntry",
+    "Manifest",
+    "Topics",
+    "load_manifest",
+]
 
-_TOP_KEYS = ("campaign", "log", "rig", "segmentation", "topics")
+_TOP_KEYS = ("campaign", "channels", "log", "rig", "segmentation", "topics", "types")
 _CAMPAIGN_KEYS = {"name": True, "description": False}  # key -> required
 _TOPIC_KEYS = ("environment", "load_cell", "robot")
 _SEGMENTATION_KEYS = ("onset_force_n", "release_force_n", "window_s")
-_LOG_KEYS = {"path": str, "profile": str, "eta": float, "damping_nms_per_rad": float}
+_LOG_KEYS = {"path": str, "profile": str, "eta": float, "damping_nms_per_rad": float,
+             "channels": dict}
 _NESTED_RIG = {"trajectory": Trajectory, "robot_motor": MotorParams,
                "environment_motor": MotorParams}
 _INT_KEYS = frozenset({"counts_per_turn", "environment_contact_qc"})
@@ -51,21 +71,88 @@ class Topics:
     load_cell: str = "/load_cell/wrench"
 
 
+SIGNALS = ("robot", "environment", "load_cell")
+POSITION_UNITS = ("rad", "deg", "qc", "motor_rad", "motor_deg")
+VELOCITY_UNITS = ("rad/s", "deg/s", "rpm", "motor_rad/s")
+EFFORT_UNITS = ("N*m", "motor_N*m", "A", "mA", "permille")
+FORCE_UNITS = ("N", "kgf", "lbf", "V")
+TIME_UNITS = ("s", "ms", "us", "ns")
+"""The unit vocabulary of docs/logs.md Form 4 (time units: of a file channel's time column)."""
+
+_STRING_KEYS = ("topic", "joint", "stamp", "file", "group", "channel", "time_column",
+                "time_unit", "delimiter", "clock")
+_JOINT_STRINGS = ("position_unit", "velocity_unit", "effort_unit", "position_field",
+                  "velocity_field", "effort_field", "position_column", "velocity_column",
+                  "effort_column")
+_JOINT_NUMBERS = ("rated_torque_nm", "position_scale", "position_offset_rad", "velocity_scale",
+                  "effort_scale")
+_FORCE_STRINGS = ("field", "unit", "tare", "column")
+_FORCE_NUMBERS = ("scale", "offset_n")
+_CHANNEL_KEYS: Mapping[str, tuple[str, ...]] = {
+    "joint": tuple(sorted((*_STRING_KEYS, *_JOINT_STRINGS, *_JOINT_NUMBERS))),
+    "load_cell": tuple(sorted(k for k in (*_STRING_KEYS, *_FORCE_STRINGS, *_FORCE_NUMBERS)
+                              if k != "joint")),
+}
+_CHOICES: Mapping[str, tuple[str, ...]] = {
+    "stamp": ("header", "receive"), "clock": ("own", "shared"), "tare": ("none", "auto"),
+    "position_unit": POSITION_UNITS, "velocity_unit": VELOCITY_UNITS,
+    "effort_unit": EFFORT_UNITS, "unit": FORCE_UNITS, "time_unit": TIME_UNITS,
+}
+_FILE_ONLY = ("group", "channel", "time_column", "time_unit", "delimiter", "clock", "column",
+              "position_column", "velocity_column", "effort_column")
+_BAG_ONLY = ("topic", "joint", "stamp", "field", "position_field", "velocity_field",
+             "effort_field")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Channel:
+    """Where one signal is in a log and how to read it (docs/logs.md Form 4).
+
+    ``settings`` holds exactly the keys the manifest gave (validated: known, typed, in the
+    vocabulary); what a key left out means depends on the log (the message type, the file kind)
+    and is decided by the ingest, which reports every value it used. ``signal`` is ``robot``,
+    ``environment`` or ``load_cell``; ``origin`` says where the table came from
+    (``[channels.robot]``, ``[[log]] #2 [log.channels.robot]``, ``[topics]``).
+    """
+
+    signal: str
+    settings: Mapping[str, Any]
+    origin: str
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self.settings.get(key, default)
+
+    @property
+    def is_file(self) -> bool:
+        """Whether the signal is read from a file (TDMS or CSV) instead of a bag topic."""
+        return "file" in self.settings
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(sorted(self.settings.items()))
+
+
 @dataclass(frozen=True, kw_only=True)
 class LogEntry:
-    """One ``[[log]]`` of the manifest; ``line`` is the line of its ``[[log]]`` header."""
+    """One ``[[log]]`` of the manifest; ``line`` is the line of its ``[[log]]`` header.
+    ``channels``: its own ``[log.channels.*]`` tables, by signal."""
 
     path: str
     profile: str
     eta: float
     damping_nms_per_rad: float | None
     line: int
+    channels: Mapping[str, Channel] = field(default_factory=dict)
+    problems: tuple[str, ...] = ()
+    """What is wrong with its own ``[log.channels.*]`` tables (file:line: message); ingest
+    refuses the log with them while the others land."""
 
     def as_dict(self) -> dict[str, Any]:
         """The entry as the manifest states it (for the log's metadata and content key)."""
         out: dict[str, Any] = {"path": self.path, "profile": self.profile, "eta": self.eta}
         if self.damping_nms_per_rad is not None:
             out["damping_nms_per_rad"] = self.damping_nms_per_rad
+        if self.channels:
+            out["channels"] = {k: c.as_dict() for k, c in sorted(self.channels.items())}
         return out
 
 
@@ -81,6 +168,18 @@ class Manifest:
     topics: Topics
     thresholds: SegmentThresholds
     logs: tuple[LogEntry, ...]
+    channels: Mapping[str, Channel] = field(default_factory=dict)
+    """The campaign's ``[channels.*]`` tables, by signal (``[topics]`` entries included, as
+    channels holding only a topic)."""
+    types: tuple[Path, ...] = ()
+    """``[types] definitions``: message definition files (absolute paths)."""
+
+    def channels_for(self, entry: LogEntry) -> dict[str, Channel]:
+        """The channel of each signal for ``entry``: its own table, else the campaign's; a
+        signal with neither is absent (the log form's default applies)."""
+        out = dict(self.channels)
+        out.update(entry.channels)
+        return out
 
     def conditions(self) -> list[tuple[str, float, float | None]]:
         """Sorted unique ``(profile, eta, damping_nms_per_rad)`` of the logs."""
@@ -123,7 +222,11 @@ def _key_lines(text: str) -> dict[tuple[str | int, ...], int]:
             lines.setdefault(name, number)
             continue
         if m := _TABLE_HEADER.match(raw):
-            prefix = _split_dotted(m.group(1))
+            name = _split_dotted(m.group(1))
+            prefix = name
+            for array, index in arrays.items():  # [log.channels.robot] inside a [[log]]
+                if name[:len(array)] == array and len(name) > len(array):
+                    prefix = (*array, index, *name[len(array):])
             lines.setdefault(prefix, number)
             continue
         if m := _KEY_LINE.match(raw):
@@ -153,6 +256,15 @@ class _Problems:
 
     def add(self, key: tuple[str | int, ...], message: str) -> None:
         self.items.append((self.line_of(key), message))
+
+    def child(self) -> _Problems:
+        """A collector with the same lines whose problems stay with one log."""
+        other = _Problems.__new__(_Problems)
+        other.path, other.lines, other.items = self.path, self.lines, []
+        return other
+
+    def texts(self) -> tuple[str, ...]:
+        return tuple(f"{self.path}:{line}: {msg}" for line, msg in sorted(self.items))
 
     def raise_if_any(self) -> None:
         if not self.items:
@@ -304,6 +416,143 @@ def _topics(p: _Problems, doc: Mapping[str, Any]) -> Topics:
     return Topics(**values)
 
 
+def _channel(p: _Problems, table: Any, key: tuple[str | int, ...], signal: str,
+             origin: str) -> Channel | None:
+    """One ``[channels.<signal>]`` table checked against docs/logs.md Form 4."""
+    if not isinstance(table, Mapping):
+        p.add(key, f"{origin} must be a table of channel keys, got {_type_name(table)}")
+        return None
+    kind = "load_cell" if signal == "load_cell" else "joint"
+    known = _CHANNEL_KEYS[kind]
+    before = len(p.items)
+    _check_unknown(p, table, key, known)
+    numbers = _FORCE_NUMBERS if kind == "load_cell" else _JOINT_NUMBERS
+    settings: dict[str, Any] = {}
+    for name, value in table.items():
+        if name not in known:
+            continue
+        where = (*key, name)
+        if name in numbers:
+            if not _is_number(value) or not math.isfinite(value):
+                p.add(where, f"{origin} key {name!r} must be a finite number, got "
+                      f"{_type_name(value)} {value!r}")
+                continue
+            if name.endswith("_scale") or name == "scale":
+                if value == 0:
+                    p.add(where, f"{origin} key {name!r} = 0 would erase the signal; use 1.0 "
+                          "(or -1.0 to flip its sign)")
+                    continue
+            if name == "rated_torque_nm" and value <= 0:
+                p.add(where, f"{origin} key 'rated_torque_nm' must be > 0 (the motor's rated "
+                      "torque at the motor shaft, N*m)")
+                continue
+            settings[name] = float(value)
+            continue
+        if not isinstance(value, str) or not value:
+            p.add(where, f"{origin} key {name!r} must be a non-empty string, got "
+                  f"{_type_name(value)} {value!r}")
+            continue
+        choices = _CHOICES.get(name)
+        if choices is not None and value not in choices:
+            p.add(where, f"{origin} key {name!r} = {value!r} is not in the vocabulary of "
+                  f"docs/logs.md: one of {', '.join(choices)}")
+            continue
+        if name == "delimiter" and len(value) != 1:
+            p.add(where, f"{origin} key 'delimiter' = {value!r} must be one character "
+                  "(e.g. \",\", \";\", \"\\t\")")
+            continue
+        settings[name] = value
+    if len(p.items) > before:
+        return None
+    is_file = "file" in settings
+    for name in sorted(settings):
+        if not is_file and name in _FILE_ONLY:
+            p.add((*key, name), f"{origin} key {name!r} applies to a file channel only: add "
+                  "file = \"...\" (the TDMS or CSV file) or remove it")
+        elif is_file and name in _BAG_ONLY:
+            p.add((*key, name), f"{origin} key {name!r} applies to a bag topic only; a file "
+                  "channel names its columns (column, position_column, ...) or TDMS channel")
+    if is_file:
+        tdms = str(settings["file"]).lower().endswith(".tdms")
+        needed = ("channel",) if kind == "load_cell" and tdms else (
+            ("column",) if kind == "load_cell" else ("position_column",))
+        if not tdms:
+            needed = (*needed, "time_column")
+        for name in needed:
+            if name not in settings:
+                p.add(key, f"{origin} key {name!r} is required for the file "
+                      f"{settings['file']!r}; add {name} = \"...\" (rigtwin inspect FILE lists "
+                      "what it holds)")
+        if tdms and "delimiter" in settings:
+            p.add((*key, "delimiter"), f"{origin} key 'delimiter' applies to CSV files, not "
+                  "TDMS; remove it")
+        if kind == "joint" and settings.get("clock") == "own":
+            p.add((*key, "clock"), f"{origin} key 'clock' = \"own\": an encoder's clock cannot "
+                  "be estimated from the signals; record the encoders on one clock and write "
+                  "clock = \"shared\" (or leave it out)")
+    if settings.get("unit") == "V" and "scale" not in settings:
+        p.add((*key, "unit"), f"{origin} key 'unit' = \"V\" needs scale (newtons per volt, "
+              "from the cell's calibration sheet)")
+    if settings.get("effort_unit") == "permille" and "rated_torque_nm" not in settings:
+        p.add((*key, "effort_unit"), f"{origin} key 'effort_unit' = \"permille\" needs "
+              "rated_torque_nm (the motor's rated torque at the motor shaft, N*m)")
+    if len(p.items) > before:
+        return None
+    return Channel(signal=signal, settings=settings, origin=origin)
+
+
+def _channels(p: _Problems, doc: Mapping[str, Any], topics: Topics) -> dict[str, Channel]:
+    out: dict[str, Channel] = {}
+    given = doc.get("topics", {})
+    for name in SIGNALS:
+        if isinstance(given, Mapping) and name in given:
+            out[name] = Channel(signal=name, settings={"topic": getattr(topics, name)},
+                                origin=f"[topics] {name}")
+    table = doc.get("channels", {})
+    if not isinstance(table, Mapping):
+        p.add(("channels",), "[channels] must hold the tables [channels.robot], "
+              "[channels.environment], [channels.load_cell]")
+        return out
+    _check_unknown(p, table, ("channels",), SIGNALS)
+    for name in SIGNALS:
+        if name not in table:
+            continue
+        if name in out:
+            p.add(("channels", name), f"[channels.{name}] and [topics] {name} both name the "
+                  f"{name} signal; keep one (move the topic into [channels.{name}] topic)")
+            continue
+        channel = _channel(p, table[name], ("channels", name), name, f"[channels.{name}]")
+        if channel is not None:
+            out[name] = channel
+    return out
+
+
+def _types(p: _Problems, doc: Mapping[str, Any], root: Path) -> tuple[Path, ...]:
+    table = doc.get("types", {})
+    if not isinstance(table, Mapping):
+        p.add(("types",), "[types] must be a table: definitions = [\"path/to/Type.msg\", ...]")
+        return ()
+    _check_unknown(p, table, ("types",), ("definitions",))
+    values = table.get("definitions", [])
+    if not isinstance(values, list) or not all(isinstance(v, str) and v for v in values):
+        p.add(("types", "definitions"), "[types] key 'definitions' must be an array of paths "
+              "to .msg files (relative to the manifest's folder)")
+        return ()
+    out = []
+    for value in values:
+        path = root / value
+        if not value.endswith(".msg") or "/msg/" not in f"/{Path(value).as_posix()}":
+            p.add(("types", "definitions"), f"[types] definitions: {value!r} must be a .msg "
+                  "file inside a <package>/msg/ folder (its path gives the type's name, e.g. "
+                  "msgs/maxon_epos_msgs/msg/MotorState.msg)")
+        elif not path.is_file():
+            p.add(("types", "definitions"), f"[types] definitions: {path} does not exist "
+                  "(paths are relative to the manifest's folder)")
+        else:
+            out.append(path)
+    return tuple(out)
+
+
 def _thresholds(p: _Problems, doc: Mapping[str, Any]) -> SegmentThresholds:
     table = doc.get("segmentation", {})
     if not isinstance(table, Mapping):
@@ -349,12 +598,28 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
             continue
         _check_unknown(p, table, key, _LOG_KEYS)
         ok = True
+        own: dict[str, Channel] = {}
+        # a bad [log.channels.*] refuses that log alone (at ingest), not the campaign
+        mine = p.child()
+        sub = table.get("channels", {})
+        if not isinstance(sub, Mapping):
+            mine.add((*key, "channels"), f"[[log]] #{i + 1} key 'channels' must hold tables "
+                     "[log.channels.robot], [log.channels.environment], "
+                     "[log.channels.load_cell]")
+        else:
+            _check_unknown(mine, sub, (*key, "channels"), SIGNALS)
+            for name in SIGNALS:
+                if name in sub:
+                    channel = _channel(mine, sub[name], (*key, "channels", name), name,
+                                       f"[[log]] #{i + 1} [log.channels.{name}]")
+                    if channel is not None:
+                        own[name] = channel
         for name in ("path", "profile", "eta"):
             if name not in table:
                 p.add(key, f"{_name((*key, name))} is required and missing")
                 ok = False
         for name, kind in _LOG_KEYS.items():
-            if name not in table:
+            if name not in table or kind is dict:
                 continue
             value = table[name]
             good = isinstance(value, str) if kind is str else _is_number(value)
@@ -402,7 +667,8 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
         if ok:
             entries.append(LogEntry(path=path, profile=profile, eta=eta, line=line,
                                     damping_nms_per_rad=None if damping is None
-                                    else float(damping)))
+                                    else float(damping), channels=own,
+                                    problems=mine.texts()))
     return tuple(entries)
 
 
@@ -430,9 +696,12 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
     name, description = _campaign(p, doc)
     rig = _rig(p, doc)
     topics = _topics(p, doc)
+    channels = _channels(p, doc, topics)
     thresholds = _thresholds(p, doc)
     root = path.resolve().parent
+    types = _types(p, doc, root)
     logs = _logs(p, doc, root, require_paths)
     p.raise_if_any()
     return Manifest(path=path, root=root, name=name, description=description, rig=rig,
-                    topics=topics, thresholds=thresholds, logs=logs)
+                    topics=topics, thresholds=thresholds, logs=logs, channels=channels,
+                    types=types)

@@ -35,7 +35,7 @@ def test_shipped_campaign_shape() -> None:
         (p, eta) for p in ("hyperbolic", "peak_constant", "medium_constant")
         for eta in (0.0, 0.5, 1.0, 1.5)}
     forms = {detect_reader(manifest.log_path(e)).form for e in manifest.logs}
-    assert forms == set(READERS)
+    assert forms == set(READERS) - {"files"}  # the channel-mapped campaign has that one
     truth = tomllib.loads((CAMPAIGN.parent / "TRUTH.toml").read_text())
     assert truth["plant"]["kr_nm_per_rad"] != manifest.rig.kr_nm_per_rad
     assert any(log.get("robot_qc0", 0) > 2**31 - 10**5 for log in truth["log"])
