@@ -107,8 +107,10 @@ def _nan_problems(data: SignalData, role: str, values: FloatArray, label: str,
 
 
 def _position(data: SignalData, values: FloatArray, unit: str, motor: MotorParams,
-              environment: bool) -> tuple[FloatArray, str]:
-    """θ(unit) [rad at the pinion] and how its zero was set."""
+              environment: bool, scale: float) -> tuple[FloatArray, str]:
+    """θ(unit) [rad at the pinion] and how its zero was set. ``environment_contact_qc`` counts
+    true counter steps, so on a scaled value (ros2_canopen's increments/1000) it is divided by
+    the scale: ``scale·θ(unit)`` is then zero where the counter reads it."""
     if unit == "rad":
         return values.astype(np.float64), "as recorded"
     if unit == "deg":
@@ -117,7 +119,7 @@ def _position(data: SignalData, values: FloatArray, unit: str, motor: MotorParam
     contact_qc = motor.environment_contact_qc
     if unit == "qc":
         integral = data.integer_counter or bool(np.all(values == np.round(values)))
-        if integral and values.min() >= INT32_MIN and values.max() <= INT32_MAX:
+        if integral and scale == 1.0 and values.min() >= INT32_MIN and values.max() <= INT32_MAX:
             qc = values.astype(np.int64)
             unwrapped = unwrap_int32(qc)
             if environment:
@@ -127,12 +129,12 @@ def _position(data: SignalData, values: FloatArray, unit: str, motor: MotorParam
                         f"environment_contact_qc = {contact_qc} (int32 counter unwrapped)")
             return (np.asarray(motor.qc_to_rad((unwrapped - unwrapped[0]).astype(np.float64)),
                                dtype=np.float64), "first sample (int32 counter unwrapped)")
-        zero = float(contact_qc) if environment else float(values[0])
+        zero = contact_qc / scale if environment else float(values[0])
         return (np.asarray(motor.qc_to_rad(values - zero), dtype=np.float64),
                 f"environment_contact_qc = {contact_qc}" if environment else "first sample")
     motor_rad = values if unit == "motor_rad" else np.radians(values)
     if environment:
-        zero = contact_qc * 2.0 * math.pi / counts_per_rev
+        zero = contact_qc * 2.0 * math.pi / counts_per_rev / scale
         how = f"environment_contact_qc = {contact_qc}"
     else:
         zero, how = float(motor_rad[0]), "first sample"
@@ -190,7 +192,7 @@ def convert_joint(data: SignalData, channel: Channel | None, motor: MotorParams,
               "effort": float(get("effort_scale", 1.0))}
     offset = float(get("position_offset_rad", 0.0))
     theta, zero = _position(data, data.values["position"], units["position"], motor,
-                            environment)
+                            environment, scales["position"])
     out["position"] = scales["position"] * theta + offset
     if recorded["velocity"]:
         out["velocity"] = scales["velocity"] * _velocity(data.values["velocity"],

@@ -136,7 +136,7 @@ def _read_tdms(path: Path, channel: Channel) -> tuple[SignalData | None, list[st
         return None, [f"{path}: time channel {time_name!r} has {len(t_ns)} samples, the data "
                       f"{n}; export them together"]
     mapping = {"source": str(path.name), "type": "TDMS", "group": group_name,
-               "fields": dict(roles), "timing": timing}
+               "fields": dict(roles), "timing": timing, "field": roles.get("force")}
     data = SignalData(signal=channel.signal, source=f"{path} [{group_name}]", t_ns=t_ns,
                       values=values, index=np.arange(n, dtype=np.int64), where="sample",
                       clock=_clock(channel), absolute=absolute, mapping=mapping)
@@ -204,7 +204,8 @@ def _read_csv(path: Path, channel: Channel) -> tuple[SignalData | None, list[str
     t_ns = np.round(table.column(wanted["time"]).to_numpy() * NS_PER_TIME_UNIT[unit]
                     ).astype(np.int64)
     mapping = {"source": str(path.name), "type": "CSV", "fields": dict(roles),
-               "timing": f"column {wanted['time']!r} [{unit}]", "delimiter": delimiter}
+               "timing": f"column {wanted['time']!r} [{unit}]", "delimiter": delimiter,
+               "field": roles.get("force")}
     return SignalData(signal=channel.signal, source=str(path), t_ns=t_ns, values=values,
                       index=lines, where="line", clock=_clock(channel), absolute=True,
                       integer_counter=integer, mapping=mapping), []
