@@ -45,6 +45,7 @@ bench: setup
 
 data: setup
 	$(BIN)/python data/make_campaign.py --out data/campaign
+	$(BIN)/python data/make_ros2_control_campaign.py --out data/ros2_control_campaign
 
 clean:
 	rm -rf $(VENV) out build .pytest_cache .mypy_cache .ruff_cache

@@ -25,6 +25,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("identify", "rigtwin.pipeline.fit.identify",
      "fit kr, cir, cie (and more) of the twin to hardware logs"),
     ("ingest", "rigtwin.pipeline.ingest", "read a campaign's rig logs into a Parquet dataset"),
+    ("inspect", "rigtwin.pipeline.ingest.inspect_cli",
+     "what a bag, TDMS or CSV holds, and a proposed [channels] block"),
     ("plan", "rigtwin.pipeline.report.plan",
      "derive the next constant-damping runs (Table I) from a dataset"),
     ("replay", "rigtwin.pipeline.fit.replay",

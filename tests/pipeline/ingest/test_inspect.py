@@ -1,0 +1,85 @@
+"""``rigtwin inspect``: what a log holds, and a proposed [channels] block that ingests the
+shipped ros2_control campaign unchanged."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from rigtwin.pipeline.cli import main
+from rigtwin.pipeline.ingest import READERS, detect_reader, ingest
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.manifest import load_manifest
+
+DATA = Path(__file__).resolve().parents[3] / "data"
+CAMPAIGN = DATA / "ros2_control_campaign" / "campaign.toml"
+
+
+def test_inspect_toml_ingests_the_ros2_control_example(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    bag = CAMPAIGN.parent / "logs" / "h_eta1"
+    assert main(["inspect", str(bag)]) == 0
+    report = capsys.readouterr().out
+    assert "topic /joint_states  [sensor_msgs/msg/JointState]" in report
+    assert re.search(r"joints: .*robot_pinion_joint", report)
+    assert main(["inspect", str(bag), "--toml"]) == 0
+    proposed = capsys.readouterr().out
+    tables = tomllib.loads(proposed)["channels"]
+    assert tables["robot"]["joint"] == "robot_pinion_joint"
+    assert tables["environment"]["joint"] == "plate_pinion_joint"
+    assert tables["load_cell"]["field"] == "wrench.force.z"
+    assert tables["load_cell"]["scale"] == -1.0
+    assert tables["load_cell"]["tare"] == "auto"
+    assert "# guessed" in proposed
+    shutil.copytree(bag, tmp_path / "logs" / "h_eta1")
+    (tmp_path / "campaign.toml").write_text(
+        '[campaign]\nname = "pasted"\n\n' + proposed
+        + '\n[[log]]\npath = "logs/h_eta1"\nprofile = "hyperbolic"\neta = 1.0\n')
+    (result,) = ingest(load_manifest(tmp_path / "campaign.toml"), tmp_path / "ds",
+                       progress=False)
+    assert result.status == "written", result.problems
+    assert result.complete == 4
+    # the same table as the shipped manifest's mapping
+    (shipped,) = ingest(load_manifest(CAMPAIGN), tmp_path / "ds2", progress=False)[:1]
+    ours = next(iter(read_logs(tmp_path / "ds"))).table
+    theirs = next(r for r in read_logs(tmp_path / "ds2") if r.meta.log == "logs/h_eta1").table
+    assert ours.equals(theirs)
+
+
+def test_inspect_tdms_and_csv(capsys: pytest.CaptureFixture[str]) -> None:
+    folder = CAMPAIGN.parent / "logs" / "cp_eta1"
+    assert main(["inspect", str(folder / "daq.tdms"), "--toml"]) == 0
+    tables = tomllib.loads(capsys.readouterr().out)["channels"]
+    assert tables["load_cell"] == {"file": "daq.tdms", "group": "Load cell", "channel": "Force",
+                                   "unit": "V", "scale": 1.0}
+    assert main(["inspect", str(folder / "epos_robot.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "delimiter ';'" in out and "column 'Position [qc]'" in out
+
+
+def test_inspect_bad_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", str(tmp_path / "nope.mcap")]) == 2
+    assert "nope.mcap: no such file or folder" in capsys.readouterr().err
+
+
+def test_shipped_ros2_control_campaign(tmp_path: Path) -> None:
+    """Small, made by code, and every log lands with the mapping the manifest states."""
+    size = sum(p.stat().st_size for p in CAMPAIGN.parent.rglob("*") if p.is_file())
+    assert size < 8e6
+    manifest = load_manifest(CAMPAIGN)
+    forms = {detect_reader(manifest.log_path(e), manifest.channels_for(e)).form
+             for e in manifest.logs}
+    assert forms == {"rosbag2", "files"}
+    assert "files" in READERS
+    split = manifest.log_path(manifest.logs[1])
+    assert len(list(split.glob("*.mcap"))) == 2
+    results = ingest(manifest, tmp_path / "ds", progress=False)
+    assert [r.status for r in results] == ["written"] * 3, [r.problems for r in results]
+    assert all(r.complete == 4 for r in results)
+    daq = next(r for r in results if r.entry.path == "logs/cp_eta1")
+    assert daq.clock_offset_s is not None
+    assert daq.channels["load_cell"]["unit"] == "V"
