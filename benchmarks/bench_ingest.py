@@ -103,7 +103,9 @@ def ingest_tdms_vs_nptdms(quick: bool) -> dict[str, Any]:
             t0 = time.perf_counter()
             got, problems, _ = read_file_signal(root, channel, "bench")
             ours.append(time.perf_counter() - t0)
-            assert got is not None and not problems and len(got.t_ns) == n
+            assert got is not None
+            assert not problems
+            assert len(got.t_ns) == n
     value = n / statistics.median(ours)
     baseline = n / statistics.median(theirs)
     return {"value": round(value), "unit": "samples/s", "baseline": round(baseline),

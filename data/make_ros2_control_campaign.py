@@ -141,7 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         if name == "cp_eta1":
             folder = out / "logs" / name
             folder.mkdir()
-            assert rec.robot is not None and rec.environment is not None
+            assert rec.robot is not None
+            assert rec.environment is not None
             assert rec.load_cell is not None
             qc0 = 2**31 - 2500  # the robot's counter wraps during the recording
             write_epos_csv(folder / "epos_robot.csv", rec.robot, NOMINAL.robot_motor, qc0=qc0)

@@ -369,7 +369,8 @@ def ros2_control_topics(ts: Typestore, rec: Recording, *, ros1: bool = False,
     times, the order changing from message to message, NaN effort where a joint has no effort
     interface) and ``force_torque_sensor_broadcaster``'s wrench (the cell on ``axis``, NaN on
     the other axes, tension positive if so wired, plus a tare offset)."""
-    assert rec.robot is not None and rec.environment is not None and rec.load_cell is not None
+    if rec.robot is None or rec.environment is None or rec.load_cell is None:
+        raise ValueError("ros2_control_topics needs all three streams")
     joints = joints or {"robot": "robot_pinion_joint", "environment": "plate_pinion_joint"}
     rng = np.random.default_rng(order_seed)
     r, e = rec.robot, rec.environment

@@ -200,11 +200,11 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
             stream) or DEFAULT_TOPICS[stream]
         conns = by_topic.get(topic)
         if not conns:
-            found = ", ".join(f"{t} ({c[0].msgtype})" for t, c in sorted(by_topic.items()))
+            listed = ", ".join(f"{t} ({c[0].msgtype})" for t, c in sorted(by_topic.items()))
             key = f"[channels.{stream}] topic" if channel is not None and "topic" in \
                 channel.settings and not channel.origin.startswith("[topics]") else \
                 f"[topics] {stream}"
-            problems.append(f"topic {topic!r} ({stream}) missing; the bag has: {found or 'none'}"
+            problems.append(f"topic {topic!r} ({stream}) missing; the bag has: {listed or 'none'}"
                             f"; remap it in the manifest's {key} = \"...\"")
             continue
         msgtype = conns[0].msgtype
@@ -281,13 +281,13 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
             "origin": channel.origin if channel is not None else "default (docs/logs.md Form 1)"}
         if stream == "load_cell":
             mapping["field"] = paths["force"]
-            found = _axis_problem(topic, paths["force"], decoded.values, keep)
-            if found:
-                problems.append(found)
+            axis = _axis_problem(topic, paths["force"], decoded.values, keep)
+            if axis:
+                problems.append(axis)
                 continue
         else:
             mapping["joint"] = joint
-            mapping["fields"] = {r: p for r, p in paths.items()}
+            mapping["fields"] = dict(paths)
             labels[stream] = f"field (joint {joint!r}) " if joint else "field "
         out[stream] = SignalData(
             signal=stream, source=topic, t_ns=t_ns[keep], values=values, index=index,

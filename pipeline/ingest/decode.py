@@ -38,7 +38,6 @@ __all__ = [
     "DecodedFields",
     "DecodedJoints",
     "DecodedWrenches",
-    "FieldRequest",
     "Layout",
     "decode_fields",
     "decode_joint_states",
@@ -269,7 +268,7 @@ def _element(names: Sequence[str] | None, count: int, joint: str | None) -> int 
 
 
 def _resolve(layout: Layout, path: str, joint: str | None,
-             names_field: str) -> tuple[int, str] | None | bool:
+             names_field: str) -> tuple[int, str] | bool | None:
     """``(offset, dtype)`` of ``path`` in ``layout``; ``None``: absent in this message (an empty
     sequence, a joint without that interface); ``False``: the joint is not in the message."""
     if path in layout.numbers:
@@ -350,7 +349,7 @@ def decode_fields(raws: Sequence[bytes], *, msgtype: str, fielddefs: Mapping[str
             if where is False:
                 missing[idx] = True
                 continue
-            if where is None:
+            if where is None or where is True:
                 got = math.nan
             else:
                 offset, dtype = where

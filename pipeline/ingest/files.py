@@ -54,7 +54,7 @@ def tdms_start_ns(value: Any) -> int | None:
     stamp = np.datetime64(value, "ns")
     if stamp <= _LABVIEW_EPOCH:
         return None
-    return int((stamp - _UNIX_EPOCH).astype(np.int64))
+    return int(np.asarray(stamp - _UNIX_EPOCH).astype(np.int64))
 
 
 def read_file_signal(folder: Path, channel: Channel, where: str) -> tuple[SignalData | None,

@@ -127,7 +127,8 @@ def _inspect_bag(path: Path, definitions: tuple[Path, ...]) -> Inspection:
                 report.lines.append(f"  {key} ({kind}) first: {_first(first, key)}")
             roles = [r for r in ("position", "velocity", "effort") if r in numeric]
             if "position" in roles:
-                for joint in names or [None]:
+                choices: list[str | None] = [*names] if names else [None]
+                for joint in choices:
                     got = decode_fields(raws, msgtype=conn.msgtype, fielddefs=fielddefs,
                                         ros1=ros1, paths=roles, deserialize=deserialize,
                                         joint=joint)
@@ -266,5 +267,6 @@ def _inspect_csv(path: Path) -> Inspection:
     first = lines[1].split(delimiter) if len(lines) > 1 else []
     report.lines.append(f"CSV {path.name}: delimiter {delimiter!r}, {len(lines) - 1} rows")
     for k, name in enumerate(header):
-        report.lines.append(f"  column {name!r} first: {first[k].strip() if k < len(first) else '-'}")
+        value = first[k].strip() if k < len(first) else "-"
+        report.lines.append(f"  column {name!r} first: {value}")
     return report

@@ -437,11 +437,10 @@ def _channel(p: _Problems, table: Any, key: tuple[str | int, ...], signal: str,
                 p.add(where, f"{origin} key {name!r} must be a finite number, got "
                       f"{_type_name(value)} {value!r}")
                 continue
-            if name.endswith("_scale") or name == "scale":
-                if value == 0:
-                    p.add(where, f"{origin} key {name!r} = 0 would erase the signal; use 1.0 "
-                          "(or -1.0 to flip its sign)")
-                    continue
+            if (name.endswith("_scale") or name == "scale") and value == 0:
+                p.add(where, f"{origin} key {name!r} = 0 would erase the signal; use 1.0 "
+                      "(or -1.0 to flip its sign)")
+                continue
             if name == "rated_torque_nm" and value <= 0:
                 p.add(where, f"{origin} key 'rated_torque_nm' must be > 0 (the motor's rated "
                       "torque at the motor shaft, N*m)")
@@ -474,7 +473,7 @@ def _channel(p: _Problems, table: Any, key: tuple[str | int, ...], signal: str,
                   "channel names its columns (column, position_column, ...) or TDMS channel")
     if is_file:
         tdms = str(settings["file"]).lower().endswith(".tdms")
-        needed = ("channel",) if kind == "load_cell" and tdms else (
+        needed: tuple[str, ...] = ("channel",) if kind == "load_cell" and tdms else (
             ("column",) if kind == "load_cell" else ("position_column",))
         if not tdms:
             needed = (*needed, "time_column")

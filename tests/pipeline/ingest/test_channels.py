@@ -121,7 +121,9 @@ def write_examples(logs: Path, rec: Recording) -> dict[str, str]:
     # volts without a start time (its own clock)
     folder = logs / "daq"
     folder.mkdir()
-    assert rec.robot is not None and rec.environment is not None and rec.load_cell is not None
+    assert rec.robot is not None
+    assert rec.environment is not None
+    assert rec.load_cell is not None
     write_epos_csv(folder / "motor_robot.csv", rec.robot, RIG.robot_motor, qc0=-(2**31) + 500)
     write_epos_csv(folder / "motor_environment.csv", rec.environment, RIG.environment_motor,
                    qc0=RIG.environment_motor.environment_contact_qc)
@@ -169,7 +171,8 @@ def test_every_form4_example_gives_the_metrics_of_form1(
     assert MOTOR_STATE in str(results[-3].channels["robot"]["type"])
     metrics = _metrics(tmp_path / "ds")
     reference = metrics.pop("logs/form1")
-    assert len(reference) == 3 and reference["complete"].all()
+    assert len(reference) == 3
+    assert reference["complete"].all()
     for log, got in metrics.items():
         assert len(got) == len(reference), log
         for column, tolerance in (("peak_force_n", 0.02), ("peak_displacement_rad", 0.03),
@@ -191,7 +194,8 @@ def test_every_form4_example_gives_the_metrics_of_form1(
         "split_0.mcap", "split_1.mcap", "split_2.mcap"]
     assert "metadata_yaml" in records["logs/split_nometa"].quality["notes"]
     daq = records["logs/daq"].quality["channels"]["load_cell"]
-    assert daq["clock"] == "own" and "1904 epoch" in daq["timing"]
+    assert daq["clock"] == "own"
+    assert "1904 epoch" in daq["timing"]
     assert records["logs/joints.mcap"].clock_offset_s == pytest.approx(996.5, abs=2e-3)
     assert records["logs/ros2c"].quality["notes"]["bulk_decoded"] == {
         "/joint_states": len(recording.robot.t_s),  # type: ignore[union-attr]

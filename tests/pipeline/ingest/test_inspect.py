@@ -44,7 +44,7 @@ def test_inspect_toml_ingests_the_ros2_control_example(tmp_path: Path,
     assert result.status == "written", result.problems
     assert result.complete == 4
     # the same table as the shipped manifest's mapping
-    (shipped,) = ingest(load_manifest(CAMPAIGN), tmp_path / "ds2", progress=False)[:1]
+    ingest(load_manifest(CAMPAIGN), tmp_path / "ds2", progress=False)
     ours = next(iter(read_logs(tmp_path / "ds"))).table
     theirs = next(r for r in read_logs(tmp_path / "ds2") if r.meta.log == "logs/h_eta1").table
     assert ours.equals(theirs)
@@ -58,7 +58,8 @@ def test_inspect_tdms_and_csv(capsys: pytest.CaptureFixture[str]) -> None:
                                    "unit": "V", "scale": 1.0}
     assert main(["inspect", str(folder / "epos_robot.csv")]) == 0
     out = capsys.readouterr().out
-    assert "delimiter ';'" in out and "column 'Position [qc]'" in out
+    assert "delimiter ';'" in out
+    assert "column 'Position [qc]'" in out
 
 
 def test_inspect_bad_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
