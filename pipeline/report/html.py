@@ -206,6 +206,7 @@ def _provenance(content: PageContent) -> str:
                  + _table(["source", "campaign", "log", "profile", "η", "input file", "SHA-256",
                            "quality / clock"], rows, cls="small") + "</details>")
 
+    parts.append(_channel_mappings(content))
     parts.append(_parameters(content))
     parts.append(_runs(content))
     thresholds = sorted({json.dumps(log["thresholds"], sort_keys=True)
@@ -214,6 +215,29 @@ def _provenance(content: PageContent) -> str:
                  + esc("; ".join(t if t != "{}" else "docs/metrics.md defaults (F_on = 1 N, "
                                  "F_off = 0.5 N, W = 0.5 s)" for t in thresholds)) + "</p>")
     return "\n".join(parts)
+
+
+def _channel_mappings(content: PageContent) -> str:
+    """Per hardware log, the channel mapping ingest applied (docs/channels.md)."""
+    rows = []
+    for d in content.datasets:
+        for log in d.logs:
+            for signal, m in dict(log["quality"].get("channels") or {}).items():
+                what = m.get("field") or m.get("joint") or ""
+                scale = m.get("scale", m.get("scales", {}).get("position", ""))
+                unit = m.get("unit", m.get("units", {}).get("position", ""))
+                tare = m.get("tare_subtracted_n")
+                offset = m.get("clock_offset_s")
+                rows.append([esc(log["log"]), esc(signal), f"<code>{esc(m.get('source', ''))}"
+                             "</code>", esc(what), esc(unit), esc(scale),
+                             "" if tare is None else _num(tare, 4),
+                             esc(m.get("clock", "")) + ("" if offset is None
+                                                        else f" {_num(offset, 6)} s")])
+    if not rows:
+        return ""
+    return ("<h3>Channel mapping</h3>" + _table(
+        ["log", "signal", "topic / file", "joint / field", "unit", "scale", "tare [N]",
+         "clock"], rows, cls="small"))
 
 
 def _flat(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, str]:

@@ -197,9 +197,18 @@ def test_every_form4_example_gives_the_metrics_of_form1(
     assert daq["clock"] == "own"
     assert "1904 epoch" in daq["timing"]
     assert records["logs/joints.mcap"].clock_offset_s == pytest.approx(996.5, abs=2e-3)
-    assert records["logs/ros2c"].quality["notes"]["bulk_decoded"] == {
-        "/joint_states": len(recording.robot.t_s),  # type: ignore[union-attr]
-        "/force_torque_sensor_broadcaster/wrench": len(recording.load_cell.t_s)}  # type: ignore[union-attr]
+    # no per-message path: every message of every topic of every bag decoded in bulk
+    n = len(reference_signals(recording))
+    for log, meta in records.items():
+        decoded = meta.quality["notes"].get("bulk_decoded", {})
+        assert all(count == n for count in decoded.values()), (log, decoded)
+        if log not in ("logs/daq", "logs/form1"):
+            assert decoded, log
+
+
+def reference_signals(rec: Recording) -> np.ndarray:
+    assert rec.robot is not None
+    return rec.robot.t_s
 
 
 def test_campaign_channels_and_topics_short_form(tmp_path: Path, recording: Recording) -> None:

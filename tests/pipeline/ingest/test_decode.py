@@ -9,11 +9,19 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from rigtwin.pipeline.emulation.logwriters import Recording, write_ros1, write_rosbag2
+from rigtwin.pipeline.emulation.logwriters import (
+    Recording,
+    driver_typestore,
+    motor_joint_topics,
+    ros2_control_topics,
+    write_ros1,
+    write_rosbag2,
+)
 from rigtwin.pipeline.ingest import ingest
-from rigtwin.pipeline.ingest.decode import decode_joint_states, decode_wrenches
+from rigtwin.pipeline.ingest.decode import decode_fields, decode_joint_states, decode_wrenches
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.twin.params import RigParams
 
 
 @pytest.mark.parametrize("ros1", [False, True])
@@ -73,3 +81,38 @@ def test_ingest_bulk_equals_rosbags(tmp_path: Path, campaign: Callable[..., Path
     assert a.keys() == b.keys() == {"logs/sq", "logs/x.bag"}
     for log in a:
         assert a[log].equals(b[log])
+
+
+@pytest.mark.parametrize("ros1", [False, True])
+def test_any_message_type_decodes_in_bulk_as_rosbags_does(ros1: bool,
+                                                          recording: Recording) -> None:
+    """Custom messages (MotorState), a /joint_states whose joints change order and NaN-padded
+    wrenches: every layout in bulk, value for value what rosbags' deserializer gives."""
+    ts = driver_typestore(ros1)
+    serialize = ts.serialize_ros1 if ros1 else ts.serialize_cdr
+    deserialize = ts.deserialize_ros1 if ros1 else ts.deserialize_cdr
+    topics = [*ros2_control_topics(ts, recording, ros1=ros1),
+              *motor_joint_topics(ts, recording, RigParams(), style="motor_state", ros1=ros1)]
+    cases = [(topics[0], ("position", "velocity", "effort"), "plate_pinion_joint"),
+             (topics[1], ("wrench.force.z", "wrench.force.x"), None),
+             (topics[2], ("position", "velocity", "current"), None)]
+    for tm, paths, joint in cases:
+        raws = [bytes(serialize(m, tm.msgtype)) for m in tm.messages[:1500]]
+
+        def des(raw: bytes, msgtype: str = tm.msgtype) -> object:
+            return deserialize(raw, msgtype)
+
+        kwargs = {"msgtype": tm.msgtype, "fielddefs": ts.fielddefs, "ros1": ros1,
+                  "paths": paths, "deserialize": des, "joint": joint}
+        bulk = decode_fields(raws, **kwargs)  # type: ignore[arg-type]
+        plain = decode_fields(raws, bulk=False, **kwargs)  # type: ignore[arg-type]
+        assert bulk.bulk == len(raws), tm.topic
+        assert plain.bulk == 0
+        for path in paths:
+            np.testing.assert_array_equal(bulk.values[path], plain.values[path])
+        assert bulk.stamp_ns is not None
+        assert plain.stamp_ns is not None
+        np.testing.assert_array_equal(bulk.stamp_ns, plain.stamp_ns)
+        if joint is not None:  # the joints came in three orders: three layouts, all in bulk
+            assert len(bulk.names) == 3
+            assert bulk.names == plain.names

@@ -84,3 +84,17 @@ def test_shipped_ros2_control_campaign(tmp_path: Path) -> None:
     daq = next(r for r in results if r.entry.path == "logs/cp_eta1")
     assert daq.clock_offset_s is not None
     assert daq.channels["load_cell"]["unit"] == "V"
+
+
+@pytest.mark.slow
+def test_report_shows_the_channel_mapping(tmp_path: Path) -> None:
+    """The HTML report's data section lists the mapping ingest applied to each log."""
+    manifest = load_manifest(CAMPAIGN)
+    ingest(manifest, tmp_path / "ds", progress=False)
+    assert main(["report", str(tmp_path / "ds"), "--out", str(tmp_path / "report"),
+                 "--bootstrap", "0", "--no-figures", "--quiet"]) == 0
+    page = (tmp_path / "report" / "index.html").read_text(encoding="utf-8")
+    assert "<h3>Channel mapping</h3>" in page
+    assert "<code>/force_torque_sensor_broadcaster/wrench</code>" in page
+    assert "wrench.force.z" in page
+    assert "<code>daq.tdms</code>" in page
