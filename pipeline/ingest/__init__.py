@@ -1,16 +1,19 @@
 """``rigtwin ingest MANIFEST --dataset DIR``: every rig log of a campaign into the dataset.
 
 Each log is read by the reader of its form (:data:`READERS`, a registry of name → reader behind
-the :class:`~rigtwin.pipeline.ingest.base.LogReader` protocol), checked, aligned, resampled and
-split into collisions (``process.py``), and written as one canonical trial table with
-``source = "hardware"`` by :func:`rigtwin.pipeline.storage.dataset.write_log` (atomic, keyed by
-content).
+the :class:`~rigtwin.pipeline.ingest.base.LogReader` protocol) through the channel of each
+signal (the manifest's ``[channels]``, the log's own ``[log.channels.*]``, ``[topics]``;
+docs/logs.md Form 4 and docs/channels.md: the mapping applied is reported per log), checked,
+aligned, resampled and split into collisions (``process.py``), and written as one canonical
+trial table with ``source = "hardware"`` by :func:`rigtwin.pipeline.storage.dataset.write_log`
+(atomic, keyed by content).
 
 Every log is validated on its own and every failure of every log is reported, together, at the
 end; good logs land whatever happens to the others, a refused log leaves nothing behind, and the
 exit status is 1 when any log was refused. The key of a log is a hash of its input files, its
-manifest entry, the rig parameters, topics, thresholds and the ingest's own format version, so a
-re-run over the same inputs adds nothing (and skips the work). Inputs are only ever read.
+manifest entry, the rig parameters, topics, channels, thresholds and the ingest's own format
+version, so a re-run over the same inputs adds nothing (and skips the work). Inputs are only
+ever read.
 """
 
 from __future__ import annotations

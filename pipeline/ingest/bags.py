@@ -1,4 +1,10 @@
-"""Readers of the bag forms of docs/logs.md: rosbag2 folders (sqlite3, MCAP), bare ``.mcap``, ROS 1.
+"""Readers of the bag forms of docs/logs.md: rosbag2 folders (sqlite3, MCAP; split over several
+storage files, with or without ``metadata.yaml``), bare ``.mcap``, ROS 1.
+
+Each signal is found through its channel (docs/logs.md Form 4, docs/channels.md): a topic of any
+message type whose definition is known (the bag's, else the default typestore plus ``[types]``
+definitions), the joint by name, a dotted field path, read in bulk by ``decode.py``; or a file
+beside the bag (``files.py``). Units, scales, zeros and the tare are applied by ``channels.py``.
 
 Bags are opened with rosbags' ``AnyReader`` (storage plugins, indices, compression) and the
 typestore of the bag's own message definitions (``Stores.ROS2_HUMBLE`` / ``ROS1_NOETIC`` where a
@@ -27,7 +33,6 @@ import numpy.typing as npt
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
-from ruamel.yaml import YAML
 
 from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
@@ -52,12 +57,9 @@ _STORAGE_SUFFIXES = (".db3", ".mcap", ".zstd")
 
 
 def _storage_files(folder: Path) -> list[Path]:
-    try:
-        meta = YAML(typ="safe").load((folder / "metadata.yaml").read_text())
-        info = meta["rosbag2_bagfile_information"]
-        return [folder / Path(p).name for p in info["relative_file_paths"]]
-    except Exception:  # no or a broken metadata.yaml (the reader reports a broken one)
-        return sorted(p for p in folder.iterdir() if p.suffix in _STORAGE_SUFFIXES)
+    """The storage files of a rosbag2 folder, by name (rosbags reads ``metadata.yaml`` itself;
+    the messages are put in time order after reading, so the order here does not matter)."""
+    return sorted(p for p in folder.iterdir() if p.suffix in _STORAGE_SUFFIXES)
 
 
 @contextmanager

@@ -1,8 +1,9 @@
 """What every log reader returns, the reader Protocol, and the registry of log forms.
 
-A reader turns one log (docs/logs.md Form 1, 2 or 3) into a :class:`RawLog`: three streams in SI
-units at the pinion, each on its own sample times, nothing resampled or dropped. Everything after
-that (checks, clock offset, resampling, collisions) is common to all forms (``process.py``).
+A reader turns one log (docs/logs.md Form 1, 2 or 3, or any of them mapped by Form 4's channels)
+into a :class:`RawLog`: three streams in SI units at the pinion, each on its own sample times,
+nothing resampled or dropped. Everything after that (checks, clock offset, resampling,
+collisions) is common to all forms (``process.py``).
 """
 
 from __future__ import annotations

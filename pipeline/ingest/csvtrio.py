@@ -30,7 +30,7 @@ from rigtwin.pipeline.ingest.base import (
 from rigtwin.pipeline.ingest.convert import INT32_MAX, INT32_MIN, unwrap_int32, wrap_difference
 from rigtwin.twin.params import MotorParams
 
-__all__ = ["CsvTrioReader"]
+__all__ = ["CsvTrioReader", "locate_bad_row", "without_comments"]
 
 FILES = ("robot.csv", "environment.csv", "load_cell.csv")
 _JOINT_COLUMNS = {"time_s": pa.float64(), "position_qc": pa.int64(),
@@ -40,7 +40,7 @@ _UNITS = {"time_s": "seconds", "position_qc": "quadrature counts", "velocity_rpm
           "current_ma": "mA", "force_n": "newtons"}
 
 
-def _clean(path: Path) -> tuple[bytes, list[int]]:
+def without_comments(path: Path) -> tuple[bytes, list[int]]:
     """The file without ``#`` comment lines, and the 1-based file line of each kept line."""
     data = path.read_bytes()
     lines = data.splitlines(keepends=True)
@@ -49,9 +49,10 @@ def _clean(path: Path) -> tuple[bytes, list[int]]:
     return b"".join(line for _, line in kept), [n for n, _ in kept]
 
 
-def _locate(data: bytes, numbers: list[int], columns: dict[str, Any], name: str) -> str:
+def locate_bad_row(data: bytes, numbers: list[int], columns: dict[str, Any], name: str,
+                   delimiter: str = ",") -> str:
     """Find the first row that pyarrow refused, for a message naming its line."""
-    reader = csv.reader(io.StringIO(data.decode("utf-8", "replace")))
+    reader = csv.reader(io.StringIO(data.decode("utf-8", "replace")), delimiter=delimiter)
     header = [h.strip() for h in next(reader)]
     wanted = {c: header.index(c) for c in columns}
     for k, row in enumerate(reader, start=1):
@@ -81,7 +82,7 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tup
     if not path.is_file():
         problems.append(f"{name}: file missing; a CSV trio needs {', '.join(FILES)}")
         return None
-    data, numbers = _clean(path)
+    data, numbers = without_comments(path)
     if not numbers:
         problems.append(f"{name}: empty file (no header row); re-export it from the logger")
         return None
@@ -111,7 +112,7 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tup
                                                  include_columns=list(columns),
                                                  null_values=[""], strings_can_be_null=False))
     except (pa.ArrowInvalid, pa.ArrowException):
-        problems.append(_locate(data, numbers, columns, name))
+        problems.append(locate_bad_row(data, numbers, columns, name))
         return None
     if table.num_rows == 0:
         problems.append(f"{name}: no data rows; re-export it from the logger")

@@ -30,6 +30,7 @@ from nptdms import TdmsFile
 
 from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
+from rigtwin.pipeline.ingest.csvtrio import locate_bad_row, without_comments
 from rigtwin.pipeline.storage.manifest import Channel
 
 __all__ = ["NS_PER_TIME_UNIT", "FilesReader", "file_roles", "read_file_signal", "tdms_start_ns"]
@@ -156,17 +157,10 @@ def _clock(channel: Channel) -> str:
     return str(channel.get("clock", default))
 
 
-def _clean(path: Path) -> tuple[bytes, list[int]]:
-    data = path.read_bytes()
-    kept = [(i + 1, line) for i, line in enumerate(data.splitlines(keepends=True))
-            if not line.lstrip().startswith(b"#") and line.strip()]
-    return b"".join(line for _, line in kept), [n for n, _ in kept]
-
-
 def _read_csv(path: Path, channel: Channel) -> tuple[SignalData | None, list[str]]:
     origin = channel.origin
     delimiter = str(channel.get("delimiter", ","))
-    data, numbers = _clean(path)
+    data, numbers = without_comments(path)
     if not numbers:
         return None, [f"{path}: empty file (no header row); re-export it from the logger"]
     first_line = data.split(b"\n", 1)[0].decode("utf-8", "replace").rstrip("\r")
@@ -188,7 +182,7 @@ def _read_csv(path: Path, channel: Channel) -> tuple[SignalData | None, list[str
             convert_options=pacsv.ConvertOptions(column_types=types,
                                                  include_columns=list(types)))
     except (pa.ArrowInvalid, pa.ArrowException):
-        return None, [_locate(path, data, numbers, header, list(types), delimiter)]
+        return None, [locate_bad_row(data, numbers, dict(types), str(path), delimiter)]
     if table.num_rows == 0:
         return None, [f"{path}: no data rows; re-export it from the logger"]
     lines = np.asarray(numbers[1:], dtype=np.int64)
@@ -209,25 +203,6 @@ def _read_csv(path: Path, channel: Channel) -> tuple[SignalData | None, list[str
     return SignalData(signal=channel.signal, source=str(path), t_ns=t_ns, values=values,
                       index=lines, where="line", clock=_clock(channel), absolute=True,
                       integer_counter=integer, mapping=mapping), []
-
-
-def _locate(path: Path, data: bytes, numbers: list[int], header: list[str],
-            columns: list[str], delimiter: str) -> str:
-    reader = csv.reader(io.StringIO(data.decode("utf-8", "replace")), delimiter=delimiter)
-    next(reader)
-    wanted = {c: header.index(c) for c in columns}
-    for k, row in enumerate(reader, start=1):
-        line = numbers[k] if k < len(numbers) else numbers[-1] + 1
-        if len(row) != len(header):
-            return (f"{path}: line {line} has {len(row)} fields, the header {len(header)}; the "
-                    "file is truncated or damaged there: re-export it")
-        for column, j in wanted.items():
-            try:
-                float(row[j])
-            except ValueError:
-                return (f"{path}: line {line}, column {column!r}: {row[j]!r} is not a number; "
-                        "fix or remove that row")
-    return f"{path}: unreadable CSV; re-export it"
 
 
 _TRIO_PRESETS: Mapping[str, Mapping[str, Any]] = {

@@ -17,6 +17,7 @@ from rigtwin.pipeline.emulation.logwriters import (
     driver_typestore,
     ros2_control_topics,
     write_bag,
+    write_daq_csv,
     write_ros1,
     write_tdms_force,
 )
@@ -187,3 +188,26 @@ def test_tare_without_quiet_samples(tmp_path: Path, capsys: pytest.CaptureFixtur
     code, err = _run(tmp_path, capsys, recording, _channels(load_extra='tare = "auto"'))
     assert code == 1
     assert "tare = \"auto\" finds no quiet samples before the first collision" in err
+
+
+def test_csv_file_channel_names_the_bad_row_and_the_columns(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], recording: Recording) -> None:
+    assert recording.load_cell is not None
+    (tmp_path / "logs").mkdir(exist_ok=True)
+    write_ros1(tmp_path / "logs" / "joints.bag", replace(recording, load_cell=None))
+    write_daq_csv(tmp_path / "logs" / "daq.csv", recording.load_cell)
+    lines = (tmp_path / "logs" / "daq.csv").read_text().splitlines()
+    lines[40] = lines[40].split(";")[0] + ";oops"
+    (tmp_path / "logs" / "daq.csv").write_text("\n".join(lines) + "\n")
+    channel = ('[log.channels.load_cell]\nfile = "daq.csv"\ntime_column = "t_ms"\n'
+               'time_unit = "ms"\ndelimiter = ";"\ncolumn = "{column}"\n')
+    code, err = _run(tmp_path, capsys, recording, channel.format(column="force"),
+                     bad_path="logs/joints.bag")
+    assert code == 1
+    assert "daq.csv: line 41, column 'force': 'oops' is not a number; fix or remove that row" \
+        in err
+    code, err = _run(tmp_path, capsys, recording, channel.format(column="Force [N]"),
+                     bad_path="logs/joints.bag")
+    assert code == 1
+    assert "column = 'Force [N]' is not a column of the file (delimiter ';'); its columns: " \
+           "'t_ms', 'force'; fix column" in err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -155,3 +156,107 @@ def test_syntax_error_and_missing_file(tmp_path: Path) -> None:
         load_manifest(tmp_path / "nope.toml")
     with pytest.raises(ManifestError, match=r"no \[\[log\]\] entries"):
         load_manifest(_write(tmp_path, GOOD.split("[[log]]")[0]))
+
+
+CHANNELS = """\
+[campaign]
+name = "channels"
+
+[channels.robot]
+topic = "/joint_states"
+joint = "robot_pinion_joint"
+position_unit = "qc"
+position_scale = 1000.0
+
+[channels.load_cell]
+topic = "/ft/wrench"
+field = "wrench.force.z"
+scale = -1.0
+tare = "auto"
+
+[types]
+definitions = ["msgs/maxon_epos_msgs/msg/MotorState.msg"]
+
+[[log]]
+path = "logs/a"
+profile = "hyperbolic"
+eta = 0.5
+
+[[log]]
+path = "logs/b"
+profile = "hyperbolic"
+eta = 1.0
+
+[log.channels.load_cell]
+file = "daq.tdms"
+channel = "Force"
+unit = "V"
+scale = 20.0
+"""
+
+
+def _channels_manifest(tmp_path: Path, text: str = CHANNELS) -> Path:
+    msg = tmp_path / "msgs" / "maxon_epos_msgs" / "msg" / "MotorState.msg"
+    msg.parent.mkdir(parents=True, exist_ok=True)
+    msg.write_text("int32 position\n")
+    path = tmp_path / "campaign.toml"
+    path.write_text(text)
+    return path
+
+
+def test_channels_types_and_per_log_tables(tmp_path: Path) -> None:
+    m = load_manifest(_channels_manifest(tmp_path), require_paths=False)
+    assert m.channels["robot"].settings == {"topic": "/joint_states",
+                                            "joint": "robot_pinion_joint",
+                                            "position_unit": "qc", "position_scale": 1000.0}
+    assert m.types == (tmp_path / "msgs" / "maxon_epos_msgs" / "msg" / "MotorState.msg",)
+    a, b = m.logs
+    assert m.channels_for(a)["load_cell"].get("topic") == "/ft/wrench"
+    own = m.channels_for(b)["load_cell"]
+    assert own.is_file
+    assert own.get("topic") is None  # replaced whole, not merged
+    assert own.origin == "[[log]] #2 [log.channels.load_cell]"
+    assert m.channels_for(b)["robot"] is m.channels["robot"]
+    assert "channels" in b.as_dict()
+    assert "channels" not in a.as_dict()
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ('joint = "robot_pinion_joint"', 'joint = "robot_pinion_joint"\nchanel = "x"',
+         r":7: \[channels.robot\] key 'chanel' is unknown"),
+        ('position_unit = "qc"', 'position_unit = "grad"', r":7: \[channels.robot\] key "
+         "'position_unit' = 'grad' is not in the vocabulary of docs/logs.md: one of rad, deg"),
+        ("position_scale = 1000.0", "position_scale = 0.0", r"'position_scale' = 0 would erase"),
+        ('tare = "auto"', 'tare = "yes"', r":14: .*'tare' = 'yes' is not in the vocabulary"),
+        ('tare = "auto"', 'tare = "auto"\ndelimiter = ";"', r":15: \[channels.load_cell\] key "
+         "'delimiter' applies to a file channel only"),
+        ("[channels.load_cell]", '[topics]\nload_cell = "/x"\n\n[channels.load_cell]',
+         r"\[channels.load_cell\] and \[topics\] load_cell both name"),
+        ('definitions = ["msgs/', 'definitions = ["nope/', r"\[types\] definitions: .* must be "
+         "a .msg file inside a <package>/msg/ folder|does not exist"),
+        ('scale = -1.0\n', 'scale = -1.0\nunit = "V"\noffset_n = "1"\n',
+         r"'offset_n' must be a finite number"),
+    ],
+)
+def test_bad_channel_tables_name_key_and_line(tmp_path: Path, old: str, new: str,
+                                              match: str) -> None:
+    assert old in CHANNELS
+    with pytest.raises(ManifestError, match=match):
+        load_manifest(_channels_manifest(tmp_path, CHANNELS.replace(old, new, 1)),
+                      require_paths=False)
+
+
+def test_bad_per_log_table_stays_with_its_log(tmp_path: Path) -> None:
+    """A bad [log.channels.*] refuses that log at ingest, not the whole manifest."""
+    text = CHANNELS.replace('unit = "V"\nscale = 20.0', 'unit = "V"\ngroup = 3\n')
+    m = load_manifest(_channels_manifest(tmp_path, text), require_paths=False)
+    a, b = m.logs
+    assert a.problems == ()
+    assert b.channels == {}
+    assert any(re.search(r"campaign.toml:33: \[\[log\]\] #2 \[log.channels.load_cell\] key "
+                         "'group' must be a non-empty string", p) for p in b.problems), b.problems
+    text = CHANNELS.replace('scale = 20.0\n', "")
+    (b,) = load_manifest(_channels_manifest(tmp_path, text), require_paths=False).logs[1:]
+    assert any("'unit' = \"V\" needs scale" in p for p in b.problems), b.problems
