@@ -53,6 +53,8 @@ class Inspection:
 
     lines: list[str] = field(default_factory=list)
     proposal: dict[str, dict[str, tuple[Any, str]]] = field(default_factory=dict)
+    comments: list[str] = field(default_factory=list)
+    """Proposals that cannot be tables (a CSV's columns: which signal it is is the lab's call)."""
 
     def toml(self) -> str:
         """The proposed ``[channels.*]`` tables as TOML, each guess in a comment."""
@@ -68,6 +70,7 @@ class Inspection:
                 text = f'"{value}"' if isinstance(value, str) else repr(value)
                 out.append(f"{key} = {text}" + (f"  # {note}" if note else ""))
             out.append("")
+        out += self.comments
         return "\n".join(out).rstrip("\n") + "\n"
 
 
@@ -118,6 +121,9 @@ def _inspect_bag(path: Path, definitions: tuple[Path, ...]) -> Inspection:
             first = deserialize(raws[0])
             report.lines.append(f"topic {conn.topic}  [{conn.msgtype}]  {len(raws)} messages, "
                                 f"{_rate(receive):.1f} Hz")
+            stamp = getattr(getattr(first, "header", None), "stamp", None)
+            if stamp is not None and int(stamp.sec) == 0 and int(stamp.nanosec) == 0:
+                report.lines.append("  header.stamp is not set: ingest uses the receive time")
             names = [str(n) for n in getattr(first, "name", [])] if "name" in dict(
                 fielddefs[conn.msgtype][1]) else []
             if names:
@@ -193,9 +199,16 @@ def _propose_joints(report: Inspection, joints: list[Candidate]) -> None:
             keys["joint"] = (c.joint, f"guessed: {why}")
         elif signal == "environment" or len(joints) > 1:
             keys["topic"] = (c.topic, f"guessed: {why}")
-        if c.msgtype in _JOINT_TYPES and not c.integer:
+        counter = _counter_scale(c.values)
+        if c.msgtype in _JOINT_TYPES and not c.integer and counter is None:
             keys["position_unit"] = ("rad", "guessed: JointState in SI units (ros2_control); "
                                             "ros2_canopen's default is qc with scale 1000")
+        elif counter == 1000.0:
+            keys["position_unit"] = ("qc", "guessed: multiples of 1/1000, ros2_canopen's "
+                                           "increments/1000")
+            keys["position_scale"] = (1000.0, "guessed: ros2_canopen's default scale")
+            keys["velocity_unit"] = ("rpm", "guessed: the EPOS's velocity unit, /1000")
+            keys["velocity_scale"] = (1000.0, "guessed: ros2_canopen's default scale")
         else:
             keys["position_unit"] = ("qc", "guessed: an integer counter")
             keys["velocity_unit"] = ("rpm", "guessed: the EPOS's velocity unit")
@@ -203,6 +216,17 @@ def _propose_joints(report: Inspection, joints: list[Candidate]) -> None:
             if "effort" not in c.fields and c.msgtype not in _JOINT_TYPES:
                 keys["effort_field"] = ("current", "guessed: the motor current field")
         report.proposal[signal] = keys
+
+
+def _counter_scale(values: FloatArray) -> float | None:
+    """1.0 for whole counts, 1000.0 for counts/1000 (ros2_canopen), ``None`` for neither."""
+    v = values[np.isfinite(values)]
+    if len(np.unique(v)) < 50:  # too few values to tell a counter from a quantised angle
+        return None
+    for scale in (1.0, 1000.0):
+        if np.all(np.abs(v * scale - np.round(v * scale)) < 1e-6 * scale):
+            return scale
+    return None
 
 
 def _propose_cell(report: Inspection, numbers: list[Candidate]) -> None:
@@ -269,4 +293,31 @@ def _inspect_csv(path: Path) -> Inspection:
     for k, name in enumerate(header):
         value = first[k].strip() if k < len(first) else "-"
         report.lines.append(f"  column {name!r} first: {value}")
+    report.comments = _csv_template(path.name, header, delimiter)
     return report
+
+
+_CSV_ROLES = (("time_column", ("time", "t_", "stamp")), ("position_column", ("pos",)),
+              ("velocity_column", ("vel", "speed", "rpm")),
+              ("effort_column", ("current", "curr", "torque", "effort")),
+              ("column", ("force", "load", "cell", "volt")))
+
+
+def _csv_template(name: str, header: list[str], delimiter: str) -> list[str]:
+    """Commented keys of a file channel for this CSV (which signal it is, rigtwin cannot tell)."""
+    found: dict[str, str] = {}
+    for key, words in _CSV_ROLES:
+        for column in header:
+            if any(w in column.lower() for w in words) and column not in found.values():
+                found[key] = column
+                break
+    if "time_column" not in found:
+        return []
+    lines = [f"# {name}: as [channels.robot], [channels.environment] or (with column) "
+             "[channels.load_cell], guessed from its column names:",
+             f'# file = "{name}"', f'# delimiter = "{delimiter}"']
+    time_name = found["time_column"].lower()
+    unit = "ms" if "ms" in time_name else "us" if "us" in time_name else "s"
+    lines += [f'# {key} = "{column}"' for key, column in found.items()]
+    lines.append(f'# time_unit = "{unit}"')
+    return lines

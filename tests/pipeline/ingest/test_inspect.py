@@ -11,9 +11,17 @@ from pathlib import Path
 import pytest
 
 from rigtwin.pipeline.cli import main
+from rigtwin.pipeline.emulation.logwriters import (
+    Recording,
+    driver_typestore,
+    motor_joint_topics,
+    scalar_force_topic,
+    write_bag,
+)
 from rigtwin.pipeline.ingest import READERS, detect_reader, ingest
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.twin.params import RigParams
 
 DATA = Path(__file__).resolve().parents[3] / "data"
 CAMPAIGN = DATA / "ros2_control_campaign" / "campaign.toml"
@@ -98,3 +106,36 @@ def test_report_shows_the_channel_mapping(tmp_path: Path) -> None:
     assert "<code>/force_torque_sensor_broadcaster/wrench</code>" in page
     assert "wrench.force.z" in page
     assert "<code>daq.tdms</code>" in page
+
+
+@pytest.mark.parametrize("style", ["epos", "canopen"])
+def test_inspect_proposes_motor_units_from_the_counters(
+        style: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        recording: Recording) -> None:
+    """Whole counts (a ROS 1 EPOS driver) and counts/1000 (ros2_canopen) are proposed as qc;
+    the EPOS proposal, cell sign included, ingests as it is."""
+    ros1 = style == "epos"
+    ts = driver_typestore(ros1)
+    name = "x.bag" if ros1 else "x.mcap"
+    write_bag(tmp_path / name, [
+        *motor_joint_topics(ts, recording, RigParams(), style=style, ros1=ros1),
+        scalar_force_topic(ts, recording, per_newton=-1.0)], form="ros1" if ros1 else "mcap",
+        ts=ts)
+    assert main(["inspect", str(tmp_path / name), "--toml"]) == 0
+    proposed = capsys.readouterr().out
+    tables = tomllib.loads(proposed)["channels"]
+    assert tables["robot"]["topic"] == "/robot_drive/joint_states"
+    assert tables["environment"]["topic"] == "/plate_drive/joint_states"
+    assert tables["robot"]["position_unit"] == "qc"
+    assert tables["load_cell"]["scale"] == -1.0
+    if not ros1:
+        assert tables["robot"]["position_scale"] == 1000.0
+        return
+    assert tables["robot"]["effort_unit"] == "mA"
+    (tmp_path / "campaign.toml").write_text(
+        '[campaign]\nname = "pasted"\n\n' + proposed
+        + f'\n[[log]]\npath = "{name}"\nprofile = "hyperbolic"\neta = 1.0\n')
+    (result,) = ingest(load_manifest(tmp_path / "campaign.toml"), tmp_path / "ds",
+                       progress=False)
+    assert result.status == "written", result.problems
+    assert result.complete == 3
