@@ -8,8 +8,11 @@ displacement and velocity within 3 %).
 
 from __future__ import annotations
 
+import math
+import shutil
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -31,8 +34,9 @@ from rigtwin.pipeline.emulation.logwriters import (
     write_tdms_force,
 )
 from rigtwin.pipeline.ingest import ingest, summary
+from rigtwin.pipeline.ingest.channels import SignalData, convert_force, convert_joint
 from rigtwin.pipeline.storage.dataset import read_logs
-from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.pipeline.storage.manifest import Channel, load_manifest
 from rigtwin.twin.params import RigParams
 
 RIG = RigParams()
@@ -84,7 +88,8 @@ def write_examples(logs: Path, rec: Recording) -> dict[str, str]:
     out["logs/split"] = ROS2C
     write_bag(logs / "split_nometa", ros2c, form="rosbag2-sqlite3", ts=ts2, parts=2,
               metadata=False)
-    out["logs/split_nometa"] = ROS2C
+    out["logs/split_nometa"] = ROS2C.replace('joint = "plate_pinion_joint"\n',
+                                             'joint = "plate_pinion_joint"\nstamp = "receive"\n')
     # ros2_canopen: a topic per drive, header.stamp never set, increments/1000; a Float64 cell
     # in kgf
     write_bag(logs / "canopen.mcap", [*motor_joint_topics(ts2, rec, RIG, style="canopen"),
@@ -132,6 +137,14 @@ def write_examples(logs: Path, rec: Recording) -> dict[str, str]:
                        + "[log.channels.environment]\n" + _epos_csv_channel("environment")
                        + '[log.channels.load_cell]\nfile = "daq.tdms"\ngroup = "Load cell"\n'
                        f'channel = "Force"\nunit = "V"\nscale = {1 / VOLTS_PER_N}\n')
+    # the same DAQ with the TDMS's start time on the motors' clock, and with a time channel
+    for name, kwargs, extra in (
+            ("daq_shared", {"start_s": float(rec.load_cell.t_s[0])}, 'clock = "shared"\n'),
+            ("daq_time", {"time_channel": "Time"}, 'time_column = "Time"\n')):
+        other = logs / name
+        shutil.copytree(folder, other)
+        write_tdms_force(other / "daq.tdms", rec.load_cell, volts_per_n=VOLTS_PER_N, **kwargs)
+        out[f"logs/{name}"] = out["logs/daq"] + extra
     # a bare MCAP of the joints with the load cell in a DAQ's CSV beside it (own clock, ms)
     write_bag(logs / "joints.mcap", ros2c[:1], form="mcap", ts=ts2)
     write_daq_csv(logs / "joints_daq.csv", rec.load_cell, daq_offset_s=996.5)
@@ -168,7 +181,8 @@ def test_every_form4_example_gives_the_metrics_of_form1(
     results = ingest(manifest, tmp_path / "ds", progress=False)
     assert [r.status for r in results] == ["written"] * len(results), [
         p for r in results for p in r.problems]
-    assert MOTOR_STATE in str(results[-3].channels["robot"]["type"])
+    by_log = {r.entry.path: r for r in results}
+    assert by_log["logs/motor_state"].channels["robot"]["type"] == MOTOR_STATE
     metrics = _metrics(tmp_path / "ds")
     reference = metrics.pop("logs/form1")
     assert len(reference) == 3
@@ -193,6 +207,10 @@ def test_every_form4_example_gives_the_metrics_of_form1(
     assert records["logs/split"].quality["notes"]["storage_files"] == [
         "split_0.mcap", "split_1.mcap", "split_2.mcap"]
     assert "metadata_yaml" in records["logs/split_nometa"].quality["notes"]
+    assert records["logs/split_nometa"].quality["channels"]["environment"]["stamp"] == "receive"
+    assert records["logs/daq_shared"].clock_offset_s is None
+    assert "time channel 'Time'" in records["logs/daq_time"].quality["channels"]["load_cell"][
+        "timing"]
     daq = records["logs/daq"].quality["channels"]["load_cell"]
     assert daq["clock"] == "own"
     assert "1904 epoch" in daq["timing"]
@@ -202,7 +220,7 @@ def test_every_form4_example_gives_the_metrics_of_form1(
     for log, meta in records.items():
         decoded = meta.quality["notes"].get("bulk_decoded", {})
         assert all(count == n for count in decoded.values()), (log, decoded)
-        if log not in ("logs/daq", "logs/form1"):
+        if not log.startswith(("logs/daq", "logs/form1")):
             assert decoded, log
 
 
@@ -235,3 +253,81 @@ def test_campaign_channels_and_topics_short_form(tmp_path: Path, recording: Reco
         assert result.status == "written", result.problems
     a, b = (next(iter(read_logs(f / "ds"))).table for f in (short, long))
     assert a.equals(b)
+
+
+def _data(values: dict[str, Any], signal: str = "robot") -> SignalData:
+    n = len(next(iter(values.values())))
+    return SignalData(signal=signal, source="test", t_ns=np.arange(n, dtype=np.int64) * 10**6,
+                      values={k: np.asarray(v, dtype=np.float64) for k, v in values.items()},
+                      index=np.arange(n, dtype=np.int64))
+
+
+@pytest.mark.parametrize(("unit", "recorded"), [
+    ("rad", lambda th, m: th), ("deg", lambda th, m: np.degrees(th)),
+    ("qc", lambda th, m: np.round(m.rad_to_qc(th))),
+    ("motor_rad", lambda th, m: th * m.gear_ratio),
+    ("motor_deg", lambda th, m: np.degrees(th * m.gear_ratio)),
+])
+@pytest.mark.parametrize("environment", [False, True])
+def test_every_position_unit(unit: str, recorded: Callable[..., Any], environment: bool) -> None:
+    motor = RIG.environment_motor if environment else RIG.robot_motor
+    motor = type(motor)(counts_per_turn=motor.counts_per_turn, gear_ratio=motor.gear_ratio,
+                        torque_constant_nm_per_a=motor.torque_constant_nm_per_a,
+                        environment_contact_qc=300 if environment else 0)
+    theta = np.linspace(0.2, 1.4, 50)
+    motor_units = unit not in ("rad", "deg")
+    # a value recorded with scale 2 is half the counter (the zero counts true counter steps)
+    true = theta + (motor.qc_to_rad(motor.environment_contact_qc) if environment else 0.0)
+    raw = recorded(true if motor_units else theta, motor) / 2.0
+    ch = Channel(signal="robot", settings={"position_unit": unit, "position_scale": 2.0,
+                                           "position_offset_rad": 0.5}, origin="test")
+    got, problems = convert_joint(_data({"position": raw}), ch, motor, environment=environment,
+                                  label="field ")
+    assert not problems
+    base = theta - theta[0] if motor_units and not environment else theta
+    step = motor.qc_to_rad(1.0) if unit == "qc" else 1e-9
+    np.testing.assert_allclose(got["position"], base + 0.5, atol=step)
+
+
+def test_every_velocity_effort_and_force_unit() -> None:
+    motor = RIG.robot_motor
+    omega = np.linspace(-2.0, 2.0, 30)
+    torque = np.linspace(-1.0, 1.0, 30)
+    gear, kt = motor.gear_ratio, motor.torque_constant_nm_per_a
+    velocities = {"rad/s": omega, "deg/s": np.degrees(omega),
+                  "rpm": motor.rad_s_to_rpm(omega), "motor_rad/s": omega * gear}
+    efforts = {"N*m": torque, "motor_N*m": torque / gear, "A": torque / (kt * gear),
+               "mA": torque / (kt * gear) * 1000.0,
+               "permille": torque / gear / 0.5 * 1000.0}
+    for (vu, v), (eu, e) in zip(velocities.items(), [*efforts.items(), ("N*m", torque)],
+                                strict=False):
+        ch = Channel(signal="robot", origin="test", settings={
+            "velocity_unit": vu, "effort_unit": eu, "velocity_scale": -1.0,
+            "rated_torque_nm": 0.5})
+        got, problems = convert_joint(_data({"position": omega, "velocity": v, "effort": e}),
+                                      ch, motor, environment=False, label="")
+        assert not problems
+        np.testing.assert_allclose(got["velocity"], -omega, atol=1e-12, err_msg=vu)
+        np.testing.assert_allclose(got["effort"], torque, atol=1e-12, err_msg=eu)
+    ch = Channel(signal="robot", origin="test", settings={"effort_unit": "permille",
+                                                         "rated_torque_nm": 0.5})
+    got, _ = convert_joint(_data({"position": omega, "effort": efforts["permille"]}), ch, motor,
+                           environment=False, label="")
+    np.testing.assert_allclose(got["effort"], torque, atol=1e-12)
+    force = np.r_[np.zeros(200), np.linspace(0.0, 20.0, 50)]
+    for unit, per in (("N", 1.0), ("kgf", 1 / 9.80665), ("lbf", 1 / 4.4482216152605),
+                      ("V", 0.05)):
+        settings = {"unit": unit, "offset_n": 0.25, **({"scale": 20.0} if unit == "V" else {})}
+        ch = Channel(signal="load_cell", origin="test", settings=settings)
+        data = _data({"force": force * per}, "load_cell")
+        got_f, problems = convert_force(data, ch, onset_force_n=1.0, label="")
+        assert not problems
+        assert got_f is not None
+        np.testing.assert_allclose(got_f, force + 0.25, atol=1e-9, err_msg=unit)
+    ch = Channel(signal="load_cell", origin="test", settings={"tare": "auto"})
+    data = _data({"force": force + 3.0}, "load_cell")
+    got_f, _ = convert_force(data, ch, onset_force_n=1.0, label="")
+    assert got_f is not None
+    np.testing.assert_allclose(got_f, force, atol=1e-12)
+    assert data.mapping["tare_subtracted_n"] == pytest.approx(3.0)
+    assert not math.isnan(data.mapping["tare_subtracted_n"])
