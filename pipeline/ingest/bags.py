@@ -174,10 +174,25 @@ def _field_problem(topic: str, stream: str, msgtype: str, key: str, path: str,
         return None
     elif any(k.startswith(f"{path}.") for k in numeric) or path in ("header", "header.stamp"):
         what = "a message, not a number: give a path down to a number"
+    elif _is_text(msgtype, fielddefs, path):
+        what = "text, not a number"
     else:
         what = "not in the message"
     return (f"topic {topic!r} ({stream}): [channels.{stream}] {key} = {path!r} is {what}; "
             f"{msgtype} holds the numbers: {_fields_text(numeric)}; fix {key}")
+
+
+def _is_text(msgtype: str, fielddefs: dict[str, Any], path: str) -> bool:
+    """Whether ``path`` names a string (or a sequence of strings) of ``msgtype``."""
+    node: Any = (2, msgtype)
+    for part in path.split("."):
+        if node[0] != 2 or node[1] not in fielddefs:
+            return False
+        node = dict(fielddefs[node[1]][1]).get(part)
+        if node is None:
+            return False
+    leaf = node[1][0] if node[0] in (3, 4) else node
+    return bool(leaf[0] == 1 and leaf[1][0] in ("string", "wstring"))
 
 
 def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str],
@@ -332,6 +347,11 @@ def _plan(stream: str, topic: str, msgtype: str, channel: Channel | None,
                     and len(paths) < 12:
                 paths[f"axis:{other}"] = other
         return paths, None, True
+    if get("joint") is not None and "name" not in dict(fielddefs[msgtype][1]):
+        problems.append(f"topic {topic!r} ({stream}): [channels.{stream}] joint = "
+                        f"{get('joint')!r}, but {msgtype} has no name list to pick a joint "
+                        "from (one motor per message); remove joint")
+        return {}, None, False
     paths = {}
     for role in ("position", "velocity", "effort"):
         key = f"{role}_field"

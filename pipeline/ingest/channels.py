@@ -86,6 +86,11 @@ def is_strict(channel: Channel | None, role: str) -> bool:
     return any(f"{role}_{k}" in channel.settings for k in ("field", "column", "unit"))
 
 
+def _topic_only(channel: Channel | None) -> bool:
+    """No channel, or one that only names a topic (``[topics]``): Form 1's reading rules."""
+    return channel is None or set(channel.settings) <= {"topic"}
+
+
 def _first_time(data: SignalData, i: int) -> float:
     return float(data.t_ns[i] - data.t_ns[0]) / 1e9
 
@@ -175,7 +180,7 @@ def convert_joint(data: SignalData, channel: Channel | None, motor: MotorParams,
         if values is None:
             recorded[role] = False
             continue
-        if channel is None and role != "position" and np.isnan(values).any():
+        if _topic_only(channel) and role != "position" and np.isnan(values).any():
             recorded[role] = False  # Form 1: a gappy velocity is derived, a gappy effort dropped
             continue
         found, recorded[role] = _nan_problems(
@@ -219,9 +224,8 @@ def convert_force(data: SignalData, channel: Channel | None, *, onset_force_n: f
     ``data.mapping`` (unit, scale, offset, sign, tare subtracted)."""
     get = channel.get if channel is not None else (lambda key, default=None: default)
     values = data.values["force"]
-    strict = channel is not None and channel.settings.keys() - {"topic"} != set()
     problems: list[str] = []
-    if strict:
+    if not _topic_only(channel):
         problems, _ = _nan_problems(data, "force", values, label, strict=True)
     if problems:
         return None, problems

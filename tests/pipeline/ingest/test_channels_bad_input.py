@@ -15,13 +15,16 @@ from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.emulation.logwriters import (
     Recording,
     driver_typestore,
+    motor_joint_topics,
     ros2_control_topics,
+    scalar_force_topic,
     write_bag,
     write_daq_csv,
     write_ros1,
     write_tdms_force,
 )
 from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.twin.params import RigParams
 
 CHANNELS = """
 [log.channels.robot]
@@ -211,3 +214,23 @@ def test_csv_file_channel_names_the_bad_row_and_the_columns(
     assert code == 1
     assert "column = 'Force [N]' is not a column of the file (delimiter ';'); its columns: " \
            "'t_ms', 'force'; fix column" in err
+
+
+def test_text_field_and_joint_on_a_one_motor_message(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], recording: Recording) -> None:
+    ts = driver_typestore(False)
+    (tmp_path / "logs").mkdir(exist_ok=True)
+    write_bag(tmp_path / "logs" / "bad", [
+        *motor_joint_topics(ts, recording, RigParams(), style="motor_state",
+                            topics={"robot": "/r", "environment": "/e"}),
+        scalar_force_topic(ts, recording)], form="rosbag2-mcap", ts=ts)
+    code, err = _run(tmp_path, capsys, recording,
+                     '[log.channels.robot]\ntopic = "/r"\nposition_unit = "qc"\n'
+                     'position_field = "motor_name"\n[log.channels.environment]\ntopic = "/e"\n'
+                     'joint = "plate"\n[log.channels.load_cell]\ntopic = "/load_cell/force"\n')
+    assert code == 1
+    assert "[channels.robot] position_field = 'motor_name' is text, not a number; " \
+           "maxon_epos_msgs/msg/MotorState holds the numbers: position (int32), velocity " \
+           "(float64), current (float64)" in err
+    assert "[channels.environment] joint = 'plate', but maxon_epos_msgs/msg/MotorState has no " \
+           "name list" in err
