@@ -331,3 +331,21 @@ def test_every_velocity_effort_and_force_unit() -> None:
     np.testing.assert_allclose(got_f, force, atol=1e-12)
     assert data.mapping["tare_subtracted_n"] == pytest.approx(3.0)
     assert not math.isnan(data.mapping["tare_subtracted_n"])
+
+
+def test_mapped_bags_decode_alike_in_bulk_and_with_rosbags(tmp_path: Path,
+                                                           recording: Recording) -> None:
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    examples = write_examples(logs, recording)
+    chosen = {k: examples[k] for k in ("logs/ros2c", "logs/epos.bag", "logs/motor_state",
+                                       "logs/canopen.mcap")}
+    manifest = load_manifest(manifest_with(tmp_path, chosen))
+    for decode in ("bulk", "rosbags"):
+        results = ingest(manifest, tmp_path / decode, progress=False, decode=decode)
+        assert [r.status for r in results] == ["written"] * 4, [r.problems for r in results]
+    bulk = {r.meta.log: r.table for r in read_logs(tmp_path / "bulk")}
+    plain = {r.meta.log: r.table for r in read_logs(tmp_path / "rosbags")}
+    assert bulk.keys() == plain.keys() == chosen.keys()
+    for log in bulk:
+        assert bulk[log].equals(plain[log]), log
