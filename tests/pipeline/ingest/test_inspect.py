@@ -27,6 +27,17 @@ DATA = Path(__file__).resolve().parents[3] / "data"
 CAMPAIGN = DATA / "ros2_control_campaign" / "campaign.toml"
 
 
+def _ingest_pasted(root: Path, proposed: str, log: str) -> int:
+    """Ingest ``log`` with ``inspect --toml``'s output pasted into a manifest, unchanged; the
+    number of complete collisions."""
+    (root / "campaign.toml").write_text('[campaign]\nname = "pasted"\n\n' + proposed
+                                        + f'\n[[log]]\npath = "{log}"\nprofile = '
+                                        '"hyperbolic"\neta = 1.0\n')
+    (result,) = ingest(load_manifest(root / "campaign.toml"), root / "ds", progress=False)
+    assert result.status == "written", result.problems
+    return result.complete
+
+
 def test_inspect_toml_ingests_the_ros2_control_example(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     bag = CAMPAIGN.parent / "logs" / "h_eta1"
@@ -44,13 +55,7 @@ def test_inspect_toml_ingests_the_ros2_control_example(tmp_path: Path,
     assert tables["load_cell"]["tare"] == "auto"
     assert "# guessed" in proposed
     shutil.copytree(bag, tmp_path / "logs" / "h_eta1")
-    (tmp_path / "campaign.toml").write_text(
-        '[campaign]\nname = "pasted"\n\n' + proposed
-        + '\n[[log]]\npath = "logs/h_eta1"\nprofile = "hyperbolic"\neta = 1.0\n')
-    (result,) = ingest(load_manifest(tmp_path / "campaign.toml"), tmp_path / "ds",
-                       progress=False)
-    assert result.status == "written", result.problems
-    assert result.complete == 4
+    assert _ingest_pasted(tmp_path, proposed, "logs/h_eta1") == 4
     # the same table as the shipped manifest's mapping
     ingest(load_manifest(CAMPAIGN), tmp_path / "ds2", progress=False)
     ours = next(iter(read_logs(tmp_path / "ds"))).table
@@ -132,10 +137,4 @@ def test_inspect_proposes_motor_units_from_the_counters(
         assert tables["robot"]["position_scale"] == 1000.0
         return
     assert tables["robot"]["effort_unit"] == "mA"
-    (tmp_path / "campaign.toml").write_text(
-        '[campaign]\nname = "pasted"\n\n' + proposed
-        + f'\n[[log]]\npath = "{name}"\nprofile = "hyperbolic"\neta = 1.0\n')
-    (result,) = ingest(load_manifest(tmp_path / "campaign.toml"), tmp_path / "ds",
-                       progress=False)
-    assert result.status == "written", result.problems
-    assert result.complete == 3
+    assert _ingest_pasted(tmp_path, proposed, name) == 3
