@@ -506,7 +506,8 @@ def write_bag(path: str | Path, topics: list[TopicMessages], *, form: str,
                 for t, k, msg in mine:
                     writer.write(conns[k], t, ts.serialize_cdr(msg, topics[k].msgtype))
             (storage_file,) = [p for p in folder.iterdir() if p.name != "metadata.yaml"]
-            name = f"{path.name}_{part}{storage_file.suffix}" if parts > 1 else storage_file.name
+            name = f"{path.name}_{part}{storage_file.suffix}" if parts > 1 else \
+                f"{path.name}{storage_file.suffix}"
             shutil.move(storage_file, path / name)
             if not definitions and storage == "sqlite3":
                 _drop_definitions(path / name)

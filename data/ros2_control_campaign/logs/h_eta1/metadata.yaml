@@ -6,10 +6,10 @@ rosbag2_bagfile_information:
   files:
   - duration: {nanoseconds: 4497999872}
     message_count: 8997
-    path: part0.db3
+    path: h_eta1.db3
     starting_time: {nanoseconds_since_epoch: 1780000000000318464}
   message_count: 8997
-  relative_file_paths: [part0.db3]
+  relative_file_paths: [h_eta1.db3]
   ros_distro: rosbags
   starting_time: {nanoseconds_since_epoch: 1780000000000318464}
   storage_identifier: sqlite3
