@@ -1,8 +1,9 @@
 """What every log reader returns, the reader Protocol, and the registry of log forms.
 
-A reader turns one log (docs/logs.md Form 1, 2 or 3) into a :class:`RawLog`: three streams in SI
-units at the pinion, each on its own sample times, nothing resampled or dropped. Everything after
-that (checks, clock offset, resampling, collisions) is common to all forms (``process.py``).
+A reader turns one log (docs/logs.md Form 1, 2 or 3, or any of them mapped by Form 4's channels)
+into a :class:`RawLog`: three streams in SI units at the pinion, each on its own sample times,
+nothing resampled or dropped. Everything after that (checks, clock offset, resampling,
+collisions) is common to all forms (``process.py``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rigtwin.pipeline.errors import LogFormatError
+from rigtwin.pipeline.storage.manifest import Channel
 from rigtwin.twin.params import RigParams
 
 __all__ = [
@@ -91,13 +93,21 @@ class RawLog:
 
 @dataclass(frozen=True, kw_only=True)
 class ReadContext:
-    """What a reader needs from the manifest: topic names and the rig's motor parameters."""
+    """What a reader needs from the manifest: topic names, the channel of each signal (docs/logs.md
+    Form 4; a signal without one takes its form's default), message definitions and the rig's
+    motor parameters."""
 
     rig: RigParams
     topics: Mapping[str, str]
     decode: str = "bulk"
     """``"bulk"``: decode only the fields used, vectorised over messages of one layout;
     ``"rosbags"``: rosbags' deserializer for every message (slower; same result)."""
+    channels: Mapping[str, Channel] = field(default_factory=dict)
+    types: tuple[Path, ...] = ()
+    """``[types] definitions``: ``.msg`` files for bags that carry no definitions."""
+    onset_force_n: float = 1.0
+    """F_on of the campaign (docs/metrics.md): what counts as a collision for ``tare = auto``
+    and the sign check."""
 
 
 class LogReader(Protocol):
