@@ -135,13 +135,16 @@ class Normaliser:
 
 
 def _column_digest(column: pa.ChunkedArray) -> str:
-    """The values of one column, bit for bit (numbers as their bytes, nulls apart from NaN)."""
+    """The values of one column, bit for bit (numbers as their bytes, nulls apart from NaN; the
+    two zeros of floating point count as one)."""
     array = column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
     nulls = np.asarray(array.is_null().to_numpy(zero_copy_only=False), dtype=np.bool_)
     kind = str(array.type)
     if pa.types.is_floating(array.type) or pa.types.is_integer(array.type) \
             or pa.types.is_boolean(array.type):
         values = np.ascontiguousarray(array.to_numpy(zero_copy_only=False))
+        if pa.types.is_floating(array.type):
+            values = values + 0.0  # −0.0 and +0.0 are the same number (x + 0.0 is +0.0 for both)
         return _bytes_digest([kind.encode(), nulls.tobytes(), values.tobytes()])
     return _bytes_digest([kind.encode(), nulls.tobytes(),
                           json.dumps(array.to_pylist(), default=str).encode()])
