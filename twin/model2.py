@@ -26,7 +26,18 @@ from rigtwin.twin.params import ParameterError, RigParams
 from rigtwin.twin.signals import PrescribedMotion
 from rigtwin.twin.variation import StrikeVariation
 
-__all__ = ["CycleSchedule", "CycleValues", "initial_state", "sample_times"]
+__all__ = [
+    "DEFAULT_STEP_S",
+    "CycleSchedule",
+    "CycleValues",
+    "fixed_step",
+    "initial_state",
+    "sample_times",
+]
+
+DEFAULT_STEP_S = 1.0e-3
+"""The fixed time step of the time-stepped realisations (the PyBullet twin, the batched robot
+side) [s]: one step per 1 kHz sample (``rigtwin.twin.pybullet_twin`` says why)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,6 +104,12 @@ def sample_times(duration_s: float, sample_rate_hz: float) -> npt.NDArray[np.flo
         raise ParameterError(f"sample_rate_hz = {sample_rate_hz!r} must be finite and > 0")
     n = math.floor(duration_s * sample_rate_hz + 1e-9) + 1
     return np.arange(n, dtype=float) / sample_rate_hz
+
+
+def fixed_step(sample_rate_hz: float, max_step_s: float = DEFAULT_STEP_S) -> float:
+    """The largest step not above ``max_step_s`` that divides the sample period ``1/fs`` [s]."""
+    k = max(1, math.ceil(1.0 / (sample_rate_hz * max_step_s) - 1e-9))
+    return 1.0 / (k * sample_rate_hz)
 
 
 def initial_state(

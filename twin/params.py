@@ -6,6 +6,13 @@ linear (N/m, N·s/m) on the racks.
 
 The manifest keys of ``[rig]`` are exactly the field names below (see ``MANIFEST_RIG_KEYS``), so
 ``RigParams.from_manifest(table)`` and ``RigParams.to_manifest()`` are inverse mappings.
+
+The actuator terms (docs/actuator.md: gearhead friction per motor, the robot's EPOS loop) are off
+by default: ``robot_coulomb_nm``, ``robot_stribeck_nm``, ``robot_stribeck_velocity_rad_s``, the
+same three for the environment, ``controller_period_s``, ``controller_delay_periods``,
+``velocity_average_samples`` and ``robot_torque_limit_nm``. While a term is off it appears neither
+in ``to_manifest`` nor in ``as_flat_dict``, so a rig without them keeps the manifest and the
+content keys it had before the terms existed.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 __all__ = [
+    "ACTUATOR_DEFAULTS",
     "MANIFEST_RIG_KEYS",
     "MotorParams",
     "ParameterError",
@@ -133,7 +141,31 @@ class RigParams:
     plant's own ``cie`` (then free motion equals paper eq. 6). The emulator sets it to the
     manifest's nominal ``cie`` while the plant's ``cie`` differs."""
 
+    # ---- actuator structure (docs/actuator.md), every term off by default
+    robot_coulomb_nm: float = 0.0
+    """Coulomb friction ``Fc`` of the robot's gearhead at the pinion [N·m]."""
+    robot_stribeck_nm: float | None = None
+    """Static (breakaway) friction ``Fs ≥ Fc`` of the robot's gearhead [N·m]; ``None``: ``Fc``."""
+    robot_stribeck_velocity_rad_s: float | None = None
+    """Stribeck velocity ``vs`` of the robot's friction [rad/s]; needed when ``Fs > Fc``."""
+    environment_coulomb_nm: float = 0.0
+    """Coulomb friction ``Fc`` of the plate's drive and rack at the pinion [N·m]."""
+    environment_stribeck_nm: float | None = None
+    """Static (breakaway) friction ``Fs ≥ Fc`` of the plate's drive [N·m]; ``None``: ``Fc``."""
+    environment_stribeck_velocity_rad_s: float | None = None
+    """Stribeck velocity ``vs`` of the plate's friction [rad/s]; needed when ``Fs > Fc``."""
+    controller_period_s: float | None = None
+    """The robot's EPOS loop period [s]; ``None``: a continuous controller (no sampling)."""
+    controller_delay_periods: int = 0
+    """Whole loop periods between a sample and the command computed from it taking effect."""
+    velocity_average_samples: int = 1
+    """Loop samples the EPOS velocity estimate averages over (1: the latest sample alone)."""
+    robot_torque_limit_nm: float | None = None
+    """Limit of the robot's commanded torque at the pinion [N·m] (current limit × torque
+    constant × gear ratio); ``None``: no limit."""
+
     def __post_init__(self) -> None:
+        _check_actuator(self)
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, float | int) and not isinstance(value, bool):
@@ -210,7 +242,10 @@ class RigParams:
             if key not in _SCALAR_FIELDS or key not in allowed:
                 known = ", ".join(sorted(allowed))
                 raise ParameterError(f"{where}: unknown key {key!r}; known keys are {known}")
-            changes[key] = _as_number(value, f"{where}.{key}", allow_none=key in _OPTIONAL)
+            if key in _COUNT_FIELDS:
+                changes[key] = _as_count(value, f"{where}.{key}")
+            else:
+                changes[key] = _as_number(value, f"{where}.{key}", allow_none=key in _OPTIONAL)
         try:
             return replace(base, **changes)
         except ParameterError as err:
@@ -223,16 +258,19 @@ class RigParams:
         """
         out: dict[str, Any] = {}
         for key, value in asdict(self).items():
-            if key in MANIFEST_RIG_KEYS and value is not None:
+            if key in MANIFEST_RIG_KEYS and value is not None and not _is_off(key, value):
                 out[key] = value
         out["robot_inertia_kgm2"] = self.Jr_kgm2
         out["environment_inertia_kgm2"] = self.Je_kgm2
         return out
 
     def as_flat_dict(self) -> dict[str, float | int | None]:
-        """Every parameter as one flat mapping (nested tables joined with ``.``), for metadata."""
+        """Every parameter as one flat mapping (nested tables joined with ``.``), for metadata;
+        the actuator terms only while on (see the module docstring)."""
         flat: dict[str, float | int | None] = {}
         for key, value in asdict(self).items():
+            if _is_off(key, value):
+                continue
             if isinstance(value, dict):
                 for sub, subvalue in value.items():
                     flat[f"{key}.{sub}"] = subvalue
@@ -250,8 +288,17 @@ _NESTED: dict[str, type[Trajectory] | type[MotorParams]] = {
     "environment_motor": MotorParams,
 }
 _SCALAR_FIELDS = frozenset(f.name for f in fields(RigParams)) - set(_NESTED)
+ACTUATOR_DEFAULTS: dict[str, float | int | None] = {
+    # each actuator key at its "off" value (docs/actuator.md)
+    "robot_coulomb_nm": 0.0, "robot_stribeck_nm": None, "robot_stribeck_velocity_rad_s": None,
+    "environment_coulomb_nm": 0.0, "environment_stribeck_nm": None,
+    "environment_stribeck_velocity_rad_s": None, "controller_period_s": None,
+    "controller_delay_periods": 0, "velocity_average_samples": 1, "robot_torque_limit_nm": None,
+}
 _OPTIONAL = frozenset({"robot_inertia_kgm2", "environment_inertia_kgm2",
-                       "cie_feedforward_nms_per_rad"})
+                       "cie_feedforward_nms_per_rad"}
+                      | {k for k, v in ACTUATOR_DEFAULTS.items() if v is None})
+_COUNT_FIELDS = frozenset({"controller_delay_periods", "velocity_average_samples"})
 MANIFEST_RIG_KEYS = frozenset({
     # exactly the [rig] keys of docs/logs.md; the other fields are internal
     "pinion_radius_m", "kr_nm_per_rad", "cir_nms_per_rad", "cie_nms_per_rad", "ke_nm_per_rad",
@@ -259,6 +306,8 @@ MANIFEST_RIG_KEYS = frozenset({
     "contact_damping_ns_per_m", "robot_inertia_kgm2", "robot_rotor_inertia_kgm2",
     "pinion_inertia_kgm2", "robot_mass_kg", "environment_inertia_kgm2", "load_cell_range_n",
     "trajectory", "robot_motor", "environment_motor",
+    # the actuator structure (docs/actuator.md)
+    *ACTUATOR_DEFAULTS,
 })
 _ALL_FIELDS = frozenset(f.name for f in fields(RigParams))
 _INTEGER_FIELDS = frozenset({"counts_per_turn", "environment_contact_qc"})
@@ -270,6 +319,80 @@ def _as_number(value: Any, where: str, *, allow_none: bool = False) -> float | N
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParameterError(f"{where} must be a number, got {value!r}")
     return float(value)
+
+
+def _as_count(value: Any, where: str) -> int:
+    """A whole-number key (``controller_delay_periods``, ``velocity_average_samples``): an int,
+    or a float with a whole value (TOML's ``2.0``)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{where} must be a whole number, got {value!r}")
+    if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+        remedy = _COUNT_REMEDY[where.rsplit(".", 1)[-1]]
+        raise ParameterError(f"{where} = {value!r} is not a whole number; {remedy}")
+    return int(value)
+
+
+_COUNT_REMEDY = {
+    "controller_delay_periods": (
+        "the delay counts whole controller periods: round it to an integer >= 0, or change "
+        "controller_period_s so that the delay is a whole number of periods"),
+    "velocity_average_samples": "give the number of loop samples averaged (1: no averaging)",
+}
+
+
+def _is_off(key: str, value: Any) -> bool:
+    """Whether ``key`` is an actuator term at its "off" value (left out of manifests)."""
+    return key in ACTUATOR_DEFAULTS and value == ACTUATOR_DEFAULTS[key]
+
+
+def _check_actuator(p: RigParams) -> None:
+    """The actuator keys' own rules (docs/actuator.md), each message naming the key and remedy."""
+    for side in ("robot", "environment"):
+        fc_key, fs_key, vs_key = (f"{side}_coulomb_nm", f"{side}_stribeck_nm",
+                                  f"{side}_stribeck_velocity_rad_s")
+        fc, fs, vs = getattr(p, fc_key), getattr(p, fs_key), getattr(p, vs_key)
+        for key, value in ((fc_key, fc), (fs_key, fs)):
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise ParameterError(
+                    f"rig parameter {key} = {value!r} must be a finite friction torque >= 0 N·m "
+                    f"(a magnitude; its sign follows the velocity): give 0 to turn it off")
+        if vs is not None and not (math.isfinite(vs) and vs > 0):
+            raise ParameterError(
+                f"rig parameter {vs_key} = {vs!r} must be > 0 rad/s (the Stribeck velocity vs); "
+                f"leave it out when {fs_key} is")
+        if fs is not None and fs < fc:
+            raise ParameterError(
+                f"rig parameter {fs_key} = {fs!r} (the static breakaway torque Fs) is below "
+                f"{fc_key} = {fc!r}; Fs must be >= Fc: raise {fs_key} or leave it out (then "
+                f"Fs = Fc)")
+        if fs is not None and fs > fc and vs is None:
+            raise ParameterError(
+                f"rig parameter {fs_key} = {fs!r} above {fc_key} = {fc!r} needs {vs_key} (the "
+                f"Stribeck velocity vs > 0 rad/s over which friction falls from Fs to Fc)")
+    period = p.controller_period_s
+    if period is not None and not (math.isfinite(period) and period > 0):
+        raise ParameterError(
+            f"rig parameter controller_period_s = {period!r} must be > 0 s (0.001 for a 1 kHz "
+            "loop); leave it out for a continuous controller")
+    delay, average = p.controller_delay_periods, p.velocity_average_samples
+    if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+        raise ParameterError(
+            f"rig parameter controller_delay_periods = {delay!r} must be an integer >= 0; "
+            f"{_COUNT_REMEDY['controller_delay_periods']}")
+    if isinstance(average, bool) or not isinstance(average, int) or average < 1:
+        raise ParameterError(
+            f"rig parameter velocity_average_samples = {average!r} must be an integer >= 1; "
+            f"{_COUNT_REMEDY['velocity_average_samples']}")
+    if period is None and (delay > 0 or average > 1):
+        key = "controller_delay_periods" if delay > 0 else "velocity_average_samples"
+        raise ParameterError(
+            f"rig parameter {key} = {getattr(p, key)!r} counts loop periods and needs "
+            "controller_period_s (e.g. 0.001 for a 1 kHz loop)")
+    limit = p.robot_torque_limit_nm
+    if limit is not None and not (math.isfinite(limit) and limit > 0):
+        raise ParameterError(
+            f"rig parameter robot_torque_limit_nm = {limit!r} must be > 0 N·m (current limit × "
+            "torque constant × gear ratio); leave it out for no limit")
 
 
 def _replace_checked(current: Any, cls: type[Any], table: Mapping[str, Any], where: str) -> Any:

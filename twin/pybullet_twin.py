@@ -72,8 +72,15 @@ import numpy as np
 import numpy.typing as npt
 import pybullet
 
+from rigtwin.twin.actuator import (
+    ControllerLoop,
+    HeldCommand,
+    MotorFriction,
+    actuator_info,
+    steps_per_period,
+)
 from rigtwin.twin.damping import Constant, Hyperbolic
-from rigtwin.twin.model2 import CycleSchedule, initial_state, sample_times
+from rigtwin.twin.model2 import DEFAULT_STEP_S, CycleSchedule, initial_state, sample_times
 from rigtwin.twin.params import ParameterError, RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.urdf import ENV_PINION, ENV_RACK, LINKS, ROBOT_PINION, ROBOT_RACK, rig_urdf
@@ -93,7 +100,7 @@ __all__ = [
     "simulate_twin",
 ]
 
-DEFAULT_DT_S = 1.0e-3
+DEFAULT_DT_S = DEFAULT_STEP_S
 """The twin's default fixed time step [s] (see the module docstring for why)."""
 GEAR_ERP = 0.2
 GEAR_MAX_FORCE = 1.0e6
@@ -316,6 +323,8 @@ class PyBulletTwin:
                 f"sample period 1/{sample_rate_hz} Hz is not a whole number of twin steps of "
                 f"{dt} s; choose dt_s = 1/(k·sample_rate_hz)"
             )
+        if params.controller_period_s is not None:  # before connecting: a clear error, no rig
+            steps_per_period(params.controller_period_s, dt, what="twin")
         frame_every = 0
         if on_frame is not None:
             frame_every = max(1, round(sample_rate_hz / frame_rate_hz))
@@ -338,7 +347,8 @@ class PyBulletTwin:
             t_s=t, theta_r_rad=cols[0], omega_r_rad_s=cols[1], theta_e_rad=cols[2],
             omega_e_rad_s=cols[3], force_n=cols[4], tau_r_nm=cols[5], damping_nms_per_rad=cols[6],
             info={"model": "twin", "engine": "pybullet", "dt_s": dt, "gear_erp": GEAR_ERP,
-                  "replay": prescribed is not None, "steps": (len(t) - 1) * stride + 1},
+                  "replay": prescribed is not None, "steps": (len(t) - 1) * stride + 1,
+                  **actuator_info(params, replay=prescribed is not None)},
         )
 
 
@@ -355,7 +365,11 @@ def _step_loop(
     frame_every: int,
     frame_size: tuple[int, int],
 ) -> list[npt.NDArray[np.float64]]:
-    """The lean step loop: plain floats and ``math``, one read and one command per step."""
+    """The lean step loop: plain floats and ``math``, one read and one command per step.
+
+    The actuator terms (``rigtwin.twin.actuator``, "Actuator terms" in the module docstring)
+    each cost one test of a local flag per step while off.
+    """
     client, body, dt = rig.client, rig.body, rig.dt_s
     r = r_force = params.pinion_radius_m
     kr, cir = params.kr_nm_per_rad, params.cir_nms_per_rad
@@ -401,6 +415,20 @@ def _step_loop(
     # velocity at t_n from Bullet's half-step velocity (see "Integration" in the module docstring)
     kick_r, kick_e = 0.5 * dt / params.Jr_kgm2, (0.0 if replay else 0.5 * dt / params.Je_kgm2)
     net_r = net_e = 0.0
+
+    # actuator terms (off: each is one flag test per step)
+    fr_r, fr_e = MotorFriction.of(params, "robot"), MotorFriction.of(params, "environment")
+    fric_r, fric_e = fr_r.is_on, fr_e.is_on and not replay
+    h_jr, h_je = dt / params.Jr_kgm2, dt / params.Je_kgm2
+    vr_half = ve_half = 0.0
+    loop = ControllerLoop.of(params)
+    sampled, limit = loop.sampled, loop.torque_limit_nm
+    limited = limit is not None and not sampled  # a sampled loop clips its own commands
+    actuated_r = fric_r or sampled
+    held = HeldCommand(loop, kr, profile)
+    per_tick = 0 if loop.period_s is None else steps_per_period(loop.period_s, dt, what="twin")
+    next_tick = 0
+    u_now = u_prev = jump = 0.0
     for i in range(n_steps):
         if i == next_switch:
             v = values.pop(0)
@@ -411,6 +439,10 @@ def _step_loop(
             th, om = replay_th[i], replay_om[i]
             reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], physicsClientId=client)
         (thr, wr, _, _), (the, we, _, _) = get_states(body, pinions, physicsClientId=client)
+        if fric_r:
+            vr_half = wr
+        if fric_e:
+            ve_half = we
         wr += kick_r * net_r
         we += kick_e * net_e
         gap = thr - the + eps
@@ -424,11 +456,23 @@ def _step_loop(
                 force = 0.0
         else:
             touching = False
-        swing = thr - theta0
-        if swing < 0.0:
-            swing = -swing
-        c = c0 + span * (1.0 - exp(-eta * swing))
-        tau_r = -kr * thr - c * wr
+        if sampled:
+            if i == next_tick:
+                next_tick += per_tick
+                u_now, c = held.tick(thr, wr, theta0)
+                if i == 0:
+                    u_prev = u_now
+            # the held command jumps at t_n: the step's impulse takes half of each side
+            jump = 0.5 * (u_prev - u_now)
+            u_prev = tau_r = u_now
+        else:
+            swing = thr - theta0
+            if swing < 0.0:
+                swing = -swing
+            c = c0 + span * (1.0 - exp(-eta * swing))
+            tau_r = -kr * thr - c * wr
+            if limited:
+                tau_r = loop.clip(tau_r)
         phase = w_dt * i
         target_w = amp * w * cos(phase)
         tau_e = ke * (l0 + amp * sin(phase) - the) + ce * (target_w - we) + cff * target_w
@@ -436,6 +480,22 @@ def _step_loop(
         drive_e = tau_e - cie * we
         net_r = drive_r - r_force * force
         net_e = drive_e + r_force * force
+        if actuated_r:
+            if fric_r:
+                if i == 0:
+                    tf, stuck = fr_r.start(wr, net_r + jump), False
+                else:
+                    tf, stuck = fr_r.step(vr_half, net_r + jump, h_jr, fr_r.level(wr))
+                drive_r -= tf
+                net_r = 0.0 if stuck else net_r - tf
+            drive_r += jump
+        if fric_e:
+            if i == 0:
+                tf, stuck = fr_e.start(we, net_e), False
+            else:
+                tf, stuck = fr_e.step(ve_half, net_e, h_je, fr_e.level(we))
+            drive_e -= tf
+            net_e = 0.0 if stuck else net_e - tf
         if countdown == 0:
             rows[sample] = (thr, wr, the, we, force, tau_r, c)
             if i == 0:  # start Bullet's staggered velocity half a step early
