@@ -192,10 +192,7 @@ def simulate_robot_windows(
         theta0 = np.where(contact & ~touching, thr, theta0)
         touching = contact
         force = np.where(contact, np.maximum(kc_r * gap + dc_r * (wr - we), 0.0), 0.0)
-        if any_hyper:
-            c = c0 + span * (1.0 - np.exp(-eta * np.abs(thr - theta0)))
-        else:
-            c = c0
+        c = c0 + span * (1.0 - np.exp(-eta * np.abs(thr - theta0))) if any_hyper else c0
         tau = -kr * thr - c * wr
         if any_limit:
             tau = np.clip(tau, -limit, limit)
@@ -204,21 +201,22 @@ def simulate_robot_windows(
             tau, jump = ctl.step(i, tau, thr, wr, theta0, kr, c0, span, eta, limit)
         net = tau - cir * wr - r * force
         applied = net + jump
+        if i == 0:  # the staggered velocity starts half a step early
+            start = zeros
+            if any_fric:  # with the friction of the continuous model
+                start = np.where(wr == 0.0, np.clip(applied, -fs, fs),
+                                 np.copysign(fc + hump * np.exp(-np.square(wr * inv_vs)), wr))
+                start = np.where(fric, start, 0.0)
+            v_half = wr - kick * (net - start)
         if any_fric:
             level = fc + hump * np.exp(-np.square(wr * inv_vs))
-            if i == 0:
-                tf = np.where(wr == 0.0, np.clip(applied, -fs, fs), np.copysign(level, wr))
-                stuck = np.zeros(n, dtype=bool)
-            else:
-                tf, stuck = implicit_friction_array(v_half, applied, h_j, level)
+            tf, stuck = implicit_friction_array(v_half, applied, h_j, level)
             tf = np.where(fric, tf, 0.0)
             net = np.where(stuck & fric, 0.0, net - tf)
             applied = applied - tf
         if i % stride == 0:
             k = i // stride
             out_th[:, k], out_om[:, k], out_f[:, k], out_tau[:, k] = thr, wr, force, tau
-        if i == 0:  # Bullet's staggered velocity starts half a step early
-            v_half = wr - kick * net
         v_half = v_half + h_j * applied
         thr = thr + h * v_half
     past = np.arange(n_samples)[None, :] >= lengths[:, None]

@@ -36,6 +36,7 @@ integration is exactly the one above):
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -97,6 +98,30 @@ simulate_physical = PhysicalModel()
 as a ``Simulator``."""
 
 
+class _Linear:
+    """``PrescribedMotion.at`` (``np.interp`` of θe and θ̇e, held at the ends) with the same
+    arithmetic, bit for bit, without numpy's per-call cost: the ODE asks for the plate at every
+    right-hand side evaluation."""
+
+    def __init__(self, motion: PrescribedMotion) -> None:
+        self.t = [float(x) for x in motion.t_s]
+        self.theta = [float(x) for x in motion.theta_e_rad]
+        self.omega = [float(x) for x in motion.omega_e_rad_s]
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        ts, th, om = self.t, self.theta, self.omega
+        if t <= ts[0]:
+            return th[0], om[0]
+        if t >= ts[-1]:
+            return th[-1], om[-1]
+        j = bisect_right(ts, t) - 1
+        if ts[j] == t:
+            return th[j], om[j]
+        dt = ts[j + 1] - ts[j]
+        return ((th[j + 1] - th[j]) / dt * (t - ts[j]) + th[j],
+                (om[j + 1] - om[j]) / dt * (t - ts[j]) + om[j])
+
+
 @dataclass(kw_only=True)
 class _Mode:
     """What holds between two switches: the contact phase, the θ0 latch, each motor's friction
@@ -139,6 +164,7 @@ class _Run:
         self.max_step = math.inf
         if prescribed is not None and len(prescribed.t_s) > 1:
             self.max_step = max(float(np.min(np.diff(prescribed.t_s))), 1e-5)
+        self._plate_at = None if prescribed is None else _Linear(prescribed)
         self.fr_r = MotorFriction.of(params, "robot")
         self.fr_e = MotorFriction.of(params, "environment")
         self.fric_r = self.fr_r.is_on
@@ -149,9 +175,9 @@ class _Run:
     # ---------------------------------------------------------------- plate kinematics
 
     def _plate(self, t: float, y: Any) -> tuple[float, float]:
-        if self.prescribed is None:
+        if self._plate_at is None:
             return float(y[2]), float(y[3])
-        return self.prescribed.at(t)
+        return self._plate_at(t)
 
     def _gap_functions(
         self, v: CycleValues
@@ -305,6 +331,14 @@ class _Run:
 
     # ---------------------------------------------------------------- integration
 
+    def _tick_time(self, k: int) -> float:
+        """Loop instant ``k·T`` [s], put on the sample grid when it falls on a sample (the twin
+        ticks on a step, so ``k·T`` a rounding error after a sample is that sample)."""
+        assert self.loop.period_s is not None
+        t = k * self.loop.period_s
+        j = round(t * self.sample_rate_hz)
+        return j / self.sample_rate_hz if abs(t * self.sample_rate_hz - j) < 1e-6 else t
+
     def _tick(self, mode: _Mode, y: Any) -> None:
         mode.u_nm, mode.c_nms_per_rad = self.held.tick(float(y[0]), float(y[1]), mode.theta0)
 
@@ -324,7 +358,7 @@ class _Run:
             tick = 1
         self._settle(values, mode, 0.0, y, start=True)
         while t0 < self.duration_s:
-            next_tick = math.inf if period is None else tick * period
+            next_tick = math.inf if period is None else self._tick_time(tick)
             t_end = min(starts[seg], next_tick, self.duration_s)
             contact_events = self._events(mode.phase, mode.in_collision, delta, gap)
             friction = self._friction_events(values, mode)
@@ -366,6 +400,10 @@ class _Run:
                     tick += 1
             self._settle(values, mode, t1, y, start=False)
             t0 = t1
+        if period is not None and self._tick_time(tick) <= t0 + _SAME_TIME_S:
+            # a loop instant on the last sample: the twin's last step ticks before recording it
+            self._tick(mode, y)
+            out["tau"][-1], out["c"][-1] = mode.u_nm, mode.c_nms_per_rad
         info: dict[str, Any] = {
             "model": "physical", "integrator": "scipy DOP853", "rtol": self.model.rtol,
             "atol": self.model.atol, "phase_switches": self.n_events,

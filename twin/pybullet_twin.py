@@ -482,24 +482,23 @@ def _step_loop(
         net_e = drive_e + r_force * force
         if actuated_r:
             if fric_r:
-                if i == 0:
-                    tf, stuck = fr_r.start(wr, net_r + jump), False
-                else:
-                    tf, stuck = fr_r.step(vr_half, net_r + jump, h_jr, fr_r.level(wr))
+                if i == 0:  # the staggered start with the friction of the continuous model
+                    vr_half = wr - kick_r * (net_r - fr_r.start(wr, net_r))
+                tf, stuck = fr_r.step(vr_half, net_r + jump, h_jr, fr_r.level(wr))
                 drive_r -= tf
                 net_r = 0.0 if stuck else net_r - tf
             drive_r += jump
         if fric_e:
             if i == 0:
-                tf, stuck = fr_e.start(we, net_e), False
-            else:
-                tf, stuck = fr_e.step(ve_half, net_e, h_je, fr_e.level(we))
+                ve_half = we - kick_e * (net_e - fr_e.start(we, net_e))
+            tf, stuck = fr_e.step(ve_half, net_e, h_je, fr_e.level(we))
             drive_e -= tf
             net_e = 0.0 if stuck else net_e - tf
         if countdown == 0:
             rows[sample] = (thr, wr, the, we, force, tau_r, c)
             if i == 0:  # start Bullet's staggered velocity half a step early
-                set_state(rig, r, thr, wr - kick_r * net_r, the, we - kick_e * net_e)
+                set_state(rig, r, thr, vr_half if fric_r else wr - kick_r * net_r,
+                          the, ve_half if fric_e else we - kick_e * net_e)
             if frame_every and sample % frame_every == 0 and on_frame is not None:
                 on_frame(i * dt, render_frame(rig, width=frame_size[0], height=frame_size[1]))
             sample += 1

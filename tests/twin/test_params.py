@@ -106,3 +106,97 @@ def test_one_turn_of_the_motor_is_one_gear_step_of_the_pinion() -> None:
     m = MotorParams(counts_per_turn=500, gear_ratio=81)
     assert m.qc_to_rad(4 * 500 * 81) == pytest.approx(2 * math.pi)
     assert m.rpm_to_rad_s(81 * 60) == pytest.approx(2 * math.pi)
+
+
+# ---------------------------------------------------------------- actuator keys (docs/actuator.md)
+
+ACTUATOR = {
+    "robot_coulomb_nm": 0.3, "robot_stribeck_nm": 0.45, "robot_stribeck_velocity_rad_s": 0.05,
+    "environment_coulomb_nm": 0.4, "environment_stribeck_nm": 0.5,
+    "environment_stribeck_velocity_rad_s": 0.1, "controller_period_s": 1e-3,
+    "controller_delay_periods": 2, "velocity_average_samples": 4, "robot_torque_limit_nm": 6.0,
+}
+
+
+def test_actuator_keys_are_manifest_keys_and_round_trip() -> None:
+    assert set(ACTUATOR) <= MANIFEST_RIG_KEYS
+    params = RigParams.from_manifest(ACTUATOR)
+    assert params.controller_delay_periods == 2
+    assert isinstance(params.velocity_average_samples, int)
+    table = params.to_manifest()
+    assert {k: table[k] for k in ACTUATOR} == ACTUATOR
+    again = RigParams.from_manifest(tomllib.loads(tomli_w.dumps({"rig": table}))["rig"])
+    assert again.to_manifest() == table
+    flat = {k: v for k, v in params.as_flat_dict().items() if k in ACTUATOR}
+    assert RigParams.from_manifest(flat, strict=False) == params
+
+
+def test_actuator_terms_are_off_by_default_and_left_out_while_off() -> None:
+    p = RigParams()
+    assert (p.robot_coulomb_nm, p.robot_stribeck_nm, p.controller_period_s,
+            p.controller_delay_periods, p.velocity_average_samples,
+            p.robot_torque_limit_nm) == (0.0, None, None, 0, 1, None)
+    assert not set(ACTUATOR) & set(p.to_manifest())
+    assert not set(ACTUATOR) & set(p.as_flat_dict())
+    on = RigParams(robot_coulomb_nm=0.2)
+    assert on.to_manifest()["robot_coulomb_nm"] == 0.2
+    assert "environment_coulomb_nm" not in on.to_manifest()
+
+
+def test_a_whole_float_delay_is_accepted() -> None:
+    """TOML writes ``2.0`` for a float; a whole value is the integer it names."""
+    p = RigParams.from_manifest({"controller_period_s": 1e-3, "controller_delay_periods": 2.0,
+                                 "velocity_average_samples": 3.0})
+    assert p.controller_delay_periods == 2
+    assert type(p.controller_delay_periods) is int
+    assert type(p.velocity_average_samples) is int
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ({"robot_coulomb_nm": -0.1},
+         r"robot_coulomb_nm = -0\.1 must be a finite friction torque >= 0 N·m .* give 0 to turn "
+         r"it off"),
+        ({"environment_stribeck_nm": -1.0}, r"environment_stribeck_nm = -1\.0 must be a finite"),
+        ({"robot_coulomb_nm": 0.5, "robot_stribeck_nm": 0.3},
+         r"robot_stribeck_nm = 0\.3 \(the static breakaway torque Fs\) is below robot_coulomb_nm "
+         r"= 0\.5; Fs must be >= Fc: raise robot_stribeck_nm or leave it out"),
+        ({"robot_stribeck_nm": 0.5},
+         r"robot_stribeck_nm = 0\.5 above robot_coulomb_nm = 0\.0 needs "
+         r"robot_stribeck_velocity_rad_s"),
+        ({"environment_stribeck_velocity_rad_s": 0.0},
+         r"environment_stribeck_velocity_rad_s = 0\.0 must be > 0 rad/s"),
+        ({"controller_period_s": 0.0},
+         r"controller_period_s = 0\.0 must be > 0 s .* leave it out for a continuous controller"),
+        ({"controller_period_s": -1e-3}, r"controller_period_s = -0\.001 must be > 0 s"),
+        ({"controller_period_s": 1e-3, "controller_delay_periods": 1.5},
+         r"\[rig\]\.controller_delay_periods = 1\.5 is not a whole number; the delay counts whole "
+         r"controller periods: round it to an integer >= 0, or change controller_period_s"),
+        ({"controller_period_s": 1e-3, "controller_delay_periods": -1},
+         r"controller_delay_periods = -1 must be an integer >= 0"),
+        ({"controller_delay_periods": "1"},
+         r"\[rig\]\.controller_delay_periods must be a whole number, got '1'"),
+        ({"controller_delay_periods": True}, r"controller_delay_periods must be a whole number"),
+        ({"controller_delay_periods": 2},
+         r"controller_delay_periods = 2 counts loop periods and needs controller_period_s"),
+        ({"velocity_average_samples": 3},
+         r"velocity_average_samples = 3 counts loop periods and needs controller_period_s"),
+        ({"controller_period_s": 1e-3, "velocity_average_samples": 0},
+         r"velocity_average_samples = 0 must be an integer >= 1"),
+        ({"robot_torque_limit_nm": 0.0},
+         r"robot_torque_limit_nm = 0\.0 must be > 0 N·m \(current limit × torque constant × "
+         r"gear ratio\); leave it out for no limit"),
+    ],
+)
+def test_bad_actuator_keys_name_the_key_and_the_remedy(table: dict[str, object],
+                                                        message: str) -> None:
+    with pytest.raises(ParameterError, match=message):
+        RigParams.from_manifest(table)
+
+
+def test_bad_actuator_fields_raise_when_built_directly() -> None:
+    with pytest.raises(ParameterError, match=r"controller_delay_periods = 1\.5 must be an integer"):
+        RigParams(controller_period_s=1e-3, controller_delay_periods=1.5)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="robot_coulomb_nm = nan must be a finite"):
+        RigParams(robot_coulomb_nm=math.nan)

@@ -1,4 +1,5 @@
-"""The PyBullet twin against the Model 2 ODE, its time-step convergence, replay, frames."""
+"""The PyBullet twin against the Model 2 ODE (actuator terms off, and every one on), its
+time-step convergence, replay, frames."""
 
 from __future__ import annotations
 
@@ -19,9 +20,11 @@ from rigtwin.twin.physical import simulate_physical
 from rigtwin.twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, simulate_twin
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.variation import StrikeVariation
+from tests.twin.actuator_terms import EVERY_TERM
 
 PARAMS = RigParams()
 METRICS = ("peak_force_n", "peak_displacement_rad", "peak_velocity_rad_s", "rms_power_w")
+TERMS = pytest.mark.parametrize("terms", [{}, EVERY_TERM], ids=["terms-off", "every-term"])
 
 
 def collisions(s: Signals, profile: Hyperbolic | Constant) -> list[dict[str, float]]:
@@ -45,10 +48,12 @@ def collisions(s: Signals, profile: Hyperbolic | Constant) -> list[dict[str, flo
     ],
     ids=["plate-far", "robot-released"],
 )
+@TERMS
 def test_free_motion_matches_the_ode(
-    traj: Trajectory, initial: tuple[float, float, float, float] | None
+    traj: Trajectory, initial: tuple[float, float, float, float] | None,
+    terms: dict[str, float],
 ) -> None:
-    params = RigParams(trajectory=traj)
+    params = RigParams(trajectory=traj, **terms)
     prof = Hyperbolic(eta=1.0)
     ode = simulate_physical(params, prof, duration_s=2.0, initial=initial)
     tw = simulate_twin(params, prof, duration_s=2.0, initial=initial)
@@ -62,10 +67,16 @@ def test_free_motion_matches_the_ode(
     [Hyperbolic(eta=1.0), Hyperbolic(eta=0.0), Constant(c_nms_per_rad=2.18)],
     ids=["hyperbolic-1", "hyperbolic-0", "peak-constant"],
 )
-def test_collisions_match_the_ode(profile: Hyperbolic | Constant) -> None:
+@TERMS
+def test_collisions_match_the_ode(profile: Hyperbolic | Constant,
+                                  terms: dict[str, float]) -> None:
+    params = RigParams(**terms)
     var = StrikeVariation(seed=7)
-    ode = simulate_physical(PARAMS, profile, duration_s=2.8, variation=var)
-    tw = simulate_twin(PARAMS, profile, duration_s=2.8, variation=var)
+    ode = simulate_physical(params, profile, duration_s=2.8, variation=var)
+    tw = simulate_twin(params, profile, duration_s=2.8, variation=var)
+    if terms:
+        assert ode.info["stick_slip_switches"] > 0  # the friction did stick and slip
+        assert tw.info["controller"] == ode.info["controller"]
     a, b = collisions(ode, profile), collisions(tw, profile)
     assert len(a) == len(b) == 2
     for row_ode, row_twin in zip(a, b, strict=True):
