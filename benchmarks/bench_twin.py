@@ -5,6 +5,11 @@
   bare ``stepSimulation`` on the same URDF, moving, in the same process. Goal ≤ 2.0.
 - ``twin_realtime_factor``: simulated seconds per wall second at ``DEFAULT_DT_S`` (baseline: 1 s
   of simulated time per wall second, i.e. real time). Goal ≥ 20.
+- ``model2_batch_speedup``: collision windows replayed per wall second by the batched robot side
+  (``rigtwin.twin.model2_batch``, all windows in one call) ÷ the same by one PyBullet twin replay
+  per window (``PyBulletTwin(reuse=True)``, as identification runs them), same windows, same
+  parameters (each window its own ``kr``), the robot's actuator terms on (gearhead friction, the
+  EPOS loop). Goal ≥ 20.
 
 The machines are shared and noisy: the step ratio is the median of many back-to-back pairs, the
 realtime factor the best of a few whole calls.
@@ -14,13 +19,24 @@ from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import replace
 from typing import Any
 
+import numpy as np
 import pybullet
 
+from rigtwin.pipeline.analysis.align import CollisionWindow, collision_windows
 from rigtwin.twin.damping import Hyperbolic
+from rigtwin.twin.model2_batch import RobotWindow, simulate_robot_windows
 from rigtwin.twin.params import RigParams
-from rigtwin.twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, connect_rig, set_state
+from rigtwin.twin.pybullet_twin import (
+    DEFAULT_DT_S,
+    PyBulletTwin,
+    connect_rig,
+    set_state,
+    simulate_twin,
+)
+from rigtwin.twin.variation import StrikeVariation
 
 _PARAMS = RigParams()
 _PROFILE = Hyperbolic(c0_nms_per_rad=0.2, cmax_nms_per_rad=5.0, eta=1.0)
@@ -79,7 +95,49 @@ def bench_realtime_factor(quick: bool) -> dict[str, Any]:
             "goal": ">= 20"}
 
 
+_ACTUATED = replace(_PARAMS, robot_coulomb_nm=0.3, robot_stribeck_nm=0.45,
+                    robot_stribeck_velocity_rad_s=0.05, controller_period_s=1e-3,
+                    controller_delay_periods=1, velocity_average_samples=3,
+                    robot_torque_limit_nm=4.0)
+
+
+def _windows(n: int) -> list[tuple[RigParams, CollisionWindow]]:
+    """``n`` (parameters, window) pairs: the windows of a ten-strike twin run, repeated, each
+    with its own ``kr`` (±10 %)."""
+    run = simulate_twin(_ACTUATED, _PROFILE, duration_s=_ACTUATED.trajectory.duration_for(10),
+                        variation=StrikeVariation(seed=1))
+    windows = collision_windows("bench", run)
+    rng = np.random.default_rng(0)
+    return [(replace(_ACTUATED, kr_nm_per_rad=8.0 * (1.0 + 0.1 * float(rng.standard_normal()))),
+             windows[k % len(windows)]) for k in range(n)]
+
+
+def bench_batch_speedup(quick: bool) -> dict[str, Any]:
+    """Best of three batched calls against the best of three rounds of one-at-a-time replays
+    (of the first ``n_twin`` windows), back to back."""
+    n_batch, n_twin = (100, 10) if quick else (400, 30)
+    pairs = _windows(n_batch)
+    batch = [RobotWindow(params=p, profile=_PROFILE, theta_e_rad=w.theta_e_rad,
+                         omega_e_rad_s=w.omega_e_rad_s, theta_r0_rad=float(w.theta_r_rad[0]),
+                         omega_r0_rad_s=float(w.omega_r_rad_s[0])) for p, w in pairs]
+    twin = PyBulletTwin(reuse=True)
+    batch_s, twin_s = [], []
+    for _ in range(3):
+        started = time.perf_counter()
+        simulate_robot_windows(batch)
+        batch_s.append((time.perf_counter() - started) / n_batch)
+        started = time.perf_counter()
+        for p, w in pairs[:n_twin]:
+            twin(p, _PROFILE, duration_s=w.duration_s, prescribed=w.prescribed(),
+                 initial=w.initial())
+        twin_s.append((time.perf_counter() - started) / n_twin)
+    batched, one_at_a_time = 1.0 / min(batch_s), 1.0 / min(twin_s)
+    return {"value": batched, "unit": "windows/s", "baseline": one_at_a_time,
+            "ratio": batched / one_at_a_time, "goal": ">= 20"}
+
+
 BENCHMARKS = [
     ("twin_step_vs_raw", bench_step_vs_raw),
     ("twin_realtime_factor", bench_realtime_factor),
+    ("model2_batch_speedup", bench_batch_speedup),
 ]

@@ -9,6 +9,10 @@
   (``physical``);
 - ``"twin"`` → :class:`rigtwin.twin.pybullet_twin.PyBulletTwin`, Model 2 in PyBullet (``twin``).
 
+:mod:`rigtwin.twin.model2_batch` runs Model 2's robot side over many collision windows at once
+(numpy, the twin's step scheme), for identification's inner loop; :mod:`rigtwin.twin.actuator`
+holds the optional gearhead friction and EPOS loop terms of Model 2 (docs/actuator.md).
+
 Each factory imports its module only when called, so ``import rigtwin.twin`` loads neither
 PyBullet nor scipy, and a model whose module is missing fails only when asked for.
 """

@@ -6,7 +6,10 @@ Model 2, the physical rig (docs/rig.md):
 - robot ``Jr·θ̈r = τr,cmd − cir·θ̇r − r·F`` with ``τr,cmd = −kr·θr − c(θr)·θ̇r``;
 - environment ``Je·θ̈e = τe,cmd − cie·θ̇e + r·F`` with
   ``τe,cmd = ke·(θe* − θe) + ce·(θ̇e* − θ̇e) + ĉie·θ̇e*``;
-- contact ``δ = r·(θr − θe + ε)``, ``F = max(0, kc·δ + dc·δ̇)`` while ``δ > 0``, else 0.
+- contact ``δ = r·(θr − θe + ε)``, ``F = max(0, kc·δ + dc·δ̇)`` while ``δ > 0``, else 0;
+- optionally (docs/actuator.md, :mod:`rigtwin.twin.actuator`, all off by default): gearhead
+  friction ``τf`` per motor with stick-slip, and the robot's EPOS loop in place of the continuous
+  ``τr,cmd`` (sampled, velocity averaged, delayed, held, torque-limited).
 
 :mod:`rigtwin.twin.physical` integrates it with scipy, :mod:`rigtwin.twin.pybullet_twin` steps it in
 PyBullet. Both take ``kc``, ``dc``, the plant's ``cie`` and ``ε`` from a :class:`CycleSchedule` (one

@@ -198,7 +198,7 @@ def simulate_robot_windows(
             tau = np.clip(tau, -limit, limit)
         jump = zeros
         if ctl is not None:
-            tau, jump = ctl.step(i, tau, thr, wr, theta0, kr, c0, span, eta, limit)
+            tau, jump = ctl.step(i, tau, thr, wr, np.broadcast_to(c, thr.shape), kr, limit)
         net = tau - cir * wr - r * force
         applied = net + jump
         if i == 0:  # the staggered velocity starts half a step early
@@ -246,7 +246,9 @@ def _steps(windows: Sequence[RobotWindow], lengths: npt.NDArray[np.intp], n_samp
 
 class _Loops:
     """The sampled EPOS loops of a batch (``rigtwin.twin.actuator.HeldCommand``, vectorised):
-    ring buffers of velocity samples and of commands not yet in effect."""
+    ring buffers of velocity samples and of commands not yet in effect. When every window runs
+    the same loop (the usual batch: one structure, many windows) the rings advance together and
+    are indexed by slices."""
 
     def __init__(self, loops: Sequence[ControllerLoop], h: float, n: int) -> None:
         self.sampled = np.array([lp.sampled for lp in loops])
@@ -255,6 +257,8 @@ class _Loops:
             for lp in loops], dtype=np.intp)
         self.n_avg = np.array([lp.average_samples for lp in loops], dtype=np.intp)
         self.depth = np.array([lp.delay_periods + 1 for lp in loops], dtype=np.intp)
+        self.uniform = bool(self.sampled.all()) and all(
+            len(set(x.tolist())) == 1 for x in (self.per_tick, self.n_avg, self.depth))
         self.avg_mask = np.arange(int(self.n_avg.max()))[None, :] < self.n_avg[:, None]
         self.velocities = np.zeros((n, int(self.n_avg.max())))
         self.commands = np.zeros((n, int(self.depth.max())))
@@ -262,11 +266,17 @@ class _Loops:
         self.u_now = np.zeros(n)
         self.u_prev = np.zeros(n)
 
-    def step(self, i: int, tau: FloatArray, thr: FloatArray, wr: FloatArray, theta0: FloatArray,
-             kr: FloatArray, c0: FloatArray, span: FloatArray, eta: FloatArray,
-             limit: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def step(self, i: int, tau: FloatArray, thr: FloatArray, wr: FloatArray, c: FloatArray,
+             kr: FloatArray, limit: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The torque each window's controller applies on step ``i`` (the continuous ``tau``
-        where the loop is not sampled) and the hold's jump correction ``½·(u⁻ − u⁺)``."""
+        where the loop is not sampled) and the hold's jump correction ``½·(u⁻ − u⁺)``; ``c`` is
+        the profile's damping at this step's θr."""
+        if self.uniform:
+            if i % int(self.per_tick[0]) == 0:
+                self._tick_all(i, thr, wr, c, kr, limit)
+            jump = 0.5 * (self.u_prev - self.u_now)
+            self.u_prev = self.u_now.copy()
+            return self.u_now, jump
         due = self.sampled & (i % self.per_tick == 0)
         if due.any():
             rows = np.flatnonzero(due)
@@ -277,9 +287,7 @@ class _Loops:
                 self.velocities[rows, k % self.n_avg[rows]] = wr[rows]
             mean = (np.sum(np.where(self.avg_mask[rows], self.velocities[rows], 0.0), axis=1)
                     / self.n_avg[rows])
-            c = c0[rows] + span[rows] * (1.0 - np.exp(-eta[rows] * np.abs(thr[rows]
-                                                                         - theta0[rows])))
-            u = np.clip(-kr[rows] * thr[rows] - c * mean, -limit[rows], limit[rows])
+            u = np.clip(-kr[rows] * thr[rows] - c[rows] * mean, -limit[rows], limit[rows])
             depth = self.depth[rows]
             if i == 0:
                 self.commands[rows] = u[:, None]
@@ -293,3 +301,23 @@ class _Loops:
         jump = np.where(self.sampled, 0.5 * (self.u_prev - self.u_now), 0.0)
         self.u_prev = self.u_now.copy()
         return np.where(self.sampled, self.u_now, tau), jump
+
+    def _tick_all(self, i: int, thr: FloatArray, wr: FloatArray, c: FloatArray, kr: FloatArray,
+                  limit: FloatArray) -> None:
+        """A loop instant of every window at once (all windows run the same loop)."""
+        k = int(self.ticks[0])
+        n_avg, depth = int(self.n_avg[0]), int(self.depth[0])
+        if i == 0:
+            self.velocities[:] = wr[:, None]
+        else:
+            self.velocities[:, k % n_avg] = wr
+        mean = self.velocities.sum(axis=1) / n_avg if n_avg > 1 else wr
+        u = np.clip(-kr * thr - c * mean, -limit, limit)
+        if i == 0:
+            self.commands[:] = u[:, None]
+        else:
+            self.commands[:, k % depth] = u
+        self.u_now = self.commands[:, (k + 1) % depth].copy()
+        self.ticks += 1
+        if i == 0:
+            self.u_prev = self.u_now.copy()

@@ -39,6 +39,20 @@ previous step's net torque over ``Jr``/``Je``), records that velocity, and start
 half a step early (``v_{−½} = v_0 − (h/2)·a_0``). The scheme is then second order: at 1 ms the peak
 force is within 0.01 % of the ODE's and the free motion within 1e-4 rad.
 
+Actuator terms (docs/actuator.md, ``rigtwin.twin.actuator``), each off by default and then
+costing one test of a local flag per step:
+
+- gearhead friction per motor, ``τf = sgn(ω)·(Fc + (Fs − Fc)·exp(−(ω/vs)²))``, as implicit
+  friction on each step (``MotorFriction.step``): the frictionless step's velocity
+  ``v* = v_{n−½} + h·τa/J`` is shrunk towards 0 by at most ``h·L/J``, never reversed, so a motor
+  whose ``|τa| ≤ Fs`` stays exactly at rest and friction never adds energy; a stuck motor's
+  velocity at ``t_n`` is 0 (no half-step kick);
+- the robot's EPOS loop on steps ``k·T/dt`` (``controller_period_s`` a whole number of steps):
+  the command from the sampled state (``HeldCommand``: velocity averaged, delayed, clipped),
+  held until the next instant; on the step where the held command jumps the pinion gets half of
+  each side's command, so the step's impulse is the exact hold's;
+- the torque limit, on the continuous controller's command too.
+
 Rig reuse. Connecting a client and loading the URDF costs as much as half a second of
 stepping, which dominates many short runs (identification replays every log at every
 evaluation). :func:`shared_rig` keeps, per process, the connected rigs keyed by
@@ -367,8 +381,8 @@ def _step_loop(
 ) -> list[npt.NDArray[np.float64]]:
     """The lean step loop: plain floats and ``math``, one read and one command per step.
 
-    The actuator terms (``rigtwin.twin.actuator``, "Actuator terms" in the module docstring)
-    each cost one test of a local flag per step while off.
+    The actuator terms ("Actuator terms" in the module docstring) each cost one test of a local
+    flag per step while off.
     """
     client, body, dt = rig.client, rig.body, rig.dt_s
     r = r_force = params.pinion_radius_m

@@ -90,6 +90,30 @@ def test_batch_matches_the_ode_replay_of_each_window(terms: dict[str, float]) ->
         assert peak(omega[on:]) == pytest.approx(peak(ode.omega_r_rad_s[on:]), rel=0.03)
 
 
+def test_windows_with_different_loops_and_friction_in_one_batch() -> None:
+    """The loops' rings advance per window: a continuous controller, loops of 1 and 2 ms with
+    their own delays and averages, friction on some windows only."""
+    prof = Hyperbolic(eta=1.0)
+    windows = recorded_windows(RigParams(), prof, seed=2)
+    variants = [
+        RigParams(),
+        RigParams(controller_period_s=1e-3, robot_coulomb_nm=0.2),
+        RigParams(controller_period_s=2e-3, controller_delay_periods=2,
+                  velocity_average_samples=2, robot_torque_limit_nm=0.3),
+        RigParams(**ROBOT_TERMS),
+    ]
+    items = [(p, w) for p in variants for w in windows[:2]]
+    batch = simulate_robot_windows([batch_window(w, p, prof) for p, w in items])
+    twin = PyBulletTwin(reuse=True)
+    for i, (p, w) in enumerate(items):
+        run = twin(p, prof, duration_s=w.duration_s, prescribed=w.prescribed(),
+                   initial=w.initial())
+        theta, _, force = batch.window(i)
+        assert peak(theta - run.theta_r_rad) < 1e-12
+        assert peak(force - run.force_n) < 1e-9 * peak(run.force_n)
+        assert np.allclose(batch.tau_r_nm[i, :len(theta)], run.tau_r_nm, atol=1e-12)
+
+
 def test_substeps_interpolate_the_plate_like_the_twin() -> None:
     """A 500 Hz recording: two 1 ms steps per sample, the plate linear between samples."""
     params = RigParams(**ROBOT_TERMS)
