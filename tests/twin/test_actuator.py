@@ -243,7 +243,7 @@ def test_friction_never_adds_energy_in_the_twin(**case: float) -> None:
     robot does not move at all."""
     out, energy = released(simulate_twin, **case)
     assert np.all(np.diff(energy) <= 2e-3 * max(energy[0], 1e-12))
-    assert energy[-1] <= energy[0] * (1 + 1e-3)
+    assert energy[-1] <= energy[0] * (1 + 1e-3) + 1e-15  # 1e-15 J: a stuck step's round-off
     if np.all(out.omega_r_rad_s[-50:] == 0.0):
         assert np.ptp(out.theta_r_rad[-50:]) == 0.0
 
