@@ -259,8 +259,11 @@ def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
     except ParameterError as err:
         first = err
     # RigParams stops at its first bad value: try each value alone to name every one, on a
-    # base where the one rule across keys (c0 <= cmax) cannot fire
-    lenient = RigParams(c0_nms_per_rad=0.0, cmax_nms_per_rad=1e300)
+    # base where the rules across keys (c0 <= cmax; a loop delay or average needs a period, a
+    # Stribeck hump its velocity: docs/actuator.md) cannot fire
+    lenient = RigParams(c0_nms_per_rad=0.0, cmax_nms_per_rad=1e300, controller_period_s=1.0,
+                        robot_stribeck_velocity_rad_s=1.0,
+                        environment_stribeck_velocity_rad_s=1.0)
     for key, value in table.items():
         items = value.items() if key in _NESTED_RIG else [("", value)]
         for sub, subvalue in items:

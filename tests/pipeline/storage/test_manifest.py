@@ -143,6 +143,20 @@ def test_every_bad_rig_value_reported_at_once(tmp_path: Path) -> None:
                                                     "cmax_nms_per_rad = 4.0")))
 
 
+def test_good_actuator_keys_beside_a_bad_value_are_not_reported(tmp_path: Path) -> None:
+    """The actuator keys' rules across keys (docs/actuator.md) fire only on the table as a
+    whole: beside a bad kr, a delay with its period and a Stribeck hump with its velocity pass."""
+    actuator = ("kr_nm_per_rad = -8.0\ncontroller_period_s = 0.001\ncontroller_delay_periods = 2"
+                "\nrobot_stribeck_nm = 0.5\nrobot_stribeck_velocity_rad_s = 0.1")
+    with pytest.raises(ManifestError, match="1 problem") as info:
+        load_manifest(_write(tmp_path, GOOD.replace("kr_nm_per_rad = 8.0", actuator)))
+    assert "kr_nm_per_rad = -8.0 must be >= 0" in str(info.value)
+    with pytest.raises(ManifestError, match=r"(?s)1 problem.*controller_delay_periods = 1\.5 is "
+                                            r"not a whole number"):
+        load_manifest(_write(tmp_path, GOOD.replace(
+            "kr_nm_per_rad = 8.0", "controller_period_s = 0.001\ncontroller_delay_periods = 1.5")))
+
+
 def test_missing_paths_may_be_left_to_ingest(tmp_path: Path) -> None:
     m = load_manifest(_write(tmp_path, GOOD, make_logs=False), require_paths=False)
     assert len(m.logs) == 2
