@@ -281,7 +281,6 @@ class _Run:
 
                 def on_stop(t: float, y: Any, motor: int = motor, w: int = w) -> None:
                     y[w] = 0.0
-                    self._set_s(mode, motor, 0)
                     self._set_s(mode, motor, self._rest_direction(v, mode, motor, t, y))
 
                 out.append((stops, -1.0, on_stop))
@@ -326,7 +325,6 @@ class _Run:
             if start and float(y[w]) != 0.0:
                 self._set_s(mode, motor, 1 if float(y[w]) > 0 else -1)
             elif start or s == 0:
-                self._set_s(mode, motor, 0)
                 self._set_s(mode, motor, self._rest_direction(v, mode, motor, t, y))
 
     # ---------------------------------------------------------------- integration
