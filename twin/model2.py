@@ -6,7 +6,10 @@ Model 2, the physical rig (docs/rig.md):
 - robot ``Jr·θ̈r = τr,cmd − cir·θ̇r − r·F`` with ``τr,cmd = −kr·θr − c(θr)·θ̇r``;
 - environment ``Je·θ̈e = τe,cmd − cie·θ̇e + r·F`` with
   ``τe,cmd = ke·(θe* − θe) + ce·(θ̇e* − θ̇e) + ĉie·θ̇e*``;
-- contact ``δ = r·(θr − θe + ε)``, ``F = max(0, kc·δ + dc·δ̇)`` while ``δ > 0``, else 0.
+- contact ``δ = r·(θr − θe + ε)``, ``F = max(0, kc·δ + dc·δ̇)`` while ``δ > 0``, else 0;
+- optionally (docs/actuator.md, :mod:`rigtwin.twin.actuator`, all off by default): gearhead
+  friction ``τf`` per motor with stick-slip, and the robot's EPOS loop in place of the continuous
+  ``τr,cmd`` (sampled, velocity averaged, delayed, held, torque-limited).
 
 :mod:`rigtwin.twin.physical` integrates it with scipy, :mod:`rigtwin.twin.pybullet_twin` steps it in
 PyBullet. Both take ``kc``, ``dc``, the plant's ``cie`` and ``ε`` from a :class:`CycleSchedule` (one
@@ -26,7 +29,18 @@ from rigtwin.twin.params import ParameterError, RigParams
 from rigtwin.twin.signals import PrescribedMotion
 from rigtwin.twin.variation import StrikeVariation
 
-__all__ = ["CycleSchedule", "CycleValues", "initial_state", "sample_times"]
+__all__ = [
+    "DEFAULT_STEP_S",
+    "CycleSchedule",
+    "CycleValues",
+    "fixed_step",
+    "initial_state",
+    "sample_times",
+]
+
+DEFAULT_STEP_S = 1.0e-3
+"""The fixed time step of the time-stepped realisations (the PyBullet twin, the batched robot
+side) [s]: one step per 1 kHz sample (``rigtwin.twin.pybullet_twin`` says why)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,6 +107,12 @@ def sample_times(duration_s: float, sample_rate_hz: float) -> npt.NDArray[np.flo
         raise ParameterError(f"sample_rate_hz = {sample_rate_hz!r} must be finite and > 0")
     n = math.floor(duration_s * sample_rate_hz + 1e-9) + 1
     return np.arange(n, dtype=float) / sample_rate_hz
+
+
+def fixed_step(sample_rate_hz: float, max_step_s: float = DEFAULT_STEP_S) -> float:
+    """The largest step not above ``max_step_s`` that divides the sample period ``1/fs`` [s]."""
+    k = max(1, math.ceil(1.0 / (sample_rate_hz * max_step_s) - 1e-9))
+    return 1.0 / (k * sample_rate_hz)
 
 
 def initial_state(
