@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from rigtwin.pipeline.demo import find_campaign
-from rigtwin.pipeline.fit.identify import build_problem, fit
+from rigtwin.pipeline.fit.identify import fit
+from rigtwin.pipeline.fit.problem import build_problem
 from rigtwin.pipeline.ingest import ingest
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest

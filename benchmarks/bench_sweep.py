@@ -20,7 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rigtwin.pipeline.sweep import InProcess, LocalPool, SweepConfig, parse_grid, run_sweep
+from rigtwin.pipeline.sweep.evaluate import SweepConfig
+from rigtwin.pipeline.sweep.executors import InProcess, LocalPool
+from rigtwin.pipeline.sweep.grid import parse_grid
+from rigtwin.pipeline.sweep.runner import run_sweep
 from rigtwin.twin.damping import Hyperbolic
 from rigtwin.twin.paper import simulate_paper_batch
 from rigtwin.twin.params import RigParams

@@ -1,7 +1,8 @@
 """The ``rigtwin`` command line: one subcommand per pipeline stage.
 
-Each subcommand lives in the module that does the work; the module exposes
-``configure(parser)`` (adds its arguments) and ``run(args) -> int`` (the exit status).
+Each subcommand's command line is a module of its stage (``fit/identify_cli.py``,
+``report/cli.py``, …) exposing ``configure(parser)`` (adds its arguments) and ``run(args) -> int``
+(the exit status); ``run`` imports the stage's implementation when the command runs.
 Bad input raises a :class:`~rigtwin.pipeline.errors.PipelineError`, printed here as ``rigtwin:
 error: …`` with exit status 2; nothing else is caught, so a bug still shows its traceback.
 """
@@ -20,20 +21,20 @@ from rigtwin.pipeline.errors import PipelineError
 __all__ = ["COMMANDS", "main"]
 
 COMMANDS: tuple[tuple[str, str, str], ...] = (
-    ("demo", "rigtwin.pipeline.demo",
+    ("demo", "rigtwin.pipeline.demo_cli",
      "ingest, identify, simulate and report the shipped campaign"),
-    ("identify", "rigtwin.pipeline.fit.identify",
+    ("identify", "rigtwin.pipeline.fit.identify_cli",
      "fit kr, cir, cie (and more) of the twin to hardware logs"),
-    ("ingest", "rigtwin.pipeline.ingest", "read a campaign's rig logs into a Parquet dataset"),
-    ("plan", "rigtwin.pipeline.report.plan",
+    ("ingest", "rigtwin.pipeline.ingest.cli", "read a campaign's rig logs into a Parquet dataset"),
+    ("plan", "rigtwin.pipeline.report.plan_cli",
      "derive the next constant-damping runs (Table I) from a dataset"),
-    ("replay", "rigtwin.pipeline.fit.replay",
+    ("replay", "rigtwin.pipeline.fit.replay_cli",
      "drive the twin with a recorded plate motion and compare"),
-    ("report", "rigtwin.pipeline.report.build",
+    ("report", "rigtwin.pipeline.report.cli",
      "tables, figures and an HTML page from one or more datasets"),
-    ("simulate", "rigtwin.pipeline.simulation.simulate",
+    ("simulate", "rigtwin.pipeline.simulation.cli",
      "run the twin, the physical ODE or the paper's model"),
-    ("sweep", "rigtwin.pipeline.sweep",
+    ("sweep", "rigtwin.pipeline.sweep.cli",
      "search damping-profile designs for the smallest Cvr (eq. 9)"),
 )
 """(name, module, help) of every subcommand, sorted by name."""
@@ -47,12 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rigtwin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name, help_text in COMMANDS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as err:
-            if err.name == module_name:  # that stage is not part of this build
-                continue
-            raise
+        module = importlib.import_module(module_name)
         command = sub.add_parser(name, help=help_text, description=help_text)
         module.configure(command)
         command.set_defaults(_run=module.run)

@@ -18,7 +18,7 @@ content: a re-run re-uses what is there).
 
 from __future__ import annotations
 
-import argparse
+import json
 import shlex
 import time
 from collections.abc import Sequence
@@ -26,17 +26,24 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from rigtwin.pipeline.errors import PipelineError
+import numpy as np
+
+from rigtwin.pipeline.analysis.align import pair_runs
+from rigtwin.pipeline.errors import DemoError
+from rigtwin.pipeline.fit.identify import identify
+from rigtwin.pipeline.fit.outputs import identified_params
+from rigtwin.pipeline.fit.parameters import DEFAULT_PARAMS
+from rigtwin.pipeline.ingest import ingest, summary
+from rigtwin.pipeline.report.build import make_report
+from rigtwin.pipeline.simulation.runs import run_conditions
 from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.manifest import load_manifest
 
-__all__ = ["DemoResult", "configure", "demo", "find_campaign", "run"]
+__all__ = ["DemoResult", "demo", "find_campaign", "write_pairs"]
 
-DEMO_PARAMS = "kr,cir,cie"
+DEMO_PARAMS = ",".join(DEFAULT_PARAMS)
 """``rigtwin identify``'s default ``--params`` (its default ``--nuisance kc,dc`` comes with it)."""
-
-
-class DemoError(PipelineError):
-    """The demo cannot run: no shipped campaign, or a stage refused its input."""
 
 
 def find_campaign() -> Path:
@@ -73,13 +80,6 @@ def demo(
     progress: bool = True,
 ) -> DemoResult:
     """Run the four stages into ``out`` (see the module docstring)."""
-    from rigtwin.pipeline.fit.identify import identified_params, identify
-    from rigtwin.pipeline.ingest import ingest, summary
-    from rigtwin.pipeline.report.build import make_report
-    from rigtwin.pipeline.simulation.runs import run_conditions
-    from rigtwin.pipeline.storage.dataset import read_logs
-    from rigtwin.pipeline.storage.manifest import load_manifest
-
     started = time.perf_counter()
     out = Path(out)
     manifest_path = Path(campaign) if campaign is not None else find_campaign()
@@ -136,12 +136,6 @@ def write_pairs(path: Path, hardware: Sequence[tuple[Any, Any]], runs: Sequence[
     """Pair every hardware collision with the twin run of its condition
     (``rigtwin.pipeline.analysis.align.pair_runs``; ``(meta, signals)`` pairs) and write each pair's
     residual delay and peak forces to ``path``; return the number of pairs."""
-    import json
-
-    import numpy as np
-
-    from rigtwin.pipeline.analysis.align import pair_runs
-
     pairs = pair_runs(hardware, runs, thresholds)
     rows: list[dict[str, Any]] = [
         {"log": p.hardware.log, "collision": p.hardware.collision, "twin_run": p.twin.log,
@@ -157,24 +151,3 @@ def write_pairs(path: Path, hardware: Sequence[tuple[Any, Any]], runs: Sequence[
     with atomic_output(path) as tmp:  # as every other output: no reader sees half a file
         tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     return len(rows)
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--campaign", type=Path, default=None, metavar="MANIFEST",
-                        help="another campaign.toml (default: the shipped data/campaign)")
-    parser.add_argument("--params", default=DEMO_PARAMS,
-                        help=f"parameters to identify (default {DEMO_PARAMS}; the contact's "
-                             "kc, dc are fitted too, as rigtwin identify's nuisance parameters)")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="processes for identification and twin runs (default 2)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-
-
-def run(args: argparse.Namespace) -> int:
-    if args.workers < 1:
-        raise DemoError(f"--workers {args.workers}: must be >= 1")
-    demo(args.out, campaign=args.campaign, params=args.params, workers=args.workers,
-         progress=not args.quiet)
-    return 0
-

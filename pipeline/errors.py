@@ -8,9 +8,12 @@ from __future__ import annotations
 
 __all__ = [
     "DatasetError",
+    "DemoError",
+    "IdentifyError",
     "LogFormatError",
     "ManifestError",
     "PipelineError",
+    "ReplayError",
     "ReportError",
 ]
 
@@ -33,3 +36,15 @@ class DatasetError(PipelineError):
 
 class ReportError(PipelineError):
     """A report cannot be made from the given datasets (e.g. no complete collision)."""
+
+
+class IdentifyError(PipelineError):
+    """Identification cannot start: no hardware log, no collision, unknown parameter."""
+
+
+class ReplayError(PipelineError):
+    """A replay cannot be made: no such log or collision, unreadable parameters."""
+
+
+class DemoError(PipelineError):
+    """The demo cannot run: no shipped campaign, or a stage refused its input."""

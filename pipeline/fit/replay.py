@@ -1,15 +1,11 @@
 """``rigtwin replay``: drive the twin's plate with a recorded plate motion and compare.
 
-The twin's environment is *prescribed* (``rigtwin.twin.signals.PrescribedMotion``): the plate
-follows the log's θe, θ̇e while the twin predicts the robot's θr, θ̇r and the contact force ``F``.
-Before that the log is aligned (``rigtwin.pipeline.analysis.align``): the load cell's delay behind
-the encoders and its offset are estimated, and each strike's unseen contact offset ε is measured at
-its impact, so that the prescribed plate is ``θe − ε`` on that strike's cycle (the cycles meet
-half-way between onsets, where the plate is farthest from the robot). The twin's force is compared
-through the same sensor model the identification uses, ``F_log(t) = gain·F(t − delay) + offset``.
-
-:func:`replay_run` is the evaluation both this command and ``rigtwin identify`` use: one twin run
-over a span of the log, from the log's recorded robot state at the span's start.
+The log is aligned first (``rigtwin.pipeline.analysis.align``): the load cell's delay behind the
+encoders and its offset are estimated, and each strike's unseen contact offset ε is measured at its
+impact. The twin run is :func:`rigtwin.pipeline.fit.driver.replay_run` (the evaluation
+``rigtwin identify`` uses too): the plate follows the log's θe − ε, the twin predicts θr, θ̇r and
+``F``. The twin's force is compared through the same sensor model the identification uses,
+``F_log(t) = gain·F(t − delay) + offset``.
 
 Outputs in ``--out``: ``replay.json`` (NRMSE of θr, θ̇r and F, peak errors per collision, the
 alignment applied, the parameters used), ``replay_overlay.png`` (the span) and
@@ -20,7 +16,6 @@ is installed, otherwise GIF (needs no ffmpeg).
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
 import math
@@ -29,15 +24,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import imageio.v3 as iio
 import numpy as np
 import numpy.typing as npt
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from rigtwin.pipeline.analysis.align import (
     CollisionWindow,
     collision_windows,
-    contact_offset,
-    fill_gaps,
     force_offset,
     load_cell_delay,
     nrmse,
@@ -45,107 +40,17 @@ from rigtwin.pipeline.analysis.align import (
     profile_from_meta,
 )
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import ReplayError
+from rigtwin.pipeline.fit.driver import replay_run
+from rigtwin.pipeline.fit.outputs import load_identified
+from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
-from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.params import ParameterError, RigParams
-from rigtwin.twin.signals import PrescribedMotion, Signals
+from rigtwin.twin.signals import Signals
 
-__all__ = [
-    "ReplayError",
-    "ReplayResult",
-    "configure",
-    "prescribed_motion",
-    "replay",
-    "replay_run",
-    "run",
-    "twin_step",
-]
+__all__ = ["ReplayResult", "replay"]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-class ReplayError(PipelineError):
-    """A replay cannot be made: no such log or collision, unreadable parameters."""
-
-
-def twin_step(sample_rate_hz: float) -> float:
-    """The twin's time step for a log sampled at ``sample_rate_hz``: the largest step not above
-    the twin's default that divides the sample period."""
-    from rigtwin.twin.pybullet_twin import DEFAULT_DT_S
-
-    k = max(1, math.ceil(1.0 / (sample_rate_hz * DEFAULT_DT_S) - 1e-9))
-    return 1.0 / (k * sample_rate_hz)
-
-
-def _strike_index(t: FloatArray, windows: Sequence[CollisionWindow]) -> npt.NDArray[np.intp]:
-    """For each time in ``t``, the position of the strike whose cycle it is in (cycles meet
-    half-way between onsets)."""
-    onsets = np.array([w.t_on_s for w in windows])
-    middles = 0.5 * (onsets[1:] + onsets[:-1])
-    return np.searchsorted(middles, t, side="right")
-
-
-def prescribed_motion(
-    signals: Signals, windows: Sequence[CollisionWindow], offsets: Sequence[float],
-    *, start: int = 0, stop: int | None = None,
-) -> PrescribedMotion:
-    """The recorded plate motion over samples ``start:stop``, each strike's cycle moved by its
-    ``−ε``; time from the span's start."""
-    t = signals.t_s[start:stop]
-    theta = np.asarray(signals.theta_e_rad[start:stop], dtype=float)
-    omega = np.asarray(signals.omega_e_rad_s[start:stop], dtype=float)
-    theta = fill_gaps(theta)
-    omega = fill_gaps(omega)
-    if windows:
-        eps = np.asarray(offsets, dtype=float)[_strike_index(t, windows)]
-        theta = theta - eps
-    return PrescribedMotion(t_s=t - t[0], theta_e_rad=theta, omega_e_rad_s=omega)
-
-
-def replay_run(
-    signals: Signals,
-    windows: Sequence[CollisionWindow],
-    params: RigParams,
-    profile: Hyperbolic | Constant,
-    *,
-    delay_s: float,
-    offset_n: float,
-    shift_rad: float = 0.0,
-    start: int = 0,
-    stop: int | None = None,
-    model: str = "twin",
-    sample_rate_hz: float = 1000.0,
-    simulator: Any = None,
-    **frames: Any,
-) -> tuple[Signals, list[float]]:
-    """One twin run over the log's samples ``start:stop`` driven by the aligned plate motion.
-
-    Returns the run (time from the span's start) and each window's ε (plus ``shift_rad``,
-    used for the identification's sensitivity to ε). The robot starts from the log's state at
-    ``start``. ``frames`` go to the twin (``on_frame``, ``frame_rate_hz``, ``frame_size``).
-    ``simulator`` runs it instead of a new ``twin.get_simulator(model)`` (identification passes
-    a ``PyBulletTwin(reuse=True)``).
-    """
-    from rigtwin import twin
-
-    offsets = [contact_offset(w, delay_s, offset_n=offset_n, params=params) + shift_rad
-               for w in windows]
-    motion = prescribed_motion(signals, windows, offsets, start=start, stop=stop)
-    # the Simulator protocol has no ``initial``; the twin and the physical ODE both take it
-    sim: Any = twin.get_simulator(model) if simulator is None else simulator
-    kwargs: dict[str, Any] = dict(frames)
-    if model == "twin":
-        kwargs["dt_s"] = twin_step(sample_rate_hz)
-    theta_r = float(np.nan_to_num(signals.theta_r_rad[start]))
-    omega_r = float(np.nan_to_num(signals.omega_r_rad_s[start]))
-    initial = (theta_r, omega_r, float(motion.theta_e_rad[0]), float(motion.omega_e_rad_s[0]))
-    run = sim(params, profile, duration_s=float(motion.t_s[-1]) + 0.5 / sample_rate_hz,
-              sample_rate_hz=sample_rate_hz, prescribed=motion, initial=initial, **kwargs)
-    return run, offsets
-
-
-# ---------------------------------------------------------------- the command
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -181,8 +86,6 @@ def _params(record: LogRecord, params_file: Path | None) -> tuple[RigParams, dic
     nominal = params_from_meta(record.meta.params, where=str(record.path))
     if params_file is None:
         return nominal, {}, "the log's nominal parameters (meta.params)"
-    from rigtwin.pipeline.fit.identify import load_identified
-
     rig, sensor = load_identified(params_file)
     try:
         params = RigParams.from_manifest(rig, base=nominal, where=f"{params_file}: [rig]")
@@ -319,8 +222,6 @@ def _summary(record: LogRecord, sig: Signals, run: Signals, chosen: Sequence[Col
 def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
            chosen: Sequence[CollisionWindow], start: int, stop: int, f_pred: FloatArray,
            summary: dict[str, Any]) -> dict[str, Path]:
-    from rigtwin.pipeline.storage.atomic import atomic_output
-
     n = stop - start
     t = sig.t_s[start:stop]
     paths: dict[str, Path] = {}
@@ -373,9 +274,6 @@ def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: 
            force_log: FloatArray, force_twin: FloatArray, *, slow: bool) -> Path:
     """The twin's frames beside the force trace with a moving cursor: MP4 with imageio-ffmpeg,
     else GIF."""
-    import imageio.v3 as iio
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     if not frames:
         raise ReplayError("the twin rendered no frame; cannot write a video")
     h, w = frames[0][1].shape[:2]
@@ -406,36 +304,3 @@ def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: 
         path = out / "replay.gif"
         iio.imwrite(path, np.stack(images), duration=1000.0 / fps, loop=0)
     return path
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", type=Path, help="Parquet dataset holding the hardware log")
-    parser.add_argument("--log", required=True,
-                        help="the hardware log: its manifest path (as ingested) or content key")
-    parser.add_argument("--collision", type=int, default=None, metavar="K",
-                        help="replay only collision K (1-based); default: the whole log")
-    parser.add_argument("--params", type=Path, default=None, metavar="TOML",
-                        help="identified.toml from rigtwin identify (default: the log's nominal "
-                             "parameters)")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--video", action="store_true",
-                        help="also render the twin beside the force trace (MP4 with "
-                             "imageio-ffmpeg, else GIF)")
-    parser.add_argument("--model", default="twin", choices=("twin", "physical"),
-                        help="the model replayed (default: the PyBullet twin)")
-
-
-def run(args: argparse.Namespace) -> int:
-    if args.video and args.model != "twin":
-        raise ReplayError("--video renders the PyBullet twin: use it with --model twin")
-    result = replay(args.dataset, args.log, args.out, collision=args.collision,
-                    params_file=args.params, video=args.video, model=args.model)
-    s = result.summary
-    pk = s["peak_force_error_pct"]
-    print(f"replay: {s['log']} ({len(result.windows)} collision(s)), NRMSE θr "
-          f"{s['nrmse']['theta_r']:.4f}, θ̇r {s['nrmse']['omega_r']:.4f}, F "
-          f"{s['nrmse']['force']:.4f}; peak force error mean {pk['mean']:+.2f} %, max |·| "
-          f"{pk['max_abs']:.2f} %")
-    for name, path in sorted(result.paths.items()):
-        print(f"replay: wrote {path} ({name})")
-    return 0

@@ -15,7 +15,6 @@ re-run over the same inputs adds nothing (and skips the work). Inputs are only e
 
 from __future__ import annotations
 
-import argparse
 import sys
 import traceback
 from collections.abc import Mapping, Sequence
@@ -25,16 +24,15 @@ from pathlib import Path
 from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
-from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
 from rigtwin.pipeline.ingest.base import LogReader, LogRefusedError, ReadContext, sha256_file
 from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
 from rigtwin.pipeline.ingest.process import process
 from rigtwin.pipeline.storage.dataset import find_key, remove_stale_partials, write_log
-from rigtwin.pipeline.storage.manifest import LogEntry, Manifest, load_manifest
+from rigtwin.pipeline.storage.manifest import LogEntry, Manifest
 from rigtwin.pipeline.storage.schema import LogMeta, content_key
 
-__all__ = ["READERS", "LogResult", "configure", "detect_reader", "ingest", "run"]
+__all__ = ["READERS", "LogResult", "detect_reader", "ingest", "summary"]
 
 INGEST_FORMAT = "ingest/1"
 """Bumped when ingest would turn the same inputs into a different table."""
@@ -162,31 +160,3 @@ def summary(results: Sequence[LogResult]) -> str:
                  f"{sum(r.collisions for r in results)}; flagged logs: "
                  f"{sum(bool(r.flags) for r in results)}")
     return "\n".join(lines)
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("manifest", type=Path, help="the campaign.toml (docs/logs.md)")
-    parser.add_argument("--dataset", type=Path, required=True, help="the Parquet dataset folder")
-    parser.add_argument("--rate-hz", type=float, default=1000.0,
-                        help="uniform output sample rate [Hz] (default 1000)")
-    parser.add_argument("--decode", choices=("bulk", "rosbags"), default="bulk",
-                        help="decode bag messages in bulk (default) or one by one with rosbags")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def run(args: argparse.Namespace) -> int:
-    if not args.rate_hz > 0:
-        raise PipelineError(f"--rate-hz {args.rate_hz} must be > 0")
-    manifest = load_manifest(args.manifest, require_paths=False)
-    results = ingest(manifest, args.dataset, rate_hz=args.rate_hz, decode=args.decode,
-                     progress=False if args.no_progress else None)
-    print(summary(results))
-    refused = [r for r in results if r.status == "refused"]
-    if refused:
-        print(f"rigtwin: error: {len(refused)} log{'s' if len(refused) > 1 else ''} refused "
-              "(nothing of them was written):", file=sys.stderr)
-        for r in refused:
-            for problem in r.problems:
-                print(f"  {problem}", file=sys.stderr)
-        return 1
-    return 0

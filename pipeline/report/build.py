@@ -26,7 +26,6 @@ intervals.
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import hashlib
 import math
@@ -47,30 +46,26 @@ from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
 from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
 from rigtwin.twin.params import RigParams
 
 __all__ = [
     "CI_COLUMNS",
-    "DEFAULT_BOOTSTRAP",
-    "DEFAULT_SEED",
     "DatasetInput",
     "ReportResult",
     "Tables",
     "bootstrap_comparison",
     "build_tables",
-    "configure",
     "load_datasets",
     "make_report",
-    "run",
+    "pooling_notes",
     "write_tables",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 
-DEFAULT_BOOTSTRAP = 2000
-DEFAULT_SEED = 0
 CI_LEVEL = 0.95
 CI_COLUMNS: tuple[str, ...] = (
     "alpha_ci95_low",
@@ -371,7 +366,7 @@ def _condition_name(profile: str, eta: float) -> str:
 
 
 def _primary_source(sources: Iterable[str]) -> str:
-    ordered = fig._sorted_sources(sources)
+    ordered = fig.sorted_sources(sources)
     return ordered[0]
 
 
@@ -449,7 +444,7 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
                   f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g} (paper Fig. 5)")
     jobs.insert(3, ("force_trace", force_trace))
 
-    sources = fig._sorted_sources(trials["source"])
+    sources = fig.sorted_sources(trials["source"])
     overlay_jobs = []
     for profile, eta in conditions:
         def overlay(profile: str = profile, eta: float = eta) -> Path | None:
@@ -562,23 +557,6 @@ def make_report(
                         index_html=index_html)
 
 
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
-                        help="dataset folder(s) written by rigtwin ingest / simulate; all of "
-                             "them go into the same tables, side by side")
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
-                        help="report folder (created; existing report files are replaced)")
-    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
-                        help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
-                             f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
-                        help=f"seed of the bootstrap (default {DEFAULT_SEED})")
-    parser.add_argument("--no-figures", action="store_true",
-                        help="tables and page only, no figures (faster)")
-    parser.add_argument("--no-html", action="store_true", help="do not write index.html")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
-
-
 def pooling_notes(trials: pd.DataFrame) -> list[str]:
     """One note per source whose collisions come from several campaigns: docs/metrics.md groups
     the summary by ``source, profile, η``, so those campaigns are pooled in one row."""
@@ -590,32 +568,3 @@ def pooling_notes(trials: pd.DataFrame) -> list[str]:
                          f"({', '.join(campaigns)}) into one summary row per condition "
                          "(summary.csv groups by source, profile, eta)")
     return notes
-
-
-def _command_line(args: argparse.Namespace) -> str:
-    """The call in canonical form (every option spelled out), to repeat the report exactly."""
-    words = ["rigtwin", "report", *(str(d) for d in args.datasets), "--out", str(args.out),
-             "--bootstrap", str(args.bootstrap), "--seed", str(args.seed)]
-    words += [flag for flag, on in (("--no-figures", args.no_figures),
-                                    ("--no-html", args.no_html)) if on]
-    return " ".join(shlex.quote(w) for w in words)
-
-
-def run(args: argparse.Namespace) -> int:
-    command = _command_line(args)
-    result = make_report(
-        args.datasets, args.out, n_boot=args.bootstrap, seed=args.seed,
-        figures=not args.no_figures, html=not args.no_html, command=command,
-        progress=not args.quiet,
-    )
-    for note in pooling_notes(result.tables.trials):
-        print(f"rigtwin report: note: {note}", file=sys.stderr)
-    if not args.quiet:
-        trials = result.tables.trials
-        n_figures = len(result.figures.main) + len(result.figures.overlays)
-        sources = ", ".join(fig._sorted_sources(trials["source"]))
-        print(f"rigtwin report: {int(trials['complete'].sum())} complete collision(s) of "
-              f"{len(trials)} from {len(args.datasets)} dataset(s) [{sources}] -> {result.out}"
-              f" ({len(result.table_paths)} table files, {n_figures} figures"
-              f"{', index.html' if result.index_html else ''})")
-    return 0

@@ -38,6 +38,7 @@ __all__ = [
     "force_trace_figure",
     "means_figure",
     "overlay_figure",
+    "sorted_sources",
     "source_style",
     "std_figure",
 ]
@@ -109,7 +110,7 @@ def source_style(source: str) -> tuple[Any, str, str]:
     return _EXTRA_STYLES[index]
 
 
-def _sorted_sources(sources: Iterable[str]) -> list[str]:
+def sorted_sources(sources: Iterable[str]) -> list[str]:
     unique = set(sources)
     known = [s for s in SOURCE_ORDER if s in unique]
     return known + sorted(unique - set(known))
@@ -194,7 +195,7 @@ def _stat_against_eta(
     path: Path,
     error_bars: bool,
 ) -> Path:
-    sources = _sorted_sources(summary["source"])
+    sources = sorted_sources(summary["source"])
     profiles = _sorted_profiles(summary["profile"])
     etas = sorted(summary["eta"].astype(float).unique())
     step = min(np.diff(etas)) if len(etas) > 1 else 1.0
@@ -243,7 +244,7 @@ def std_figure(summary: pd.DataFrame, path: Path) -> Path:
 def cvr_figure(summary: pd.DataFrame, path: Path) -> Path:
     """Fig. 8: the robotic joint's coefficient of variation ``Cvr = CvF + Cvv + Cvd``
     (paper eqs. 7–8) against η."""
-    sources = _sorted_sources(summary["source"])
+    sources = sorted_sources(summary["source"])
     profiles = _sorted_profiles(summary["profile"])
     etas = sorted(summary["eta"].astype(float).unique())
     fig, (ax,) = _new_figure(1, 1, width_in=6.0, height_in=4.0)
@@ -374,7 +375,7 @@ def distribution_figure(trials: pd.DataFrame, path: Path) -> Path:
     """Each metric's per-collision values per condition (box: quartiles and 1.5·IQR whiskers;
     points: every complete collision), sources side by side within a condition."""
     data = trials[trials["complete"].astype(bool)]
-    sources = _sorted_sources(data["source"])
+    sources = sorted_sources(data["source"])
     profiles = _sorted_profiles(data["profile"])
     conditions = sorted({(float(e), p) for p, e in zip(data["profile"], data["eta"],
                                                         strict=True)},

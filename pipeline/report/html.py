@@ -141,7 +141,7 @@ def _image(path: Path, alt: str, caption: str, out: Path) -> str:
 
 
 def _sources(frame: pd.DataFrame) -> list[str]:
-    return fig._sorted_sources(frame["source"]) if len(frame) else []
+    return fig.sorted_sources(frame["source"]) if len(frame) else []
 
 
 def _eta_match(frame: pd.DataFrame, eta: float) -> pd.DataFrame:

@@ -12,7 +12,6 @@ and is meant to be pasted into, or appended to, ``campaign.toml``.
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import json
 import math
@@ -28,7 +27,7 @@ from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.twin.params import RigParams
 
-__all__ = ["configure", "plan_constants", "render_plan", "run", "write_plan"]
+__all__ = ["format_value", "plan_constants", "render_plan", "write_plan"]
 
 CONSTANT_PROFILES: tuple[tuple[str, str], ...] = (
     ("peak_constant", "cp_nms_per_rad"),
@@ -95,7 +94,8 @@ def _toml_string(text: str) -> str:
     return json.dumps(text, ensure_ascii=False)  # a JSON string is a TOML basic string
 
 
-def _fmt(value: float) -> str:
+def format_value(value: float) -> str:
+    """A damping [N·m·s/rad] with three decimals, or an em dash when it is not finite."""
     return "—" if not math.isfinite(value) else f"{value:.3f}"
 
 
@@ -116,9 +116,10 @@ def render_plan(constants: pd.DataFrame, *, dataset: str, source: str, c0: float
     ]
     for row in constants.itertuples(index=False):
         lines.append(
-            f"#   {row.eta:<5g}  {_fmt(row.cp_nms_per_rad):>10}  {_fmt(row.cm_nms_per_rad):>10}"
-            f"  {row.n:>3}  |  {_fmt(row.paper_cp_nms_per_rad):>18}  "
-            f"{_fmt(row.paper_cm_nms_per_rad):>6}"
+            f"#   {row.eta:<5g}  {format_value(row.cp_nms_per_rad):>10}  "
+            f"{format_value(row.cm_nms_per_rad):>10}"
+            f"  {row.n:>3}  |  {format_value(row.paper_cp_nms_per_rad):>18}  "
+            f"{format_value(row.paper_cm_nms_per_rad):>6}"
         )
     for row in constants.itertuples(index=False):
         paper = {"cp_nms_per_rad": row.paper_cp_nms_per_rad,
@@ -150,29 +151,3 @@ def write_plan(text: str, out: Path) -> Path:
     with atomic_output(Path(out)) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(out)
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", type=Path, metavar="DATASET",
-                        help="dataset holding the hyperbolic collisions (rigtwin ingest/simulate)")
-    parser.add_argument("--out", type=Path, required=True, metavar="FILE",
-                        help="TOML file to write ([[log]] entries of the constant runs)")
-    parser.add_argument("--source", default=None,
-                        help="source whose hyperbolic collisions to use (default: hardware, "
-                             "or the only source)")
-    parser.add_argument("--prefix", default="logs",
-                        help="folder of the placeholder paths (default: logs)")
-
-
-def run(args: argparse.Namespace) -> int:
-    constants, source, c0, campaigns = plan_constants(args.dataset, source=args.source)
-    text = render_plan(constants, dataset=str(args.dataset), source=source, c0=c0,
-                       campaigns=campaigns, prefix=args.prefix)
-    path = write_plan(text, args.out)
-    print(f"rigtwin plan: {2 * len(constants)} constant-damping run(s) from {source} "
-          f"hyperbolic collisions -> {path}")
-    for row in constants.itertuples(index=False):
-        print(f"  eta {row.eta:g}: cp {row.cp_nms_per_rad:.3f} (paper "
-              f"{_fmt(row.paper_cp_nms_per_rad)}), cm {row.cm_nms_per_rad:.3f} "
-              f"(paper {_fmt(row.paper_cm_nms_per_rad)})")
-    return 0

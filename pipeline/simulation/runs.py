@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from rigtwin import twin
 from rigtwin.pipeline import __version__
-from rigtwin.pipeline.analysis.metrics import derive_constants, trials_table
+from rigtwin.pipeline.analysis.metrics import derive_constants, summary_table, trials_table
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
 from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.storage.dataset import find_key, read_log, write_log
@@ -50,6 +50,8 @@ __all__ = [
     "RunResult",
     "RunSpec",
     "condition_seed",
+    "format_constants",
+    "format_summary",
     "get_simulator",
     "run_conditions",
     "run_protocol",
@@ -408,3 +410,28 @@ def run_protocol(
                            round(float(row.cm_nms_per_rad), CONSTANT_DECIMALS)))
     constant_runs = run_conditions(conditions, params, desc="constants", **common)
     return ProtocolResult(runs=[*hyper, *constant_runs], constants=constants)
+
+
+def format_constants(constants: pd.DataFrame) -> str:
+    """Table I as ``rigtwin simulate`` prints it: derived cp, cm beside the paper's."""
+    lines = ["   eta   cp (derived)  cp (paper)   cm (derived)  cm (paper)   n  [N·m·s/rad]"]
+    for row in constants.itertuples(index=False):
+        lines.append(
+            f"  {row.eta:4.1f}   {row.cp_nms_per_rad:12.3f}  {row.paper_cp_nms_per_rad:10.2f}"
+            f"   {row.cm_nms_per_rad:12.3f}  {row.paper_cm_nms_per_rad:10.2f}  {row.n:2d}"
+        )
+    return "\n".join(lines)
+
+
+def format_summary(results: list[RunResult]) -> str:
+    """Per condition the mean peak force and Cvr of ``results``, as ``rigtwin simulate`` prints
+    them."""
+    summary = summary_table(trials_table((r.signals, r.meta) for r in results))
+    lines = ["  profile           eta   damping   n   peak force [N]    Cvr"]
+    for row in summary.itertuples(index=False):
+        damping = "" if pd.isna(row.damping_nms_per_rad) else f"{row.damping_nms_per_rad:.3f}"
+        lines.append(
+            f"  {row.profile:<16} {row.eta:4.1f}   {damping:>7}  {row.n:2d}   "
+            f"{row.peak_force_mean:6.2f} ± {row.peak_force_std:5.2f}   {row.cvr:6.3f}"
+        )
+    return "\n".join(lines)

@@ -14,20 +14,26 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
+from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
-from rigtwin.pipeline.sweep import store
+from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front
 from rigtwin.pipeline.sweep.evaluate import SweepConfig
 from rigtwin.pipeline.sweep.executors import Executor, InProcess
 from rigtwin.pipeline.sweep.grid import Candidate, GridSpec
+from rigtwin.pipeline.sweep.page import write_page
+from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE
+from rigtwin.pipeline.sweep.store import (
+    chunk_key,
+    done_keys,
+    read_chunks,
+    remove_partials,
+    write_chunk,
+    write_json,
+)
 
-__all__ = ["DEFAULT_CHUNK_SIZE", "SweepOutcome", "plan_chunks", "run_sweep"]
-
-DEFAULT_CHUNK_SIZE: dict[str, int] = {"paper": 50, "physical": 2, "twin": 4}
-"""Candidates per chunk by model. The paper model's batched integrator costs little more for 50
-trials than for one (it is vectorised over them), so its chunks are large; the ODE and PyBullet
-run one series at a time, so small chunks balance the workers and lose little on interruption."""
+__all__ = ["SweepOutcome", "plan_chunks", "run_sweep"]
 
 PROFILES_PER_CANDIDATE = 3
 
@@ -54,14 +60,12 @@ def plan_chunks(
 ) -> list[tuple[str, list[Candidate]]]:
     """``(key, candidates)`` of every chunk, in grid order."""
     if chunk_size < 1:
-        from rigtwin.pipeline.errors import PipelineError
-
         raise PipelineError(f"--chunk-size {chunk_size}: need at least 1")
     fingerprint = config.fingerprint()
     out = []
     for start in range(0, len(candidates), chunk_size):
         chunk = list(candidates[start:start + chunk_size])
-        out.append((store.chunk_key(fingerprint, chunk), chunk))
+        out.append((chunk_key(fingerprint, chunk), chunk))
     return out
 
 
@@ -82,16 +86,14 @@ def run_sweep(
     here. Progress (tqdm, on stderr) counts simulated strikes: candidates × strikes × 3
     profiles.
     """
-    from tqdm import tqdm
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    store.remove_partials(out)
+    remove_partials(out)
     executor = executor or InProcess()
     size = chunk_size or DEFAULT_CHUNK_SIZE[config.model]
     candidates = spec.candidates()
     chunks = plan_chunks(config, candidates, size)
-    done = store.done_keys(out)
+    done = done_keys(out)
     todo = [(key, config, chunk) for key, chunk in chunks if key not in done]
     per_candidate = config.strikes * PROFILES_PER_CANDIDATE
     sizes = {key: len(chunk) for key, chunk in chunks}
@@ -107,7 +109,7 @@ def run_sweep(
         "software_version": __version__,
         **(settings or {}),
     }
-    store.write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
+    write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
                                           "chunk_keys": [k for k, _ in chunks]})
 
     started = time.perf_counter()
@@ -117,19 +119,17 @@ def run_sweep(
     with tqdm(total=total, initial=initial, unit="strike", disable=not progress,
               desc=f"sweep ({config.model}, {executor.name})", smoothing=0.1) as bar:
         for key, table in executor.run(todo):
-            store.write_chunk(out, key, table)
+            write_chunk(out, key, table)
             computed.append(key)
             bar.update(sizes[key] * per_candidate)
     elapsed = time.perf_counter() - started
 
-    results = store.read_chunks(out, [k for k, _ in chunks])
+    results = read_chunks(out, [k for k, _ in chunks])
     optimum = argmin_cvr(results)
     best = argmin_cvr(results, profile=None)
     front = pareto_front(results)
     path = None
     if page:
-        from rigtwin.pipeline.sweep.page import write_page
-
         info["elapsed_s (this run)"] = f"{elapsed:.1f}"
         info["chunks computed (this run)"] = len(computed)
         path = write_page(out, results, spec=spec, optimum=optimum, best_overall=best,

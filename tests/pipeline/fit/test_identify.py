@@ -13,14 +13,11 @@ import pytest
 
 from rigtwin import twin
 from rigtwin.pipeline.cli import main
-from rigtwin.pipeline.fit.identify import (
-    IdentifyError,
-    build_problem,
-    environment_response,
-    fit,
-    identify,
-    parse_params,
-)
+from rigtwin.pipeline.errors import IdentifyError
+from rigtwin.pipeline.fit.environment import environment_response
+from rigtwin.pipeline.fit.identify import fit, identify
+from rigtwin.pipeline.fit.parameters import parse_params
+from rigtwin.pipeline.fit.problem import build_problem
 from rigtwin.pipeline.storage.dataset import read_logs, write_log
 from rigtwin.pipeline.storage.schema import LogMeta, content_key, table_from_signals
 from rigtwin.twin.damping import make_profile

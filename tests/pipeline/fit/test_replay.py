@@ -9,7 +9,8 @@ import pytest
 import tomli_w
 
 from rigtwin.pipeline.cli import main
-from rigtwin.pipeline.fit.replay import ReplayError, replay
+from rigtwin.pipeline.errors import ReplayError
+from rigtwin.pipeline.fit.replay import replay
 from rigtwin.twin.variation import StrikeVariation
 from tests.pipeline.emulated_logs import PLANT, emulate_dataset
 

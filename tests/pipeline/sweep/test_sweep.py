@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,21 +18,18 @@ import pandas as pd
 import pytest
 
 from rigtwin.pipeline.errors import PipelineError
-from rigtwin.pipeline.sweep import (
+from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front, pareto_mask
+from rigtwin.pipeline.sweep.cli import configure, run
+from rigtwin.pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
+from rigtwin.pipeline.sweep.executors import (
+    ClusterError,
+    DaskCluster,
     InProcess,
     LocalPool,
-    SweepConfig,
-    argmin_cvr,
-    configure,
-    evaluate_chunk,
     make_executor,
-    pareto_front,
-    parse_grid,
-    run,
-    run_sweep,
 )
-from rigtwin.pipeline.sweep.analysis import pareto_mask
-from rigtwin.pipeline.sweep.executors import ClusterError, DaskCluster
+from rigtwin.pipeline.sweep.grid import parse_grid
+from rigtwin.pipeline.sweep.runner import plan_chunks, run_sweep
 from rigtwin.pipeline.sweep.store import chunk_path, done_keys
 
 GRID = "eta=0:1.5:3,cmax=4:5:2"  # 6 candidates
@@ -154,10 +152,6 @@ def test_resume_computes_only_the_missing_chunk(
 def test_a_changed_setting_makes_new_chunks(
     reference: tuple[Path, pd.DataFrame], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from dataclasses import replace
-
-    from rigtwin.pipeline.sweep.runner import plan_chunks
-
     cands = parse_grid(GRID).candidates()
     old = {k for k, _ in plan_chunks(CONFIG, cands, CHUNK)}
     assert old == done_keys(reference[0])
@@ -173,7 +167,10 @@ def test_a_changed_setting_makes_new_chunks(
 def test_resume_after_killing_the_process(tmp_path: Path) -> None:
     out = tmp_path / "killed"
     script = (
-        "from rigtwin.pipeline.sweep import InProcess, SweepConfig, parse_grid, run_sweep\n"
+        "from rigtwin.pipeline.sweep.evaluate import SweepConfig\n"
+        "from rigtwin.pipeline.sweep.executors import InProcess\n"
+        "from rigtwin.pipeline.sweep.grid import parse_grid\n"
+        "from rigtwin.pipeline.sweep.runner import run_sweep\n"
         f"cfg = SweepConfig(model='paper', strikes=3, seed=11, paper_dt_s=2e-3)\n"
         f"run_sweep(parse_grid({GRID!r}), cfg, {str(out)!r}, executor=InProcess(),"
         " chunk_size=1, progress=False)\n"
@@ -282,8 +279,6 @@ def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
 
 
 def test_common_strikes_give_equal_designs_equal_results() -> None:
-    from dataclasses import replace
-
     # at η = 0 the profile is c0 whatever cmax is: with common strikes the rows must coincide
     cands = parse_grid("eta=0,cmax=3:5:2").candidates()
     common = evaluate_chunk(replace(CONFIG, strikes=2, common_strikes=True), cands).to_pandas()

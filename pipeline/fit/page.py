@@ -21,6 +21,8 @@ import numpy.typing as npt
 from matplotlib.figure import Figure
 
 from rigtwin.pipeline import __version__
+from rigtwin.pipeline.fit.problem import LogData
+from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.storage.atomic import atomic_output
 
 __all__ = ["write_fit_page"]
@@ -36,7 +38,7 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def _trace_figure(result: Any, path: Path) -> Path:
+def _trace_figure(result: FitResult, path: Path) -> Path:
     specs = result.problem.fitted
     fig = Figure(figsize=(8.0, 5.5), dpi=DPI, layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
@@ -61,11 +63,11 @@ def _trace_figure(result: Any, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _examples(result: Any, n: int = 4) -> list[tuple[Any, int]]:
+def _examples(result: FitResult, n: int = 4) -> list[tuple[LogData, int]]:
     """Up to ``n`` (log, window position) pairs: the first training window of distinct logs,
     preferring distinct conditions."""
-    seen: set[Any] = set()
-    picks: list[tuple[Any, int]] = []
+    seen: set[tuple[str, float, float | None]] = set()
+    picks: list[tuple[LogData, int]] = []
     logs = list(result.problem.logs)
     for pass_ in (0, 1):
         for log in logs:
@@ -79,7 +81,7 @@ def _examples(result: Any, n: int = 4) -> list[tuple[Any, int]]:
     return picks
 
 
-def _signals_figure(result: Any, log: Any, position: int, path: Path) -> Path:
+def _signals_figure(result: FitResult, log: LogData, position: int, path: Path) -> Path:
     ev = result.evaluator
     windows = ev.selected(log, held_out=False)
     w = windows[position]
@@ -111,7 +113,7 @@ def _signals_figure(result: Any, log: Any, position: int, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _residual_figure(result: Any, path: Path) -> Path:
+def _residual_figure(result: FitResult, path: Path) -> Path:
     ev = result.evaluator
     fig = Figure(figsize=(9.0, 6.5), dpi=DPI, layout="constrained")
     axes = fig.subplots(2, 3)
@@ -197,7 +199,7 @@ figcaption{font-size:13px;color:#555}code{background:#f5f5f5;padding:1px 3px}
 """
 
 
-def _parameter_rows(result: Any, entries: dict[str, Any] | None = None) -> list[list[str]]:
+def _parameter_rows(result: FitResult, entries: dict[str, Any] | None = None) -> list[list[str]]:
     rows = []
     for key, e in (result.parameters if entries is None else entries).items():
         ci = e["ci95"]
@@ -232,7 +234,7 @@ def _validation_html(v: dict[str, Any]) -> str:
                       "after (max)"], rows))
 
 
-def _alignment_html(result: Any) -> str:
+def _alignment_html(result: FitResult) -> str:
     rows = []
     for name, a in result.alignment.items():
         eps = a["contact_offset_rad"]
@@ -248,9 +250,8 @@ def _alignment_html(result: Any) -> str:
                    "residual delay median [ms]", "max |·| [ms]"], rows)
 
 
-def write_fit_page(result: Any, out: Path) -> Path:
-    """Write the fit page of ``result`` (a ``rigtwin.pipeline.fit.identify.FitResult``) into
-    ``out``."""
+def write_fit_page(result: FitResult, out: Path) -> Path:
+    """Write the fit page of ``result`` into ``out``; return the page's path."""
     out = Path(out)
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)

@@ -24,11 +24,7 @@ import argparse
 import sys
 from pathlib import Path
 
-import pandas as pd
-
-from rigtwin.pipeline.analysis.metrics import summary_table, trials_table
-from rigtwin.pipeline.simulation.runs import MODELS, RunResult, run_conditions, run_protocol
-from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.pipeline.simulation.runs import MODELS
 
 __all__ = ["configure", "run"]
 
@@ -62,29 +58,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the Parquet dataset to add the runs to")
 
 
-def _format_constants(constants: pd.DataFrame) -> str:
-    lines = ["   eta   cp (derived)  cp (paper)   cm (derived)  cm (paper)   n  [N·m·s/rad]"]
-    for row in constants.itertuples(index=False):
-        lines.append(
-            f"  {row.eta:4.1f}   {row.cp_nms_per_rad:12.3f}  {row.paper_cp_nms_per_rad:10.2f}"
-            f"   {row.cm_nms_per_rad:12.3f}  {row.paper_cm_nms_per_rad:10.2f}  {row.n:2d}"
-        )
-    return "\n".join(lines)
-
-
-def _format_summary(results: list[RunResult]) -> str:
-    summary = summary_table(trials_table((r.signals, r.meta) for r in results))
-    lines = ["  profile           eta   damping   n   peak force [N]    Cvr"]
-    for row in summary.itertuples(index=False):
-        damping = "" if pd.isna(row.damping_nms_per_rad) else f"{row.damping_nms_per_rad:.3f}"
-        lines.append(
-            f"  {row.profile:<16} {row.eta:4.1f}   {damping:>7}  {row.n:2d}   "
-            f"{row.peak_force_mean:6.2f} ± {row.peak_force_std:5.2f}   {row.cvr:6.3f}"
-        )
-    return "\n".join(lines)
-
-
 def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.simulation.runs import (
+        format_constants,
+        format_summary,
+        run_conditions,
+        run_protocol,
+    )
+    from rigtwin.pipeline.storage.manifest import load_manifest
+
     progress = sys.stderr.isatty()
     common = {
         "model": args.model, "n_collisions": args.cycles, "seed": args.seed,
@@ -96,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             **common,
             on_constants=lambda k: print(
                 f"Table I, {args.model} model ({args.cycles} collisions per η):\n"
-                f"{_format_constants(k)}", flush=True),
+                f"{format_constants(k)}", flush=True),
         )
         results = result.runs
         where = "the paper's protocol"
@@ -108,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         )
         where = f"campaign {manifest.name!r} ({args.campaign})"
     written = sum(r.written for r in results)
-    print(_format_summary(results))
+    print(format_summary(results))
     print(f"{where}, {args.model} model: {len(results)} runs, {written} written to "
           f"{args.dataset}, {len(results) - written} already there")
     return 0

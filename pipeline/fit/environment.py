@@ -1,0 +1,81 @@
+"""Model 2's environment equation solved exactly: the plate's θe under its controller and a force.
+
+Model 2's environment equation (docs/rig.md) is linear,
+``Je·θ̈e + (ce + cie)·θ̇e + ke·θe = ke·θe* + (ce + ĉie)·θ̇e* + r·F``, so for a recorded force it is
+solved exactly (zero-order-hold discretisation, one IIR filter) rather than stepped: the
+identification's environment side costs a millisecond per log this way, where a twin run of a
+whole log costs a quarter of a second.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import numpy.typing as npt
+from scipy import linalg, signal
+
+from rigtwin.twin.params import RigParams
+
+__all__ = ["environment_response"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def environment_response(
+    t_s: FloatArray,
+    force_n: FloatArray,
+    params: RigParams,
+    *,
+    cie_nms_per_rad: float,
+    initial: tuple[float, float],
+) -> FloatArray:
+    """θe of Model 2's environment under its controller, pushed by the contact force ``force_n``.
+
+    ``Je·θ̈e = ke·(θe* − θe) + ce·(θ̇e* − θ̇e) + ĉie·θ̇e* − cie·θ̇e + r·F`` (docs/rig.md) is linear with
+    one input torque ``u = ke·θe* + (ce + ĉie)·θ̇e* + r·F``. It is discretised exactly for an
+    input held over each sample period at its mid-period value (``θe*``, ``θ̇e*`` evaluated at
+    ``t + dt/2``, ``F`` the mean of the period's two samples; holding the period's first value
+    instead would delay ``u`` by half a period, 0.5 ms, which at the plate's 30 rad/s is 15 mrad
+    of θe and biases ``cie``): one second-order IIR filter for the forced part plus the free
+    response from ``initial = (θe, θ̇e)`` at ``t_s[0]``.
+    """
+    t = np.asarray(t_s, dtype=float)
+    n = len(t)
+    if n < 2:
+        return np.full(n, initial[0])
+    dt = float(t[1] - t[0])
+    Je, ke, ce = params.Je_kgm2, params.ke_nm_per_rad, params.ce_nms_per_rad
+    traj = params.trajectory
+    w = 2.0 * math.pi * traj.frequency_hz
+    tm = t + 0.5 * dt
+    target = traj.l0_rad + traj.amplitude_rad * np.sin(w * tm)
+    target_w = traj.amplitude_rad * w * np.cos(w * tm)
+    f = np.nan_to_num(np.asarray(force_n, dtype=float))
+    f_mid = np.empty(n)
+    f_mid[:-1] = 0.5 * (f[:-1] + f[1:])
+    f_mid[-1] = f[-1]
+    u = ke * target + (ce + params.cie_ff_nms_per_rad) * target_w + params.pinion_radius_m * f_mid
+    b, a, inv = _discretised(Je, ke, ce + cie_nms_per_rad, dt)
+    forced = signal.lfilter(b, a, u)
+    x0 = np.asarray(initial, dtype=float)
+    past = [float((inv @ x0)[0]), float((inv @ inv @ x0)[0])]
+    zi = signal.lfiltic([1.0], a, past)
+    free, _ = signal.lfilter([1.0], a, np.zeros(n), zi=zi)
+    return np.asarray(forced + free, dtype=float)
+
+
+@functools.lru_cache(maxsize=256)
+def _discretised(Je: float, ke: float, c: float, dt: float) -> tuple[FloatArray, FloatArray,
+                                                                     FloatArray]:
+    """``(b, a, Ad⁻¹)``: the transfer function θe/u of ``Je·θ̈ + c·θ̇ + ke·θ = u`` discretised
+    exactly for a held input at period ``dt``, ``(b1·z + b2)/(z² + a1·z + a2)``."""
+    M = np.zeros((3, 3))
+    M[0, 1] = 1.0
+    M[1, 0], M[1, 1], M[1, 2] = -ke / Je, -c / Je, 1.0 / Je
+    E = linalg.expm(M * dt)
+    Ad, Bd = E[:2, :2], E[:2, 2]
+    a = np.array([1.0, -float(np.trace(Ad)), float(np.linalg.det(Ad))])
+    b = np.array([0.0, float(Bd[0]), float(Ad[0, 1] * Bd[1] - Ad[1, 1] * Bd[0])])
+    return b, a, np.linalg.inv(Ad)

@@ -1,0 +1,81 @@
+"""``rigtwin identify``'s command line: its arguments, and the summary it prints.
+
+The fit itself is :func:`rigtwin.pipeline.fit.identify.identify`, imported when the command runs
+(so ``rigtwin --help`` does not load the numerical stack).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from rigtwin.pipeline.errors import IdentifyError
+from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE, DEFAULT_PARAMS, PARAMETERS
+
+if TYPE_CHECKING:
+    from rigtwin.pipeline.fit.result import FitResult
+
+__all__ = ["configure", "run"]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", type=Path, help="Parquet dataset holding hardware logs")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--params", default=",".join(DEFAULT_PARAMS),
+                        help="parameters to fit, comma-separated: "
+                             + ", ".join(PARAMETERS) + " (default: kr,cir,cie)")
+    parser.add_argument("--nuisance", default=",".join(DEFAULT_NUISANCE),
+                        help="parameters fitted too but reported apart (identification.json's "
+                             "\"nuisance\"), comma-separated, or none to hold them at the "
+                             "nominal values (default: kc,dc, the contact law's stiffness and "
+                             "damping)")
+    parser.add_argument("--holdout", type=float, default=0.2,
+                        help="fraction of each log's collisions held out for validation "
+                             "(default 0.2)")
+    parser.add_argument("--logs", nargs="+", default=[], metavar="LOG",
+                        help="only these logs (manifest path or content key)")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="processes for the twin evaluations (default 2)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
+    parser.add_argument("--model", default="twin", choices=("twin", "physical"),
+                        help="the model fitted on the robot side (default: the PyBullet twin)")
+    parser.add_argument("--max-nfev", type=int, default=None,
+                        help="stop after this many evaluations (reported as not converged)")
+    parser.add_argument("--quiet", action="store_true", help="no progress display")
+
+
+def _print_summary(result: FitResult, out: Path) -> None:
+    print(f"identify: {result.problem.n_train} collisions from {len(result.problem.logs)} logs, "
+          f"{'converged' if result.converged else 'NOT converged'} after {result.nfev} "
+          f"evaluations ({result.seconds:.1f} s): cost {result.initial_cost:.4g} → "
+          f"{result.cost:.4g}")
+    for key, e in result.entries().items():
+        ci = e["ci95"]
+        text = f"[{ci[0]:.4g}, {ci[1]:.4g}]" if ci else f"not identifiable: {e.get('reason')}"
+        role = " (nuisance)" if key in result.nuisance else ""
+        print(f"  {key + role:40s} {e['initial']:>10.4g} → {e['value']:<10.4g} 95 % CI {text}")
+    v = result.validation
+    if v.get("n_collisions"):
+        f = v["nrmse"]["force"]
+        pk = v["peak_force_error_pct"]
+        print(f"  held out: {v['n_collisions']} collisions, NRMSE(F) {f['before']['mean']:.3f} → "
+              f"{f['after']['mean']:.3f}, |peak-force error| {pk['before']['mean_abs']:.1f} % → "
+              f"{pk['after']['mean_abs']:.1f} %")
+    for warning in result.warnings:
+        print(f"identify: note: {warning}", file=sys.stderr)
+    print(f"identify: wrote {out / 'identification.json'}, {out / 'identified.toml'}, "
+          f"{out / 'index.html'}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.fit.identify import identify
+
+    if args.workers < 1:
+        raise IdentifyError(f"--workers {args.workers}: must be >= 1")
+    result = identify(args.dataset, args.out, params=args.params, nuisance=args.nuisance,
+                      holdout=args.holdout, logs=args.logs, workers=args.workers, seed=args.seed,
+                      model=args.model, max_nfev=args.max_nfev, progress=not args.quiet)
+    _print_summary(result, args.out)
+    return 0

@@ -1,0 +1,95 @@
+"""The files a fit leaves: ``identification.json``, ``identified.toml`` and the fit page.
+
+``identified.toml`` is a ``[rig]`` table (docs/logs.md keys) to reuse as a manifest override:
+the campaign's nominal parameters with the identified ones put in (:func:`identified_params`).
+:func:`load_identified` reads it back (``rigtwin replay --params``), with the load-cell values
+of the ``identification.json`` beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from rigtwin.pipeline.errors import ReplayError
+from rigtwin.pipeline.fit.page import write_fit_page
+from rigtwin.pipeline.fit.result import FitResult
+from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.twin.params import RigParams
+
+__all__ = ["identified_params", "load_identified", "write_outputs"]
+
+
+def identified_params(result: FitResult) -> RigParams:
+    """The campaign's nominal parameters with the identified rig values put in (only those
+    flagged identifiable), the nuisance ones too: they are part of the fitted twin."""
+    base = result.problem.logs[0].params
+    entries = result.entries()
+    changes = {s.key: result.values[s.key] for s in result.problem.fitted
+               if s.rig and entries[s.key]["identifiable"]}
+    return base.with_overrides(**changes)
+
+
+def _toml(result: FitResult) -> str:
+    lines = ["# rigtwin identify: the twin's parameters fitted to the hardware logs of",
+             f"# {result.problem.dataset or 'the dataset'} ({result.problem.n_train} collisions,"
+             f" converged = {str(result.converged).lower()}).",
+             "# A [rig] table to reuse as a manifest override (docs/logs.md keys).", "#"]
+    for key, entry in result.entries().items():
+        ci = entry["ci95"]
+        interval = (f"95 % CI [{ci[0]:.6g}, {ci[1]:.6g}]" if ci else
+                    f"NOT identifiable ({entry.get('reason', '')}); nominal kept")
+        role = " (nuisance)" if key in result.nuisance else ""
+        lines.append(f"# {key}{role} = {entry['value']:.6g} {entry['unit']}, initial "
+                     f"{entry['initial']:.6g}, {interval}")
+    body = tomli_w.dumps({"rig": identified_params(result).to_manifest()})
+    return "\n".join(lines) + "\n\n" + body
+
+
+def write_outputs(result: FitResult, out: Path, *, page: bool = True) -> dict[str, Path]:
+    """``identification.json``, ``identified.toml`` and (``page``) the fit page in ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    doc = result.as_json()
+    with atomic_output(out / "identification.json") as tmp:
+        tmp.write_text(json.dumps(doc, indent=2, allow_nan=True, default=float) + "\n",
+                       encoding="utf-8")
+    paths["json"] = out / "identification.json"
+    with atomic_output(out / "identified.toml") as tmp:
+        tmp.write_text(_toml(result), encoding="utf-8")
+    paths["toml"] = out / "identified.toml"
+    if page:
+        paths["page"] = write_fit_page(result, out)
+    return paths
+
+
+def load_identified(path: Path) -> tuple[dict[str, Any], dict[str, float]]:
+    """``([rig] table, load-cell values)`` of an ``identified.toml`` (and the
+    ``identification.json`` beside it, for the load-cell delay, gain and offset if fitted)."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ReplayError(f"{path}: cannot read the parameters ({err}); pass the "
+                            "identified.toml that rigtwin identify wrote") from err
+    rig = doc.get("rig")
+    if not isinstance(rig, dict):
+        raise ReplayError(f"{path}: no [rig] table; pass the identified.toml that rigtwin "
+                            "identify wrote (or any TOML file with a [rig] table)")
+    sensor: dict[str, float] = {}
+    beside = path.parent / "identification.json"
+    if beside.is_file():
+        try:
+            fitted = json.loads(beside.read_text(encoding="utf-8"))
+            params = {**fitted.get("nuisance", {}), **fitted.get("parameters", {})}
+        except (ValueError, AttributeError):
+            params = {}
+        for key in ("load_cell_delay_s", "force_gain", "force_offset_n"):
+            if key in params and params[key].get("identifiable"):
+                sensor[key] = float(params[key]["value"])
+    return rig, sensor

@@ -1,0 +1,192 @@
+"""The identification problem: the hardware logs of a dataset, cut into collision windows.
+
+:func:`build_problem` turns the hardware logs of a dataset into :class:`LogData` (per log its
+collision windows, noise levels, load-cell delay and offset, and which collisions are held out)
+and the parameters to fit with their initial values (the campaign's nominal ones).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from rigtwin.pipeline.analysis.align import (
+    CollisionWindow,
+    NoiseLevels,
+    collision_windows,
+    force_offset,
+    load_cell_delay,
+    noise_levels,
+    params_from_meta,
+    profile_from_meta,
+)
+from rigtwin.pipeline.analysis.segment import SegmentThresholds
+from rigtwin.pipeline.errors import IdentifyError
+from rigtwin.pipeline.fit.parameters import (
+    DEFAULT_NUISANCE,
+    DEFAULT_PARAMS,
+    ParamSpec,
+    parse_nuisance,
+    parse_params,
+)
+from rigtwin.pipeline.storage.dataset import LogRecord
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.signals import Signals
+
+__all__ = ["LogData", "Problem", "build_problem"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class LogData:
+    """One hardware log, ready to be evaluated: windows, noise, alignment estimates."""
+
+    index: int
+    name: str
+    key: str
+    campaign: str
+    condition: tuple[str, float, float | None]
+    params: RigParams
+    profile: Hyperbolic | Constant
+    signals: Signals
+    noise: NoiseLevels
+    windows: tuple[CollisionWindow, ...]
+    train: tuple[bool, ...]
+    delay_s: float
+    delays_s: tuple[float, ...]
+    force_offset_n: float
+    sample_rate_hz: float
+
+    def cycle_mask(self, *, held_out: bool) -> npt.NDArray[np.bool_]:
+        """Samples of the log in the cycles of held-out (or of training) collisions.
+
+        A collision's cycle is one trajectory period centred on its onset; samples in no
+        collision's cycle count as training.
+        """
+        t = self.signals.t_s
+        half = 0.5 / self.params.trajectory.frequency_hz
+        out = np.zeros(len(t), dtype=bool)
+        for w, tr in zip(self.windows, self.train, strict=True):
+            if not tr:
+                out |= (t >= w.t_on_s - half) & (t < w.t_on_s + half)
+        return out if held_out else ~out
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Problem:
+    """Everything a fit needs: the logs, which parameters, from where."""
+
+    logs: tuple[LogData, ...]
+    specs: tuple[ParamSpec, ...]
+    initial: Mapping[str, float]
+    nuisance: tuple[ParamSpec, ...] = ()
+    model: str = "twin"
+    dataset: str = ""
+    holdout: float = 0.0
+    seed: int = 0
+
+    @property
+    def fitted(self) -> tuple[ParamSpec, ...]:
+        """Every parameter the solver moves: the requested ones, then the nuisance ones."""
+        return self.specs + self.nuisance
+
+    @property
+    def n_train(self) -> int:
+        return sum(sum(log.train) for log in self.logs)
+
+    @property
+    def n_holdout(self) -> int:
+        return sum(len(log.train) - sum(log.train) for log in self.logs)
+
+
+def _sample_rate(t: FloatArray, where: str) -> float:
+    dt = float(np.median(np.diff(t)))
+    if not dt > 0:
+        raise IdentifyError(f"{where}: sample times do not increase")
+    if np.max(np.abs(np.diff(t) - dt)) > 0.01 * dt:
+        raise IdentifyError(f"{where}: samples are not on a uniform grid; re-ingest the log "
+                            "(rigtwin ingest resamples to a uniform grid)")
+    return 1.0 / dt
+
+
+def build_problem(
+    records: Sequence[LogRecord],
+    *,
+    specs: Sequence[ParamSpec] = (),
+    nuisance: Sequence[ParamSpec] | None = None,
+    holdout: float = 0.2,
+    seed: int = 0,
+    model: str = "twin",
+    logs: Sequence[str] = (),
+    dataset: str = "",
+) -> Problem:
+    """Windows, noise and alignment of every hardware log in ``records`` (``source = hardware``).
+
+    ``logs`` keeps only those logs (manifest ``path`` or content key). ``holdout`` of each log's
+    collisions (rounded, at least one training collision per log) is held out by a seeded
+    shuffle. ``nuisance`` (default :data:`DEFAULT_NUISANCE`; ``()`` for none) are fitted too
+    and reported apart; any of them in ``specs`` counts as requested.
+    """
+    specs = tuple(specs) or parse_params(",".join(DEFAULT_PARAMS))
+    nuisance = tuple(s for s in (parse_nuisance(",".join(DEFAULT_NUISANCE)) if nuisance is None
+                                 else nuisance) if s not in specs)
+    if not 0.0 <= holdout < 1.0:
+        raise IdentifyError(f"--holdout {holdout}: must be in [0, 1)")
+    hardware = [r for r in records if r.meta.source == "hardware"]
+    if not hardware:
+        sources = sorted({r.meta.source for r in records}) or ["none"]
+        raise IdentifyError(f"{dataset or 'dataset'}: no hardware log (sources: "
+                            f"{', '.join(sources)}); ingest the rig's logs with rigtwin ingest")
+    if logs:
+        wanted = set(logs)
+        hardware = [r for r in hardware if r.meta.log in wanted or r.meta.key in wanted]
+        missing = wanted - {r.meta.log for r in hardware} - {r.meta.key for r in hardware}
+        if missing:
+            raise IdentifyError(f"--logs: no hardware log {', '.join(sorted(missing))} in "
+                                f"{dataset or 'the dataset'}")
+    rng = np.random.default_rng(seed)
+    out: list[LogData] = []
+    for rec in sorted(hardware, key=lambda r: (r.meta.log, r.meta.key)):
+        meta = rec.meta
+        where = f"{rec.path}" if rec.path else meta.log
+        params = params_from_meta(meta.params, where=where)
+        profile = profile_from_meta(meta, params)
+        sig = rec.signals()
+        fs = _sample_rate(sig.t_s, where)
+        th = SegmentThresholds.from_mapping(meta.thresholds)
+        windows = tuple(collision_windows(meta.log, sig, th))
+        if not windows:
+            continue
+        delay, delays = load_cell_delay(windows, params, profile)
+        n = len(windows)
+        k = min(round(holdout * n), n - 1)
+        held = set(rng.permutation(n)[:k].tolist()) if k > 0 else set()
+        out.append(LogData(
+            index=len(out), name=meta.log, key=meta.key, campaign=meta.campaign,
+            condition=(meta.profile, float(meta.eta), meta.damping_nms_per_rad),
+            params=params, profile=profile, signals=sig, noise=noise_levels(sig, params),
+            windows=windows, train=tuple(i not in held for i in range(n)),
+            delay_s=delay, delays_s=tuple(delays), force_offset_n=force_offset(sig, th),
+            sample_rate_hz=fs,
+        ))
+    if not out:
+        raise IdentifyError(f"{dataset or 'dataset'}: no complete collision in any hardware log; "
+                            "identification needs at least one collision window")
+    base = out[0]
+    initial: dict[str, float] = {}
+    for spec in specs + nuisance:
+        if spec.rig:
+            initial[spec.key] = float(getattr(base.params, spec.key))
+        elif spec.short == "delay":
+            initial[spec.key] = float(np.median([log.delay_s for log in out]))
+        elif spec.short == "offset":
+            initial[spec.key] = float(np.median([log.force_offset_n for log in out]))
+        else:
+            initial[spec.key] = 1.0
+    return Problem(logs=tuple(out), specs=specs, nuisance=nuisance, initial=initial,
+                   model=model, dataset=dataset, holdout=holdout, seed=seed)

@@ -1,0 +1,63 @@
+"""``rigtwin report``'s command line; the report itself is
+:func:`rigtwin.pipeline.report.build.make_report`, imported when the command runs."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
+
+__all__ = ["configure", "run"]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
+                        help="dataset folder(s) written by rigtwin ingest / simulate; all of "
+                             "them go into the same tables, side by side")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="report folder (created; existing report files are replaced)")
+    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
+                        help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
+                             f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                        help=f"seed of the bootstrap (default {DEFAULT_SEED})")
+    parser.add_argument("--no-figures", action="store_true",
+                        help="tables and page only, no figures (faster)")
+    parser.add_argument("--no-html", action="store_true", help="do not write index.html")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """The call in canonical form (every option spelled out), to repeat the report exactly."""
+    words = ["rigtwin", "report", *(str(d) for d in args.datasets), "--out", str(args.out),
+             "--bootstrap", str(args.bootstrap), "--seed", str(args.seed)]
+    words += [flag for flag, on in (("--no-figures", args.no_figures),
+                                    ("--no-html", args.no_html)) if on]
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.report.build import make_report, pooling_notes
+    from rigtwin.pipeline.report.figures import sorted_sources
+
+    command = _command_line(args)
+    result = make_report(
+        args.datasets, args.out, n_boot=args.bootstrap, seed=args.seed,
+        figures=not args.no_figures, html=not args.no_html, command=command,
+        progress=not args.quiet,
+    )
+    for note in pooling_notes(result.tables.trials):
+        print(f"rigtwin report: note: {note}", file=sys.stderr)
+    if not args.quiet:
+        trials = result.tables.trials
+        n_figures = len(result.figures.main) + len(result.figures.overlays)
+        sources = ", ".join(sorted_sources(trials["source"]))
+        print(f"rigtwin report: {int(trials['complete'].sum())} complete collision(s) of "
+              f"{len(trials)} from {len(args.datasets)} dataset(s) [{sources}] -> {result.out}"
+              f" ({len(result.table_paths)} table files, {n_figures} figures"
+              f"{', index.html' if result.index_html else ''})")
+    return 0

@@ -1,0 +1,111 @@
+"""``rigtwin sweep``: search damping-profile designs for the smallest ``Cvr`` (paper §V, eq. 9).
+
+    rigtwin sweep --grid eta=0:2:21,cmax=2:8:7 --strikes 20 --out out/sweep
+                  [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
+                  [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
+                  [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent-strikes]
+                  [--quiet]
+
+Every candidate of the grid (``rigtwin.pipeline.sweep.grid``) is evaluated over ``--strikes``
+strikes with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
+(``rigtwin.pipeline.sweep.evaluate``), in content-keyed chunks written atomically as Parquet
+(``rigtwin.pipeline.sweep.store``), on this machine's process pool or a Dask cluster
+(``rigtwin.pipeline.sweep.executors``); a re-run computes only the missing chunks
+(``rigtwin.pipeline.sweep.runner``). The page (``rigtwin.pipeline.sweep.page``) shows ``argmin
+Cvr``, the Pareto front of peak force, ``Cvr`` and RMS power, and heat maps over the grid.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+from rigtwin.pipeline.sweep.evaluate import MODELS
+from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE, DEFAULT_MODEL
+
+__all__ = ["configure", "run"]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
+                        help="campaign.toml whose [rig] and [segmentation] the sweep starts from "
+                             "(default: docs/rig.md's parameters)")
+    parser.add_argument("--grid", required=True, metavar="SPEC",
+                        help="NAME=VALUE or NAME=start:stop:count, comma-separated; names: eta, "
+                             "c0, cmax, amplitude, frequency (e.g. eta=0:2:21,cmax=2:8:7)")
+    parser.add_argument("--strikes", type=int, default=20, metavar="N",
+                        help="strikes per candidate and profile (default 20)")
+    parser.add_argument("--model", choices=sorted(MODELS), default=DEFAULT_MODEL,
+                        help=f"simulator (default {DEFAULT_MODEL}: the PyBullet twin; paper = "
+                             "Model 1 through its batched integrator, physical = Model 2 ODE)")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="results folder (results/*.parquet, index.html, figures/)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, metavar="N",
+                       help="local worker processes (default 2; 1 = in this process)")
+    where.add_argument("--cluster", metavar="ADDRESS",
+                       help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="sweep seed; each candidate's strikes derive from it and the "
+                             "candidate's parameters (default 0)")
+    parser.add_argument("--independent-strikes", action="store_true",
+                        help="draw each candidate's strikes from --seed and its own parameters; "
+                             "default: every candidate sees the same strikes (common random "
+                             "numbers: at 20 strikes the sampling noise of Cvr is larger than "
+                             "the differences between designs)")
+    parser.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                        help="candidates per result file (default: "
+                             + ", ".join(f"{m} {n}" for m, n in DEFAULT_CHUNK_SIZE.items()) + ")")
+    parser.add_argument("--variation", default="", metavar="SPEC",
+                        help="strike-to-strike standard deviations, e.g. "
+                             "stiffness=0.05,drag=0.1,offset=0.02 (the defaults)")
+    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="S",
+                        help="fixed step of the paper model's batched integrator [s] "
+                             "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
+                             "is faster and coarser)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.storage.manifest import load_manifest
+    from rigtwin.pipeline.sweep.evaluate import SweepConfig
+    from rigtwin.pipeline.sweep.executors import make_executor
+    from rigtwin.pipeline.sweep.grid import parse_grid, parse_variation
+    from rigtwin.pipeline.sweep.page import on_edge
+    from rigtwin.pipeline.sweep.runner import run_sweep
+
+    settings: dict[str, object] = {}
+    config = SweepConfig(model=args.model, strikes=args.strikes, seed=args.seed,
+                         paper_dt_s=args.paper_dt, variation=parse_variation(args.variation),
+                         common_strikes=not args.independent_strikes)
+    if args.campaign is not None:
+        manifest = load_manifest(args.campaign, require_paths=False)
+        config = replace(config, rig=manifest.rig, thresholds=manifest.thresholds,
+                         campaign=manifest.name)
+        settings["campaign"] = str(args.campaign)
+    spec = parse_grid(args.grid, base=config.rig)
+    executor = make_executor(workers=args.workers, cluster=args.cluster)
+    try:
+        outcome = run_sweep(spec, config, args.out, executor=executor,
+                            chunk_size=args.chunk_size, progress=not args.quiet,
+                            settings=settings)
+    finally:
+        executor.close()
+    best = outcome.optimum
+    params = ", ".join(f"{a.name}={float(best[a.column]):.4g}" for a in spec.axes)
+    rate = outcome.strikes_computed / outcome.elapsed_s if outcome.elapsed_s > 0 else 0.0
+    print(
+        f"sweep: {spec.size} candidates x {config.strikes} strikes x 3 profiles "
+        f"({config.model}, {executor.name}, {executor.workers} worker(s)): "
+        f"{len(outcome.computed)} of {len(outcome.chunks)} chunks computed in "
+        f"{outcome.elapsed_s:.1f} s ({rate:.0f} strikes/s)"
+    )
+    print(f"argmin Cvr: {params}: Cvr = {float(best['cvr']):.4g}, peak force "
+          f"{float(best['peak_force_mean']):.4g} N, "
+          f"RMS power {float(best['rms_power_mean']):.4g} W")
+    edges = on_edge(spec, best)
+    if edges:
+        print(f"note: the optimum is on the grid's edge ({', '.join(edges)}); widen that range")
+    print(f"Pareto front: {len(outcome.front)} designs; page: {outcome.page}")
+    return 0
