@@ -2,7 +2,7 @@
 
 An evaluation replays every log in the twin (:func:`rigtwin.pipeline.fit.driver.replay_run`, in
 a process pool across logs, cached by the robot-side values), solves the environment's linear
-model (:func:`rigtwin.pipeline.fit.environment.environment_response`) and compares both with the
+model (:func:`rigtwin.twin.environment.environment_response`) and compares both with the
 log through the load-cell model ``F_log(t) = gain·F(t − delay) + offset``. Residuals on θr, F
 (each collision window) and θe (the whole log) are divided by each log's noise level. The
 Jacobian is by forward differences; a Jacobian's twin replays go to the pool in one batch.
@@ -21,10 +21,10 @@ import numpy.typing as npt
 
 from rigtwin.pipeline.analysis.align import CollisionWindow
 from rigtwin.pipeline.fit.driver import replay_run
-from rigtwin.pipeline.fit.environment import environment_response
 from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec
 from rigtwin.pipeline.fit.problem import LogData, Problem
 from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.environment import environment_response
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import PyBulletTwin
 from rigtwin.twin.signals import Signals

@@ -27,7 +27,7 @@ What one evaluation simulates, and why (docs/rig.md, Model 2):
   Model 2's environment equation is linear,
   ``Je·θ̈e + (ce + cie)·θ̇e + ke·θe = ke·θe* + (ce + ĉie)·θ̇e* + r·F``;
   it is solved exactly (zero-order-hold discretisation, one IIR filter,
-  :func:`rigtwin.pipeline.fit.environment.environment_response`) rather than in PyBullet.
+  :func:`rigtwin.twin.environment.environment_response`) rather than in PyBullet.
   This is the one place the twin is not used, for speed: it is the twin's own equation (a test
   checks this solution against a twin run), and it costs a millisecond per log where a twin run
   of a whole log costs a quarter of a second, for every evaluation.

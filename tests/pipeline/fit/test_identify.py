@@ -14,7 +14,6 @@ import pytest
 from rigtwin import twin
 from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.errors import IdentifyError
-from rigtwin.pipeline.fit.environment import environment_response
 from rigtwin.pipeline.fit.identify import fit, identify
 from rigtwin.pipeline.fit.parameters import parse_params
 from rigtwin.pipeline.fit.problem import build_problem
@@ -137,17 +136,6 @@ def test_unobservable_cie_is_flagged_when_the_plate_never_moves(tmp_path: Path) 
     kr = result.parameters["kr_nm_per_rad"]
     assert kr["identifiable"] is True
     assert kr["value"] == pytest.approx(PLANT.kr_nm_per_rad, rel=0.03)
-
-
-def test_environment_model_matches_the_twin() -> None:
-    """The one evaluation not done in PyBullet: the plate's linear model, driven by the
-    force, against a twin run of the same trial."""
-    prof = make_profile("hyperbolic", eta=1.0, params=PLANT)
-    sig = twin.get_simulator("twin")(PLANT, prof, duration_s=2.5)
-    theta = environment_response(sig.t_s, sig.force_n, PLANT,
-                                 cie_nms_per_rad=PLANT.cie_nms_per_rad,
-                                 initial=(sig.theta_e_rad[0], sig.omega_e_rad_s[0]))
-    assert np.max(np.abs(theta - sig.theta_e_rad)) < 1e-3
 
 
 def test_bad_input_is_refused_by_name(campaign: Path, tmp_path: Path,

@@ -1,10 +1,10 @@
 """Model 2's environment equation solved exactly: the plate's θe under its controller and a force.
 
 Model 2's environment equation (docs/rig.md) is linear,
-``Je·θ̈e + (ce + cie)·θ̇e + ke·θe = ke·θe* + (ce + ĉie)·θ̇e* + r·F``, so for a recorded force it is
-solved exactly (zero-order-hold discretisation, one IIR filter) rather than stepped: the
-identification's environment side costs a millisecond per log this way, where a twin run of a
-whole log costs a quarter of a second.
+``Je·θ̈e + (ce + cie)·θ̇e + ke·θe = ke·θe* + (ce + ĉie)·θ̇e* + r·F``, so for a given contact force
+it is solved exactly (zero-order-hold discretisation, one IIR filter) rather than stepped: a
+millisecond per log, where a twin run of a whole log costs a quarter of a second (the
+identification solves it for every evaluation, ``rigtwin.pipeline.fit.evaluator``).
 """
 
 from __future__ import annotations
