@@ -38,7 +38,7 @@ lint: setup
 	@ln -sfn ../../../twin build/lint/rigtwin/twin
 	@ln -sfn ../../../pipeline build/lint/rigtwin/pipeline
 	$(BIN)/mypy
-	cd build/lint && PYTHONPATH=. ../../$(BIN)/lint-imports --config ../../pyproject.toml
+	cd build/lint && PYTHONPATH=. ../../$(BIN)/lint-imports ../../pyproject.toml
 
 bench: setup
 	$(BIN)/python benchmarks/run.py --quick

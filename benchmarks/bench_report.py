@@ -24,14 +24,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rigtwin.pipeline.report.build import make_report
+from rigtwin.pipeline.simulation.runs import run_protocol
+from rigtwin.pipeline.storage.dataset import read_logs, write_log
+from rigtwin.pipeline.storage.schema import content_key
+
 GOAL_S_PER_100 = 10.0
 
 
 def _datasets(root: Path, n_collisions: int) -> list[Path]:
-    from rigtwin.pipeline.simulation.runs import run_protocol
-    from rigtwin.pipeline.storage.dataset import read_logs, write_log
-    from rigtwin.pipeline.storage.schema import content_key
-
     twin, hardware, staging = root / "twin", root / "hardware", root / "staging"
     run_protocol(model="twin", n_collisions=n_collisions, seed=0, dataset=twin)
     run_protocol(model="twin", n_collisions=n_collisions, seed=1, dataset=staging)
@@ -43,8 +44,6 @@ def _datasets(root: Path, n_collisions: int) -> list[Path]:
 
 
 def _timed(datasets: list[Path], out: Path, *, figures: bool) -> tuple[float, int]:
-    from rigtwin.pipeline.report.build import make_report
-
     start = time.perf_counter()
     result = make_report(datasets, out, figures=figures, html=figures)
     seconds = time.perf_counter() - start

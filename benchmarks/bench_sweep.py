@@ -17,6 +17,7 @@ from __future__ import annotations
 import statistics
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -68,8 +69,6 @@ def _spin(n: int) -> int:
 
 def _cpu_ceiling(n: int) -> float:
     """What two processes of pure CPU work get over one, on this machine, now."""
-    from concurrent.futures import ProcessPoolExecutor
-
     started = time.perf_counter()
     _spin(n)
     one = time.perf_counter() - started

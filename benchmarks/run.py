@@ -19,6 +19,8 @@ import sys
 import traceback
 from pathlib import Path
 
+from rigtwin.pipeline._stdout import reserve_stdout
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
@@ -38,8 +40,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="JSON lines only, no table")
     parser.add_argument("--only", default="", help="comma-separated benchmark names")
     args = parser.parse_args(argv)
-    from rigtwin.pipeline._stdout import reserve_stdout
-
     reserve_stdout()  # PyBullet's banner goes to stderr, not between the JSON lines
     only = {name for name in args.only.split(",") if name}
 

@@ -7,14 +7,17 @@ are caught at the boundary and re-raised as one of these ``from`` the original.
 from __future__ import annotations
 
 __all__ = [
+    "ClusterError",
     "DatasetError",
     "DemoError",
+    "GridError",
     "IdentifyError",
     "LogFormatError",
     "ManifestError",
     "PipelineError",
     "ReplayError",
     "ReportError",
+    "SweepError",
 ]
 
 
@@ -48,3 +51,15 @@ class ReplayError(PipelineError):
 
 class DemoError(PipelineError):
     """The demo cannot run: no shipped campaign, or a stage refused its input."""
+
+
+class SweepError(PipelineError):
+    """A design sweep cannot run: bad settings, no candidate with a finite ``Cvr``."""
+
+
+class GridError(SweepError):
+    """A grid spec (``--grid``) or a ``--variation`` setting is malformed or out of range."""
+
+
+class ClusterError(SweepError):
+    """The Dask scheduler cannot be reached, or dask.distributed is not installed."""

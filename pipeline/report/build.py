@@ -46,6 +46,7 @@ from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
 from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report.html import DatasetInfo, PageContent, write_index
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
@@ -524,10 +525,6 @@ def make_report(
     progress: bool = False,
 ) -> ReportResult:
     """Tables, figures and ``index.html`` of ``datasets`` into ``out`` (see module doc)."""
-    from rigtwin.pipeline.report import (
-        html as page,  # the page needs figures/tables; imported when used
-    )
-
     if n_boot < 0:
         raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
     loaded = load_datasets(datasets, progress=progress)
@@ -537,8 +534,8 @@ def make_report(
     drawn = make_figures(loaded, tables, out, progress=progress) if figures else Figures()
     index_html = None
     if html:
-        content = page.PageContent(
-            datasets=tuple(page.DatasetInfo.of(d.path, d.records) for d in loaded),
+        content = PageContent(
+            datasets=tuple(DatasetInfo.of(d.path, d.records) for d in loaded),
             trials=tables.trials,
             summary=tables.summary,
             comparison=tables.comparison,
@@ -552,7 +549,7 @@ def make_report(
             n_boot=n_boot,
             seed=seed,
         )
-        index_html = page.write_index(content, out)
+        index_html = write_index(content, out)
     return ReportResult(out=out, tables=tables, table_paths=tuple(table_paths), figures=drawn,
                         index_html=index_html)
 

@@ -23,7 +23,13 @@ import pyarrow.parquet as pq
 
 from rigtwin.pipeline.errors import DatasetError
 from rigtwin.pipeline.storage.atomic import atomic_write, remove_stale_partials
-from rigtwin.pipeline.storage.schema import META_KEY, LogMeta, validate_table, with_meta
+from rigtwin.pipeline.storage.schema import (
+    META_KEY,
+    LogMeta,
+    signals_from_table,
+    validate_table,
+    with_meta,
+)
 from rigtwin.twin.signals import Signals
 
 __all__ = [
@@ -49,8 +55,7 @@ class LogRecord:
     table: pa.Table
 
     def signals(self) -> Signals:
-        from rigtwin.pipeline.storage.schema import signals_from_table
-
+        """The log's signals (the canonical table's columns)."""
         return signals_from_table(self.table)
 
 

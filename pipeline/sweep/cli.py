@@ -20,9 +20,14 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from rigtwin.pipeline.errors import ClusterError
 from rigtwin.pipeline.sweep.evaluate import MODELS
 from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE, DEFAULT_MODEL
+
+if TYPE_CHECKING:
+    from rigtwin.pipeline.sweep.executors import Executor
 
 __all__ = ["configure", "run"]
 
@@ -67,6 +72,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _cluster(address: str) -> Executor:
+    """The Dask back-end (``--cluster``), imported only when asked for: ``dask.distributed``
+    takes over a second to import."""
+    try:
+        from rigtwin.pipeline.sweep.cluster import DaskCluster
+    except ImportError as err:
+        raise ClusterError("--cluster needs dask.distributed: pip install 'dask[distributed]' "
+                           f"(import failed: {err})") from err
+    return DaskCluster(address)
+
+
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.storage.manifest import load_manifest
     from rigtwin.pipeline.sweep.evaluate import SweepConfig
@@ -85,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
                          campaign=manifest.name)
         settings["campaign"] = str(args.campaign)
     spec = parse_grid(args.grid, base=config.rig)
-    executor = make_executor(workers=args.workers, cluster=args.cluster)
+    executor = _cluster(args.cluster) if args.cluster else make_executor(workers=args.workers)
     try:
         outcome = run_sweep(spec, config, args.out, executor=executor,
                             chunk_size=args.chunk_size, progress=not args.quiet,

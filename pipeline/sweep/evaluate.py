@@ -54,7 +54,9 @@ from rigtwin.pipeline.analysis.segment import SegmentThresholds
 from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.storage.schema import LogMeta
 from rigtwin.pipeline.sweep.grid import PARAM_COLUMNS, Candidate, candidate_seed
+from rigtwin.twin import get_simulator
 from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.paper import simulate_paper_batch
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
@@ -253,8 +255,6 @@ def _paper_trials(
     profiles: Sequence[Hyperbolic | Constant],
     variations: Sequence[StrikeVariation],
 ) -> list[tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]]:
-    from rigtwin.twin.paper import simulate_paper_batch
-
     if not profiles:
         return []
     result = simulate_paper_batch(
@@ -307,12 +307,6 @@ def _constants(trials: pd.DataFrame, candidate: Candidate) -> tuple[float, float
 # ---------------------------------------------------------------- Model 2: ODE or PyBullet
 
 
-def _simulator(model: str) -> Any:
-    from rigtwin.twin import get_simulator
-
-    return get_simulator(model)
-
-
 def _run_series(
     config: SweepConfig,
     sim: Any,
@@ -336,7 +330,7 @@ def _run_series(
 
 
 def _evaluate_series(config: SweepConfig, candidates: Sequence[Candidate]) -> list[pd.DataFrame]:
-    sim = _simulator(config.model)
+    sim = get_simulator(config.model)
     out = []
     for c in candidates:
         rig, variation = c.rig(config.rig), _variation(config, c)

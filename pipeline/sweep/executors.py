@@ -9,10 +9,8 @@ the rows do not depend on the back-end, the number of workers or the order of co
 - :class:`LocalPool` (``--workers N``, default 2): ``concurrent.futures.ProcessPoolExecutor`` with
   the ``forkserver`` start method (safe beside threads such as tqdm's monitor), the evaluation
   modules preloaded into the server so each worker starts warm.
-- :class:`DaskCluster` (``--cluster ADDRESS``): a ``dask.distributed.Client`` connected to an
-  existing scheduler (``tcp://host:8786``); one task per chunk, named by its content key (so a
-  task submitted twice is computed once), retried if its worker is lost. Every worker needs
-  rigtwin installed, in the same version as the driver.
+- :class:`~rigtwin.pipeline.sweep.cluster.DaskCluster` (``--cluster ADDRESS``): chunks as tasks
+  on a Dask cluster (its own module: ``dask.distributed`` takes over a second to import).
 """
 
 from __future__ import annotations
@@ -20,7 +18,7 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from typing import Any, Protocol
+from typing import Protocol
 
 import pyarrow as pa
 
@@ -28,13 +26,9 @@ from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
 from rigtwin.pipeline.sweep.grid import Candidate
 
-__all__ = ["DaskCluster", "Executor", "InProcess", "LocalPool", "make_executor"]
+__all__ = ["Executor", "InProcess", "LocalPool", "Task", "make_executor"]
 
 Task = tuple[str, SweepConfig, Sequence[Candidate]]
-
-
-class ClusterError(PipelineError):
-    """The Dask scheduler cannot be reached, or dask.distributed is not installed."""
 
 
 class Executor(Protocol):
@@ -101,55 +95,8 @@ class LocalPool:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-class DaskCluster:
-    """Chunks as tasks on an existing Dask distributed cluster at ``address``."""
-
-    name = "dask"
-
-    def __init__(self, address: str, *, timeout_s: float = 10.0) -> None:
-        try:
-            from distributed import Client
-        except ImportError as err:
-            raise ClusterError(
-                "--cluster needs dask.distributed: pip install 'dask[distributed]' "
-                f"(import failed: {err})"
-            ) from err
-        self.address = address
-        try:
-            self._client: Any = Client(address, timeout=f"{timeout_s}s")  # type: ignore[no-untyped-call]
-        except (OSError, TimeoutError, ValueError) as err:
-            raise ClusterError(
-                f"--cluster {address!r}: cannot reach a Dask scheduler there ({err}); start one "
-                "(`dask scheduler` and `dask worker ADDRESS` on each machine) or fix the address"
-            ) from err
-        info = self._client.scheduler_info()
-        self.workers = sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values())
-
-    def run(self, tasks: Sequence[Task]) -> Iterator[tuple[str, pa.Table]]:
-        from distributed import as_completed
-
-        futures = {}
-        for key, config, candidates in tasks:
-            future = self._client.submit(
-                evaluate_chunk, config, list(candidates), key=f"rigtwin-sweep-chunk-{key}",
-                pure=False, retries=2,
-            )
-            futures[future.key] = (key, future)
-        try:
-            batch = [f for _, f in futures.values()]
-            for future, table in as_completed(batch, with_results=True):  # type: ignore[no-untyped-call]
-                yield futures[future.key][0], table
-        finally:
-            self._client.cancel([f for _, f in futures.values()])
-
-    def close(self) -> None:
-        self._client.close()
-
-
-def make_executor(*, workers: int = 2, cluster: str | None = None) -> Executor:
-    """The back-end ``--workers``/``--cluster`` ask for (``--cluster`` wins)."""
-    if cluster:
-        return DaskCluster(cluster)
+def make_executor(*, workers: int = 2) -> Executor:
+    """The local back-end ``--workers`` asks for (1: in this process)."""
     if workers == 1:
         return InProcess()
     return LocalPool(workers)

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import GridError
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
@@ -45,16 +45,11 @@ __all__ = [
     "AXES",
     "Axis",
     "Candidate",
-    "GridError",
     "GridSpec",
     "candidate_seed",
     "parse_grid",
     "parse_variation",
 ]
-
-
-class GridError(PipelineError):
-    """A grid spec (``--grid``) or a ``--variation`` setting is malformed or out of range."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -17,9 +17,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from rigtwin.pipeline.sweep.analysis import PARETO_OBJECTIVES
 from rigtwin.pipeline.sweep.grid import AXES, GridSpec
+from rigtwin.pipeline.sweep.store import write_json
 
 __all__ = ["on_edge", "write_page"]
 
@@ -65,13 +67,14 @@ def _slice(frame: pd.DataFrame, optimum: pd.Series, keep: Sequence[str]) -> pd.D
     return frame[mask]
 
 
-def _heatmaps(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec, folder: Path,
-              plt: Any) -> list[tuple[str, str]]:
+def _heatmaps(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec,
+              folder: Path) -> list[tuple[str, str]]:
     out = []
     hyper = frame[frame["profile"] == "hyperbolic"]
     for a, b in itertools.combinations(spec.swept, 2):
         rows = _slice(hyper, optimum, (a.column, b.column))
-        fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.0), constrained_layout=True)
+        fig = Figure(figsize=(13.5, 4.0), layout="constrained")
+        axes = fig.subplots(1, 3)
         for ax, q in zip(axes, PARETO_OBJECTIVES, strict=True):
             grid = rows.pivot_table(index=b.column, columns=a.column, values=q, aggfunc="mean")
             grid = grid.reindex(index=list(b.values), columns=list(a.values))
@@ -87,7 +90,6 @@ def _heatmaps(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec, folder: P
         fig.suptitle(f"hyperbolic profile over {a.name} × {b.name} (other parameters at the "
                      "optimum; ★ = argmin Cvr)")
         fig.savefig(folder / name, dpi=90)
-        plt.close(fig)
         out.append((name, f"Heat maps over {a.name} × {b.name}"))
     return out
 
@@ -100,12 +102,13 @@ def _edges(values: Sequence[float]) -> np.ndarray:
     return np.concatenate(([v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]))
 
 
-def _curves(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec, folder: Path,
-            plt: Any) -> list[tuple[str, str]]:
+def _curves(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec,
+            folder: Path) -> list[tuple[str, str]]:
     out = []
     for axis in spec.swept:
         rows = _slice(frame, optimum, (axis.column,))
-        fig, axes = plt.subplots(1, 3, figsize=(13.5, 3.8), constrained_layout=True)
+        fig = Figure(figsize=(13.5, 3.8), layout="constrained")
+        axes = fig.subplots(1, 3)
         for ax, q in zip(axes, PARETO_OBJECTIVES, strict=True):
             for profile, colour in _PROFILE_STYLE.items():
                 mine = rows[rows["profile"] == profile].sort_values(axis.column)
@@ -119,15 +122,15 @@ def _curves(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec, folder: Pat
                      "argmin Cvr)")
         name = f"profiles_{axis.name}.png"
         fig.savefig(folder / name, dpi=90)
-        plt.close(fig)
         out.append((name, f"Hyperbolic vs its derived constants along {axis.name}"))
     return out
 
 
-def _pareto_plot(frame: pd.DataFrame, front: pd.DataFrame, optimum: pd.Series, folder: Path,
-                 plt: Any) -> tuple[str, str]:
+def _pareto_plot(frame: pd.DataFrame, front: pd.DataFrame, optimum: pd.Series,
+                 folder: Path) -> tuple[str, str]:
     hyper = frame[frame["profile"] == "hyperbolic"]
-    fig, ax = plt.subplots(figsize=(7.0, 5.0), constrained_layout=True)
+    fig = Figure(figsize=(7.0, 5.0), layout="constrained")
+    ax = fig.subplots()
     sc = ax.scatter(hyper["peak_force_mean"], hyper["cvr"], c=hyper["rms_power_mean"], s=14,
                     cmap="viridis", label="candidates")
     fig.colorbar(sc, ax=ax, label=_LABELS["rms_power_mean"])
@@ -140,7 +143,6 @@ def _pareto_plot(frame: pd.DataFrame, front: pd.DataFrame, optimum: pd.Series, f
     ax.legend(fontsize=8)
     ax.set_title("hyperbolic designs: peak force against Cvr, coloured by RMS power")
     fig.savefig(folder / "pareto.png", dpi=90)
-    plt.close(fig)
     return "pareto.png", "Pareto front"
 
 
@@ -155,19 +157,12 @@ def write_page(
     settings: Mapping[str, Any],
 ) -> Path:
     """Write ``out/index.html`` and ``out/figures/*.png``; return the page's path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from rigtwin.pipeline.sweep.store import write_json
-
     out = Path(out)
     folder = out / "figures"
     folder.mkdir(parents=True, exist_ok=True)
-    figures = [_pareto_plot(frame, front, optimum, folder, plt)]
-    figures += _heatmaps(frame, optimum, spec, folder, plt)
-    figures += _curves(frame, optimum, spec, folder, plt)
+    figures = [_pareto_plot(frame, front, optimum, folder)]
+    figures += _heatmaps(frame, optimum, spec, folder)
+    figures += _curves(frame, optimum, spec, folder)
 
     mine = frame[frame["candidate"] == optimum["candidate"]]
     settings_rows = "".join(

@@ -11,7 +11,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rigtwin.twin.damping import Constant, Hyperbolic
-from rigtwin.twin.paper import PaperModel, PaperOptions, simulate_paper, simulate_paper_batch
+from rigtwin.twin.paper import (
+    PaperModel,
+    PaperOptions,
+    _deriv,
+    _rk4,
+    simulate_paper,
+    simulate_paper_batch,
+)
 from rigtwin.twin.params import ParameterError, RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.variation import StrikeVariation
@@ -184,8 +191,6 @@ def test_undriven_free_robot_never_gains_energy(
     eta: float, constant: float | None, theta: float, omega: float, theta0: float
 ) -> None:
     """Eq. 6 (robot rows) with no drive and no contact: E = ½Jr·θ̇r² + ½kr·θr² never rises."""
-    from rigtwin.twin.paper import _deriv, _rk4
-
     profile = Hyperbolic(eta=eta) if constant is None else Constant(c_nms_per_rad=constant)
     hyper = isinstance(profile, Hyperbolic)
     k = {

@@ -14,6 +14,7 @@ import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+import rigtwin.pipeline.ingest as ingest_module
 from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.emulation.logwriters import (
     Recording,
@@ -301,8 +302,6 @@ def test_an_unexpected_reader_error_refuses_that_log_only(
         recording: Recording, monkeypatch: pytest.MonkeyPatch) -> None:
     """A defect we did not foresee (here injected into processing of one log) refuses that log,
     names it and the error, and the batch's good logs still land."""
-    import rigtwin.pipeline.ingest as ingest_module
-
     real = ingest_module.process
 
     def faulty(raw: object, **kwargs: object) -> object:

@@ -13,10 +13,14 @@ import pytest
 from rigtwin.pipeline import cli
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import ReportError
+from rigtwin.pipeline.report import build as report
 from rigtwin.pipeline.report.build import CI_COLUMNS, load_datasets, make_report
+from rigtwin.pipeline.storage.dataset import read_logs
+from tests.pipeline.report import report_data
 from tests.pipeline.report.report_data import (
     CONDITIONS,
     PATTERN,
+    Condition,
     expected,
     expected_cvr,
     write_dataset,
@@ -161,15 +165,11 @@ def test_missing_dataset_exits_non_zero_with_message(
 def test_no_complete_collision_exits_non_zero(
         tmp_path: Path, hardware: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    from tests.pipeline.report.report_data import Condition
-
     short = Condition("hyperbolic", 0.5, 10.0, 0.2, 1.5, 0.5)
     empty_folder = tmp_path / "empty"
     empty_folder.mkdir()
     dataset = tmp_path / "short"
     # only strikes whose window the end of the log cuts: no complete collision
-    from tests.pipeline.report import report_data
-
     monkeypatch.setattr(report_data, "PATTERN", np.array([]))
     write_dataset(dataset, conditions=(short,))
     monkeypatch.undo()
@@ -223,8 +223,6 @@ def test_pooled_campaigns_are_noted(hardware: Path, tmp_path: Path,
 
 
 def _inputs_of(dataset: Path) -> set[str]:
-    from rigtwin.pipeline.storage.dataset import read_logs
-
     return {h for r in read_logs(dataset) for h in r.meta.inputs.values()}
 
 
@@ -238,8 +236,6 @@ def test_page_escapes_text(tmp_path: Path) -> None:
 
 
 def test_representative_overlay_traces_align_at_onset(hardware: Path, tmp_path: Path) -> None:
-    from rigtwin.pipeline.report import build as report
-
     loaded = load_datasets([hardware])
     tables = report.build_tables(loaded, n_boot=0)
     index = report._record_index(loaded)

@@ -1,4 +1,4 @@
-"""``rigtwin simulate`` and simulated runs → dataset entries (pipeline/runs.py)."""
+"""``rigtwin simulate`` and simulated runs → dataset entries (pipeline/simulation/runs.py)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import pytest
 
 from rigtwin.pipeline.analysis.metrics import PAPER_TABLE_I, summary_table, trials_table
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
+from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.simulation.runs import (
     Condition,
@@ -23,9 +24,7 @@ from rigtwin.twin.signals import Signals
 
 
 def simulate_cli(argv):
-    """``rigtwin simulate …`` through the real dispatcher (pipeline.cli.main)."""
-    from rigtwin.pipeline.cli import main
-
+    """``rigtwin simulate …`` through the real dispatcher (rigtwin.pipeline.cli.main)."""
     return main(["simulate", *argv])
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigtwin.pipeline.errors import PipelineError
-from rigtwin.pipeline.sweep.grid import GridError, candidate_seed, parse_grid, parse_variation
+from rigtwin.pipeline.errors import GridError, PipelineError
+from rigtwin.pipeline.sweep.grid import candidate_seed, parse_grid, parse_variation
 from rigtwin.twin.params import RigParams
 
 

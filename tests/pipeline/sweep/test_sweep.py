@@ -17,17 +17,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import ClusterError, PipelineError
 from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front, pareto_mask
 from rigtwin.pipeline.sweep.cli import configure, run
+from rigtwin.pipeline.sweep.cluster import DaskCluster
 from rigtwin.pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
-from rigtwin.pipeline.sweep.executors import (
-    ClusterError,
-    DaskCluster,
-    InProcess,
-    LocalPool,
-    make_executor,
-)
+from rigtwin.pipeline.sweep.executors import InProcess, LocalPool, make_executor
 from rigtwin.pipeline.sweep.grid import parse_grid
 from rigtwin.pipeline.sweep.runner import plan_chunks, run_sweep
 from rigtwin.pipeline.sweep.store import chunk_path, done_keys
@@ -113,7 +108,7 @@ def test_dask_local_cluster_gives_identical_results(
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        executor = make_executor(cluster=cluster.scheduler_address)
+        executor = DaskCluster(cluster.scheduler_address)
         try:
             assert isinstance(executor, DaskCluster)
             assert executor.workers == 2
