@@ -3,8 +3,9 @@
 Each subcommand's command line is a module of its stage (``fit/identify_cli.py``,
 ``report/cli.py``, …) exposing ``configure(parser)`` (adds its arguments) and ``run(args) -> int``
 (the exit status); ``run`` imports the stage's implementation when the command runs.
-Bad input raises a :class:`~rigtwin.pipeline.errors.PipelineError`, printed here as ``rigtwin:
-error: …`` with exit status 2; nothing else is caught, so a bug still shows its traceback.
+Bad input raises a :class:`~rigtwin.pipeline.errors.PipelineError` (or, from the physics, a
+:class:`~rigtwin.twin.errors.TwinError`), printed here as ``rigtwin: error: …`` with exit status
+2; nothing else is caught, so a bug still shows its traceback.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from collections.abc import Sequence
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline._stdout import reserve_stdout
 from rigtwin.pipeline.errors import PipelineError
+from rigtwin.twin.errors import TwinError
 
 __all__ = ["COMMANDS", "main"]
 
@@ -65,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args))
-    except PipelineError as err:
+    except (PipelineError, TwinError) as err:
         print(f"rigtwin: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

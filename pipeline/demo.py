@@ -18,7 +18,6 @@ content: a re-run re-uses what is there).
 
 from __future__ import annotations
 
-import json
 import shlex
 import time
 from collections.abc import Sequence
@@ -36,7 +35,7 @@ from rigtwin.pipeline.fit.parameters import DEFAULT_PARAMS
 from rigtwin.pipeline.ingest import ingest, summary
 from rigtwin.pipeline.report.build import make_report
 from rigtwin.pipeline.simulation.runs import run_conditions
-from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.atomic import write_json
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
 
@@ -113,7 +112,7 @@ def demo(
     runs = run_conditions(manifest.conditions(), identified, model="twin",
                           campaign=manifest.name, n_collisions=n_collisions,
                           thresholds=manifest.thresholds, dataset=twin_dataset,
-                          processes=workers, progress=progress, desc="twin runs")
+                          workers=workers, progress=progress, desc="twin runs")
     pairs = write_pairs(out / "alignment.json",
                         [(r.meta, r.signals()) for r in read_logs(hardware)],
                         [(r.meta, r.signals) for r in runs], manifest.thresholds)
@@ -148,6 +147,5 @@ def write_pairs(path: Path, hardware: Sequence[tuple[Any, Any]], runs: Sequence[
                     "residual delay is the cross-correlation lag of the forces after that",
            "n_pairs": len(rows), "residual_delay_ms_median_abs": float(np.median(delays)),
            "pairs": rows}
-    with atomic_output(path) as tmp:  # as every other output: no reader sees half a file
-        tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    write_json(path, doc)
     return len(rows)

@@ -14,8 +14,8 @@ from rigtwin.pipeline.cli import main
 @pytest.mark.slow
 def test_simulate_both_models_then_report(tmp_path: Path) -> None:
     a, b, r = tmp_path / "A", tmp_path / "B", tmp_path / "R"
-    assert main(["simulate", "--model", "paper", "--cycles", "6", "--dataset", str(a)]) == 0
-    assert main(["simulate", "--model", "twin", "--cycles", "6", "--dataset", str(b)]) == 0
+    assert main(["simulate", "--model", "paper", "--collisions", "6", "--dataset", str(a)]) == 0
+    assert main(["simulate", "--model", "twin", "--collisions", "6", "--dataset", str(b)]) == 0
     assert main(["report", str(a), str(b), "--out", str(r), "--bootstrap", "200"]) == 0
 
     comparison = pd.read_csv(r / "comparison.csv")

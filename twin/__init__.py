@@ -1,53 +1,82 @@
 """rigtwin's physics: the rig's parameters, damping profiles and its three simulators.
 
-``SIMULATORS`` maps a model name (``rigtwin simulate --model NAME``) to a factory returning a
-:class:`rigtwin.twin.signals.Simulator`; ``sim.name`` is the ``source`` its runs carry:
+``SIMULATORS`` is rigtwin's one registry of models: it maps a model name (:class:`Model`,
+``rigtwin simulate --model NAME``) to a :class:`SimulatorEntry`, a factory returning a
+:class:`rigtwin.twin.signals.Simulator` that also says which ``source`` its runs carry (the
+simulator's ``name``) and whether it can replay a log (a prescribed plate and a given start):
 
 - ``"paper"`` → :class:`rigtwin.twin.paper.PaperModel`, Model 1, the paper's eqs. 2–6
-(``paper_model``);
+  (source ``paper_model``);
 - ``"physical"`` → :class:`rigtwin.twin.physical.PhysicalModel`, Model 2 as a scipy ODE
-  (``physical``);
-- ``"twin"`` → :class:`rigtwin.twin.pybullet_twin.PyBulletTwin`, Model 2 in PyBullet (``twin``).
+  (``physical``; replays);
+- ``"twin"`` → :class:`rigtwin.twin.pybullet_twin.PyBulletTwin`, Model 2 in PyBullet (``twin``;
+  replays).
 
 Each factory imports its module only when called, so ``import rigtwin.twin`` loads neither
-PyBullet nor scipy, and a model whose module is missing fails only when asked for.
+numpy, PyBullet nor scipy (the command line's ``--help`` reads the names from here).
 """
 
 from __future__ import annotations
 
 import importlib
 from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import StrEnum
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rigtwin.twin.signals import Simulator, SimulatorFactory
+from rigtwin.twin.errors import UnknownSimulatorError
 
-__all__ = ["SIMULATORS", "UnknownSimulatorError", "get_simulator"]
+if TYPE_CHECKING:
+    from rigtwin.twin.signals import Simulator
+
+__all__ = [
+    "REPLAYING",
+    "SIMULATORS",
+    "Model",
+    "SimulatorEntry",
+    "UnknownSimulatorError",
+    "get_simulator",
+]
 
 
-class UnknownSimulatorError(KeyError):
-    """No simulator of that name; the message lists the known names."""
+class Model(StrEnum):
+    """The name of a model of the rig (``--model``)."""
 
-    def __str__(self) -> str:  # KeyError would quote the whole message
-        return str(self.args[0]) if self.args else ""
+    PAPER = "paper"
+    PHYSICAL = "physical"
+    TWIN = "twin"
 
 
-def _lazy(module: str, attribute: str) -> SimulatorFactory:
-    def factory() -> Simulator:
-        made: Any = getattr(importlib.import_module(module), attribute)()
+@dataclass(frozen=True, kw_only=True)
+class SimulatorEntry:
+    """One registered model: ``entry()`` makes its simulator (``module.attribute()``, the module
+    imported on first use); ``source`` is that simulator's ``name``, the ``source`` of its runs;
+    ``replays`` says whether it takes a recorded plate motion and a start state (``prescribed=``,
+    ``initial=``), as ``rigtwin replay`` and ``rigtwin identify`` need."""
+
+    module: str
+    attribute: str
+    source: str
+    replays: bool
+
+    def __call__(self) -> Simulator:
+        made: Any = getattr(importlib.import_module(self.module), self.attribute)()
         return made  # type: ignore[no-any-return]
 
-    factory.__doc__ = f"``{module}.{attribute}()``, imported on first use."
-    factory.__qualname__ = factory.__name__ = f"make_{attribute}"
-    return factory
 
-
-SIMULATORS: Mapping[str, SimulatorFactory] = MappingProxyType({
+SIMULATORS: Mapping[Model, SimulatorEntry] = MappingProxyType({
     # sorted by name (a test keeps it so)
-    "paper": _lazy("rigtwin.twin.paper", "PaperModel"),
-    "physical": _lazy("rigtwin.twin.physical", "PhysicalModel"),
-    "twin": _lazy("rigtwin.twin.pybullet_twin", "PyBulletTwin"),
+    Model.PAPER: SimulatorEntry(module="rigtwin.twin.paper", attribute="PaperModel",
+                                source="paper_model", replays=False),
+    Model.PHYSICAL: SimulatorEntry(module="rigtwin.twin.physical", attribute="PhysicalModel",
+                                   source="physical", replays=True),
+    Model.TWIN: SimulatorEntry(module="rigtwin.twin.pybullet_twin", attribute="PyBulletTwin",
+                               source="twin", replays=True),
 })
+
+REPLAYING: tuple[Model, ...] = tuple(name for name, entry in SIMULATORS.items() if entry.replays)
+"""The models that can replay a log (``rigtwin replay --model``, ``rigtwin identify --model``)."""
 
 
 def get_simulator(name: str) -> Simulator:
@@ -56,10 +85,10 @@ def get_simulator(name: str) -> Simulator:
     Raises :class:`UnknownSimulatorError` naming the known models.
     """
     try:
-        factory = SIMULATORS[name]
-    except KeyError:
+        entry = SIMULATORS[Model(name)]
+    except ValueError:
         known = ", ".join(SIMULATORS)
         raise UnknownSimulatorError(
             f"unknown simulator {name!r}; known simulators are {known} (--model)"
         ) from None
-    return factory()
+    return entry()

@@ -8,14 +8,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from enum import StrEnum
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 
 __all__ = [
+    "CONSTANT_KINDS",
     "PROFILE_KINDS",
     "Constant",
     "DampingProfile",
@@ -24,8 +27,18 @@ __all__ = [
     "make_profile",
 ]
 
-ProfileKind = Literal["hyperbolic", "peak_constant", "medium_constant"]
-PROFILE_KINDS: tuple[ProfileKind, ...] = ("hyperbolic", "medium_constant", "peak_constant")
+class ProfileKind(StrEnum):
+    """The profile of a condition, as a manifest and a dataset name it (Table I's three)."""
+
+    HYPERBOLIC = "hyperbolic"
+    MEDIUM_CONSTANT = "medium_constant"
+    PEAK_CONSTANT = "peak_constant"
+
+
+PROFILE_KINDS: tuple[ProfileKind, ...] = tuple(ProfileKind)
+"""Every profile kind, hyperbolic first, then the medium and the peak constant (Table I)."""
+CONSTANT_KINDS: tuple[ProfileKind, ...] = (ProfileKind.MEDIUM_CONSTANT, ProfileKind.PEAK_CONSTANT)
+"""The kinds whose damping is one number (``damping_nms_per_rad``)."""
 
 
 @runtime_checkable
@@ -120,11 +133,11 @@ def make_profile(
     Constant profiles need ``damping_nms_per_rad``; the hyperbolic one takes ``c0`` and ``cmax``
     from ``params``.
     """
-    if kind == "hyperbolic":
+    if kind == ProfileKind.HYPERBOLIC:
         return Hyperbolic(
             c0_nms_per_rad=params.c0_nms_per_rad, cmax_nms_per_rad=params.cmax_nms_per_rad, eta=eta
         )
-    if kind in ("peak_constant", "medium_constant"):
+    if kind in CONSTANT_KINDS:
         if damping_nms_per_rad is None:
             raise ParameterError(f"profile {kind!r} needs damping_nms_per_rad")
         return Constant(c_nms_per_rad=damping_nms_per_rad)

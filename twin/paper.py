@@ -104,8 +104,9 @@ import numpy.typing as npt
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
-from rigtwin.twin.damping import Constant, Hyperbolic
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.damping import Constant, DampingProfile, Hyperbolic
+from rigtwin.twin.errors import IntegrationError, ParameterError
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.variation import StrikeVariation
 
@@ -197,7 +198,7 @@ def _collision_torque(p: _Plant, c: float, y: FloatArray) -> float:
 
 def simulate_paper(
     params: RigParams,
-    profile: Hyperbolic | Constant,
+    profile: DampingProfile,
     *,
     duration_s: float,
     variation: StrikeVariation | None = None,
@@ -305,7 +306,7 @@ def simulate_paper(
             dense_output=True,
         )
         if not sol.success:  # pragma: no cover - tight tolerances on a smooth, non-stiff ODE
-            raise RuntimeError(f"paper model: solve_ivp failed at t = {t:.6f} s: {sol.message}")
+            raise IntegrationError(f"paper model: solve_ivp failed at t = {t:.6f} s: {sol.message}")
         t_new = float(sol.t[-1])
         y = np.asarray(sol.y[:, -1], dtype=float)
         segments.append(
@@ -313,7 +314,7 @@ def simulate_paper(
         )
         stalled = stalled + 1 if t_new - t < 1e-12 else 0
         if stalled > 20:
-            raise RuntimeError(
+            raise IntegrationError(
                 f"paper model: phase switches chatter at t = {t:.6f} s "
                 f"(impact={impact!r}, separation={separation!r}); try other PaperOptions"
             )
@@ -345,7 +346,7 @@ def _plastic(p: _Plant, x: FloatArray, prescribed: bool) -> FloatArray:
 
 def _sample(
     segments: Sequence[_Segment],
-    profile: Hyperbolic | Constant,
+    profile: DampingProfile,
     params: RigParams,
     duration_s: float,
     sample_rate_hz: float,
@@ -407,7 +408,7 @@ def _sample(
 
 
 def _exact_peak_force(
-    seg: _Segment, profile: Hyperbolic | Constant, r: float, full_state: Any
+    seg: _Segment, profile: DampingProfile, r: float, full_state: Any
 ) -> tuple[float, float]:
     """Max of ``F`` over one contact segment from the dense output (not the sampled grid) [N],
     and when it occurs [s]."""
@@ -443,7 +444,7 @@ class PaperModel:
     def __call__(
         self,
         params: RigParams,
-        profile: Hyperbolic | Constant,
+        profile: DampingProfile,
         *,
         duration_s: float,
         variation: StrikeVariation | None = None,

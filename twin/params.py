@@ -15,17 +15,14 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from rigtwin.twin.errors import ParameterError
+
 __all__ = [
     "MANIFEST_RIG_KEYS",
     "MotorParams",
-    "ParameterError",
     "RigParams",
     "Trajectory",
 ]
-
-
-class ParameterError(ValueError):
-    """A rig parameter or an override of one is invalid (unknown key, wrong type, out of range)."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.damping import DampingProfile
+from rigtwin.twin.errors import IntegrationError
 from rigtwin.twin.model2 import CycleSchedule, CycleValues, initial_state, sample_times
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
@@ -54,7 +55,7 @@ class PhysicalModel:
     def __call__(
         self,
         params: RigParams,
-        profile: Hyperbolic | Constant,
+        profile: DampingProfile,
         *,
         duration_s: float,
         variation: StrikeVariation | None = None,
@@ -83,7 +84,7 @@ class _Run:
         self,
         model: PhysicalModel,
         params: RigParams,
-        profile: Hyperbolic | Constant,
+        profile: DampingProfile,
         duration_s: float,
         variation: StrikeVariation | None,
         sample_rate_hz: float,
@@ -175,7 +176,8 @@ class _Run:
                 max_step=self.max_step,
             )
             if sol.status < 0:
-                raise RuntimeError(f"Model 2 integration failed at t = {t0:.6f} s: {sol.message}")
+                raise IntegrationError(
+                    f"Model 2 integration failed at t = {t0:.6f} s: {sol.message}")
             t1 = float(sol.t[-1])
             self._fill(out, sol.sol, t0, t1, values, phase, theta0, final=t1 >= self.duration_s)
             y = sol.y[:, -1].copy()

@@ -73,8 +73,9 @@ import numpy.typing as npt
 import pybullet
 
 from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.model2 import CycleSchedule, initial_state, sample_times
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.urdf import ENV_PINION, ENV_RACK, LINKS, ROBOT_PINION, ROBOT_RACK, rig_urdf
 from rigtwin.twin.variation import StrikeVariation

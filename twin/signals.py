@@ -14,7 +14,8 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.damping import DampingProfile
+from rigtwin.twin.errors import SignalsError
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
@@ -63,7 +64,8 @@ class Signals:
         n = len(self.t_s)
         for name in SIGNAL_COLUMNS:
             if len(getattr(self, name)) != n:
-                raise ValueError(f"Signals.{name} has {len(getattr(self, name))} samples, t_s {n}")
+                raise SignalsError(
+                    f"Signals.{name} has {len(getattr(self, name))} samples, t_s {n}")
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -97,7 +99,7 @@ class Simulator(Protocol):
     def __call__(
         self,
         params: RigParams,
-        profile: Hyperbolic | Constant,
+        profile: DampingProfile,
         *,
         duration_s: float,
         variation: StrikeVariation | None = None,

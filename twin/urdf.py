@@ -36,7 +36,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 
 __all__ = [
     "ENV_PINION",

@@ -43,9 +43,10 @@ import numpy as np
 import numpy.typing as npt
 
 from rigtwin.pipeline.analysis.segment import SegmentThresholds, split_collisions
-from rigtwin.pipeline.errors import PipelineError
-from rigtwin.twin.damping import Constant, Hyperbolic, make_profile
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.pipeline.errors import DatasetError
+from rigtwin.twin.damping import Constant, DampingProfile, Hyperbolic, make_profile
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
 
 __all__ = [
@@ -101,7 +102,7 @@ def params_from_meta(params: Mapping[str, Any], *, where: str = "log") -> RigPar
     try:
         return RigParams.from_manifest(table, strict=False, where=f"{where}: params")
     except ParameterError as err:
-        raise PipelineError(f"{where}: the recorded rig parameters are invalid ({err}); "
+        raise DatasetError(f"{where}: the recorded rig parameters are invalid ({err}); "
                             "re-ingest the log") from err
 
 
@@ -111,7 +112,7 @@ def profile_from_meta(meta: Any, params: RigParams) -> Hyperbolic | Constant:
         return make_profile(meta.profile, eta=float(meta.eta), params=params,
                             damping_nms_per_rad=meta.damping_nms_per_rad)
     except ParameterError as err:
-        raise PipelineError(f"log {meta.log!r}: {err}") from err
+        raise DatasetError(f"log {meta.log!r}: {err}") from err
 
 
 def force_offset(signals: Signals, thresholds: SegmentThresholds) -> float:
@@ -338,7 +339,7 @@ def _onset_span(window: CollisionWindow, before_s: float, after_s: float) -> sli
 
 
 def _robot_regression(
-    windows: Sequence[CollisionWindow], params: RigParams, profile: Hyperbolic | Constant,
+    windows: Sequence[CollisionWindow], params: RigParams, profile: DampingProfile,
 ) -> tuple[FloatArray, FloatArray, FloatArray,
            list[tuple[FloatArray, npt.NDArray[np.bool_]]]]:
     """The samples of the equation-error regression of :func:`load_cell_delay`."""
@@ -366,7 +367,7 @@ def _robot_regression(
 def load_cell_delay(
     windows: Sequence[CollisionWindow],
     params: RigParams,
-    profile: Hyperbolic | Constant,
+    profile: DampingProfile,
     *,
     max_lag_s: float = 0.006,
 ) -> tuple[float, list[float]]:

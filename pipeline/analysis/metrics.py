@@ -26,10 +26,11 @@ import numpy.typing as npt
 import pandas as pd
 
 from rigtwin.pipeline.analysis.segment import Collision, SegmentThresholds, split_collisions
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import AnalysisError, DatasetError
 from rigtwin.pipeline.storage.schema import LogMeta
-from rigtwin.twin.damping import Constant, Hyperbolic, make_profile
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.damping import PROFILE_KINDS, Constant, DampingProfile, Hyperbolic, make_profile
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
 __all__ = [
@@ -176,7 +177,7 @@ def profile_of(meta: LogMeta) -> Hyperbolic | Constant:
             meta.profile, eta=meta.eta, params=params, damping_nms_per_rad=meta.damping_nms_per_rad
         )
     except ParameterError as err:
-        raise PipelineError(f"log {meta.log!r} ({meta.campaign}): {err}") from err
+        raise DatasetError(f"log {meta.log!r} ({meta.campaign}): {err}") from err
 
 
 def _velocity(t: FloatArray, theta: FloatArray, omega: FloatArray) -> FloatArray:
@@ -207,7 +208,7 @@ def collision_metrics(
     force: FloatArray,
     collision: Collision,
     *,
-    profile: Hyperbolic | Constant,
+    profile: DampingProfile,
     kr_nm_per_rad: float,
     cir_nms_per_rad: float,
     dt_s: float,
@@ -360,7 +361,7 @@ def summary_table(trials: pd.DataFrame) -> pd.DataFrame:
     """
     missing = [c for c in TRIAL_COLUMNS if c not in trials.columns]
     if missing:
-        raise PipelineError(f"summary_table: the trials table lacks column(s) {missing}")
+        raise AnalysisError(f"summary_table: the trials table lacks column(s) {missing}")
     rows = []
     for key, group in trials.groupby(list(SUMMARY_KEYS), sort=True):
         source, profile, eta = key
@@ -414,8 +415,8 @@ def comparison_table(summary: pd.DataFrame) -> pd.DataFrame:
         stats.append(("cvr", "value", "cvr"))
         for quantity, statistic, column in stats:
             values = {
-                p: float(by_profile[p][column]) if p in by_profile else math.nan
-                for p in ("hyperbolic", "medium_constant", "peak_constant")
+                p.value: float(by_profile[p][column]) if p in by_profile else math.nan
+                for p in PROFILE_KINDS
             }
             h = values["hyperbolic"]
             rows.append(
@@ -452,7 +453,7 @@ def derive_constants(
     hyper = trials[(trials["profile"] == "hyperbolic") & trials["complete"].astype(bool)]
     sources = sorted(set(hyper["source"]))
     if not sources and etas:
-        raise PipelineError(
+        raise AnalysisError(
             "derive_constants: no complete hyperbolic collision in the trials; the constants "
             "are derived from hyperbolic runs, so run or record those first"
         )
@@ -463,7 +464,7 @@ def derive_constants(
         for eta in wanted:
             at = mine[np.isclose(mine["eta"].astype(float), eta)]
             if at.empty:
-                raise PipelineError(
+                raise AnalysisError(
                     f"derive_constants: no complete hyperbolic collision at eta = {eta:g} "
                     f"(source {source!r}); run or record more cycles of that condition"
                 )

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import AnalysisError
 from rigtwin.pipeline.storage.thresholds import SegmentThresholds
 
 __all__ = ["Collision", "SegmentThresholds", "split_collisions"]
@@ -100,7 +100,7 @@ def split_collisions(
     t = np.asarray(t_s, dtype=np.float64)
     f = np.asarray(force_n, dtype=np.float64)
     if t.ndim != 1 or f.shape != t.shape:
-        raise PipelineError(
+        raise AnalysisError(
             f"split_collisions: t_s {t.shape} and force_n {f.shape} must be 1-D of equal length"
         )
     n = len(t)
@@ -108,7 +108,7 @@ def split_collisions(
         return []
     if n > 1 and not np.all(np.diff(t) > 0):
         bad = int(np.argmax(np.diff(t) <= 0)) + 1
-        raise PipelineError(f"split_collisions: t_s does not increase at sample {bad}")
+        raise AnalysisError(f"split_collisions: t_s does not increase at sample {bad}")
 
     with np.errstate(invalid="ignore"):
         high = f >= th.onset_force_n  # NaN → False

@@ -28,7 +28,7 @@ import numpy.typing as npt
 
 from rigtwin.pipeline.analysis.segment import split_collisions
 from rigtwin.pipeline.emulation.logwriters import JointStream, Recording, WrenchStream
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.damping import DampingProfile, Hyperbolic
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.physical import simulate_physical
 from rigtwin.twin.signals import Signals
@@ -64,7 +64,7 @@ def plant_params(nominal: RigParams) -> RigParams:
     return replace(nominal, **changes, cie_feedforward_nms_per_rad=nominal.cie_nms_per_rad)
 
 
-def emulate_signals(plant: RigParams, profile: Hyperbolic | Constant, *, n_collisions: int,
+def emulate_signals(plant: RigParams, profile: DampingProfile, *, n_collisions: int,
                     variation: StrikeVariation) -> Signals:
     """Model 2 (``rigtwin.twin.physical.simulate_physical``) long enough for ``n_collisions``
     windows."""

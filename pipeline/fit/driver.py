@@ -19,7 +19,7 @@ import numpy.typing as npt
 
 from rigtwin import twin
 from rigtwin.pipeline.analysis.align import CollisionWindow, contact_offset, fill_gaps
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.damping import DampingProfile
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import DEFAULT_DT_S
 from rigtwin.twin.signals import PrescribedMotion, Signals
@@ -65,7 +65,7 @@ def replay_run(
     signals: Signals,
     windows: Sequence[CollisionWindow],
     params: RigParams,
-    profile: Hyperbolic | Constant,
+    profile: DampingProfile,
     *,
     delay_s: float,
     offset_n: float,

@@ -12,18 +12,20 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from tqdm import tqdm
 
 from rigtwin.pipeline.analysis.align import CollisionWindow
 from rigtwin.pipeline.fit.driver import replay_run
 from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec
 from rigtwin.pipeline.fit.problem import LogData, Problem
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.pipeline.pool import process_pool
+from rigtwin.twin.damping import DampingProfile
 from rigtwin.twin.environment import environment_response
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import PyBulletTwin
@@ -42,7 +44,7 @@ the fit to the alignment, :func:`rigtwin.pipeline.fit.intervals.alignment_covari
 @dataclass(frozen=True, kw_only=True, eq=False)
 class _LogTask:
     params: RigParams
-    profile: Hyperbolic | Constant
+    profile: DampingProfile
     signals: Signals
     windows: tuple[CollisionWindow, ...]
     delay_s: float
@@ -102,7 +104,8 @@ class Evaluator:
 
     problem: Problem
     executor: Executor | None
-    progress: Any = None
+    progress: tqdm[Any] | None = None
+    """Counts the twin replays (and shows the cost) when given."""
     cache: OrderedDict[tuple[Any, ...], FloatArray] = field(default_factory=OrderedDict)
     trace: list[TracePoint] = field(default_factory=list)
     twin_runs: int = 0
@@ -296,5 +299,5 @@ def start_workers(problem: Problem, workers: int) -> Executor | None:
     if workers <= 1:
         _init_worker(_tasks(problem), problem.model)
         return None
-    return ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
-                               initargs=(_tasks(problem), problem.model))
+    return process_pool(workers, preload=(__name__,), initializer=_init_worker,
+                        initargs=(_tasks(problem), problem.model))

@@ -63,7 +63,6 @@ client and URDF load per replay).
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -73,7 +72,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
-from tqdm import tqdm
 
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_workers
 from rigtwin.pipeline.fit.intervals import intervals
@@ -87,6 +85,7 @@ from rigtwin.pipeline.fit.parameters import (
 from rigtwin.pipeline.fit.problem import Problem, build_problem
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores, summary, validation
+from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.dataset import read_logs
 
 __all__ = ["fit", "identify"]
@@ -110,10 +109,7 @@ def fit(
     """
     started = time.perf_counter()
     executor = start_workers(problem, workers)
-    bar = None
-    if progress:
-        bar = tqdm(desc="identify: twin replays", unit="log", file=sys.stderr,
-                   dynamic_ncols=True)
+    bar = progress_bar(desc="identify: twin replays", unit="log", show=progress)
     try:
         ev = Evaluator(problem=problem, executor=executor, progress=bar)
         sol, vals, parameters, r = _solve(ev, problem.initial, max_nfev, ftol, xtol)
@@ -142,8 +138,7 @@ def fit(
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
         if executor is not None:
             executor.shutdown()
     return FitResult(

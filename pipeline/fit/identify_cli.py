@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE, DEFAULT_PARAMS, PARAMETERS
+from rigtwin.twin import REPLAYING
 
 if TYPE_CHECKING:
     from rigtwin.pipeline.fit.result import FitResult
@@ -39,7 +40,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=2,
                         help="processes for the twin evaluations (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
-    parser.add_argument("--model", default="twin", choices=("twin", "physical"),
+    parser.add_argument("--model", default="twin", choices=list(REPLAYING),
                         help="the model fitted on the robot side (default: the PyBullet twin)")
     parser.add_argument("--max-nfev", type=int, default=None,
                         help="stop after this many evaluations (reported as not converged)")

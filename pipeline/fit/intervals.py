@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rigtwin.pipeline.fit.evaluator import EPS_SHIFT, Evaluator
-from rigtwin.pipeline.fit.parameters import RIG_KEYS
+from rigtwin.pipeline.fit.parameters import RIG_KEYS, Side
 
 __all__ = ["alignment_covariance", "intervals"]
 
@@ -123,7 +123,7 @@ def intervals(
             se_cluster[keep] = np.sqrt(np.maximum(np.diag(cov), 0.0))
     vals = ev.values(x)
     se_align = np.full(n, math.nan)
-    if keep and any(s.side == "robot" for s in specs):
+    if keep and any(s.side == Side.ROBOT for s in specs):
         se_align[keep] = np.sqrt(np.maximum(np.diag(
             alignment_covariance(ev, vals, J, keep)), 0.0))
     out: dict[str, dict[str, Any]] = {}

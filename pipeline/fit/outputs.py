@@ -18,7 +18,7 @@ import tomli_w
 from rigtwin.pipeline.errors import ReplayError
 from rigtwin.pipeline.fit.page import write_fit_page
 from rigtwin.pipeline.fit.result import FitResult
-from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.twin.params import RigParams
 
 __all__ = ["identified_params", "load_identified", "write_outputs"]
@@ -56,10 +56,7 @@ def write_outputs(result: FitResult, out: Path, *, page: bool = True) -> dict[st
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
     doc = result.as_json()
-    with atomic_output(out / "identification.json") as tmp:
-        tmp.write_text(json.dumps(doc, indent=2, allow_nan=True, default=float) + "\n",
-                       encoding="utf-8")
-    paths["json"] = out / "identification.json"
+    paths["json"] = write_json(out / "identification.json", doc, default=float)
     with atomic_output(out / "identified.toml") as tmp:
         tmp.write_text(_toml(result), encoding="utf-8")
     paths["toml"] = out / "identified.toml"

@@ -10,8 +10,6 @@ alignment estimates per log (load-cell delay and offset, contact offsets, residu
 
 from __future__ import annotations
 
-import base64
-import html
 import math
 from pathlib import Path
 from typing import Any
@@ -23,6 +21,7 @@ from matplotlib.figure import Figure
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.fit.problem import LogData
 from rigtwin.pipeline.fit.result import FitResult
+from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
 from rigtwin.pipeline.storage.atomic import atomic_output
 
 __all__ = ["write_fit_page"]
@@ -161,10 +160,6 @@ def _residual_figure(result: FitResult, path: Path) -> Path:
 # ---------------------------------------------------------------- HTML
 
 
-def _esc(value: Any) -> str:
-    return html.escape(str(value))
-
-
 def _num(value: Any, digits: int = 5) -> str:
     if value is None:
         return "—"
@@ -172,31 +167,15 @@ def _num(value: Any, digits: int = 5) -> str:
         return "—"
     if isinstance(value, float | int) and not isinstance(value, bool):
         return f"{value:.{digits}g}"
-    return _esc(value)
+    return esc(value)
 
 
 def _img(path: Path, out: Path, caption: str) -> str:
-    data = base64.b64encode(path.read_bytes()).decode()
-    rel = path.relative_to(out).as_posix()
-    return (f'<figure><a href="{_esc(rel)}"><img alt="{_esc(caption)}" '
-            f'src="data:image/png;base64,{data}"></a><figcaption>{_esc(caption)}</figcaption>'
-            "</figure>")
+    return embedded_figure(path, out, alt=caption, caption_html=esc(caption))
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    head = "".join(f"<th>{h}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-
-
-_CSS = """
-body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}
-table{border-collapse:collapse;margin:1em 0;font-size:14px}
-th,td{border:1px solid #ccc;padding:4px 8px;text-align:right}
-th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}
-.bad{color:#b00}.ok{color:#070}figure{margin:1em 0}img{max-width:100%}
-figcaption{font-size:13px;color:#555}code{background:#f5f5f5;padding:1px 3px}
-"""
+_PARAMETER_HEADER = ["parameter", "unit", "initial", "identified", "change", "95 % CI",
+                     "s.e. (JᵀJ)", "s.e. (cluster)"]
 
 
 def _parameter_rows(result: FitResult, entries: dict[str, Any] | None = None) -> list[list[str]]:
@@ -206,10 +185,10 @@ def _parameter_rows(result: FitResult, entries: dict[str, Any] | None = None) ->
         change = (100.0 * (e["value"] - e["initial"]) / e["initial"]
                   if abs(e["initial"]) > 1e-12 else math.nan)
         rows.append([
-            f"<code>{_esc(key)}</code>", _esc(e["unit"]), _num(e["initial"]), _num(e["value"]),
+            f"<code>{esc(key)}</code>", esc(e["unit"]), _num(e["initial"]), _num(e["value"]),
             _num(change, 3) + (" %" if math.isfinite(change) else ""),
             (f"[{_num(ci[0])}, {_num(ci[1])}]" if ci else
-             f'<span class="bad">not identifiable: {_esc(e.get("reason", ""))}</span>'),
+             f'<span class="bad">not identifiable: {esc(e.get("reason", ""))}</span>'),
             _num(e.get("std_error_classic"), 3), _num(e.get("std_error_cluster"), 3),
         ])
     return rows
@@ -217,7 +196,7 @@ def _parameter_rows(result: FitResult, entries: dict[str, Any] | None = None) ->
 
 def _validation_html(v: dict[str, Any]) -> str:
     if not v.get("n_collisions"):
-        return f"<p>{_esc(v.get('note', 'no validation'))}</p>"
+        return f"<p>{esc(v.get('note', 'no validation'))}</p>"
     rows = []
     for name, label in (("theta_r", "θr"), ("omega_r", "θ̇r"), ("theta_e", "θe"),
                         ("force", "F")):
@@ -229,9 +208,9 @@ def _validation_html(v: dict[str, Any]) -> str:
                  _num(pk["after"]["mean_abs"], 3), _num(pk["before"]["max_abs"], 3),
                  _num(pk["after"]["max_abs"], 3)])
     return (f"<p>{v['n_collisions']} held-out collisions (seeded split, seed {v['seed']}, "
-            f"fraction {v['fraction']:g} per log). NRMSE = {_esc(v['nrmse_definition'])}.</p>"
-            + _table(["signal", "NRMSE before (mean)", "after (mean)", "before (max)",
-                      "after (max)"], rows))
+            f"fraction {v['fraction']:g} per log). NRMSE = {esc(v['nrmse_definition'])}.</p>"
+            + table(["signal", "NRMSE before (mean)", "after (mean)", "before (max)",
+                     "after (max)"], rows, cls="num"))
 
 
 def _alignment_html(result: FitResult) -> str:
@@ -239,15 +218,15 @@ def _alignment_html(result: FitResult) -> str:
     for name, a in result.alignment.items():
         eps = a["contact_offset_rad"]
         rows.append([
-            _esc(name), _esc(f"{a['condition'][0]} η={a['condition'][1]:g}"),
+            esc(name), esc(f"{a['condition'][0]} η={a['condition'][1]:g}"),
             str(a["n_collisions"]), _num(a["load_cell_delay_s"] * 1e3, 3),
             _num(a["load_cell_delay_applied_s"] * 1e3, 3), _num(a["force_offset_applied_n"], 3),
             f"{_num(eps['mean'] * 1e3, 3)} ± {_num(eps['std'] * 1e3, 3)}",
             _num(a["residual_delay_ms"]["median"], 3), _num(a["residual_delay_ms"]["max_abs"], 3),
         ])
-    return _table(["log", "condition", "collisions", "load-cell delay (estimated) [ms]",
-                   "applied [ms]", "force offset [N]", "contact offset ε [mrad]",
-                   "residual delay median [ms]", "max |·| [ms]"], rows)
+    return table(["log", "condition", "collisions", "load-cell delay (estimated) [ms]",
+                  "applied [ms]", "force offset [N]", "contact offset ε [mrad]",
+                  "residual delay median [ms]", "max |·| [ms]"], rows, cls="num")
 
 
 def write_fit_page(result: FitResult, out: Path) -> Path:
@@ -264,26 +243,23 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
     p = result.problem
     status = ('<span class="ok">converged</span>' if result.converged else
               '<span class="bad">NOT converged</span>')
-    parts.append(f"<h1>Identification: the twin fitted to {_esc(p.dataset or 'the dataset')}</h1>")
     parts.append(
-        f"<p>{status} ({_esc(result.message)}) after {result.nfev} evaluations and "
+        f"<p>{status} ({esc(result.message)}) after {result.nfev} evaluations and "
         f"{result.iterations} Jacobians, {result.seconds:.1f} s on {result.workers} worker(s); "
         f"cost {_num(result.initial_cost)} → {_num(result.cost)} over {result.n_residuals} "
         f"residuals from {p.n_train} collisions of {len(p.logs)} logs "
-        f"({p.n_holdout} held out). Model: {_esc(p.model)}. rigtwin {_esc(__version__)}.</p>")
+        f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}.</p>")
     for warning in result.warnings:
-        parts.append(f'<p class="bad"><b>Note:</b> {_esc(warning)}</p>')
+        parts.append(f'<p class="bad"><b>Note:</b> {esc(warning)}</p>')
     parts.append("<h2>Parameters</h2>")
-    parts.append(_table(["parameter", "unit", "initial", "identified", "change", "95 % CI",
-                         "s.e. (JᵀJ)", "s.e. (cluster)"], _parameter_rows(result)))
+    parts.append(table(_PARAMETER_HEADER, _parameter_rows(result), cls="num"))
     if result.nuisance:
         parts.append("<h3>Nuisance parameters</h3><p>Fitted with the parameters above (one "
                      "Jacobian: the intervals above account for them) and reported apart "
                      "(<code>--nuisance</code>; <code>--nuisance none</code> holds them at their "
                      "nominal values).</p>")
-        parts.append(_table(["parameter", "unit", "initial", "identified", "change", "95 % CI",
-                             "s.e. (JᵀJ)", "s.e. (cluster)"],
-                            _parameter_rows(result, result.nuisance)))
+        parts.append(table(_PARAMETER_HEADER, _parameter_rows(result, result.nuisance),
+                           cls="num"))
     parts.append("<p>Intervals: the wider of the classical <code>s²(JᵀJ)⁻¹</code> and the "
                  "cluster-robust (one cluster per collision) estimate at the optimum. A parameter "
                  "is flagged not identifiable, with no interval, when its Jacobian column "
@@ -300,9 +276,9 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
     parts.append("<p>Files: <a href=\"identification.json\">identification.json</a>, "
                  "<a href=\"identified.toml\">identified.toml</a> (a <code>[rig]</code> table "
                  "to reuse as a manifest override).</p>")
-    page = ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
-            "<title>rigtwin identify</title>"
-            f"<style>{_CSS}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n")
+    page = render_page(title=f"Identification: the twin fitted to {p.dataset or 'the dataset'}",
+                       subtitle=f"rigtwin identify · rigtwin {__version__}",
+                       body="\n".join(parts))
     path = out / "index.html"
     with atomic_output(path) as tmp:
         tmp.write_text(page, encoding="utf-8")

@@ -2,7 +2,7 @@
 
 Each :class:`ParamSpec` names a parameter by its short name (``kr``) and its key in
 identification.json (the ``[rig]`` key of docs/logs.md for rig parameters), its unit, its bounds,
-and which side of an evaluation it moves (``side``): a robot-side parameter needs a twin
+and which side of an evaluation it moves (:class:`Side`): a robot-side parameter needs a twin
 replay of every log, an environment or sensor one none.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from enum import StrEnum
 
 from rigtwin.pipeline.errors import IdentifyError
 
@@ -21,9 +22,21 @@ __all__ = [
     "RIG_KEYS",
     "ROBOT_KEYS",
     "ParamSpec",
+    "Side",
     "parse_nuisance",
     "parse_params",
 ]
+
+
+class Side(StrEnum):
+    """What an evaluation must redo when a parameter changes."""
+
+    ROBOT = "robot"
+    """The twin replays (the robot, the contact law, the load cell's delay)."""
+    ENVIRONMENT = "environment"
+    """The plate's linear model (``rigtwin.twin.environment``)."""
+    SENSOR = "sensor"
+    """Neither: the load cell's gain and offset apply to the recorded force."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -38,7 +51,7 @@ class ParamSpec:
 
     short: str
     key: str
-    side: str
+    side: Side
     unit: str
     lower: float
     upper: float
@@ -48,21 +61,21 @@ class ParamSpec:
 
 PARAMETERS: Mapping[str, ParamSpec] = {
     # sorted by short name
-    "cie": ParamSpec(short="cie", key="cie_nms_per_rad", side="environment", unit="N·m·s/rad",
+    "cie": ParamSpec(short="cie", key="cie_nms_per_rad", side=Side.ENVIRONMENT, unit="N·m·s/rad",
                      lower=0.0, upper=math.inf, scale=0.1),
-    "cir": ParamSpec(short="cir", key="cir_nms_per_rad", side="robot", unit="N·m·s/rad",
+    "cir": ParamSpec(short="cir", key="cir_nms_per_rad", side=Side.ROBOT, unit="N·m·s/rad",
                      lower=0.0, upper=math.inf, scale=0.1),
-    "dc": ParamSpec(short="dc", key="contact_damping_ns_per_m", side="robot", unit="N·s/m",
+    "dc": ParamSpec(short="dc", key="contact_damping_ns_per_m", side=Side.ROBOT, unit="N·s/m",
                     lower=0.0, upper=math.inf, scale=1.0),
-    "delay": ParamSpec(short="delay", key="load_cell_delay_s", side="robot", unit="s",
+    "delay": ParamSpec(short="delay", key="load_cell_delay_s", side=Side.ROBOT, unit="s",
                        lower=-0.02, upper=0.02, scale=1e-3, rig=False),
-    "gain": ParamSpec(short="gain", key="force_gain", side="sensor", unit="1",
+    "gain": ParamSpec(short="gain", key="force_gain", side=Side.SENSOR, unit="1",
                       lower=0.5, upper=2.0, scale=1.0, rig=False),
-    "kc": ParamSpec(short="kc", key="contact_stiffness_n_per_m", side="robot", unit="N/m",
+    "kc": ParamSpec(short="kc", key="contact_stiffness_n_per_m", side=Side.ROBOT, unit="N/m",
                     lower=1.0, upper=math.inf, scale=100.0),
-    "kr": ParamSpec(short="kr", key="kr_nm_per_rad", side="robot", unit="N·m/rad",
+    "kr": ParamSpec(short="kr", key="kr_nm_per_rad", side=Side.ROBOT, unit="N·m/rad",
                     lower=0.01, upper=math.inf, scale=1.0),
-    "offset": ParamSpec(short="offset", key="force_offset_n", side="sensor", unit="N",
+    "offset": ParamSpec(short="offset", key="force_offset_n", side=Side.SENSOR, unit="N",
                         lower=-10.0, upper=10.0, scale=0.1, rig=False),
 }
 """Every parameter ``--params`` accepts, by short name (the ``key`` is accepted too)."""

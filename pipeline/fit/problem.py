@@ -33,7 +33,7 @@ from rigtwin.pipeline.fit.parameters import (
     parse_params,
 )
 from rigtwin.pipeline.storage.dataset import LogRecord
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.damping import DampingProfile
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
@@ -52,7 +52,7 @@ class LogData:
     campaign: str
     condition: tuple[str, float, float | None]
     params: RigParams
-    profile: Hyperbolic | Constant
+    profile: DampingProfile
     signals: Signals
     noise: NoiseLevels
     windows: tuple[CollisionWindow, ...]

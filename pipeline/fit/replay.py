@@ -17,7 +17,6 @@ is installed, otherwise GIF (needs no ffmpeg).
 from __future__ import annotations
 
 import importlib.util
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -43,9 +42,10 @@ from rigtwin.pipeline.analysis.segment import SegmentThresholds
 from rigtwin.pipeline.errors import ReplayError
 from rigtwin.pipeline.fit.driver import replay_run
 from rigtwin.pipeline.fit.outputs import load_identified
-from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
 __all__ = ["ReplayResult", "replay"]
@@ -162,7 +162,7 @@ def replay(
         paths["video"] = _video(out, frames, t[start:stop] - t[start], sig.force_n[start:stop],
                                 f_pred, slow=collision is not None)
         summary["video"] = paths["video"].name
-        (out / "replay.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        write_json(out / "replay.json", summary)
     return ReplayResult(record=record, params=params, run=run, start=start, stop=stop,
                         windows=tuple(chosen), offsets=tuple(offsets), force_pred_n=f_pred,
                         summary=summary, paths=paths)
@@ -264,9 +264,7 @@ def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
     with atomic_output(path) as tmp:
         fig.savefig(tmp, format="png")
     paths["collision"] = path
-    with atomic_output(out / "replay.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    paths["json"] = out / "replay.json"
+    paths["json"] = write_json(out / "replay.json", summary)
     return paths
 
 
@@ -299,8 +297,10 @@ def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: 
     fps = 20.0 if slow else 15.0
     if importlib.util.find_spec("imageio_ffmpeg") is not None:
         path = out / "replay.mp4"
-        iio.imwrite(path, np.stack(images), fps=fps, codec="libx264")
+        with atomic_output(path) as tmp:
+            iio.imwrite(tmp, np.stack(images), extension=".mp4", fps=fps, codec="libx264")
     else:
         path = out / "replay.gif"
-        iio.imwrite(path, np.stack(images), duration=1000.0 / fps, loop=0)
+        with atomic_output(path) as tmp:
+            iio.imwrite(tmp, np.stack(images), extension=".gif", duration=1000.0 / fps, loop=0)
     return path

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from rigtwin.pipeline.errors import ReplayError
+from rigtwin.twin import REPLAYING
 
 __all__ = ["configure", "run"]
 
@@ -24,7 +25,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--video", action="store_true",
                         help="also render the twin beside the force trace (MP4 with "
                              "imageio-ffmpeg, else GIF)")
-    parser.add_argument("--model", default="twin", choices=("twin", "physical"),
+    parser.add_argument("--model", default="twin", choices=list(REPLAYING),
                         help="the model replayed (default: the PyBullet twin)")
 
 

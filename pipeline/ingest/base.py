@@ -16,7 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.pipeline.errors import LogFormatError
+from rigtwin.pipeline.errors import LogRefusedError
 from rigtwin.twin.params import RigParams
 
 __all__ = [
@@ -30,18 +30,6 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-class LogRefusedError(LogFormatError):
-    """A log refused for one or more reasons; ``problems`` lists each (file, field/row/time,
-    remedy) so that all of them are reported at once."""
-
-    def __init__(self, where: str, problems: list[str]) -> None:
-        self.where = where
-        self.problems = list(problems)
-        lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"{where}: refused ({len(self.problems)} problem"
-                         f"{'s' if len(self.problems) > 1 else ''}):\n{lines}")
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

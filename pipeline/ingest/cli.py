@@ -7,7 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import IngestError
+from rigtwin.pipeline.flags import add_deprecated_alias
 
 __all__ = ["configure", "run"]
 
@@ -19,7 +20,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="uniform output sample rate [Hz] (default 1000)")
     parser.add_argument("--decode", choices=("bulk", "rosbags"), default="bulk",
                         help="decode bag messages in bulk (default) or one by one with rosbags")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress display (it shows only on a terminal anyway)")
+    add_deprecated_alias(parser, "--no-progress", "--quiet")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,10 +30,10 @@ def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.storage.manifest import load_manifest
 
     if not args.rate_hz > 0:
-        raise PipelineError(f"--rate-hz {args.rate_hz} must be > 0")
+        raise IngestError(f"--rate-hz {args.rate_hz} must be > 0")
     manifest = load_manifest(args.manifest, require_paths=False)
     results = ingest(manifest, args.dataset, rate_hz=args.rate_hz, decode=args.decode,
-                     progress=False if args.no_progress else None)
+                     progress=False if args.quiet else None)
     print(summary(results))
     refused = [r for r in results if r.status == "refused"]
     if refused:

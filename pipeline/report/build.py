@@ -40,16 +40,17 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
-from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
+from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.report import figures as fig
 from rigtwin.pipeline.report.html import DatasetInfo, PageContent, write_index
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
+from rigtwin.twin.damping import PROFILE_KINDS, ProfileKind
 from rigtwin.twin.params import RigParams
 
 __all__ = [
@@ -113,8 +114,7 @@ def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[Data
         )
     loaded: list[DatasetInput] = []
     problems: list[str] = []
-    bar = tqdm(list(paths), desc="datasets", unit="dataset", disable=not progress,
-               file=sys.stderr, leave=False)
+    bar = progress_bar(list(paths), desc="datasets", unit="dataset", show=progress, leave=False)
     for path in bar:
         path = Path(path)
         bar.set_postfix_str(path.name)
@@ -218,7 +218,7 @@ def bootstrap_comparison(
                                                 out["statistic"], strict=True):
         column = "cvr" if quantity == "cvr" else f"{quantity}_{statistic}"
         parts = [boot.get((str(source), profile, _eta_key(eta)), {}).get(column)
-                 for profile in ("hyperbolic", "medium_constant", "peak_constant")]
+                 for profile in PROFILE_KINDS]
         h, cm, cp = parts
         for ratio, ref in (("alpha", cm), ("beta", cp)):
             if h is None or ref is None:
@@ -391,8 +391,8 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
     primary = _primary_source(trials["source"])
     conditions = sorted({(str(p), float(e)) for p, e in zip(trials["profile"], trials["eta"],
                                                            strict=True)},
-                        key=lambda c: (c[1], fig.PROFILE_ORDER.index(c[0])
-                                       if c[0] in fig.PROFILE_ORDER else 9, c[0]))
+                        key=lambda c: (c[1], PROFILE_KINDS.index(ProfileKind(c[0]))
+                                       if c[0] in PROFILE_KINDS else 9, c[0]))
     jobs: list[tuple[str, Any]] = [
         ("means", lambda: fig.means_figure(summary, folder / "fig4_6_means.png")),
         ("std", lambda: fig.std_figure(summary, folder / "fig7_std.png")),
@@ -461,8 +461,8 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
     main: dict[str, Path] = {}
     overlays: dict[tuple[str, float], Path] = {}
     total = len(jobs) + len(overlay_jobs)
-    with tqdm(total=total, desc="figures", unit="fig", disable=not progress, file=sys.stderr,
-              leave=False) as bar:
+    with progress_bar(total=total, desc="figures", unit="fig", show=progress,
+                      leave=False) as bar:
         for name, job in jobs:
             path = job()
             if path is not None:

@@ -25,6 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.twin.damping import PROFILE_KINDS
 
 __all__ = [
     "PROFILE_LABELS",
@@ -76,7 +77,6 @@ QUANTITIES: tuple[Quantity, ...] = (
 
 QUANTITY_BY_NAME: Mapping[str, Quantity] = {q.name: q for q in QUANTITIES}
 
-PROFILE_ORDER: tuple[str, ...] = ("hyperbolic", "medium_constant", "peak_constant")
 PROFILE_LABELS: Mapping[str, str] = {
     "hyperbolic": "ch (hyperbolic)",
     "medium_constant": "cm (medium constant)",
@@ -118,7 +118,7 @@ def sorted_sources(sources: Iterable[str]) -> list[str]:
 
 def _sorted_profiles(profiles: Iterable[str]) -> list[str]:
     unique = set(profiles)
-    known = [p for p in PROFILE_ORDER if p in unique]
+    known = [str(p) for p in PROFILE_KINDS if p in unique]
     return known + sorted(unique - set(known))
 
 

@@ -2,7 +2,8 @@
 
 One HTML file, no external resource: the CSS is inline, there is no JavaScript, and every figure
 is embedded as a base64 ``data:`` URI (each also links to its PNG in ``figures/``). Every piece
-of text that comes from data (names, paths, parameters) goes through :func:`html.escape`.
+of text that comes from data (names, paths, parameters) goes through
+:func:`rigtwin.pipeline.report.page.esc`, the escaping of the page base all rigtwin's pages share.
 
 Contents, top to bottom: the campaign(s) and provenance (command line, date, software version,
 every input with its SHA-256, rig parameters per source, how the simulated runs were made);
@@ -14,8 +15,6 @@ twin beside the hardware (metric table with differences, overlays of force, θr,
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
@@ -28,6 +27,7 @@ import pandas as pd
 
 from rigtwin.pipeline.analysis.metrics import PAPER_TABLE_I
 from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
 from rigtwin.pipeline.report.paper_tables import (
     PAPER_TABLE_II,
     PAPER_TABLE_III,
@@ -36,10 +36,13 @@ from rigtwin.pipeline.report.paper_tables import (
 )
 from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import LogRecord
+from rigtwin.twin import SIMULATORS
+from rigtwin.twin.damping import PROFILE_KINDS, ProfileKind
 
 __all__ = ["DatasetInfo", "PageContent", "render_index", "write_index"]
 
-SIMULATED_SOURCES = frozenset({"twin", "physical", "paper_model"})
+SIMULATED_SOURCES = frozenset(entry.source for entry in SIMULATORS.values())
+"""The ``source`` of every simulator: their α/β stand beside the paper's simulation (Table II)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,10 +92,6 @@ class PageContent:
 # ---------------------------------------------------------------- small helpers
 
 
-def esc(value: Any) -> str:
-    return html.escape(str(value), quote=True)
-
-
 def _num(value: Any, digits: int = 4) -> str:
     """``value`` with ``digits`` significant digits (fixed notation; floating-point noise below
     1e-12 shown as 0); non-finite as an em dash."""
@@ -121,23 +120,6 @@ def _pct(value: Any) -> str:
         return "—"
     text = f"{x:.1f}"
     return "0.0" if text == "-0.0" else text
-
-
-def _table(header: Sequence[str], rows: Iterable[Sequence[str]], *, cls: str = "") -> str:
-    """A table from pre-escaped cell HTML."""
-    head = "".join(f"<th>{h}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
-    return f'<table class="{esc(cls)}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
-
-
-def _image(path: Path, alt: str, caption: str, out: Path) -> str:
-    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
-    try:
-        rel = Path(path).resolve().relative_to(out.resolve()).as_posix()
-    except ValueError:
-        rel = Path(path).name
-    return (f'<figure><a href="{esc(rel)}"><img src="data:image/png;base64,{data}" '
-            f'alt="{esc(alt)}"></a><figcaption>{caption}</figcaption></figure>')
 
 
 def _sources(frame: pd.DataFrame) -> list[str]:
@@ -182,7 +164,7 @@ def _provenance(content: PageContent) -> str:
         rows.append([f"<code>{esc(d.path)}</code>", esc(", ".join(srcs)), esc(", ".join(camps)),
                      str(len(d.logs)), f"{int(mine['complete'].sum())} / {len(mine)}"])
     parts.append("<h3>Datasets</h3>")
-    parts.append(_table(["dataset", "source(s)", "campaign(s)", "logs",
+    parts.append(table(["dataset", "source(s)", "campaign(s)", "logs",
                          "complete / all collisions"], rows))
 
     rows = []
@@ -203,7 +185,7 @@ def _provenance(content: PageContent) -> str:
     opened = " open" if len(rows) <= 16 else ""
     parts.append(f"<details{opened}><summary>{len(rows)} input file(s) of "
                  f"{sum(len(d.logs) for d in content.datasets)} log(s)</summary>"
-                 + _table(["source", "campaign", "log", "profile", "η", "input file", "SHA-256",
+                 + table(["source", "campaign", "log", "profile", "η", "input file", "SHA-256",
                            "quality / clock"], rows, cls="small") + "</details>")
 
     parts.append(_parameters(content))
@@ -249,10 +231,10 @@ def _runs(content: PageContent) -> str:
             own_rows.append([esc(source), esc(name), "<code>" + esc(
                 ", ".join(f"{k} = {v}" for k, v in sorted(own.items()))) + "</code>"])
     return ("<h3>How the simulated runs were made</h3>"
-            + _table(["source", "campaign", "runs", "settings shared by all its runs"],
+            + table(["source", "campaign", "runs", "settings shared by all its runs"],
                      shared_rows, cls="small")
             + f"<details><summary>per-run settings ({len(own_rows)} runs)</summary>"
-            + _table(["source", "run", "settings of this run"], own_rows, cls="small")
+            + table(["source", "run", "settings of this run"], own_rows, cls="small")
             + "</details>")
 
 
@@ -281,7 +263,7 @@ def _parameters(content: PageContent) -> str:
                                                     else ""), *cells])
     return ("<h3>Rig parameters (≠: differs between sources)</h3>"
             "<details><summary>show all parameters</summary>"
-            + _table(["parameter", *(esc(n) for n in names)], rows, cls="small") + "</details>")
+            + table(["parameter", *(esc(n) for n in names)], rows, cls="small") + "</details>")
 
 
 def _table_i(content: PageContent) -> str:
@@ -311,7 +293,7 @@ def _table_i(content: PageContent) -> str:
         paper = PAPER_TABLE_I.get(eta)
         row += [_num(paper[0], 3), _num(paper[1], 3)] if paper else ["—", "—"]
         rows.append(row)
-    parts.append(_table(header, rows, cls="num"))
+    parts.append(table(header, rows, cls="num"))
     return "\n".join(parts)
 
 
@@ -441,7 +423,8 @@ def _figures(content: PageContent, out: Path) -> str:
     parts = ["<h2 id='figures'>Figures</h2>"]
     for name, caption in _FIGURE_CAPTIONS:
         if name in content.figures:
-            parts.append(_image(content.figures[name], caption, esc(caption), out))
+            parts.append(embedded_figure(content.figures[name], out, alt=caption,
+                                         caption_html=esc(caption)))
     if len(parts) == 1:
         parts.append("<p>No figures were drawn (<code>--no-figures</code>).</p>")
     return "\n".join(parts)
@@ -464,8 +447,8 @@ def _conditions(content: PageContent, out: Path) -> str:
                 else "") + ".</p>"]
     conditions = sorted({(str(p), float(e)) for p, e in zip(summary["profile"], summary["eta"],
                                                            strict=True)},
-                        key=lambda c: (c[1], fig.PROFILE_ORDER.index(c[0])
-                                       if c[0] in fig.PROFILE_ORDER else 9, c[0]))
+                        key=lambda c: (c[1], PROFILE_KINDS.index(ProfileKind(c[0]))
+                                       if c[0] in PROFILE_KINDS else 9, c[0]))
     for profile, eta in conditions:
         at = _eta_match(summary[summary["profile"] == profile], eta)
         by_source = {str(r["source"]): r for _, r in at.iterrows()}
@@ -492,12 +475,13 @@ def _conditions(content: PageContent, out: Path) -> str:
             rows.append(row)
         title = f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g}"
         parts.append(f"<section class='condition'><h3>{esc(title)}</h3><div class='pair'>"
-                     + _table(header, rows, cls="num small cond"))
+                     + table(header, rows, cls="num small cond"))
         if (profile, eta) in content.overlays:
-            parts.append(_image(content.overlays[(profile, eta)], f"overlay {title}",
-                                esc(f"{title}: force, θr − θr(t_on) and θ̇r of a representative "
-                                    "collision (median peak force) of each source, aligned at "
-                                    "onset."), out))
+            parts.append(embedded_figure(
+                content.overlays[(profile, eta)], out, alt=f"overlay {title}",
+                caption_html=esc(f"{title}: force, θr − θr(t_on) and θ̇r of a representative "
+                                 "collision (median peak force) of each source, aligned at "
+                                 "onset.")))
         parts.append("</div></section>")
     return "\n".join(parts)
 
@@ -511,56 +495,12 @@ def _downloads(out: Path) -> str:
     return "<h2 id='data'>Data</h2><p>" + " · ".join(links) + "</p>"
 
 
-_CSS = """
-body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,"DejaVu Sans",sans-serif;margin:0;
-color:#1d1d1f;background:#fafafa;line-height:1.45}
-header{background:#1f3a5f;color:#fff;padding:18px 28px}
-header h1{margin:0 0 4px;font-size:1.5em}header p{margin:0;opacity:.85}
-nav{background:#e8eef5;padding:8px 28px;position:sticky;top:0;border-bottom:1px solid #cdd8e4}
-nav a{margin-right:18px;color:#1f3a5f;text-decoration:none;font-weight:600}
-main{max-width:1400px;margin:0 auto;padding:8px 28px 48px}
-h2{border-bottom:2px solid #1f3a5f;padding-bottom:4px;margin-top:36px}
-h3{margin:22px 0 8px;color:#1f3a5f}
-table{border-collapse:collapse;margin:8px 0 16px;background:#fff;font-size:.9em}
-th,td{border:1px solid #d5dbe3;padding:4px 8px;text-align:left;vertical-align:top}
-thead th{background:#eef2f7}
-table.num td,table.ab td{text-align:right;font-variant-numeric:tabular-nums}
-table.small{font-size:.8em}table.kv td:first-child{font-weight:600}
-table.ab td span{display:block}
-.ci{color:#666;font-size:.85em;white-space:nowrap}.scroll{overflow-x:auto}
-table.ab td{white-space:nowrap}table.kv th{background:#eef2f7;text-align:left}
-.sig{font-weight:700}.sig.down{color:#1a7f37}.sig.up{color:#b42318}
-tr.paperrow td,tr.paperrow th{background:#f4f4f4;color:#777;font-style:italic;font-size:.9em}
-code{font-family:ui-monospace,"DejaVu Sans Mono",monospace;font-size:.92em}
-code.hash{font-size:.8em;word-break:break-all}
-.diff{color:#b42318;font-weight:700}
-figure{margin:12px 0 24px;background:#fff;border:1px solid #d5dbe3;padding:8px;
-display:inline-block;max-width:100%}
-figure img{max-width:100%;height:auto;display:block}
-figcaption{font-size:.85em;color:#444;margin-top:4px;max-width:900px}
-.pair{display:flex;flex-wrap:wrap;gap:16px;align-items:flex-start}
-.pair>table{flex:0 0 auto}.pair>figure{flex:1 1 420px;max-width:640px}
-.note{background:#fff8e1;border-left:4px solid #f0b400;padding:6px 10px}
-table.cond td:first-child{text-align:left}
-table.ab{font-size:.8em}table.ab th,table.ab td{padding:3px 5px}
-details summary{cursor:pointer;color:#1f3a5f;margin:6px 0}
-"""
-
-
 def render_index(content: PageContent, out: Path) -> str:
     """The page as one HTML string (figures read from disk and embedded)."""
     campaigns = sorted({str(log["campaign"]) for d in content.datasets for log in d.logs})
     sources = sorted({str(log["source"]) for d in content.datasets for log in d.logs})
-    title = f"rigtwin report — {', '.join(campaigns)}"
     n_done = int(content.trials["complete"].sum()) if len(content.trials) else 0
     body = [
-        f"<header><h1>{esc(title)}</h1><p>sources: {esc(', '.join(sources))} · "
-        f"{n_done} complete collisions · created {esc(content.created_utc)} · "
-        f"rigtwin {esc(content.software_version)}</p></header>",
-        "<nav><a href='#provenance'>Provenance</a><a href='#table1'>Table I</a>"
-        "<a href='#table23'>Tables II/III</a><a href='#table4'>Table IV</a>"
-        "<a href='#figures'>Figures</a><a href='#conditions'>Per condition</a>"
-        "<a href='#data'>Data</a></nav><main>",
         _provenance(content),
         _table_i(content),
         _tables_ii_iii(content),
@@ -568,12 +508,17 @@ def render_index(content: PageContent, out: Path) -> str:
         _figures(content, out),
         _conditions(content, out),
         _downloads(out),
-        "</main>",
     ]
-    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
-            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
-            f"<title>{esc(title)}</title><style>{_CSS}</style></head><body>\n"
-            + "\n".join(body) + "\n</body></html>\n")
+    return render_page(
+        title=f"rigtwin report — {', '.join(campaigns)}",
+        subtitle=f"sources: {', '.join(sources)} · {n_done} complete collisions · created "
+                 f"{content.created_utc} · rigtwin {content.software_version}",
+        nav=_NAV, body="\n".join(body))
+
+
+_NAV = (("provenance", "Provenance"), ("table1", "Table I"), ("table23", "Tables II/III"),
+        ("table4", "Table IV"), ("figures", "Figures"), ("conditions", "Per condition"),
+        ("data", "Data"))
 
 
 def write_index(content: PageContent, out: Path) -> Path:

@@ -2,8 +2,8 @@
 
 ::
 
-    rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--cycles N]
-                     [--seed S] [--independent] [--jobs J] --dataset DIR
+    rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--collisions N]
+                     [--seed S] [--independent] [--workers N] [--quiet] --dataset DIR
 
 Without ``--campaign`` it runs the paper's protocol (§VI;
 :func:`rigtwin.pipeline.simulation.runs.run_protocol`): the hyperbolic profile at η ∈ {0, 0.5, 1,
@@ -11,20 +11,20 @@ Without ``--campaign`` it runs the paper's protocol (§VI;
 beside the paper's Table I. With ``--campaign`` it runs that manifest's conditions with its rig
 parameters, trajectory and segmentation thresholds
 (:func:`rigtwin.pipeline.simulation.runs.run_conditions`). Every run has ``N`` strikes
-(``--cycles``) with seeded strike-to-strike variation. By default every profile at one η meets the
-same strikes (common random numbers: the hyperbolic-against-constant differences are then the
-profiles', not the draws'; with 10 strikes the draws' spread is larger than the twin's profile
-effect); ``--independent`` draws each condition on its own, as separate hardware runs would be. A
-run already in the dataset is not simulated again, so re-running adds nothing.
+(``--collisions``) with seeded strike-to-strike variation. By default every profile at one η
+meets the same strikes (common random numbers: the hyperbolic-against-constant differences are
+then the profiles', not the draws'; with 10 strikes the draws' spread is larger than the twin's
+profile effect); ``--independent`` draws each condition on its own, as separate hardware runs
+would be. A run already in the dataset is not simulated again, so re-running adds nothing.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from rigtwin.pipeline.simulation.runs import MODELS
+from rigtwin.pipeline.flags import add_deprecated_alias
+from rigtwin.twin import SIMULATORS
 
 __all__ = ["configure", "run"]
 
@@ -40,11 +40,11 @@ def _positive_int(text: str) -> int:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", choices=MODELS, default="twin",
+    parser.add_argument("--model", choices=list(SIMULATORS), default="twin",
                         help="twin (PyBullet, default), physical (Model 2 ODE) or paper (Model 1)")
     parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
                         help="run this campaign.toml's conditions (default: the paper's protocol)")
-    parser.add_argument("--cycles", type=_positive_int, default=10, metavar="N",
+    parser.add_argument("--collisions", type=_positive_int, default=10, metavar="N",
                         help="collisions per condition (default 10)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="seed of the strike-to-strike variation (default 0)")
@@ -52,10 +52,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="draw each condition's strike-to-strike variation on its own "
                              "(default: every profile at one η meets the same strikes, common "
                              "random numbers, so the profiles' differences are not the draws')")
-    parser.add_argument("--jobs", type=_positive_int, default=1, metavar="J",
+    parser.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                         help="conditions simulated in parallel processes (default 1)")
     parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
                         help="the Parquet dataset to add the runs to")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress display (it shows only on a terminal anyway)")
+    add_deprecated_alias(parser, "--cycles", "--collisions")
+    add_deprecated_alias(parser, "--jobs", "--workers")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,17 +71,16 @@ def run(args: argparse.Namespace) -> int:
     )
     from rigtwin.pipeline.storage.manifest import load_manifest
 
-    progress = sys.stderr.isatty()
     common = {
-        "model": args.model, "n_collisions": args.cycles, "seed": args.seed,
-        "dataset": args.dataset, "processes": args.jobs, "progress": progress,
-        "paired": not args.independent,
+        "model": args.model, "n_collisions": args.collisions, "seed": args.seed,
+        "dataset": args.dataset, "workers": args.workers, "progress": not args.quiet,
+        "common_strikes": not args.independent,
     }
     if args.campaign is None:
         result = run_protocol(
             **common,
             on_constants=lambda k: print(
-                f"Table I, {args.model} model ({args.cycles} collisions per η):\n"
+                f"Table I, {args.model} model ({args.collisions} collisions per η):\n"
                 f"{format_constants(k)}", flush=True),
         )
         results = result.runs

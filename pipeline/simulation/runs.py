@@ -19,30 +19,31 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
 from rigtwin import twin
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis.metrics import derive_constants, summary_table, trials_table
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import SimulateError
+from rigtwin.pipeline.pool import process_pool
+from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.dataset import find_key, read_log, write_log
-from rigtwin.pipeline.storage.schema import LogMeta, content_key, table_from_signals
+from rigtwin.pipeline.storage.schema import LogMeta, content_key, derive_seed, table_from_signals
 from rigtwin.twin.damping import make_profile
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals, Simulator
 from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "CONSTANT_DECIMALS",
-    "MODELS",
     "PROTOCOL_CAMPAIGN",
     "PROTOCOL_ETAS",
     "Condition",
@@ -58,9 +59,6 @@ __all__ = [
     "run_spec",
 ]
 
-MODELS: tuple[str, ...] = ("paper", "physical", "twin")
-"""Model names ``rigtwin simulate --model`` accepts (``rigtwin.twin.get_simulator``'s registry)."""
-
 PROTOCOL_ETAS: tuple[float, ...] = (0.0, 0.5, 1.0, 1.5)
 """The paper's η values (§VI)."""
 
@@ -73,11 +71,11 @@ they read well in log names and keys do not hinge on the last bits of a float.""
 
 
 def get_simulator(model: str) -> Simulator:
-    """The simulator registered as ``model`` (``rigtwin.twin.get_simulator``)."""
+    """The simulator registered as ``model`` (``rigtwin.twin.SIMULATORS``)."""
     try:
         return twin.get_simulator(model)
     except twin.UnknownSimulatorError as err:
-        raise PipelineError(f"{err}; rigtwin knows {', '.join(MODELS)}") from err
+        raise SimulateError(f"{err}; rigtwin knows {', '.join(twin.SIMULATORS)}") from err
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -107,20 +105,19 @@ class Condition:
         return text
 
 
-def condition_seed(seed: int, condition: Condition, *, paired: bool = False) -> int:
+def condition_seed(seed: int, condition: Condition, *, common_strikes: bool = False) -> int:
     """A sub-seed for ``condition``: different per ``(profile, eta)``, fixed by ``seed``.
 
     The constant damping is left out on purpose: it is *derived* (Table I), so two models that
     agree to within a rounding step still draw the same strikes, and constant runs at one
     ``(profile, eta)`` that differ only in damping see the same strikes.
 
-    ``paired``: every profile at one η gets the same sub-seed, so the hyperbolic, medium and
-    peak runs meet the same strike-to-strike variation (common random numbers) and their
+    ``common_strikes``: every profile at one η gets the same sub-seed, so the hyperbolic, medium
+    and peak runs meet the same strike-to-strike variation (common random numbers) and their
     differences are the profiles', not the draws'.
     """
-    profile = "*" if paired else condition.profile
-    key = content_key("condition-seed/1", int(seed), profile, float(condition.eta))
-    return int(key[:8], 16)
+    profile = "*" if common_strikes else condition.profile
+    return derive_seed("condition-seed/1", int(seed), profile, float(condition.eta), bits=32)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -140,8 +137,9 @@ class RunSpec:
     thresholds: SegmentThresholds = field(default_factory=SegmentThresholds)
     protocol_seed: int | None = None
     """The seed the sub-seed came from (``rigtwin simulate --seed``)."""
-    paired: bool = False
-    """Whether the sub-seed is shared by every profile at this η (:func:`condition_seed`)."""
+    common_strikes: bool = False
+    """Whether the sub-seed is shared by every profile at this η (:func:`condition_seed`); stored
+    in the run's metadata as ``"paired"``."""
 
     @property
     def log(self) -> str:
@@ -182,7 +180,7 @@ class RunSpec:
                 "simulator": self.source,
                 "seed": self.seed,
                 "protocol_seed": self.protocol_seed,
-                "paired": self.paired,
+                "paired": self.common_strikes,
                 "variation": asdict(self.variation),
                 "n_collisions": self.n_collisions,
                 "duration_s": self.duration_s,
@@ -221,14 +219,14 @@ def run_spec(
     variation: StrikeVariation | None = None,
     sample_rate_hz: float = 1000.0,
     thresholds: SegmentThresholds | None = None,
-    paired: bool = False,
+    common_strikes: bool = False,
 ) -> RunSpec:
     """The :class:`RunSpec` of one condition; ``variation`` (default: ``StrikeVariation()``)
-    gets the condition's sub-seed (:func:`condition_seed`, ``paired`` passed on)."""
+    gets the condition's sub-seed (:func:`condition_seed`, ``common_strikes`` passed on)."""
     if n_collisions < 1:
-        raise PipelineError(f"n_collisions = {n_collisions} must be >= 1")
+        raise SimulateError(f"n_collisions = {n_collisions} must be >= 1")
     cond = Condition.of(condition)
-    sub = condition_seed(seed, cond, paired=paired)
+    sub = condition_seed(seed, cond, common_strikes=common_strikes)
     return RunSpec(
         model=model,
         source=source if source is not None else get_simulator(model).name,
@@ -241,7 +239,7 @@ def run_spec(
         sample_rate_hz=sample_rate_hz,
         thresholds=thresholds or SegmentThresholds(),
         protocol_seed=seed,
-        paired=paired,
+        common_strikes=common_strikes,
     )
 
 
@@ -255,7 +253,7 @@ def simulate_spec(spec: RunSpec, simulator: Simulator | None = None) -> Signals:
         return sim(spec.params, profile, duration_s=spec.duration_s, variation=spec.variation,
                    sample_rate_hz=spec.sample_rate_hz)
     except ParameterError as err:
-        raise PipelineError(f"run {spec.log!r} ({spec.campaign}): {err}") from err
+        raise SimulateError(f"run {spec.log!r} ({spec.campaign}): {err}") from err
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -282,25 +280,27 @@ def run_conditions(
     variation: StrikeVariation | None = None,
     sample_rate_hz: float = 1000.0,
     thresholds: SegmentThresholds | None = None,
-    processes: int = 1,
+    workers: int = 1,
     progress: bool = False,
     simulator: Simulator | None = None,
     desc: str = "simulate",
-    paired: bool = False,
+    common_strikes: bool = False,
 ) -> list[RunResult]:
     """Run each condition (``(profile, eta, damping)`` or a manifest ``LogEntry``-like) once.
 
     With ``dataset``, a run whose key is already there is read back, the others are written
-    (``rigtwin.pipeline.storage.dataset.write_log``, atomic) as they finish. ``processes > 1`` runs
-    conditions in a process pool (the simulator is made in each worker from ``model``).
-    ``simulator`` replaces the registry's (tests); its ``name`` is the ``source``. ``paired``: see
-    :func:`condition_seed`. Results keep the order of ``conditions``.
+    (``rigtwin.pipeline.storage.dataset.write_log``, atomic) as they finish. ``workers > 1`` runs
+    conditions in a process pool (``rigtwin.pipeline.pool``; the simulator is made in each worker
+    from ``model``).
+    ``simulator`` replaces the registry's (tests); its ``name`` is the ``source``.
+    ``common_strikes``: see :func:`condition_seed`. Results keep the order of ``conditions``.
     """
     source = simulator.name if simulator is not None else None
     specs = [
         run_spec(c, params, model=model, source=source, campaign=campaign,
                  n_collisions=n_collisions, seed=seed, variation=variation,
-                 sample_rate_hz=sample_rate_hz, thresholds=thresholds, paired=paired)
+                 sample_rate_hz=sample_rate_hz, thresholds=thresholds,
+                 common_strikes=common_strikes)
         for c in conditions
     ]
     results: list[RunResult | None] = [None] * len(specs)
@@ -328,10 +328,10 @@ def run_conditions(
             path, written = write_log(dataset, meta, table_from_signals(signals, meta))
         results[i] = RunResult(spec=spec, meta=meta, signals=signals, path=path, written=written)
 
-    with tqdm(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="run",
-              disable=not progress, leave=False) as bar:
-        if processes > 1 and len(todo) > 1 and simulator is None:
-            with ProcessPoolExecutor(max_workers=min(processes, len(todo))) as pool:
+    with progress_bar(total=len(specs), initial=len(specs) - len(todo), desc=desc, unit="run",
+                      show=progress, leave=False) as bar:
+        if workers > 1 and len(todo) > 1 and simulator is None:
+            with process_pool(min(workers, len(todo)), preload=(__name__,)) as pool:
                 futures = {pool.submit(simulate_spec, specs[i]): i for i in todo}
                 for future in as_completed(futures):
                     finish(futures[future], future.result())
@@ -373,11 +373,11 @@ def run_protocol(
     variation: StrikeVariation | None = None,
     sample_rate_hz: float = 1000.0,
     thresholds: SegmentThresholds | None = None,
-    processes: int = 1,
+    workers: int = 1,
     progress: bool = False,
     simulator: Simulator | None = None,
     on_constants: Callable[[pd.DataFrame], None] | None = None,
-    paired: bool = False,
+    common_strikes: bool = False,
 ) -> ProtocolResult:
     """The paper's protocol (§VI, Table I) on one model.
 
@@ -386,15 +386,15 @@ def run_protocol(
        ``cm(η) = (cp + c0)/2`` (rounded to :data:`CONSTANT_DECIMALS`);
     3. the peak- and medium-constant profiles at those dampings.
 
-    ``on_constants`` is called with the constants table between steps 2 and 3; ``paired``
-    gives every profile at one η the same strikes (:func:`condition_seed`).
+    ``on_constants`` is called with the constants table between steps 2 and 3;
+    ``common_strikes`` gives every profile at one η the same strikes (:func:`condition_seed`).
     """
     params = params or RigParams()
     common: dict[str, Any] = {
         "model": model, "campaign": campaign, "n_collisions": n_collisions, "seed": seed,
         "dataset": dataset, "variation": variation, "sample_rate_hz": sample_rate_hz,
-        "thresholds": thresholds, "processes": processes, "progress": progress,
-        "simulator": simulator, "paired": paired,
+        "thresholds": thresholds, "workers": workers, "progress": progress,
+        "simulator": simulator, "common_strikes": common_strikes,
     }
     hyper = run_conditions([("hyperbolic", eta, None) for eta in etas], params,
                            desc="hyperbolic", **common)

@@ -10,13 +10,20 @@ at most a ``.partial`` file, which :func:`remove_stale_partials` clears and ever
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import secrets
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
-__all__ = ["PARTIAL_SUFFIX", "atomic_output", "atomic_write", "remove_stale_partials"]
+__all__ = [
+    "PARTIAL_SUFFIX",
+    "atomic_output",
+    "atomic_write",
+    "remove_stale_partials",
+    "write_json",
+]
 
 PARTIAL_SUFFIX = ".partial"
 
@@ -55,6 +62,15 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
     """Atomically write ``path`` with ``write(handle)`` on a binary file handle."""
     with atomic_output(path) as tmp, open(tmp, "wb") as handle:
         write(handle)
+
+
+def write_json(path: Path, document: Any, *, sort_keys: bool = False,
+               default: Callable[[Any], Any] | None = None) -> Path:
+    """Atomically write ``document`` as JSON to ``path`` (indented by 2, a final newline; NaN as
+    ``NaN``; ``default`` turns what JSON cannot hold into what it can); return ``path``."""
+    text = json.dumps(document, indent=2, sort_keys=sort_keys, default=default) + "\n"
+    atomic_write(Path(path), lambda handle: handle.write(text.encode("utf-8")))
+    return Path(path)
 
 
 def remove_stale_partials(folder: Path) -> int:

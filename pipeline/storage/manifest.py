@@ -19,16 +19,11 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from rigtwin.pipeline.errors import ManifestError, PipelineError
+from rigtwin.pipeline.errors import ManifestError, ThresholdError
 from rigtwin.pipeline.storage.thresholds import SegmentThresholds
 from rigtwin.twin.damping import PROFILE_KINDS
-from rigtwin.twin.params import (
-    MANIFEST_RIG_KEYS,
-    MotorParams,
-    ParameterError,
-    RigParams,
-    Trajectory,
-)
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import MANIFEST_RIG_KEYS, MotorParams, RigParams, Trajectory
 
 __all__ = ["LogEntry", "Manifest", "Topics", "load_manifest"]
 
@@ -325,7 +320,7 @@ def _thresholds(p: _Problems, doc: Mapping[str, Any]) -> SegmentThresholds:
               "exceed onset_force_n (docs/metrics.md: F_off <= F_on)")
     try:
         return SegmentThresholds(**values)
-    except PipelineError as err:
+    except ThresholdError as err:
         p.add(("segmentation",), f"[segmentation]: {err}")
         return SegmentThresholds()
 

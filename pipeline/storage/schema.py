@@ -36,6 +36,7 @@ __all__ = [
     "TRIAL_SCHEMA",
     "LogMeta",
     "content_key",
+    "derive_seed",
     "signals_from_table",
     "table_from_signals",
     "validate_table",
@@ -126,10 +127,26 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"cannot store {type(value).__name__} in log metadata")
 
 
+def _digest(parts: tuple[Any, ...]) -> bytes:
+    """SHA-256 of the canonical JSON of ``parts`` (sorted keys; NumPy scalars as numbers)."""
+    blob = json.dumps(parts, sort_keys=True, default=_json_default).encode()
+    return hashlib.sha256(blob).digest()
+
+
 def content_key(*parts: Any) -> str:
     """A stable 20-hex-digit key from JSON-serialisable parts (input hashes, entry, params)."""
-    blob = json.dumps(parts, sort_keys=True, default=_json_default).encode()
-    return hashlib.sha256(blob).hexdigest()[:20]
+    return _digest(parts).hex()[:20]
+
+
+def derive_seed(*parts: Any, bits: int = 63) -> int:
+    """rigtwin's one seed derivation: a ``bits``-bit seed (1 to 64) from JSON-serialisable
+    ``parts``, the leading bits of the SHA-256 of their canonical JSON (as :func:`content_key`).
+
+    A seed derived this way depends on its parts only (the user's seed and what names the
+    thing seeded, e.g. a condition or a design), never on an order of draws or a process, so the
+    same thing gets the same strikes wherever and whenever it is simulated.
+    """
+    return int.from_bytes(_digest(parts)[:8], "big") >> (64 - bits)
 
 
 def table_from_signals(signals: Signals, meta: LogMeta) -> pa.Table:

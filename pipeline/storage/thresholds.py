@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import ThresholdError
 
 __all__ = ["SegmentThresholds"]
 
@@ -37,15 +37,16 @@ class SegmentThresholds:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise PipelineError(f"segmentation threshold {f.name} = {value!r} must be a number")
+                raise ThresholdError(
+                    f"segmentation threshold {f.name} = {value!r} must be a number")
             if not (math.isfinite(value) and value >= 0):
-                raise PipelineError(
+                raise ThresholdError(
                     f"segmentation threshold {f.name} = {value!r} must be finite and >= 0"
                 )
         if self.window_s <= 0:
-            raise PipelineError(f"segmentation threshold window_s = {self.window_s!r} must be > 0")
+            raise ThresholdError(f"segmentation threshold window_s = {self.window_s!r} must be > 0")
         if self.release_force_n > self.onset_force_n:
-            raise PipelineError(
+            raise ThresholdError(
                 f"segmentation thresholds: release_force_n ({self.release_force_n}) is above "
                 f"onset_force_n ({self.onset_force_n}); the release threshold must not exceed "
                 "the onset threshold"
@@ -62,7 +63,7 @@ class SegmentThresholds:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise PipelineError(
+            raise ThresholdError(
                 f"segmentation thresholds: unknown key(s) {', '.join(map(repr, unknown))}; "
                 f"known keys are {', '.join(sorted(known))}"
             )

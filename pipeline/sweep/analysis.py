@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import SweepError
 
 __all__ = ["PARETO_OBJECTIVES", "argmin_cvr", "pareto_front", "pareto_mask"]
 
@@ -35,9 +35,9 @@ def argmin_cvr(frame: pd.DataFrame, *, profile: str | None = "hyperbolic") -> pd
     """
     rows = _eligible(frame, profile, ["cvr"])
     if rows.empty:
-        raise PipelineError(
+        raise SweepError(
             "sweep: no candidate has a finite Cvr (each needs >= 2 complete strikes); check that "
-            "the trajectory reaches the robot, or raise --strikes"
+            "the trajectory reaches the robot, or raise --collisions"
         )
     ordered = rows.sort_values(["cvr", "candidate", "profile"], kind="stable")
     return ordered.iloc[0]

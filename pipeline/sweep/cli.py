@@ -1,12 +1,12 @@
 """``rigtwin sweep``: search damping-profile designs for the smallest ``Cvr`` (paper §V, eq. 9).
 
-    rigtwin sweep --grid eta=0:2:21,cmax=2:8:7 --strikes 20 --out out/sweep
+    rigtwin sweep --grid eta=0:2:21,cmax=2:8:7 --collisions 20 --out out/sweep
                   [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
                   [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
-                  [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent-strikes]
+                  [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent]
                   [--quiet]
 
-Every candidate of the grid (``rigtwin.pipeline.sweep.grid``) is evaluated over ``--strikes``
+Every candidate of the grid (``rigtwin.pipeline.sweep.grid``) is evaluated over ``--collisions``
 strikes with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
 (``rigtwin.pipeline.sweep.evaluate``), in content-keyed chunks written atomically as Parquet
 (``rigtwin.pipeline.sweep.store``), on this machine's process pool or a Dask cluster
@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import ClusterError
-from rigtwin.pipeline.sweep.evaluate import MODELS
+from rigtwin.pipeline.flags import add_deprecated_alias
 from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE, DEFAULT_MODEL
+from rigtwin.twin import SIMULATORS
 
 if TYPE_CHECKING:
     from rigtwin.pipeline.sweep.executors import Executor
@@ -39,9 +40,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grid", required=True, metavar="SPEC",
                         help="NAME=VALUE or NAME=start:stop:count, comma-separated; names: eta, "
                              "c0, cmax, amplitude, frequency (e.g. eta=0:2:21,cmax=2:8:7)")
-    parser.add_argument("--strikes", type=int, default=20, metavar="N",
-                        help="strikes per candidate and profile (default 20)")
-    parser.add_argument("--model", choices=sorted(MODELS), default=DEFAULT_MODEL,
+    parser.add_argument("--collisions", type=int, default=20, metavar="N",
+                        help="collisions (strikes) per candidate and profile (default 20)")
+    parser.add_argument("--model", choices=sorted(SIMULATORS), default=DEFAULT_MODEL,
                         help=f"simulator (default {DEFAULT_MODEL}: the PyBullet twin; paper = "
                              "Model 1 through its batched integrator, physical = Model 2 ODE)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
@@ -54,7 +55,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="sweep seed; each candidate's strikes derive from it and the "
                              "candidate's parameters (default 0)")
-    parser.add_argument("--independent-strikes", action="store_true",
+    parser.add_argument("--independent", action="store_true",
                         help="draw each candidate's strikes from --seed and its own parameters; "
                              "default: every candidate sees the same strikes (common random "
                              "numbers: at 20 strikes the sampling noise of Cvr is larger than "
@@ -69,7 +70,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
                              "is faster and coarser)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress display (it shows only on a terminal anyway)")
+    add_deprecated_alias(parser, "--strikes", "--collisions")
+    add_deprecated_alias(parser, "--independent-strikes", "--independent")
 
 
 def _cluster(address: str) -> Executor:
@@ -92,9 +96,9 @@ def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.sweep.runner import run_sweep
 
     settings: dict[str, object] = {}
-    config = SweepConfig(model=args.model, strikes=args.strikes, seed=args.seed,
+    config = SweepConfig(model=args.model, strikes=args.collisions, seed=args.seed,
                          paper_dt_s=args.paper_dt, variation=parse_variation(args.variation),
-                         common_strikes=not args.independent_strikes)
+                         common_strikes=not args.independent)
     if args.campaign is not None:
         manifest = load_manifest(args.campaign, require_paths=False)
         config = replace(config, rig=manifest.rig, thresholds=manifest.thresholds,

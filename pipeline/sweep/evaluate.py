@@ -51,31 +51,21 @@ from rigtwin.pipeline.analysis.metrics import (
     summary_table,
 )
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import SweepError
 from rigtwin.pipeline.storage.schema import LogMeta
 from rigtwin.pipeline.sweep.grid import PARAM_COLUMNS, Candidate, candidate_seed
-from rigtwin.twin import get_simulator
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin import SIMULATORS, Model, get_simulator
+from rigtwin.twin.damping import PROFILE_KINDS, Constant, DampingProfile, Hyperbolic
 from rigtwin.twin.paper import simulate_paper_batch
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
-    "MODELS",
     "RESULT_SCHEMA",
     "STAT_COLUMNS",
     "SweepConfig",
     "evaluate_chunk",
 ]
-
-MODELS: dict[str, str] = {
-    "paper": "paper_model",
-    "physical": "physical",
-    "twin": "twin",
-}
-"""``--model`` name → the ``source`` its rows carry (the simulator's ``name``)."""
-
-PROFILES: tuple[str, ...] = ("hyperbolic", "medium_constant", "peak_constant")
 
 STAT_COLUMNS: tuple[str, ...] = SUMMARY_COLUMNS[SUMMARY_COLUMNS.index("n") + 1:]
 """The statistics of one (candidate, profile) row: those of
@@ -138,26 +128,28 @@ class SweepConfig:
     paper_dt_s: float = 1e-3
     sample_rate_hz: float = 1000.0
     common_strikes: bool = False
-    """Every candidate sees the same strike draws (``candidate_seed(common=True)``)."""
+    """Every candidate sees the same strike draws
+    (:func:`~rigtwin.pipeline.sweep.grid.candidate_seed`)."""
 
     def __post_init__(self) -> None:
-        if self.model not in MODELS:
-            raise PipelineError(
-                f"--model {self.model!r} is unknown; choose one of {', '.join(sorted(MODELS))}"
+        if self.model not in SIMULATORS:
+            raise SweepError(
+                f"--model {self.model!r} is unknown; choose one of {', '.join(sorted(SIMULATORS))}"
             )
         if isinstance(self.strikes, bool) or not isinstance(self.strikes, int) or self.strikes < 2:
-            raise PipelineError(
-                f"--strikes {self.strikes!r}: need a whole number >= 2 (a standard deviation "
-                "needs two strikes)"
+            raise SweepError(
+                f"--collisions/--strikes {self.strikes!r}: need a whole number >= 2 (a standard "
+                "deviation needs two strikes)"
             )
         if not (self.paper_dt_s > 0 and math.isfinite(self.paper_dt_s)):
-            raise PipelineError(f"--paper-dt {self.paper_dt_s!r}: the step must be > 0")
+            raise SweepError(f"--paper-dt {self.paper_dt_s!r}: the step must be > 0")
         if not (self.sample_rate_hz > 0 and math.isfinite(self.sample_rate_hz)):
-            raise PipelineError(f"sample_rate_hz {self.sample_rate_hz!r} must be > 0")
+            raise SweepError(f"sample_rate_hz {self.sample_rate_hz!r} must be > 0")
 
     @property
     def source(self) -> str:
-        return MODELS[self.model]
+        """The ``source`` the rows carry: the model's simulator's ``name``."""
+        return SIMULATORS[Model(self.model)].source
 
     def fingerprint(self) -> dict[str, Any]:
         """What the results depend on, JSON-ready (the content key of each chunk uses it)."""
@@ -213,7 +205,7 @@ def _variation(config: SweepConfig, candidate: Candidate) -> StrikeVariation:
 
 
 def _seed(config: SweepConfig, candidate: Candidate) -> int:
-    return candidate_seed(config.seed, candidate, common=config.common_strikes)
+    return candidate_seed(config.seed, candidate, common_strikes=config.common_strikes)
 
 
 def _hyperbolic(candidate: Candidate) -> Hyperbolic:
@@ -314,7 +306,7 @@ def _run_series(
     rig: RigParams,
     variation: StrikeVariation,
     profile_kind: str,
-    profile: Hyperbolic | Constant,
+    profile: DampingProfile,
 ) -> pd.DataFrame:
     duration = rig.trajectory.duration_for(config.strikes, window_s=config.thresholds.window_s)
     signals = sim(rig, profile, duration_s=duration, variation=variation,
@@ -354,7 +346,7 @@ def _rows(config: SweepConfig, candidate: Candidate, trials: pd.DataFrame) -> li
     summary = summary_table(trials) if len(trials) else pd.DataFrame()
     by_profile = {row["profile"]: row for row in summary.to_dict("records")}
     rows = []
-    for profile in PROFILES:
+    for profile in PROFILE_KINDS:
         found = by_profile.get(profile)
         row: dict[str, Any] = {
             "candidate": candidate.index,
@@ -362,7 +354,7 @@ def _rows(config: SweepConfig, candidate: Candidate, trials: pd.DataFrame) -> li
             **candidate.params(),
             "seed": _seed(config, candidate),
             "source": config.source,
-            "profile": profile,
+            "profile": profile.value,
             "damping_nms_per_rad": math.nan if found is None else found["damping_nms_per_rad"],
             "strikes": config.strikes,
             "n": 0 if found is None else int(found["n"]),

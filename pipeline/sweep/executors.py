@@ -6,23 +6,23 @@ store, so cluster workers need no shared file system). ``evaluate_chunk`` is det
 the rows do not depend on the back-end, the number of workers or the order of completion.
 
 - :class:`InProcess` (``--workers 1``): no pool; simplest to debug and profile.
-- :class:`LocalPool` (``--workers N``, default 2): ``concurrent.futures.ProcessPoolExecutor`` with
-  the ``forkserver`` start method (safe beside threads such as tqdm's monitor), the evaluation
-  modules preloaded into the server so each worker starts warm.
+- :class:`LocalPool` (``--workers N``, default 2): the commands' one process pool
+  (:func:`rigtwin.pipeline.pool.process_pool`), the evaluation modules preloaded so each worker
+  starts warm.
 - :class:`~rigtwin.pipeline.sweep.cluster.DaskCluster` (``--cluster ADDRESS``): chunks as tasks
   on a Dask cluster (its own module: ``dask.distributed`` takes over a second to import).
 """
 
 from __future__ import annotations
 
-import multiprocessing
 from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from typing import Protocol
 
 import pyarrow as pa
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import SweepError
+from rigtwin.pipeline.pool import process_pool
 from rigtwin.pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
 from rigtwin.pipeline.sweep.grid import Candidate
 
@@ -65,13 +65,10 @@ class LocalPool:
 
     def __init__(self, workers: int) -> None:
         if workers < 1:
-            raise PipelineError(f"--workers {workers}: need at least 1")
+            raise SweepError(f"--workers {workers}: need at least 1")
         self.workers = workers
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(
-            ["rigtwin.pipeline.sweep.evaluate", "rigtwin.twin.paper", "rigtwin.twin.physical"]
-        )
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        self._pool = process_pool(workers, preload=(
+            "rigtwin.pipeline.sweep.evaluate", "rigtwin.twin.paper", "rigtwin.twin.physical"))
 
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[str, pa.Table]]:
         pending: dict[Future[pa.Table], str] = {}

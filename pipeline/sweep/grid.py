@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from rigtwin.pipeline.errors import GridError
+from rigtwin.pipeline.storage.schema import derive_seed
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
@@ -121,18 +122,18 @@ class Candidate:
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def candidate_seed(seed: int, candidate: Candidate, *, common: bool = False) -> int:
+def candidate_seed(seed: int, candidate: Candidate, *, common_strikes: bool = False) -> int:
     """The strike-variation seed of ``candidate`` in a sweep seeded ``seed`` (a 63-bit integer).
 
     It depends on the sweep seed and the candidate's parameters only (exact float bits), so the
     same design gets the same strikes whatever grid, chunk or worker it is evaluated in, and the
     hyperbolic profile and its derived constants see the same strikes (common random numbers).
-    ``common=True`` (``--common-strikes``) drops the parameters: every design of the sweep sees
-    the same strike draws, so differences between designs are not blurred by their draws.
+    ``common_strikes`` (the default of ``rigtwin sweep``; ``--independent`` turns it off) drops
+    the parameters: every design of the sweep sees the same strike draws, so differences between
+    designs are not blurred by their draws.
     """
-    params = [] if common else [float(v).hex() for v in candidate.params().values()]
-    blob = json.dumps([int(seed), params])
-    return int.from_bytes(hashlib.sha256(blob.encode()).digest()[:8], "big") >> 1
+    params = [] if common_strikes else [float(v).hex() for v in candidate.params().values()]
+    return derive_seed(int(seed), params, bits=63)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -8,7 +8,6 @@ values). With one swept parameter the heat maps become curves of the three profi
 
 from __future__ import annotations
 
-import html
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -19,9 +18,10 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from rigtwin.pipeline.report.page import esc, render_page, table
+from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.pipeline.sweep.analysis import PARETO_OBJECTIVES
 from rigtwin.pipeline.sweep.grid import AXES, GridSpec
-from rigtwin.pipeline.sweep.store import write_json
 
 __all__ = ["on_edge", "write_page"]
 
@@ -44,17 +44,18 @@ _PROFILE_STYLE = {"hyperbolic": "C0", "medium_constant": "C1", "peak_constant": 
 def _fmt(value: Any) -> str:
     if isinstance(value, float | np.floating):
         return "" if math.isnan(value) else f"{value:.4g}"
-    return html.escape(str(value))
+    return esc(value)
 
 
 def _table(frame: pd.DataFrame, columns: Sequence[str] = _SHOWN) -> str:
     cols = [c for c in columns if c in frame.columns]
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{_fmt(row[c])}</td>" for c in cols) + "</tr>"
-        for _, row in frame.iterrows()
-    )
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return table([esc(c) for c in cols],
+                 ([_fmt(row[c]) for c in cols] for _, row in frame.iterrows()), cls="num")
+
+
+def _save(fig: Figure, path: Path) -> None:
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=90)
 
 
 def _slice(frame: pd.DataFrame, optimum: pd.Series, keep: Sequence[str]) -> pd.DataFrame:
@@ -89,7 +90,7 @@ def _heatmaps(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec,
         name = f"heatmap_{a.name}_{b.name}.png"
         fig.suptitle(f"hyperbolic profile over {a.name} × {b.name} (other parameters at the "
                      "optimum; ★ = argmin Cvr)")
-        fig.savefig(folder / name, dpi=90)
+        _save(fig, folder / name)
         out.append((name, f"Heat maps over {a.name} × {b.name}"))
     return out
 
@@ -121,7 +122,7 @@ def _curves(frame: pd.DataFrame, optimum: pd.Series, spec: GridSpec,
         fig.suptitle(f"the three profiles along {axis.name} (others at the optimum; dashed = "
                      "argmin Cvr)")
         name = f"profiles_{axis.name}.png"
-        fig.savefig(folder / name, dpi=90)
+        _save(fig, folder / name)
         out.append((name, f"Hyperbolic vs its derived constants along {axis.name}"))
     return out
 
@@ -142,7 +143,7 @@ def _pareto_plot(frame: pd.DataFrame, front: pd.DataFrame, optimum: pd.Series,
     ax.set_ylabel(_LABELS["cvr"])
     ax.legend(fontsize=8)
     ax.set_title("hyperbolic designs: peak force against Cvr, coloured by RMS power")
-    fig.savefig(folder / "pareto.png", dpi=90)
+    _save(fig, folder / "pareto.png")
     return "pareto.png", "Pareto front"
 
 
@@ -165,13 +166,11 @@ def write_page(
     figures += _curves(frame, optimum, spec, folder)
 
     mine = frame[frame["candidate"] == optimum["candidate"]]
-    settings_rows = "".join(
-        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
-        for k, v in settings.items()
-    )
+    settings_rows = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>"
+                            for k, v in settings.items())
     figs = "".join(
-        f'<figure><img src="figures/{html.escape(name)}" alt="{html.escape(caption)}">'
-        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+        f'<figure><img src="figures/{esc(name)}" alt="{esc(caption)}">'
+        f"<figcaption>{esc(caption)}</figcaption></figure>"
         for name, caption in figures
     )
     shown_front = front.head(100)
@@ -182,28 +181,18 @@ def write_page(
     edge_note = ""
     if edges:
         edge_note = (f"<p><b>The optimum lies on the edge of the grid</b> "
-                     f"({html.escape(', '.join(edges))}): the smallest Cvr may lie outside it; "
+                     f"({esc(', '.join(edges))}): the smallest Cvr may lie outside it; "
                      "widen that range.</p>")
-    doc = f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>rigtwin sweep</title>
-<style>
-body {{ font-family: sans-serif; margin: 2em; max-width: 1400px; }}
-table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }}
-th, td {{ border: 1px solid #ccc; padding: 2px 6px; text-align: right; }}
-th {{ background: #f3f3f3; }}
-figure {{ margin: 1em 0; }} img {{ max-width: 100%; }}
-.optimum {{ font-size: 1.2em; background: #eef6ee; padding: 0.6em; }}
-</style></head><body>
-<h1>Damping-profile design sweep</h1>
-<p class="optimum">argmin Cvr (paper eq. 9) over {int(frame["candidate"].nunique())} hyperbolic
-designs: <b>{html.escape(opt_params)}</b>, Cvr = <b>{float(optimum["cvr"]):.4g}</b>
+    n_designs = int(frame["candidate"].nunique())
+    body = f"""<p class="optimum">argmin Cvr (paper eq. 9) over {n_designs} hyperbolic
+designs: <b>{esc(opt_params)}</b>, Cvr = <b>{float(optimum["cvr"]):.4g}</b>
 (mean peak force {float(optimum["peak_force_mean"]):.4g} N, mean RMS power
 {float(optimum["rms_power_mean"]):.4g} W, n = {int(optimum["n"])} strikes).</p>
 {edge_note}
 <h2>The optimum and its derived constants (Table I procedure)</h2>
 {_table(mine)}
 <p>Smallest Cvr over every row, the derived constants included: candidate
-{int(best_overall["candidate"])}, {html.escape(str(best_overall["profile"]))},
+{int(best_overall["candidate"])}, {esc(best_overall["profile"])},
 Cvr = {float(best_overall["cvr"]):.4g}.</p>
 <h2>Pareto front: mean peak force, Cvr, mean RMS power (all minimised)</h2>
 <p>{len(front)} non-dominated hyperbolic designs.</p>
@@ -211,18 +200,18 @@ Cvr = {float(best_overall["cvr"]):.4g}.</p>
 <h2>Figures</h2>
 {figs}
 <h2>Settings</h2>
-<table>{settings_rows}</table>
+<table class="kv">{settings_rows}</table>
 <p>Rows: <code>results/chunk-*.parquet</code> (one row per candidate and profile;
-<code>pandas.read_parquet("results")</code>). Settings: <code>sweep.json</code>.</p>
-</body></html>
-"""
+<code>pandas.read_parquet("results")</code>). Settings: <code>sweep.json</code>.</p>"""
+    doc = render_page(title="Damping-profile design sweep", subtitle="rigtwin sweep", body=body)
     page = out / "index.html"
-    page.write_text(doc, encoding="utf-8")
+    with atomic_output(page) as tmp:
+        tmp.write_text(doc, encoding="utf-8")
     write_json(out / "optimum.json", {
         "argmin_cvr": {k: _plain(v) for k, v in optimum.items()},
         "best_including_constants": {k: _plain(v) for k, v in best_overall.items()},
         "pareto_front_candidates": [int(c) for c in front["candidate"]],
-    })
+    }, sort_keys=True, default=str)
     return page
 
 

@@ -14,10 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
-from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import SweepError
+from rigtwin.pipeline.progress import progress_bar
+from rigtwin.pipeline.storage.atomic import write_json
 from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front
 from rigtwin.pipeline.sweep.evaluate import SweepConfig
 from rigtwin.pipeline.sweep.executors import Executor, InProcess
@@ -30,7 +31,6 @@ from rigtwin.pipeline.sweep.store import (
     read_chunks,
     remove_partials,
     write_chunk,
-    write_json,
 )
 
 __all__ = ["SweepOutcome", "plan_chunks", "run_sweep"]
@@ -60,7 +60,7 @@ def plan_chunks(
 ) -> list[tuple[str, list[Candidate]]]:
     """``(key, candidates)`` of every chunk, in grid order."""
     if chunk_size < 1:
-        raise PipelineError(f"--chunk-size {chunk_size}: need at least 1")
+        raise SweepError(f"--chunk-size {chunk_size}: need at least 1")
     fingerprint = config.fingerprint()
     out = []
     for start in range(0, len(candidates), chunk_size):
@@ -83,8 +83,8 @@ def run_sweep(
     """Evaluate every chunk of ``spec`` not yet in ``out``, then write the page.
 
     ``executor`` defaults to :class:`~rigtwin.pipeline.sweep.executors.InProcess`; it is not closed
-    here. Progress (tqdm, on stderr) counts simulated strikes: candidates × strikes × 3
-    profiles.
+    here. Progress (``rigtwin.pipeline.progress``: on a terminal) counts simulated strikes:
+    candidates × strikes × 3 profiles.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -110,14 +110,15 @@ def run_sweep(
         **(settings or {}),
     }
     write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
-                                          "chunk_keys": [k for k, _ in chunks]})
+                                    "chunk_keys": [k for k, _ in chunks]},
+               sort_keys=True, default=str)
 
     started = time.perf_counter()
     computed: list[str] = []
     total = len(candidates) * per_candidate
     initial = sum(sizes[k] for k, _ in chunks if k in done) * per_candidate
-    with tqdm(total=total, initial=initial, unit="strike", disable=not progress,
-              desc=f"sweep ({config.model}, {executor.name})", smoothing=0.1) as bar:
+    with progress_bar(total=total, initial=initial, unit="strike", show=progress,
+                      desc=f"sweep ({config.model}, {executor.name})", smoothing=0.1) as bar:
         for key, table in executor.run(todo):
             write_chunk(out, key, table)
             computed.append(key)

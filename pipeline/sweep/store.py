@@ -19,7 +19,6 @@ folder, fsync'ed, renamed into place, then the folder fsync'ed; a killed writer 
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,7 +40,6 @@ __all__ = [
     "read_chunks",
     "remove_partials",
     "write_chunk",
-    "write_json",
 ]
 
 
@@ -75,12 +73,6 @@ def write_chunk(out: Path, key: str, table: pa.Table) -> Path:
     atomic_write(final, lambda handle: pq.write_table(
         table, handle, compression="zstd", write_page_checksum=True))
     return final
-
-
-def write_json(path: Path, document: Any) -> None:
-    """Write a JSON document atomically (sorted keys, indented)."""
-    text = json.dumps(document, indent=2, sort_keys=True, default=str) + "\n"
-    atomic_write(Path(path), lambda handle: handle.write(text.encode()))
 
 
 def remove_partials(out: Path) -> int:

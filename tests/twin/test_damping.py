@@ -10,7 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from rigtwin.twin.damping import Constant, Hyperbolic, make_profile
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 
 
 def test_hyperbolic_is_eq_1() -> None:

@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.paper import (
     PaperModel,
     PaperOptions,
@@ -19,7 +20,7 @@ from rigtwin.twin.paper import (
     simulate_paper,
     simulate_paper_batch,
 )
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.variation import StrikeVariation
 

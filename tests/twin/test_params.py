@@ -10,13 +10,8 @@ import tomli_w
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rigtwin.twin.params import (
-    MANIFEST_RIG_KEYS,
-    MotorParams,
-    ParameterError,
-    RigParams,
-    Trajectory,
-)
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import MANIFEST_RIG_KEYS, MotorParams, RigParams, Trajectory
 
 
 def test_paper_inertias() -> None:

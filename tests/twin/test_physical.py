@@ -10,8 +10,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.model2 import CycleSchedule, sample_times
-from rigtwin.twin.params import ParameterError, RigParams, Trajectory
+from rigtwin.twin.params import RigParams, Trajectory
 from rigtwin.twin.physical import PhysicalModel, simulate_physical
 from rigtwin.twin.signals import PrescribedMotion
 from rigtwin.twin.variation import StrikeVariation

@@ -14,7 +14,8 @@ import rigtwin.twin.pybullet_twin as pbt
 from rigtwin.pipeline.analysis.metrics import collision_metrics
 from rigtwin.pipeline.analysis.segment import split_collisions
 from rigtwin.twin.damping import Constant, Hyperbolic
-from rigtwin.twin.params import ParameterError, RigParams, Trajectory
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams, Trajectory
 from rigtwin.twin.physical import simulate_physical
 from rigtwin.twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, simulate_twin
 from rigtwin.twin.signals import PrescribedMotion, Signals

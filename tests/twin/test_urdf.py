@@ -9,7 +9,8 @@ import numpy as np
 import pybullet
 import pytest
 
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import RigHandle, connect_rig, render_frame, set_state
 from rigtwin.twin.urdf import (
     ENV_PINION,

@@ -20,8 +20,8 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_dataset(tmp_path_factory.mktemp("plan") / "dataset")
 
 
-def _rigtwin(argv: list[str], monkeypatch: pytest.MonkeyPatch) -> int:
-    monkeypatch.setattr(cli, "COMMANDS", tuple(c for c in cli.COMMANDS if c[0] == "plan"))
+def _rigtwin(argv: list[str]) -> int:
+    """``rigtwin ARGV`` through the real CLI."""
     return cli.main(argv)
 
 
@@ -29,7 +29,7 @@ def test_plan_writes_constant_runs_beside_paper(
         dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "next_runs.toml"
-    assert _rigtwin(["plan", str(dataset), "--out", str(out)], monkeypatch) == 0
+    assert _rigtwin(["plan", str(dataset), "--out", str(out)]) == 0
     assert "cp" in capsys.readouterr().out
     text = out.read_text(encoding="utf-8")
     logs = tomllib.loads(text)["log"]
@@ -52,7 +52,7 @@ def test_plan_writes_constant_runs_beside_paper(
 def test_plan_entries_are_valid_manifest_logs(dataset: Path, tmp_path: Path,
                                               monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "plan.toml"
-    assert _rigtwin(["plan", str(dataset), "--out", str(out)], monkeypatch) == 0
+    assert _rigtwin(["plan", str(dataset), "--out", str(out)]) == 0
     manifest = tmp_path / "campaign.toml"
     manifest.write_text('[campaign]\nname = "next"\n\n' + out.read_text(encoding="utf-8"),
                         encoding="utf-8")
@@ -66,7 +66,7 @@ def test_plan_without_hyperbolic_collisions_fails(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str]) -> None:
     constants_only = tuple(c for c in CONDITIONS if c.profile != "hyperbolic")
     dataset = write_dataset(tmp_path / "d", conditions=constants_only)
-    code = _rigtwin(["plan", str(dataset), "--out", str(tmp_path / "p.toml")], monkeypatch)
+    code = _rigtwin(["plan", str(dataset), "--out", str(tmp_path / "p.toml")])
     assert code == 2
     assert "no complete hyperbolic collision" in capsys.readouterr().err
     assert not (tmp_path / "p.toml").exists()
@@ -75,9 +75,8 @@ def test_plan_without_hyperbolic_collisions_fails(tmp_path: Path,
 def test_plan_missing_dataset_and_unknown_source(dataset: Path, tmp_path: Path,
                                                  monkeypatch: pytest.MonkeyPatch,
                                                  capsys: pytest.CaptureFixture[str]) -> None:
-    assert _rigtwin(["plan", str(tmp_path / "none"), "--out", str(tmp_path / "p.toml")],
-                    monkeypatch) == 2
+    assert _rigtwin(["plan", str(tmp_path / "none"), "--out", str(tmp_path / "p.toml")]) == 2
     assert "no such dataset folder" in capsys.readouterr().err
     assert _rigtwin(["plan", str(dataset), "--out", str(tmp_path / "p.toml"), "--source",
-                     "twin"], monkeypatch) == 2
+                     "twin"]) == 2
     assert "source 'twin'" in capsys.readouterr().err

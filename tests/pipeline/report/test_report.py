@@ -4,6 +4,7 @@ bootstrap intervals, batch reports and their errors, the figures and the page's 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -45,11 +46,8 @@ def tables_only(hardware: Path, twin: Path, tmp_path_factory: pytest.TempPathFac
     return make_report([hardware, twin], out, n_boot=N_BOOT, seed=7, figures=False, html=False)
 
 
-def _rigtwin(argv: list[str], monkeypatch: pytest.MonkeyPatch) -> int:
-    """``rigtwin ARGV`` through the real CLI, with only this stage's subcommands registered
-    (other stages may be mid-work in this checkout; their imports are not this test's subject)."""
-    mine = {"report", "plan"}
-    monkeypatch.setattr(cli, "COMMANDS", tuple(c for c in cli.COMMANDS if c[0] in mine))
+def _rigtwin(argv: list[str]) -> int:
+    """``rigtwin ARGV`` through the real CLI."""
     return cli.main(argv)
 
 
@@ -153,7 +151,7 @@ def test_missing_dataset_exits_non_zero_with_message(
         capsys: pytest.CaptureFixture[str]) -> None:
     missing = tmp_path / "nowhere"
     code = _rigtwin(["report", str(hardware), str(missing), "--out", str(tmp_path / "r"),
-                     "--quiet"], monkeypatch)
+                     "--quiet"])
     assert code == 2
     err = capsys.readouterr().err
     assert "rigtwin: error:" in err
@@ -174,7 +172,7 @@ def test_no_complete_collision_exits_non_zero(
     write_dataset(dataset, conditions=(short,))
     monkeypatch.undo()
     code = _rigtwin(["report", str(hardware), str(dataset), str(empty_folder), "--out",
-                     str(tmp_path / "r"), "--quiet"], monkeypatch)
+                     str(tmp_path / "r"), "--quiet"])
     assert code == 2
     err = capsys.readouterr().err
     assert f"{dataset}: holds no complete collision" in err
@@ -187,8 +185,9 @@ def test_cli_batch_report_with_figures_and_page(
         hardware: Path, twin: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "report"
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # progress shows on a terminal
     code = _rigtwin(["report", str(hardware), str(twin), "--out", str(out), "--bootstrap",
-                     "200", "--seed", "3"], monkeypatch)
+                     "200", "--seed", "3"])
     assert code == 0
     captured = capsys.readouterr()
     assert "2 dataset(s) [hardware, twin]" in captured.out
@@ -214,7 +213,7 @@ def test_pooled_campaigns_are_noted(hardware: Path, tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     other = write_dataset(tmp_path / "other", campaign="second", scale=1.1)
     code = _rigtwin(["report", str(hardware), str(other), "--out", str(tmp_path / "r"),
-                     "--bootstrap", "20", "--no-figures", "--no-html", "--quiet"], monkeypatch)
+                     "--bootstrap", "20", "--no-figures", "--no-html", "--quiet"])
     assert code == 0
     assert "source 'hardware' pools 2 campaigns (known, second)" in capsys.readouterr().err
     summary = pd.read_csv(tmp_path / "r" / "summary.csv")

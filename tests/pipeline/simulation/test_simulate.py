@@ -63,10 +63,11 @@ def test_run_spec_names_seeds_and_keys():
     assert spec.variation.seed == spec.seed
     assert len({spec.seed, const.seed, run_spec(("hyperbolic", 1.0, None), params,
                                                 model="physical", seed=3).seed}) == 3
-    # the derived damping does not change the draws; --paired shares them across profiles
+    # the derived damping does not change the draws; common strikes share them across profiles
     assert const.seed == run_spec(("peak_constant", 0.5, 1.02), params, model="physical",
                                   seed=3).seed
-    paired = [run_spec((p, eta, d), params, model="physical", seed=3, paired=True)
+    paired = [run_spec((p, eta, d), params, model="physical", seed=3,
+                       common_strikes=True)
               for p, eta, d in [("hyperbolic", 0.5, None), ("peak_constant", 0.5, 1.0),
                                 ("medium_constant", 0.5, 0.6), ("hyperbolic", 1.0, None)]]
     assert len({s.seed for s in paired[:3]}) == 1
@@ -132,7 +133,8 @@ def test_protocol_derives_constants_from_hyperbolic_runs():
 
 def test_cli_physical_protocol_writes_twelve_logs_once(tmp_path, capsys):
     dataset = tmp_path / "A"
-    assert simulate_cli(["--model", "physical", "--cycles", "3", "--dataset", str(dataset)]) == 0
+    assert simulate_cli(["--model", "physical", "--collisions", "3",
+                         "--dataset", str(dataset)]) == 0
     out = capsys.readouterr().out
     assert "Table I" in out
     assert "12 written" in out
@@ -146,27 +148,29 @@ def test_cli_physical_protocol_writes_twelve_logs_once(tmp_path, capsys):
     trials = trials_table(records)
     assert trials.groupby("log").size().eq(3).all()
     assert trials["complete"].all()
-    assert simulate_cli(["--model", "physical", "--cycles", "3", "--dataset", str(dataset)]) == 0
+    assert simulate_cli(["--model", "physical", "--collisions", "3",
+                         "--dataset", str(dataset)]) == 0
     assert "0 written" in capsys.readouterr().out
     assert len(read_logs(dataset)) == 12
 
 
 def test_cli_twin_protocol(tmp_path, capsys):
     dataset = tmp_path / "B"
-    assert simulate_cli(["--cycles", "3", "--jobs", "2", "--dataset", str(dataset)]) == 0
+    assert simulate_cli(["--collisions", "3", "--workers", "2", "--dataset", str(dataset)]) == 0
     records = read_logs(dataset)
     assert len(records) == 12
     assert {r.meta.source for r in records} == {"twin"}
     summary = summary_table(trials_table(records))
     assert summary["n"].eq(3).all()
     capsys.readouterr()
-    assert simulate_cli(["--cycles", "3", "--dataset", str(dataset)]) == 0  # serially: same keys
+    # serially: same keys
+    assert simulate_cli(["--collisions", "3", "--dataset", str(dataset)]) == 0
     assert "0 written" in capsys.readouterr().out
 
 
 def test_cli_paper_model_source(tmp_path):
     dataset = tmp_path / "P"
-    assert simulate_cli(["--model", "paper", "--cycles", "2", "--dataset", str(dataset)]) == 0
+    assert simulate_cli(["--model", "paper", "--collisions", "2", "--dataset", str(dataset)]) == 0
     assert {r.meta.source for r in read_logs(dataset)} == {"paper_model"}
 
 
@@ -204,7 +208,7 @@ def test_cli_campaign(tmp_path, capsys):
     for name in ("h1", "h1b", "cp1"):  # the manifest checks that its logs exist
         (tmp_path / "logs" / name).mkdir(parents=True)
     dataset = tmp_path / "C"
-    argv = ["--model", "twin", "--campaign", str(manifest), "--cycles", "2",
+    argv = ["--model", "twin", "--campaign", str(manifest), "--collisions", "2",
             "--dataset", str(dataset)]
     assert simulate_cli(argv) == 0
     records = read_logs(dataset)
@@ -221,6 +225,6 @@ def test_cli_bad_input(tmp_path, capsys):
                          str(tmp_path / "D")]) == 2
     assert "rigtwin: error:" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        simulate_cli(["--cycles", "0", "--dataset", str(tmp_path / "D")])
+        simulate_cli(["--collisions", "0", "--dataset", str(tmp_path / "D")])
     with pytest.raises(SystemExit):
         simulate_cli(["--model", "bogus", "--dataset", str(tmp_path / "D")])

@@ -50,9 +50,9 @@ def test_seed_depends_on_parameters_and_sweep_seed_only() -> None:
     assert candidate_seed(7, a[1]) != candidate_seed(8, a[1])
     assert len({candidate_seed(0, c) for c in a}) == 3
     assert 0 <= candidate_seed(0, a[0]) < 2**63
-    common = {candidate_seed(7, c, common=True) for c in (*a, *b)}
+    common = {candidate_seed(7, c, common_strikes=True) for c in (*a, *b)}
     assert len(common) == 1
-    assert common != {candidate_seed(8, a[0], common=True)}
+    assert common != {candidate_seed(8, a[0], common_strikes=True)}
 
 
 @pytest.mark.parametrize(

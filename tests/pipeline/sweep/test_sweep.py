@@ -236,7 +236,7 @@ def test_cli_runs_and_reports_the_optimum(
 ) -> None:
     parser = argparse.ArgumentParser()
     configure(parser)
-    args = parser.parse_args(["--grid", "eta=0.5:1:2", "--strikes", "2", "--out",
+    args = parser.parse_args(["--grid", "eta=0.5:1:2", "--collisions", "2", "--out",
                               str(tmp_path), "--workers", "1", "--model", "paper",
                               "--paper-dt", "1e-3", "--quiet", "--seed", "3"])
     assert run(args) == 0
@@ -260,7 +260,7 @@ def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
     parser = argparse.ArgumentParser()
     configure(parser)
     out = tmp_path / "out"
-    args = parser.parse_args(["--campaign", str(manifest), "--grid", "eta=1", "--strikes", "2",
+    args = parser.parse_args(["--campaign", str(manifest), "--grid", "eta=1", "--collisions", "2",
                               "--out", str(out), "--workers", "1", "--model", "paper",
                               "--paper-dt", "2e-3",
                               "--quiet"])

@@ -1,0 +1,48 @@
+"""Command-line spellings shared by the commands: the old names of renamed flags.
+
+Every command spells a concept the same way: ``--workers`` (processes), ``--collisions`` (strikes
+per condition or design), ``--quiet`` (no progress display; progress shows only on a terminal
+anyway) and ``--independent`` (each condition or design draws its own strikes). The spellings
+they replace (``--jobs``, ``--cycles``, ``--strikes``, ``--no-progress``,
+``--independent-strikes``) are still accepted for one release, with a note on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["add_deprecated_alias"]
+
+
+class _DeprecatedAlias(argparse.Action):
+    """An old spelling: stores into the new flag's destination and says so on stderr."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, *, new: str,
+                 **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, **kwargs)
+        self.new = new
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: str | Sequence[Any] | None, option_string: str | None = None) -> None:
+        print(f"rigtwin: {option_string} is deprecated; use {self.new}", file=sys.stderr)
+        setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+
+
+def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str) -> None:
+    """Accept ``old`` as a hidden spelling of the flag ``new`` (already added to ``parser``).
+
+    A switch (``store_true``) stays a switch; a flag with a value keeps its type and metavar.
+    """
+    action = parser._option_string_actions[new]
+    if action.nargs == 0:
+        parser.add_argument(old, action=_DeprecatedAlias, new=new, dest=action.dest, nargs=0,
+                            const=action.const, help=argparse.SUPPRESS)
+        return
+    value: dict[str, Any] = {"metavar": action.metavar}
+    if action.type is not None:
+        value["type"] = action.type
+    parser.add_argument(old, action=_DeprecatedAlias, new=new, dest=action.dest,
+                        help=argparse.SUPPRESS, **value)
