@@ -42,25 +42,32 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
 """(name, module, help) of every subcommand, sorted by name."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of ``rigtwin ARGV``: every subcommand is listed, but only the one ``argv`` asks
+    for is configured, so ``rigtwin --help`` imports no command module and ``rigtwin CMD --help``
+    only CMD's (a command's module imports the numerical stack only when it runs). Without
+    ``argv``, every subcommand is configured."""
     parser = argparse.ArgumentParser(
         prog="rigtwin",
         description="Digital twin and data pipeline of the two-motor collision rig.",
     )
     parser.add_argument("--version", action="version", version=f"rigtwin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    wanted = None if argv is None else next((a for a in argv if not a.startswith("-")), "")
     for name, module_name, help_text in COMMANDS:
-        module = importlib.import_module(module_name)
         command = sub.add_parser(name, help=help_text, description=help_text)
-        module.configure(command)
-        command.set_defaults(_run=module.run)
+        if wanted is None or name == wanted:
+            module = importlib.import_module(module_name)
+            module.configure(command)
+            command.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     if argv is None:  # run as a program, not called from Python: keep stdout ours alone
         reserve_stdout()
-    parser = build_parser()
+        argv = sys.argv[1:]
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if getattr(args, "_run", None) is None:
         parser.print_help()

@@ -20,10 +20,9 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Mapping
-from dataclasses import dataclass
 from enum import StrEnum
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from rigtwin.twin.errors import UnknownSimulatorError
 
@@ -48,12 +47,15 @@ class Model(StrEnum):
     TWIN = "twin"
 
 
-@dataclass(frozen=True, kw_only=True)
-class SimulatorEntry:
+class SimulatorEntry(NamedTuple):
     """One registered model: ``entry()`` makes its simulator (``module.attribute()``, the module
     imported on first use); ``source`` is that simulator's ``name``, the ``source`` of its runs;
     ``replays`` says whether it takes a recorded plate motion and a start state (``prescribed=``,
-    ``initial=``), as ``rigtwin replay`` and ``rigtwin identify`` need."""
+    ``initial=``), as ``rigtwin replay`` and ``rigtwin identify`` need.
+
+    A named tuple rather than a dataclass: the command line reads the registry for ``--help``,
+    and ``dataclasses`` alone would add a third to its start-up.
+    """
 
     module: str
     attribute: str

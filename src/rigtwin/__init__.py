@@ -8,11 +8,8 @@ ODE and the PyBullet twin); files, metrics, identification and reports are
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("rigtwin")
-except PackageNotFoundError:  # a source tree that was never installed
-    __version__ = "0.0.0+unknown"
-
 __all__ = ["__version__"]
+
+__version__ = "0.1.0"
+"""The one place the version is written (pyproject.toml reads it from here). Reading it from the
+installed metadata instead would cost every command a third of its start-up (importlib.metadata)."""
