@@ -85,7 +85,7 @@ def demo(
     manifest = load_manifest(manifest_path)
     hardware = out / "dataset-hardware"
     _say(1, f"ingest {manifest_path} ({len(manifest.logs)} logs) → {hardware}")
-    results = ingest(manifest, hardware, progress=progress)
+    results = ingest(manifest, hardware, progress=None if progress else False)  # None: on a tty
     refused = [r for r in results if r.status == "refused"]
     print(summary(results), flush=True)
     if len(refused) == len(results):

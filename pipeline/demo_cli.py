@@ -8,6 +8,7 @@ from pathlib import Path
 
 from rigtwin.pipeline.errors import DemoError
 from rigtwin.pipeline.fit.parameters import DEFAULT_PARAMS
+from rigtwin.pipeline.flags import add_quiet
 
 __all__ = ["configure", "run"]
 
@@ -21,7 +22,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "parameters)")
     parser.add_argument("--workers", type=int, default=2,
                         help="processes for identification and twin runs (default 2)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_quiet(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,4 +1,4 @@
-"""Command-line spellings shared by the commands: the old names of renamed flags.
+"""Command-line spellings shared by the commands: ``--quiet``, and the old names of renamed flags.
 
 Every command spells a concept the same way: ``--workers`` (processes), ``--collisions`` (strikes
 per condition or design), ``--quiet`` (no progress display; progress shows only on a terminal
@@ -14,7 +14,9 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["add_deprecated_alias"]
+__all__ = ["add_deprecated_alias", "add_quiet"]
+
+QUIET_HELP = "no progress display (it shows only on a terminal anyway)"
 
 
 class _DeprecatedAlias(argparse.Action):
@@ -29,6 +31,12 @@ class _DeprecatedAlias(argparse.Action):
                  values: str | Sequence[Any] | None, option_string: str | None = None) -> None:
         print(f"rigtwin: {option_string} is deprecated; use {self.new}", file=sys.stderr)
         setattr(namespace, self.dest, self.const if self.nargs == 0 else values)
+
+
+def add_quiet(parser: argparse.ArgumentParser, *, also: str = "") -> None:
+    """``--quiet``: no progress display (``also``: what else it leaves out, e.g. a summary)."""
+    parser.add_argument("--quiet", action="store_true",
+                        help=QUIET_HELP if not also else f"{QUIET_HELP}; {also}")
 
 
 def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str) -> None:

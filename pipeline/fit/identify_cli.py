@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE, DEFAULT_PARAMS, PARAMETERS
+from rigtwin.pipeline.flags import add_quiet
 from rigtwin.twin import REPLAYING
 
 if TYPE_CHECKING:
@@ -44,7 +45,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the model fitted on the robot side (default: the PyBullet twin)")
     parser.add_argument("--max-nfev", type=int, default=None,
                         help="stop after this many evaluations (reported as not converged)")
-    parser.add_argument("--quiet", action="store_true", help="no progress display")
+    add_quiet(parser)
 
 
 def _print_summary(result: FitResult, out: Path) -> None:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from rigtwin.pipeline.errors import IngestError
-from rigtwin.pipeline.flags import add_deprecated_alias
+from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
 
 __all__ = ["configure", "run"]
 
@@ -20,8 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="uniform output sample rate [Hz] (default 1000)")
     parser.add_argument("--decode", choices=("bulk", "rosbags"), default="bulk",
                         help="decode bag messages in bulk (default) or one by one with rosbags")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress display (it shows only on a terminal anyway)")
+    add_quiet(parser)
     add_deprecated_alias(parser, "--no-progress", "--quiet")
 
 

@@ -8,6 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from rigtwin.pipeline.flags import add_quiet
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 
 __all__ = ["configure", "run"]
@@ -27,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figures", action="store_true",
                         help="tables and page only, no figures (faster)")
     parser.add_argument("--no-html", action="store_true", help="do not write index.html")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    add_quiet(parser, also="no summary line")
 
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rigtwin.pipeline.flags import add_deprecated_alias
+from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
 from rigtwin.twin import SIMULATORS
 
 __all__ = ["configure", "run"]
@@ -56,8 +56,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="conditions simulated in parallel processes (default 1)")
     parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
                         help="the Parquet dataset to add the runs to")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress display (it shows only on a terminal anyway)")
+    add_quiet(parser)
     add_deprecated_alias(parser, "--cycles", "--collisions")
     add_deprecated_alias(parser, "--jobs", "--workers")
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import ClusterError
-from rigtwin.pipeline.flags import add_deprecated_alias
+from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
 from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE, DEFAULT_MODEL
 from rigtwin.twin import SIMULATORS
 
@@ -70,8 +70,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
                              "is faster and coarser)")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress display (it shows only on a terminal anyway)")
+    add_quiet(parser)
     add_deprecated_alias(parser, "--strikes", "--collisions")
     add_deprecated_alias(parser, "--independent-strikes", "--independent")
 
