@@ -40,7 +40,7 @@ linktree:
 lint: setup linktree
 	$(BIN)/ruff check twin pipeline src tests benchmarks data docs
 	$(BIN)/mypy
-	cd build/lint && PYTHONPATH=. ../../$(BIN)/lint-imports --config ../../pyproject.toml
+	cd build/lint && PYTHONPATH=. ../../$(BIN)/lint-imports ../../pyproject.toml
 
 # The API reference, from the docstrings: build/docs/api/index.html
 docs: setup linktree

@@ -27,7 +27,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from rigtwin.pipeline.emulation.logwriters import recording_from_signals, write_rosbag2
-from rigtwin.pipeline.ingest import ingest_log
+from rigtwin.pipeline.ingest.batch import ingest_log
 from rigtwin.pipeline.ingest.files import read_file_signal
 from rigtwin.pipeline.storage.manifest import Channel, load_manifest
 from rigtwin.twin.damping import Hyperbolic

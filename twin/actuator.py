@@ -58,8 +58,9 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.twin.damping import Constant, Hyperbolic
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.damping import DampingProfile
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 
 __all__ = [
     "ControllerLoop",
@@ -204,7 +205,7 @@ class HeldCommand:
     """
 
     def __init__(self, loop: ControllerLoop, kr_nm_per_rad: float,
-                 profile: Hyperbolic | Constant) -> None:
+                 profile: DampingProfile) -> None:
         self.loop = loop
         self.kr = kr_nm_per_rad
         self.profile = profile

@@ -43,8 +43,9 @@ from rigtwin.twin.actuator import (
     steps_per_period,
 )
 from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.model2 import fixed_step
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.twin.params import RigParams
 
 __all__ = ["RobotWindow", "RobotWindows", "simulate_robot_windows"]
 

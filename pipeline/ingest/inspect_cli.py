@@ -6,8 +6,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rigtwin.pipeline.ingest.inspect import inspect_path
-
 __all__ = ["configure", "run"]
 
 
@@ -20,6 +18,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.ingest.inspect import inspect_path  # the readers: numpy, rosbags, …
+
     report = inspect_path(args.path, definitions=tuple(args.types))
     if not args.toml:
         print("\n".join(report.lines))

@@ -26,7 +26,6 @@ intervals.
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import hashlib
 import math
@@ -41,36 +40,34 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
-from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
+from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report.html import DatasetInfo, PageContent, write_index
+from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import LogRecord, read_datasets
+from rigtwin.twin.damping import PROFILE_KINDS, ProfileKind
 from rigtwin.twin.params import RigParams
 
 __all__ = [
     "CI_COLUMNS",
-    "DEFAULT_BOOTSTRAP",
-    "DEFAULT_SEED",
     "DatasetInput",
     "ReportResult",
     "Tables",
     "bootstrap_comparison",
     "build_tables",
-    "configure",
     "load_datasets",
     "make_report",
-    "run",
+    "pooling_notes",
     "write_tables",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 
-DEFAULT_BOOTSTRAP = 2000
-DEFAULT_SEED = 0
 CI_LEVEL = 0.95
 CI_COLUMNS: tuple[str, ...] = (
     "alpha_ci95_low",
@@ -126,8 +123,8 @@ def load_datasets(paths: Sequence[Path], *, progress: bool = False,
     union = read_datasets([Path(p) for p in paths])
     loaded: list[DatasetInput] = []
     problems: list[str] = []
-    bar = tqdm(union.by_dataset, desc="datasets", unit="dataset", disable=not progress,
-               file=sys.stderr, leave=False)
+    bar = progress_bar(union.by_dataset, desc="datasets", unit="dataset", show=progress,
+                       leave=False)
     for (path, records), (_, duplicates) in zip(bar, union.duplicates, strict=True):
         bar.set_postfix_str(path.name)
         if not records and duplicates:  # every log already read from an earlier dataset
@@ -233,7 +230,7 @@ def bootstrap_comparison(
                                                 out["statistic"], strict=True):
         column = "cvr" if quantity == "cvr" else f"{quantity}_{statistic}"
         parts = [boot.get((str(source), profile, _eta_key(eta)), {}).get(column)
-                 for profile in ("hyperbolic", "medium_constant", "peak_constant")]
+                 for profile in PROFILE_KINDS]
         h, cm, cp = parts
         for ratio, ref in (("alpha", cm), ("beta", cp)):
             if h is None or ref is None:
@@ -382,7 +379,7 @@ def _condition_name(profile: str, eta: float) -> str:
 
 
 def _primary_source(sources: Iterable[str]) -> str:
-    ordered = fig._sorted_sources(sources)
+    ordered = fig.sorted_sources(sources)
     return ordered[0]
 
 
@@ -406,8 +403,8 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
     primary = _primary_source(trials["source"])
     conditions = sorted({(str(p), float(e)) for p, e in zip(trials["profile"], trials["eta"],
                                                            strict=True)},
-                        key=lambda c: (c[1], fig.PROFILE_ORDER.index(c[0])
-                                       if c[0] in fig.PROFILE_ORDER else 9, c[0]))
+                        key=lambda c: (c[1], PROFILE_KINDS.index(ProfileKind(c[0]))
+                                       if c[0] in PROFILE_KINDS else 9, c[0]))
     jobs: list[tuple[str, Any]] = [
         ("means", lambda: fig.means_figure(summary, folder / "fig4_6_means.png")),
         ("std", lambda: fig.std_figure(summary, folder / "fig7_std.png")),
@@ -460,7 +457,7 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
                   f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g} (paper Fig. 5)")
     jobs.insert(3, ("force_trace", force_trace))
 
-    sources = fig._sorted_sources(trials["source"])
+    sources = fig.sorted_sources(trials["source"])
     overlay_jobs = []
     for profile, eta in conditions:
         def overlay(profile: str = profile, eta: float = eta) -> Path | None:
@@ -476,8 +473,8 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
     main: dict[str, Path] = {}
     overlays: dict[tuple[str, float], Path] = {}
     total = len(jobs) + len(overlay_jobs)
-    with tqdm(total=total, desc="figures", unit="fig", disable=not progress, file=sys.stderr,
-              leave=False) as bar:
+    with progress_bar(total=total, desc="figures", unit="fig", show=progress,
+                      leave=False) as bar:
         for name, job in jobs:
             path = job()
             if path is not None:
@@ -542,10 +539,6 @@ def make_report(
     progress: bool = False,
 ) -> ReportResult:
     """Tables, figures and ``index.html`` of ``datasets`` into ``out`` (see module doc)."""
-    from rigtwin.pipeline.report import (
-        html as page,  # the page needs figures/tables; imported when used
-    )
-
     if n_boot < 0:
         raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
     input_notes: list[str] = []
@@ -556,8 +549,8 @@ def make_report(
     drawn = make_figures(loaded, tables, out, progress=progress) if figures else Figures()
     index_html = None
     if html:
-        content = page.PageContent(
-            datasets=tuple(page.DatasetInfo.of(d.path, d.records) for d in loaded),
+        content = PageContent(
+            datasets=tuple(DatasetInfo.of(d.path, d.records) for d in loaded),
             trials=tables.trials,
             summary=tables.summary,
             comparison=tables.comparison,
@@ -571,26 +564,9 @@ def make_report(
             n_boot=n_boot,
             seed=seed,
         )
-        index_html = page.write_index(content, out)
+        index_html = write_index(content, out)
     return ReportResult(out=out, tables=tables, table_paths=tuple(table_paths), figures=drawn,
                         index_html=index_html, notes=tuple(input_notes))
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
-                        help="dataset folder(s) written by rigtwin ingest / simulate; all of "
-                             "them go into the same tables, side by side")
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
-                        help="report folder (created; existing report files are replaced)")
-    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
-                        help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
-                             f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
-                        help=f"seed of the bootstrap (default {DEFAULT_SEED})")
-    parser.add_argument("--no-figures", action="store_true",
-                        help="tables and page only, no figures (faster)")
-    parser.add_argument("--no-html", action="store_true", help="do not write index.html")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
 
 
 def pooling_notes(trials: pd.DataFrame) -> list[str]:
@@ -604,32 +580,3 @@ def pooling_notes(trials: pd.DataFrame) -> list[str]:
                          f"({', '.join(campaigns)}) into one summary row per condition "
                          "(summary.csv groups by source, profile, eta)")
     return notes
-
-
-def _command_line(args: argparse.Namespace) -> str:
-    """The call in canonical form (every option spelled out), to repeat the report exactly."""
-    words = ["rigtwin", "report", *(str(d) for d in args.datasets), "--out", str(args.out),
-             "--bootstrap", str(args.bootstrap), "--seed", str(args.seed)]
-    words += [flag for flag, on in (("--no-figures", args.no_figures),
-                                    ("--no-html", args.no_html)) if on]
-    return " ".join(shlex.quote(w) for w in words)
-
-
-def run(args: argparse.Namespace) -> int:
-    command = _command_line(args)
-    result = make_report(
-        args.datasets, args.out, n_boot=args.bootstrap, seed=args.seed,
-        figures=not args.no_figures, html=not args.no_html, command=command,
-        progress=not args.quiet,
-    )
-    for note in (*result.notes, *pooling_notes(result.tables.trials)):
-        print(f"rigtwin report: note: {note}", file=sys.stderr)
-    if not args.quiet:
-        trials = result.tables.trials
-        n_figures = len(result.figures.main) + len(result.figures.overlays)
-        sources = ", ".join(fig._sorted_sources(trials["source"]))
-        print(f"rigtwin report: {int(trials['complete'].sum())} complete collision(s) of "
-              f"{len(trials)} from {len(args.datasets)} dataset(s) [{sources}] -> {result.out}"
-              f" ({len(result.table_paths)} table files, {n_figures} figures"
-              f"{', index.html' if result.index_html else ''})")
-    return 0

@@ -25,6 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.twin.damping import PROFILE_KINDS
 
 __all__ = [
     "PROFILE_LABELS",
@@ -38,6 +39,7 @@ __all__ = [
     "force_trace_figure",
     "means_figure",
     "overlay_figure",
+    "sorted_sources",
     "source_groups",
     "source_style",
     "std_figure",
@@ -76,7 +78,6 @@ QUANTITIES: tuple[Quantity, ...] = (
 
 QUANTITY_BY_NAME: Mapping[str, Quantity] = {q.name: q for q in QUANTITIES}
 
-PROFILE_ORDER: tuple[str, ...] = ("hyperbolic", "medium_constant", "peak_constant")
 PROFILE_LABELS: Mapping[str, str] = {
     "hyperbolic": "ch (hyperbolic)",
     "medium_constant": "cm (medium constant)",
@@ -110,7 +111,7 @@ def source_style(source: str) -> tuple[Any, str, str]:
     return _EXTRA_STYLES[index]
 
 
-def _sorted_sources(sources: Iterable[str]) -> list[str]:
+def sorted_sources(sources: Iterable[str]) -> list[str]:
     unique = set(sources)
     known = [s for s in SOURCE_ORDER if s in unique]
     return known + sorted(unique - set(known))
@@ -118,7 +119,7 @@ def _sorted_sources(sources: Iterable[str]) -> list[str]:
 
 def _sorted_profiles(profiles: Iterable[str]) -> list[str]:
     unique = set(profiles)
-    known = [p for p in PROFILE_ORDER if p in unique]
+    known = [str(p) for p in PROFILE_KINDS if p in unique]
     return known + sorted(unique - set(known))
 
 
@@ -229,7 +230,7 @@ def _stat_against_eta(
 ) -> Path:
     """One panel per quantity against η; sources of very different scale (:func:`source_groups`)
     get a row of panels each. The legend sits below the panels."""
-    sources = _sorted_sources(summary["source"])
+    sources = sorted_sources(summary["source"])
     profiles = _sorted_profiles(summary["profile"])
     etas = sorted(summary["eta"].astype(float).unique())
     step = min(np.diff(etas)) if len(etas) > 1 else 1.0
@@ -288,7 +289,7 @@ def std_figure(summary: pd.DataFrame, path: Path) -> Path:
 def cvr_figure(summary: pd.DataFrame, path: Path) -> Path:
     """Fig. 8: the robotic joint's coefficient of variation ``Cvr = CvF + Cvv + Cvd``
     (paper eqs. 7–8) against η; sources of very different scale get a panel each."""
-    sources = _sorted_sources(summary["source"])
+    sources = sorted_sources(summary["source"])
     profiles = _sorted_profiles(summary["profile"])
     etas = sorted(summary["eta"].astype(float).unique())
     groups = source_groups(summary, ["cvr"], sources)
@@ -423,7 +424,7 @@ def distribution_figure(trials: pd.DataFrame, path: Path) -> Path:
     """Each metric's per-collision values per condition (box: quartiles and 1.5·IQR whiskers;
     points: every complete collision), sources side by side within a condition."""
     data = trials[trials["complete"].astype(bool)]
-    sources = _sorted_sources(data["source"])
+    sources = sorted_sources(data["source"])
     profiles = _sorted_profiles(data["profile"])
     conditions = sorted({(float(e), p) for p, e in zip(data["profile"], data["eta"],
                                                         strict=True)},

@@ -28,6 +28,7 @@ from rigtwin.pipeline.storage.schema import (
     META_KEY,
     META_SHA256_KEY,
     LogMeta,
+    signals_from_table,
     validate_table,
     with_meta,
 )
@@ -58,8 +59,7 @@ class LogRecord:
     table: pa.Table
 
     def signals(self) -> Signals:
-        from rigtwin.pipeline.storage.schema import signals_from_table
-
+        """The log's signals (the canonical table's columns)."""
         return signals_from_table(self.table)
 
 

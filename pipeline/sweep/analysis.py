@@ -28,7 +28,7 @@ their comparisons. :func:`analyse` puts the pieces together:
    number of strikes. Each design is tested on its own, with no correction for testing many.
 4. **Pareto front over objectives that differ.** Of :data:`PARETO_OBJECTIVES`, an objective whose
    spread over the feasible designs (largest minus smallest estimate) is below its own noise (the
-   median bootstrap standard error of one design's estimate: what ``--strikes`` strikes resolve)
+   median bootstrap standard error of one design's estimate: what ``--collisions`` strikes resolve)
    is dropped: its differences are sampling noise, and on it every design would be "optimal" in
    some digit. The front is the feasible designs that no other dominates on the objectives kept;
    with none kept, no design dominates another and the front is every feasible design.
@@ -46,7 +46,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import SweepError
 from rigtwin.pipeline.sweep.evaluate import STRIKE_COLUMNS
 from rigtwin.pipeline.sweep.grid import GridSpec
 
@@ -125,10 +125,11 @@ class ForceLimit:
 def force_limit(load_cell_range_n: float, max_force_n: float | None = None) -> ForceLimit:
     """The force limit of a sweep: the load cell's range, or ``max_force_n`` where lower.
 
-    Raises :class:`PipelineError` for a ``max_force_n`` that is not a positive number.
+    Raises :class:`~rigtwin.pipeline.errors.SweepError` for a ``max_force_n`` that is not a
+    positive number.
     """
     if max_force_n is not None and not (math.isfinite(max_force_n) and max_force_n > 0):
-        raise PipelineError(f"--max-force-n {max_force_n!r}: the force limit must be a number "
+        raise SweepError(f"--max-force-n {max_force_n!r}: the force limit must be a number "
                             "> 0 [N]")
     limit = float(load_cell_range_n)
     if max_force_n is not None:
@@ -155,9 +156,9 @@ def argmin_cvr(frame: pd.DataFrame, *, profile: str | None = "hyperbolic") -> pd
     """
     rows = _eligible(frame, profile, ["cvr"])
     if rows.empty:
-        raise PipelineError(
+        raise SweepError(
             "sweep: no candidate has a finite Cvr (each needs >= 2 complete strikes); check that "
-            "the trajectory reaches the robot, or raise --strikes"
+            "the trajectory reaches the robot, or raise --collisions"
         )
     ordered = rows.sort_values(["cvr", "candidate", "profile"], kind="stable")
     return ordered.iloc[0]
@@ -269,7 +270,7 @@ def bootstrap_rows(
     (:func:`resample_counts`). The same ``seed`` and rows give the same values, in any row order.
     """
     if n_boot < 1:
-        raise PipelineError(f"bootstrap resamples {n_boot}: need at least 1")
+        raise SweepError(f"bootstrap resamples {n_boot}: need at least 1")
     n = len(frame)
     out = {name: np.full((n, n_boot), math.nan)
            for name in ("cvr", "peak_force_mean", "rms_power_mean")}
@@ -450,8 +451,7 @@ class SweepAnalysis:
                     "(amplitude, frequency), or sweep a campaign (--campaign) whose load cell "
                     "covers the force.")
         return ("no feasible design has a finite Cvr (each needs >= 2 complete strikes of every "
-                "profile); check that the trajectory reaches the robot, or raise --strikes")
-
+                "profile); check that the trajectory reaches the robot, or raise --collisions")
 
     def document(self, spec: GridSpec) -> dict[str, Any]:
         """``optimum.json``: what scripts need, JSON-ready (README, "Design sweeps").

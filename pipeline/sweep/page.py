@@ -11,13 +11,14 @@ heat maps through the optimum (the other parameters held at its values; with one
 curves of the three profiles). Where no design is feasible the slices go through the design of
 smallest ``Cvr`` regardless of force, and the page says so.
 
-Figures are drawn on matplotlib's Agg canvas (``Figure``, no pyplot: no global state) and saved
-atomically, as the page is.
+The page is built on rigtwin's one HTML base (``rigtwin.pipeline.report.page``: escaping, the
+stylesheet, the skeleton); the sweep adds only the rules of :data:`CSS` (scrolling tables, greyed
+infeasible rows). Figures are drawn on matplotlib's Agg canvas (``Figure``, no pyplot: no global
+state) and saved atomically, as the page is.
 """
 
 from __future__ import annotations
 
-import html
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -31,7 +32,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 from matplotlib.ticker import MaxNLocator
 
-from rigtwin.pipeline.storage.atomic import atomic_output, atomic_write
+from rigtwin.pipeline.report.page import esc, render_page, table
+from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.sweep.analysis import (
     INDISTINGUISHABLE_METHOD,
     SweepAnalysis,
@@ -39,7 +41,7 @@ from rigtwin.pipeline.sweep.analysis import (
 )
 from rigtwin.pipeline.sweep.grid import AXES, GridSpec
 
-__all__ = ["COLUMN_LABELS", "Drawn", "draw_figures", "on_edge", "write_page"]
+__all__ = ["COLUMN_LABELS", "CSS", "Drawn", "draw_figures", "on_edge", "write_page"]
 
 Drawn = tuple[str, Figure, str]
 """A figure of the page: its file name under ``figures/``, the figure, its caption."""
@@ -85,17 +87,14 @@ _DPI = 90
 _INFEASIBLE = "#bbbbbb"
 _LIMIT = "#c0392b"
 
-_CSS = """
-.scroll { overflow-x: auto; max-width: 100%; }
-.tall { max-height: 32em; overflow-y: auto; }
-.scroll table { margin: 0; }
-th { white-space: normal; vertical-align: bottom; max-width: 11em; }
-td { white-space: nowrap; }
-tr.infeasible td { color: #999; background: #f7f7f7; }
-.warning { background: #fbeeee; padding: 0.6em; }
-.caption { color: #444; }
+CSS = """
+.scroll{max-width:100%}.tall{max-height:32em;overflow-y:auto}.scroll table{margin:0}
+.scroll th{white-space:normal;vertical-align:bottom;max-width:11em}.scroll td{white-space:nowrap}
+tr.infeasible td{color:#999;background:#f7f7f7}
+.optimum.warning{background:#fbeeee}
 """
-"""The page's own CSS rules (tables scroll in their box, headers wrap, infeasible rows grey)."""
+"""The sweep's rules beside the base's stylesheet (``rigtwin.pipeline.report.page.CSS``): tables
+scroll in their box, headers wrap, infeasible rows are grey."""
 
 
 # ---------------------------------------------------------------- tables
@@ -106,7 +105,7 @@ def _fmt(value: Any) -> str:
         return "yes" if value else "no"
     if isinstance(value, float | np.floating):
         return "" if math.isnan(value) else f"{value:.4g}"
-    return html.escape(str(value))
+    return esc(value)
 
 
 def _interval(row: Mapping[str, Any], prefix: str) -> str:
@@ -135,7 +134,7 @@ def _table(frame: pd.DataFrame, columns: Sequence[str], *, tall: bool = False,
         frame = frame.assign(is_best=frame["candidate"] == best["candidate"])
     cols = [c for c in columns
             if c in frame.columns or f"{c}_low" in frame.columns]
-    head = "".join(f"<th>{html.escape(COLUMN_LABELS.get(c, c))}</th>" for c in cols)
+    head = "".join(f"<th>{esc(COLUMN_LABELS.get(c, c))}</th>" for c in cols)
     body = []
     for row in frame.head(_MAX_ROWS).to_dict("records"):
         grey = "" if bool(row.get("feasible", True)) else ' class="infeasible"'
@@ -144,7 +143,7 @@ def _table(frame: pd.DataFrame, columns: Sequence[str], *, tall: bool = False,
     more = (f"<p>{len(frame) - _MAX_ROWS} more rows in <code>designs.csv</code>.</p>"
             if len(frame) > _MAX_ROWS else "")
     box = "scroll tall" if tall else "scroll"
-    return (f'<div class="{box}"><table><thead><tr>{head}</tr></thead>'
+    return (f'<div class="{box}"><table class="num"><thead><tr>{head}</tr></thead>'
             f"<tbody>{''.join(body)}</tbody></table></div>{more}")
 
 
@@ -153,14 +152,12 @@ def _objective_table(analysis: SweepAnalysis) -> str:
     for o in analysis.objectives:
         unit = _UNITS[o.objective]
         verdict = "kept" if o.kept else "dropped: spread below its noise"
-        rows.append(f"<tr><td>{html.escape(COLUMN_LABELS[o.objective])}</td>"
-                    f"<td>{_fmt(o.spread)}{unit}</td><td>{_fmt(o.noise_se)}{unit}</td>"
-                    f"<td>{verdict}</td></tr>")
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in
-                   ("objective (minimised)", COLUMN_LABELS["spread"], COLUMN_LABELS["noise_se"],
-                    "in the front"))
-    return (f'<div class="scroll"><table><thead><tr>{head}</tr></thead>'
-            f"<tbody>{''.join(rows)}</tbody></table></div>")
+        rows.append([esc(COLUMN_LABELS[o.objective]), f"{_fmt(o.spread)}{unit}",
+                     f"{_fmt(o.noise_se)}{unit}", verdict])
+    head = [esc(h) for h in ("objective (minimised)", COLUMN_LABELS["spread"],
+                             COLUMN_LABELS["noise_se"], "in the front")]
+    return f'<div class="scroll">{table(head, rows, cls="num")}</div>'
+
 
 
 # ---------------------------------------------------------------- figures
@@ -365,7 +362,7 @@ def _headline(analysis: SweepAnalysis) -> str:
     a = analysis
     best = a.optimum
     counts = (f"{a.n_feasible} of {a.n_designs} designs are feasible (the peak force of every "
-              f"strike of every profile within {html.escape(a.limit.describe())}). "
+              f"strike of every profile within {esc(a.limit.describe())}). "
               f"{_are(a.n_infeasible)} not (greyed below: left out of the optimum, the "
               "indistinguishable set and the Pareto front)")
     if a.n_unmeasured:
@@ -373,7 +370,7 @@ def _headline(analysis: SweepAnalysis) -> str:
                    "without a complete strike and so no measured peak force: left out too")
     if best is None:
         return (f'<p class="optimum warning"><b>No recommendation.</b> '
-                f"{html.escape(a.note or '')}</p><p>{counts}.</p>")
+                f"{esc(a.note or '')}</p><p>{counts}.</p>")
     params = ", ".join(f"{x.name} = {float(best[x.column]):.4g}" for x in AXES)
     close, overlap = len(a.indistinguishable), len(a.overlapping)
     strikes = int(best["strikes"])
@@ -386,12 +383,12 @@ def _headline(analysis: SweepAnalysis) -> str:
                   f"at {strikes} strikes")
     return (
         f'<p class="optimum">argmin Cvr (paper eq. 9) over the {a.n_feasible} feasible designs: '
-        f"<b>{html.escape(params)}</b>, Cvr = <b>{float(best['cvr']):.4g}</b> "
+        f"<b>{esc(params)}</b>, Cvr = <b>{float(best['cvr']):.4g}</b> "
         f"(95 % CI {_interval(best, 'cvr_ci95')}; mean peak force "
         f"{float(best['peak_force_mean']):.4g} N, at most "
         f"{float(best['design_peak_force_max']):.4g} N; mean RMS power "
         f"{float(best['rms_power_mean']):.4g} W; n = {strikes} strikes).<br>{ranked}.</p>"
-        f"<p>{counts}. {html.escape(_pairing(a))} The Cvr intervals of {overlap} feasible "
+        f"<p>{counts}. {esc(_pairing(a))} The Cvr intervals of {overlap} feasible "
         f"designs overlap the best's: separate tests of {strikes} strikes each on the rig could "
         "not rank those.</p>"
     )
@@ -403,7 +400,7 @@ def _pairing(analysis: SweepAnalysis) -> str:
         return ("Every design met the same strikes, so the difference to the best is judged on "
                 "the same strikes (paired), which resolves smaller differences than separate "
                 "tests would.")
-    return ("Each design met its own strikes (--independent-strikes), so the difference to the "
+    return ("Each design met its own strikes (--independent), so the difference to the "
             "best resamples the two independently.")
 
 
@@ -426,9 +423,9 @@ def _pareto_section(analysis: SweepAnalysis, swept: Sequence[str]) -> str:
     kept = [COLUMN_LABELS[o] for o in analysis.kept_objectives]
     dropped = [COLUMN_LABELS[o.objective] for o in analysis.dropped_objectives]
     text = (f"<p>{len(analysis.front)} non-dominated feasible designs over "
-            f"{html.escape(', '.join(kept) or 'no objective')}.")
+            f"{esc(', '.join(kept) or 'no objective')}.")
     if dropped:
-        text += (f" Dropped: {html.escape(', '.join(dropped))}: across the feasible designs "
+        text += (f" Dropped: {esc(', '.join(dropped))}: across the feasible designs "
                  "it varies less than one design's own sampling noise (its bootstrap standard "
                  "error), so its differences would make every design optimal in some digit.")
     if not kept:
@@ -458,13 +455,11 @@ def write_page(
         figures.append((name, caption))
 
     best = analysis.optimum
-    settings_rows = "".join(
-        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
-        for k, v in settings.items()
-    )
+    settings_rows = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>"
+                            for k, v in settings.items())
     figs = "".join(
-        f'<figure><img src="figures/{html.escape(name)}" alt="{html.escape(caption)}">'
-        f'<figcaption class="caption">{html.escape(caption)}</figcaption></figure>'
+        f'<figure><img src="figures/{esc(name)}" alt="{esc(caption)}">'
+        f"<figcaption>{esc(caption)}</figcaption></figure>"
         for name, caption in figures
     )
     swept = tuple(a.column for a in spec.swept)
@@ -473,16 +468,16 @@ def write_page(
         edges = on_edge(spec, best)
         if edges:
             edge_note = (f"<p><b>The optimum lies on the edge of the grid</b> "
-                         f"({html.escape(', '.join(edges))}): the smallest Cvr may lie outside "
+                         f"({esc(', '.join(edges))}): the smallest Cvr may lie outside "
                          "it; widen that range.</p>")
         if analysis.margin_note:
-            edge_note += f"<p><b>Close to the limit:</b> {html.escape(analysis.margin_note)}.</p>"
+            edge_note += f"<p><b>Close to the limit:</b> {esc(analysis.margin_note)}.</p>"
         mine = analysis.rows[analysis.rows["candidate"] == best["candidate"]]
         optimum_section = ("<h2>The optimum and its derived constants (Table I procedure)</h2>"
                            + _table(mine, ("candidate", *swept, *_OPTIMUM_COLUMNS)))
         close = analysis.indistinguishable
         close_section = (f"<h2>Designs indistinguishable from the optimum ({len(close)})</h2>"
-                         f"<p>Method: {html.escape(INDISTINGUISHABLE_METHOD)}; each design is "
+                         f"<p>Method: {esc(INDISTINGUISHABLE_METHOD)}; each design is "
                          "tested on its own, without a correction for testing many.</p>"
                          + _table(close, ("candidate", *swept, *_VERDICT_COLUMNS), tall=True,
                                   best=best))
@@ -490,22 +485,11 @@ def write_page(
         if other is not None:
             best_all = (f"<p>Smallest Cvr over every row of the feasible designs, the derived "
                         f"constants included: design {int(other['candidate'])}, "
-                        f"{html.escape(str(other['profile']))}, Cvr = {float(other['cvr']):.4g} "
+                        f"{esc(other['profile'])}, Cvr = {float(other['cvr']):.4g} "
                         f"(95 % CI {_interval(other, 'cvr_ci95')}).</p>")
     designs = analysis.designs.sort_values(["feasible", "cvr", "candidate"],
                                            ascending=[False, True, True], kind="stable")
-    doc = f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>rigtwin sweep</title>
-<style>
-body {{ font-family: sans-serif; margin: 2em; max-width: 1400px; }}
-table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.9em; }}
-th, td {{ border: 1px solid #ccc; padding: 2px 6px; text-align: right; }}
-th {{ background: #f3f3f3; }}
-figure {{ margin: 1em 0; }} img {{ max-width: 100%; }}
-.optimum {{ font-size: 1.2em; background: #eef6ee; padding: 0.6em; }}
-{_CSS}</style></head><body>
-<h1>Damping-profile design sweep</h1>
-{_headline(analysis)}
+    body = f"""{_headline(analysis)}
 {_unconstrained_note(analysis)}
 {edge_note}
 {optimum_section}
@@ -521,13 +505,19 @@ the largest over all three profiles and every strike. Cvr intervals: bootstrap o
 {analysis.n_boot} resamples, seed {analysis.seed}.</p>
 {_table(designs, ("candidate", *swept, "status", *_VERDICT_COLUMNS), tall=True, best=best)}
 <h2>Settings</h2>
-<div class="scroll"><table>{settings_rows}</table></div>
+<div class="scroll"><table class="kv">{settings_rows}</table></div>
 <p>Rows: <code>results/chunk-*.parquet</code> (one row per candidate and profile;
 <code>pandas.read_parquet("results")</code>). One row per design with the verdicts:
 <code>designs.csv</code>. For scripts: <code>optimum.json</code>. Settings:
-<code>sweep.json</code>.</p>
-</body></html>
-"""
+<code>sweep.json</code>.</p>"""
+    doc = _with_css(render_page(title="Damping-profile design sweep", subtitle="rigtwin sweep",
+                                body=body))
     page = out / "index.html"
-    atomic_write(page, lambda handle: handle.write(doc.encode("utf-8")))
+    with atomic_output(page) as tmp:
+        tmp.write_text(doc, encoding="utf-8")
     return page
+
+
+def _with_css(doc: str) -> str:
+    """``doc`` with :data:`CSS` after the base's rules, in the page's one stylesheet."""
+    return doc.replace("</style>", f"{CSS}</style>", 1)

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
-from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
-from rigtwin.pipeline.errors import PipelineError
-from rigtwin.pipeline.sweep import store
+from rigtwin.pipeline.errors import SweepError
+from rigtwin.pipeline.progress import progress_bar
+from rigtwin.pipeline.storage.atomic import write_json
 from rigtwin.pipeline.sweep.analysis import (
     DEFAULT_BOOTSTRAP,
     SweepAnalysis,
@@ -28,15 +28,18 @@ from rigtwin.pipeline.sweep.analysis import (
 from rigtwin.pipeline.sweep.evaluate import SweepConfig
 from rigtwin.pipeline.sweep.executors import Executor, InProcess
 from rigtwin.pipeline.sweep.grid import Candidate, GridSpec
-from rigtwin.pipeline.sweep.page import on_edge, write_page
+from rigtwin.pipeline.sweep.page import write_page
+from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE
+from rigtwin.pipeline.sweep.store import (
+    chunk_key,
+    done_keys,
+    read_chunks,
+    remove_partials,
+    write_chunk,
+    write_csv,
+)
 
-__all__ = ["DEFAULT_CHUNK_SIZE", "DESIGN_COLUMNS", "SweepOutcome", "design_table", "plan_chunks",
-           "run_sweep"]
-
-DEFAULT_CHUNK_SIZE: dict[str, int] = {"paper": 50, "physical": 2, "twin": 4}
-"""Candidates per chunk by model. The paper model's batched integrator costs little more for 50
-trials than for one (it is vectorised over them), so its chunks are large; the ODE and PyBullet
-run one series at a time, so small chunks balance the workers and lose little on interruption."""
+__all__ = ["DESIGN_COLUMNS", "SweepOutcome", "design_table", "plan_chunks", "run_sweep"]
 
 PROFILES_PER_CANDIDATE = 3
 
@@ -72,41 +75,6 @@ class SweepOutcome:
     def front(self) -> pd.DataFrame:
         return self.analysis.front
 
-    def summary(self) -> list[str]:
-        """What the sweep found, in a few lines for the terminal (the page's first screen)."""
-        a = self.analysis
-        lines = [f"feasible: {a.n_feasible} of {a.n_designs} designs, {a.n_infeasible} "
-                 "infeasible" + (f", {a.n_unmeasured} unmeasured" if a.n_unmeasured else "")
-                 + f" (peak force of any strike and profile above {a.limit.describe()})"]
-        best = a.optimum
-        if best is None:
-            lines.append(f"argmin Cvr: none: {a.note}")
-        else:
-            params = ", ".join(f"{x.name}={float(best[x.column]):.4g}" for x in self.spec.axes)
-            lines.append(
-                f"argmin Cvr: {params}: Cvr = {float(best['cvr']):.4g} (95 % CI "
-                f"{float(best['cvr_ci95_low']):.4g} to {float(best['cvr_ci95_high']):.4g}), "
-                f"peak force {float(best['peak_force_mean']):.4g} N (max "
-                f"{float(best['design_peak_force_max']):.4g} N), RMS power "
-                f"{float(best['rms_power_mean']):.4g} W")
-            lines.append(f"indistinguishable from it: {len(a.indistinguishable)} of "
-                         f"{a.n_feasible} feasible designs, the best included (paired bootstrap "
-                         f"of the Cvr difference, 95 %); {len(a.overlapping)} have a Cvr "
-                         "interval overlapping its")
-            if a.margin_note:
-                lines.append(f"note: {a.margin_note}")
-            edges = on_edge(self.spec, best)
-            if edges:
-                lines.append(f"note: the optimum is on the grid's edge ({', '.join(edges)}); "
-                             "widen that range")
-        dropped = ", ".join(o.objective for o in a.dropped_objectives)
-        over = ", ".join(a.kept_objectives) or "no objective"
-        front = (f"Pareto front: {len(a.front)} designs over {over}"
-                 + (f" (dropped, spread below their noise: {dropped})" if dropped else "")
-                 if a.n_feasible else "Pareto front: none (no feasible design)")
-        lines.append(front + (f"; page: {self.page}" if self.page is not None else ""))
-        return lines
-
 
 DESIGN_COLUMNS: tuple[str, ...] = (
     "candidate", "status", "design_peak_force_max", "cvr", "cvr_ci95_low", "cvr_ci95_high",
@@ -129,12 +97,12 @@ def plan_chunks(
 ) -> list[tuple[str, list[Candidate]]]:
     """``(key, candidates)`` of every chunk, in grid order."""
     if chunk_size < 1:
-        raise PipelineError(f"--chunk-size {chunk_size}: need at least 1")
+        raise SweepError(f"--chunk-size {chunk_size}: need at least 1")
     fingerprint = config.fingerprint()
     out = []
     for start in range(0, len(candidates), chunk_size):
         chunk = list(candidates[start:start + chunk_size])
-        out.append((store.chunk_key(fingerprint, chunk), chunk))
+        out.append((chunk_key(fingerprint, chunk), chunk))
     return out
 
 
@@ -154,23 +122,24 @@ def run_sweep(
     """Evaluate every chunk of ``spec`` not yet in ``out``, analyse the rows, write the page.
 
     ``executor`` defaults to :class:`~rigtwin.pipeline.sweep.executors.InProcess`; it is not closed
-    here. Progress (tqdm, on stderr) counts simulated strikes: candidates × strikes × 3
-    profiles. Designs whose peak force exceeds the rig's ``load_cell_range_n`` (or
-    ``max_force_n``, where lower) are infeasible; ``n_boot`` bootstrap resamples, seeded by the
-    sweep's seed, give the intervals (``rigtwin.pipeline.sweep.analysis``). The force limit and
-    the bootstrap do not enter the chunk keys: changing them re-analyses without re-simulating.
+    here. Progress (``rigtwin.pipeline.progress``: on a terminal) counts simulated strikes:
+    candidates × strikes × 3 profiles. Designs whose peak force exceeds the rig's
+    ``load_cell_range_n`` (or ``max_force_n``, where lower) are infeasible; ``n_boot`` bootstrap
+    resamples, seeded by the sweep's seed, give the intervals (``rigtwin.pipeline.sweep.analysis``).
+    The force limit and the bootstrap do not enter the chunk keys: changing them re-analyses
+    without re-simulating.
     """
     limit = force_limit(config.rig.load_cell_range_n, max_force_n)  # bad input fails first
     if n_boot < 1:
-        raise PipelineError(f"bootstrap resamples {n_boot}: need at least 1")
+        raise SweepError(f"bootstrap resamples {n_boot}: need at least 1")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    store.remove_partials(out)
+    remove_partials(out)
     executor = executor or InProcess()
     size = chunk_size or DEFAULT_CHUNK_SIZE[config.model]
     candidates = spec.candidates()
     chunks = plan_chunks(config, candidates, size)
-    done = store.done_keys(out)
+    done = done_keys(out)
     todo = [(key, config, chunk) for key, chunk in chunks if key not in done]
     per_candidate = config.strikes * PROFILES_PER_CANDIDATE
     sizes = {key: len(chunk) for key, chunk in chunks}
@@ -188,25 +157,26 @@ def run_sweep(
         "software_version": __version__,
         **(settings or {}),
     }
-    store.write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
-                                          "chunk_keys": [k for k, _ in chunks]})
+    write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
+                                    "chunk_keys": [k for k, _ in chunks]},
+               sort_keys=True, default=str)
 
     started = time.perf_counter()
     computed: list[str] = []
     total = len(candidates) * per_candidate
     initial = sum(sizes[k] for k, _ in chunks if k in done) * per_candidate
-    with tqdm(total=total, initial=initial, unit="strike", disable=not progress,
-              desc=f"sweep ({config.model}, {executor.name})", smoothing=0.1) as bar:
+    with progress_bar(total=total, initial=initial, unit="strike", show=progress,
+                      desc=f"sweep ({config.model}, {executor.name})", smoothing=0.1) as bar:
         for key, table in executor.run(todo):
-            store.write_chunk(out, key, table)
+            write_chunk(out, key, table)
             computed.append(key)
             bar.update(sizes[key] * per_candidate)
     elapsed = time.perf_counter() - started
 
-    results = store.read_chunks(out, [k for k, _ in chunks])
+    results = read_chunks(out, [k for k, _ in chunks])
     analysis = analyse(results, limit=limit, n_boot=n_boot, seed=config.seed)
-    store.write_json(out / "optimum.json", analysis.document(spec))
-    store.write_csv(out / "designs.csv", design_table(analysis, spec))
+    write_json(out / "optimum.json", analysis.document(spec), sort_keys=True, default=str)
+    write_csv(out / "designs.csv", design_table(analysis, spec))
     path = None
     if page:
         info["elapsed_s (this run)"] = f"{elapsed:.1f}"

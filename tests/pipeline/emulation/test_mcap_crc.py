@@ -10,7 +10,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from rigtwin.pipeline.emulation.logwriters import Recording, recording_from_signals, write_mcap
-from rigtwin.pipeline.ingest import ingest
+from rigtwin.pipeline.ingest.batch import ingest
 from rigtwin.pipeline.storage.manifest import load_manifest
 from rigtwin.twin.damping import Hyperbolic
 from rigtwin.twin.params import RigParams

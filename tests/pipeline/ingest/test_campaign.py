@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rigtwin.pipeline.emulation.campaign import PLANT_FACTORS, plant_params
-from rigtwin.pipeline.ingest import READERS, detect_reader, ingest
+from rigtwin.pipeline.ingest.batch import READERS, detect_reader, ingest
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
 from rigtwin.twin.params import RigParams

@@ -33,7 +33,7 @@ from rigtwin.pipeline.emulation.logwriters import (
     write_rosbag2,
     write_tdms_force,
 )
-from rigtwin.pipeline.ingest import ingest, summary
+from rigtwin.pipeline.ingest.batch import ingest, summary
 from rigtwin.pipeline.ingest.channels import SignalData, convert_force, convert_joint
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import Channel, load_manifest

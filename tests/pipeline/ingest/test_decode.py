@@ -17,7 +17,7 @@ from rigtwin.pipeline.emulation.logwriters import (
     write_ros1,
     write_rosbag2,
 )
-from rigtwin.pipeline.ingest import ingest
+from rigtwin.pipeline.ingest.batch import ingest
 from rigtwin.pipeline.ingest.decode import decode_fields, decode_joint_states, decode_wrenches
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest

@@ -18,7 +18,7 @@ from rigtwin.pipeline.emulation.logwriters import (
     scalar_force_topic,
     write_bag,
 )
-from rigtwin.pipeline.ingest import READERS, detect_reader, ingest
+from rigtwin.pipeline.ingest.batch import READERS, detect_reader, ingest
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
 from rigtwin.twin.params import RigParams

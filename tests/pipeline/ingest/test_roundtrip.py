@@ -16,7 +16,7 @@ from rigtwin.pipeline.emulation.logwriters import (
     write_ros1,
     write_rosbag2,
 )
-from rigtwin.pipeline.ingest import ingest
+from rigtwin.pipeline.ingest.batch import ingest
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
 from rigtwin.twin.params import RigParams

@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.storage.atomic import write_json
 from rigtwin.pipeline.sweep.analysis import (
     ObjectiveNoise,
     analyse,
@@ -22,10 +23,10 @@ from rigtwin.pipeline.sweep.analysis import (
     prune_objectives,
     resample_counts,
 )
-from rigtwin.pipeline.sweep.evaluate import PROFILES, RESULT_SCHEMA, STRIKE_COLUMNS
+from rigtwin.pipeline.sweep.evaluate import RESULT_SCHEMA, STRIKE_COLUMNS
 from rigtwin.pipeline.sweep.grid import parse_grid
 from rigtwin.pipeline.sweep.page import write_page
-from rigtwin.pipeline.sweep.store import write_json
+from rigtwin.twin.damping import PROFILE_KINDS
 
 STRIKES = 12
 LIMIT = force_limit(50.0)  # docs/rig.md's load cell
@@ -67,7 +68,7 @@ def _design(candidate: int, *, seed: int, force_n: float, power_w: float = 5.0,
     ``constant_force_n`` (default: as the hyperbolic profile's)."""
     z = np.random.default_rng(seed).standard_normal((len(_NOMINAL), STRIKES))
     rows = []
-    for profile in PROFILES:
+    for profile in (kind.value for kind in PROFILE_KINDS):
         level = force_n if profile == "hyperbolic" else (constant_force_n or force_n)
         means = {**_NOMINAL, "peak_force": level, "rms_power": power_w}
         strikes = {q: means[q] * (1 + scatter * z[i]) for i, q in enumerate(_NOMINAL)}
@@ -122,7 +123,7 @@ def test_infeasible_designs_are_greyed_and_never_recommended(tmp_path: Path) -> 
     assert "1 is not (greyed below" in page
     assert "1 has a profile without a complete strike" in page
     assert "peak force, max of all profiles [N]" in page
-    assert "Each design met its own strikes (--independent-strikes)" in page  # four seeds
+    assert "Each design met its own strikes (--independent)" in page  # four seeds
 
 
 UNITLESS_HEADERS = {"design", "profile", "feasible?", "objective (minimised)", "in the front"}
@@ -142,7 +143,7 @@ def test_page_headers_carry_units_and_tables_scroll_in_their_box(tmp_path: Path)
                      and not h.startswith(("spread", "noise")))
     assert missing == []
     assert not any("_" in h for h in headers), "raw field names as headers"
-    assert text.count("<table>") == text.count('<div class="scroll')
+    assert text.count("<table") == text.count('<div class="scroll')
     assert "Every design met the same strikes, so the difference to the best is judged" in text
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from rigtwin.pipeline.sweep import configure, run
+from rigtwin.pipeline.sweep.cli import configure, run
 
 CAMPAIGN = Path(__file__).resolve().parents[3] / "data" / "campaign" / "campaign.toml"
 LOAD_CELL_RANGE_N = 50.0  # the manifest's load_cell_range_n
@@ -35,9 +35,9 @@ def _check_intervals(designs: pd.DataFrame) -> None:
 def test_model_1_on_the_rig_has_no_feasible_design(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # README: rigtwin sweep --model paper --grid eta=0:2:25,cmax=2:8:8 --strikes 20 (reduced)
+    # README: rigtwin sweep --model paper --grid eta=0:2:25,cmax=2:8:8 --collisions 20 (reduced)
     document, designs = _sweep(tmp_path, "--model", "paper", "--grid", "eta=0:2:4,cmax=2:8:3",
-                               "--strikes", "4", "--paper-dt", "2e-3")
+                               "--collisions", "4", "--paper-dt", "2e-3")
     assert document["force_limit_n"] == LOAD_CELL_RANGE_N
     assert document["n_designs"] == 12
     assert document["n_infeasible"] == 12  # Model 1 strikes with hundreds of N
@@ -62,9 +62,9 @@ def test_the_twin_sweep_stays_within_the_load_cell(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # README: rigtwin sweep --campaign data/campaign/campaign.toml
-    #         --grid eta=0:2:5,amplitude=4.97:5.57:5 --strikes 20 (reduced)
+    #         --grid eta=0:2:5,amplitude=4.97:5.57:5 --collisions 20 (reduced)
     document, designs = _sweep(tmp_path, "--grid", "eta=0:2:2,amplitude=4.97:5.57:3",
-                               "--strikes", "4")
+                               "--collisions", "4")
     # a harder impact (larger amplitude) lowers Cvr but raises the force past the cell's range
     assert document["n_infeasible"] >= 2
     assert 0 < document["n_feasible"] < document["n_designs"] == 6

@@ -18,9 +18,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.transforms import Bbox
 
-from rigtwin.pipeline.sweep import InProcess, SweepConfig, parse_grid, run_sweep
+from rigtwin.pipeline.sweep.evaluate import SweepConfig
+from rigtwin.pipeline.sweep.executors import InProcess
+from rigtwin.pipeline.sweep.grid import parse_grid
 from rigtwin.pipeline.sweep.page import draw_figures
-from rigtwin.pipeline.sweep.runner import SweepOutcome
+from rigtwin.pipeline.sweep.runner import SweepOutcome, run_sweep
 from rigtwin.twin.params import RigParams
 
 # three swept parameters: the widest tables; a 400 N cell: Model 1's constants exceed it at

@@ -11,28 +11,21 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from rigtwin.pipeline.errors import PipelineError
-from rigtwin.pipeline.sweep import (
-    InProcess,
-    LocalPool,
-    SweepConfig,
-    argmin_cvr,
-    configure,
-    evaluate_chunk,
-    make_executor,
-    pareto_front,
-    parse_grid,
-    run,
-    run_sweep,
-)
-from rigtwin.pipeline.sweep.analysis import pareto_mask
-from rigtwin.pipeline.sweep.executors import ClusterError, DaskCluster
+from rigtwin.pipeline.errors import ClusterError, PipelineError
+from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front, pareto_mask
+from rigtwin.pipeline.sweep.cli import configure, run
+from rigtwin.pipeline.sweep.cluster import DaskCluster
+from rigtwin.pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
+from rigtwin.pipeline.sweep.executors import InProcess, LocalPool, make_executor
+from rigtwin.pipeline.sweep.grid import parse_grid
+from rigtwin.pipeline.sweep.runner import plan_chunks, run_sweep
 from rigtwin.pipeline.sweep.store import chunk_path, done_keys
 
 GRID = "eta=0:1.5:3,cmax=4:5:2"  # 6 candidates
@@ -138,7 +131,7 @@ def test_dask_local_cluster_gives_identical_results(
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        executor = make_executor(cluster=cluster.scheduler_address)
+        executor = DaskCluster(cluster.scheduler_address)
         try:
             assert isinstance(executor, DaskCluster)
             assert executor.workers == 2
@@ -177,10 +170,6 @@ def test_resume_computes_only_the_missing_chunk(
 def test_a_changed_setting_makes_new_chunks(
     reference: tuple[Path, pd.DataFrame], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from dataclasses import replace
-
-    from rigtwin.pipeline.sweep.runner import plan_chunks
-
     cands = parse_grid(GRID).candidates()
     old = {k for k, _ in plan_chunks(CONFIG, cands, CHUNK)}
     assert old == done_keys(reference[0])
@@ -196,7 +185,10 @@ def test_a_changed_setting_makes_new_chunks(
 def test_resume_after_killing_the_process(tmp_path: Path) -> None:
     out = tmp_path / "killed"
     script = (
-        "from rigtwin.pipeline.sweep import InProcess, SweepConfig, parse_grid, run_sweep\n"
+        "from rigtwin.pipeline.sweep.evaluate import SweepConfig\n"
+        "from rigtwin.pipeline.sweep.executors import InProcess\n"
+        "from rigtwin.pipeline.sweep.grid import parse_grid\n"
+        "from rigtwin.pipeline.sweep.runner import run_sweep\n"
         f"cfg = SweepConfig(model='paper', strikes=3, seed=11, paper_dt_s=2e-3)\n"
         f"run_sweep(parse_grid({GRID!r}), cfg, {str(out)!r}, executor=InProcess(),"
         " chunk_size=1, progress=False)\n"
@@ -282,7 +274,7 @@ def test_cli_runs_and_reports_the_optimum(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    assert _cli("--grid", "eta=0.5:1:2", "--strikes", "4", "--out", str(out), "--paper-dt",
+    assert _cli("--grid", "eta=0.5:1:2", "--collisions", "4", "--out", str(out), "--paper-dt",
                 "1e-3", "--seed", "3", "--campaign", str(_big_cell_campaign(tmp_path))) == 0
     text = capsys.readouterr().out
     assert "2 of 1 chunks" not in text
@@ -304,7 +296,7 @@ def test_cli_max_force_below_every_design_gives_no_optimum(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    assert _cli("--grid", "eta=0.5:1:2", "--strikes", "3", "--out", str(out), "--paper-dt",
+    assert _cli("--grid", "eta=0.5:1:2", "--collisions", "3", "--out", str(out), "--paper-dt",
                 "2e-3", "--campaign", str(_big_cell_campaign(tmp_path)),
                 "--max-force-n", "100") == 0
     text = capsys.readouterr().out
@@ -318,7 +310,18 @@ def test_cli_max_force_below_every_design_gives_no_optimum(
     assert "100 N" in document["note"]
     with pytest.raises(PipelineError, match=r"--max-force-n -5\.0: the force limit must be a "
                                             r"number > 0 \[N\]"):
-        _cli("--grid", "eta=1", "--strikes", "2", "--out", str(out), "--max-force-n", "-5")
+        _cli("--grid", "eta=1", "--collisions", "2", "--out", str(out), "--max-force-n", "-5")
+
+
+def test_old_flag_spellings_still_parse(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser()
+    configure(parser)
+    args = parser.parse_args(["--grid", "eta=1", "--out", "x", "--strikes", "5",
+                              "--independent-strikes", "--max-force-n", "40"])
+    assert (args.collisions, args.independent, args.max_force_n) == (5, True, 40.0)
+    err = capsys.readouterr().err
+    assert "--strikes is deprecated; use --collisions" in err
+    assert "--independent-strikes is deprecated; use --independent" in err
 
 
 def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
@@ -331,7 +334,7 @@ def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
     parser = argparse.ArgumentParser()
     configure(parser)
     out = tmp_path / "out"
-    args = parser.parse_args(["--campaign", str(manifest), "--grid", "eta=1", "--strikes", "2",
+    args = parser.parse_args(["--campaign", str(manifest), "--grid", "eta=1", "--collisions", "2",
                               "--out", str(out), "--workers", "1", "--model", "paper",
                               "--paper-dt", "2e-3",
                               "--quiet"])
@@ -345,8 +348,6 @@ def test_campaign_manifest_sets_the_defaults(tmp_path: Path) -> None:
 
 
 def test_common_strikes_give_equal_designs_equal_results() -> None:
-    from dataclasses import replace
-
     # at η = 0 the profile is c0 whatever cmax is: with common strikes the rows must coincide
     cands = parse_grid("eta=0,cmax=3:5:2").candidates()
     common = evaluate_chunk(replace(CONFIG, strikes=2, common_strikes=True), cands).to_pandas()
