@@ -9,7 +9,9 @@ beside the bag (``files.py``). Units, scales, zeros and the tare are applied by 
 Bags are opened with rosbags' ``AnyReader`` (storage plugins, indices, compression) and the
 typestore of the bag's own message definitions (``Stores.ROS2_HUMBLE`` / ``ROS1_NOETIC`` where a
 bag has none). ``header.stamp`` is the sample time; the receive time stands in only where a
-stamp is zero (counted in the log's notes).
+stamp is zero (counted in the log's notes). Messages are put in stamp order where a stamp lags
+the ones received before it by at most ``STAMP_TOLERANCE_NS`` (a message delivered late; counted
+in the notes as ``reordered_by_stamp``) before the ingest checks that times increase.
 
 rosbags opens a sqlite3 storage file ``immutable``, which skips whatever a recorder left in a
 ``-wal`` (or rollback ``-journal``) file beside it. rigtwin never loses those messages silently:
@@ -54,6 +56,9 @@ _JOURNALS = ("-wal", "-journal")
 
 
 _STORAGE_SUFFIXES = (".db3", ".mcap", ".zstd")
+STAMP_TOLERANCE_NS = 50_000_000
+"""How far [ns] a message's ``header.stamp`` may lag the latest stamp received before it and
+still be put in stamp order (``stamp_order``): delivery jitter, not a clock step."""
 
 
 def _storage_files(folder: Path) -> list[Path]:
@@ -306,13 +311,36 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
             mapping["joint"] = joint
             mapping["fields"] = dict(paths)
             labels[stream] = f"field (joint {joint!r}) " if joint else "field "
+        t_kept = t_ns[keep]
+        order = stamp_order(t_kept)
+        if order is not None:
+            notes.setdefault("reordered_by_stamp", {})[topic] = int(
+                np.count_nonzero(order != np.arange(len(order))))
+            t_kept, index = t_kept[order], index[order]
+            values = {role: v[order] for role, v in values.items()}
         out[stream] = SignalData(
-            signal=stream, source=topic, t_ns=t_ns[keep], values=values, index=index,
+            signal=stream, source=topic, t_ns=t_kept, values=values, index=index,
             integer_counter=not kinds.get("position", "float").startswith("float"),
             mapping=mapping)
         if stream == "load_cell":
             labels[stream] = f"field {paths['force']!r}"
     return out, labels
+
+
+def stamp_order(t_ns: npt.NDArray[np.int64]) -> npt.NDArray[np.intp] | None:
+    """The permutation that orders messages by ``header.stamp``, or ``None`` to keep them.
+
+    Messages come in receive order; one received late (a busy executor, a network hop) sits
+    after messages stamped later. Where every stamp is at most :data:`STAMP_TOLERANCE_NS`
+    behind the latest before it, the messages are put in stamp order; a larger step back is a
+    clock that stepped, left in place for the monotonicity check to report.
+    """
+    if len(t_ns) < 2:
+        return None
+    behind = np.maximum.accumulate(t_ns) - t_ns
+    if not behind.any() or int(behind.max()) > STAMP_TOLERANCE_NS:
+        return None
+    return np.argsort(t_ns, kind="stable")
 
 
 def _default_joint(stream: str, first: Any) -> str | None:
