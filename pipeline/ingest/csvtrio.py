@@ -6,7 +6,9 @@ int32 counter is unwrapped exactly; ``θ̇ = rpm·(2π/60)/gear_ratio``; torque 
 mA/1000·kt·gear_ratio``. The robot's zero is its first sample; the environment's zero is
 ``environment_contact_qc``. The load cell keeps its own (DAQ) clock here: its offset to the PC clock
 is estimated later from the signals (``rigtwin.pipeline.ingest.clock``). An empty force field is
-*missing*; ``nan`` is a NaN reading.
+*missing*; ``nan`` is a NaN reading. A UTF-8 byte-order mark is accepted; a last row the file
+does not end (cut off mid-row) is dropped and recorded in the notes (``truncated_last_row``, file
+→ line), which the ingest flags ``truncated``.
 """
 
 from __future__ import annotations
@@ -41,12 +43,23 @@ _UNITS = {"time_s": "seconds", "position_qc": "quadrature counts", "velocity_rpm
 
 
 def without_comments(path: Path) -> tuple[bytes, list[int]]:
-    """The file without ``#`` comment lines, and the 1-based file line of each kept line."""
-    data = path.read_bytes()
+    """The file without ``#`` comment lines, and the 1-based file line of each kept line.
+
+    A UTF-8 byte-order mark (spreadsheet exports write one) is not part of the first name."""
+    data = path.read_bytes().removeprefix(b"\xef\xbb\xbf")
     lines = data.splitlines(keepends=True)
     kept = [(i + 1, line) for i, line in enumerate(lines)
             if not line.lstrip().startswith(b"#") and line.strip()]
     return b"".join(line for _, line in kept), [n for n, _ in kept]
+
+
+def without_truncated_tail(data: bytes, numbers: list[int]) -> tuple[bytes, list[int],
+                                                                     int | None]:
+    """Drop a last data row the file does not end (no line break after it: the export was cut
+    off mid-row, so its last field may be cut short too); returns its file line, or ``None``."""
+    if len(numbers) < 2 or data.endswith((b"\n", b"\r")):
+        return data, numbers, None
+    return data[:data.rfind(b"\n") + 1], numbers[:-1], numbers[-1]
 
 
 def locate_bad_row(data: bytes, numbers: list[int], columns: dict[str, Any], name: str,
@@ -76,8 +89,8 @@ def locate_bad_row(data: bytes, numbers: list[int], columns: dict[str, Any], nam
     return f"{name}: unreadable CSV; re-export it from the logger"
 
 
-def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tuple[
-        pa.Table, np.ndarray] | None:
+def _read_table(path: Path, columns: dict[str, Any], problems: list[str],
+                truncated: dict[str, int]) -> tuple[pa.Table, np.ndarray] | None:
     name = str(path)
     if not path.is_file():
         problems.append(f"{name}: file missing; a CSV trio needs {', '.join(FILES)}")
@@ -86,6 +99,9 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tup
     if not numbers:
         problems.append(f"{name}: empty file (no header row); re-export it from the logger")
         return None
+    data, numbers, cut = without_truncated_tail(data, numbers)
+    if cut is not None:
+        truncated[path.name] = cut
     header = [h.strip() for h in data.split(b"\n", 1)[0].decode("utf-8", "replace").split(",")]
     bad = False
     for column in columns:
@@ -127,9 +143,9 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tup
     return table, np.asarray(numbers[1:], dtype=np.int64)
 
 
-def _joint(path: Path, motor: MotorParams, environment: bool,
-           problems: list[str]) -> tuple[JointSamples, float] | None:
-    got = _read_table(path, _JOINT_COLUMNS, problems)
+def _joint(path: Path, motor: MotorParams, environment: bool, problems: list[str],
+           truncated: dict[str, int]) -> tuple[JointSamples, float] | None:
+    got = _read_table(path, _JOINT_COLUMNS, problems, truncated)
     if got is None:
         return None
     table, lines = got
@@ -168,9 +184,11 @@ class CsvTrioReader:
 
     def read(self, path: Path, ctx: ReadContext) -> RawLog:
         problems: list[str] = []
-        robot = _joint(path / "robot.csv", ctx.rig.robot_motor, False, problems)
-        env = _joint(path / "environment.csv", ctx.rig.environment_motor, True, problems)
-        force = _read_table(path / "load_cell.csv", _FORCE_COLUMNS, problems)
+        truncated: dict[str, int] = {}
+        robot = _joint(path / "robot.csv", ctx.rig.robot_motor, False, problems, truncated)
+        env = _joint(path / "environment.csv", ctx.rig.environment_motor, True, problems,
+                     truncated)
+        force = _read_table(path / "load_cell.csv", _FORCE_COLUMNS, problems, truncated)
         if problems or robot is None or env is None or force is None:
             raise LogRefusedError(str(path), problems)
         ref = float(robot[0].t_s[0])
@@ -192,6 +210,8 @@ class CsvTrioReader:
                                   where="line")
         notes = {"pc_clock_reference_s": ref, "daq_clock_reference_s": daq_ref,
                  "counter_wraps": {"robot": int(robot[1]), "environment": int(env[1])}}
+        if truncated:
+            notes["truncated_last_row"] = truncated
         return RawLog(form="csv", robot=samples["robot"], environment=samples["environment"],
                       load_cell=load_cell, files=self.files(path), force_clock="own",
                       notes=notes)
