@@ -3,7 +3,8 @@
 The same definitions apply to a hardware log, a twin run and a run of the paper's model:
 
 - :func:`log_trials` / :func:`trials_table` — one row per collision (``trials.csv``,
-  :data:`TRIAL_COLUMNS`);
+  :data:`TRIAL_COLUMNS`); a collision the ingest found holding implausible readings (masked,
+  ``quality["collisions"]``) is ``complete = False``, so the statistics leave it out;
 - :func:`summary_table` — one row per ``source, profile, eta`` (``summary.csv``,
   :data:`SUMMARY_COLUMNS`; paper eqs. 7–8 for ``cvr``);
 - :func:`comparison_table` — α and β per ``source, eta, quantity, statistic``
@@ -285,6 +286,7 @@ def log_trials(
     cir = _param(meta.params, "cir_nms_per_rad")
     dt = _sample_period(t)
     damping = math.nan if meta.damping_nms_per_rad is None else float(meta.damping_nms_per_rad)
+    implausible = _implausible_onsets(meta.quality)
     rows = []
     for c in collisions:
         row: dict[str, Any] = {
@@ -296,7 +298,9 @@ def log_trials(
             "eta": float(meta.eta),
             "damping_nms_per_rad": damping,
             "onset_s": c.t_on_s,
-            "complete": c.complete,
+            # a collision holding a masked implausible reading is left out of the statistics
+            # as an incomplete one is (its metrics would rest on interpolated samples)
+            "complete": c.complete and not any(abs(c.t_on_s - t) <= dt for t in implausible),
         }
         row.update(
             collision_metrics(
@@ -306,6 +310,14 @@ def log_trials(
         )
         rows.append(row)
     return _typed_trials(pd.DataFrame(rows, columns=list(TRIAL_COLUMNS)))
+
+
+def _implausible_onsets(quality: Mapping[str, Any]) -> list[float]:
+    """Onsets [s] of the collisions the ingest found holding implausible readings (masked;
+    ``quality["collisions"][*]["implausible"]``)."""
+    items = quality.get("collisions", []) if isinstance(quality, Mapping) else []
+    return [float(item["t_on_s"]) for item in items
+            if isinstance(item, Mapping) and item.get("implausible")]
 
 
 def _typed_trials(frame: pd.DataFrame) -> pd.DataFrame:

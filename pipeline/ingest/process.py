@@ -1,10 +1,15 @@
 """From a :class:`RawLog` to the canonical trial table: checks, clock, resampling, collisions.
 
-Checks (a failure refuses the log, naming the stream, sample and time): sample times must
-increase strictly (a time that goes backwards or repeats is reported with where it happens);
-encoder readings must be finite. Flags (the log lands, the flag is recorded): gaps longer than
-1.5× a stream's nominal (median) period, with their count and the longest; NaN and saturated
-load-cell readings (``|F| ≥ 98 %`` of ``load_cell_range_n``), per collision; missing readings.
+Checks (a failure refuses the log, naming the stream, sample and time): sample times must be
+finite and increase strictly (a time that goes backwards or repeats is reported with where it
+happens); readings must be physically plausible (``plausible.py``: isolated implausible readings
+are masked, flagged ``implausible:<stream>`` and counted per collision as
+``implausible_readings``; more refuse the log); the resampled grid may not be longer than
+:data:`GRID_FACTOR` × the encoder samples (a clock jump is refused, naming where it happens,
+instead of filling memory with an empty grid). Flags (the log lands, the flag is recorded): gaps
+longer than 1.5× a stream's nominal (median) period, with their count and the longest; NaN and
+saturated load-cell readings (``|F| ≥ 98 %`` of ``load_cell_range_n``), per collision; missing
+readings; a CSV row cut off at the end of a file (``truncated``).
 
 Resampling onto a uniform grid (default 1 kHz) from the first instant both encoders have a
 sample (``t_s = 0`` there) to the last:
@@ -34,6 +39,13 @@ import pyarrow as pa
 from rigtwin.pipeline.analysis.segment import Collision, SegmentThresholds, split_collisions
 from rigtwin.pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, WrenchSamples
 from rigtwin.pipeline.ingest.clock import contact_times, estimate_offset, force_onsets
+from rigtwin.pipeline.ingest.plausible import (
+    Masked,
+    PlausibilityBounds,
+    check_joint,
+    check_load_cell,
+    times_problem,
+)
 from rigtwin.pipeline.storage.schema import TRIAL_SCHEMA
 from rigtwin.twin.damping import make_profile
 from rigtwin.twin.params import RigParams
@@ -44,6 +56,9 @@ __all__ = ["Processed", "process"]
 FloatArray = npt.NDArray[np.float64]
 SATURATION_FRACTION = 0.98
 GAP_FACTOR = 1.5
+GRID_FACTOR = 4.0
+"""The resampled table may hold at most this many times the samples of the longer encoder
+stream (plus one second): beyond it a time jump, not a recording, sets the grid's length."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -103,6 +118,17 @@ def _gaps(s: JointSamples | WrenchSamples) -> dict[str, Any]:
     return out
 
 
+def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any], n: int,
+                  rate_hz: float) -> str:
+    d = np.diff(s.t_s)
+    k = int(np.argmax(d)) + 1
+    return (f"{s.source} ({name}): the sample times jump by {gap['longest_s']:.6g} s at "
+            f"{s.where} {int(s.index[k])} (t = {s.t_s[k - 1]:.6f} s → {s.t_s[k]:.6f} s); "
+            f"resampled at {rate_hz:g} Hz the log would hold {n} samples for {len(s.t_s)} "
+            "recorded: the recorder's clock stepped: fix or cut the log there and ingest it "
+            "again")
+
+
 def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
              nominal_s: float, rate_hz: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask."""
@@ -139,11 +165,26 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
 
 def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             damping_nms_per_rad: float | None, thresholds: SegmentThresholds,
-            rate_hz: float = 1000.0, where: str = "") -> Processed:
+            rate_hz: float = 1000.0, where: str = "",
+            bounds: PlausibilityBounds | None = None) -> Processed:
     """Check, align, resample and segment one log (module docstring); raise LogRefusedError."""
-    problems: list[str] = []
+    bounds = bounds or PlausibilityBounds()
     streams: dict[str, JointSamples | WrenchSamples] = {
         "robot": raw.robot, "environment": raw.environment, "load_cell": raw.load_cell}
+    problems = [p for name, s in streams.items() if (p := times_problem(name, s)) is not None]
+    if problems:
+        raise LogRefusedError(where, problems)
+    robot_ok, robot_masked, robot_refusal = check_joint("robot", raw.robot, rig.robot_motor,
+                                                        bounds)
+    env_ok, env_masked, env_refusal = check_joint("environment", raw.environment,
+                                                  rig.environment_motor, bounds)
+    lc_ok, lc_masked, lc_refusal = check_load_cell(raw.load_cell, rig.load_cell_range_n, bounds)
+    problems = [p for p in (robot_refusal, env_refusal, lc_refusal) if p is not None]
+    if problems:
+        raise LogRefusedError(where, problems)
+    masked: dict[str, Masked] = {"robot": robot_masked, "environment": env_masked,
+                                 "load_cell": lc_masked}
+    streams = {"robot": robot_ok, "environment": env_ok, "load_cell": lc_ok}
     for name, s in streams.items():
         if len(s.t_s) < 2:
             problems.append(f"{s.source} ({name}): {len(s.t_s)} samples; too short to ingest")
@@ -151,7 +192,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         own = name == "load_cell" and raw.force_clock == "own"
         problems += _times_problems(name, s, "the load cell's first sample, on its own clock"
                                     if own else "the log's first robot sample")
-    problems += _sign_problems(raw.load_cell, thresholds.onset_force_n)
+    problems += _sign_problems(lc_ok, thresholds.onset_force_n)
     if problems:
         raise LogRefusedError(where, problems)
     notes = dict(raw.notes)
@@ -165,9 +206,12 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     for name, g in gaps.items():
         if g["count"]:
             flags.append(f"gaps:{name}")
+    if notes.get("truncated_last_row"):
+        flags.append("truncated")
 
-    robot, env, lc = raw.robot, raw.environment, raw.load_cell
+    robot, env, lc = robot_ok, env_ok, lc_ok
     t_force = lc.t_s
+    force_shift_s = 0.0
     offset: float | None = None
     if raw.force_clock == "own":
         fit = estimate_offset(contact_times(robot.t_s, robot.theta_rad, env.t_s, env.theta_rad),
@@ -178,6 +222,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                 "pairs with an encoder contact (θr − θe turning positive); check that the "
                 "three files are from the same recording"])
         t_force = lc.t_s + fit.offset_s
+        force_shift_s = fit.offset_s
         lc_gaps = gaps["load_cell"]
         lc_gaps["spans_s"] = [[a + fit.offset_s, b + fit.offset_s]
                               for a, b in lc_gaps.get("spans_s", [])]
@@ -199,6 +244,14 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     t0 = max(robot.t_s[0], env.t_s[0])
     t1 = min(robot.t_s[-1], env.t_s[-1])
     n = int(np.floor((t1 - t0) * rate_hz + 1e-6)) + 1
+    allowed = GRID_FACTOR * max(len(robot.t_s), len(env.t_s)) + rate_hz
+    if n > allowed:
+        raise LogRefusedError(where, [_jump_problem(name, streams[name], gaps[name], n, rate_hz)
+                                      for name in ("robot", "environment")
+                                      if gaps[name]["longest_s"] * rate_hz > allowed / 2] or [
+            f"the encoders span {t1 - t0:.6g} s, {n} samples at {rate_hz:g} Hz for "
+            f"{max(len(robot.t_s), len(env.t_s))} recorded; a clock jump sets that length: "
+            "cut the log where its times jump"])
     grid_rel = np.arange(n, dtype=np.float64) / rate_hz
     grid = t0 + grid_rel
     theta_r = np.interp(grid, robot.t_s, robot.theta_rad)
@@ -227,12 +280,19 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     per: list[dict[str, Any]] = []
     for c in collisions:
         lo, hi = np.searchsorted(t_in, [c.t_on_s, c.t_end_s])
-        item = {"number": c.number, "t_on_s": c.t_on_s, "complete": c.complete,
+        item: dict[str, Any] = {"number": c.number, "t_on_s": c.t_on_s, "complete": c.complete,
                 "saturated_readings": int(saturated[lo:hi].sum()),
                 "nan_readings": int(nan_in[lo:hi].sum()),
                 "missing_readings": int(lc.missing[lo:hi].sum()),
                 "null_samples": int(null[c.i_on:c.i_end].sum())}
         item["saturated"] = item["saturated_readings"] > 0
+        shifts = {"load_cell": force_shift_s - t0}
+        implausible = {
+            name: int(np.count_nonzero((m.t_s + shifts.get(name, -t0) >= c.t_on_s)
+                                       & (m.t_s + shifts.get(name, -t0) < c.t_end_s)))
+            for name, m in masked.items() if len(m.t_s)}
+        item["implausible_readings"] = implausible
+        item["implausible"] = sum(implausible.values()) > 0
         item["gap"] = any(a < c.t_end_s + t0 and b > c.t_on_s + t0
                           for g in gaps.values() for a, b in g.get("spans_s", []))
         per.append(item)
@@ -242,6 +302,14 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                             "nan_readings": int(nan_in.sum()),
                             "missing_readings": int(lc.missing.sum()),
                             "null_samples": int(null.sum())}
+    quality["plausibility"] = {
+        "bounds": {"motor_speed_limit_rpm": bounds.motor_speed_limit_rpm,
+                   "angle_limit_rad": bounds.angle_limit_rad,
+                   "force_limit_n": bounds.force_range_factor * rig.load_cell_range_n},
+        "masked": {name: m.reasons for name, m in masked.items() if m.reasons}}
+    for name, m in masked.items():
+        if m.reasons:
+            flags.append(f"implausible:{name}")
     if any(c["saturated"] for c in per):
         flags.append("saturated")
     if nan_in.any():

@@ -98,16 +98,17 @@ def test_corrupt_bags_refused(case: str, tmp_path: Path, campaign: Callable[...,
     _only_good_landed(tmp_path)
 
 
-def test_truncated_csv_names_the_line(tmp_path: Path, campaign: Callable[..., Path],
-                                      capsys: pytest.CaptureFixture[str], recording: Recording,
-                                      signals: Signals) -> None:
+def test_damaged_csv_row_names_the_line(tmp_path: Path, campaign: Callable[..., Path],
+                                        capsys: pytest.CaptureFixture[str], recording: Recording,
+                                        signals: Signals) -> None:
     trio = write_csv_trio(tmp_path / "logs" / "trio", recording, RIG)
-    text = (trio / "robot.csv").read_text()
-    (trio / "robot.csv").write_text(text[: len(text) // 2].rsplit(",", 1)[0])
-    n_lines = len((trio / "robot.csv").read_text().splitlines())
+    lines = (trio / "robot.csv").read_text().splitlines(keepends=True)
+    n_line = len(lines) // 2
+    lines[n_line - 1] = lines[n_line - 1].rsplit(",", 1)[0] + "\n"  # a field lost mid-file
+    (trio / "robot.csv").write_text("".join(lines))
     code, _, err = _ingest(tmp_path, campaign, "logs/trio", capsys, recording)
     assert code == 1
-    assert f"robot.csv: line {n_lines} has 3 fields, the header 4" in err
+    assert f"robot.csv: line {n_line} has 3 fields, the header 4" in err
     _only_good_landed(tmp_path)
 
 
@@ -173,14 +174,14 @@ def test_times_backwards_and_repeating(tmp_path: Path, campaign: Callable[..., P
     robot = recording.robot
     assert robot is not None
     t = robot.t_s.copy()
-    t[1500] = t[1498]  # backwards at message 1500 …
+    t[1500] = t[1400]  # backwards at message 1500, beyond the stamp-order tolerance …
     t[2000] = t[1999]  # … and a repeat at 2000
     bad = replace(recording, robot=replace(robot, t_s=t, receive_s=robot.t_s))
     write_rosbag2(tmp_path / "logs" / "bad", bad, storage="mcap")
     code, _, err = _ingest(tmp_path, campaign, "logs/bad", capsys, recording)
     assert code == 1
     assert "/robot/joint_states (robot): sample times go backwards at 1 place: message 1500; " \
-           "first at message 1500: t = 1.498000 s after t = 1.499000 s" in err
+           "first at message 1500: t = 1.400000 s after t = 1.499000 s" in err
     assert "sample times repeat at 1 place: message 2000" in err
     trio = write_csv_trio(tmp_path / "logs" / "trio", bad, RIG, comment="logger v2\nrig A")
     shutil.rmtree(tmp_path / "ds")
