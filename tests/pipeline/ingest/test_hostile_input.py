@@ -22,6 +22,8 @@ from rigtwin.pipeline.emulation.logwriters import (
     write_rosbag2,
 )
 from rigtwin.pipeline.ingest.bags import STAMP_TOLERANCE_NS, stamp_order
+from rigtwin.pipeline.ingest.base import WrenchSamples
+from rigtwin.pipeline.ingest.plausible import PlausibilityBounds, check_load_cell
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
 from rigtwin.twin.params import RigParams
 from tests.pipeline.ingest.test_bad_input import _ingest, _only_good_landed
@@ -195,3 +197,22 @@ def test_a_clock_jump_is_refused_not_resampled(
     assert "/robot/joint_states (robot): the sample times jump by 30000 s at message 2000" in err
     assert "cut the log there" in err
     _only_good_landed(tmp_path)
+
+
+def test_force_bound_is_ten_times_the_cell_range() -> None:
+    force = np.zeros(200)
+    force[50], force[120] = 499.0, 501.0  # the shipped cell: 50 N range, bound 500 N
+    lc = WrenchSamples(source="lc.csv", t_s=np.arange(200) * 1e-3, force_n=force,
+                       missing=np.zeros(200, bool), index=np.arange(200, dtype=np.int64))
+    kept, masked, refusal = check_load_cell(lc, RIG.load_cell_range_n, PlausibilityBounds())
+    assert refusal is None
+    assert masked.reasons == {"force": 1}
+    assert masked.t_s.tolist() == [0.12]
+    assert kept.missing[120]
+    assert not kept.missing[50]
+    assert kept.force_n[50] == 499.0
+    _, _, refusal = check_load_cell(lc, RIG.load_cell_range_n,
+                                    PlausibilityBounds(force_range_factor=5.0,
+                                                       max_isolated_fraction=0.005))
+    assert refusal is not None
+    assert "lc.csv (load_cell): 2 implausible reading(s)" in refusal
