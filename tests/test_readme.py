@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
@@ -24,3 +26,26 @@ def test_python_example_runs_and_matches_the_quoted_numbers(tmp_path: Path) -> N
         value, claim = float(printed[name]), quoted[name]
         digits = len(claim.split(".")[1]) if "." in claim else 0
         assert round(value, digits) == float(claim), (name, value, claim)
+
+
+@pytest.mark.slow
+def test_python_api_example_runs(tmp_path: Path) -> None:
+    """The "Python API" section's example, run as a reader would from the checkout (its
+    outputs go to a scratch folder beside a link to the shipped campaign)."""
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Python API", 1)[1].split("\n## ", 1)[0]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code is not None
+    (tmp_path / "data").symlink_to(README.parent / "data", target_is_directory=True)
+    script = tmp_path / "api_example.py"
+    script.write_text(code.group(1), encoding="utf-8")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         check=True, timeout=300, cwd=tmp_path).stdout
+    assert "('logs/h_eta0', 'written', 11)" in out
+    kr = re.search(r"^kr (\S+) 95 % CI \[(\S+), (\S+)\] nominal (\S+)$", out, re.M)
+    assert kr is not None, out
+    value, lo, hi = (float(kr.group(i)) for i in (1, 2, 3))
+    assert lo < value < hi
+    assert (tmp_path / "report" / "index.html").is_file()
+    assert not (tmp_path / "identification.json").exists()
+    assert "12 runs" in out

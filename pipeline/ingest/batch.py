@@ -34,7 +34,7 @@ from rigtwin.pipeline.ingest.channels import describe
 from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
 from rigtwin.pipeline.ingest.files import FilesReader
 from rigtwin.pipeline.ingest.process import process
-from rigtwin.pipeline.storage.dataset import find_key, remove_stale_partials, write_log
+from rigtwin.pipeline.storage.dataset import find_key, read_log, remove_stale_partials, write_log
 from rigtwin.pipeline.storage.manifest import Channel, LogEntry, Manifest
 from rigtwin.pipeline.storage.schema import LogMeta, content_key
 
@@ -105,6 +105,17 @@ def _channel_files(path: Path, channels: Mapping[str, Channel]) -> list[Path]:
             if c.is_file and (folder / str(c.get("file"))).is_file()]
 
 
+def _present(entry: LogEntry, form: str, key: str, existing: Path) -> LogResult:
+    """The result for a log already in the dataset, with the counts stored in its file's
+    metadata (so a re-run reports what the dataset holds rather than zeros)."""
+    meta = read_log(existing).meta
+    per = meta.quality.get("collisions", [])
+    return LogResult(entry=entry, status="present", form=form, key=key, path=str(existing),
+                     collisions=len(per), complete=sum(bool(c.get("complete")) for c in per),
+                     flags=list(meta.quality.get("flags", [])),
+                     clock_offset_s=meta.clock_offset_s)
+
+
 def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: float = 1000.0,
                decode: str = "bulk") -> LogResult:
     """Ingest one log of ``manifest``; never raises for bad input (the result says why)."""
@@ -123,8 +134,7 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
         key = _key(manifest, entry, hashes, rate_hz)
         existing = find_key(dataset, key)
         if existing is not None:
-            return LogResult(entry=entry, status="present", form=reader.form, key=key,
-                             path=str(existing))
+            return _present(entry, reader.form, key, existing)
         ctx = ReadContext(rig=manifest.rig, topics=asdict(manifest.topics), decode=decode,
                           channels=channels, types=manifest.types,
                           onset_force_n=manifest.thresholds.onset_force_n)
