@@ -122,7 +122,8 @@ def demo(
     report = out / "report"
     _say(4, f"report, hardware beside twin → {report}")
     command = "rigtwin demo --out " + shlex.quote(str(out))
-    made = make_report([hardware, twin_dataset], report, command=command, progress=progress)
+    made = make_report([hardware, twin_dataset], report, command=command, progress=progress,
+                       identified=out / "identify" / "identification.json")
     page = made.index_html or report
     seconds = time.perf_counter() - started
     print(f"demo: done in {seconds:.0f} s. Open\n  {page}\n  {out / 'identify' / 'index.html'}"

@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import json
 import math
+import os
 import shlex
 import sys
 import warnings
@@ -537,10 +539,18 @@ def make_report(
     html: bool = True,
     command: str | None = None,
     progress: bool = False,
+    identified: Path | None = None,
 ) -> ReportResult:
-    """Tables, figures and ``index.html`` of ``datasets`` into ``out`` (see module doc)."""
+    """Tables, figures and ``index.html`` of ``datasets`` into ``out`` (see module doc).
+
+    ``identified``: an ``identification.json`` (``rigtwin identify``) whose parameters the page
+    shows first; by default the first one found beside or inside a dataset's parent folder
+    (:func:`find_identification`).
+    """
     if n_boot < 0:
         raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
+    # read first, so that a bad --identified file fails before anything is written
+    identification = _identification_content(identified, datasets, out) if html else {}
     input_notes: list[str] = []
     loaded = load_datasets(datasets, progress=progress, notes=input_notes)
     tables = build_tables(loaded, n_boot=n_boot, seed=seed)
@@ -563,10 +573,45 @@ def make_report(
             software_version=__version__,
             n_boot=n_boot,
             seed=seed,
+            notes=tuple(input_notes),
+            **identification,
         )
         index_html = write_index(content, out)
     return ReportResult(out=out, tables=tables, table_paths=tuple(table_paths), figures=drawn,
                         index_html=index_html, notes=tuple(input_notes))
+
+
+def find_identification(datasets: Sequence[Path]) -> Path | None:
+    """The ``identification.json`` beside a dataset (``D/../identification.json``), in its
+    parent's ``identify/`` folder (where ``rigtwin demo`` writes it) or inside it; ``None``
+    when there is none."""
+    for d in datasets:
+        d = Path(d)
+        for candidate in (d / "identification.json", d.parent / "identification.json",
+                          d.parent / "identify" / "identification.json"):
+            if candidate.is_file():
+                return candidate
+    return None
+
+
+def _identification_content(identified: Path | None, datasets: Sequence[Path],
+                            out: Path) -> dict[str, Any]:
+    """The page's ``identification`` and ``fit_page`` (relative to ``out``) fields."""
+    path = Path(identified) if identified is not None else find_identification(datasets)
+    if path is None:
+        return {}
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise ReportError(f"{path}: cannot read the identification ({err}); give the "
+                          "identification.json that rigtwin identify wrote (--identified)"
+                          ) from err
+    if not isinstance(doc, dict) or not isinstance(doc.get("parameters"), dict):
+        raise ReportError(f"{path}: no 'parameters' table; not an identification.json of "
+                          "rigtwin identify (--identified)")
+    page = path.parent / "index.html"
+    fit_page = os.path.relpath(page.resolve(), Path(out).resolve()) if page.is_file() else None
+    return {"identification": doc, "fit_page": fit_page}
 
 
 def pooling_notes(trials: pd.DataFrame) -> list[str]:

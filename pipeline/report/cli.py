@@ -28,6 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figures", action="store_true",
                         help="tables and page only, no figures (faster)")
     parser.add_argument("--no-html", action="store_true", help="do not write index.html")
+    parser.add_argument("--identified", type=Path, default=None, metavar="FILE",
+                        help="DIR/identification.json of rigtwin identify, shown first (default: "
+                             "one beside or inside a dataset's parent folder, if any)")
     add_quiet(parser, also="no summary line")
 
 
@@ -38,6 +41,8 @@ def _command_line(args: argparse.Namespace) -> str:
              "--bootstrap", str(args.bootstrap), "--seed", str(args.seed)]
     words += [flag for flag, on in (("--no-figures", args.no_figures),
                                     ("--no-html", args.no_html)) if on]
+    if args.identified is not None:
+        words += ["--identified", str(args.identified)]
     return " ".join(shlex.quote(w) for w in words)
 
 
@@ -49,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     result = make_report(
         args.datasets, args.out, n_boot=args.bootstrap, seed=args.seed,
         figures=not args.no_figures, html=not args.no_html, command=command,
-        progress=not args.quiet,
+        progress=not args.quiet, identified=args.identified,
     )
     for note in (*result.notes, *pooling_notes(result.tables.trials)):
         print(f"rigtwin report: note: {note}", file=sys.stderr)

@@ -88,6 +88,12 @@ class PageContent:
     software_version: str
     n_boot: int
     seed: int
+    notes: tuple[str, ...] = ()
+    """What the reader should know about the inputs (logs given twice, counted once)."""
+    identification: Mapping[str, Any] | None = None
+    """An ``identification.json`` document (``rigtwin identify``), shown first."""
+    fit_page: str | None = None
+    """The fit page of that identification, relative to the report folder."""
 
 
 # ---------------------------------------------------------------- small helpers
@@ -267,7 +273,10 @@ def _parameters(content: PageContent) -> str:
     groups: dict[str, dict[str, set[str]]] = {}
     for d in content.datasets:
         for log in d.logs:
-            name = f"{log['source']} / {log['campaign']}"
+            # a log's params are the values it ran with: for hardware, the manifest's nominal
+            # values (the identified ones are in the summary above)
+            kind = "nominal (manifest)" if log["source"] == "hardware" else "run with"
+            name = f"{log['source']} / {log['campaign']}: {kind}"
             for key, value in log["params"].items():
                 groups.setdefault(name, {}).setdefault(key, set()).add(
                     json.dumps(value, default=str))
@@ -289,6 +298,69 @@ def _parameters(content: PageContent) -> str:
     return ("<h3>Rig parameters (≠: differs between sources)</h3>"
             "<details><summary>show all parameters</summary>"
             + table(["parameter", *(esc(n) for n in names)], rows, cls="small") + "</details>")
+
+
+def _ci_text(ci: Any) -> str:
+    if not ci:
+        return "not identifiable"
+    return f"[{_num(ci[0])}, {_num(ci[1])}]"
+
+
+def _identified(content: PageContent) -> str:
+    """The identified parameters (value, 95 % interval, nominal) and the fit page's link."""
+    doc = content.identification
+    if doc is None:
+        return ("<p>No identification given: run <code>rigtwin identify</code> and pass its "
+                "<code>identification.json</code> with <code>--identified</code> to show the "
+                "identified parameters here.</p>")
+    rows = []
+    for group, role in (("parameters", ""), ("nuisance", " (nuisance)")):
+        for key, entry in dict(doc.get(group, {})).items():
+            unit = str(entry.get("unit", ""))
+            rows.append([f"<code>{esc(key)}</code>{esc(role)}",
+                         f"<b>{_num(entry.get('value'))}</b>", _ci_text(entry.get("ci95")),
+                         _num(entry.get("initial")), esc(unit)])
+    structure = doc.get("model_structure", doc.get("selected_model"))
+    parts = ["<h3>Identified parameters</h3>"]
+    if structure is not None:
+        name = structure.get("selected", structure) if isinstance(structure, Mapping) \
+            else structure
+        parts.append(f"<p>Selected model structure: <b>{esc(name)}</b></p>")
+    parts.append(table(["parameter", "identified", "95 % interval", "nominal (manifest)",
+                        "unit"], rows))
+    status = "converged" if doc.get("converged") else "NOT converged"
+    link = (f" · <a href='{esc(content.fit_page)}'>the fit page</a>" if content.fit_page
+            else "")
+    parts.append(f"<p>Fit {esc(status)} over {esc(doc.get('n_collisions', '?'))} collisions of "
+                 f"{esc(doc.get('n_logs', '?'))} logs (dataset {esc(doc.get('dataset', '?'))})"
+                 f"{link}</p>")
+    parts.extend(f"<p class='note'>{esc(w)}</p>" for w in doc.get("warnings", []))
+    return "<div id='identified'>" + "".join(parts) + "</div>"
+
+
+def _headline(content: PageContent) -> str:
+    """The α/β of Tables III/IV that answer the paper's question, with their intervals."""
+    columns = [("peak_force", "mean", "Magnitude of peak force"),
+               ("peak_force", "std", "Variability of peak force"),
+               ("cvr", "value", "Cvr")]
+    parts = ["<h3>Hyperbolic against constant damping (α: against cm, β: against cp)</h3>",
+             "<p>α/β in % with bootstrap 95 % intervals; <span class='sig down'>▼</span> a "
+             "significant reduction, <span class='sig up'>▲</span> a significant increase. "
+             "All quantities: <a href='#table23'>Tables II/III</a>, "
+             "<a href='#table4'>Table IV</a>.</p>"]
+    for source in _sources(content.comparison):
+        paper, name = ((PAPER_TABLE_II, "Table II") if source in SIMULATED_SOURCES
+                       else ({**PAPER_TABLE_III, **PAPER_TABLE_IV}, "Tables III/IV"))
+        parts.append(f"<h4>{esc(source)}</h4>")
+        parts.append(_ratio_table(content, source, columns, paper, name))
+    return "\n".join(parts)
+
+
+def _first_screen(content: PageContent) -> str:
+    """What a lab asks first: the identified values, the answer of Tables III/IV, the notes."""
+    notes = "".join(f"<p class='note'>{esc(n)}</p>" for n in content.notes)
+    return ("<h2 id='summary'>At a glance</h2>" + notes + _identified(content)
+            + _headline(content))
 
 
 def _table_i(content: PageContent) -> str:
@@ -526,6 +598,7 @@ def render_index(content: PageContent, out: Path) -> str:
     sources = sorted({str(log["source"]) for d in content.datasets for log in d.logs})
     n_done = int(content.trials["complete"].sum()) if len(content.trials) else 0
     body = [
+        _first_screen(content),
         _provenance(content),
         _table_i(content),
         _tables_ii_iii(content),
@@ -541,7 +614,8 @@ def render_index(content: PageContent, out: Path) -> str:
         nav=_NAV, body="\n".join(body))
 
 
-_NAV = (("provenance", "Provenance"), ("table1", "Table I"), ("table23", "Tables II/III"),
+_NAV = (("summary", "At a glance"), ("provenance", "Provenance"), ("table1", "Table I"),
+        ("table23", "Tables II/III"),
         ("table4", "Table IV"), ("figures", "Figures"), ("conditions", "Per condition"),
         ("data", "Data"))
 

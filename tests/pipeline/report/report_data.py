@@ -15,6 +15,7 @@ are therefore ``base`` and ``base·s·std(PATTERN)``, and ``cv = s·std(PATTERN)
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -125,4 +126,31 @@ def write_dataset(path: Path, *, source: str = "hardware", campaign: str = "know
             run={"model": source, "seed": 1} if source != "hardware" else {},
         )
         write_log(path, meta, table_from_signals(signals, meta))
+    return path
+
+
+IDENTIFIED = {
+    "kr_nm_per_rad": {"value": 7.912, "ci95": [7.801, 8.023], "initial": 8.0,
+                      "unit": "N·m/rad", "identifiable": True},
+    "cir_nms_per_rad": {"value": 0.1183, "ci95": [0.1102, 0.1264], "initial": 0.12,
+                        "unit": "N·m·s/rad", "identifiable": True},
+    "cie_nms_per_rad": {"value": 0.5214, "ci95": [0.5011, 0.5417], "initial": 0.5,
+                        "unit": "N·m·s/rad", "identifiable": True},
+}
+"""The parameters of :func:`write_identification`'s document (what the page must show)."""
+
+
+def write_identification(folder: Path) -> Path:
+    """An ``identification.json`` in the shape ``rigtwin identify`` writes (parameters, one
+    nuisance parameter without an interval, the fit's summary) and a fit page beside it, in
+    ``folder``; return the JSON's path."""
+    folder.mkdir(parents=True, exist_ok=True)
+    doc = {"parameters": IDENTIFIED,
+           "nuisance": {"contact_k_n_per_m": {"value": 2.0e5, "ci95": None, "initial": 2.0e5,
+                                              "unit": "N/m", "identifiable": False}},
+           "converged": True, "n_collisions": 40, "n_logs": 8, "dataset": "hardware",
+           "warnings": []}
+    path = folder / "identification.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    (folder / "index.html").write_text("<!DOCTYPE html><title>fit</title>", encoding="utf-8")
     return path

@@ -3,6 +3,7 @@ bootstrap intervals, batch reports and their errors, the figures and the page's 
 
 from __future__ import annotations
 
+import html
 import math
 import sys
 from pathlib import Path
@@ -25,6 +26,7 @@ from tests.pipeline.report.report_data import (
     expected,
     expected_cvr,
     write_dataset,
+    write_identification,
 )
 
 N_BOOT = 300
@@ -265,3 +267,45 @@ def test_sources_an_order_of_magnitude_apart_get_axes_of_their_own() -> None:
         ["hardware"], ["paper_model"], ["twin"]]
     near = rows[rows["source"] != "paper_model"]
     assert source_groups(near, ["peak_force_mean"], ["hardware", "twin"]) == [["hardware", "twin"]]
+
+
+def test_first_screen_identified_parameters_found_beside_the_dataset(tmp_path: Path) -> None:
+    """The layout ``rigtwin demo`` writes (OUT/dataset-hardware, OUT/identify): the page finds
+    the identification by itself, shows it before the provenance and links the fit page."""
+    dataset = write_dataset(tmp_path / "out" / "dataset-hardware")
+    write_identification(tmp_path / "out" / "identify")
+    result = make_report([dataset], tmp_path / "out" / "report", n_boot=50, figures=False)
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    assert page.index("id='summary'") < page.index("id='identified'") < page.index(
+        "id='provenance'")
+    assert "<b>7.912</b>" in page
+    assert "[7.801, 8.023]" in page
+    assert "href='../identify/index.html'" in page
+    assert "hardware / known: nominal (manifest)" in page
+
+
+def test_no_identification_says_how_to_add_one(hardware: Path, tmp_path: Path) -> None:
+    result = make_report([hardware], tmp_path / "r", n_boot=50, figures=False)
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    assert "id='identified'" not in page
+    assert "--identified" in page
+
+
+def test_a_bad_identified_file_is_an_error_naming_it(hardware: Path, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "identification.json"
+    bad.write_text('{"parameters": ', encoding="utf-8")
+    code = _rigtwin(["report", str(hardware), "--out", str(tmp_path / "r"), "--identified",
+                     str(bad), "--no-figures", "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert f"rigtwin: error: {bad}: cannot read the identification" in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_overlap_notes_are_on_the_page(hardware: Path, tmp_path: Path) -> None:
+    result = make_report([hardware, hardware], tmp_path / "r", n_boot=50, figures=False)
+    assert result.notes
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    for note in result.notes:
+        assert f"<p class='note'>{html.escape(note, quote=True)}</p>" in page

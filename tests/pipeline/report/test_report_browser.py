@@ -22,7 +22,7 @@ from typing import Any
 import pytest
 
 from rigtwin.pipeline.report.build import make_report
-from tests.pipeline.report.report_data import CONDITIONS, write_dataset
+from tests.pipeline.report.report_data import CONDITIONS, write_dataset, write_identification
 
 pytestmark = pytest.mark.slow
 
@@ -62,7 +62,13 @@ PROBE = """<script>
       tables: document.querySelectorAll('table').length,
       headings: Array.prototype.map.call(document.querySelectorAll('h2'),
                                          function (h) { return h.textContent; }),
-      title: document.title
+      title: document.title,
+      identified: (function () {
+        var el = document.getElementById('identified');
+        if (!el) { return null; }
+        return {text: el.textContent, top: el.getBoundingClientRect().top + window.scrollY,
+                viewport: window.innerHeight};
+      })()
     });
     document.body.appendChild(out);
   });
@@ -98,7 +104,9 @@ def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     base = tmp_path_factory.mktemp("browser")
     hardware = write_dataset(base / "hardware")
     twin = write_dataset(base / "twin", source="twin", scale=1.05)
-    result = make_report([hardware, twin], base / "report", n_boot=100, seed=1)
+    identified = write_identification(base / "identify")
+    result = make_report([hardware, twin], base / "report", n_boot=100, seed=1,
+                         identified=identified)
     assert result.index_html is not None
     return result.out
 
@@ -165,3 +173,23 @@ def test_page_screenshot(report_dir: Path, tmp_path: Path) -> None:
     keep = os.environ.get("RIGTWIN_KEEP_SCREENSHOT")
     if keep:
         shutil.copy(shot, keep)
+
+
+def test_first_screen_shows_the_identified_values_with_intervals(report_dir: Path,
+                                                                 tmp_path: Path) -> None:
+    """Above the fold of a 1400 × 900 window: each identified value, its 95 % interval and the
+    link to the fit page."""
+    browser = _browser()
+    page = (report_dir / "index.html").read_text(encoding="utf-8")
+    check, _ = _probe(browser, page, report_dir, tmp_path / "profile")
+    shown = check["identified"]
+    assert shown is not None, "no identified parameters on the page"
+    assert shown["top"] < 900, shown
+    text = re.sub(r"\s+", " ", shown["text"])
+    for value, interval in (("7.912", "[7.801, 8.023]"), ("0.1183", "[0.1102, 0.1264]"),
+                            ("0.5214", "[0.5011, 0.5417]")):
+        assert value in text, (value, text)
+        assert interval in text, (interval, text)
+    assert "nominal (manifest)" in text
+    assert "the fit page" in text
+    assert "not identifiable" in text  # the nuisance entry without an interval
