@@ -63,24 +63,33 @@ def _trace_figure(result: FitResult, path: Path) -> Path:
 
 
 def _examples(result: FitResult, n: int = 4) -> list[tuple[LogData, int]]:
-    """Up to ``n`` (log, window position) pairs: the first training window of distinct logs,
-    preferring distinct conditions."""
-    seen: set[tuple[str, float, float | None]] = set()
-    picks: list[tuple[LogData, int]] = []
-    logs = list(result.problem.logs)
-    for pass_ in (0, 1):
+    """(log, window position) pairs, the first training window of distinct logs: one of every
+    profile first (so the page shows each damping profile), then distinct conditions, then any;
+    at least ``n`` where there are as many logs, and never fewer than the profiles."""
+    logs = [log for log in result.problem.logs if any(log.train)]
+    n = max(n, len({log.condition[0] for log in logs}))
+    picks: list[LogData] = []
+    for key in (lambda log: log.condition[0], lambda log: log.condition, id):
+        seen = {key(log) for log in picks}
         for log in logs:
-            if len(picks) >= n:
-                break
-            if any(p[0] is log for p in picks) or (pass_ == 0 and log.condition in seen):
-                continue
-            if any(log.train):
-                seen.add(log.condition)
-                picks.append((log, 0))
-    return picks
+            if len(picks) < n and all(log is not p for p in picks) and key(log) not in seen:
+                seen.add(key(log))
+                picks.append(log)
+    return [(log, 0) for log in picks]
 
 
-def _signals_figure(result: FitResult, log: LogData, position: int, path: Path) -> Path:
+def _signals_caption(log: LogData, collision: int) -> str:
+    profile, eta, damping = log.condition
+    constant = "" if damping is None else f", c = {damping:g} N·m·s/rad"
+    return (f"{log.name}, collision {collision} ({profile}, η = {eta:g}{constant}): the robot "
+            "angle θr, the contact force F and the plate's angle error θe − θe,log of the "
+            "hardware log (black) beside the twin with the initial (grey, dashed) and the "
+            "identified parameters (red), from 30 ms before the onset")
+
+
+def _signals_figure(result: FitResult, log: LogData, position: int,
+                    path: Path) -> tuple[Path, str]:
+    """The figure of one collision before and after the fit, and its caption."""
     ev = result.evaluator
     windows = ev.selected(log, held_out=False)
     w = windows[position]
@@ -109,7 +118,7 @@ def _signals_figure(result: FitResult, log: LogData, position: int, path: Path) 
     axes[-1].set_xlabel("time from collision onset [ms]")
     fig.suptitle(f"{log.name}, collision {w.collision} ({log.condition[0]}, η = "
                  f"{log.condition[1]:g}): before and after", fontsize=11)
-    return _save(fig, path)
+    return _save(fig, path), _signals_caption(log, w.collision)
 
 
 def _residual_figure(result: FitResult, path: Path) -> Path:
@@ -140,6 +149,8 @@ def _residual_figure(result: FitResult, path: Path) -> Path:
         lim = float(np.percentile(np.abs(values), 99.5)) or 1.0
         ax.hist(np.clip(values, -lim, lim), bins=80, color="#1f77b4")
         ax.set_title(f"{name} residual ÷ noise (after)", fontsize=9)
+        ax.set_xlabel(f"{name} residual ÷ noise level [1]")
+        ax.set_ylabel("samples (log scale)")
         ax.set_yscale("log")
     for ax, name in zip(axes[1][:2], ("θr", "F"), strict=True):
         pairs = np.array(rms[name]) if rms[name] else np.zeros((0, 2))
@@ -151,6 +162,7 @@ def _residual_figure(result: FitResult, path: Path) -> Path:
         ax.set_yscale("log")
         ax.set_title(f"RMS {name} residual ÷ noise, per collision", fontsize=9)
         ax.set_xlabel("training collision")
+        ax.set_ylabel("RMS residual ÷ noise level [1]")
         ax.legend(fontsize=7)
     axes[1][2].axis("off")
     fig.suptitle("Residuals (normalised by each log's noise level)", fontsize=11)
@@ -168,6 +180,11 @@ def _num(value: Any, digits: int = 5) -> str:
     if isinstance(value, float | int) and not isinstance(value, bool):
         return f"{value:.{digits}g}"
     return esc(value)
+
+
+def _plain(message: str) -> str:
+    """scipy's status message without its reStructuredText backticks (``ftol`` → ftol)."""
+    return message.replace("`", "")
 
 
 def _img(path: Path, out: Path, caption: str) -> str:
@@ -244,7 +261,7 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
     status = ('<span class="ok">converged</span>' if result.converged else
               '<span class="bad">NOT converged</span>')
     parts.append(
-        f"<p>{status} ({esc(result.message)}) after {result.nfev} evaluations and "
+        f"<p>{status} ({esc(_plain(result.message))}) after {result.nfev} evaluations and "
         f"{result.iterations} Jacobians, {result.seconds:.1f} s on {result.workers} worker(s); "
         f"cost {_num(result.initial_cost)} → {_num(result.cost)} over {result.n_residuals} "
         f"residuals from {p.n_train} collisions of {len(p.logs)} logs "
@@ -269,9 +286,13 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
     parts.append("<h2>Optimisation trace</h2>" + _img(trace, out, "cost and parameters per "
                                                       "evaluation"))
     parts.append("<h2>Signals before and after</h2>")
-    for path in examples:
-        parts.append(_img(path, out, path.stem))
-    parts.append("<h2>Residuals</h2>" + _img(residuals, out, "normalised residuals"))
+    for path, caption in examples:
+        parts.append(_img(path, out, caption))
+    parts.append("<h2>Residuals</h2>" + _img(
+        residuals, out, "top: the distribution of every training sample's residual (twin − "
+        "log) divided by its log's noise level, after the fit, for θr, F and θe; bottom: the "
+        "RMS of those residuals per training collision, with the initial (grey) and the "
+        "identified (red) parameters"))
     parts.append("<h2>Alignment</h2>" + _alignment_html(result))
     parts.append("<p>Files: <a href=\"identification.json\">identification.json</a>, "
                  "<a href=\"identified.toml\">identified.toml</a> (a <code>[rig]</code> table "

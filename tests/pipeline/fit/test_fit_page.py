@@ -1,0 +1,46 @@
+"""The fit page says what each figure is, shows every profile, and prints scipy's message
+without its markup (a short fit of two logs of the shipped campaign, one per profile)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+import rigtwin
+from rigtwin.pipeline.fit.page import _plain
+
+CAMPAIGN = Path(__file__).resolve().parents[3] / "data" / "campaign" / "campaign.toml"
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory: pytest.TempPathFactory) -> str:
+    base = tmp_path_factory.mktemp("fitpage")
+    rigtwin.ingest(CAMPAIGN, base / "ds", logs=["logs/h_eta0.5", "logs/cm_eta0.5.mcap"])
+    fit = rigtwin.identify(base / "ds", params=("kr",), nuisance=(), holdout=0.0, max_nfev=1,
+                           workers=1, out=base / "fit")
+    text = (base / "fit" / "index.html").read_text(encoding="utf-8")
+    assert _plain(fit.message) in text
+    return text
+
+
+def test_captions_say_what_each_figure_is(page: str) -> None:
+    captions = re.findall(r"<figcaption>(.*?)</figcaption>", page, re.S)
+    assert captions
+    assert not [c for c in captions if re.fullmatch(r"fit_\w+", c.strip())]
+    signals = [c for c in captions if "collision" in c and "identified parameters" in c]
+    assert len(signals) == 2
+    assert any("residual" in c and "noise level" in c for c in captions)
+
+
+def test_examples_cover_every_profile(page: str) -> None:
+    captions = " ".join(re.findall(r"<figcaption>(.*?)</figcaption>", page, re.S))
+    assert "(hyperbolic, η = 0.5)" in captions
+    assert "(medium_constant, η = 0.5, c = " in captions
+
+
+def test_status_line_has_no_backticks(page: str) -> None:
+    assert _plain("`ftol` termination condition is satisfied.") == (
+        "ftol termination condition is satisfied.")
+    assert "`" not in page
