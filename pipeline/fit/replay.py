@@ -11,7 +11,8 @@ Outputs in ``--out``: ``replay.json`` (NRMSE of θr, θ̇r and F, peak errors pe
 alignment applied, the parameters used), ``replay_overlay.png`` (the span) and
 ``replay_collision_K.png`` (one collision, from its onset), and with ``--video`` an animation of
 the twin (PyBullet's TinyRenderer, headless) beside the force trace: MP4 when ``imageio-ffmpeg``
-is installed, otherwise GIF (needs no ffmpeg).
+is installed, otherwise GIF (needs no ffmpeg), labelled with what it shows and its speed (a whole
+log plays in real time, one collision in slow motion: :data:`VIDEO_FRAME_RATE_HZ`).
 """
 
 from __future__ import annotations
@@ -48,9 +49,16 @@ from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
-__all__ = ["ReplayResult", "replay"]
+__all__ = ["VIDEO_FPS", "VIDEO_FRAME_RATE_HZ", "ReplayResult", "playback_speed", "replay"]
 
 FloatArray = npt.NDArray[np.float64]
+
+VIDEO_FPS = 15.0
+"""Frames per second the video plays at."""
+VIDEO_FRAME_RATE_HZ = {"log": 15.0, "collision": 150.0}
+"""Frames rendered per second of log time: a whole log in real time, one collision (a few
+hundred ms, the impact itself a few ms) at 10× slow motion. The ratio to :data:`VIDEO_FPS` is
+the slow-motion factor the video and the command line state."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -138,10 +146,10 @@ def replay(
         chosen = [w]
     frames: list[tuple[float, npt.NDArray[np.uint8]]] = []
     extra: dict[str, Any] = {}
+    frame_rate_hz = VIDEO_FRAME_RATE_HZ["collision" if collision is not None else "log"]
     if video:
         extra = {"on_frame": lambda tt, rgb: frames.append((tt, rgb)),
-                 "frame_rate_hz": 200.0 if collision is not None else 15.0,
-                 "frame_size": (320, 180)}
+                 "frame_rate_hz": frame_rate_hz, "frame_size": (320, 180)}
     run, offsets = replay_run(sig, windows, params, profile, delay_s=delay, offset_n=offset,
                               start=start, stop=stop, model=model, sample_rate_hz=fs, **extra)
     if collision is not None:
@@ -159,9 +167,14 @@ def replay(
     out.mkdir(parents=True, exist_ok=True)
     paths = _write(out, record, sig, run, chosen, start, stop, f_pred, summary)
     if video:
+        slow_motion = frame_rate_hz / VIDEO_FPS
         paths["video"] = _video(out, frames, t[start:stop] - t[start], sig.force_n[start:stop],
-                                f_pred, slow=collision is not None)
+                                f_pred, slow_motion=slow_motion,
+                                what=f"{record.meta.log} ({record.meta.profile}, η = "
+                                     f"{record.meta.eta:g})")
         summary["video"] = paths["video"].name
+        summary["video_slow_motion"] = slow_motion
+        summary["video_speed"] = playback_speed(slow_motion)
         write_json(out / "replay.json", summary)
     return ReplayResult(record=record, params=params, run=run, start=start, stop=stop,
                         windows=tuple(chosen), offsets=tuple(offsets), force_pred_n=f_pred,
@@ -268,13 +281,33 @@ def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
     return paths
 
 
+def playback_speed(slow_motion: float) -> str:
+    """``real time`` or ``10× slow motion``: how the video plays against the log's clock."""
+    if math.isclose(slow_motion, 1.0, rel_tol=1e-6):
+        return "real time"
+    return f"{slow_motion:g}× slow motion"
+
+
+def _title_strip(width: int, text: str) -> npt.NDArray[np.uint8]:
+    """A white band ``width`` px wide with ``text`` (the video's labels), RGB."""
+    fig = Figure(figsize=(width / 100, 0.36), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    fig.text(0.01, 0.5, text, fontsize=7, va="center")
+    canvas.draw()  # type: ignore[no-untyped-call]
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()  # type: ignore[no-untyped-call]
+
+
 def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: FloatArray,
-           force_log: FloatArray, force_twin: FloatArray, *, slow: bool) -> Path:
-    """The twin's frames beside the force trace with a moving cursor: MP4 with imageio-ffmpeg,
-    else GIF."""
+           force_log: FloatArray, force_twin: FloatArray, *, slow_motion: float,
+           what: str) -> Path:
+    """The twin's frames beside the force trace with a moving cursor, under a band saying
+    what is shown and at what speed it plays: MP4 with imageio-ffmpeg, else GIF."""
     if not frames:
         raise ReplayError("the twin rendered no frame; cannot write a video")
     h, w = frames[0][1].shape[:2]
+    strip = _title_strip(2 * w, f"Replay of {what}, plays at {playback_speed(slow_motion)}\n"
+                                "left: the PyBullet twin, plate driven by the recorded motion"
+                                " · right: force, log and twin; cursor: now")
     fig = Figure(figsize=(w / 100, h / 100), dpi=100)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0.14, 0.2, 0.82, 0.7))
@@ -293,8 +326,9 @@ def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: 
         side = panel.copy()
         if 0 <= x < w:
             side[max(y0, 0):min(y1, h), max(x - 1, 0):x + 1] = (31, 119, 180)
-        images.append(np.concatenate([rgb[:h, :w], side[:h]], axis=1))
-    fps = 20.0 if slow else 15.0
+        images.append(np.concatenate([strip, np.concatenate([rgb[:h, :w], side[:h]], axis=1)],
+                                     axis=0))
+    fps = VIDEO_FPS
     if importlib.util.find_spec("imageio_ffmpeg") is not None:
         path = out / "replay.mp4"
         with atomic_output(path) as tmp:

@@ -43,5 +43,6 @@ def run(args: argparse.Namespace) -> int:
           f"{s['nrmse']['force']:.4f}; peak force error mean {pk['mean']:+.2f} %, max |·| "
           f"{pk['max_abs']:.2f} %")
     for name, path in sorted(result.paths.items()):
-        print(f"replay: wrote {path} ({name})")
+        speed = f", plays at {s['video_speed']}" if name == "video" else ""
+        print(f"replay: wrote {path} ({name}{speed})")
     return 0
