@@ -320,7 +320,7 @@ def _identified(content: PageContent) -> str:
             rows.append([f"<code>{esc(key)}</code>{esc(role)}",
                          f"<b>{_num(entry.get('value'))}</b>", _ci_text(entry.get("ci95")),
                          _num(entry.get("initial")), esc(unit)])
-    structure = doc.get("model_structure", doc.get("selected_model"))
+    structure = doc.get("selected", doc.get("model_structure"))
     parts = ["<h3>Identified parameters</h3>"]
     if structure is not None:
         name = structure.get("selected", structure) if isinstance(structure, Mapping) \
