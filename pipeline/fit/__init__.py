@@ -2,6 +2,7 @@
 
 Identification, by job: :mod:`.parameters` (what can be fitted, ``--params``), :mod:`.problem`
 (the logs cut into collision windows), :mod:`.evaluator` (residuals, Jacobian, the worker pool),
+:mod:`.batch` (the robot side of every window in one numpy batch: the fit's inner loop),
 :mod:`.intervals` (covariance and identifiability), :mod:`.validation` (held-out scores, the
 alignment per log), :mod:`.result` (what a fit found), :mod:`.outputs` (identification.json,
 identified.toml), :mod:`.page` (the fit page) and :mod:`.identify` (``fit``, ``identify``).

@@ -1,11 +1,14 @@
 """The identification's evaluator: residuals and Jacobian of a parameter vector, and its workers.
 
-An evaluation replays every log in the twin (:func:`rigtwin.pipeline.fit.driver.replay_run`, in
-a process pool across logs, cached by the robot-side values), solves the environment's linear
-model (:func:`rigtwin.twin.environment.environment_response`) and compares both with the
-log through the load-cell model ``F_log(t) = gain·F(t − delay) + offset``. Residuals on θr, F
-(each collision window) and θe (the whole log) are divided by each log's noise level. The
-Jacobian is by forward differences; a Jacobian's twin replays go to the pool in one batch.
+An evaluation runs the robot side of every collision window in one numpy batch
+(:mod:`rigtwin.pipeline.fit.batch`; ``inner="batch"``, the default for the twin model) or replays
+every log (:func:`rigtwin.pipeline.fit.driver.replay_run`, in a process pool across logs;
+``inner="replay"``, the confirmation and the ODE model), cached by the robot-side values,
+solves the environment's linear model (:func:`rigtwin.twin.environment.environment_response`)
+and compares both with the log through the load-cell model ``F_log(t) = gain·F(t − delay) +
+offset``. Residuals on θr, F (each collision window) and θe (the whole log) are divided by each
+log's noise level. The Jacobian is by forward differences; a Jacobian's robot-side runs go in one
+batch (to the pool, or into one numpy batch).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from rigtwin.pipeline.analysis.align import CollisionWindow
+from rigtwin.pipeline.fit.batch import batch_log_outputs
 from rigtwin.pipeline.fit.driver import replay_run
 from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec
 from rigtwin.pipeline.fit.problem import LogData, Problem
@@ -109,10 +113,20 @@ class Evaluator:
     cache: OrderedDict[tuple[Any, ...], FloatArray] = field(default_factory=OrderedDict)
     trace: list[TracePoint] = field(default_factory=list)
     twin_runs: int = 0
+    batch_runs: int = 0
+    """Log evaluations done by the batched robot side (:mod:`rigtwin.pipeline.fit.batch`)."""
     which: str = "train"
+    inner: str = "batch"
+    """``"batch"``: the robot side of the twin model by the numpy batch of every window
+    (:mod:`rigtwin.pipeline.fit.batch`); ``"replay"``: PyBullet (or ODE) replays of each log."""
 
     def __post_init__(self) -> None:
         self.scales = np.array([self._scale(s) for s in self.problem.fitted])
+
+    @property
+    def batched(self) -> bool:
+        """Whether the robot side runs in the numpy batch (the twin model only)."""
+        return self.inner == "batch" and self.problem.model == "twin"
 
     def _scale(self, spec: ParamSpec) -> float:
         value = abs(self.problem.initial[spec.key])
@@ -156,13 +170,17 @@ class Evaluator:
                     jobs.append(job)
         if not jobs:
             return
-        if self.executor is None:
+        if self.batched:
+            results = batch_log_outputs({log.index: log for log in self.problem.logs}, jobs)
+            self.batch_runs += len(jobs)
+        elif self.executor is None:
             results = [_simulate_log(job) for job in jobs]
+            self.twin_runs += len(jobs)
         else:
             results = list(self.executor.map(_simulate_log, jobs))
+            self.twin_runs += len(jobs)
         for job, res in zip(jobs, results, strict=True):
             self.cache[job] = res
-            self.twin_runs += 1
         limit = 2 * len(self.problem.logs) * (len(self.problem.fitted) + 2)
         pinned = self._robot_values(self.problem.initial)  # the "before" of the fit page
         for key in list(self.cache):

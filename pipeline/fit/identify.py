@@ -14,14 +14,17 @@ their uncertainty. ``--nuisance none`` holds them at nominal.
 
 What one evaluation simulates, and why (docs/rig.md, Model 2):
 
-- **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): per log, one PyBullet twin
-  replay (``rigtwin.pipeline.fit.driver.replay_run``): the plate driven by the *recorded* plate
-  motion (``prescribed=``, each strike's cycle shifted by its contact offset ε,
-  ``rigtwin.pipeline.analysis.align``), the robot started from the recorded state. Its θr and F in
-  every collision window (``rigtwin.pipeline.analysis.align.collision_windows``: 30 ms before the
-  onset to the end of the metrics window) are compared with the log. Driving the plate with its
-  recording takes everything on the environment side out of the robot's fit. (One run per log rather
-  than one per window: a PyBullet client costs as much to set up as half a second of stepping.)
+- **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): every collision window of every
+  log in one numpy batch (:mod:`rigtwin.pipeline.fit.batch`, the PyBullet twin's own step scheme
+  written out: :mod:`rigtwin.twin.model2_batch`): the plate driven by the *recorded* plate motion
+  of the window (each strike shifted by its contact offset ε, ``rigtwin.pipeline.analysis.align``),
+  the robot started from the recorded state at the window's start. Its θr and F in every
+  collision window (``rigtwin.pipeline.analysis.align.collision_windows``: 30 ms before the onset
+  to the end of the metrics window) are compared with the log. Driving the plate with its
+  recording takes everything on the environment side out of the robot's fit. The PyBullet twin
+  confirms the optimum: one replay of every log (``rigtwin.pipeline.fit.driver.replay_run``), its
+  held-out errors reported as ``"confirmation"`` (``"confirmed_by": "pybullet"``) in
+  identification.json. ``--model physical`` fits on ODE replays of each log instead.
 - **The environment side** (``cie``): the plate's motion under its PD controller and
   feed-forward (``ĉie`` nominal), pushed by the *recorded* contact force, over the whole log.
   Model 2's environment equation is linear,
@@ -54,10 +57,10 @@ seeded split per log) validate the fit: NRMSE of θr, θ̇r, θe and F, and the 
 before and after.
 
 Speed: the default fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and the
-nuisance kc, dc) takes about 10 evaluations and 8 Jacobians, about 500 twin replays of a log
-(four robot-side columns per Jacobian); the replays are the whole cost. Each worker replays on
-one reused PyBullet rig (``PyBulletTwin(reuse=True)``: bitwise the same runs without a new
-client and URDF load per replay).
+nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed
+parameter vectors are one batch of every window (about 660 windows), a few tenths of a second,
+and the whole fit about 15 s, of which the PyBullet confirmation is a few seconds (12 replays in
+the ``--workers`` pool, each worker on one reused rig, ``PyBulletTwin(reuse=True)``).
 """
 
 from __future__ import annotations
@@ -137,6 +140,7 @@ def fit(
         checks = validation(ev, vals)
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)
+        confirmation = _confirm(ev, vals, executor, bar)
     finally:
         bar.close()
         if executor is not None:
@@ -149,9 +153,29 @@ def fit(
         parameters={s.key: parameters[s.key] for s in problem.specs},
         nuisance={s.key: parameters[s.key] for s in problem.nuisance},
         validation=checks, alignment=alignment, trace=ev.trace,
-        seconds=time.perf_counter() - started, workers=workers, twin_runs=ev.twin_runs,
-        evaluator=ev,
+        seconds=time.perf_counter() - started, workers=workers,
+        twin_runs=ev.twin_runs + int(confirmation.get("twin_runs", 0)),
+        batch_runs=ev.batch_runs, evaluator=ev, confirmation=confirmation,
     )
+
+
+def _confirm(ev: Evaluator, vals: Mapping[str, float], executor: Any, bar: Any
+             ) -> dict[str, Any]:
+    """The PyBullet twin's check of a fit made with the batched robot side: one replay of every
+    log at the optimum, scored on the held-out collisions (and the training ones) as the fit's
+    own validation is. Empty when the fit ran on replays already."""
+    if not ev.batched:
+        return {}
+    twin = Evaluator(problem=ev.problem, executor=executor, progress=bar, inner="replay")
+    twin.prefetch([vals])
+    held = collision_scores(twin, vals, held_out=True) if ev.problem.n_holdout else []
+    return {"confirmed_by": "pybullet", "twin_runs": twin.twin_runs,
+            "held_out": summary(held), "training": summary(
+                collision_scores(twin, vals, held_out=False)),
+            "note": ("the fit's inner loop is the numpy batch of every collision window "
+                     "(the twin's step scheme, each window from its recorded start state); "
+                     "the PyBullet twin replays every log once at the optimum and these are "
+                     "its errors")}
 
 
 def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol: float,

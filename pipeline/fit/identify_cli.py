@@ -65,6 +65,12 @@ def _print_summary(result: FitResult, out: Path) -> None:
         print(f"  held out: {v['n_collisions']} collisions, NRMSE(F) {f['before']['mean']:.3f} → "
               f"{f['after']['mean']:.3f}, |peak-force error| {pk['before']['mean_abs']:.1f} % → "
               f"{pk['after']['mean_abs']:.1f} %")
+    held = result.confirmation.get("held_out")
+    if held:
+        print(f"  confirmed by the PyBullet twin ({result.confirmation['twin_runs']} replays): "
+              f"held-out NRMSE(θr) {held['theta_r']['mean']:.3f}, NRMSE(F) "
+              f"{held['force']['mean']:.3f}, |peak-force error| "
+              f"{held['peak_force_error_pct']['mean_abs']:.1f} %")
     for warning in result.warnings:
         print(f"identify: note: {warning}", file=sys.stderr)
     print(f"identify: wrote {out / 'identification.json'}, {out / 'identified.toml'}, "

@@ -213,6 +213,27 @@ def _validation_html(v: dict[str, Any]) -> str:
                      "after (max)"], rows, cls="num"))
 
 
+def _confirmation_html(c: dict[str, Any], v: dict[str, Any]) -> str:
+    """The PyBullet twin's check of a batched fit: its errors at the optimum beside the
+    batch's."""
+    if not c:
+        return ""
+    held = c.get("held_out") or {}
+    text = ("<h3>Confirmed by the PyBullet twin</h3><p>The fit's inner loop is the numpy batch "
+            "of every collision window (the twin's step scheme, each window from its recorded "
+            f"start state); the PyBullet twin replayed every log once at the optimum "
+            f"({c['twin_runs']} replays).</p>")
+    if not held or not v.get("n_collisions"):
+        return text
+    rows = [[label, _num(v["nrmse"][name]["after"]["mean"], 3), _num(held[name]["mean"], 3)]
+            for name, label in (("theta_r", "θr"), ("omega_r", "θ̇r"), ("force", "F"))]
+    rows.append(["|peak-force error| [%]",
+                 _num(v["peak_force_error_pct"]["after"]["mean_abs"], 3),
+                 _num(held["peak_force_error_pct"]["mean_abs"], 3)])
+    return text + table(["held out, after the fit", "batch (mean NRMSE)", "PyBullet twin"],
+                        rows, cls="num")
+
+
 def _alignment_html(result: FitResult) -> str:
     rows = []
     for name, a in result.alignment.items():
@@ -266,6 +287,7 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
                  "vanishes, it lies in a near-null direction of J, or its interval exceeds ±50 % "
                  "of its value.</p>")
     parts.append("<h2>Held-out validation</h2>" + _validation_html(result.validation))
+    parts.append(_confirmation_html(result.confirmation, result.validation))
     parts.append("<h2>Optimisation trace</h2>" + _img(trace, out, "cost and parameters per "
                                                       "evaluation"))
     parts.append("<h2>Signals before and after</h2>")

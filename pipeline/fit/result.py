@@ -38,6 +38,11 @@ class FitResult:
     """The evaluator at the optimum (its cached replays draw the fit page)."""
     nuisance: dict[str, dict[str, Any]] = field(default_factory=dict)
     """The nuisance parameters' entries (same shape as ``parameters``)."""
+    batch_runs: int = 0
+    """Log evaluations by the batched robot side (:mod:`rigtwin.pipeline.fit.batch`)."""
+    confirmation: dict[str, Any] = field(default_factory=dict)
+    """The PyBullet twin's scores at the optimum of a batched fit (empty for a fit on
+    replays): ``confirmed_by``, ``held_out``, ``training``, ``twin_runs``."""
 
     def entries(self) -> dict[str, dict[str, Any]]:
         """``parameters`` then ``nuisance``: every fitted parameter's entry."""
@@ -85,7 +90,12 @@ class FitResult:
             "trace": [{"evaluation": t.evaluation, "cost": t.cost,
                        **{s.key: t.values[s.key] for s in p.fitted}} for t in self.trace],
             "model": p.model,
-            "model_note": ("robot side: PyBullet twin window runs with the recorded plate motion; "
+            "model_note": ("robot side: the twin's step scheme over every collision window "
+                           "in one numpy batch, with the recorded plate motion, confirmed by "
+                           "PyBullet twin replays at the optimum (\"confirmation\"); "
+                           "environment side: Model 2's linear environment equation driven by "
+                           "the recorded force (exact discretisation)") if self.batch_runs else
+                          ("robot side: PyBullet twin window runs with the recorded plate motion; "
                            "environment side: Model 2's linear environment equation driven by "
                            "the recorded force (exact discretisation)") if p.model == "twin" else
                           f"robot side: {p.model} window runs; environment: linear model",
@@ -95,5 +105,8 @@ class FitResult:
             "workers": self.workers,
             "seconds": self.seconds,
             "twin_runs": self.twin_runs,
+            "batch_runs": self.batch_runs,
+            "confirmed_by": self.confirmation.get("confirmed_by"),
+            "confirmation": self.confirmation,
             "software_version": __version__,
         }
