@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from rigtwin.pipeline.analysis.align import contact_offset, fill_gaps
 from rigtwin.pipeline.fit.driver import twin_step
+from rigtwin.pipeline.fit.parameters import rig_overrides
 from rigtwin.pipeline.fit.problem import LogData
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.errors import ParameterError
@@ -43,7 +44,7 @@ and the pseudo-parameter shifting every ε."""
 
 def _windows_of(log: LogData, values: Mapping[str, float]) -> list[RobotWindow]:
     """The batch windows of one log at the robot-side ``values``."""
-    overrides = {k: v for k, v in values.items() if k not in BATCH_SHIFT_KEYS}
+    overrides = rig_overrides(values)
     params = log.params.with_overrides(**overrides) if overrides else log.params
     delay = values.get("load_cell_delay_s", log.delay_s)
     shift = values.get("contact_offset_shift_rad", 0.0)

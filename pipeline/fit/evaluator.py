@@ -26,7 +26,7 @@ from tqdm import tqdm
 from rigtwin.pipeline.analysis.align import CollisionWindow
 from rigtwin.pipeline.fit.batch import batch_log_outputs
 from rigtwin.pipeline.fit.driver import replay_run
-from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec
+from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec, rig_overrides
 from rigtwin.pipeline.fit.problem import LogData, Problem
 from rigtwin.pipeline.pool import process_pool
 from rigtwin.twin.damping import DampingProfile
@@ -77,7 +77,7 @@ def _simulate_log(job: tuple[int, tuple[tuple[str, float], ...]]) -> FloatArray:
     index, values = job
     task = _TASKS[index]
     given = dict(values)
-    overrides = {k: v for k, v in values if k not in ("load_cell_delay_s", EPS_SHIFT)}
+    overrides = rig_overrides(given)
     params = task.params.with_overrides(**overrides) if overrides else task.params
     start, last = task.windows[0].index, task.windows[-1]
     stop = last.index + len(last.t_s)

@@ -82,16 +82,27 @@ from rigtwin.pipeline.fit.outputs import write_outputs
 from rigtwin.pipeline.fit.parameters import (
     DEFAULT_NUISANCE,
     DEFAULT_PARAMS,
+    PARAMETERS,
     parse_nuisance,
     parse_params,
 )
-from rigtwin.pipeline.fit.problem import Problem, build_problem
+from rigtwin.pipeline.fit.problem import Problem, build_problem, with_specs
 from rigtwin.pipeline.fit.result import FitResult
+from rigtwin.pipeline.fit.structures import (
+    Structure,
+    compare,
+    criterion,
+    grid_costs,
+    loop_problem,
+    parse_structures,
+    select,
+    structure_entry,
+)
 from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores, summary, validation
 from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.dataset import read_logs
 
-__all__ = ["fit", "identify"]
+__all__ = ["confirm", "fit", "fit_structures", "identify"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -104,18 +115,25 @@ def fit(
     progress: bool = False,
     ftol: float = 1e-4,
     xtol: float = 1e-4,
+    confirm: bool = True,
+    start: Mapping[str, float] | None = None,
 ) -> FitResult:
     """Fit ``problem`` (see the module docstring); never raises for a fit that fails to converge.
 
     ``ftol``/``xtol`` (relative change of the cost / of the parameters) stop the solver once it
     moves the parameters by less than a hundredth of a per cent, far inside their intervals.
+    ``confirm``: the PyBullet twin's replay at the optimum of a batched fit. ``start``: values
+    the solver starts from instead of ``problem.initial`` (which stays the "before").
     """
     started = time.perf_counter()
-    executor = start_workers(problem, workers)
-    bar = progress_bar(desc="identify: twin replays", unit="log", show=progress)
+    batched = problem.model == "twin"
+    executor = start_workers(problem, workers) if confirm or not batched else None
+    bar = progress_bar(desc="identify: robot-side runs", unit="log", show=progress)
     try:
         ev = Evaluator(problem=problem, executor=executor, progress=bar)
-        sol, vals, parameters, r = _solve(ev, problem.initial, max_nfev, ftol, xtol)
+        begin = {**problem.initial, **{k: v for k, v in (start or {}).items()
+                                       if k in problem.initial}}
+        sol, vals, parameters, r = _solve(ev, begin, max_nfev, ftol, xtol)
         nfev, njev = int(sol.nfev), int(sol.njev or 0)
         fitted = problem.fitted
         flagged = [s for s in fitted if not parameters[s.key]["identifiable"]]
@@ -140,7 +158,7 @@ def fit(
         checks = validation(ev, vals)
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)
-        confirmation = _confirm(ev, vals, executor, bar)
+        confirmation = _confirm(ev, vals, executor, bar) if confirm else {}
     finally:
         bar.close()
         if executor is not None:
@@ -166,6 +184,8 @@ def _confirm(ev: Evaluator, vals: Mapping[str, float], executor: Any, bar: Any
     own validation is. Empty when the fit ran on replays already."""
     if not ev.batched:
         return {}
+    if executor is None:
+        executor = start_workers(ev.problem, 1)
     twin = Evaluator(problem=ev.problem, executor=executor, progress=bar, inner="replay")
     twin.prefetch([vals])
     held = collision_scores(twin, vals, held_out=True) if ev.problem.n_holdout else []
@@ -193,12 +213,83 @@ def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol
     return sol, vals, intervals(ev, sol.x, J, r, np.concatenate(groups)), r
 
 
+def confirm(result: FitResult, *, workers: int = 2, progress: bool = False) -> FitResult:
+    """``result`` with the PyBullet twin's confirmation at its optimum (:func:`_confirm`), in a
+    pool of ``workers`` set up for ``result``'s own problem (a loop structure's logs differ)."""
+    executor = start_workers(result.problem, workers)
+    bar = progress_bar(desc="identify: PyBullet confirmation", unit="log", show=progress)
+    try:
+        ev = replace(result.evaluator, executor=executor, progress=bar)
+        confirmation = _confirm(ev, result.values, executor, bar)
+    finally:
+        bar.close()
+        if executor is not None:
+            executor.shutdown()
+    return replace(result, confirmation=confirmation,
+                   twin_runs=result.twin_runs + int(confirmation.get("twin_runs", 0)))
+
+
+def fit_structures(
+    problem: Problem,
+    structures: Sequence[Structure],
+    *,
+    workers: int = 2,
+    max_nfev: int | None = None,
+    progress: bool = False,
+) -> FitResult:
+    """Fit every candidate of ``structures`` on ``problem`` (its ``--params``), compare them and
+    return the selected one's result, confirmed by the PyBullet twin, carrying the comparison
+    (:mod:`rigtwin.pipeline.fit.structures`)."""
+    started = time.perf_counter()
+    results: dict[str, FitResult] = {}
+    grids: dict[str, dict[str, Any]] = {}
+    continuous: dict[tuple[str, ...], FitResult] = {}
+
+    def fit_friction(friction: tuple[str, ...]) -> FitResult:
+        if friction not in continuous:
+            specs = tuple(PARAMETERS[f] for f in friction)
+            continuous[friction] = fit(with_specs(problem, specs), workers=workers,
+                                       max_nfev=max_nfev, progress=progress, confirm=False)
+        return continuous[friction]
+
+    for st in structures:
+        if not st.loop:
+            results[st.name] = fit_friction(st.friction)
+            continue
+        base = fit_friction(st.friction)
+        costs = grid_costs(base.problem, base.values)
+        delay, average = min(costs, key=lambda k: costs[k])
+        looped = loop_problem(base.problem, delay, average)
+        results[st.name] = fit(looped, workers=workers, max_nfev=max_nfev, progress=progress,
+                               confirm=False, start=base.values)
+        grids[st.name] = {"controller_delay_periods": delay,
+                          "velocity_average_samples": average,
+                          "controller_period_s": looped.logs[0].params.controller_period_s,
+                          "grid_cost": {f"{d},{n}": c for (d, n), c in costs.items()}}
+    comparison = compare(results, seed=problem.seed)
+    entries: dict[str, dict[str, Any]] = {}
+    bic: dict[str, float] = {}
+    for st in structures:
+        res = results[st.name]
+        crit = criterion(res, 2 if st.loop else 0)
+        bic[st.name] = crit["bic"]
+        entries[st.name] = structure_entry(st, res, crit, grids.get(st.name),
+                                           comparison["versus_best"].get(st.name),
+                                           comparison["mean_score"][st.name])
+    selected = select(structures, comparison, bic)
+    chosen = confirm(results[selected], workers=workers, progress=progress)
+    return replace(chosen, structures=entries, selected=selected,
+                   selection={k: v for k, v in comparison.items() if k != "versus_best"},
+                   seconds=time.perf_counter() - started)
+
+
 def identify(
     dataset: Path,
     out: Path,
     *,
     params: str | Sequence[str] = DEFAULT_PARAMS,
     nuisance: str | Sequence[str] = DEFAULT_NUISANCE,
+    structure: str = "auto",
     holdout: float = 0.2,
     logs: Sequence[str] = (),
     workers: int = 2,
@@ -208,12 +299,15 @@ def identify(
     progress: bool = False,
     page: bool = True,
 ) -> FitResult:
-    """Read ``dataset``, fit, write the outputs to ``out``; return the result."""
+    """Read ``dataset``, fit every ``structure`` candidate, write the selected one's outputs (and
+    the comparison) to ``out``; return its result."""
     specs = parse_params(params)
+    candidates = parse_structures(structure)
     records = read_logs(Path(dataset))
     problem = build_problem(records, specs=specs, nuisance=parse_nuisance(nuisance, specs),
                             holdout=holdout, seed=seed, model=model, logs=logs,
                             dataset=str(dataset))
-    result = fit(problem, workers=workers, max_nfev=max_nfev, progress=progress)
+    result = fit_structures(problem, candidates, workers=workers, max_nfev=max_nfev,
+                            progress=progress)
     write_outputs(result, out, page=page)
     return result

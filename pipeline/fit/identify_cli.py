@@ -33,6 +33,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "\"nuisance\"), comma-separated, or none to hold them at the "
                              "nominal values (default: kc,dc, the contact law's stiffness and "
                              "damping)")
+    parser.add_argument("--structure", default="auto",
+                        help="actuator structures to fit and compare: auto (all of viscous, "
+                             "coulomb, stribeck, loop, full; the simplest within noise of the "
+                             "best on the held-out collisions is selected) or NAME[,NAME...] "
+                             "(default: auto)")
     parser.add_argument("--holdout", type=float, default=0.2,
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")
@@ -49,6 +54,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _print_summary(result: FitResult, out: Path) -> None:
+    if result.selected:
+        print(f"identify: structure {result.selected} selected")
     print(f"identify: {result.problem.n_train} collisions from {len(result.problem.logs)} logs, "
           f"{'converged' if result.converged else 'NOT converged'} after {result.nfev} "
           f"evaluations ({result.seconds:.1f} s): cost {result.initial_cost:.4g} → "
@@ -65,6 +72,19 @@ def _print_summary(result: FitResult, out: Path) -> None:
         print(f"  held out: {v['n_collisions']} collisions, NRMSE(F) {f['before']['mean']:.3f} → "
               f"{f['after']['mean']:.3f}, |peak-force error| {pk['before']['mean_abs']:.1f} % → "
               f"{pk['after']['mean_abs']:.1f} %")
+    if len(result.structures) > 1:
+        print(f"  {'structure':10s} {'params':>6s} {'NRMSE(θr)':>10s} {'NRMSE(F)':>9s} "
+              f"{'|peak| %':>9s} {'BIC':>12s}  within noise")
+        for name, e in result.structures.items():
+            h = e["held_out"]
+            vb = e.get("versus_best") or {}
+            mark = "selected" if name == result.selected else (
+                "yes" if vb.get("within_noise") else "no")
+            print(f"  {name:10s} {e['n_parameters']:>6d} "
+                  f"{h.get('nrmse_theta_r', float('nan')):>10.4f} "
+                  f"{h.get('nrmse_force', float('nan')):>9.4f} "
+                  f"{h.get('peak_force_error_pct', float('nan')):>9.2f} "
+                  f"{e['criterion']['bic']:>12.1f}  {mark}")
     held = result.confirmation.get("held_out")
     if held:
         print(f"  confirmed by the PyBullet twin ({result.confirmation['twin_runs']} replays): "
@@ -83,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise IdentifyError(f"--workers {args.workers}: must be >= 1")
     result = identify(args.dataset, args.out, params=args.params, nuisance=args.nuisance,
-                      holdout=args.holdout, logs=args.logs, workers=args.workers, seed=args.seed,
+                      structure=args.structure, holdout=args.holdout, logs=args.logs,
+                      workers=args.workers, seed=args.seed,
                       model=args.model, max_nfev=args.max_nfev, progress=not args.quiet)
     _print_summary(result, args.out)
     return 0

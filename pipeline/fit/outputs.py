@@ -17,6 +17,7 @@ import tomli_w
 
 from rigtwin.pipeline.errors import ReplayError
 from rigtwin.pipeline.fit.page import write_fit_page
+from rigtwin.pipeline.fit.parameters import rig_overrides
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.twin.params import RigParams
@@ -29,8 +30,8 @@ def identified_params(result: FitResult) -> RigParams:
     flagged identifiable), the nuisance ones too: they are part of the fitted twin."""
     base = result.problem.logs[0].params
     entries = result.entries()
-    changes = {s.key: result.values[s.key] for s in result.problem.fitted
-               if s.rig and entries[s.key]["identifiable"]}
+    changes = rig_overrides({s.key: result.values[s.key] for s in result.problem.fitted
+                             if entries[s.key]["identifiable"]})
     return base.with_overrides(**changes)
 
 

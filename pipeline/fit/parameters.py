@@ -21,10 +21,12 @@ __all__ = [
     "PARAMETERS",
     "RIG_KEYS",
     "ROBOT_KEYS",
+    "STRIBECK_EXCESS",
     "ParamSpec",
     "Side",
     "parse_nuisance",
     "parse_params",
+    "rig_overrides",
 ]
 
 
@@ -65,6 +67,12 @@ PARAMETERS: Mapping[str, ParamSpec] = {
                      lower=0.0, upper=math.inf, scale=0.1),
     "cir": ParamSpec(short="cir", key="cir_nms_per_rad", side=Side.ROBOT, unit="N·m·s/rad",
                      lower=0.0, upper=math.inf, scale=0.1),
+    "fc": ParamSpec(short="fc", key="robot_coulomb_nm", side=Side.ROBOT, unit="N·m",
+                    lower=0.0, upper=math.inf, scale=0.01),
+    "fs": ParamSpec(short="fs", key="robot_stribeck_excess_nm", side=Side.ROBOT, unit="N·m",
+                    lower=0.0, upper=math.inf, scale=0.01, rig=False),
+    "vs": ParamSpec(short="vs", key="robot_stribeck_velocity_rad_s", side=Side.ROBOT,
+                    unit="rad/s", lower=1e-3, upper=math.inf, scale=0.05),
     "dc": ParamSpec(short="dc", key="contact_damping_ns_per_m", side=Side.ROBOT, unit="N·s/m",
                     lower=0.0, upper=math.inf, scale=1.0),
     "delay": ParamSpec(short="delay", key="load_cell_delay_s", side=Side.ROBOT, unit="s",
@@ -124,5 +132,20 @@ def parse_nuisance(text: str | Sequence[str],
 RIG_KEYS = frozenset(s.key for s in PARAMETERS.values() if s.rig)
 """The keys of the parameters that are :class:`~rigtwin.twin.params.RigParams` fields."""
 ROBOT_KEYS = ("kr_nm_per_rad", "cir_nms_per_rad", "contact_stiffness_n_per_m",
-              "contact_damping_ns_per_m", "load_cell_delay_s")
+              "contact_damping_ns_per_m", "load_cell_delay_s", "robot_coulomb_nm",
+              "robot_stribeck_excess_nm", "robot_stribeck_velocity_rad_s")
 """The keys whose change needs new twin replays (the robot side and the load cell's delay)."""
+
+STRIBECK_EXCESS = "robot_stribeck_excess_nm"
+"""The fitted form of the Stribeck hump: ``Fs − Fc ≥ 0`` [N·m] (so that every iterate has
+``Fs ≥ Fc``); ``identified.toml`` carries ``robot_stribeck_nm = Fc + (Fs − Fc)``."""
+
+
+def rig_overrides(values: Mapping[str, float]) -> dict[str, float]:
+    """The :class:`~rigtwin.twin.params.RigParams` overrides of fitted ``values``: rig keys as
+    they are, :data:`STRIBECK_EXCESS` as ``robot_stribeck_nm`` (``Fc`` from ``values`` or 0)."""
+    out = {k: float(v) for k, v in values.items() if k in RIG_KEYS}
+    if STRIBECK_EXCESS in values:
+        out["robot_stribeck_nm"] = (float(values.get("robot_coulomb_nm", 0.0))
+                                    + float(values[STRIBECK_EXCESS]))
+    return out

@@ -8,7 +8,7 @@ and the parameters to fit with their initial values (the campaign's nominal ones
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -28,6 +28,7 @@ from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.parameters import (
     DEFAULT_NUISANCE,
     DEFAULT_PARAMS,
+    STRIBECK_EXCESS,
     ParamSpec,
     parse_nuisance,
     parse_params,
@@ -37,9 +38,12 @@ from rigtwin.twin.damping import DampingProfile
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
-__all__ = ["LogData", "Problem", "build_problem"]
+__all__ = ["LogData", "Problem", "build_problem", "initial_values", "with_specs"]
 
 FloatArray = npt.NDArray[np.float64]
+
+_UNSET_INITIAL = {"robot_stribeck_velocity_rad_s": 0.1}
+"""Where a fit starts a rig parameter the campaign leaves unset (``None``: its term off)."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -177,16 +181,34 @@ def build_problem(
     if not out:
         raise IdentifyError(f"{dataset or 'dataset'}: no complete collision in any hardware log; "
                             "identification needs at least one collision window")
-    base = out[0]
-    initial: dict[str, float] = {}
-    for spec in specs + nuisance:
-        if spec.rig:
-            initial[spec.key] = float(getattr(base.params, spec.key))
-        elif spec.short == "delay":
-            initial[spec.key] = float(np.median([log.delay_s for log in out]))
-        elif spec.short == "offset":
-            initial[spec.key] = float(np.median([log.force_offset_n for log in out]))
-        else:
-            initial[spec.key] = 1.0
+    initial = initial_values(out, specs + nuisance)
     return Problem(logs=tuple(out), specs=specs, nuisance=nuisance, initial=initial,
                    model=model, dataset=dataset, holdout=holdout, seed=seed)
+
+
+def initial_values(logs: Sequence[LogData], specs: Sequence[ParamSpec]) -> dict[str, float]:
+    """Where the fit of ``specs`` starts: the campaign's nominal values (the first log's), the
+    median of the logs' load-cell delays and force offsets, gain 1, no Stribeck hump."""
+    base = logs[0]
+    initial: dict[str, float] = {}
+    for spec in specs:
+        if spec.rig and getattr(base.params, spec.key) is None:
+            initial[spec.key] = _UNSET_INITIAL[spec.key]
+        elif spec.rig:
+            initial[spec.key] = float(getattr(base.params, spec.key))
+        elif spec.key == STRIBECK_EXCESS:
+            initial[spec.key] = 0.0
+        elif spec.short == "delay":
+            initial[spec.key] = float(np.median([log.delay_s for log in logs]))
+        elif spec.short == "offset":
+            initial[spec.key] = float(np.median([log.force_offset_n for log in logs]))
+        else:
+            initial[spec.key] = 1.0
+    return initial
+
+
+def with_specs(problem: Problem, extra: Sequence[ParamSpec]) -> Problem:
+    """``problem`` with ``extra`` parameters requested too (from their initial values)."""
+    add = tuple(s for s in extra if s not in problem.fitted)
+    return replace(problem, specs=problem.specs + add,
+                   initial={**problem.initial, **initial_values(problem.logs, add)})

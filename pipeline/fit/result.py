@@ -43,6 +43,12 @@ class FitResult:
     confirmation: dict[str, Any] = field(default_factory=dict)
     """The PyBullet twin's scores at the optimum of a batched fit (empty for a fit on
     replays): ``confirmed_by``, ``held_out``, ``training``, ``twin_runs``."""
+    structures: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Every candidate structure's entry (``rigtwin.pipeline.fit.structures.structure_entry``)."""
+    selected: str = ""
+    """The structure this result is the fit of (``--structure``)."""
+    selection: dict[str, Any] = field(default_factory=dict)
+    """How it was selected: the rule, the best, the candidates within noise."""
 
     def entries(self) -> dict[str, dict[str, Any]]:
         """``parameters`` then ``nuisance``: every fitted parameter's entry."""
@@ -108,5 +114,8 @@ class FitResult:
             "batch_runs": self.batch_runs,
             "confirmed_by": self.confirmation.get("confirmed_by"),
             "confirmation": self.confirmation,
+            "structures": self.structures,
+            "selected": self.selected,
+            "selection": self.selection,
             "software_version": __version__,
         }

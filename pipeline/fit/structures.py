@@ -1,0 +1,225 @@
+"""``rigtwin identify --structure``: fit candidate actuator structures and choose one.
+
+The candidates (docs/actuator.md), from the simplest:
+
+- ``viscous``: Model 2 as the paper has it, the robot's viscous ``cir`` only;
+- ``coulomb``: + the robot gearhead's Coulomb friction ``robot_coulomb_nm``;
+- ``stribeck``: + Coulomb and the Stribeck hump (``robot_stribeck_nm`` ≥ ``Fc``, fitted as the
+  excess ``Fs − Fc``, and ``robot_stribeck_velocity_rad_s``);
+- ``loop``: the robot's sampled EPOS loop, its integer delay ``controller_delay_periods`` and
+  velocity averaging ``velocity_average_samples`` searched on a grid (delay 0–3 periods, 1–8
+  samples) at the campaign's ``controller_period_s`` (1 ms when the campaign gives none);
+- ``full``: the union (Coulomb–Stribeck and the loop).
+
+Each is fitted (:func:`rigtwin.pipeline.fit.identify.fit`, the batched inner loop). A loop's
+integers are chosen first: every grid point's training cost at the continuous parameters of the
+structure without the loop, then the continuous parameters refitted at the best point.
+
+The comparison, on the held-out collisions: per collision the score
+``NRMSE(θr) + NRMSE(F) + |peak-force error| / 100``, and on the training residuals (normalised by
+each log's noise level, ``n`` of them, ``RSS = 2·cost``) ``AIC = n·ln(RSS/n) + 2k`` and
+``BIC = n·ln(RSS/n) + k·ln n``, ``k`` the fitted parameters (a loop's two integers count).
+
+Selection ("within noise of the best"): the structure with the lowest mean held-out score is the
+best; for every other one the paired difference of scores over the held-out collisions is
+bootstrapped (2000 resamples of the collisions, seeded); a structure is within noise when the
+2.5 % quantile of its mean difference is ≤ 0 (the data cannot say it is worse). The simplest
+(fewest parameters) within noise is selected. With no held-out collision, BIC decides.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from rigtwin.pipeline.errors import IdentifyError
+from rigtwin.pipeline.fit.evaluator import Evaluator
+from rigtwin.pipeline.fit.parameters import PARAMETERS, ParamSpec
+from rigtwin.pipeline.fit.problem import Problem
+from rigtwin.pipeline.fit.result import FitResult
+
+__all__ = [
+    "AVERAGE_GRID",
+    "DELAY_GRID",
+    "STRUCTURES",
+    "Structure",
+    "compare",
+    "criterion",
+    "grid_costs",
+    "loop_problem",
+    "parse_structures",
+    "select",
+    "structure_entry",
+]
+
+DELAY_GRID = (0, 1, 2, 3)
+"""``controller_delay_periods`` searched by the loop structures [loop periods]."""
+AVERAGE_GRID = (1, 2, 3, 4, 5, 6, 7, 8)
+"""``velocity_average_samples`` searched by the loop structures [samples]."""
+DEFAULT_PERIOD_S = 1e-3
+"""The EPOS loop period when the campaign gives none [s] (a 1 kHz loop)."""
+BOOTSTRAP_RESAMPLES = 2000
+
+
+@dataclass(frozen=True, kw_only=True)
+class Structure:
+    """A candidate: the friction parameters it adds to ``--params`` and whether it has the loop."""
+
+    name: str
+    friction: tuple[str, ...]
+    loop: bool
+    description: str
+
+    @property
+    def specs(self) -> tuple[ParamSpec, ...]:
+        return tuple(PARAMETERS[s] for s in self.friction)
+
+    @property
+    def n_extra(self) -> int:
+        """The parameters it adds (a loop's two integers count)."""
+        return len(self.friction) + (2 if self.loop else 0)
+
+
+STRUCTURES: Mapping[str, Structure] = {
+    "viscous": Structure(name="viscous", friction=(), loop=False,
+                         description="viscous cir only (the paper's Model 2)"),
+    "coulomb": Structure(name="coulomb", friction=("fc",), loop=False,
+                         description="+ gearhead Coulomb friction"),
+    "stribeck": Structure(name="stribeck", friction=("fc", "fs", "vs"), loop=False,
+                          description="+ Coulomb and Stribeck friction"),
+    "loop": Structure(name="loop", friction=(), loop=True,
+                      description="+ EPOS loop delay and velocity averaging"),
+    "full": Structure(name="full", friction=("fc", "fs", "vs"), loop=True,
+                      description="Coulomb–Stribeck friction and the EPOS loop"),
+}
+"""Every ``--structure`` candidate, simplest first."""
+
+
+def parse_structures(text: str) -> tuple[Structure, ...]:
+    """``--structure``: ``auto`` (every candidate) or ``NAME[,NAME...]``, in the order of
+    :data:`STRUCTURES`."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise IdentifyError("--structure: no structure given; use auto or a comma-separated "
+                            f"list of {', '.join(STRUCTURES)}")
+    if names == ["auto"]:
+        return tuple(STRUCTURES.values())
+    unknown = [n for n in names if n not in STRUCTURES]
+    if unknown:
+        raise IdentifyError(f"--structure: unknown structure {', '.join(map(repr, unknown))}; "
+                            f"use auto or a comma-separated list of {', '.join(STRUCTURES)}")
+    return tuple(s for s in STRUCTURES.values() if s.name in names)
+
+
+def loop_problem(problem: Problem, delay_periods: int, average_samples: int) -> Problem:
+    """``problem`` with every log's robot on the sampled EPOS loop (its period the campaign's,
+    or :data:`DEFAULT_PERIOD_S`), the given delay and averaging."""
+    logs = []
+    for log in problem.logs:
+        period = log.params.controller_period_s or DEFAULT_PERIOD_S
+        logs.append(replace(log, params=log.params.with_overrides(
+            controller_period_s=period, controller_delay_periods=delay_periods,
+            velocity_average_samples=average_samples)))
+    return replace(problem, logs=tuple(logs))
+
+
+def grid_costs(problem: Problem, values: Mapping[str, float]) -> dict[tuple[int, int], float]:
+    """The training cost ``½·Σr²`` at ``values`` of every loop grid point (batched inner loop)."""
+    out: dict[tuple[int, int], float] = {}
+    for d in DELAY_GRID:
+        for n in AVERAGE_GRID:
+            ev = Evaluator(problem=loop_problem(problem, d, n), executor=None)
+            r = ev.residuals(values)
+            out[(d, n)] = 0.5 * float(r @ r)
+    return out
+
+
+def held_out_scores(result: FitResult) -> dict[tuple[str, int], float]:
+    """Per held-out collision ``(log, collision)``: ``NRMSE(θr) + NRMSE(F) + |peak| / 100``."""
+    rows = result.validation.get("collisions", [])
+    return {(row["log"], int(row["collision"])): float(
+        row["nrmse_theta_r"] + row["nrmse_force"] + abs(row["peak_force_error_pct"]) / 100.0)
+        for row in rows}
+
+
+def criterion(result: FitResult, n_extra_integers: int) -> dict[str, float]:
+    """AIC and BIC of the training residuals (module docstring)."""
+    n = max(result.n_residuals, 1)
+    k = sum(1 for e in result.entries().values() if e["identifiable"]) + n_extra_integers
+    rss = max(2.0 * result.cost, 1e-300)
+    base = n * math.log(rss / n)
+    return {"aic": base + 2.0 * k, "bic": base + k * math.log(n), "k": float(k),
+            "n_residuals": float(n)}
+
+
+def compare(results: Mapping[str, FitResult], *, seed: int = 0) -> dict[str, Any]:
+    """The held-out comparison and the selection (module docstring)."""
+    scores = {name: held_out_scores(r) for name, r in results.items()}
+    names = list(results)
+    common = sorted(set.intersection(*(set(s) for s in scores.values()))) if names else []
+    means = {name: float(np.mean([scores[name][c] for c in common])) if common else math.nan
+             for name in names}
+    rule = ("per held-out collision the score NRMSE(θr) + NRMSE(F) + |peak-force error|/100; "
+            "the best is the lowest mean; another is within noise of it when the 2.5 % "
+            f"quantile of the paired mean difference over {BOOTSTRAP_RESAMPLES} bootstrap "
+            "resamples of the held-out collisions is <= 0; the simplest within noise is selected")
+    within: dict[str, dict[str, float | bool]] = {}
+    if common:
+        best = min(names, key=lambda n: means[n])
+        rng = np.random.default_rng(seed)
+        idx = rng.integers(0, len(common), size=(BOOTSTRAP_RESAMPLES, len(common)))
+        ref = np.array([scores[best][c] for c in common])
+        for name in names:
+            diff = np.array([scores[name][c] for c in common]) - ref
+            boot = diff[idx].mean(axis=1)
+            lo, hi = np.quantile(boot, [0.025, 0.975])
+            within[name] = {"mean_difference": float(diff.mean()), "ci95_low": float(lo),
+                            "ci95_high": float(hi), "within_noise": bool(lo <= 0.0)}
+        candidates = [n for n in names if within[n]["within_noise"]]
+    else:
+        best = min(names, key=lambda n: results[n].cost)
+        rule = "no held-out collisions: the lowest BIC of the training residuals is selected"
+        candidates = names
+    return {"best": best, "mean_score": means, "versus_best": within, "rule": rule,
+            "candidates": candidates, "n_held_out": len(common)}
+
+
+def select(structures: Sequence[Structure], comparison: Mapping[str, Any],
+           bic: Mapping[str, float]) -> str:
+    """The simplest candidate within noise of the best (ties: the lower BIC)."""
+    allowed = [s for s in structures if s.name in comparison["candidates"]]
+    if comparison["n_held_out"] == 0:
+        return min(allowed, key=lambda s: bic[s.name]).name
+    fewest = min(s.n_extra for s in allowed)
+    return min((s for s in allowed if s.n_extra == fewest), key=lambda s: bic[s.name]).name
+
+
+def structure_entry(st: Structure, result: FitResult, crit: Mapping[str, float],
+                    grid: Mapping[str, Any] | None, versus_best: Mapping[str, Any] | None,
+                    mean_score: float) -> dict[str, Any]:
+    """identification.json's ``"structures"`` entry of one candidate."""
+    v = result.validation
+    held: dict[str, Any] = {}
+    if v.get("n_collisions"):
+        held = {"nrmse_theta_r": v["nrmse"]["theta_r"]["after"]["mean"],
+                "nrmse_force": v["nrmse"]["force"]["after"]["mean"],
+                "peak_force_error_pct": v["peak_force_error_pct"]["after"]["mean_abs"],
+                "score": mean_score}
+    return {
+        "description": st.description,
+        "parameters": {k: {"value": e["value"], "ci95": e["ci95"],
+                           "identifiable": e["identifiable"], "unit": e["unit"],
+                           **({"reason": e["reason"]} if "reason" in e else {})}
+                       for k, e in result.entries().items()},
+        "loop": dict(grid) if grid else None,
+        "cost": result.cost,
+        "converged": result.converged,
+        "held_out": held,
+        "criterion": dict(crit),
+        "versus_best": dict(versus_best) if versus_best else None,
+        "n_parameters": len(result.problem.fitted) + (2 if st.loop else 0),
+    }
