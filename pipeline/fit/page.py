@@ -62,6 +62,57 @@ def _trace_figure(result: FitResult, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _structures_figure(result: FitResult, path: Path) -> Path:
+    """Held-out errors of every candidate structure (bars) and its BIC relative to the lowest."""
+    names = list(result.structures)
+    fig = Figure(figsize=(8.0, 3.6), dpi=DPI, layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    x = np.arange(len(names))
+    for j, (key, label) in enumerate((("nrmse_theta_r", "NRMSE(θr)"),
+                                      ("nrmse_force", "NRMSE(F)"),
+                                      ("peak_force_error_pct", "|peak-force error| / 100"))):
+        scale = 0.01 if key == "peak_force_error_pct" else 1.0
+        vals = [result.structures[n]["held_out"].get(key, math.nan) * scale for n in names]
+        ax1.bar(x + (j - 1) * 0.27, vals, width=0.27, label=label)
+    ax1.set_xticks(x, [n + (" ✓" if n == result.selected else "") for n in names], fontsize=8)
+    ax1.set_ylabel("held-out error (mean)")
+    ax1.legend(fontsize=7)
+    ax1.grid(True, axis="y", alpha=0.3)
+    bic = np.array([result.structures[n]["criterion"]["bic"] for n in names])
+    ax2.bar(x, bic - bic.min(), color="#7f7f7f")
+    ax2.set_xticks(x, names, fontsize=8)
+    ax2.set_ylabel("BIC − lowest BIC")
+    ax2.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(f"Candidate structures (selected: {result.selected})", fontsize=11)
+    return _save(fig, path)
+
+
+def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
+    if not result.structures:
+        return ""
+    rows = []
+    for name, e in result.structures.items():
+        h, vb = e["held_out"], e.get("versus_best") or {}
+        loop = e.get("loop") or {}
+        extra = (f"delay {loop['controller_delay_periods']}, average "
+                 f"{loop['velocity_average_samples']}" if loop else "")
+        rows.append([
+            f"<b>{esc(name)}</b>" if name == result.selected else esc(name),
+            esc(e["description"] + (f" ({extra})" if extra else "")), str(e["n_parameters"]),
+            _num(h.get("nrmse_theta_r", math.nan), 3), _num(h.get("nrmse_force", math.nan), 3),
+            _num(h.get("peak_force_error_pct", math.nan), 3), _num(e["criterion"]["aic"], 7),
+            _num(e["criterion"]["bic"], 7),
+            "selected" if name == result.selected else
+            ("yes" if vb.get("within_noise") else "no")])
+    text = ("<h2>Model structure</h2><p>" + esc(result.selection.get("rule", "")) + ".</p>"
+            + table(["structure", "terms", "parameters", "held-out NRMSE(θr)", "NRMSE(F)",
+                     "|peak-force error| [%]", "AIC", "BIC", "within noise of the best"],
+                    rows, cls="num"))
+    if figure is not None:
+        text += _img(figure, out, "held-out errors and BIC per structure")
+    return text
+
+
 def _examples(result: FitResult, n: int = 4) -> list[tuple[LogData, int]]:
     """Up to ``n`` (log, window position) pairs: the first training window of distinct logs,
     preferring distinct conditions."""
@@ -261,6 +312,8 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
     for j, (log, pos) in enumerate(_examples(result)):
         examples.append(_signals_figure(result, log, pos, figs / f"fit_signals_{j + 1}.png"))
     residuals = _residual_figure(result, figs / "fit_residuals.png")
+    structures = (_structures_figure(result, figs / "fit_structures.png")
+                  if len(result.structures) > 1 else None)
     p = result.problem
     status = ('<span class="ok">converged</span>' if result.converged else
               '<span class="bad">NOT converged</span>')
@@ -272,7 +325,10 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
         f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}.</p>")
     for warning in result.warnings:
         parts.append(f'<p class="bad"><b>Note:</b> {esc(warning)}</p>')
-    parts.append("<h2>Parameters</h2>")
+    parts.append(_structures_html(result, structures, out))
+    parts.append("<h2>Parameters</h2>" + (f"<p>Of the selected structure, "
+                                          f"<b>{esc(result.selected)}</b>.</p>"
+                                          if result.selected else ""))
     parts.append(table(_PARAMETER_HEADER, _parameter_rows(result), cls="num"))
     if result.nuisance:
         parts.append("<h3>Nuisance parameters</h3><p>Fitted with the parameters above (one "

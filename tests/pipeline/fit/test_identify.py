@@ -196,3 +196,55 @@ def test_holding_the_contact_at_nominal_biases_the_fit(contact_campaign: Path) -
         assert entry["value"] < 0.9 * truth, key
         assert not entry["ci95"][0] <= truth <= entry["ci95"][1], key
     assert any("peak forces" in w and "--nuisance kc,dc" in w for w in result.warnings)
+
+
+def test_auto_compares_every_structure_and_keeps_viscous_on_a_viscous_plant(
+        identified: dict) -> None:
+    """The test plant has no gearhead friction and a continuous controller: ``auto`` fits every
+    candidate, and the simplest, ``viscous``, is selected (no overfitting)."""
+    doc = identified["doc"]
+    assert doc["selected"] == "viscous"
+    assert list(doc["structures"]) == ["viscous", "coulomb", "stribeck", "loop", "full"]
+    for name, entry in doc["structures"].items():
+        for e in entry["parameters"].values():
+            assert {"value", "ci95", "identifiable"} <= set(e), name
+        assert math.isfinite(entry["cost"])
+        assert set(entry["held_out"]) >= {"nrmse_theta_r", "nrmse_force", "peak_force_error_pct"}
+        assert set(entry["criterion"]) >= {"aic", "bic"}
+    assert "robot_coulomb_nm" in doc["structures"]["coulomb"]["parameters"]
+    loop = doc["structures"]["loop"]["loop"]
+    assert loop["controller_delay_periods"] in range(4)
+    assert loop["velocity_average_samples"] in range(1, 9)
+    assert "bootstrap" in doc["selection"]["rule"]
+    assert doc["confirmed_by"] == "pybullet"
+    twin_scores = doc["confirmation"]["held_out"]
+    assert twin_scores["force"]["mean"] == pytest.approx(
+        doc["validation"]["nrmse"]["force"]["after"]["mean"], rel=0.2)
+    page = (identified["out"] / "index.html").read_text()
+    assert "Model structure" in page
+    assert "Confirmed by the PyBullet twin" in page
+    assert (identified["out"] / "figures" / "fit_structures.png").stat().st_size > 1000
+
+
+def test_bad_structure_is_refused_by_name(campaign: Path, tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["identify", str(campaign), "--out", str(tmp_path / "o"),
+                 "--structure", "viscous,dahl"]) == 2
+    err = capsys.readouterr().err
+    assert "rigtwin: error: --structure: unknown structure 'dahl'" in err
+    assert "viscous, coulomb, stribeck, loop, full" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_one_named_structure_is_fitted_alone(campaign: Path, tmp_path: Path) -> None:
+    result = identify(campaign, tmp_path, structure="coulomb", holdout=0.34, workers=1,
+                      page=False)
+    assert result.selected == "coulomb"
+    assert list(result.structures) == ["coulomb"]
+    rig = tomllib.loads((tmp_path / "identified.toml").read_text())["rig"]
+    fc = result.parameters.get("robot_coulomb_nm") or result.structures["coulomb"][
+        "parameters"]["robot_coulomb_nm"]
+    if fc["identifiable"]:
+        assert rig["robot_coulomb_nm"] == pytest.approx(fc["value"])
+    else:  # a plant without Coulomb friction: reported, not a crash; nominal (off) kept
+        assert "robot_coulomb_nm" not in rig
