@@ -150,8 +150,10 @@ class Evaluator:
 
     # robot side
     def _robot_values(self, vals: Mapping[str, float]) -> tuple[tuple[str, float], ...]:
-        out = tuple((k, float(vals[k])) for k in ROBOT_KEYS if k in vals and any(
-            s.key == k for s in self.problem.fitted))
+        # held parameters too (a refit holds what the data cannot determine): the Stribeck
+        # hump needs its velocity whether that is fitted or held
+        out = tuple((k, float(vals[k])) for k in ROBOT_KEYS if k in vals
+                    and k in self.problem.initial)
         if EPS_SHIFT in vals:
             out += ((EPS_SHIFT, float(vals[EPS_SHIFT])),)
         return out

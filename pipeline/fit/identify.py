@@ -247,9 +247,14 @@ def fit_structures(
 
     def fit_friction(friction: tuple[str, ...]) -> FitResult:
         if friction not in continuous:
+            # warm start from the richest simpler fit done (Stribeck from Coulomb): from no
+            # friction at all, the hump and its velocity have no gradient
+            simpler = [continuous[f] for f in continuous if set(f) < set(friction)]
+            start = max(simpler, key=lambda r: len(r.problem.fitted)).values if simpler else None
             specs = tuple(PARAMETERS[f] for f in friction)
             continuous[friction] = fit(with_specs(problem, specs), workers=workers,
-                                       max_nfev=max_nfev, progress=progress, confirm=False)
+                                       max_nfev=max_nfev, progress=progress, confirm=False,
+                                       start=start)
         return continuous[friction]
 
     for st in structures:

@@ -1,0 +1,52 @@
+"""Structure selection against a known plant with gearhead friction and the EPOS loop, the truth
+hidden from the fit (the logs carry the nominal, friction-free parameters)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from rigtwin.pipeline.fit.identify import identify
+from tests.pipeline.emulated_logs import PLANT, emulate_dataset
+
+FRICTION_PLANT = replace(PLANT, robot_coulomb_nm=0.05, controller_period_s=1e-3,
+                         controller_delay_periods=2, velocity_average_samples=4)
+"""The test plant with Coulomb friction in the robot's gearhead (0.05 N·m at the pinion) and the
+sampled EPOS loop (1 kHz, two periods' delay, velocity averaged over four samples)."""
+
+
+@pytest.fixture(scope="module")
+def friction_fit(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    root = tmp_path_factory.mktemp("friction")
+    emulate_dataset(root / "dataset", model="physical", n_collisions=4, seed=5,
+                    plant=FRICTION_PLANT)
+    identify(root / "dataset", root / "out", holdout=0.25, workers=1, page=False)
+    return json.loads((root / "out" / "identification.json").read_text())
+
+
+def test_auto_selects_friction_and_recovers_the_plant(friction_fit: dict) -> None:
+    doc = friction_fit
+    assert doc["selected"] != "viscous"
+    assert doc["structures"][doc["selected"]]["parameters"]["robot_coulomb_nm"]["identifiable"]
+    p = doc["parameters"]
+    for key, tol in (("kr_nm_per_rad", 0.05), ("cir_nms_per_rad", 0.10),
+                     ("cie_nms_per_rad", 0.10), ("robot_coulomb_nm", 0.20)):
+        truth = getattr(FRICTION_PLANT, key)
+        assert p[key]["value"] == pytest.approx(truth, rel=tol), key
+        lo, hi = p[key]["ci95"]
+        assert lo <= truth <= hi, (key, lo, hi, truth)
+
+
+def test_the_selected_structure_beats_the_nominal_model_on_held_out_collisions(
+        friction_fit: dict) -> None:
+    v = friction_fit["validation"]
+    for name in ("theta_r", "force"):
+        assert v["nrmse"][name]["after"]["mean"] < v["nrmse"][name]["before"]["mean"], name
+    pk = v["peak_force_error_pct"]
+    assert pk["after"]["mean_abs"] < pk["before"]["mean_abs"]
+    viscous = friction_fit["structures"]["viscous"]["held_out"]
+    selected = friction_fit["structures"][friction_fit["selected"]]["held_out"]
+    assert selected["score"] < viscous["score"]
