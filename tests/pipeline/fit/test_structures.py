@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
+from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.fit.identify import identify
+from rigtwin.pipeline.storage.dataset import read_logs, write_log
+from rigtwin.pipeline.storage.schema import content_key, table_from_signals
 from tests.pipeline.emulated_logs import PLANT, emulate_dataset
 
 FRICTION_PLANT = replace(PLANT, robot_coulomb_nm=0.05, controller_period_s=1e-3,
@@ -49,3 +53,26 @@ def test_the_selected_structure_beats_the_nominal_model_on_held_out_collisions(
     viscous = friction_fit["structures"]["viscous"]["held_out"]
     selected = friction_fit["structures"][friction_fit["selected"]]["held_out"]
     assert selected["score"] < viscous["score"]
+
+
+@pytest.mark.parametrize(("key", "value", "message"), [
+    ("robot_coulomb_nm", -0.1, "robot_coulomb_nm = -0.1 must be a finite friction torque >= 0"),
+    ("controller_delay_periods", 1.5, "controller_delay_periods"),
+])
+def test_bad_actuator_keys_in_a_log_are_refused_by_name(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], key: str, value: float,
+        message: str) -> None:
+    """A log whose recorded ``[rig]`` has negative friction or a fractional loop delay: a clear
+    ``rigtwin: error:`` naming the log and the key, exit 2, nothing written."""
+    emulate_dataset(tmp_path / "good", model="physical", n_collisions=2, seed=3,
+                    conditions=(("hyperbolic", 0.0, None),))
+    (record,) = read_logs(tmp_path / "good")
+    params = {**record.meta.params, key: value, "controller_period_s": 1e-3}
+    meta = replace(record.meta, params=params, key=content_key("bad", key))
+    write_log(tmp_path / "bad", meta, table_from_signals(record.signals(), meta))
+    out = tmp_path / "out"
+    assert main(["identify", str(tmp_path / "bad"), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rigtwin: error:")
+    assert message in err
+    assert not out.exists()
