@@ -76,6 +76,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
+from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_workers
 from rigtwin.pipeline.fit.intervals import intervals
 from rigtwin.pipeline.fit.outputs import write_outputs
@@ -281,6 +282,7 @@ def fit_structures(
         entries[st.name] = structure_entry(st, res, crit, grids.get(st.name),
                                            comparison["versus_best"].get(st.name),
                                            comparison["mean_score"][st.name])
+        entries[st.name]["diagnostics"] = phase_diagnostics(res)
     selected = select(structures, comparison, bic)
     chosen = confirm(results[selected], workers=workers, progress=progress)
     return replace(chosen, structures=entries, selected=selected,

@@ -87,6 +87,26 @@ def _structures_figure(result: FitResult, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _phases_figure(result: FitResult, path: Path) -> Path:
+    """Per structure, the RMS of the normalised θr and F residuals in each phase."""
+    names = list(result.structures)
+    fig = Figure(figsize=(8.0, 1.0 + 1.8 * len(names)), dpi=DPI, layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
+    phases = ("approach", "contact", "rebound", "rest")
+    x = np.arange(len(phases))
+    for ax, name in zip(axes, names, strict=True):
+        ph = result.structures[name].get("diagnostics", {}).get("phases", {})
+        for j, (sig, label) in enumerate((("theta_r", "θr"), ("force", "F"))):
+            vals = [(ph.get(p, {}).get(sig, {}).get("rms") or math.nan) for p in phases]
+            ax.bar(x + (j - 0.5) * 0.4, vals, width=0.4, label=label)
+        ax.set_ylabel(name, fontsize=8)
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xticks(x, phases)
+    fig.suptitle("RMS residual ÷ noise level, by phase (training collisions)", fontsize=11)
+    return _save(fig, path)
+
+
 def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
     if not result.structures:
         return ""
@@ -110,6 +130,15 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
                     rows, cls="num"))
     if figure is not None:
         text += _img(figure, out, "held-out errors and BIC per structure")
+    notes = [f"<li><b>{esc(name)}</b>: {esc(note)}</li>"
+             for name, e in result.structures.items()
+             for note in e.get("diagnostics", {}).get("notes", [])]
+    text += ("<h3>Mismatch diagnostics</h3><p>Residuals by phase (approach, contact, rebound, "
+             "at rest after the collision), and the term their structure suggests is missing:"
+             "</p>" + (f"<ul>{''.join(notes)}</ul>" if notes else "<p>no structured residual "
+                                                                   "found.</p>"))
+    phases = out / "figures" / "fit_phases.png"
+    text += _img(_phases_figure(result, phases), out, "residuals by phase per structure")
     return text
 
 

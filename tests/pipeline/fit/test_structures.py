@@ -76,3 +76,13 @@ def test_bad_actuator_keys_in_a_log_are_refused_by_name(
     assert err.startswith("rigtwin: error:")
     assert message in err
     assert not out.exists()
+
+
+def test_residuals_are_split_by_phase_and_the_missing_friction_is_named(
+        friction_fit: dict) -> None:
+    viscous = friction_fit["structures"]["viscous"]["diagnostics"]
+    assert set(viscous["phases"]) == {"approach", "contact", "rebound", "rest"}
+    assert viscous["phases"]["contact"]["n_samples"] > 0
+    assert viscous["phases"]["contact"]["force"]["rms"] > 0
+    selected = friction_fit["structures"][friction_fit["selected"]]["diagnostics"]
+    assert not any("static friction" in n for n in selected["notes"])
