@@ -14,14 +14,17 @@ their uncertainty. ``--nuisance none`` holds them at nominal.
 
 What one evaluation simulates, and why (docs/rig.md, Model 2):
 
-- **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): per log, one PyBullet twin
-  replay (``rigtwin.pipeline.fit.driver.replay_run``): the plate driven by the *recorded* plate
-  motion (``prescribed=``, each strike's cycle shifted by its contact offset ε,
-  ``rigtwin.pipeline.analysis.align``), the robot started from the recorded state. Its θr and F in
-  every collision window (``rigtwin.pipeline.analysis.align.collision_windows``: 30 ms before the
-  onset to the end of the metrics window) are compared with the log. Driving the plate with its
-  recording takes everything on the environment side out of the robot's fit. (One run per log rather
-  than one per window: a PyBullet client costs as much to set up as half a second of stepping.)
+- **The robot side** (``kr``, ``cir``, contact ``kc``, ``dc``): every collision window of every
+  log in one numpy batch (:mod:`rigtwin.pipeline.fit.batch`, the PyBullet twin's own step scheme
+  written out: :mod:`rigtwin.twin.model2_batch`): the plate driven by the *recorded* plate motion
+  of the window (each strike shifted by its contact offset ε, ``rigtwin.pipeline.analysis.align``),
+  the robot started from the recorded state at the window's start. Its θr and F in every
+  collision window (``rigtwin.pipeline.analysis.align.collision_windows``: 30 ms before the onset
+  to the end of the metrics window) are compared with the log. Driving the plate with its
+  recording takes everything on the environment side out of the robot's fit. The PyBullet twin
+  confirms the optimum: one replay of every log (``rigtwin.pipeline.fit.driver.replay_run``), its
+  held-out errors reported as ``"confirmation"`` (``"confirmed_by": "pybullet"``) in
+  identification.json. ``--model physical`` fits on ODE replays of each log instead.
 - **The environment side** (``cie``): the plate's motion under its PD controller and
   feed-forward (``ĉie`` nominal), pushed by the *recorded* contact force, over the whole log.
   Model 2's environment equation is linear,
@@ -54,10 +57,10 @@ seeded split per log) validate the fit: NRMSE of θr, θ̇r, θe and F, and the 
 before and after.
 
 Speed: the default fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and the
-nuisance kc, dc) takes about 10 evaluations and 8 Jacobians, about 500 twin replays of a log
-(four robot-side columns per Jacobian); the replays are the whole cost. Each worker replays on
-one reused PyBullet rig (``PyBulletTwin(reuse=True)``: bitwise the same runs without a new
-client and URDF load per replay).
+nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed
+parameter vectors are one batch of every window (about 660 windows), a few tenths of a second,
+and the whole fit about 15 s, of which the PyBullet confirmation is a few seconds (12 replays in
+the ``--workers`` pool, each worker on one reused rig, ``PyBulletTwin(reuse=True)``).
 """
 
 from __future__ import annotations
@@ -73,22 +76,34 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
+from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_workers
 from rigtwin.pipeline.fit.intervals import intervals
 from rigtwin.pipeline.fit.outputs import write_outputs
 from rigtwin.pipeline.fit.parameters import (
     DEFAULT_NUISANCE,
     DEFAULT_PARAMS,
+    PARAMETERS,
     parse_nuisance,
     parse_params,
 )
-from rigtwin.pipeline.fit.problem import Problem, build_problem
+from rigtwin.pipeline.fit.problem import Problem, build_problem, with_specs
 from rigtwin.pipeline.fit.result import FitResult
+from rigtwin.pipeline.fit.structures import (
+    Structure,
+    compare,
+    criterion,
+    grid_costs,
+    loop_problem,
+    parse_structures,
+    select,
+    structure_entry,
+)
 from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores, summary, validation
 from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.dataset import read_logs
 
-__all__ = ["fit", "identify"]
+__all__ = ["confirm", "fit", "fit_structures", "identify"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -101,18 +116,25 @@ def fit(
     progress: bool = False,
     ftol: float = 1e-4,
     xtol: float = 1e-4,
+    confirm: bool = True,
+    start: Mapping[str, float] | None = None,
 ) -> FitResult:
     """Fit ``problem`` (see the module docstring); never raises for a fit that fails to converge.
 
     ``ftol``/``xtol`` (relative change of the cost / of the parameters) stop the solver once it
     moves the parameters by less than a hundredth of a per cent, far inside their intervals.
+    ``confirm``: the PyBullet twin's replay at the optimum of a batched fit. ``start``: values
+    the solver starts from instead of ``problem.initial`` (which stays the "before").
     """
     started = time.perf_counter()
-    executor = start_workers(problem, workers)
-    bar = progress_bar(desc="identify: twin replays", unit="log", show=progress)
+    batched = problem.model == "twin"
+    executor = start_workers(problem, workers) if confirm or not batched else None
+    bar = progress_bar(desc="identify: robot-side runs", unit="log", show=progress)
     try:
         ev = Evaluator(problem=problem, executor=executor, progress=bar)
-        sol, vals, parameters, r = _solve(ev, problem.initial, max_nfev, ftol, xtol)
+        begin = {**problem.initial, **{k: v for k, v in (start or {}).items()
+                                       if k in problem.initial}}
+        sol, vals, parameters, r = _solve(ev, begin, max_nfev, ftol, xtol)
         nfev, njev = int(sol.nfev), int(sol.njev or 0)
         fitted = problem.fitted
         flagged = [s for s in fitted if not parameters[s.key]["identifiable"]]
@@ -137,6 +159,7 @@ def fit(
         checks = validation(ev, vals)
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)
+        confirmation = _confirm(ev, vals, executor, bar) if confirm else {}
     finally:
         bar.close()
         if executor is not None:
@@ -149,9 +172,31 @@ def fit(
         parameters={s.key: parameters[s.key] for s in problem.specs},
         nuisance={s.key: parameters[s.key] for s in problem.nuisance},
         validation=checks, alignment=alignment, trace=ev.trace,
-        seconds=time.perf_counter() - started, workers=workers, twin_runs=ev.twin_runs,
-        evaluator=ev,
+        seconds=time.perf_counter() - started, workers=workers,
+        twin_runs=ev.twin_runs + int(confirmation.get("twin_runs", 0)),
+        batch_runs=ev.batch_runs, evaluator=ev, confirmation=confirmation,
     )
+
+
+def _confirm(ev: Evaluator, vals: Mapping[str, float], executor: Any, bar: Any
+             ) -> dict[str, Any]:
+    """The PyBullet twin's check of a fit made with the batched robot side: one replay of every
+    log at the optimum, scored on the held-out collisions (and the training ones) as the fit's
+    own validation is. Empty when the fit ran on replays already."""
+    if not ev.batched:
+        return {}
+    if executor is None:
+        executor = start_workers(ev.problem, 1)
+    twin = Evaluator(problem=ev.problem, executor=executor, progress=bar, inner="replay")
+    twin.prefetch([vals])
+    held = collision_scores(twin, vals, held_out=True) if ev.problem.n_holdout else []
+    return {"confirmed_by": "pybullet", "twin_runs": twin.twin_runs,
+            "held_out": summary(held), "training": summary(
+                collision_scores(twin, vals, held_out=False)),
+            "note": ("the fit's inner loop is the numpy batch of every collision window "
+                     "(the twin's step scheme, each window from its recorded start state); "
+                     "the PyBullet twin replays every log once at the optimum and these are "
+                     "its errors")}
 
 
 def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol: float,
@@ -169,12 +214,89 @@ def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol
     return sol, vals, intervals(ev, sol.x, J, r, np.concatenate(groups)), r
 
 
+def confirm(result: FitResult, *, workers: int = 2, progress: bool = False) -> FitResult:
+    """``result`` with the PyBullet twin's confirmation at its optimum (:func:`_confirm`), in a
+    pool of ``workers`` set up for ``result``'s own problem (a loop structure's logs differ)."""
+    executor = start_workers(result.problem, workers)
+    bar = progress_bar(desc="identify: PyBullet confirmation", unit="log", show=progress)
+    try:
+        ev = replace(result.evaluator, executor=executor, progress=bar)
+        confirmation = _confirm(ev, result.values, executor, bar)
+    finally:
+        bar.close()
+        if executor is not None:
+            executor.shutdown()
+    return replace(result, confirmation=confirmation,
+                   twin_runs=result.twin_runs + int(confirmation.get("twin_runs", 0)))
+
+
+def fit_structures(
+    problem: Problem,
+    structures: Sequence[Structure],
+    *,
+    workers: int = 2,
+    max_nfev: int | None = None,
+    progress: bool = False,
+) -> FitResult:
+    """Fit every candidate of ``structures`` on ``problem`` (its ``--params``), compare them and
+    return the selected one's result, confirmed by the PyBullet twin, carrying the comparison
+    (:mod:`rigtwin.pipeline.fit.structures`)."""
+    started = time.perf_counter()
+    results: dict[str, FitResult] = {}
+    grids: dict[str, dict[str, Any]] = {}
+    continuous: dict[tuple[str, ...], FitResult] = {}
+
+    def fit_friction(friction: tuple[str, ...]) -> FitResult:
+        if friction not in continuous:
+            # warm start from the richest simpler fit done (Stribeck from Coulomb): from no
+            # friction at all, the hump and its velocity have no gradient
+            simpler = [continuous[f] for f in continuous if set(f) < set(friction)]
+            start = max(simpler, key=lambda r: len(r.problem.fitted)).values if simpler else None
+            specs = tuple(PARAMETERS[f] for f in friction)
+            continuous[friction] = fit(with_specs(problem, specs), workers=workers,
+                                       max_nfev=max_nfev, progress=progress, confirm=False,
+                                       start=start)
+        return continuous[friction]
+
+    for st in structures:
+        if not st.loop:
+            results[st.name] = fit_friction(st.friction)
+            continue
+        base = fit_friction(st.friction)
+        costs = grid_costs(base.problem, base.values)
+        delay, average = min(costs, key=lambda k: costs[k])
+        looped = loop_problem(base.problem, delay, average)
+        results[st.name] = fit(looped, workers=workers, max_nfev=max_nfev, progress=progress,
+                               confirm=False, start=base.values)
+        grids[st.name] = {"controller_delay_periods": delay,
+                          "velocity_average_samples": average,
+                          "controller_period_s": looped.logs[0].params.controller_period_s,
+                          "grid_cost": {f"{d},{n}": c for (d, n), c in costs.items()}}
+    comparison = compare(results, seed=problem.seed)
+    entries: dict[str, dict[str, Any]] = {}
+    bic: dict[str, float] = {}
+    for st in structures:
+        res = results[st.name]
+        crit = criterion(res, 2 if st.loop else 0)
+        bic[st.name] = crit["bic"]
+        entries[st.name] = structure_entry(st, res, crit, grids.get(st.name),
+                                           comparison["versus_best"].get(st.name),
+                                           comparison["mean_score"][st.name])
+        entries[st.name]["diagnostics"] = phase_diagnostics(res)
+    selected = select(structures, comparison, bic)
+    chosen = confirm(results[selected], workers=workers, progress=progress)
+    return replace(chosen, structures=entries, selected=selected,
+                   selection={k: v for k, v in comparison.items() if k != "versus_best"},
+                   seconds=time.perf_counter() - started)
+
+
 def identify(
     dataset: Path,
     out: Path,
     *,
     params: str | Sequence[str] = DEFAULT_PARAMS,
     nuisance: str | Sequence[str] = DEFAULT_NUISANCE,
+    structure: str = "auto",
     holdout: float = 0.2,
     logs: Sequence[str] = (),
     workers: int = 2,
@@ -184,12 +306,15 @@ def identify(
     progress: bool = False,
     page: bool = True,
 ) -> FitResult:
-    """Read ``dataset``, fit, write the outputs to ``out``; return the result."""
+    """Read ``dataset``, fit every ``structure`` candidate, write the selected one's outputs (and
+    the comparison) to ``out``; return its result."""
     specs = parse_params(params)
+    candidates = parse_structures(structure)
     records = read_logs(Path(dataset))
     problem = build_problem(records, specs=specs, nuisance=parse_nuisance(nuisance, specs),
                             holdout=holdout, seed=seed, model=model, logs=logs,
                             dataset=str(dataset))
-    result = fit(problem, workers=workers, max_nfev=max_nfev, progress=progress)
+    result = fit_structures(problem, candidates, workers=workers, max_nfev=max_nfev,
+                            progress=progress)
     write_outputs(result, out, page=page)
     return result
