@@ -24,7 +24,8 @@ Selection ("within noise of the best"): the structure with the lowest mean held-
 best; for every other one the paired difference of scores over the held-out collisions is
 bootstrapped (2000 resamples of the collisions, seeded); a structure is within noise when the
 2.5 % quantile of its mean difference is ≤ 0 (the data cannot say it is worse). The simplest
-(fewest parameters) within noise is selected. With no held-out collision, BIC decides.
+(fewest parameters) within noise is selected. With no held-out collision the simplest candidate
+is (BIC, on the training residuals alone, prefers friction terms that fit noise).
 """
 
 from __future__ import annotations
@@ -182,7 +183,8 @@ def compare(results: Mapping[str, FitResult], *, seed: int = 0) -> dict[str, Any
         candidates = [n for n in names if within[n]["within_noise"]]
     else:
         best = min(names, key=lambda n: results[n].cost)
-        rule = "no held-out collisions: the lowest BIC of the training residuals is selected"
+        rule = ("no held-out collisions (--holdout 0): nothing to validate a richer structure "
+                "on, so the simplest candidate is selected")
         candidates = names
     return {"best": best, "mean_score": means, "versus_best": within, "rule": rule,
             "candidates": candidates, "n_held_out": len(common)}
@@ -193,7 +195,7 @@ def select(structures: Sequence[Structure], comparison: Mapping[str, Any],
     """The simplest candidate within noise of the best (ties: the lower BIC)."""
     allowed = [s for s in structures if s.name in comparison["candidates"]]
     if comparison["n_held_out"] == 0:
-        return min(allowed, key=lambda s: bic[s.name]).name
+        return min(allowed, key=lambda s: s.n_extra).name
     fewest = min(s.n_extra for s in allowed)
     return min((s for s in allowed if s.n_extra == fewest), key=lambda s: bic[s.name]).name
 
