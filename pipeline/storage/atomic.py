@@ -1,10 +1,13 @@
 """Atomic file output: what every writer of the pipeline uses, so no reader sees a partial file.
 
-A file is written to a hidden temporary name beside its destination
-(``.<name>.<random>.partial``), flushed to disk, renamed onto the destination (atomic on one file
+A file is written to a hidden temporary name beside its destination, or in a temporary folder
+on the same file system (``.<name>.rigtwin-<pid>-<token>.partial``: rigtwin's mark, the writing
+process and a random token), flushed to disk, renamed onto the destination (atomic on one file
 system) and the folder is flushed too, so the rename survives a power cut. On any failure,
 ``KeyboardInterrupt`` included, the temporary file is deleted; a process killed outright leaves
-at most a ``.partial`` file, which :func:`remove_stale_partials` clears and every reader ignores.
+at most such a ``.partial`` file, which every reader ignores and :func:`remove_stale_partials`
+clears once its writer is gone. Files of that pattern whose owner is still running (and younger
+than :data:`STALE_AFTER_S`), and ``.partial`` files rigtwin did not name, are never touched.
 
 For tests, :func:`pause_point` marks the protocol's steps (``PAUSE_POINTS``): with the environment
 variable ``RIGTWIN_TEST_PAUSE_AT`` naming one, the writing process stops itself (``SIGSTOP``) there,
@@ -14,28 +17,44 @@ so a test can kill it at exactly that step rather than after a guessed delay.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import json
 import os
+import re
 import secrets
+import shutil
 import signal
+import sys
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
 
 __all__ = [
     "PARTIAL_SUFFIX",
+    "STALE_AFTER_S",
     "atomic_output",
     "atomic_write",
     "remove_stale_partials",
+    "replaced_folder",
     "write_json",
 ]
 
 PARTIAL_SUFFIX = ".partial"
+STALE_AFTER_S = 24 * 3600.0
+"""Age (s, by modification time) past which a temporary file counts as abandoned even when a
+process of its owner's pid is alive: pids are reused, and no write of rigtwin takes a day."""
+_OWN_PARTIAL = re.compile(
+    rf"\..+\.rigtwin-(?P<pid>[0-9]+)-[0-9a-f]{{8}}{re.escape(PARTIAL_SUFFIX)}")
 
 # The test hook (not part of the API, hence not in __all__).
 PAUSE_AT_ENV = "RIGTWIN_TEST_PAUSE_AT"
 PAUSE_POINTS = ("before-temp", "after-temp-write", "before-fsync", "before-rename",
                 "after-rename")
+FOLDER_PAUSE_POINTS = ("folder-staged", "folder-swapped")
+"""The steps of a folder replacement (:func:`replaced_folder`): the new folder written beside the
+old one, not yet swapped in; swapped in, the old one not yet deleted."""
 """The steps of an atomic write, in order: nothing made yet; the caller's write returned (the
 handle still open, so the temporary file may hold only part of it); the temporary file closed;
 fsync'ed; renamed onto the destination (the folder not yet fsync'ed)."""
@@ -58,18 +77,27 @@ def _fsync_path(path: Path) -> None:
         os.close(fd)
 
 
-@contextlib.contextmanager
-def atomic_output(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path`` to write to; on success it becomes ``path``.
+def partial_name(name: str) -> str:
+    """The temporary file name of a write of ``name`` by this process (module docstring)."""
+    return f".{name}.rigtwin-{os.getpid()}-{secrets.token_hex(4)}{PARTIAL_SUFFIX}"
 
-    The caller writes the temporary file by any means (``savefig``, ``to_parquet``, …); it is
-    then fsync'ed, renamed onto ``path`` and the folder fsync'ed. On failure it is deleted.
+
+@contextlib.contextmanager
+def atomic_output(path: Path, *, temp_dir: Path | None = None) -> Iterator[Path]:
+    """Yield a temporary path to write to; on success it becomes ``path``.
+
+    The temporary file is beside ``path``, or in ``temp_dir`` (which must be on the same file
+    system, so the rename stays atomic). The caller writes it by any means (``savefig``,
+    ``to_parquet``, …); it is then fsync'ed, renamed onto ``path`` and the folder fsync'ed. On
+    failure it is deleted.
     """
     path = Path(path)
     folder = path.parent
     pause_point("before-temp")
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".{path.name}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}"
+    where = folder if temp_dir is None else Path(temp_dir)
+    where.mkdir(parents=True, exist_ok=True)
+    tmp = where / partial_name(path.name)
     try:
         yield tmp
         pause_point("before-fsync")
@@ -84,9 +112,11 @@ def atomic_output(path: Path) -> Iterator[Path]:
     _fsync_path(folder)
 
 
-def atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
-    """Atomically write ``path`` with ``write(handle)`` on a binary file handle."""
-    with atomic_output(path) as tmp, open(tmp, "wb") as handle:
+def atomic_write(path: Path, write: Callable[[BinaryIO], object], *,
+                 temp_dir: Path | None = None) -> None:
+    """Atomically write ``path`` with ``write(handle)`` on a binary file handle (the temporary
+    file in ``temp_dir`` if given, see :func:`atomic_output`)."""
+    with atomic_output(path, temp_dir=temp_dir) as tmp, open(tmp, "wb") as handle:
         write(handle)
         pause_point("after-temp-write")
 
@@ -100,11 +130,123 @@ def write_json(path: Path, document: Any, *, sort_keys: bool = False,
     return Path(path)
 
 
-def remove_stale_partials(folder: Path) -> int:
-    """Delete the temporary files killed writers left below ``folder``; return how many."""
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def is_stale_partial(path: Path, *, now_s: float | None = None) -> bool:
+    """Whether ``path`` is a temporary file of rigtwin whose writer is gone.
+
+    True only for rigtwin's own name pattern (module docstring) whose owner pid is not running,
+    or which is older than :data:`STALE_AFTER_S`; never for a live writer's file or for a
+    ``.partial`` file some other program wrote.
+    """
+    match = _OWN_PARTIAL.fullmatch(path.name)
+    if match is None:
+        return False
+    try:
+        age_s = (time.time() if now_s is None else now_s) - path.stat().st_mtime
+    except FileNotFoundError:
+        return False
+    pid = int(match["pid"])
+    return age_s > STALE_AFTER_S or (pid != os.getpid() and not _pid_alive(pid))
+
+
+def remove_stale_partials(folder: Path, *, recursive: bool = True) -> int:
+    """Delete the temporary files killed rigtwin writers left in ``folder`` (and below it when
+    ``recursive``); return how many. See :func:`is_stale_partial` for what is left alone."""
+    folder = Path(folder)
+    pattern = f".*{PARTIAL_SUFFIX}"
+    candidates = folder.rglob(pattern) if recursive else folder.glob(pattern)
     count = 0
-    for path in Path(folder).rglob(f".*{PARTIAL_SUFFIX}"):
+    for path in candidates:
+        if not is_stale_partial(path):
+            continue
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
             count += 1
     return count
+
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+_STAGING_SUFFIX = ".staging"
+_OWN_STAGING = re.compile(
+    rf"\..+\.rigtwin-(?P<pid>[0-9]+)-[0-9a-f]{{8}}(?:{re.escape(_STAGING_SUFFIX)}|\.old)")
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the names ``a`` and ``b`` atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False
+    where the system or the file system cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):  # a C library older than glibc 2.28
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_uint]
+    done = renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    return bool(done == 0)
+
+
+def _remove_stale_stagings(parent: Path, name: str) -> None:
+    for path in parent.glob(f".{glob_escape(name)}.rigtwin-*"):
+        match = _OWN_STAGING.fullmatch(path.name)
+        if match is None or not path.is_dir():
+            continue
+        pid = int(match["pid"])
+        if pid != os.getpid() and not _pid_alive(pid):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def glob_escape(text: str) -> str:
+    """``text`` with the pattern characters of :meth:`pathlib.Path.glob` made literal."""
+    return re.sub(r"([*?\[])", r"[\1]", text)
+
+
+@contextlib.contextmanager
+def replaced_folder(out: Path) -> Iterator[Path]:
+    """Yield a new, empty folder beside ``out`` to write; on success it replaces ``out`` whole.
+
+    The new folder (``.<name>.rigtwin-<pid>-<token>.staging``) is fsync'ed and swapped with the
+    old one in one step (``renameat2(RENAME_EXCHANGE)`` on Linux; elsewhere the old one is renamed
+    aside first, so for an instant there is no ``out``, never a mixed one), then the old one is
+    deleted. A reader, or a process killed at any point, sees the old folder or the new one,
+    never half of each. On failure the new folder is deleted and ``out`` is untouched; what a
+    killed run left beside ``out`` is deleted by the next run.
+    """
+    out = Path(out)
+    parent = out.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_stagings(parent, out.name)
+    token = f".{out.name}.rigtwin-{os.getpid()}-{secrets.token_hex(4)}"
+    stage = parent / f"{token}{_STAGING_SUFFIX}"
+    stage.mkdir()
+    try:
+        yield stage
+        _fsync_path(stage)
+        pause_point("folder-staged")
+        if not out.exists():
+            os.rename(stage, out)
+            old = None
+        elif _exchange(stage, out):
+            old = stage
+        else:
+            old = parent / f"{token}.old"
+            os.rename(out, old)
+            os.rename(stage, out)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    _fsync_path(parent)
+    pause_point("folder-swapped")
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

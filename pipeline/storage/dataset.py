@@ -9,6 +9,12 @@ folder, fsync'ed, renamed into place, the folder fsync'ed), so a reader (or a pr
 point) never sees a partial ``.parquet`` file. Files are keyed by content (:func:`content_key`):
 writing a key that is already there adds nothing, so re-running is safe. Page checksums are
 written, and verified on every read.
+
+Several processes may write one dataset at once (two ingests, also under two campaign names): the
+existence check and the write of a log happen under the dataset's lock (``DIR/.rigtwin.lock``, a
+:mod:`filelock` lock), so each content key lands exactly once. Temporary files go to the
+dataset's own temporary folder (``DIR/.rigtwin-tmp``, on the same file system so the final rename
+stays atomic); :func:`remove_stale_partials` clears there what killed runs left, and only that.
 """
 
 from __future__ import annotations
@@ -21,9 +27,11 @@ from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+from filelock import FileLock
 
 from rigtwin.pipeline.errors import DatasetConflictError, DatasetError
-from rigtwin.pipeline.storage.atomic import atomic_write, remove_stale_partials
+from rigtwin.pipeline.storage import atomic
+from rigtwin.pipeline.storage.atomic import atomic_write
 from rigtwin.pipeline.storage.schema import (
     META_KEY,
     META_SHA256_KEY,
@@ -35,8 +43,12 @@ from rigtwin.pipeline.storage.schema import (
 from rigtwin.twin.signals import Signals
 
 __all__ = [
+    "LOCK_NAME",
+    "TEMP_DIR_NAME",
     "DatasetUnion",
     "LogRecord",
+    "dataset_lock",
+    "dataset_temp_dir",
     "find_key",
     "iter_logs",
     "log_path",
@@ -48,6 +60,33 @@ __all__ = [
 ]
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+LOCK_NAME = ".rigtwin.lock"
+TEMP_DIR_NAME = ".rigtwin-tmp"
+
+
+def dataset_lock(dataset: Path) -> FileLock:
+    """The lock every writer of ``dataset`` holds around its existence check and write."""
+    dataset = Path(dataset)
+    dataset.mkdir(parents=True, exist_ok=True)
+    return FileLock(dataset / LOCK_NAME)
+
+
+def dataset_temp_dir(dataset: Path) -> Path:
+    """The dataset's own temporary folder (made if missing), on the dataset's file system."""
+    folder = Path(dataset) / TEMP_DIR_NAME
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def remove_stale_partials(dataset: Path) -> int:
+    """Delete what killed writers left in the dataset's temporary folder; return how many.
+
+    Only rigtwin's own temporary files whose writer is gone are removed (see
+    :func:`rigtwin.pipeline.storage.atomic.is_stale_partial`); a concurrent run's live files and
+    anything rigtwin did not write stay.
+    """
+    folder = Path(dataset) / TEMP_DIR_NAME
+    return atomic.remove_stale_partials(folder) if folder.is_dir() else 0
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -94,16 +133,20 @@ def write_log(dataset: Path, meta: LogMeta, table: pa.Table) -> tuple[Path, bool
     """Write one log atomically; return ``(path, written)``.
 
     ``written`` is False when a file with the same key is already in the dataset (nothing is
-    changed then). The table is validated against the canonical schema first.
+    changed then). The table is validated against the canonical schema first. The check and the
+    write hold the dataset's lock (module docstring), so concurrent writers of one key write it
+    once.
     """
-    existing = find_key(dataset, meta.key)
-    if existing is not None:
-        return existing, False
     table = with_meta(table, meta)
     validate_table(table, where=f"log {meta.log!r}")
     final = log_path(dataset, meta)
-    atomic_write(final, lambda handle: pq.write_table(
-        table, handle, compression="zstd", write_page_checksum=True, write_statistics=True))
+    with dataset_lock(dataset):
+        existing = find_key(dataset, meta.key)
+        if existing is not None:
+            return existing, False
+        atomic_write(final, lambda handle: pq.write_table(
+            table, handle, compression="zstd", write_page_checksum=True, write_statistics=True),
+            temp_dir=dataset_temp_dir(dataset))
     return final, True
 
 

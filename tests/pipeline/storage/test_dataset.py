@@ -30,6 +30,8 @@ from rigtwin.pipeline.storage.atomic import (
     pause_point,
 )
 from rigtwin.pipeline.storage.dataset import (
+    LOCK_NAME,
+    TEMP_DIR_NAME,
     log_path,
     read_log,
     read_logs,
@@ -172,7 +174,8 @@ REPOSITORY = Path(__file__).resolve().parents[3]
 TEMP_EXISTS = frozenset({"after-temp-write", "before-fsync", "before-rename"})
 
 
-def write_in_place(path: Path, write: Callable[[BinaryIO], object]) -> None:
+def write_in_place(path: Path, write: Callable[[BinaryIO], object], *,
+                   temp_dir: Path | None = None) -> None:
     """Negative control: the destination itself is written, no temporary file."""
     buffer = io.BytesIO()
     write(buffer)
@@ -185,7 +188,8 @@ def write_in_place(path: Path, write: Callable[[BinaryIO], object]) -> None:
         handle.write(data[len(data) // 2 :])
 
 
-def write_unhidden_temp(path: Path, write: Callable[[BinaryIO], object]) -> None:
+def write_unhidden_temp(path: Path, write: Callable[[BinaryIO], object], *,
+                        temp_dir: Path | None = None) -> None:
     """Negative control: a temporary file and a rename, but under a name no one cleans up."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}")
@@ -195,7 +199,7 @@ def write_unhidden_temp(path: Path, write: Callable[[BinaryIO], object]) -> None
     os.replace(tmp, path)
 
 
-WRITERS: dict[str, Callable[[Path, Callable[[BinaryIO], object]], None]] = {
+WRITERS: dict[str, Callable[..., None]] = {
     "atomic": atomic_write,
     "in-place": write_in_place,
     "unhidden-temp": write_unhidden_temp,
@@ -241,7 +245,8 @@ def kill_writer_at(folder: Path, writer: str, point: str) -> None:
 
 def check_left_as_the_protocol_says(folder: Path, point: str) -> None:
     """Every visible file is whole; a ``.partial`` is there exactly where the protocol has one."""
-    files = {p for p in folder.rglob("*") if p.is_file()} if folder.exists() else set()
+    files = ({p for p in folder.rglob("*") if p.is_file() and p.name != LOCK_NAME}
+             if folder.exists() else set())
     last_meta, _ = kill_log(KILL_LOGS - 1)
     finished = KILL_LOGS - 1 + (point == "after-rename")
     expected = {log_path(folder, kill_log(i)[0]) for i in range(finished)}
@@ -262,13 +267,15 @@ def check_left_as_the_protocol_says(folder: Path, point: str) -> None:
         assert not partials, f"{sorted(partials)} left at {point!r}, where there is no temp file"
         return
     final = log_path(folder, last_meta)
-    hidden = re.compile(rf"\.{re.escape(final.name)}\.[0-9a-f]{{8}}{re.escape(PARTIAL_SUFFIX)}")
+    hidden = re.compile(rf"\.{re.escape(final.name)}\.rigtwin-[0-9]+-[0-9a-f]{{8}}"
+                        rf"{re.escape(PARTIAL_SUFFIX)}")
     assert len(partials) == 1, f"at {point!r} one temporary file, not {sorted(partials)}"
     (partial,) = partials
-    assert partial.parent == final.parent, f"{partial} is not beside {final.name}"
     assert hidden.fullmatch(partial.name), (
-        f"{partial.name} is not the protocol's hidden temporary name beside {final.name}: "
+        f"{partial.name} is not the protocol's hidden temporary name for {final.name}: "
         "readers would not skip it, nor remove_stale_partials remove it")
+    assert partial.parent == folder / TEMP_DIR_NAME, (
+        f"{partial} is not in the dataset's temporary folder")
 
 
 @pytest.mark.parametrize(("writer", "point", "caught"), [
