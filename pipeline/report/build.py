@@ -48,7 +48,7 @@ from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.report import figures as fig
 from rigtwin.pipeline.report.html import DatasetInfo, PageContent, write_index
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
-from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.atomic import atomic_output, replaced_folder
 from rigtwin.pipeline.storage.dataset import LogRecord, read_datasets
 from rigtwin.twin.damping import PROFILE_KINDS, ProfileKind
 from rigtwin.twin.params import RigParams
@@ -545,6 +545,27 @@ def make_report(
     loaded = load_datasets(datasets, progress=progress, notes=input_notes)
     tables = build_tables(loaded, n_boot=n_boot, seed=seed)
     out = Path(out)
+    # written beside, then swapped in whole: never an index.html contradicting its tables
+    with replaced_folder(out) as stage:
+        table_paths, drawn, index_html = _write_report(
+            loaded, tables, stage, datasets=datasets, n_boot=n_boot, seed=seed, figures=figures,
+            html=html, command=command, progress=progress)
+
+    def moved(path: Path) -> Path:
+        return out / path.relative_to(stage)
+
+    return ReportResult(
+        out=out, tables=tables, table_paths=tuple(moved(p) for p in table_paths),
+        figures=Figures(main={k: moved(v) for k, v in drawn.main.items()},
+                        overlays={k: moved(v) for k, v in drawn.overlays.items()}),
+        index_html=None if index_html is None else moved(index_html), notes=tuple(input_notes))
+
+
+def _write_report(
+    loaded: Sequence[DatasetInput], tables: Tables, out: Path, *, datasets: Sequence[Path],
+    n_boot: int, seed: int, figures: bool, html: bool, command: str | None, progress: bool,
+) -> tuple[list[Path], Figures, Path | None]:
+    """Write the tables, figures and page of a report into ``out``; return their paths."""
     table_paths = write_tables(tables, out)
     drawn = make_figures(loaded, tables, out, progress=progress) if figures else Figures()
     index_html = None
@@ -565,8 +586,7 @@ def make_report(
             seed=seed,
         )
         index_html = write_index(content, out)
-    return ReportResult(out=out, tables=tables, table_paths=tuple(table_paths), figures=drawn,
-                        index_html=index_html, notes=tuple(input_notes))
+    return table_paths, drawn, index_html
 
 
 def pooling_notes(trials: pd.DataFrame) -> list[str]:
