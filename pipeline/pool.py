@@ -6,10 +6,12 @@ that runs threads, such as a progress bar's monitor, can deadlock), the ``preloa
 imported once in the server so each worker starts warm, and ``initializer(*initargs)`` run in
 each worker. A command with ``--workers 1`` runs in its own process and makes no pool.
 
-Workers never outlive the command: each one first arranges to die with its parent (on Linux
-``prctl(PR_SET_PDEATHSIG, SIGKILL)``, so the kernel kills it when the parent dies, ``kill -9``
-included; elsewhere a daemon thread that polls ``os.getppid()`` and exits once the parent is
-gone), so a killed sweep or identify leaves no orphaned worker holding memory.
+Workers never outlive the command, ``kill -9`` of it included: each worker starts a daemon
+thread that waits for the command's process to end (a Linux ``pidfd``, readable once it has
+ended; elsewhere polling) and then exits at once. Watching the parent would not do: a worker's
+parent is the forkserver, which stays alive as long as any worker holds its pipe. On Linux a
+worker is also given ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, so it dies with the forkserver too.
+Once the workers are gone the forkserver and the resource tracker see their pipes close and exit.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import ctypes
 import ctypes.util
 import multiprocessing
 import os
+import select
 import signal
 import sys
 import threading
@@ -26,39 +29,46 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-__all__ = ["START_METHOD", "die_with_parent", "process_pool"]
+__all__ = ["START_METHOD", "die_with", "process_pool"]
 
 START_METHOD = "forkserver"
 _PR_SET_PDEATHSIG = 1
-_WATCHDOG_PERIOD_S = 0.5
+_POLL_PERIOD_S = 0.5
 
 
-def _watch_parent(parent_pid: int) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(_WATCHDOG_PERIOD_S)
-    os._exit(1)  # the parent is gone: no clean-up can matter to anyone now
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
-def die_with_parent() -> None:
-    """Make this process end when its parent dies (module docstring).
+def _watch(command_pid: int) -> None:
+    try:
+        fd = os.pidfd_open(command_pid)
+    except (AttributeError, OSError):  # not Linux >= 5.3, or the command is already gone
+        while _running(command_pid):
+            time.sleep(_POLL_PERIOD_S)
+    else:
+        select.select([fd], [], [])  # readable once the process has ended
+    os._exit(1)  # the command is gone: no result of this worker can reach anyone
 
-    A worker's parent is the forkserver, which itself exits when the command dies (it reads the
-    end of its pipe from the command), so the worker follows the command.
-    """
-    parent_pid = os.getppid()
+
+def die_with(command_pid: int) -> None:
+    """Make this worker end when the process ``command_pid`` ends (module docstring)."""
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
-            # the parent may have died before prctl took effect
-            if os.getppid() != parent_pid:
-                os._exit(1)
-            return
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
-                     name="rigtwin-parent-watchdog").start()
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    threading.Thread(target=_watch, args=(command_pid,), daemon=True,
+                     name="rigtwin-command-watchdog").start()
 
 
-def _start_worker(initializer: Callable[..., object] | None, initargs: tuple[Any, ...]) -> None:
-    die_with_parent()
+def _start_worker(command_pid: int, initializer: Callable[..., object] | None,
+                  initargs: tuple[Any, ...]) -> None:
+    die_with(command_pid)
     if initializer is not None:
         initializer(*initargs)
 
@@ -76,4 +86,4 @@ def process_pool(
         context.set_forkserver_preload(list(preload))
     return ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                initializer=_start_worker,
-                               initargs=(initializer, initargs))
+                               initargs=(os.getpid(), initializer, initargs))
