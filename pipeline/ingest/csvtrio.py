@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +77,18 @@ def locate_bad_row(data: bytes, numbers: list[int], columns: dict[str, Any], nam
     return f"{name}: unreadable CSV; re-export it from the logger"
 
 
+_COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_ .()\[\]/-]{0,63}")
+
+
+def shown_columns(header: list[str]) -> str:
+    """The header's column names for an error message, or a description of them when they do
+    not look like column names: an error must not echo a file's content (the "CSV" may be a
+    link to some other file)."""
+    if header and all(_COLUMN_NAME.fullmatch(h) for h in header):
+        return ", ".join(map(repr, header))
+    return f"{len(header)} field(s) that do not look like column names (is this a CSV log?)"
+
+
 def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tuple[
         pa.Table, np.ndarray] | None:
     name = str(path)
@@ -98,7 +111,8 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str]) -> tup
                             f"expected {column!r} ({_UNITS[column]}); convert the column and "
                             f"name it {column!r}")
         else:
-            problems.append(f"{name}: column {column!r} missing; the header is {header}; "
+            problems.append(f"{name}: column {column!r} missing; the header has "
+                            f"{shown_columns(header)}; "
                             "docs/logs.md Form 3 lists the columns")
         bad = True
     if bad:

@@ -30,7 +30,7 @@ from nptdms import TdmsFile
 
 from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
-from rigtwin.pipeline.ingest.csvtrio import locate_bad_row, without_comments
+from rigtwin.pipeline.ingest.csvtrio import locate_bad_row, shown_columns, without_comments
 from rigtwin.pipeline.storage.manifest import Channel
 
 __all__ = ["NS_PER_TIME_UNIT", "FilesReader", "file_roles", "read_file_signal", "tdms_start_ns"]
@@ -168,7 +168,7 @@ def _read_csv(path: Path, channel: Channel) -> tuple[SignalData | None, list[str
     roles = file_roles(channel)
     wanted = {**roles, "time": str(channel.get("time_column"))}
     problems = [f"{path}: {origin} {_key_of(channel, role)} = {name!r} is not a column of the "
-                f"file (delimiter {delimiter!r}); its columns: {', '.join(map(repr, header))}; "
+                f"file (delimiter {delimiter!r}); its columns: {shown_columns(header)}; "
                 f"fix {_key_of(channel, role)}" + (" or delimiter" if len(header) == 1 else "")
                 for role, name in wanted.items() if name not in header]
     if problems:

@@ -102,8 +102,18 @@ class LogRecord:
         return signals_from_table(self.table)
 
 
+_MAX_PART_CHARS = 100
+
+
 def _part(value: object) -> str:
-    return _SAFE.sub("_", str(value)).strip("._") or "_"
+    """``value`` as one safe file-name part: only ``[A-Za-z0-9._-]``, and at most
+    ``_MAX_PART_CHARS`` characters (a longer one keeps its start and a hash of the whole, so
+    distinct names stay distinct and no folder name exceeds the file system's limit)."""
+    safe = _SAFE.sub("_", str(value)).strip("._") or "_"
+    if len(safe) <= _MAX_PART_CHARS:
+        return safe
+    digest = hashlib.sha256(str(value).encode("utf-8")).hexdigest()[:16]
+    return f"{safe[:_MAX_PART_CHARS - 17]}-{digest}"
 
 
 def _eta_part(eta: float) -> str:

@@ -35,6 +35,10 @@ from rigtwin.twin.params import MANIFEST_RIG_KEYS, MotorParams, RigParams, Traje
 __all__ = [
     "EFFORT_UNITS",
     "FORCE_UNITS",
+    "MAX_DEPTH",
+    "MAX_MANIFEST_BYTES",
+    "MAX_NAME_CHARS",
+    "MAX_STRING_CHARS",
     "POSITION_UNITS",
     "SIGNALS",
     "TIME_UNITS",
@@ -45,6 +49,16 @@ __all__ = [
     "Topics",
     "load_manifest",
 ]
+
+MAX_MANIFEST_BYTES = 4 * 1024 * 1024
+"""The largest manifest read (bytes): thousands of logs fit many times over."""
+MAX_DEPTH = 16
+"""The deepest nesting of tables and arrays a manifest may have (the deepest real one is 4)."""
+MAX_STRING_CHARS = 4096
+"""The longest string or key a manifest may hold (characters)."""
+MAX_NAME_CHARS = 200
+"""The longest campaign name (characters); dataset folder names derived from it are shortened
+with a hash where the file system needs it."""
 
 _TOP_KEYS = ("campaign", "channels", "log", "rig", "segmentation", "topics", "types")
 _CAMPAIGN_KEYS = {"name": True, "description": False}  # key -> required
@@ -302,13 +316,55 @@ def _check_unknown(p: _Problems, table: Mapping[str, Any], prefix: tuple[str | i
                   f"{', '.join(sorted(known))} (remove it or fix its spelling)")
 
 
+def _limits(path: Path, doc: Mapping[str, Any]) -> None:
+    """Refuse nesting deeper than :data:`MAX_DEPTH` and strings or keys longer than
+    :data:`MAX_STRING_CHARS` (walked without recursion, so any depth is safe to inspect)."""
+    stack: list[tuple[Any, int]] = [(doc, 0)]
+    while stack:
+        value, depth = stack.pop()
+        items: list[Any] = []
+        if depth > MAX_DEPTH:
+            raise ManifestError(f"{path}: tables or arrays nested deeper than the limit of "
+                                f"{MAX_DEPTH} levels; a campaign manifest needs at most 4")
+        if isinstance(value, str):
+            if len(value) > MAX_STRING_CHARS:
+                raise ManifestError(
+                    f"{path}: a string of {len(value)} characters, over the limit of "
+                    f"{MAX_STRING_CHARS}; shorten it")
+        elif isinstance(value, Mapping):
+            long_keys = [k for k in value if len(k) > MAX_STRING_CHARS]
+            if long_keys:
+                raise ManifestError(
+                    f"{path}: a key of {len(long_keys[0])} characters, over the limit of "
+                    f"{MAX_STRING_CHARS}; shorten it")
+            items = list(value.values())
+        elif isinstance(value, list):
+            items = value
+        stack.extend((item, depth + 1) for item in items)
+
+
+def _allow_outside(p: _Problems, doc: Mapping[str, Any]) -> bool:
+    table = doc.get("campaign")
+    value = table.get("allow_outside", False) if isinstance(table, Mapping) else False
+    if not isinstance(value, bool):
+        p.add(("campaign", "allow_outside"), "[campaign] key 'allow_outside' must be true or "
+              f"false, got {_type_name(value)}")
+        return False
+    return value
+
+
+def _inside(root: Path, path: str) -> bool:
+    """Whether ``root / path`` resolves (symlinks followed) inside ``root``."""
+    return (root / path).resolve().is_relative_to(root)
+
+
 def _campaign(p: _Problems, doc: Mapping[str, Any]) -> tuple[str, str]:
     table = doc.get("campaign")
     if not isinstance(table, Mapping):
         p.add(("campaign",), "table [campaign] is missing or not a table; add "
               "[campaign] with name = \"...\"")
         return "", ""
-    _check_unknown(p, table, ("campaign",), _CAMPAIGN_KEYS)
+    _check_unknown(p, table, ("campaign",), {**_CAMPAIGN_KEYS, "allow_outside": False})
     out = []
     for key, required in _CAMPAIGN_KEYS.items():
         value = table.get(key)
@@ -325,6 +381,9 @@ def _campaign(p: _Problems, doc: Mapping[str, Any]) -> tuple[str, str]:
             out.append(value)
     if out[0] == "" and isinstance(table.get("name"), str):
         p.add(("campaign", "name"), "[campaign] key 'name' is empty; give the campaign a name")
+    if len(out[0]) > MAX_NAME_CHARS:
+        p.add(("campaign", "name"), f"[campaign] key 'name' has {len(out[0])} characters, over "
+              f"the limit of {MAX_NAME_CHARS}; shorten it (the description holds the rest)")
     return out[0], out[1]
 
 
@@ -577,7 +636,7 @@ def _thresholds(p: _Problems, doc: Mapping[str, Any]) -> SegmentThresholds:
 
 
 def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
-          require_paths: bool) -> tuple[LogEntry, ...]:
+          require_paths: bool, allow_outside: bool = False) -> tuple[LogEntry, ...]:
     raw = doc.get("log")
     if raw is None:
         p.add((), "no [[log]] entries; add one [[log]] table per recording (path, profile, eta)")
@@ -656,6 +715,11 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
             p.add((*key, "path"), f"{_name((*key, 'path'))} = {path!r} repeats the log of line "
                   f"{seen[path]}; list each recording once")
             ok = False
+        elif not allow_outside and not _inside(root, path):
+            p.add((*key, "path"), f"{_name((*key, 'path'))} = {path!r} resolves outside the "
+                  f"manifest's folder {root} (symlinks followed); move or copy the log into "
+                  "that folder, or set [campaign] allow_outside = true")
+            ok = False
         elif require_paths and not (root / path).exists():
             p.add((*key, "path"), f"{_name((*key, 'path'))}: {root / path} does not exist "
                   "(paths are relative to the manifest's folder)")
@@ -678,6 +742,14 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
     """
     path = Path(path)
     try:
+        size = path.stat().st_size
+    except OSError as err:
+        raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
+                            "path of a campaign.toml") from err
+    if size > MAX_MANIFEST_BYTES:
+        raise ManifestError(f"{path}: {size} bytes, over the limit of {MAX_MANIFEST_BYTES} for a "
+                            "manifest; is this the campaign.toml?")
+    try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
@@ -688,6 +760,10 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ManifestError(f"{path}: not valid TOML: {err}; fix the syntax there") from err
+    except RecursionError as err:  # the parser recurses per level of nesting
+        raise ManifestError(f"{path}: tables or arrays nested deeper than the limit of "
+                            f"{MAX_DEPTH} levels; a campaign manifest needs at most 4") from err
+    _limits(path, doc)
     p = _Problems(path, text)
     _check_unknown(p, doc, (), _TOP_KEYS)
     name, description = _campaign(p, doc)
@@ -697,7 +773,7 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
     thresholds = _thresholds(p, doc)
     root = path.resolve().parent
     types = _types(p, doc, root)
-    logs = _logs(p, doc, root, require_paths)
+    logs = _logs(p, doc, root, require_paths, _allow_outside(p, doc))
     p.raise_if_any()
     return Manifest(path=path, root=root, name=name, description=description, rig=rig,
                     topics=topics, thresholds=thresholds, logs=logs, channels=channels,

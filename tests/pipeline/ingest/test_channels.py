@@ -239,12 +239,14 @@ def test_campaign_channels_and_topics_short_form(tmp_path: Path, recording: Reco
     short = tmp_path / "short"
     short.mkdir()
     (short / "campaign.toml").write_text(
-        '[campaign]\nname = "t"\n[topics]\nrobot = "/r"\nenvironment = "/e"\nload_cell = "/f"\n'
+        '[campaign]\nname = "t"\nallow_outside = true\n'  # the logs are in a sibling folder
+        '[topics]\nrobot = "/r"\nenvironment = "/e"\nload_cell = "/f"\n'
         '[[log]]\npath = "../logs/renamed"\nprofile = "hyperbolic"\neta = 1.0\n')
     long = tmp_path / "long"
     long.mkdir()
     (long / "campaign.toml").write_text(
-        '[campaign]\nname = "t"\n[channels.robot]\ntopic = "/r"\n[channels.environment]\n'
+        '[campaign]\nname = "t"\nallow_outside = true\n'
+        '[channels.robot]\ntopic = "/r"\n[channels.environment]\n'
         'topic = "/e"\n[channels.load_cell]\ntopic = "/f"\nfield = "wrench.force.x"\n'
         '[[log]]\npath = "../logs/renamed"\nprofile = "hyperbolic"\neta = 1.0\n')
     for folder in (short, long):
