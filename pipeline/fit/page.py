@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.fit.problem import LogData
 from rigtwin.pipeline.fit.result import FitResult
+from rigtwin.pipeline.report.figures import figure_text
 from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
 from rigtwin.pipeline.storage.atomic import atomic_output
 
@@ -107,8 +108,8 @@ def _signals_figure(result: FitResult, log: LogData, position: int, path: Path) 
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time from collision onset [ms]")
-    fig.suptitle(f"{log.name}, collision {w.collision} ({log.condition[0]}, η = "
-                 f"{log.condition[1]:g}): before and after", fontsize=11)
+    fig.suptitle(figure_text(f"{log.name}, collision {w.collision} ({log.condition[0]}, η = "
+                             f"{log.condition[1]:g}): before and after"), fontsize=11)
     return _save(fig, path)
 
 

@@ -42,6 +42,7 @@ from rigtwin.pipeline.analysis.segment import SegmentThresholds
 from rigtwin.pipeline.errors import ReplayError
 from rigtwin.pipeline.fit.driver import replay_run
 from rigtwin.pipeline.fit.outputs import load_identified
+from rigtwin.pipeline.report.figures import figure_text
 from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
 from rigtwin.twin.errors import ParameterError
@@ -237,7 +238,7 @@ def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("log time [s]")
-    fig.suptitle(f"Replay of {record.meta.log} ({record.meta.profile}, η = "
+    fig.suptitle(f"Replay of {figure_text(record.meta.log)} ({record.meta.profile}, η = "
                  f"{record.meta.eta:g}): NRMSE F {summary['nrmse']['force']:.3f}, "
                  f"θr {summary['nrmse']['theta_r']:.3f}", fontsize=10)
     path = out / "replay_overlay.png"
@@ -257,7 +258,7 @@ def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time from collision onset [ms]")
     row = summary["collisions"][0]
-    fig.suptitle(f"{record.meta.log}, collision {w.collision}: peak force "
+    fig.suptitle(f"{figure_text(record.meta.log)}, collision {w.collision}: peak force "
                  f"{row['peak_force_log_n']:.2f} N (log) vs {row['peak_force_twin_n']:.2f} N "
                  "(twin)", fontsize=10)
     path = out / f"replay_collision_{w.collision}.png"

@@ -150,13 +150,20 @@ def _save(fig: Figure, path: Path) -> Path:
     return Path(path)
 
 
+def figure_text(text: object) -> str:
+    """``text`` for a figure label, shown as written: ``$`` escaped so that names holding a
+    ``$…$`` pair (a log folder, a source) are not read as matplotlib math text."""
+    return str(text).replace("$", r"\$")
+
+
 def _profile_source_handles(profiles: Sequence[str], sources: Sequence[str]) -> list[Line2D]:
     handles = [Line2D([], [], color=_profile_colour(p), lw=2, label=_profile_label(p))
                for p in profiles]
     if len(sources) > 1 or sources[:1] != ["hardware"]:
         for source in sources:
             style, marker, _ = source_style(source)
-            handles.append(Line2D([], [], color="#555555", ls=style, marker=marker, label=source))
+            handles.append(Line2D([], [], color="#555555", ls=style, marker=marker,
+                                  label=figure_text(source)))
     return handles
 
 
@@ -256,14 +263,14 @@ def _stat_against_eta(
             ax.errorbar(x, y, yerr=yerr, color=_profile_colour(profile), ls=style,
                         marker=marker, ms=5, capsize=3, lw=1.4)
         what = "mean" if statistic == "mean" else "standard deviation of the"
-        where = f" — {', '.join(shown)}" if len(groups) > 1 else ""
+        where = figure_text(f" — {', '.join(shown)}") if len(groups) > 1 else ""
         ax.set_title(f"({letter}) {what} {quantity.label}{where}", fontsize=9 if where else 10)
         ax.set_ylabel(f"{quantity.label} [{quantity.unit}]")
         _eta_axis(ax, etas)
     for ax in axes[len(panels):]:
         ax.set_visible(False)
     _figure_legend(fig, profiles, sources)
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(figure_text(title), fontsize=11)
     return _save(fig, path)
 
 
@@ -301,7 +308,7 @@ def cvr_figure(summary: pd.DataFrame, path: Path) -> Path:
                     color=_profile_colour(profile), ls=style, marker=marker, ms=5, lw=1.4)
         ax.set_ylabel("Cvr = CvF + Cvv + Cvd [–]")
         _eta_axis(ax, etas)
-        where = f" — {', '.join(shown)}" if len(groups) > 1 else ""
+        where = figure_text(f" — {', '.join(shown)}") if len(groups) > 1 else ""
         ax.set_title(f"Coefficient of variation of the robotic joint{where}", fontsize=10)
     _figure_legend(fig, profiles, sources)
     fig.suptitle("Cvr against η (paper Fig. 8)", fontsize=11)
@@ -392,7 +399,8 @@ def force_trace_figure(trace: Trace, path: Path, *, title: str = "") -> Path:
              lw=1.0, ls="--")
     ax2.set_ylabel("relative velocity θ̇r − θ̇e [rad/s]", color="#d62728")
     ax2.tick_params(axis="y", labelcolor="#d62728")
-    ax.set_title(title or f"Raw force and relative velocity, {trace.label} (paper Fig. 5)",
+    ax.set_title(figure_text(
+        title or f"Raw force and relative velocity, {trace.label} (paper Fig. 5)"),
                  fontsize=10)
     return _save(fig, path)
 
@@ -410,13 +418,13 @@ def overlay_figure(traces: Sequence[Trace], path: Path, *, title: str) -> Path:
         for trace in traces:
             style, _, colour = source_style(trace.source)
             ax.plot(trace.t_s * 1e3, getattr(trace, field), color=colour, ls=style, lw=1.3,
-                    label=trace.label)
+                    label=figure_text(trace.label))
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time from collision onset [ms]")
     if traces:
         axes[0].legend(fontsize=8, loc="upper right")
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(figure_text(title), fontsize=11)
     return _save(fig, path)
 
 
@@ -466,7 +474,7 @@ def distribution_figure(trials: pd.DataFrame, path: Path) -> Path:
         ax.grid(True, axis="y", alpha=0.3)
     if len(sources) > 1:
         handles = [Line2D([], [], ls="none", marker=source_style(s)[1], color="#555555",
-                          label=s) for s in sources]
+                          label=figure_text(s)) for s in sources]
         axes[0].legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0),
                        title="source\n(left → right)", title_fontsize=8)
     fig.suptitle("Per-collision distributions per condition (complete collisions)", fontsize=11)
