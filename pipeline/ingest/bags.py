@@ -38,6 +38,7 @@ from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
 from rigtwin.pipeline.ingest.decode import decode_fields, numeric_fields
 from rigtwin.pipeline.ingest.files import read_file_signal
+from rigtwin.pipeline.storage.atomic import scratch_dir, scratch_prefix
 from rigtwin.pipeline.storage.manifest import Channel
 
 __all__ = ["DEFAULT_TOPICS", "McapFileReader", "Ros1BagReader", "Rosbag2Reader", "type_name",
@@ -71,7 +72,7 @@ def _replayed(folder: Path) -> Iterator[tuple[Path, list[str]]]:
     if not journals:
         yield folder, []
         return
-    with tempfile.TemporaryDirectory(prefix="rigtwin-wal-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=scratch_prefix("wal"), dir=scratch_dir()) as tmp:
         copy = Path(tmp) / folder.name
         copy.mkdir()
         for item in folder.iterdir():

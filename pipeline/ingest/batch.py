@@ -34,7 +34,13 @@ from rigtwin.pipeline.ingest.channels import describe
 from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
 from rigtwin.pipeline.ingest.files import FilesReader
 from rigtwin.pipeline.ingest.process import process
-from rigtwin.pipeline.storage.dataset import find_key, remove_stale_partials, write_log
+from rigtwin.pipeline.storage.atomic import scratch_in
+from rigtwin.pipeline.storage.dataset import (
+    dataset_temp_dir,
+    find_key,
+    remove_stale_partials,
+    write_log,
+)
 from rigtwin.pipeline.storage.manifest import Channel, LogEntry, Manifest
 from rigtwin.pipeline.storage.schema import LogMeta, content_key
 
@@ -164,16 +170,20 @@ def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode
            progress: bool | None = None) -> list[LogResult]:
     """Ingest every log of ``manifest`` into ``dataset``; one result per log, in manifest order.
 
-    Temporary files a killed earlier run left in ``dataset`` are removed first (do not run two
-    ingests into one dataset at once).
+    Temporary files and working copies a killed earlier run left in the dataset's temporary
+    folder are removed first; another ingest's live ones stay, so two ingests may run into one
+    dataset at once (each log lands once: see :func:`~rigtwin.pipeline.storage.dataset.write_log`).
+    Working copies of bags are made in that folder too.
     """
     dataset = Path(dataset)
     dataset.mkdir(parents=True, exist_ok=True)
     remove_stale_partials(dataset)
     results = []
     disable = None if progress is None else not progress  # None: only on a terminal
-    for entry in tqdm(manifest.logs, desc="ingest", unit="log", disable=disable, file=sys.stderr):
-        results.append(ingest_log(manifest, entry, dataset, rate_hz=rate_hz, decode=decode))
+    with scratch_in(dataset_temp_dir(dataset)):
+        for entry in tqdm(manifest.logs, desc="ingest", unit="log", disable=disable,
+                          file=sys.stderr):
+            results.append(ingest_log(manifest, entry, dataset, rate_hz=rate_hz, decode=decode))
     return results
 
 

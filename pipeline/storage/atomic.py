@@ -28,6 +28,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -38,6 +39,9 @@ __all__ = [
     "atomic_write",
     "remove_stale_partials",
     "replaced_folder",
+    "scratch_dir",
+    "scratch_in",
+    "scratch_prefix",
     "write_json",
 ]
 
@@ -250,3 +254,44 @@ def replaced_folder(out: Path) -> Iterator[Path]:
     pause_point("folder-swapped")
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+_SCRATCH: ContextVar[Path | None] = ContextVar("rigtwin_scratch", default=None)
+_OWN_SCRATCH = re.compile(r"rigtwin-(?P<pid>[0-9]+)-.+")
+
+
+@contextlib.contextmanager
+def scratch_in(folder: Path) -> Iterator[Path]:
+    """Within this block, temporary working copies (:func:`scratch_dir`) go to ``folder``."""
+    token = _SCRATCH.set(Path(folder))
+    try:
+        yield Path(folder)
+    finally:
+        _SCRATCH.reset(token)
+
+
+def scratch_dir() -> Path | None:
+    """Where temporary working copies go (a ``dir=`` for :mod:`tempfile`): the folder of the
+    enclosing :func:`scratch_in`, or ``None`` for the system's temporary folder."""
+    return _SCRATCH.get()
+
+
+def scratch_prefix(what: str) -> str:
+    """The name prefix of a temporary working folder: rigtwin's mark and this process's pid,
+    so :func:`remove_stale_scratch` knows whose it is."""
+    return f"rigtwin-{os.getpid()}-{what}-"
+
+
+def remove_stale_scratch(folder: Path) -> int:
+    """Delete the temporary working folders of gone rigtwin processes directly in ``folder``;
+    return how many. Others' folders and live processes' folders stay."""
+    count = 0
+    for path in Path(folder).iterdir():
+        match = _OWN_SCRATCH.fullmatch(path.name)
+        if match is None or not path.is_dir():
+            continue
+        pid = int(match["pid"])
+        if pid != os.getpid() and not _pid_alive(pid):
+            shutil.rmtree(path, ignore_errors=True)
+            count += 1
+    return count

@@ -81,12 +81,15 @@ def dataset_temp_dir(dataset: Path) -> Path:
 def remove_stale_partials(dataset: Path) -> int:
     """Delete what killed writers left in the dataset's temporary folder; return how many.
 
-    Only rigtwin's own temporary files whose writer is gone are removed (see
+    Only rigtwin's own temporary files and working folders (decompressed bag copies) whose
+    writer is gone are removed (see
     :func:`rigtwin.pipeline.storage.atomic.is_stale_partial`); a concurrent run's live files and
     anything rigtwin did not write stay.
     """
     folder = Path(dataset) / TEMP_DIR_NAME
-    return atomic.remove_stale_partials(folder) if folder.is_dir() else 0
+    if not folder.is_dir():
+        return 0
+    return atomic.remove_stale_partials(folder) + atomic.remove_stale_scratch(folder)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
