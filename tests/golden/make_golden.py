@@ -212,7 +212,8 @@ def file_digest(path: Path, normaliser: Normaliser) -> dict[str, Any] | None:
 
 def output_digests(output: Path, normaliser: Normaliser) -> dict[str, Any]:
     """Every file below ``output`` (or ``output`` itself): listed, and digested if data."""
-    files = sorted(p for p in output.rglob("*") if p.is_file()) if output.is_dir() else [output]
+    files = (sorted(p for p in output.rglob("*") if p.is_file() and p.name != ".rigtwin.lock")
+             if output.is_dir() else [output])  # a dataset's lock file is no output
     base = output if output.is_dir() else output.parent
     digests: dict[str, Any] = {}
     chunks: list[dict[str, Any]] = []

@@ -155,7 +155,9 @@ def test_resume_computes_only_the_missing_chunk(
     shutil.copytree(reference[0], out)
     keys = sorted(done_keys(out))
     chunk_path(out, keys[0]).unlink()
-    leftover = out / "results" / f".chunk-{keys[0]}.parquet.dead.partial"
+    killed = subprocess.Popen(["true"])
+    killed.wait()  # a writer's pid that is gone
+    leftover = out / "results" / f".chunk-{keys[0]}.parquet.rigtwin-{killed.pid}-deadbeef.partial"
     leftover.write_bytes(b"half a file")  # what a killed writer leaves
     outcome = run_sweep(parse_grid(GRID), CONFIG, out, executor=InProcess(), chunk_size=CHUNK,
                         progress=False, page=False)
