@@ -20,6 +20,7 @@ from rigtwin.pipeline.errors import PipelineError
 __all__ = ["COMMANDS", "main"]
 
 COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("calibrate", "rigtwin.pipeline.calibrate.cli", "fit the twin to published statistics"),
     ("demo", "rigtwin.pipeline.demo",
      "ingest, identify, simulate and report the shipped campaign"),
     ("identify", "rigtwin.pipeline.fit.identify",

@@ -1,0 +1,148 @@
+"""The calibration driver: start, search, analyse, write the page and the calibrated rig.
+
+Order of the evaluations (each stored in ``DIR/results``, so a re-run redoes none of them):
+
+1. the start (the parameters before calibration, for the page's "before" column);
+2. the search: ``budget`` evaluations of CMA-ES over ``restarts`` runs, each polished by
+   ``polish`` Levenberg–Marquardt iterations of at most P + 2 evaluations
+   (:mod:`~rigtwin.pipeline.calibrate.search`);
+3. at the optimum (:mod:`~rigtwin.pipeline.calibrate.analysis`): P for the sensitivities (none when
+   the polish left them there), two per group for the refits without it, ``bootstrap`` replicates
+   with fresh strikes.
+
+So a calibration costs at most ``1 + budget + restarts·polish·(P + 2) + P + 2G + B`` evaluations
+(P free parameters, G groups of targets); each is ``strikes × 3 profiles × (number of η)``
+simulated strikes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from tqdm import tqdm
+
+from rigtwin.pipeline import __version__
+from rigtwin.pipeline.calibrate import analysis
+from rigtwin.pipeline.calibrate.defaults import (
+    DEFAULT_BOOTSTRAP,
+    DEFAULT_BUDGET,
+    DEFAULT_POLISH,
+    DEFAULT_RESTARTS,
+)
+from rigtwin.pipeline.calibrate.objective import Evaluation, Evaluator, Settings
+from rigtwin.pipeline.calibrate.page import write_outputs
+from rigtwin.pipeline.calibrate.search import DEFAULT_SIGMA0, SearchResult, cma_search
+from rigtwin.pipeline.calibrate.space import ParameterSpace
+from rigtwin.pipeline.calibrate.targets import CalibrationError, TargetSet
+from rigtwin.pipeline.sweep import store
+from rigtwin.pipeline.sweep.executors import Executor, InProcess
+
+__all__ = ["CalibrationOutcome", "run_calibration"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class CalibrationOutcome:
+    """Everything a calibration found (what the page and ``calibration.json`` show)."""
+
+    targets: TargetSet
+    space: ParameterSpace
+    settings: Settings
+    start: Evaluation
+    search: SearchResult
+    best: Evaluation
+    jacobian: FloatArray
+    identifiability: analysis.Identifiability
+    gradients: FloatArray
+    cosines: FloatArray
+    refits: tuple[analysis.GroupFit, ...]
+    closest: tuple[analysis.GroupFit, ...]
+    bootstrap: analysis.Bootstrap
+    history: tuple[Evaluation, ...]
+    computed: int
+    cached: int
+    elapsed_s: float
+    info: Mapping[str, Any] = field(default_factory=dict)
+    page: Path | None = None
+
+
+@contextlib.contextmanager
+def _bar(total: int, enabled: bool, desc: str) -> Iterator[Any]:
+    with tqdm(total=total, unit="eval", disable=not enabled, desc=desc, smoothing=0.1) as bar:
+        yield bar
+
+
+def run_calibration(
+    targets: TargetSet,
+    space: ParameterSpace,
+    settings: Settings,
+    out: Path,
+    *,
+    executor: Executor | None = None,
+    budget: int = DEFAULT_BUDGET,
+    restarts: int = DEFAULT_RESTARTS,
+    polish: int = DEFAULT_POLISH,
+    bootstrap_replicates: int = DEFAULT_BOOTSTRAP,
+    popsize: int | None = None,
+    sigma0: float = DEFAULT_SIGMA0,
+    progress: bool = True,
+    page: bool = True,
+    info: Mapping[str, Any] | None = None,
+) -> CalibrationOutcome:
+    """Calibrate ``space`` to ``targets`` (module docstring); write the results into ``out``.
+
+    ``executor`` defaults to :class:`~rigtwin.pipeline.sweep.executors.InProcess` and is not
+    closed here. Progress (tqdm on stderr) counts evaluations.
+    """
+    if bootstrap_replicates < 0:
+        raise CalibrationError(f"--bootstrap {bootstrap_replicates}: need 0 or more replicates")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    store.remove_partials(out)
+    executor = executor or InProcess()
+    groups = targets.groups
+    n = len(space.free)
+    total = 1 + budget + restarts * polish * (n + 2) + n + 2 * len(groups) + bootstrap_replicates
+    started = time.perf_counter()
+    with _bar(total, progress, f"calibrate ({settings.model}, {executor.name})") as bar:
+        evaluator = Evaluator(targets.targets, space, settings, out, executor,
+                              progress=bar.update)
+        start = evaluator.evaluate([{p.name: p.start for p in space.free}], phase="start")[0]
+        search = cma_search(evaluator, budget=budget, restarts=restarts, seed=settings.seed,
+                            sigma0=sigma0, popsize=popsize, polish=polish, start=start)
+        best = search.best
+        J = search.jacobian if search.jacobian is not None else analysis.jacobian(
+            evaluator, best)[0]
+        ident = analysis.identifiability(evaluator, best, J)
+        gradients, cosines = analysis.tension(evaluator, best, J, groups)
+        refits = analysis.refits_without_groups(evaluator, best, J, groups)
+        closest = analysis.closest_per_group(evaluator, groups, seed=settings.seed)
+        boot = analysis.bootstrap(evaluator, best, bootstrap_replicates)
+        bar.total = bar.n  # the polish may stop early: the bar ends at what was done
+        bar.refresh()
+    elapsed = time.perf_counter() - started
+    details = {
+        "software_version": __version__,
+        "backend": f"{executor.name} ({executor.workers} worker(s))",
+        "budget": budget, "restarts": restarts, "polish": polish, "popsize": search.popsize,
+        "sigma0": sigma0,
+        "bootstrap": bootstrap_replicates, **(info or {}),
+    }
+    outcome = CalibrationOutcome(
+        targets=targets, space=space, settings=settings, start=start, search=search, best=best,
+        jacobian=J, identifiability=ident, gradients=gradients, cosines=cosines,
+        refits=tuple(refits), closest=tuple(closest), bootstrap=boot,
+        history=tuple(evaluator.history), computed=evaluator.computed, cached=evaluator.cached,
+        elapsed_s=elapsed, info=details,
+    )
+    if page:
+        outcome = replace(outcome, page=write_outputs(outcome, out))
+    return outcome
