@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from rigtwin import twin
 from rigtwin.pipeline import __version__
-from rigtwin.pipeline.analysis.metrics import derive_constants, trials_table
+from rigtwin.pipeline.analysis.metrics import PAPER_TABLE_I, derive_constants, trials_table
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
 from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.storage.dataset import find_key, read_log, write_log
@@ -376,6 +376,7 @@ def run_protocol(
     simulator: Simulator | None = None,
     on_constants: Callable[[pd.DataFrame], None] | None = None,
     paired: bool = False,
+    published_constants: bool = False,
 ) -> ProtocolResult:
     """The paper's protocol (§VI, Table I) on one model.
 
@@ -386,7 +387,16 @@ def run_protocol(
 
     ``on_constants`` is called with the constants table between steps 2 and 3; ``paired``
     gives every profile at one η the same strikes (:func:`condition_seed`).
+    ``published_constants`` runs Table I's measured ``cp``, ``cm`` in step 3 instead of the
+    derived ones, as the paper did for Table II and Fig. 4 (Fig. 4's caption: "found from the
+    first set of experiments"); every η must then be one of Table I's.
     """
+    if published_constants:
+        missing = [e for e in etas if not any(math.isclose(e, k) for k in PAPER_TABLE_I)]
+        if missing:
+            raise PipelineError(
+                "--constants published: Table I has no constants at η = "
+                f"{', '.join(f'{e:g}' for e in missing)}; use --constants derived")
     params = params or RigParams()
     common: dict[str, Any] = {
         "model": model, "campaign": campaign, "n_collisions": n_collisions, "seed": seed,
@@ -401,10 +411,12 @@ def run_protocol(
     if on_constants is not None:
         on_constants(constants)
     conditions: list[tuple[str, float, float | None]] = []
+    which = ("paper_cp_nms_per_rad", "paper_cm_nms_per_rad") if published_constants else (
+        "cp_nms_per_rad", "cm_nms_per_rad")
     for row in constants.itertuples(index=False):
         conditions.append(("peak_constant", float(row.eta),
-                           round(float(row.cp_nms_per_rad), CONSTANT_DECIMALS)))
+                           round(float(getattr(row, which[0])), CONSTANT_DECIMALS)))
         conditions.append(("medium_constant", float(row.eta),
-                           round(float(row.cm_nms_per_rad), CONSTANT_DECIMALS)))
+                           round(float(getattr(row, which[1])), CONSTANT_DECIMALS)))
     constant_runs = run_conditions(conditions, params, desc="constants", **common)
     return ProtocolResult(runs=[*hyper, *constant_runs], constants=constants)

@@ -3,12 +3,15 @@
 ::
 
     rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--cycles N]
-                     [--seed S] [--independent] [--jobs J] --dataset DIR
+                     [--seed S] [--independent] [--jobs J] [--constants published|derived]
+                     --dataset DIR
 
 Without ``--campaign`` it runs the paper's protocol (§VI;
 :func:`rigtwin.pipeline.simulation.runs.run_protocol`): the hyperbolic profile at η ∈ {0, 0.5, 1,
 1.5}, then the peak and medium constants derived from those runs by the Table I procedure, printed
-beside the paper's Table I. With ``--campaign`` it runs that manifest's conditions with its rig
+beside the paper's Table I; ``--constants published`` (the default for ``--model paper``) runs
+Table I's measured constants instead, as the paper computed Table II and Fig. 4 with them. With
+``--campaign`` it runs that manifest's conditions with its rig
 parameters, trajectory and segmentation thresholds
 (:func:`rigtwin.pipeline.simulation.runs.run_conditions`). Every run has ``N`` strikes
 (``--cycles``) with seeded strike-to-strike variation. By default every profile at one η meets the
@@ -58,6 +61,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "random numbers, so the profiles' differences are not the draws')")
     parser.add_argument("--jobs", type=_positive_int, default=1, metavar="J",
                         help="conditions simulated in parallel processes (default 1)")
+    parser.add_argument("--constants", choices=("published", "derived"), default=None,
+                        help="the protocol's constant dampings: Table I's (published; default "
+                             "for --model paper, as the paper's Table II) or derived from this "
+                             "model's hyperbolic runs (derived; default otherwise)")
     parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
                         help="the Parquet dataset to add the runs to")
 
@@ -92,11 +99,14 @@ def run(args: argparse.Namespace) -> int:
         "paired": not args.independent,
     }
     if args.campaign is None:
+        published = (args.constants or ("published" if args.model == "paper" else "derived")
+                     ) == "published"
+        run_with = "Table I's (published)" if published else "the derived ones"
         result = run_protocol(
-            **common,
+            **common, published_constants=published,
             on_constants=lambda k: print(
-                f"Table I, {args.model} model ({args.cycles} collisions per η):\n"
-                f"{_format_constants(k)}", flush=True),
+                f"Table I, {args.model} model ({args.cycles} collisions per η); the constant "
+                f"profiles run {run_with}:\n{_format_constants(k)}", flush=True),
         )
         results = result.runs
         where = "the paper's protocol"
