@@ -33,6 +33,9 @@ from rigtwin.pipeline.calibrate.defaults import (
 
 __all__ = ["configure", "run"]
 
+_LISTED = 8
+"""Groups of at most this many targets are printed target by target; larger ones as a count."""
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--targets", type=Path, required=True, metavar="TARGETS.toml",
@@ -132,8 +135,9 @@ def run(args: argparse.Namespace) -> int:
     for group in targets.groups:
         mine = [(t, v, ok) for t, v, ok in zip(targets.targets, best.statistics, met,
                                                strict=True) if t.group == group]
-        print(f"{group}: {sum(ok for *_, ok in mine)} of {len(mine)} met")
-        for t, v, ok in mine:
+        print(f"{group}: {sum(ok for *_, ok in mine)} of {len(mine)} met"
+              + (" (each on the page)" if len(mine) > _LISTED else ""))
+        for t, v, ok in mine if len(mine) <= _LISTED else ():
             print(f"  {t.name}: paper {t.value:g} ± {t.band:g}, twin {v:.4g} "
                   f"{t.unit}{'' if ok else '  (not met)'}")
     print(f"page: {outcome.page}")

@@ -75,10 +75,10 @@ def convergence_figure(outcome: CalibrationOutcome, path: Path) -> Path:
             ax.plot(x, f, marker="o", ms=3, label=f"restart {run.number} ({run.stop})")
     ax.axhline(outcome.start.objective, color="#999", ls="--", lw=0.8, label="start")
     ax.set_yscale("log")
-    ax.set_xlabel("evaluations of the restart")
+    ax.set_xlabel("evaluations of the restart (CMA-ES, then the Levenberg–Marquardt polish)")
     ax.set_ylabel("best objective so far")
     ax.legend(fontsize=7)
-    ax.set_title("CMA-ES convergence")
+    ax.set_title("Search convergence")
     return _save(fig, path)
 
 

@@ -16,7 +16,7 @@ from rigtwin.pipeline.calibrate.runner import run_calibration
 from rigtwin.pipeline.calibrate.space import parse_params
 from rigtwin.pipeline.calibrate.targets import TargetSet, parse_targets
 from rigtwin.pipeline.cli import main
-from rigtwin.pipeline.sweep.executors import InProcess
+from rigtwin.pipeline.sweep.executors import InProcess, make_executor
 from rigtwin.twin.params import RigParams
 
 # Model 1 through its batched integrator at a coarse step: an evaluation (2 η × 3 profiles ×
@@ -254,3 +254,25 @@ def test_the_twin_on_the_local_pool(tmp_path: Path) -> None:
     assert doc["settings"]["backend"] == "local pool (2 worker(s))"
     assert doc["objective"]["calibrated"] <= doc["objective"]["start"]
     assert len(doc["restarts"]) == 2
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_same_calibration(truth_file: Path, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    targets = parse_targets(truth_file.read_text(encoding="utf-8"), truth_file)
+    kwargs = {"budget": 14, "restarts": 1, "polish": 1, "bootstrap_replicates": 2,
+              "progress": False, "page": False}
+    here = run_calibration(targets, parse_params(SPEC), SETTINGS, tmp_path / "here",
+                           executor=InProcess(), **kwargs)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        executor = make_executor(cluster=cluster.scheduler_address)
+        try:
+            there = run_calibration(targets, parse_params(SPEC), SETTINGS, tmp_path / "there",
+                                    executor=executor, **kwargs)
+        finally:
+            executor.close()
+    assert there.best.values == here.best.values
+    np.testing.assert_array_equal(there.bootstrap.statistics, here.bootstrap.statistics)
+    assert sorted(p.name for p in (tmp_path / "there" / "results").iterdir()) == sorted(
+        p.name for p in (tmp_path / "here" / "results").iterdir())
