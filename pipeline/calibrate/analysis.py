@@ -55,8 +55,9 @@ __all__ = [
 
 FloatArray = npt.NDArray[np.float64]
 
-JACOBIAN_STEP = 0.05
-"""Finite-difference step in the unit cube (5 % of each parameter's range)."""
+JACOBIAN_STEP = 0.02
+"""Finite-difference step in the unit cube (2 % of each parameter's range: with the paper's targets
+a 5 % step of the trajectory's l0 moved some statistics by more than their band)."""
 IDENTIFIABLE_REL_SE = 0.10
 """A parameter whose standard error is at most this fraction of its value is identifiable: the
 targets pin it to within 10 % (one standard error)."""
@@ -64,10 +65,11 @@ REFIT_DAMPING = 1e-3
 """Levenberg–Marquardt damping relative to the mean diagonal of ``JᵀWJ`` where the polish starts
 (:mod:`~rigtwin.pipeline.calibrate.search`): keeps a parameter no target pins where it is instead
 of letting it drift."""
-REFIT_DAMPINGS = (1e-2, 0.3)
+REFIT_DAMPINGS = (3e-2, 1.0)
 """The two dampings of each refit's trial steps (:func:`refits_without_groups`)."""
-REFIT_MAX_STEP = 0.25
-"""Largest refit step per axis in the unit cube: beyond it the linearisation is not trusted."""
+REFIT_MAX_STEP = 0.1
+"""Largest refit or polish step per axis in the unit cube: beyond it the linearisation is not
+trusted."""
 
 
 def jacobian(evaluator: Evaluator, centre: Evaluation, *,
@@ -172,6 +174,10 @@ class GroupFit:
     """Objective over the targets the fit used."""
     objective_group: float
     """Objective over the group's own targets."""
+    optimum_rest: float = math.nan
+    """At the calibrated optimum: the objective over the targets the fit used."""
+    optimum_group: float = math.nan
+    """At the calibrated optimum: the objective over the group's own targets."""
 
 
 def damped_step(J: FloatArray, centre: Evaluation, weights: FloatArray, *, damping: float,
@@ -219,7 +225,9 @@ def refits_without_groups(evaluator: Evaluator, best: Evaluation, J: FloatArray,
         chosen = min([best, *tried], key=lambda e: evaluator.subset_objective(e, keep))
         out.append(GroupFit(group=group, evaluation=chosen,
                             objective_rest=evaluator.subset_objective(chosen, keep),
-                            objective_group=evaluator.subset_objective(chosen, ~keep)))
+                            objective_group=evaluator.subset_objective(chosen, ~keep),
+                            optimum_rest=evaluator.subset_objective(best, keep),
+                            optimum_group=evaluator.subset_objective(best, ~keep)))
     return out
 
 

@@ -19,7 +19,8 @@ The objective (:func:`objective_value`) is the weighted mean of the squared stan
 residuals ``r = (twin − value)/scale`` (``scale`` = tolerance or uncertainty), each soft-capped at
 :data:`RESIDUAL_CAP` (``C·tanh(r/C)``) so that one absurd statistic does not drown the others; a
 statistic the candidate cannot produce (no complete collision, an impossible rig) counts as the
-cap.
+cap. A ``required`` target adds :data:`REQUIRED_PENALTY` × (how many bands it lies outside its
+band)² on top: inside its band it counts like any other, outside it every other target gives way.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from rigtwin.pipeline.sweep.grid import Candidate
 from rigtwin.twin.params import ParameterError
 
 __all__ = [
+    "REQUIRED_PENALTY",
     "RESIDUAL_CAP",
     "Evaluation",
     "Evaluator",
@@ -59,6 +61,8 @@ FloatArray = npt.NDArray[np.float64]
 
 RESIDUAL_CAP = 30.0
 """Standardised residuals are soft-capped here (module docstring)."""
+REQUIRED_PENALTY = 100.0
+"""Added per squared band by which a required target misses its band (module docstring)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -155,13 +159,24 @@ def standardised(statistics: FloatArray, targets: Sequence[Target]) -> FloatArra
     return np.asarray((statistics - values) / scales, dtype=float)
 
 
-def objective_value(residuals: FloatArray, weights: FloatArray) -> float:
-    """Weighted mean of the soft-capped squared residuals (module docstring); NaN → the cap."""
+def objective_value(residuals: FloatArray, weights: FloatArray,
+                    required: FloatArray | None = None, bands: FloatArray | None = None) -> float:
+    """Weighted mean of the soft-capped squared residuals (module docstring); NaN → the cap.
+
+    ``required`` (0/1 per target) and ``bands`` (each target's band in units of its scale: 1 for
+    a tolerance, 2 for an uncertainty) add the penalty of the required targets outside their band.
+    """
     capped = np.where(np.isfinite(residuals),
                       RESIDUAL_CAP * np.tanh(np.nan_to_num(residuals) / RESIDUAL_CAP),
                       RESIDUAL_CAP)
     total = float(np.sum(weights))
-    return float(np.sum(weights * capped * capped) / total) if total > 0 else math.nan
+    if total <= 0:
+        return math.nan
+    value = float(np.sum(weights * capped * capped) / total)
+    if required is not None and bands is not None and np.any(required):
+        outside = np.clip(np.abs(capped) - bands, 0.0, None)
+        value += REQUIRED_PENALTY * float(np.sum(required * outside * outside))
+    return value
 
 
 class Evaluator:
@@ -182,6 +197,8 @@ class Evaluator:
         self.progress = progress or (lambda n: None)
         self.etas = tuple(sorted({e for t in self.targets for e in t.etas}))
         self.weights = np.array([t.weight for t in self.targets], dtype=float)
+        self.required = np.array([t.required for t in self.targets], dtype=float)
+        self.bands = np.array([t.band / t.scale for t in self.targets], dtype=float)
         self.history: list[Evaluation] = []
         self.computed = 0
         self.cached = 0
@@ -250,20 +267,25 @@ class Evaluator:
             nan = np.full(len(self.targets), math.nan)
             return Evaluation(values=dict(values), unit=unit, key="", seed=seed, phase=phase,
                               rows=pd.DataFrame(), statistics=nan, residuals=nan,
-                              objective=objective_value(nan, self.weights), gain_scale=scale,
+                              objective=self._objective(nan), gain_scale=scale,
                               feasible=False, error=error)
         rows = self._rows_of(key)
         stats = target_statistics(rows, self.targets, gain_scale=scale)
         residuals = standardised(stats, self.targets)
         return Evaluation(values=dict(values), unit=unit, key=key, seed=seed, phase=phase,
                           rows=rows, statistics=stats, residuals=residuals,
-                          objective=objective_value(residuals, self.weights), gain_scale=scale,
+                          objective=self._objective(residuals), gain_scale=scale,
                           feasible=bool(len(rows)) and bool((rows["n"] > 0).all()))
+
+    def _objective(self, residuals: FloatArray, chosen: npt.NDArray[np.bool_] | None = None
+                   ) -> float:
+        mask = np.ones(len(residuals), dtype=bool) if chosen is None else chosen
+        return objective_value(residuals[mask], self.weights[mask], self.required[mask],
+                               self.bands[mask])
 
     def subset_objective(self, evaluation: Evaluation, mask: Iterable[bool]) -> float:
         """The objective of ``evaluation`` over the targets where ``mask`` is true."""
-        chosen = np.asarray(list(mask), dtype=bool)
-        return objective_value(evaluation.residuals[chosen], self.weights[chosen])
+        return self._objective(evaluation.residuals, np.asarray(list(mask), dtype=bool))
 
 
 def _sorted(frame: pd.DataFrame) -> pd.DataFrame:

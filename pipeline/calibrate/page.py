@@ -82,7 +82,8 @@ def outcome_document(outcome: CalibrationOutcome) -> dict[str, Any]:
             "quantity": t.quantity, "of": t.of, "profile": t.profile, "eta": list(t.etas),
             "reduce": t.reduce, "value": t.value, "tolerance": t.tolerance,
             "uncertainty": t.uncertainty, "band": t.band, "unit": t.unit, "source": t.source,
-            "note": t.note, "weight": t.weight, "start": _plain(start.statistics[i]),
+            "note": t.note, "weight": t.weight, "required": t.required,
+            "start": _plain(start.statistics[i]),
             "calibrated": _plain(best.statistics[i]),
             "interval": [_plain(boot.low[i]), _plain(boot.high[i])],
             "met": t.met(float(best.statistics[i])), "met_start": t.met(float(start.statistics[i])),
@@ -111,6 +112,8 @@ def outcome_document(outcome: CalibrationOutcome) -> dict[str, Any]:
             "refit_without": {"parameters": _params(refit.evaluation),
                               "objective_rest": _plain(refit.objective_rest),
                               "objective_group": _plain(refit.objective_group),
+                              "optimum_rest": _plain(refit.optimum_rest),
+                              "optimum_group": _plain(refit.optimum_group),
                               "statistics": [_plain(v) for v in refit.evaluation.statistics]},
             "closest_alone": {"parameters": _params(alone.evaluation),
                               "phase": alone.evaluation.phase,
@@ -192,7 +195,8 @@ def _targets_html(doc: dict[str, Any]) -> str:
         lo, hi = t["interval"]
         rows.append([
             str(t["index"]), _esc(t["group"]), _esc(t["name"]), _esc(t["source"]),
-            f"{_num(t['value'])} {band} {_esc(t['unit'])}", _num(t["start"]),
+            f"{_num(t['value'])} {band} {_esc(t['unit'])}"
+            + (" <i>(required)</i>" if t["required"] else ""), _num(t["start"]),
             f"<b>{_num(t['calibrated'])}</b>", f"[{_num(lo)}, {_num(hi)}]",
             _mark(t["met"]), _num(t["met_fraction"], 2),
         ])
@@ -236,11 +240,14 @@ def _groups_html(doc: dict[str, Any]) -> str:
             cells.append(f"{arrow} {_num(v, 2)}")
         pull_rows.append([_esc(g["name"]), f"{g['met']}/{g['targets']}", *cells])
     refit_rows = []
+    best = {p["name"]: p["calibrated"] for p in doc["parameters"]}
     for g in groups:
         r, a = g["refit_without"], g["closest_alone"]
+        still = all(r["parameters"][n] == best[n] for n in params)
         refit_rows.append([
-            _esc(g["name"]), *(_num(r["parameters"][n]) for n in params),
-            _num(r["objective_rest"], 3), _num(r["objective_group"], 3),
+            _esc(g["name"]), *(("—" if still else _num(r["parameters"][n])) for n in params),
+            f"{_num(r['optimum_rest'], 3)} → {_num(r['objective_rest'], 3)}",
+            f"{_num(r['optimum_group'], 3)} → {_num(r['objective_group'], 3)}",
             _num(a["objective_group"], 3), _esc(", ".join(f"{n}={_num(a['parameters'][n])}"
                                                       for n in params)),
         ])
@@ -255,8 +262,13 @@ def _groups_html(doc: dict[str, Any]) -> str:
         + _table(["group", "met", *map(_esc, params)], pull_rows, "num")
         + "<h3>Refit without each group</h3><p>The damped Gauss–Newton refit of the other "
           "targets, simulated: its parameters, the objective of the targets it kept and of the "
-          "group left out; then the best candidate of the search for the group alone.</p>"
-        + _table(["left out", *map(_esc, params), "objective (kept)", "objective (left out)",
+          "group left out; then the best candidate of the search for the group alone. A row of "
+          "— is a refit in which no linearised step fitted the kept targets better than the "
+          "optimum: there the objective is too far from quadratic for one step to say what "
+          "would move, and the cosines above, from the gradients, are the measure of the pull."
+          "</p>"
+        + _table(["left out", *map(_esc, params), "objective of the kept (optimum → refit)",
+                  "of the left out (optimum → refit)",
                   "best alone: objective", "best alone: parameters"], refit_rows, "num")
         + "<details><summary>Every target under each refit</summary>"
         + _table(["target", "paper", "calibrated", *(f"without {_esc(n)}" for n in names)],

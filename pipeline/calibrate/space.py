@@ -7,7 +7,7 @@ a factor 10 either side of its value, log-scaled):
 ================  ==========================================================  =============  ===
 name              what it sets                                                default bounds  log
 ================  ==========================================================  =============  ===
-``amplitude``     trajectory amplitude ``A`` (paper eq. 2) [rad]               0.1 … 6        no
+``amplitude``     trajectory amplitude ``A`` (paper eq. 2) [rad]               0.1 … 6        yes
 ``dc``            contact damping ``dc`` (docs/rig.md, Model 2) [N·s/m]          0.1 … 1000     yes
 ``frequency``     trajectory frequency ``f`` [Hz]                               0.2 … 5        no
 ``gain_scale``    common scale ``s`` of the robot controller's gains:           0.01 … 3       yes
@@ -77,7 +77,7 @@ class _Known:
 
 KNOWN: dict[str, _Known] = {
     # sorted by name (a test keeps it so)
-    "amplitude": _Known(what="trajectory amplitude A", unit="rad", low=0.1, high=6.0, log=False,
+    "amplitude": _Known(what="trajectory amplitude A", unit="rad", low=0.1, high=6.0, log=True,
                         rig_field="trajectory.amplitude_rad"),
     "dc": _Known(what="contact damping dc", unit="N·s/m", low=0.1, high=1000.0, log=True,
                  rig_field="contact_damping_ns_per_m"),

@@ -30,6 +30,9 @@ Keys of a target:
 ``source``       where the value comes from (table, section, figure), required
 ``group``        targets refitted together on the page (default: the ``source``)
 ``weight``       multiplies the target's term in the objective (default 1)
+``required``     ``true``: the calibration stays inside the target's band where it can (outside,
+                 :data:`~rigtwin.pipeline.calibrate.objective.REQUIRED_PENALTY` per squared band
+                 beyond it is added to the objective; default ``false``)
 ``name``         a unique label (default: built from the statistic and condition)
 ``note``         free text shown beside the target
 ===============  ==========================================================================
@@ -84,7 +87,7 @@ UNITS: dict[str, str] = {"alpha": "%", "beta": "%", "cm": "N·m·s/rad", "cp": "
 """Unit of each statistic's value (``mean``/``std`` take their quantity's unit)."""
 
 _KEYS = frozenset({"name", "group", "statistic", "quantity", "of", "profile", "eta", "reduce",
-                   "value", "tolerance", "uncertainty", "source", "weight", "note"})
+                   "value", "tolerance", "uncertainty", "source", "weight", "required", "note"})
 _TOP_KEYS = ("parameters", "target", "title")
 _LABELS = {"peak_force": "peak force", "peak_displacement": "peak displacement",
            "peak_velocity": "peak velocity", "rms_power": "RMS power", "cvr": "Cvr"}
@@ -108,6 +111,7 @@ class Target:
     uncertainty: float | None
     source: str
     weight: float = 1.0
+    required: bool = False
     note: str = ""
 
     @property
@@ -299,6 +303,10 @@ def _target(index: int, entry: Any, problems: list[str]) -> Target | None:
         problems.append("give exactly one of tolerance (a band) and uncertainty (a standard "
                         "uncertainty)")
     weight = _number(entry, "weight", problems, positive=True)
+    required = entry.get("required", False)
+    if not isinstance(required, bool):
+        problems.append(f"required = {required!r} must be true or false")
+        required = False
     source = entry.get("source")
     if not isinstance(source, str) or not source.strip():
         problems.append("source is missing; say where the value comes from (table, section)")
@@ -314,7 +322,7 @@ def _target(index: int, entry: Any, problems: list[str]) -> Target | None:
         index=index, name="", group=texts["group"] or source, statistic=statistic,
         quantity=quantity, of=of, profile=profile, etas=etas, reduce=reduce, value=value,
         tolerance=tolerance, uncertainty=uncertainty, source=source,
-        weight=1.0 if weight is None else weight, note=texts["note"] or "",
+        weight=1.0 if weight is None else weight, required=required, note=texts["note"] or "",
     )
     return replace(target, name=texts["name"] or target.describe())
 

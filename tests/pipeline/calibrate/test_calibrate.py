@@ -173,7 +173,8 @@ class InterruptAfter(InProcess):
 def test_an_interrupted_calibration_resumes_where_it_stopped(truth_file: Path,
                                                              tmp_path: Path) -> None:
     targets = parse_targets(truth_file.read_text(encoding="utf-8"), truth_file)
-    kwargs = {"budget": 14, "restarts": 1, "bootstrap_replicates": 2, "progress": False}
+    kwargs = {"budget": 14, "restarts": 1, "polish": 1, "bootstrap_replicates": 2,
+              "progress": False}
     reference = run_calibration(targets, parse_params(SPEC), SETTINGS, tmp_path / "ref",
                                 executor=InProcess(), page=False, **kwargs)
     out = tmp_path / "C"

@@ -6,8 +6,10 @@ import math
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from rigtwin.pipeline.calibrate.objective import REQUIRED_PENALTY, objective_value
 from rigtwin.pipeline.calibrate.space import KNOWN, parse_params, space_from_table
 from rigtwin.pipeline.calibrate.targets import CalibrationError, load_targets, parse_targets
 from rigtwin.twin.params import RigParams
@@ -231,3 +233,17 @@ def test_bad_params_specs(spec: str, message: str) -> None:
 def test_an_impossible_start_rig_is_an_error() -> None:
     with pytest.raises(CalibrationError, match=r"the start is not a valid rig .*c0"):
         parse_params("cmax_nms_per_rad,c0_nms_per_rad=9")
+
+
+def test_a_required_target_outside_its_band_outweighs_the_others() -> None:
+    entry = ('[[target]]\nstatistic = "cp"\neta = 1\nvalue = 1\ntolerance = 0.1\nsource = "s"\n'
+             'required = true\n')
+    (target,) = parse(entry).targets
+    assert target.required
+    weights, required, bands = np.ones(2), np.array([1.0, 0.0]), np.array([1.0, 2.0])
+    inside = objective_value(np.array([0.9, 3.0]), weights, required, bands)
+    assert inside == pytest.approx(objective_value(np.array([0.9, 3.0]), weights))
+    outside = objective_value(np.array([2.0, 0.0]), weights, required, bands)
+    assert outside > REQUIRED_PENALTY * 0.9 > inside
+    with pytest.raises(CalibrationError, match=r"required = 'yes' must be true or false"):
+        parse(entry.replace("required = true", 'required = "yes"'))
