@@ -170,6 +170,7 @@ class InterruptAfter(InProcess):
             yield item
 
 
+@pytest.mark.slow
 def test_an_interrupted_calibration_resumes_where_it_stopped(truth_file: Path,
                                                              tmp_path: Path) -> None:
     targets = parse_targets(truth_file.read_text(encoding="utf-8"), truth_file)
