@@ -17,10 +17,14 @@ from __future__ import annotations
 import statistics
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from rigtwin.pipeline.sweep import InProcess, LocalPool, SweepConfig, parse_grid, run_sweep
+from rigtwin.pipeline.sweep.evaluate import SweepConfig
+from rigtwin.pipeline.sweep.executors import InProcess, LocalPool
+from rigtwin.pipeline.sweep.grid import parse_grid
+from rigtwin.pipeline.sweep.runner import run_sweep
 from rigtwin.twin.damping import Hyperbolic
 from rigtwin.twin.paper import simulate_paper_batch
 from rigtwin.twin.params import RigParams
@@ -65,8 +69,6 @@ def _spin(n: int) -> int:
 
 def _cpu_ceiling(n: int) -> float:
     """What two processes of pure CPU work get over one, on this machine, now."""
-    from concurrent.futures import ProcessPoolExecutor
-
     started = time.perf_counter()
     _spin(n)
     one = time.perf_counter() - started

@@ -3,8 +3,9 @@
 ::
 
     rigtwin calibrate --targets TARGETS.toml [--model twin|physical|paper] [--params SPEC]
-                      [--budget N] [--restarts K] [--workers N | --cluster ADDRESS] [--seed S]
-                      [--strikes N] [--bootstrap B] [--campaign MANIFEST] [--quiet] --out DIR
+                      [--budget N] [--restarts K] [--polish K] [--workers N | --cluster ADDRESS]
+                      [--seed S] [--collisions N] [--bootstrap B] [--campaign MANIFEST]
+                      [--quiet] --out DIR
 
 The targets file (``rigtwin.pipeline.calibrate.targets``; the paper's: ``data/paper/targets.toml``)
 says what to meet; the free parameters and bounds come from ``--params`` or the file's
@@ -20,6 +21,7 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_BOOTSTRAP,
@@ -28,8 +30,10 @@ from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_POLISH,
     DEFAULT_RESTARTS,
     DEFAULT_STRIKES,
-    MODELS,
 )
+from rigtwin.pipeline.errors import CalibrationError, ClusterError
+from rigtwin.pipeline.flags import add_quiet
+from rigtwin.twin import SIMULATORS
 
 __all__ = ["configure", "run"]
 
@@ -40,7 +44,7 @@ _LISTED = 8
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--targets", type=Path, required=True, metavar="TARGETS.toml",
                         help="the statistics to meet (e.g. data/paper/targets.toml)")
-    parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL,
+    parser.add_argument("--model", choices=sorted(SIMULATORS), default=DEFAULT_MODEL,
                         help=f"simulator (default {DEFAULT_MODEL}: the PyBullet twin; physical = "
                              "Model 2 ODE; paper = Model 1, batched)")
     parser.add_argument("--params", metavar="SPEC",
@@ -66,9 +70,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="seed of the strikes every candidate meets and of CMA-ES (default 0)")
-    parser.add_argument("--strikes", type=int, default=DEFAULT_STRIKES, metavar="N",
-                        help=f"strikes per condition (default {DEFAULT_STRIKES}, the paper's "
-                             "trials per condition)")
+    parser.add_argument("--collisions", type=int, default=DEFAULT_STRIKES, metavar="N",
+                        help=f"collisions (strikes) per condition (default {DEFAULT_STRIKES}, the "
+                             "paper's trials per condition)")
     parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="B",
                         help="fresh sets of strikes at the optimum for the intervals (default "
                              f"{DEFAULT_BOOTSTRAP})")
@@ -81,20 +85,31 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="results folder (index.html, calibration.json, calibrated.toml, "
                              "results/)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(parser, also="the targets are still printed")
+
+
+def _cluster(address: str) -> Any:
+    """The Dask back-end (``--cluster``), imported only when asked for, as ``rigtwin sweep``
+    does (``dask.distributed`` is slow to import)."""
+    try:
+        from rigtwin.pipeline.sweep.cluster import DaskCluster
+    except ImportError as err:
+        raise ClusterError("--cluster needs dask.distributed: pip install 'dask[distributed]' "
+                           f"(import failed: {err})") from err
+    return DaskCluster(address)
 
 
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.calibrate.objective import Settings
     from rigtwin.pipeline.calibrate.runner import run_calibration
     from rigtwin.pipeline.calibrate.space import parse_params, space_from_table
-    from rigtwin.pipeline.calibrate.targets import CalibrationError, load_targets
+    from rigtwin.pipeline.calibrate.targets import load_targets
     from rigtwin.pipeline.storage.manifest import load_manifest
     from rigtwin.pipeline.storage.thresholds import SegmentThresholds
     from rigtwin.pipeline.sweep.executors import make_executor
     from rigtwin.twin.params import RigParams
 
-    for flag, value, least in (("--budget", args.budget, 1), ("--strikes", args.strikes, 2),
+    for flag, value, least in (("--budget", args.budget, 1), ("--collisions", args.collisions, 2),
                                ("--workers", args.workers, 1), ("--bootstrap", args.bootstrap, 0),
                                ("--polish", args.polish, 0)):
         if value < least:
@@ -109,14 +124,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         space = space_from_table(targets.parameters, where=str(targets.path),
                                  lines=targets.parameter_lines, rig=rig)
-    settings = Settings(model=args.model, strikes=args.strikes, seed=args.seed,
+    settings = Settings(model=args.model, strikes=args.collisions, seed=args.seed,
                         thresholds=thresholds, paper_dt_s=args.paper_dt, campaign=campaign)
     info = {"command": "rigtwin calibrate " + shlex.join(sys.argv[2:] if len(sys.argv) > 2
                                                           else []),
             "targets": str(args.targets)}
     if args.campaign is not None:
         info["campaign"] = str(args.campaign)
-    executor = make_executor(workers=args.workers, cluster=args.cluster)
+    executor = _cluster(args.cluster) if args.cluster else make_executor(workers=args.workers)
     try:
         outcome = run_calibration(targets, space, settings, args.out, executor=executor,
                                   budget=args.budget, restarts=args.restarts, polish=args.polish,

@@ -16,12 +16,7 @@ __all__ = [
     "DEFAULT_POLISH",
     "DEFAULT_RESTARTS",
     "DEFAULT_STRIKES",
-    "MODELS",
 ]
-
-MODELS: tuple[str, ...] = ("paper", "physical", "twin")
-"""The simulators a calibration can run (the sweep's, ``rigtwin.pipeline.sweep.evaluate.MODELS``;
-its configuration rejects any other name)."""
 DEFAULT_MODEL = "twin"
 DEFAULT_BUDGET = 54
 """CMA-ES evaluations, over all restarts (3 generations of 9 per restart for 7 parameters)."""

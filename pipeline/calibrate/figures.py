@@ -12,15 +12,12 @@ atomically, each from the outcome of a calibration.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from rigtwin.pipeline.calibrate.outcome import CalibrationOutcome
 from rigtwin.pipeline.storage.atomic import atomic_output
-
-if TYPE_CHECKING:
-    from rigtwin.pipeline.calibrate.runner import CalibrationOutcome
 
 __all__ = ["convergence_figure", "parameters_figure", "refit_figure", "targets_figure"]
 

@@ -45,7 +45,7 @@ from rigtwin.pipeline.sweep import store
 from rigtwin.pipeline.sweep.evaluate import SweepConfig
 from rigtwin.pipeline.sweep.executors import Executor
 from rigtwin.pipeline.sweep.grid import Candidate
-from rigtwin.twin.params import ParameterError
+from rigtwin.twin.errors import ParameterError
 
 __all__ = [
     "REQUIRED_PENALTY",

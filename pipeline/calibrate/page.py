@@ -2,8 +2,8 @@
 ``evaluations.csv`` and ``figures/*.png``.
 
 ``calibration.json`` is the whole result (:func:`outcome_document`); the page renders the same
-document, so the two never disagree. The page is one self-contained HTML file (inline CSS, no
-script, figures embedded as ``data:`` URIs and linked to their PNGs), like the report's: target by
+document, so the two never disagree. The page is built on rigtwin's one HTML base
+(``rigtwin.pipeline.report.page``: one offline file, figures embedded and linked): target by
 target the paper's value beside the twin's before and after calibration, the bootstrap interval
 and whether it is met; the parameters with their spread across restarts and identifiability; which
 groups of targets pull against each other, and what moves when each is left out; for ``cp``
@@ -13,27 +13,25 @@ targets, the travel Table I implies (paper eq. 1 inverted) beside the twin's.
 
 from __future__ import annotations
 
-import base64
 import csv
-import html
 import io
 import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import tomli_w
 
 from rigtwin.pipeline.calibrate import figures
 from rigtwin.pipeline.calibrate.objective import Evaluation
+from rigtwin.pipeline.calibrate.outcome import CalibrationOutcome
+from rigtwin.pipeline.report.page import embedded_figure, render_page, table
+from rigtwin.pipeline.report.page import esc as _esc
 from rigtwin.pipeline.storage.atomic import atomic_output
 
-if TYPE_CHECKING:
-    from rigtwin.pipeline.calibrate.runner import CalibrationOutcome
-
-__all__ = ["outcome_document", "write_outputs"]
+__all__ = ["outcome_document", "render_index", "write_outputs"]
 
 
 def _plain(value: Any) -> Any:
@@ -157,10 +155,6 @@ def outcome_document(outcome: CalibrationOutcome) -> dict[str, Any]:
 # ---------------------------------------------------------------- HTML
 
 
-def _esc(value: Any) -> str:
-    return html.escape(str(value), quote=True)
-
-
 def _num(value: Any, digits: int = 4) -> str:
     if value is None:
         return "—"
@@ -171,20 +165,15 @@ def _num(value: Any, digits: int = 4) -> str:
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]], cls: str = "") -> str:
-    head = "".join(f"<th>{h}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
-    return f"<table class='{cls}'><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return table(header, rows, cls=cls)
 
 
 def _image(path: Path, out: Path, caption: str) -> str:
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
-    rel = path.relative_to(out).as_posix()
-    return (f"<figure><a href='{_esc(rel)}'><img src='data:image/png;base64,{data}' "
-            f"alt='{_esc(caption)}'></a><figcaption>{_esc(caption)}</figcaption></figure>")
+    return embedded_figure(path, out, alt=caption, caption_html=_esc(caption))
 
 
 def _mark(ok: bool) -> str:
-    return "<span class='ok'>met</span>" if ok else "<span class='no'>not met</span>"
+    return "<span class='ok'>met</span>" if ok else "<span class='bad'>not met</span>"
 
 
 def _targets_html(doc: dict[str, Any]) -> str:
@@ -213,7 +202,7 @@ def _parameters_html(doc: dict[str, Any]) -> str:
             _esc(p["name"]), _esc(p["what"]), _esc(p["unit"]),
             f"[{_num(p['low'])}, {_num(p['high'])}]{' log' if p['log'] else ''}",
             _num(p["start"]), f"<b>{_num(p['calibrated'])}</b>", se,
-            "yes" if p["identifiable"] else "<span class='no'>no</span>",
+            "yes" if p["identifiable"] else "<span class='bad'>no</span>",
             f"{_num(lo)} … {_num(hi)}", ", ".join(_num(v) for v in p["restarts"]),
         ])
     weakest = doc["identifiability"]["weakest"]
@@ -289,50 +278,38 @@ def _travel_html(doc: dict[str, Any]) -> str:
                      "num"))
 
 
-_CSS = """body{font-family:system-ui,sans-serif;margin:0;color:#1d1d1f;background:#fafafa}
-header{background:#1f3a5f;color:#fff;padding:16px 28px}header h1{margin:0 0 4px;font-size:1.4em}
-main{max-width:1400px;margin:0 auto;padding:8px 28px 40px}
-h2{border-bottom:2px solid #1f3a5f;padding-bottom:3px;margin-top:32px}
-table{border-collapse:collapse;margin:8px 0 16px;background:#fff;font-size:.88em}
-th,td{border:1px solid #d5dbe3;padding:3px 7px;text-align:left;vertical-align:top}
-thead th{background:#eef2f7}table.num td{font-variant-numeric:tabular-nums}
-table.small{font-size:.78em}.ok{color:#1a7f37;font-weight:700}.no{color:#b42318;font-weight:700}
-figure{margin:10px 0 20px;background:#fff;border:1px solid #d5dbe3;padding:8px;
-display:inline-block;max-width:100%}figure img{max-width:100%;height:auto;display:block}
-figcaption{font-size:.85em;color:#444}.verdict{background:#eef6ee;padding:8px 12px}"""
-
-
-def render_page(doc: dict[str, Any], figs: Sequence[tuple[Path, str]], out: Path) -> str:
+def render_index(doc: dict[str, Any], figs: Sequence[tuple[Path, str]], out: Path) -> str:
+    """The page (module docstring) of ``doc`` with the figures ``(path, caption)``."""
     met = sum(t["met"] for t in doc["targets"])
     verdicts = "".join(
         f"<li><b>{_esc(g['name'])}</b>: {g['met']} of {g['targets']} met</li>"
         for g in doc["groups"])
     settings = _table(["setting", "value"], [[_esc(k), _esc(v)] for k, v in
-                                             doc["settings"].items()])
-    body = f"""<header><h1>rigtwin calibrate — {_esc(doc['title'])}</h1>
-<p>model {_esc(doc['model'])} · {doc['strikes']} strikes per condition · η ∈
-{_esc(', '.join(f'{e:g}' for e in doc['etas']))} · {doc['evaluations']['total']} evaluations
-({doc['evaluations']['computed']} computed, {doc['evaluations']['cached']} from the store) ·
-{doc['elapsed_s']:.0f} s</p></header><main>
-<p class='verdict'>{met} of {len(doc['targets'])} targets met; objective (mean squared
-residual, in bands) {_num(doc['objective']['start'], 3)} at the start →
+                                             doc["settings"].items()], "kv")
+    body = f"""<p class='optimum'>{met} of {len(doc['targets'])} targets met; objective (mean
+squared residual, in bands) {_num(doc['objective']['start'], 3)} at the start →
 <b>{_num(doc['objective']['calibrated'], 3)}</b> calibrated.</p><ul>{verdicts}</ul>
-<h2>Targets</h2><p>The twin's statistic at the calibrated parameters (the strikes of
-seed {doc['seed']}), its parametric-bootstrap 95 % interval (the calibrated twin again with
-{doc['settings'].get('bootstrap')} fresh sets
-of strikes) and how often such a replicate meets the target.</p>{_targets_html(doc)}
+<h2 id='targets'>Targets</h2><p>The twin's statistic at the calibrated parameters (the strikes
+of seed {doc['seed']}), its parametric-bootstrap 95 % interval (the calibrated twin again with
+{doc['settings'].get('bootstrap')} fresh sets of strikes) and how often such a replicate meets the
+target.</p><div class='scroll'>{_targets_html(doc)}</div>
 {_travel_html(doc)}
-<h2>Parameters</h2>{_parameters_html(doc)}
-<h2>Tension between targets</h2>{_groups_html(doc)}
-<h2>Figures</h2>{''.join(_image(p, out, c) for p, c in figs)}
-<h2>Settings</h2>{settings}
+<h2 id='parameters'>Parameters</h2>{_parameters_html(doc)}
+<h2 id='tension'>Tension between targets</h2>{_groups_html(doc)}
+<h2 id='figures'>Figures</h2>{''.join(_image(p, out, c) for p, c in figs)}
+<h2 id='settings'>Settings</h2>{settings}
 <p>Files: <a href='calibration.json'>calibration.json</a> (everything on this page) ·
 <a href='calibrated.toml'>calibrated.toml</a> (the calibrated [rig] table) ·
 <a href='evaluations.csv'>evaluations.csv</a> (every evaluation) · results/ (the stored
-sweep rows, one Parquet file per evaluation).</p></main>"""
-    return (f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'><title>rigtwin "
-            f"calibrate — {_esc(doc['title'])}</title><style>{_CSS}</style></head><body>"
-            f"{body}</body></html>\n")
+sweep rows, one Parquet file per evaluation).</p>"""
+    subtitle = (f"model {doc['model']} · {doc['strikes']} strikes per condition · η ∈ "
+                f"{', '.join(f'{e:g}' for e in doc['etas'])} · {doc['evaluations']['total']} "
+                f"evaluations ({doc['evaluations']['computed']} computed, "
+                f"{doc['evaluations']['cached']} from the store) · {doc['elapsed_s']:.0f} s")
+    return render_page(title=f"rigtwin calibrate — {doc['title']}", subtitle=subtitle, body=body,
+                       nav=[("targets", "Targets"), ("parameters", "Parameters"),
+                            ("tension", "Tension"), ("figures", "Figures"),
+                            ("settings", "Settings")])
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -385,5 +362,5 @@ def write_outputs(outcome: CalibrationOutcome, out: Path) -> Path:
     _write_text(out / "calibrated.toml", _calibrated_toml(doc))
     _write_text(out / "evaluations.csv", _evaluations_csv(outcome))
     page = out / "index.html"
-    _write_text(page, render_page(doc, figs, out))
+    _write_text(page, render_index(doc, figs, out))
     return page

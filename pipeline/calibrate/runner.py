@@ -17,16 +17,11 @@ simulated strikes.
 
 from __future__ import annotations
 
-import contextlib
 import time
-from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
-
-import numpy as np
-import numpy.typing as npt
-from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.calibrate import analysis
@@ -36,48 +31,18 @@ from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_POLISH,
     DEFAULT_RESTARTS,
 )
-from rigtwin.pipeline.calibrate.objective import Evaluation, Evaluator, Settings
+from rigtwin.pipeline.calibrate.objective import Evaluator, Settings
+from rigtwin.pipeline.calibrate.outcome import CalibrationOutcome
 from rigtwin.pipeline.calibrate.page import write_outputs
-from rigtwin.pipeline.calibrate.search import DEFAULT_SIGMA0, SearchResult, cma_search
+from rigtwin.pipeline.calibrate.search import DEFAULT_SIGMA0, cma_search
 from rigtwin.pipeline.calibrate.space import ParameterSpace
-from rigtwin.pipeline.calibrate.targets import CalibrationError, TargetSet
+from rigtwin.pipeline.calibrate.targets import TargetSet
+from rigtwin.pipeline.errors import CalibrationError
+from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.sweep import store
 from rigtwin.pipeline.sweep.executors import Executor, InProcess
 
 __all__ = ["CalibrationOutcome", "run_calibration"]
-
-FloatArray = npt.NDArray[np.float64]
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class CalibrationOutcome:
-    """Everything a calibration found (what the page and ``calibration.json`` show)."""
-
-    targets: TargetSet
-    space: ParameterSpace
-    settings: Settings
-    start: Evaluation
-    search: SearchResult
-    best: Evaluation
-    jacobian: FloatArray
-    identifiability: analysis.Identifiability
-    gradients: FloatArray
-    cosines: FloatArray
-    refits: tuple[analysis.GroupFit, ...]
-    closest: tuple[analysis.GroupFit, ...]
-    bootstrap: analysis.Bootstrap
-    history: tuple[Evaluation, ...]
-    computed: int
-    cached: int
-    elapsed_s: float
-    info: Mapping[str, Any] = field(default_factory=dict)
-    page: Path | None = None
-
-
-@contextlib.contextmanager
-def _bar(total: int, enabled: bool, desc: str) -> Iterator[Any]:
-    with tqdm(total=total, unit="eval", disable=not enabled, desc=desc, smoothing=0.1) as bar:
-        yield bar
 
 
 def run_calibration(
@@ -100,7 +65,7 @@ def run_calibration(
     """Calibrate ``space`` to ``targets`` (module docstring); write the results into ``out``.
 
     ``executor`` defaults to :class:`~rigtwin.pipeline.sweep.executors.InProcess` and is not
-    closed here. Progress (tqdm on stderr) counts evaluations.
+    closed here. Progress (``rigtwin.pipeline.progress``: on a terminal only) counts evaluations.
     """
     if bootstrap_replicates < 0:
         raise CalibrationError(f"--bootstrap {bootstrap_replicates}: need 0 or more replicates")
@@ -112,7 +77,8 @@ def run_calibration(
     n = len(space.free)
     total = 1 + budget + restarts * polish * (n + 2) + n + 2 * len(groups) + bootstrap_replicates
     started = time.perf_counter()
-    with _bar(total, progress, f"calibrate ({settings.model}, {executor.name})") as bar:
+    with progress_bar(total=total, show=progress, unit="eval", smoothing=0.1,
+                      desc=f"calibrate ({settings.model}, {executor.name})") as bar:
         evaluator = Evaluator(targets.targets, space, settings, out, executor,
                               progress=bar.update)
         start = evaluator.evaluate([{p.name: p.start for p in space.free}], phase="start")[0]

@@ -34,7 +34,7 @@ import numpy as np
 from rigtwin.pipeline.calibrate.analysis import REFIT_DAMPING, damped_step, jacobian
 from rigtwin.pipeline.calibrate.defaults import DEFAULT_POLISH
 from rigtwin.pipeline.calibrate.objective import Evaluation, Evaluator
-from rigtwin.pipeline.calibrate.targets import CalibrationError
+from rigtwin.pipeline.errors import CalibrationError
 
 __all__ = ["RestartResult", "SearchResult", "cma_search"]
 

@@ -47,8 +47,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.pipeline.calibrate.targets import CalibrationError
-from rigtwin.twin.params import ParameterError, RigParams
+from rigtwin.pipeline.errors import CalibrationError
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [

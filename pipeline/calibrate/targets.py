@@ -54,7 +54,7 @@ from pathlib import Path
 from typing import Any
 
 from rigtwin.pipeline.analysis.metrics import QUANTITIES
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import CalibrationError
 from rigtwin.twin.damping import PROFILE_KINDS
 
 __all__ = [
@@ -67,10 +67,6 @@ __all__ = [
     "load_targets",
     "parse_targets",
 ]
-
-
-class CalibrationError(PipelineError):
-    """A targets file, a ``--params`` setting or a calibration option is malformed."""
 
 
 STATISTICS: tuple[str, ...] = ("alpha", "beta", "cm", "cp", "cv", "cvr", "mean", "std")

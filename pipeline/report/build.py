@@ -26,7 +26,6 @@ intervals.
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import hashlib
 import math
@@ -41,36 +40,34 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
-from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
+from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report.html import DatasetInfo, PageContent, write_index
+from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.storage.atomic import atomic_output
-from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
+from rigtwin.pipeline.storage.dataset import LogRecord, read_datasets
+from rigtwin.twin.damping import PROFILE_KINDS, ProfileKind
 from rigtwin.twin.params import RigParams
 
 __all__ = [
     "CI_COLUMNS",
-    "DEFAULT_BOOTSTRAP",
-    "DEFAULT_SEED",
     "DatasetInput",
     "ReportResult",
     "Tables",
     "bootstrap_comparison",
     "build_tables",
-    "configure",
     "load_datasets",
     "make_report",
-    "run",
+    "pooling_notes",
     "write_tables",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 
-DEFAULT_BOOTSTRAP = 2000
-DEFAULT_SEED = 0
 CI_LEVEL = 0.95
 CI_COLUMNS: tuple[str, ...] = (
     "alpha_ci95_low",
@@ -100,29 +97,38 @@ class DatasetInput:
     path: Path
     records: tuple[LogRecord, ...]
     trials: pd.DataFrame
+    duplicates: int = 0
+    """Logs of this dataset left out because an earlier dataset (or this one) held them."""
 
     @property
     def n_complete(self) -> int:
         return int(self.trials["complete"].astype(bool).sum()) if len(self.trials) else 0
 
 
-def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[DatasetInput]:
+def load_datasets(paths: Sequence[Path], *, progress: bool = False,
+                  notes: list[str] | None = None) -> list[DatasetInput]:
     """Read and segment every dataset; raise :class:`ReportError` naming every dataset that is
-    missing, empty or without a complete collision (all are checked before raising)."""
+    missing, empty or without a complete collision (all are checked before raising).
+
+    Each log is counted once (:func:`~rigtwin.pipeline.storage.dataset.read_datasets`): a
+    dataset given twice, or one beside a re-ingest of the same logs, adds no collision; what was
+    left out is said in ``notes`` (when given, the notes are appended to it).
+    """
     missing = [str(p) for p in paths if not Path(p).is_dir()]
     if missing:
         raise ReportError(
             f"dataset folder(s) not found: {', '.join(missing)}; give the folders that "
             "rigtwin ingest or rigtwin simulate wrote (--dataset DIR)"
         )
+    union = read_datasets([Path(p) for p in paths])
     loaded: list[DatasetInput] = []
     problems: list[str] = []
-    bar = tqdm(list(paths), desc="datasets", unit="dataset", disable=not progress,
-               file=sys.stderr, leave=False)
-    for path in bar:
-        path = Path(path)
+    bar = progress_bar(union.by_dataset, desc="datasets", unit="dataset", show=progress,
+                       leave=False)
+    for (path, records), (_, duplicates) in zip(bar, union.duplicates, strict=True):
         bar.set_postfix_str(path.name)
-        records = tuple(read_logs(path))
+        if not records and duplicates:  # every log already read from an earlier dataset
+            continue
         if not records:
             problems.append(f"{path}: holds no log (no source=*/campaign=*/…/*.parquet file)")
             continue
@@ -131,7 +137,7 @@ def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[Data
         except PipelineError as err:
             problems.append(f"{path}: {err}")
             continue
-        item = DatasetInput(path=path, records=records, trials=trials)
+        item = DatasetInput(path=path, records=records, trials=trials, duplicates=duplicates)
         if item.n_complete == 0:
             problems.append(
                 f"{path}: holds no complete collision ({len(trials)} collision(s) in "
@@ -143,6 +149,8 @@ def load_datasets(paths: Sequence[Path], *, progress: bool = False) -> list[Data
     bar.close()
     if problems:
         raise ReportError("cannot report:\n  " + "\n  ".join(problems))
+    if notes is not None:
+        notes.extend(union.notes)
     return loaded
 
 
@@ -222,7 +230,7 @@ def bootstrap_comparison(
                                                 out["statistic"], strict=True):
         column = "cvr" if quantity == "cvr" else f"{quantity}_{statistic}"
         parts = [boot.get((str(source), profile, _eta_key(eta)), {}).get(column)
-                 for profile in ("hyperbolic", "medium_constant", "peak_constant")]
+                 for profile in PROFILE_KINDS]
         h, cm, cp = parts
         for ratio, ref in (("alpha", cm), ("beta", cp)):
             if h is None or ref is None:
@@ -371,7 +379,7 @@ def _condition_name(profile: str, eta: float) -> str:
 
 
 def _primary_source(sources: Iterable[str]) -> str:
-    ordered = fig._sorted_sources(sources)
+    ordered = fig.sorted_sources(sources)
     return ordered[0]
 
 
@@ -395,8 +403,8 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
     primary = _primary_source(trials["source"])
     conditions = sorted({(str(p), float(e)) for p, e in zip(trials["profile"], trials["eta"],
                                                            strict=True)},
-                        key=lambda c: (c[1], fig.PROFILE_ORDER.index(c[0])
-                                       if c[0] in fig.PROFILE_ORDER else 9, c[0]))
+                        key=lambda c: (c[1], PROFILE_KINDS.index(ProfileKind(c[0]))
+                                       if c[0] in PROFILE_KINDS else 9, c[0]))
     jobs: list[tuple[str, Any]] = [
         ("means", lambda: fig.means_figure(summary, folder / "fig4_6_means.png")),
         ("std", lambda: fig.std_figure(summary, folder / "fig7_std.png")),
@@ -449,7 +457,7 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
                   f"{fig.PROFILE_LABELS.get(profile, profile)}, η = {eta:g} (paper Fig. 5)")
     jobs.insert(3, ("force_trace", force_trace))
 
-    sources = fig._sorted_sources(trials["source"])
+    sources = fig.sorted_sources(trials["source"])
     overlay_jobs = []
     for profile, eta in conditions:
         def overlay(profile: str = profile, eta: float = eta) -> Path | None:
@@ -465,8 +473,8 @@ def make_figures(datasets: Sequence[DatasetInput], tables: Tables, out: Path, *,
     main: dict[str, Path] = {}
     overlays: dict[tuple[str, float], Path] = {}
     total = len(jobs) + len(overlay_jobs)
-    with tqdm(total=total, desc="figures", unit="fig", disable=not progress, file=sys.stderr,
-              leave=False) as bar:
+    with progress_bar(total=total, desc="figures", unit="fig", show=progress,
+                      leave=False) as bar:
         for name, job in jobs:
             path = job()
             if path is not None:
@@ -515,6 +523,8 @@ class ReportResult:
     table_paths: tuple[Path, ...]
     figures: Figures
     index_html: Path | None
+    notes: tuple[str, ...] = ()
+    """What the reader should know about the inputs: logs counted once though given twice."""
 
 
 def make_report(
@@ -529,21 +539,18 @@ def make_report(
     progress: bool = False,
 ) -> ReportResult:
     """Tables, figures and ``index.html`` of ``datasets`` into ``out`` (see module doc)."""
-    from rigtwin.pipeline.report import (
-        html as page,  # the page needs figures/tables; imported when used
-    )
-
     if n_boot < 0:
         raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
-    loaded = load_datasets(datasets, progress=progress)
+    input_notes: list[str] = []
+    loaded = load_datasets(datasets, progress=progress, notes=input_notes)
     tables = build_tables(loaded, n_boot=n_boot, seed=seed)
     out = Path(out)
     table_paths = write_tables(tables, out)
     drawn = make_figures(loaded, tables, out, progress=progress) if figures else Figures()
     index_html = None
     if html:
-        content = page.PageContent(
-            datasets=tuple(page.DatasetInfo.of(d.path, d.records) for d in loaded),
+        content = PageContent(
+            datasets=tuple(DatasetInfo.of(d.path, d.records) for d in loaded),
             trials=tables.trials,
             summary=tables.summary,
             comparison=tables.comparison,
@@ -557,26 +564,9 @@ def make_report(
             n_boot=n_boot,
             seed=seed,
         )
-        index_html = page.write_index(content, out)
+        index_html = write_index(content, out)
     return ReportResult(out=out, tables=tables, table_paths=tuple(table_paths), figures=drawn,
-                        index_html=index_html)
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("datasets", nargs="+", type=Path, metavar="DATASET",
-                        help="dataset folder(s) written by rigtwin ingest / simulate; all of "
-                             "them go into the same tables, side by side")
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
-                        help="report folder (created; existing report files are replaced)")
-    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
-                        help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
-                             f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
-                        help=f"seed of the bootstrap (default {DEFAULT_SEED})")
-    parser.add_argument("--no-figures", action="store_true",
-                        help="tables and page only, no figures (faster)")
-    parser.add_argument("--no-html", action="store_true", help="do not write index.html")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+                        index_html=index_html, notes=tuple(input_notes))
 
 
 def pooling_notes(trials: pd.DataFrame) -> list[str]:
@@ -590,32 +580,3 @@ def pooling_notes(trials: pd.DataFrame) -> list[str]:
                          f"({', '.join(campaigns)}) into one summary row per condition "
                          "(summary.csv groups by source, profile, eta)")
     return notes
-
-
-def _command_line(args: argparse.Namespace) -> str:
-    """The call in canonical form (every option spelled out), to repeat the report exactly."""
-    words = ["rigtwin", "report", *(str(d) for d in args.datasets), "--out", str(args.out),
-             "--bootstrap", str(args.bootstrap), "--seed", str(args.seed)]
-    words += [flag for flag, on in (("--no-figures", args.no_figures),
-                                    ("--no-html", args.no_html)) if on]
-    return " ".join(shlex.quote(w) for w in words)
-
-
-def run(args: argparse.Namespace) -> int:
-    command = _command_line(args)
-    result = make_report(
-        args.datasets, args.out, n_boot=args.bootstrap, seed=args.seed,
-        figures=not args.no_figures, html=not args.no_html, command=command,
-        progress=not args.quiet,
-    )
-    for note in pooling_notes(result.tables.trials):
-        print(f"rigtwin report: note: {note}", file=sys.stderr)
-    if not args.quiet:
-        trials = result.tables.trials
-        n_figures = len(result.figures.main) + len(result.figures.overlays)
-        sources = ", ".join(fig._sorted_sources(trials["source"]))
-        print(f"rigtwin report: {int(trials['complete'].sum())} complete collision(s) of "
-              f"{len(trials)} from {len(args.datasets)} dataset(s) [{sources}] -> {result.out}"
-              f" ({len(result.table_paths)} table files, {n_figures} figures"
-              f"{', index.html' if result.index_html else ''})")
-    return 0

@@ -32,16 +32,21 @@ from rigtwin.twin.signals import SIGNAL_COLUMNS, Signals
 
 __all__ = [
     "META_KEY",
+    "META_SHA256_KEY",
     "NULLABLE_COLUMNS",
     "TRIAL_SCHEMA",
     "LogMeta",
     "content_key",
+    "derive_seed",
     "signals_from_table",
     "table_from_signals",
     "validate_table",
 ]
 
 META_KEY = b"rigtwin.log"
+META_SHA256_KEY = b"rigtwin.log.sha256"
+"""SHA-256 (hex) of the ``rigtwin.log`` metadata: Parquet's page checksums cover the data pages,
+not the footer where the metadata lives, so a flipped footer byte would otherwise pass unseen."""
 NULLABLE_COLUMNS = frozenset({"force_n", "tau_r_nm", "damping_nms_per_rad"})
 
 _UNITS = {
@@ -126,10 +131,26 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"cannot store {type(value).__name__} in log metadata")
 
 
+def _digest(parts: tuple[Any, ...]) -> bytes:
+    """SHA-256 of the canonical JSON of ``parts`` (sorted keys; NumPy scalars as numbers)."""
+    blob = json.dumps(parts, sort_keys=True, default=_json_default).encode()
+    return hashlib.sha256(blob).digest()
+
+
 def content_key(*parts: Any) -> str:
     """A stable 20-hex-digit key from JSON-serialisable parts (input hashes, entry, params)."""
-    blob = json.dumps(parts, sort_keys=True, default=_json_default).encode()
-    return hashlib.sha256(blob).hexdigest()[:20]
+    return _digest(parts).hex()[:20]
+
+
+def derive_seed(*parts: Any, bits: int = 63) -> int:
+    """rigtwin's one seed derivation: a ``bits``-bit seed (1 to 64) from JSON-serialisable
+    ``parts``, the leading bits of the SHA-256 of their canonical JSON (as :func:`content_key`).
+
+    A seed derived this way depends on its parts only (the user's seed and what names the
+    thing seeded, e.g. a condition or a design), never on an order of draws or a process, so the
+    same thing gets the same strikes wherever and whenever it is simulated.
+    """
+    return int.from_bytes(_digest(parts)[:8], "big") >> (64 - bits)
 
 
 def table_from_signals(signals: Signals, meta: LogMeta) -> pa.Table:
@@ -143,7 +164,9 @@ def table_from_signals(signals: Signals, meta: LogMeta) -> pa.Table:
 def with_meta(table: pa.Table, meta: LogMeta) -> pa.Table:
     """``table`` with ``meta`` in its schema metadata (replacing any earlier one)."""
     metadata = dict(TRIAL_SCHEMA.metadata or {})
-    metadata[META_KEY] = meta.to_json().encode()
+    text = meta.to_json().encode()
+    metadata[META_KEY] = text
+    metadata[META_SHA256_KEY] = hashlib.sha256(text).hexdigest().encode()
     return table.replace_schema_metadata(metadata)
 
 

@@ -13,7 +13,12 @@ For every candidate (``rigtwin.pipeline.sweep.grid.Candidate``):
    so the comparison is not blurred by different draws);
 3. per profile: mean and std (ddof = 1) of peak force, displacement, velocity and RMS power,
    ``cv``, and ``Cvr`` (paper eqs. 7–8) — ``rigtwin.pipeline.analysis.metrics.summary_table`` on the
-   candidate's trials, the definitions used for hardware logs.
+   candidate's trials, the definitions used for hardware logs;
+4. per profile, what the analysis (``rigtwin.pipeline.sweep.analysis``) needs beyond those
+   statistics: ``peak_force_max``, the largest peak force of any strike (complete or not: the
+   load cell sees them all), for the force constraint; and the per-strike values behind the
+   statistics (``strike_<trial column>`` lists, strike ``k`` at index ``k − 1``, NaN where the
+   strike is incomplete or did not collide), for the bootstrap intervals.
 
 Models: ``"paper"`` runs Model 1 through the batched, vectorised integrator
 (``rigtwin.twin.paper.simulate_paper_batch``: one call for the chunk's hyperbolic runs, one for its
@@ -44,6 +49,7 @@ import pyarrow as pa
 
 from rigtwin.pipeline.analysis.metrics import (
     METRIC_COLUMNS,
+    QUANTITIES,
     SUMMARY_COLUMNS,
     TRIAL_COLUMNS,
     derive_constants,
@@ -51,36 +57,34 @@ from rigtwin.pipeline.analysis.metrics import (
     summary_table,
 )
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
-from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.errors import SweepError
 from rigtwin.pipeline.storage.schema import LogMeta
 from rigtwin.pipeline.sweep.grid import PARAM_COLUMNS, Candidate, candidate_seed
-from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin import SIMULATORS, Model, get_simulator
+from rigtwin.twin.damping import PROFILE_KINDS, Constant, DampingProfile, Hyperbolic
+from rigtwin.twin.paper import simulate_paper_batch
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
-    "MODELS",
     "RESULT_SCHEMA",
     "STAT_COLUMNS",
+    "STRIKE_COLUMNS",
     "SweepConfig",
     "evaluate_chunk",
 ]
-
-MODELS: dict[str, str] = {
-    "paper": "paper_model",
-    "physical": "physical",
-    "twin": "twin",
-}
-"""``--model`` name → the ``source`` its rows carry (the simulator's ``name``)."""
-
-PROFILES: tuple[str, ...] = ("hyperbolic", "medium_constant", "peak_constant")
 
 STAT_COLUMNS: tuple[str, ...] = SUMMARY_COLUMNS[SUMMARY_COLUMNS.index("n") + 1:]
 """The statistics of one (candidate, profile) row: those of
 ``rigtwin.pipeline.analysis.metrics.summary_table`` (``<q>_mean``, ``<q>_std``, ``<q>_cv`` per
 quantity, then ``cvr``)."""
 
-SWEEP_FORMAT = 1
+STRIKE_COLUMNS: dict[str, str] = {q: f"strike_{column}" for q, column in QUANTITIES.items()}
+"""Summary quantity → the list column holding its per-strike values (``strike_peak_force_n``, …):
+one float per strike, strike ``k`` at index ``k − 1``, NaN where the strike is incomplete (so the
+complete values reproduce the row's statistics)."""
+
+SWEEP_FORMAT = 2
 """Bumped whenever a change to this module changes results, so old chunks are not reused."""
 
 _UNITS = {"peak_force": "N", "peak_displacement": "rad", "peak_velocity": "rad/s",
@@ -110,8 +114,17 @@ RESULT_SCHEMA = pa.schema(
             pa.field(c, pa.float64(), metadata={b"unit": _unit(c).encode()})
             for c in STAT_COLUMNS
         ),
+        pa.field("peak_force_max", pa.float64(),
+                 metadata={b"unit": b"N", b"doc": b"largest peak force of any strike, complete "
+                                                  b"or not; NaN: no collision"}),
+        *(
+            pa.field(c, pa.list_(pa.float64()), nullable=False,
+                     metadata={b"unit": _UNITS[q].encode(),
+                               b"doc": b"per strike, strike k at index k-1; NaN: incomplete"})
+            for q, c in STRIKE_COLUMNS.items()
+        ),
     ],
-    metadata={b"rigtwin.schema": b"sweep/1"},
+    metadata={b"rigtwin.schema": b"sweep/2"},
 )
 """One row per (candidate, profile); explicit, checked when a chunk is written and read."""
 
@@ -136,26 +149,28 @@ class SweepConfig:
     paper_dt_s: float = 1e-3
     sample_rate_hz: float = 1000.0
     common_strikes: bool = False
-    """Every candidate sees the same strike draws (``candidate_seed(common=True)``)."""
+    """Every candidate sees the same strike draws
+    (:func:`~rigtwin.pipeline.sweep.grid.candidate_seed`)."""
 
     def __post_init__(self) -> None:
-        if self.model not in MODELS:
-            raise PipelineError(
-                f"--model {self.model!r} is unknown; choose one of {', '.join(sorted(MODELS))}"
+        if self.model not in SIMULATORS:
+            raise SweepError(
+                f"--model {self.model!r} is unknown; choose one of {', '.join(sorted(SIMULATORS))}"
             )
         if isinstance(self.strikes, bool) or not isinstance(self.strikes, int) or self.strikes < 2:
-            raise PipelineError(
-                f"--strikes {self.strikes!r}: need a whole number >= 2 (a standard deviation "
-                "needs two strikes)"
+            raise SweepError(
+                f"--collisions/--strikes {self.strikes!r}: need a whole number >= 2 (a standard "
+                "deviation needs two strikes)"
             )
         if not (self.paper_dt_s > 0 and math.isfinite(self.paper_dt_s)):
-            raise PipelineError(f"--paper-dt {self.paper_dt_s!r}: the step must be > 0")
+            raise SweepError(f"--paper-dt {self.paper_dt_s!r}: the step must be > 0")
         if not (self.sample_rate_hz > 0 and math.isfinite(self.sample_rate_hz)):
-            raise PipelineError(f"sample_rate_hz {self.sample_rate_hz!r} must be > 0")
+            raise SweepError(f"sample_rate_hz {self.sample_rate_hz!r} must be > 0")
 
     @property
     def source(self) -> str:
-        return MODELS[self.model]
+        """The ``source`` the rows carry: the model's simulator's ``name``."""
+        return SIMULATORS[Model(self.model)].source
 
     def fingerprint(self) -> dict[str, Any]:
         """What the results depend on, JSON-ready (the content key of each chunk uses it)."""
@@ -211,7 +226,7 @@ def _variation(config: SweepConfig, candidate: Candidate) -> StrikeVariation:
 
 
 def _seed(config: SweepConfig, candidate: Candidate) -> int:
-    return candidate_seed(config.seed, candidate, common=config.common_strikes)
+    return candidate_seed(config.seed, candidate, common_strikes=config.common_strikes)
 
 
 def _hyperbolic(candidate: Candidate) -> Hyperbolic:
@@ -253,8 +268,6 @@ def _paper_trials(
     profiles: Sequence[Hyperbolic | Constant],
     variations: Sequence[StrikeVariation],
 ) -> list[tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]]:
-    from rigtwin.twin.paper import simulate_paper_batch
-
     if not profiles:
         return []
     result = simulate_paper_batch(
@@ -307,12 +320,6 @@ def _constants(trials: pd.DataFrame, candidate: Candidate) -> tuple[float, float
 # ---------------------------------------------------------------- Model 2: ODE or PyBullet
 
 
-def _simulator(model: str) -> Any:
-    from rigtwin.twin import get_simulator
-
-    return get_simulator(model)
-
-
 def _run_series(
     config: SweepConfig,
     sim: Any,
@@ -320,7 +327,7 @@ def _run_series(
     rig: RigParams,
     variation: StrikeVariation,
     profile_kind: str,
-    profile: Hyperbolic | Constant,
+    profile: DampingProfile,
 ) -> pd.DataFrame:
     duration = rig.trajectory.duration_for(config.strikes, window_s=config.thresholds.window_s)
     signals = sim(rig, profile, duration_s=duration, variation=variation,
@@ -336,7 +343,7 @@ def _run_series(
 
 
 def _evaluate_series(config: SweepConfig, candidates: Sequence[Candidate]) -> list[pd.DataFrame]:
-    sim = _simulator(config.model)
+    sim = get_simulator(config.model)
     out = []
     for c in candidates:
         rig, variation = c.rig(config.rig), _variation(config, c)
@@ -356,25 +363,41 @@ def _evaluate_series(config: SweepConfig, candidates: Sequence[Candidate]) -> li
 # ---------------------------------------------------------------- rows
 
 
+def _per_strike(config: SweepConfig, trials: pd.DataFrame) -> dict[str, Any]:
+    """``peak_force_max`` and the :data:`STRIKE_COLUMNS` lists of one profile's trials."""
+    forces = trials["peak_force_n"].to_numpy(dtype=float)
+    finite = forces[np.isfinite(forces)]
+    out: dict[str, Any] = {"peak_force_max": float(finite.max()) if finite.size else math.nan}
+    done = trials[trials["complete"].astype(bool)]
+    position = done["collision"].to_numpy(dtype=np.int64) - 1
+    for q, column in STRIKE_COLUMNS.items():
+        values = np.full(config.strikes, math.nan)
+        values[position] = done[QUANTITIES[q]].to_numpy(dtype=float)
+        out[column] = values.tolist()
+    return out
+
+
 def _rows(config: SweepConfig, candidate: Candidate, trials: pd.DataFrame) -> list[dict[str, Any]]:
     summary = summary_table(trials) if len(trials) else pd.DataFrame()
     by_profile = {row["profile"]: row for row in summary.to_dict("records")}
     rows = []
-    for profile in PROFILES:
+    for profile in PROFILE_KINDS:
         found = by_profile.get(profile)
+        mine = trials[trials["profile"] == profile] if len(trials) else trials
         row: dict[str, Any] = {
             "candidate": candidate.index,
             "candidate_key": candidate.key,
             **candidate.params(),
             "seed": _seed(config, candidate),
             "source": config.source,
-            "profile": profile,
+            "profile": profile.value,
             "damping_nms_per_rad": math.nan if found is None else found["damping_nms_per_rad"],
             "strikes": config.strikes,
             "n": 0 if found is None else int(found["n"]),
         }
         for column in STAT_COLUMNS:
             row[column] = math.nan if found is None else float(found[column])
+        row.update(_per_strike(config, mine))
         rows.append(row)
     return rows
 

@@ -16,18 +16,30 @@ from pathlib import Path
 import pandas as pd
 
 from rigtwin.pipeline import __version__
-from rigtwin.pipeline.sweep import store
-from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front
+from rigtwin.pipeline.errors import SweepError
+from rigtwin.pipeline.progress import progress_bar
+from rigtwin.pipeline.storage.atomic import write_json
+from rigtwin.pipeline.sweep.analysis import (
+    DEFAULT_BOOTSTRAP,
+    SweepAnalysis,
+    analyse,
+    force_limit,
+)
 from rigtwin.pipeline.sweep.evaluate import SweepConfig
 from rigtwin.pipeline.sweep.executors import Executor, InProcess
 from rigtwin.pipeline.sweep.grid import Candidate, GridSpec
+from rigtwin.pipeline.sweep.page import write_page
+from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE
+from rigtwin.pipeline.sweep.store import (
+    chunk_key,
+    done_keys,
+    read_chunks,
+    remove_partials,
+    write_chunk,
+    write_csv,
+)
 
-__all__ = ["DEFAULT_CHUNK_SIZE", "SweepOutcome", "plan_chunks", "run_sweep"]
-
-DEFAULT_CHUNK_SIZE: dict[str, int] = {"paper": 50, "physical": 2, "twin": 4}
-"""Candidates per chunk by model. The paper model's batched integrator costs little more for 50
-trials than for one (it is vectorised over them), so its chunks are large; the ODE and PyBullet
-run one series at a time, so small chunks balance the workers and lose little on interruption."""
+__all__ = ["DESIGN_COLUMNS", "SweepOutcome", "design_table", "plan_chunks", "run_sweep"]
 
 PROFILES_PER_CANDIDATE = 3
 
@@ -43,10 +55,41 @@ class SweepOutcome:
     """Keys of the chunks this run evaluated (the others were already in the store)."""
     elapsed_s: float
     strikes_computed: int
-    optimum: pd.Series
-    best_overall: pd.Series
-    front: pd.DataFrame
+    analysis: SweepAnalysis
+    """Feasibility, intervals, the indistinguishable set and the front
+    (``rigtwin.pipeline.sweep.analysis``)."""
+    spec: GridSpec
     page: Path | None
+
+    @property
+    def optimum(self) -> pd.Series | None:
+        """The feasible design of smallest ``Cvr``; ``None`` where no design is feasible."""
+        return self.analysis.optimum
+
+    @property
+    def best_overall(self) -> pd.Series | None:
+        """The row of smallest ``Cvr`` of the feasible designs, the constants included."""
+        return self.analysis.best_including_constants
+
+    @property
+    def front(self) -> pd.DataFrame:
+        return self.analysis.front
+
+
+DESIGN_COLUMNS: tuple[str, ...] = (
+    "candidate", "status", "design_peak_force_max", "cvr", "cvr_ci95_low", "cvr_ci95_high",
+    "cvr_diff_ci95_low", "cvr_diff_ci95_high", "indistinguishable", "ci_overlaps_best",
+    "on_front", "n",
+    "peak_force_mean", "peak_force_mean_se", "peak_force_max", "rms_power_mean",
+    "rms_power_mean_se", "cvr_se",
+)
+"""``designs.csv`` after the swept parameters: one row per design (its hyperbolic profile;
+``design_peak_force_max`` over all three profiles), the analysis' verdicts beside it."""
+
+
+def design_table(analysis: SweepAnalysis, spec: GridSpec) -> pd.DataFrame:
+    """``designs.csv``: the swept parameters, then :data:`DESIGN_COLUMNS`, by candidate."""
+    return analysis.designs[[*(a.column for a in spec.swept), *DESIGN_COLUMNS]]
 
 
 def plan_chunks(
@@ -54,14 +97,12 @@ def plan_chunks(
 ) -> list[tuple[str, list[Candidate]]]:
     """``(key, candidates)`` of every chunk, in grid order."""
     if chunk_size < 1:
-        from rigtwin.pipeline.errors import PipelineError
-
-        raise PipelineError(f"--chunk-size {chunk_size}: need at least 1")
+        raise SweepError(f"--chunk-size {chunk_size}: need at least 1")
     fingerprint = config.fingerprint()
     out = []
     for start in range(0, len(candidates), chunk_size):
         chunk = list(candidates[start:start + chunk_size])
-        out.append((store.chunk_key(fingerprint, chunk), chunk))
+        out.append((chunk_key(fingerprint, chunk), chunk))
     return out
 
 
@@ -75,23 +116,30 @@ def run_sweep(
     progress: bool = True,
     page: bool = True,
     settings: dict[str, object] | None = None,
+    max_force_n: float | None = None,
+    n_boot: int = DEFAULT_BOOTSTRAP,
 ) -> SweepOutcome:
-    """Evaluate every chunk of ``spec`` not yet in ``out``, then write the page.
+    """Evaluate every chunk of ``spec`` not yet in ``out``, analyse the rows, write the page.
 
     ``executor`` defaults to :class:`~rigtwin.pipeline.sweep.executors.InProcess`; it is not closed
-    here. Progress (tqdm, on stderr) counts simulated strikes: candidates × strikes × 3
-    profiles.
+    here. Progress (``rigtwin.pipeline.progress``: on a terminal) counts simulated strikes:
+    candidates × strikes × 3 profiles. Designs whose peak force exceeds the rig's
+    ``load_cell_range_n`` (or ``max_force_n``, where lower) are infeasible; ``n_boot`` bootstrap
+    resamples, seeded by the sweep's seed, give the intervals (``rigtwin.pipeline.sweep.analysis``).
+    The force limit and the bootstrap do not enter the chunk keys: changing them re-analyses
+    without re-simulating.
     """
-    from tqdm import tqdm
-
+    limit = force_limit(config.rig.load_cell_range_n, max_force_n)  # bad input fails first
+    if n_boot < 1:
+        raise SweepError(f"bootstrap resamples {n_boot}: need at least 1")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    store.remove_partials(out)
+    remove_partials(out)
     executor = executor or InProcess()
     size = chunk_size or DEFAULT_CHUNK_SIZE[config.model]
     candidates = spec.candidates()
     chunks = plan_chunks(config, candidates, size)
-    done = store.done_keys(out)
+    done = done_keys(out)
     todo = [(key, config, chunk) for key, chunk in chunks if key not in done]
     per_candidate = config.strikes * PROFILES_PER_CANDIDATE
     sizes = {key: len(chunk) for key, chunk in chunks}
@@ -103,45 +151,44 @@ def run_sweep(
         "seed": config.seed,
         "chunk_size": size,
         "chunks": len(chunks),
+        "force limit [N]": limit.describe(),
+        "bootstrap": f"{n_boot} resamples, seed {config.seed}",
         "backend": f"{executor.name} ({executor.workers} worker(s))",
         "software_version": __version__,
         **(settings or {}),
     }
-    store.write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
-                                          "chunk_keys": [k for k, _ in chunks]})
+    write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
+                                    "chunk_keys": [k for k, _ in chunks]},
+               sort_keys=True, default=str)
 
     started = time.perf_counter()
     computed: list[str] = []
     total = len(candidates) * per_candidate
     initial = sum(sizes[k] for k, _ in chunks if k in done) * per_candidate
-    with tqdm(total=total, initial=initial, unit="strike", disable=not progress,
-              desc=f"sweep ({config.model}, {executor.name})", smoothing=0.1) as bar:
+    with progress_bar(total=total, initial=initial, unit="strike", show=progress,
+                      desc=f"sweep ({config.model}, {executor.name})", smoothing=0.1) as bar:
         for key, table in executor.run(todo):
-            store.write_chunk(out, key, table)
+            write_chunk(out, key, table)
             computed.append(key)
             bar.update(sizes[key] * per_candidate)
     elapsed = time.perf_counter() - started
 
-    results = store.read_chunks(out, [k for k, _ in chunks])
-    optimum = argmin_cvr(results)
-    best = argmin_cvr(results, profile=None)
-    front = pareto_front(results)
+    results = read_chunks(out, [k for k, _ in chunks])
+    analysis = analyse(results, limit=limit, n_boot=n_boot, seed=config.seed)
+    write_json(out / "optimum.json", analysis.document(spec), sort_keys=True, default=str)
+    write_csv(out / "designs.csv", design_table(analysis, spec))
     path = None
     if page:
-        from rigtwin.pipeline.sweep.page import write_page
-
         info["elapsed_s (this run)"] = f"{elapsed:.1f}"
         info["chunks computed (this run)"] = len(computed)
-        path = write_page(out, results, spec=spec, optimum=optimum, best_overall=best,
-                          front=front, settings=info)
+        path = write_page(out, analysis, spec=spec, settings=info)
     return SweepOutcome(
         results=results,
         chunks=tuple(k for k, _ in chunks),
         computed=tuple(computed),
         elapsed_s=elapsed,
         strikes_computed=sum(sizes[k] for k in computed) * per_candidate,
-        optimum=optimum,
-        best_overall=best,
-        front=front,
+        analysis=analysis,
+        spec=spec,
         page=path,
     )

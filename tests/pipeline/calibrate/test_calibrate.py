@@ -16,7 +16,8 @@ from rigtwin.pipeline.calibrate.runner import run_calibration
 from rigtwin.pipeline.calibrate.space import parse_params
 from rigtwin.pipeline.calibrate.targets import TargetSet, parse_targets
 from rigtwin.pipeline.cli import main
-from rigtwin.pipeline.sweep.executors import InProcess, make_executor
+from rigtwin.pipeline.sweep.cluster import DaskCluster
+from rigtwin.pipeline.sweep.executors import InProcess
 from rigtwin.twin.params import RigParams
 
 # Model 1 through its batched integrator at a coarse step: an evaluation (2 η × 3 profiles ×
@@ -199,7 +200,7 @@ def test_the_command_line(truth_file: Path, tmp_path: Path,
                           capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cli"
     status = main(["calibrate", "--targets", str(truth_file), "--model", "paper",
-                   "--paper-dt", "2e-3", "--strikes", "3", "--seed", "5", "--params",
+                   "--paper-dt", "2e-3", "--collisions", "3", "--seed", "5", "--params",
                    "gain_scale=0.2:0.9:2", "--budget", "8", "--restarts", "1", "--bootstrap",
                    "2", "--workers", "1", "--quiet", "--out", str(out)])
     assert status == 0
@@ -248,7 +249,7 @@ def test_the_twin_on_the_local_pool(tmp_path: Path) -> None:
     path.write_text(textwrap.dedent(text), encoding="utf-8")
     out = tmp_path / "C"
     status = main(["calibrate", "--targets", str(path), "--params", "kc=2e2:2e3:2e5",
-                   "--strikes", "2", "--budget", "10", "--restarts", "2", "--bootstrap", "2",
+                   "--collisions", "2", "--budget", "10", "--restarts", "2", "--bootstrap", "2",
                    "--quiet", "--out", str(out)])
     assert status == 0
     doc = json.loads((out / "calibration.json").read_text(encoding="utf-8"))
@@ -268,7 +269,7 @@ def test_a_dask_cluster_gives_the_same_calibration(truth_file: Path, tmp_path: P
                            executor=InProcess(), **kwargs)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        executor = make_executor(cluster=cluster.scheduler_address)
+        executor = DaskCluster(cluster.scheduler_address)
         try:
             there = run_calibration(targets, parse_params(SPEC), SETTINGS, tmp_path / "there",
                                     executor=executor, **kwargs)

@@ -4,6 +4,7 @@ bootstrap intervals, batch reports and their errors, the figures and the page's 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,10 +14,14 @@ import pytest
 from rigtwin.pipeline import cli
 from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import ReportError
+from rigtwin.pipeline.report import build as report
 from rigtwin.pipeline.report.build import CI_COLUMNS, load_datasets, make_report
+from rigtwin.pipeline.storage.dataset import read_logs
+from tests.pipeline.report import report_data
 from tests.pipeline.report.report_data import (
     CONDITIONS,
     PATTERN,
+    Condition,
     expected,
     expected_cvr,
     write_dataset,
@@ -41,11 +46,8 @@ def tables_only(hardware: Path, twin: Path, tmp_path_factory: pytest.TempPathFac
     return make_report([hardware, twin], out, n_boot=N_BOOT, seed=7, figures=False, html=False)
 
 
-def _rigtwin(argv: list[str], monkeypatch: pytest.MonkeyPatch) -> int:
-    """``rigtwin ARGV`` through the real CLI, with only this stage's subcommands registered
-    (other stages may be mid-work in this checkout; their imports are not this test's subject)."""
-    mine = {"report", "plan"}
-    monkeypatch.setattr(cli, "COMMANDS", tuple(c for c in cli.COMMANDS if c[0] in mine))
+def _rigtwin(argv: list[str]) -> int:
+    """``rigtwin ARGV`` through the real CLI."""
     return cli.main(argv)
 
 
@@ -149,7 +151,7 @@ def test_missing_dataset_exits_non_zero_with_message(
         capsys: pytest.CaptureFixture[str]) -> None:
     missing = tmp_path / "nowhere"
     code = _rigtwin(["report", str(hardware), str(missing), "--out", str(tmp_path / "r"),
-                     "--quiet"], monkeypatch)
+                     "--quiet"])
     assert code == 2
     err = capsys.readouterr().err
     assert "rigtwin: error:" in err
@@ -161,20 +163,16 @@ def test_missing_dataset_exits_non_zero_with_message(
 def test_no_complete_collision_exits_non_zero(
         tmp_path: Path, hardware: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    from tests.pipeline.report.report_data import Condition
-
     short = Condition("hyperbolic", 0.5, 10.0, 0.2, 1.5, 0.5)
     empty_folder = tmp_path / "empty"
     empty_folder.mkdir()
     dataset = tmp_path / "short"
     # only strikes whose window the end of the log cuts: no complete collision
-    from tests.pipeline.report import report_data
-
     monkeypatch.setattr(report_data, "PATTERN", np.array([]))
-    write_dataset(dataset, conditions=(short,))
+    write_dataset(dataset, campaign="short", conditions=(short,))
     monkeypatch.undo()
     code = _rigtwin(["report", str(hardware), str(dataset), str(empty_folder), "--out",
-                     str(tmp_path / "r"), "--quiet"], monkeypatch)
+                     str(tmp_path / "r"), "--quiet"])
     assert code == 2
     err = capsys.readouterr().err
     assert f"{dataset}: holds no complete collision" in err
@@ -187,8 +185,9 @@ def test_cli_batch_report_with_figures_and_page(
         hardware: Path, twin: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "report"
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # progress shows on a terminal
     code = _rigtwin(["report", str(hardware), str(twin), "--out", str(out), "--bootstrap",
-                     "200", "--seed", "3"], monkeypatch)
+                     "200", "--seed", "3"])
     assert code == 0
     captured = capsys.readouterr()
     assert "2 dataset(s) [hardware, twin]" in captured.out
@@ -214,7 +213,7 @@ def test_pooled_campaigns_are_noted(hardware: Path, tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     other = write_dataset(tmp_path / "other", campaign="second", scale=1.1)
     code = _rigtwin(["report", str(hardware), str(other), "--out", str(tmp_path / "r"),
-                     "--bootstrap", "20", "--no-figures", "--no-html", "--quiet"], monkeypatch)
+                     "--bootstrap", "20", "--no-figures", "--no-html", "--quiet"])
     assert code == 0
     assert "source 'hardware' pools 2 campaigns (known, second)" in capsys.readouterr().err
     summary = pd.read_csv(tmp_path / "r" / "summary.csv")
@@ -223,8 +222,6 @@ def test_pooled_campaigns_are_noted(hardware: Path, tmp_path: Path,
 
 
 def _inputs_of(dataset: Path) -> set[str]:
-    from rigtwin.pipeline.storage.dataset import read_logs
-
     return {h for r in read_logs(dataset) for h in r.meta.inputs.values()}
 
 
@@ -238,8 +235,6 @@ def test_page_escapes_text(tmp_path: Path) -> None:
 
 
 def test_representative_overlay_traces_align_at_onset(hardware: Path, tmp_path: Path) -> None:
-    from rigtwin.pipeline.report import build as report
-
     loaded = load_datasets([hardware])
     tables = report.build_tables(loaded, n_boot=0)
     index = report._record_index(loaded)
@@ -259,3 +254,14 @@ def test_representative_overlay_traces_align_at_onset(hardware: Path, tmp_path: 
     assert float(np.max(trace.force_n)) == pytest.approx(10.0, rel=1e-12)
     assert trace.t_s[-1] < 0.5
     assert math.isclose(float(np.max(np.abs(trace.theta_r_rad))), 0.2, rel_tol=1e-12)
+
+
+def test_sources_an_order_of_magnitude_apart_get_axes_of_their_own() -> None:
+    from rigtwin.pipeline.report.figures import source_groups
+
+    rows = pd.DataFrame({"source": ["hardware", "hardware", "paper_model", "twin"],
+                         "peak_force_mean": [11.0, 16.0, 480.0, 22.0]})
+    assert source_groups(rows, ["peak_force_mean"], ["hardware", "paper_model", "twin"]) == [
+        ["hardware"], ["paper_model"], ["twin"]]
+    near = rows[rows["source"] != "paper_model"]
+    assert source_groups(near, ["peak_force_mean"], ["hardware", "twin"]) == [["hardware", "twin"]]

@@ -18,7 +18,7 @@ ETAS = (0.5, 1.0, 1.5)
 
 def _comparison(options: PaperOptions | None = None):
     simulator = None if options is None else PaperModel(options=options)
-    result = run_protocol(model="paper", n_collisions=3, etas=ETAS, paired=True,
+    result = run_protocol(model="paper", n_collisions=3, etas=ETAS, common_strikes=True,
                           published_constants=True, simulator=simulator)
     return comparison_table(summary_table(result.trials()))
 
@@ -87,6 +87,6 @@ def test_published_needs_table_is_etas() -> None:
 def test_simulate_defaults_to_published_for_the_paper_model(tmp_path: Path,
                                                             capsys: pytest.CaptureFixture[str]
                                                             ) -> None:
-    assert main(["simulate", "--model", "paper", "--cycles", "2", "--dataset",
+    assert main(["simulate", "--model", "paper", "--collisions", "2", "--dataset",
                  str(tmp_path / "d")]) == 0
     assert "the constant profiles run Table I's (published)" in capsys.readouterr().out

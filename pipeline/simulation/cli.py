@@ -2,9 +2,9 @@
 
 ::
 
-    rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--cycles N]
-                     [--seed S] [--independent] [--jobs J] [--constants published|derived]
-                     --dataset DIR
+    rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--collisions N]
+                     [--seed S] [--independent] [--workers N] [--constants published|derived]
+                     [--quiet] --dataset DIR
 
 Without ``--campaign`` it runs the paper's protocol (§VI;
 :func:`rigtwin.pipeline.simulation.runs.run_protocol`): the hyperbolic profile at η ∈ {0, 0.5, 1,
@@ -14,24 +14,20 @@ Table I's measured constants instead, as the paper computed Table II and Fig. 4 
 ``--campaign`` it runs that manifest's conditions with its rig
 parameters, trajectory and segmentation thresholds
 (:func:`rigtwin.pipeline.simulation.runs.run_conditions`). Every run has ``N`` strikes
-(``--cycles``) with seeded strike-to-strike variation. By default every profile at one η meets the
-same strikes (common random numbers: the hyperbolic-against-constant differences are then the
-profiles', not the draws'; with 10 strikes the draws' spread is larger than the twin's profile
-effect); ``--independent`` draws each condition on its own, as separate hardware runs would be. A
-run already in the dataset is not simulated again, so re-running adds nothing.
+(``--collisions``) with seeded strike-to-strike variation. By default every profile at one η
+meets the same strikes (common random numbers: the hyperbolic-against-constant differences are
+then the profiles', not the draws'; with 10 strikes the draws' spread is larger than the twin's
+profile effect); ``--independent`` draws each condition on its own, as separate hardware runs
+would be. A run already in the dataset is not simulated again, so re-running adds nothing.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-import pandas as pd
-
-from rigtwin.pipeline.analysis.metrics import summary_table, trials_table
-from rigtwin.pipeline.simulation.runs import MODELS, RunResult, run_conditions, run_protocol
-from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
+from rigtwin.twin import SIMULATORS
 
 __all__ = ["configure", "run"]
 
@@ -47,11 +43,11 @@ def _positive_int(text: str) -> int:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", choices=MODELS, default="twin",
+    parser.add_argument("--model", choices=list(SIMULATORS), default="twin",
                         help="twin (PyBullet, default), physical (Model 2 ODE) or paper (Model 1)")
     parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
                         help="run this campaign.toml's conditions (default: the paper's protocol)")
-    parser.add_argument("--cycles", type=_positive_int, default=10, metavar="N",
+    parser.add_argument("--collisions", type=_positive_int, default=10, metavar="N",
                         help="collisions per condition (default 10)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="seed of the strike-to-strike variation (default 0)")
@@ -59,7 +55,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="draw each condition's strike-to-strike variation on its own "
                              "(default: every profile at one η meets the same strikes, common "
                              "random numbers, so the profiles' differences are not the draws')")
-    parser.add_argument("--jobs", type=_positive_int, default=1, metavar="J",
+    parser.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                         help="conditions simulated in parallel processes (default 1)")
     parser.add_argument("--constants", choices=("published", "derived"), default=None,
                         help="the protocol's constant dampings: Table I's (published; default "
@@ -67,36 +63,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "model's hyperbolic runs (derived; default otherwise)")
     parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
                         help="the Parquet dataset to add the runs to")
-
-
-def _format_constants(constants: pd.DataFrame) -> str:
-    lines = ["   eta   cp (derived)  cp (paper)   cm (derived)  cm (paper)   n  [N·m·s/rad]"]
-    for row in constants.itertuples(index=False):
-        lines.append(
-            f"  {row.eta:4.1f}   {row.cp_nms_per_rad:12.3f}  {row.paper_cp_nms_per_rad:10.2f}"
-            f"   {row.cm_nms_per_rad:12.3f}  {row.paper_cm_nms_per_rad:10.2f}  {row.n:2d}"
-        )
-    return "\n".join(lines)
-
-
-def _format_summary(results: list[RunResult]) -> str:
-    summary = summary_table(trials_table((r.signals, r.meta) for r in results))
-    lines = ["  profile           eta   damping   n   peak force [N]    Cvr"]
-    for row in summary.itertuples(index=False):
-        damping = "" if pd.isna(row.damping_nms_per_rad) else f"{row.damping_nms_per_rad:.3f}"
-        lines.append(
-            f"  {row.profile:<16} {row.eta:4.1f}   {damping:>7}  {row.n:2d}   "
-            f"{row.peak_force_mean:6.2f} ± {row.peak_force_std:5.2f}   {row.cvr:6.3f}"
-        )
-    return "\n".join(lines)
+    add_quiet(parser)
+    add_deprecated_alias(parser, "--cycles", "--collisions")
+    add_deprecated_alias(parser, "--jobs", "--workers")
 
 
 def run(args: argparse.Namespace) -> int:
-    progress = sys.stderr.isatty()
+    from rigtwin.pipeline.simulation.runs import (
+        format_constants,
+        format_summary,
+        run_conditions,
+        run_protocol,
+    )
+    from rigtwin.pipeline.storage.manifest import load_manifest
+
     common = {
-        "model": args.model, "n_collisions": args.cycles, "seed": args.seed,
-        "dataset": args.dataset, "processes": args.jobs, "progress": progress,
-        "paired": not args.independent,
+        "model": args.model, "n_collisions": args.collisions, "seed": args.seed,
+        "dataset": args.dataset, "workers": args.workers, "progress": not args.quiet,
+        "common_strikes": not args.independent,
     }
     if args.campaign is None:
         published = (args.constants or ("published" if args.model == "paper" else "derived")
@@ -105,8 +89,8 @@ def run(args: argparse.Namespace) -> int:
         result = run_protocol(
             **common, published_constants=published,
             on_constants=lambda k: print(
-                f"Table I, {args.model} model ({args.cycles} collisions per η); the constant "
-                f"profiles run {run_with}:\n{_format_constants(k)}", flush=True),
+                f"Table I, {args.model} model ({args.collisions} collisions per η); the constant "
+                f"profiles run {run_with}:\n{format_constants(k)}", flush=True),
         )
         results = result.runs
         where = "the paper's protocol"
@@ -118,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         )
         where = f"campaign {manifest.name!r} ({args.campaign})"
     written = sum(r.written for r in results)
-    print(_format_summary(results))
+    print(format_summary(results))
     print(f"{where}, {args.model} model: {len(results)} runs, {written} written to "
           f"{args.dataset}, {len(results) - written} already there")
     return 0

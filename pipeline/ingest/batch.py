@@ -1,0 +1,195 @@
+"""``rigtwin ingest MANIFEST --dataset DIR``: every rig log of a campaign into the dataset.
+
+Each log is read by the reader of its form (:data:`READERS`, a registry of name → reader behind
+the :class:`~rigtwin.pipeline.ingest.base.LogReader` protocol) through the channel of each
+signal (the manifest's ``[channels]``, the log's own ``[log.channels.*]``, ``[topics]``;
+docs/logs.md Form 4 and docs/channels.md: the mapping applied is reported per log), checked,
+aligned, resampled and split into collisions (``process.py``), and written as one canonical
+trial table with ``source = "hardware"`` by :func:`rigtwin.pipeline.storage.dataset.write_log`
+(atomic, keyed by content).
+
+Every log is validated on its own and every failure of every log is reported, together, at the
+end; good logs land whatever happens to the others, a refused log leaves nothing behind, and the
+exit status is 1 when any log was refused. The key of a log is a hash of its input files, its
+manifest entry, the rig parameters, topics, channels, thresholds and the ingest's own format
+version, so a re-run over the same inputs adds nothing (and skips the work). Inputs are only
+ever read.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from rigtwin.pipeline import __version__
+from rigtwin.pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
+from rigtwin.pipeline.ingest.base import LogReader, LogRefusedError, ReadContext, sha256_file
+from rigtwin.pipeline.ingest.channels import describe
+from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
+from rigtwin.pipeline.ingest.files import FilesReader
+from rigtwin.pipeline.ingest.process import process
+from rigtwin.pipeline.storage.dataset import find_key, remove_stale_partials, write_log
+from rigtwin.pipeline.storage.manifest import Channel, LogEntry, Manifest
+from rigtwin.pipeline.storage.schema import LogMeta, content_key
+
+__all__ = ["READERS", "LogResult", "detect_reader", "ingest", "summary"]
+
+INGEST_FORMAT = "ingest/1"
+"""Bumped when ingest would turn the same inputs into a different table."""
+
+READERS: Mapping[str, LogReader] = {
+    "csv": CsvTrioReader(),
+    "files": FilesReader(),
+    "mcap": McapFileReader(),
+    "ros1": Ros1BagReader(),
+    "rosbag2": Rosbag2Reader(),
+}
+"""Log forms of docs/logs.md, by name (sorted)."""
+
+
+@dataclass(kw_only=True)
+class LogResult:
+    """What happened to one log: ``status`` is ``written``, ``present`` or ``refused``."""
+
+    entry: LogEntry
+    status: str
+    form: str = ""
+    key: str = ""
+    path: str = ""
+    collisions: int = 0
+    complete: int = 0
+    flags: list[str] = field(default_factory=list)
+    clock_offset_s: float | None = None
+    problems: list[str] = field(default_factory=list)
+    channels: dict[str, Any] = field(default_factory=dict)
+    """The mapping applied to each signal (docs/channels.md), for the ingest report."""
+
+
+def detect_reader(path: Path, channels: Mapping[str, Channel] | None = None) -> LogReader:
+    """The reader for ``path`` (a folder log whose channels name files is read by those);
+    raise LogRefusedError when no form matches."""
+    if not path.exists():
+        raise LogRefusedError(str(path), ["no such file or folder (paths are relative to the "
+                                      "manifest's folder); fix [[log]] path"])
+    bag = READERS["rosbag2"].detect(path)
+    if not bag and path.is_dir() and any(c.is_file for c in (channels or {}).values()):
+        return READERS["files"]
+    for name, reader in READERS.items():
+        if name != "files" and reader.detect(path):
+            return reader
+    raise LogRefusedError(str(path), [
+        "not a log form rigtwin reads (docs/logs.md): expected a rosbag2 folder (metadata.yaml), "
+        "a .mcap or .bag file, or a folder with robot.csv, environment.csv, load_cell.csv"])
+
+
+def _key(manifest: Manifest, entry: LogEntry, hashes: Mapping[str, str], rate_hz: float) -> str:
+    parts: list[Any] = [INGEST_FORMAT, dict(hashes), entry.as_dict(),
+                        manifest.rig.as_flat_dict(), asdict(manifest.topics),
+                        asdict(manifest.thresholds), rate_hz]
+    channels = manifest.channels_for(entry)
+    if any(not c.origin.startswith("[topics]") for c in channels.values()) or manifest.types:
+        parts.append({k: c.as_dict() for k, c in sorted(channels.items())})
+        parts.append(sorted(str(t) for t in manifest.types))
+    return content_key(*parts)
+
+
+def _channel_files(path: Path, channels: Mapping[str, Channel]) -> list[Path]:
+    folder = path if path.is_dir() else path.parent
+    return [folder / str(c.get("file")) for c in channels.values()
+            if c.is_file and (folder / str(c.get("file"))).is_file()]
+
+
+def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: float = 1000.0,
+               decode: str = "bulk") -> LogResult:
+    """Ingest one log of ``manifest``; never raises for bad input (the result says why)."""
+    path = manifest.log_path(entry)
+    where = f"{path} (manifest line {entry.line})"
+    if entry.problems:
+        return LogResult(entry=entry, status="refused",
+                         problems=[f"{where}: {p}" for p in entry.problems])
+    channels = manifest.channels_for(entry)
+    try:
+        reader = detect_reader(path, channels)
+        files = tuple(dict.fromkeys([*reader.files(path), *_channel_files(path, channels),
+                                     *manifest.types]))
+        hashes = {str(f.relative_to(manifest.root)) if f.is_relative_to(manifest.root)
+                  else str(f): sha256_file(f) for f in files}
+        key = _key(manifest, entry, hashes, rate_hz)
+        existing = find_key(dataset, key)
+        if existing is not None:
+            return LogResult(entry=entry, status="present", form=reader.form, key=key,
+                             path=str(existing))
+        ctx = ReadContext(rig=manifest.rig, topics=asdict(manifest.topics), decode=decode,
+                          channels=channels, types=manifest.types,
+                          onset_force_n=manifest.thresholds.onset_force_n)
+        raw = reader.read(path, ctx)
+        done = process(raw, rig=manifest.rig, profile=entry.profile, eta=entry.eta,
+                       damping_nms_per_rad=entry.damping_nms_per_rad,
+                       thresholds=manifest.thresholds, rate_hz=rate_hz, where=where)
+    except LogRefusedError as err:
+        return LogResult(entry=entry, status="refused",
+                         problems=[f"{where}: {p}" for p in err.problems])
+    except OSError as err:
+        return LogResult(entry=entry, status="refused",
+                         problems=[f"{where}: cannot read ({err}); check the file's permissions"])
+    except Exception as err:  # a reader's bug must not cost the batch its good logs
+        frame = traceback.extract_tb(err.__traceback__)[-1]
+        return LogResult(entry=entry, status="refused", problems=[
+            f"{where}: unexpected {type(err).__name__} while reading it ({err}) at "
+            f"{Path(frame.filename).name}:{frame.lineno}; nothing of it was written. This is "
+            "a form or a defect rigtwin does not handle yet: please report it with the log"])
+    meta = LogMeta(
+        source="hardware", campaign=manifest.name, log=entry.path, profile=entry.profile,
+        eta=entry.eta, damping_nms_per_rad=entry.damping_nms_per_rad,
+        params=manifest.rig.as_flat_dict(), key=key, software_version=__version__,
+        inputs=hashes, manifest_entry={**entry.as_dict(), "line": entry.line,
+                                       "manifest": str(manifest.path)},
+        clock_offset_s=done.clock_offset_s, quality=done.quality,
+        thresholds=asdict(manifest.thresholds))
+    out, written = write_log(dataset, meta, done.table)
+    return LogResult(entry=entry, status="written" if written else "present", form=raw.form,
+                     key=key, path=str(out), collisions=len(done.collisions),
+                     complete=sum(c.complete for c in done.collisions), flags=done.flags,
+                     clock_offset_s=done.clock_offset_s,
+                     channels=dict(done.quality.get("channels", {})))
+
+
+def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode: str = "bulk",
+           progress: bool | None = None) -> list[LogResult]:
+    """Ingest every log of ``manifest`` into ``dataset``; one result per log, in manifest order.
+
+    Temporary files a killed earlier run left in ``dataset`` are removed first (do not run two
+    ingests into one dataset at once).
+    """
+    dataset = Path(dataset)
+    dataset.mkdir(parents=True, exist_ok=True)
+    remove_stale_partials(dataset)
+    results = []
+    disable = None if progress is None else not progress  # None: only on a terminal
+    for entry in tqdm(manifest.logs, desc="ingest", unit="log", disable=disable, file=sys.stderr):
+        results.append(ingest_log(manifest, entry, dataset, rate_hz=rate_hz, decode=decode))
+    return results
+
+
+def summary(results: Sequence[LogResult]) -> str:
+    """The end-of-run summary: one line per log, totals, then every refused log and why."""
+    lines = []
+    for r in results:
+        offset = "" if r.clock_offset_s is None else f" clock_offset={r.clock_offset_s:+.4f}s"
+        flags = f" flags={','.join(r.flags)}" if r.flags else ""
+        detail = "" if r.status == "refused" else (
+            f" {r.form} collisions={r.collisions} complete={r.complete}{offset}{flags}")
+        lines.append(f"{r.status:8s} {r.entry.path}{detail}")
+        lines.extend(f"         {describe(name, m)}" for name, m in r.channels.items())
+    n = {s: sum(r.status == s for r in results) for s in ("written", "present", "refused")}
+    lines.append(f"logs: {len(results)} ({n['written']} written, {n['present']} already in the "
+                 f"dataset, {n['refused']} refused); collisions: "
+                 f"{sum(r.collisions for r in results)}; flagged logs: "
+                 f"{sum(bool(r.flags) for r in results)}")
+    return "\n".join(lines)
