@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,7 +28,7 @@ from rigtwin.pipeline.calibrate.objective import Evaluation
 from rigtwin.pipeline.calibrate.outcome import CalibrationOutcome
 from rigtwin.pipeline.report.page import embedded_figure, render_page, table
 from rigtwin.pipeline.report.page import esc as _esc
-from rigtwin.pipeline.storage.atomic import atomic_output
+from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 
 __all__ = ["outcome_document", "render_index", "write_outputs"]
 
@@ -358,7 +357,7 @@ def write_outputs(outcome: CalibrationOutcome, out: Path) -> Path:
         (figures.refit_figure(outcome, folder / "refits.png"),
          "Parameter moves of the refit without each group"),
     ]
-    _write_text(out / "calibration.json", json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    write_json(out / "calibration.json", doc)
     _write_text(out / "calibrated.toml", _calibrated_toml(doc))
     _write_text(out / "evaluations.csv", _evaluations_csv(outcome))
     page = out / "index.html"
