@@ -23,6 +23,7 @@ from rigtwin.twin.errors import TwinError
 __all__ = ["COMMANDS", "main"]
 
 COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("calibrate", "rigtwin.pipeline.calibrate.cli", "fit the twin to published statistics"),
     ("demo", "rigtwin.pipeline.demo_cli",
      "ingest, identify, simulate and report the shipped campaign"),
     ("identify", "rigtwin.pipeline.fit.identify_cli",

@@ -21,6 +21,7 @@ prints any of them as ``rigtwin: error: …`` and exits with status 2.
     ├── SweepError           design sweeps
     │   ├── GridError        --grid, --variation
     │   └── ClusterError     the Dask cluster
+    ├── CalibrationError     calibration: the targets file, --params, its settings
     └── DemoError            the demo
 """
 
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 __all__ = [
     "AnalysisError",
+    "CalibrationError",
     "ClusterError",
     "DatasetConflictError",
     "DatasetError",
@@ -117,6 +119,10 @@ class GridError(SweepError):
 
 class ClusterError(SweepError):
     """The Dask scheduler cannot be reached, or dask.distributed is not installed."""
+
+
+class CalibrationError(PipelineError):
+    """A targets file, a ``--params`` setting or a calibration option is malformed."""
 
 
 class DemoError(PipelineError):

@@ -3,12 +3,15 @@
 ::
 
     rigtwin simulate [--model twin|physical|paper] [--campaign MANIFEST] [--collisions N]
-                     [--seed S] [--independent] [--workers N] [--quiet] --dataset DIR
+                     [--seed S] [--independent] [--workers N] [--constants published|derived]
+                     [--quiet] --dataset DIR
 
 Without ``--campaign`` it runs the paper's protocol (§VI;
 :func:`rigtwin.pipeline.simulation.runs.run_protocol`): the hyperbolic profile at η ∈ {0, 0.5, 1,
 1.5}, then the peak and medium constants derived from those runs by the Table I procedure, printed
-beside the paper's Table I. With ``--campaign`` it runs that manifest's conditions with its rig
+beside the paper's Table I; ``--constants published`` (the default for ``--model paper``) runs
+Table I's measured constants instead, as the paper computed Table II and Fig. 4 with them. With
+``--campaign`` it runs that manifest's conditions with its rig
 parameters, trajectory and segmentation thresholds
 (:func:`rigtwin.pipeline.simulation.runs.run_conditions`). Every run has ``N`` strikes
 (``--collisions``) with seeded strike-to-strike variation. By default every profile at one η
@@ -54,6 +57,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "random numbers, so the profiles' differences are not the draws')")
     parser.add_argument("--workers", type=_positive_int, default=1, metavar="N",
                         help="conditions simulated in parallel processes (default 1)")
+    parser.add_argument("--constants", choices=("published", "derived"), default=None,
+                        help="the protocol's constant dampings: Table I's (published; default "
+                             "for --model paper, as the paper's Table II) or derived from this "
+                             "model's hyperbolic runs (derived; default otherwise)")
     parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
                         help="the Parquet dataset to add the runs to")
     add_quiet(parser)
@@ -76,11 +83,14 @@ def run(args: argparse.Namespace) -> int:
         "common_strikes": not args.independent,
     }
     if args.campaign is None:
+        published = (args.constants or ("published" if args.model == "paper" else "derived")
+                     ) == "published"
+        run_with = "Table I's (published)" if published else "the derived ones"
         result = run_protocol(
-            **common,
+            **common, published_constants=published,
             on_constants=lambda k: print(
-                f"Table I, {args.model} model ({args.collisions} collisions per η):\n"
-                f"{format_constants(k)}", flush=True),
+                f"Table I, {args.model} model ({args.collisions} collisions per η); the constant "
+                f"profiles run {run_with}:\n{format_constants(k)}", flush=True),
         )
         results = result.runs
         where = "the paper's protocol"
