@@ -40,3 +40,27 @@ def test_every_docs_page_named_anywhere_exists() -> None:
             named.setdefault(ref, set()).add(str(path.relative_to(ROOT)))
     missing = {ref: sorted(where) for ref, where in named.items() if not (ROOT / ref).is_file()}
     assert not missing, f"docs pages named but absent: {missing}"
+
+
+def test_the_architecture_page_draws_the_tree_the_code_has() -> None:
+    text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    tree = text[text.index("## The tree"):]
+    tree = tree[tree.index("```text\n") + 8:]
+    tree = tree[:tree.index("```")]
+    drawn: set[str] = set()
+    stack: list[str] = []
+    for line in tree.splitlines():
+        if not line.strip() or line.startswith(" " * 29):
+            continue
+        indent = (len(line) - len(line.lstrip())) // 2
+        name = line.split()[0]
+        stack = stack[:indent]
+        if name.endswith("/"):
+            stack.append(name.rstrip("/"))
+        elif name.endswith(".py"):
+            drawn.add("/".join([*stack, name]) if indent else name)
+    code = {str(p.relative_to(ROOT)) for folder in ("twin", "pipeline")
+            for p in (ROOT / folder).rglob("*.py")} | {"src/rigtwin/__init__.py"}
+    assert sorted(code - drawn) == [], "modules missing from docs/architecture.md's tree"
+    assert sorted(d for d in drawn - code if not d.startswith("data/")) == [], \
+        "drawn but not in the code"
