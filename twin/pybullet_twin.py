@@ -278,7 +278,7 @@ def set_state(rig: RigHandle, r_m: float, theta_r: float, omega_r: float,
 
 def render_frame(rig: RigHandle, *, width: int = 480, height: int = 270) -> npt.NDArray[np.uint8]:
     """One TinyRenderer image of the rig seen from the side, ``(height, width, 3)`` uint8."""
-    view = pybullet.computeViewMatrix([0.15, -0.85, 0.30], [0.15, 0.0, 0.0], [0.0, 0.0, 1.0])
+    view = pybullet.computeViewMatrix([0.34, -1.2, 0.34], [0.34, 0.0, 0.02], [0.0, 0.0, 1.0])
     proj = pybullet.computeProjectionMatrixFOV(40.0, width / height, 0.05, 5.0)
     _, _, rgba, _, _ = pybullet.getCameraImage(
         width, height, viewMatrix=view, projectionMatrix=proj,
