@@ -21,7 +21,6 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
-from typing import Any
 
 from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_BOOTSTRAP,
@@ -31,8 +30,9 @@ from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_RESTARTS,
     DEFAULT_STRIKES,
 )
-from rigtwin.pipeline.errors import CalibrationError, ClusterError
+from rigtwin.pipeline.errors import CalibrationError
 from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.sweep.cli import cluster_executor
 from rigtwin.twin import SIMULATORS
 
 __all__ = ["configure", "run"]
@@ -88,17 +88,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_quiet(parser, also="the targets are still printed")
 
 
-def _cluster(address: str) -> Any:
-    """The Dask back-end (``--cluster``), imported only when asked for, as ``rigtwin sweep``
-    does (``dask.distributed`` is slow to import)."""
-    try:
-        from rigtwin.pipeline.sweep.cluster import DaskCluster
-    except ImportError as err:
-        raise ClusterError("--cluster needs dask.distributed: pip install 'dask[distributed]' "
-                           f"(import failed: {err})") from err
-    return DaskCluster(address)
-
-
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.calibrate.objective import Settings
     from rigtwin.pipeline.calibrate.runner import run_calibration
@@ -131,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
             "targets": str(args.targets)}
     if args.campaign is not None:
         info["campaign"] = str(args.campaign)
-    executor = _cluster(args.cluster) if args.cluster else make_executor(workers=args.workers)
+    executor = (cluster_executor(args.cluster) if args.cluster
+                else make_executor(workers=args.workers))
     try:
         outcome = run_calibration(targets, space, settings, args.out, executor=executor,
                                   budget=args.budget, restarts=args.restarts, polish=args.polish,

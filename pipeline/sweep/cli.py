@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from rigtwin.pipeline.sweep.executors import Executor
     from rigtwin.pipeline.sweep.runner import SweepOutcome
 
-__all__ = ["configure", "run", "summary"]
+__all__ = ["cluster_executor", "configure", "run", "summary"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -84,7 +84,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_deprecated_alias(parser, "--independent-strikes", "--independent")
 
 
-def _cluster(address: str) -> Executor:
+def cluster_executor(address: str) -> Executor:
     """The Dask back-end (``--cluster``), imported only when asked for: ``dask.distributed``
     takes over a second to import."""
     try:
@@ -112,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
                          campaign=manifest.name)
         settings["campaign"] = str(args.campaign)
     spec = parse_grid(args.grid, base=config.rig)
-    executor = _cluster(args.cluster) if args.cluster else make_executor(workers=args.workers)
+    executor = (cluster_executor(args.cluster) if args.cluster
+                else make_executor(workers=args.workers))
     try:
         outcome = run_sweep(spec, config, args.out, executor=executor,
                             chunk_size=args.chunk_size, progress=not args.quiet,
