@@ -27,10 +27,8 @@ import pandas as pd
 
 from rigtwin.pipeline.analysis.metrics import trials_table
 from rigtwin.pipeline.errors import ManifestError
-from rigtwin.pipeline.fit.identify import fit as _fit
-from rigtwin.pipeline.fit.outputs import write_outputs
-from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE, parse_nuisance, parse_params
-from rigtwin.pipeline.fit.problem import build_problem
+from rigtwin.pipeline.fit.identify import identify as fit_identify
+from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE
 from rigtwin.pipeline.fit.replay import ReplayResult
 from rigtwin.pipeline.fit.replay import replay as _replay
 from rigtwin.pipeline.fit.result import FitResult
@@ -100,6 +98,7 @@ def identify(
     out: str | Path | None = None,
     *,
     nuisance: str | Sequence[str] = DEFAULT_NUISANCE,
+    structure: str = "auto",
     holdout: float = 0.2,
     logs: Sequence[str] = (),
     workers: int = 2,
@@ -119,7 +118,9 @@ def identify(
     ``identifiable``), ``validation`` (held-out NRMSE and peak-force error), ``converged``,
     ``warnings``. Nothing is written unless ``out`` is given; then ``identification.json``,
     ``identified.toml`` and (``page=True``) the fit page go there. ``max_nfev`` caps the solver's
-    evaluations (a quick look rather than a converged fit).
+    evaluations (a quick look rather than a converged fit). ``structure`` chooses the actuator
+    model as ``rigtwin identify --structure`` does (``"auto"``: every candidate, the simplest
+    within noise of the best; or names such as ``"viscous"``).
 
     Example::
 
@@ -127,14 +128,10 @@ def identify(
         for key, entry in fit.parameters.items():
             print(key, entry["value"], entry["ci95"])
     """
-    specs = parse_params(params)
-    problem = build_problem(read_logs(Path(dataset)), specs=specs,
-                            nuisance=parse_nuisance(nuisance, specs), holdout=holdout, seed=seed,
-                            model=model, logs=logs, dataset=str(dataset))
-    result = _fit(problem, workers=workers, max_nfev=max_nfev, progress=progress)
-    if out is not None:
-        write_outputs(result, Path(out), page=page)
-    return result
+    return fit_identify(Path(dataset), None if out is None else Path(out), params=params,
+                        nuisance=nuisance, structure=structure, holdout=holdout, logs=logs,
+                        workers=workers, seed=seed, model=model, max_nfev=max_nfev,
+                        progress=progress, page=page)
 
 
 def report(datasets: str | Path | Sequence[str | Path], out: str | Path, *,

@@ -292,7 +292,7 @@ def fit_structures(
 
 def identify(
     dataset: Path,
-    out: Path,
+    out: Path | None = None,
     *,
     params: str | Sequence[str] = DEFAULT_PARAMS,
     nuisance: str | Sequence[str] = DEFAULT_NUISANCE,
@@ -306,8 +306,8 @@ def identify(
     progress: bool = False,
     page: bool = True,
 ) -> FitResult:
-    """Read ``dataset``, fit every ``structure`` candidate, write the selected one's outputs (and
-    the comparison) to ``out``; return its result."""
+    """Read ``dataset``, fit every ``structure`` candidate and return the selected one's result;
+    its outputs (and the comparison) are written to ``out`` when one is given."""
     specs = parse_params(params)
     candidates = parse_structures(structure)
     records = read_logs(Path(dataset))
@@ -316,5 +316,6 @@ def identify(
                             dataset=str(dataset))
     result = fit_structures(problem, candidates, workers=workers, max_nfev=max_nfev,
                             progress=progress)
-    write_outputs(result, out, page=page)
+    if out is not None:
+        write_outputs(result, out, page=page)
     return result
