@@ -31,45 +31,74 @@ What the paper leaves open (:class:`PaperOptions`)
   the common velocity that conserves ``Jr·θ̇r + Je·θ̇e`` ("the conservation of momentum is applied …
   during the transition", §IV-A; "modelled as an inelastic collision", §VI). ``"none"``: the state
   is continuous and only the dynamics switch from Ai to Ac.
-- ``separation``: when contact ends. ``"force"``: when the compressive force ``F`` falls to 0 (the
-  contact cannot pull). ``"position"``: when the surfaces are level again, ``δ ≤ 0``. After a
-  separation, contact is re-armed only once the surfaces have separated (``δ < 0``), so a robot left
-  "inside" the plate by a force separation does not re-collide at once.
+- ``separation``: when contact ends. ``"position"``: when the surfaces are level again, ``δ ≤ 0``.
+  ``"force"``: when the compressive force ``F`` falls to 0 (a unilateral contact, which cannot
+  pull). After a separation, contact is re-armed only once the surfaces have separated (``δ <
+  0``), so a robot left "inside" the plate by a force separation does not re-collide at once.
 
-Default: ``impact="none", separation="force"``. Why (numbers from ``simulate_paper`` with the
-paper's parameters and Table I's ``cp``, ``cm``, 3 collisions per condition, docs/metrics.md on 1
-kHz signals; the paper's Table II in brackets):
+The paper's protocol (:data:`PAPER_PROTOCOL`, :class:`PaperModel`'s default, what ``rigtwin
+simulate --model paper`` runs): ``impact="none", separation="position"``. Why:
 
-=================  =======================  =======================  =========================
-options            α / β peak force η=0.5    η=1                      η=1.5
-=================  =======================  =======================  =========================
-none, force        −26 / −41 (−42 / −59)     −38 / −56 (−56 / −71)    −46 / −66 (−63 / −76)
-plastic, force     −17 / −30                 −24 / −39                −29 / −44
-none, position     −26 / −43                 −39 / −53                −49 / −60
-plastic, position  −14 / −24, RMS power α, β > 0 (the contact drags the robot along)
-=================  =======================  =======================  =========================
+- *How contact ends.* §IV-A defines the two phases by the bodies, "when the robot and the
+  environmental object are independent, and when they are coupled during impact", the coupling
+  being "a spring and a damper in parallel acting between the two objects", and says that the
+  equations of the contact phase "can be used to find the collision force": ``Fc = τc/r`` (eq. 4)
+  is an output of the phase, not what ends it, and eq. 4 has no bound at 0 (the coupling of Ac is
+  bilateral). The bodies are coupled while they overlap, ``δ = r·(θr − θe) > 0``, which is also
+  how docs/rig.md defines contact; so Ac holds until the surfaces are level again. The force rule
+  is a load cell's reading of the contact, which Model 1 does not have.
+- *RMS power.* ``P = τr·θ̇r`` with eq. 5's ``τr`` is averaged over the collision's window (0.5 s
+  from onset, docs/metrics.md), which spans the whole contact and what follows it, so the rule
+  that ends the contact shapes it. The force rule ends the contact while the plate is still inside
+  the robot, when the robot has travelled about half as far (peak displacement ≈ 0.15 rad against
+  ≈ 0.27 rad) and the rest of the window is eq. 6's free motion; α of the RMS power is then 20–30
+  pp below Table II at η = 1, 1.5. With contact until the surfaces are level, it is within 19 pp.
+- *Momentum.* The contact phase is a spring and a damper between the bodies, which need no
+  common velocity at inception; with the plastic jump the peak force's α, β are about half
+  Table II's, and with ``"position"`` as well the RMS power's α, β turn positive (+17 … +103 %),
+  against Table II's negative signs.
 
-- With ``"none"`` the force jumps at inception to ``(c + cir)·|θ̇r − θ̇e|/r`` (eq. 4 with a relative
-  velocity and no penetration yet) and that jump is the collision's peak, so the peak force scales
-  with the damping *at impact*: the hyperbolic profile starts every collision at ``c0`` and its peak
-  is flat across ``η`` (241.4, 241.6, 241.8 N), while ``cp(η)`` and ``cm(η)`` rise with ``η``
-  (Fig. 4(a): "no matter what the value of η the peak collision force will stay constant").
-  α, β of the peak force and of the RMS power are negative at η = 0.5, 1, 1.5 (Table II), and of
-  the four combinations it comes closest to the paper's α, β of the peak force.
-- ``"plastic"`` also gives the signs, but its hyperbolic peak rises 9 % from η = 0.5 to 1.5 and its
-  α, β are about half the paper's; it remains the reading of "conservation of momentum" (§IV-A).
-- ``"position"`` keeps a contact that pulls (``F < 0``) "in contact", which a load cell cannot read;
-  ``"force"`` ends it there, as a unilateral contact does. With ``"plastic"`` it chatters (a plastic
-  impact followed by instant separation) and drags the robot along; it is kept only as an option.
+With the paper's parameters, Table I's ``cp``, ``cm`` (``rigtwin simulate --constants published``),
+3 collisions per condition on common strikes, docs/metrics.md on 1 kHz signals: α / β [%] of the
+mean peak force (F) and of the mean RMS power (P), the paper's Table II in the last row; "off":
+the largest and the mean distance from Table II over its 24 α, β (mean peak force, velocity,
+displacement and RMS power):
+
+=================  ===================  ===================  ===================  ===============
+options            η = 0.5: F, P        η = 1: F, P          η = 1.5: F, P        off [pp]
+=================  ===================  ===================  ===================  ===============
+none, position     −29/−44, −17/−36     −41/−58, −22/−45     −49/−66, −21/−47     25 max, 11.9
+none, force        −29/−44, −20/−38     −41/−58, −28/−49     −50/−66, −33/−54     30 max, 14.9
+plastic, force     −18/−31, −15/−32     −25/−40, −22/−42     −29/−44, −25/−46     33 max, 18.0
+plastic, position  −12/−22, +35/+19     −15/−28, +43/+17     −3/−18, +103/+56     106 max, 37.3
+Table II           −42/−59, −7/−28      −56/−71, −7/−36      −63/−76, −3/−37
+=================  ===================  ===================  ===================  ===============
+
+With the protocol every α and β of the mean peak force and RMS power is within 20 pp of Table II
+(at most 18.5 pp, RMS power α at η = 1.5; a test keeps it so) and the peak displacement's α, β are
+within 9 pp (the force rule: up to 23 pp, β +11 … +23 % where Table II has ch and cp travelling
+alike, −1.3 … +0.8 %). The model's own Table I (``--constants derived``) also comes closer to the
+paper's: ``cp`` = 0.82, 1.32, 1.78 against 1, 1.6, 2.18 (the force rule: 0.57, 0.87, 1.14). The
+peak velocity's α stays 19–25 pp short of Table II with every option.
+
+With ``"none"`` the force jumps at inception to ``(c + cir)·|θ̇r − θ̇e|/r`` (eq. 4 with a relative
+velocity and no penetration yet) and that jump is the collision's peak, so the peak force scales
+with the damping *at impact*: the hyperbolic profile starts every collision at ``c0`` and its peak
+is flat across ``η`` (≈ 265 N), while ``cp(η)`` and ``cm(η)`` rise with ``η`` (Fig. 4(a): "no
+matter what the value of η the peak collision force will stay constant").
+
+``PaperOptions()`` itself keeps ``separation="force"``, the unilateral contact: it is the default
+of :func:`simulate_paper` and :func:`simulate_paper_batch`, which ``rigtwin sweep --model paper``
+runs to compare damping designs for the rig. Every option stays switchable so the choice can be
+revisited.
 
 A 1 kHz grid would miss the top of the inception jump (the force relaxes within ≈ 8 ms) and read
 the peak up to ≈ 12 % low, depending on where the strike falls between samples. So ``force_n`` is
 *peak-preserving*, as ingest's resampling of a load cell is: the sample whose bin (± half a period)
 holds a contact's exact peak, found on the dense output, carries that peak; every other sample is
-``F`` at its instant. ``Signals.info["contacts"]`` lists each contact's (start, end, exact peak),
-and :func:`simulate_paper_batch` locates the jump exactly.
-
-The other options stay switchable so the choice can be revisited.
+``F`` at its instant (with ``"position"``, negative where the coupling pulls).
+``Signals.info["contacts"]`` lists each contact's (start, end, exact peak), and
+:func:`simulate_paper_batch` locates the jump exactly.
 
 Strike variation (``rigtwin.twin.variation.StrikeVariation``)
 -----------------------------------------------------
@@ -111,6 +140,7 @@ from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
+    "PAPER_PROTOCOL",
     "PaperBatchResult",
     "PaperModel",
     "PaperOptions",
@@ -147,6 +177,12 @@ class PaperOptions:
             )
         if self.method not in ("DOP853", "LSODA", "RK45", "Radau", "BDF"):
             raise ParameterError(f"PaperOptions.method = {self.method!r} is not a solve_ivp method")
+
+
+PAPER_PROTOCOL = PaperOptions(impact="none", separation="position")
+"""The paper's own protocol for Model 1 (module docstring): no momentum jump at inception, contact
+while the surfaces overlap. :class:`PaperModel`'s default, so ``rigtwin simulate --model paper``
+runs it."""
 
 
 # ---------------------------------------------------------------------------- reference model
@@ -436,10 +472,11 @@ def _exact_peak_force(
 @dataclass(frozen=True, kw_only=True)
 class PaperModel:
     """Model 1 as a :class:`rigtwin.twin.signals.Simulator`; its runs carry
-    ``source = "paper_model"``."""
+    ``source = "paper_model"``. ``options`` default to the paper's protocol,
+    :data:`PAPER_PROTOCOL`."""
 
     name: str = field(default="paper_model", init=False)
-    options: PaperOptions = field(default_factory=PaperOptions)
+    options: PaperOptions = PAPER_PROTOCOL
 
     def __call__(
         self,

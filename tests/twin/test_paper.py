@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.paper import (
+    PAPER_PROTOCOL,
     PaperModel,
     PaperOptions,
     _deriv,
@@ -92,7 +93,8 @@ def _exact_strike_peaks(s: Signals, n: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize(
-    "options", [PaperOptions(), PaperOptions(impact="plastic")], ids=["default", "plastic"]
+    "options", [PaperOptions(), PaperOptions(impact="plastic"), PAPER_PROTOCOL],
+    ids=["default", "plastic", "protocol"],
 )
 def test_batch_matches_solve_ivp_peak_force(options: PaperOptions) -> None:
     profiles = [Hyperbolic(eta=1.0), Constant(c_nms_per_rad=1.6)]
@@ -136,7 +138,8 @@ def test_simulator_protocol_and_signals() -> None:
     s = model(PARAMS, Constant(c_nms_per_rad=1.0), duration_s=1.0, sample_rate_hz=500.0)
     assert len(s) == 501
     np.testing.assert_allclose(s.t_s[1], 0.002)
-    assert s.force_n.min() >= -1e-9  # force separation: the contact never pulls
+    assert model.options == PAPER_PROTOCOL
+    assert s.force_n.min() < -1.0  # position separation: the coupling pulls before it ends
     free = s.force_n == 0
     # eq. 5 in tau_r_nm
     expect = (s.damping_nms_per_rad + PARAMS.cir_nms_per_rad) * s.omega_r_rad_s
@@ -144,6 +147,19 @@ def test_simulator_protocol_and_signals() -> None:
     np.testing.assert_allclose(s.tau_r_nm, expect)
     assert free[:300].all()  # robot untouched before the first strike (≈ 0.7 s)
     assert np.all(s.theta_r_rad[:300] == 0.0)
+
+
+def test_force_separation_never_pulls_and_ends_the_contact_first() -> None:
+    profile = Constant(c_nms_per_rad=1.0)
+    by_force = PaperModel(options=PaperOptions(separation="force"))(PARAMS, profile,
+                                                                    duration_s=1.0)
+    by_position = PaperModel()(PARAMS, profile, duration_s=1.0)
+    assert by_force.force_n.min() >= -1e-9
+    [(start_f, end_f, peak_f)] = by_force.info["contacts"]
+    [(start_p, end_p, peak_p)] = by_position.info["contacts"]
+    assert start_f == pytest.approx(start_p, abs=1e-9)
+    assert peak_f == pytest.approx(peak_p, rel=1e-9)
+    assert end_f < end_p
 
 
 def test_variation_offset_changes_strike_and_kc_does_not() -> None:

@@ -11,7 +11,7 @@ from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.errors import PipelineError
 from rigtwin.pipeline.report.paper_tables import PAPER_TABLE_II
 from rigtwin.pipeline.simulation.runs import run_protocol
-from rigtwin.twin.paper import PaperModel, PaperOptions
+from rigtwin.twin.paper import PAPER_PROTOCOL, PaperModel, PaperOptions
 
 ETAS = (0.5, 1.0, 1.5)
 
@@ -25,7 +25,7 @@ def _comparison(options: PaperOptions | None = None):
 
 @pytest.fixture(scope="module")
 def comparison():
-    """Model 1 with its default options (twin/paper.py: no momentum jump, force separation)."""
+    """Model 1 as ``rigtwin simulate --model paper`` runs it (the paper's protocol)."""
     return _comparison()
 
 
@@ -36,37 +36,28 @@ def _ratio(comparison, eta: float, quantity: str, ratio: str) -> tuple[float, fl
     return float(row[f"{ratio}_pct"]), alpha if ratio == "alpha" else beta
 
 
-# With the default options the RMS power's α comes out at −27.8 and −32.6 % against the paper's
-# −7.5 and −2.9 % at η = 1 and 1.5 (20.3 and 29.7 pp off); every other α, β is within 15 pp.
-_RMS_ALPHA_OFF = pytest.mark.xfail(reason="Model 1's default options: RMS power α 20–30 pp "
-                                          "below Table II at η ≥ 1", strict=True)
+def test_the_paper_model_runs_the_papers_protocol() -> None:
+    assert PaperModel().options == PAPER_PROTOCOL
+    assert (PAPER_PROTOCOL.impact, PAPER_PROTOCOL.separation) == ("none", "position")
 
 
 @pytest.mark.parametrize("eta", ETAS)
 @pytest.mark.parametrize(("quantity", "ratio"), [
-    ("peak_force", "alpha"), ("peak_force", "beta"), ("rms_power", "beta"),
+    ("peak_force", "alpha"), ("peak_force", "beta"), ("rms_power", "alpha"),
+    ("rms_power", "beta"),
 ])
 def test_with_table_is_constants_model_1_gives_table_ii_within_20_pp(
         comparison, eta: float, quantity: str, ratio: str) -> None:
     got, paper = _ratio(comparison, eta, quantity, ratio)
+    assert got < 0  # the hyperbolic profile reduces it, as in Table II
     assert abs(got - paper) <= 20.0, (got, paper)
 
 
-@pytest.mark.parametrize("eta", [0.5, pytest.param(1.0, marks=_RMS_ALPHA_OFF),
-                                 pytest.param(1.5, marks=_RMS_ALPHA_OFF)])
-def test_rms_power_alpha_with_the_default_options(comparison, eta: float) -> None:
-    got, paper = _ratio(comparison, eta, "rms_power", "alpha")
-    assert abs(got - paper) <= 20.0, (got, paper)
-
-
-def test_with_position_separation_every_alpha_and_beta_is_within_20_pp() -> None:
-    """The contact ending when the surfaces are level again (not when the force reaches 0)."""
-    comparison = _comparison(PaperOptions(separation="position"))
-    for eta in ETAS:
-        for quantity in ("peak_force", "rms_power"):
-            for ratio in ("alpha", "beta"):
-                got, paper = _ratio(comparison, eta, quantity, ratio)
-                assert abs(got - paper) <= 20.0, (eta, quantity, ratio, got, paper)
+def test_force_separation_leaves_the_rms_power_alpha_short_of_table_ii() -> None:
+    """The unilateral reading (contact ends when F falls to 0) misses Table II's RMS power α."""
+    comparison = _comparison(PaperOptions(separation="force"))
+    got, paper = _ratio(comparison, 1.5, "rms_power", "alpha")
+    assert abs(got - paper) > 20.0, (got, paper)
 
 
 def test_the_constant_runs_use_table_i(comparison) -> None:
