@@ -37,6 +37,7 @@ from rigtwin.twin.signals import Signals
 __all__ = [
     "COMPARISON_COLUMNS",
     "CONSTANTS_COLUMNS",
+    "CONSTANT_DECIMALS",
     "ID_COLUMNS",
     "METRIC_COLUMNS",
     "PAPER_TABLE_I",
@@ -129,6 +130,11 @@ CONSTANTS_COLUMNS: tuple[str, ...] = (
     "paper_cm_nms_per_rad",
 )
 """Columns of :func:`derive_constants`' table, in order."""
+
+CONSTANT_DECIMALS = 4
+"""Derived ``cp``/``cm`` are rounded to this many decimals [N·m·s/rad] before they are run
+(``rigtwin simulate``'s protocol), so they read well in log names and keys do not hinge on the
+last bits of a float."""
 
 PAPER_TABLE_I: dict[float, tuple[float, float]] = {
     0.0: (0.2, 0.2),

@@ -8,7 +8,8 @@ writes::
     DIR/trials.csv      DIR/trials.parquet       one row per collision (docs/metrics.md)
     DIR/summary.csv     DIR/summary.parquet      one row per source, profile, η
     DIR/comparison.csv  DIR/comparison.parquet   α, β per source, η, quantity, statistic + CIs
-    DIR/constants.csv   DIR/constants.parquet    Table I: cp(η), cm(η) per source
+    DIR/constants.csv   DIR/constants.parquet    Table I: cp(η), cm(η) per source, and the
+                                                 constants the source's constant runs used
     DIR/figures/*.png                            paper Figs. 3–8, overlays, distributions
     DIR/index.html                               the page a person opens first
 
@@ -48,6 +49,7 @@ from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
 from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report.constants_used import constants_used
 from rigtwin.pipeline.report.html import DatasetInfo, PageContent, write_index
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.storage.atomic import atomic_output, replaced_folder
@@ -303,6 +305,13 @@ def build_tables(datasets: Sequence[DatasetInput], *, n_boot: int = DEFAULT_BOOT
         frames.append(metrics.derive_constants(mine, c0_nms_per_rad=_c0_of(records)))
     constants = (pd.concat(frames, ignore_index=True) if frames
                  else pd.DataFrame(columns=list(metrics.CONSTANTS_COLUMNS)))
+    constants = constants_used(constants, trials)
+    used = {(str(r.source), float(r.eta)): str(r.constants_used)
+            for r in constants.itertuples(index=False)}
+    comparison["constants_used"] = pd.Series(
+        [used.get((str(s), float(e)), "none")
+         for s, e in zip(comparison["source"], comparison["eta"], strict=True)],
+        index=comparison.index, dtype=object)
     return Tables(trials=trials, summary=summary, comparison=comparison, constants=constants)
 
 

@@ -7,9 +7,10 @@ of text that comes from data (names, paths, parameters) goes through
 
 Contents, top to bottom: the campaign(s) and provenance (command line, date, software version,
 every input with its SHA-256, rig parameters per source, how the simulated runs were made);
-Table I (cp, cm derived beside the paper's); Tables II/III (α, β of the mean and the standard
-deviation of each quantity, bootstrap 95 % CIs, significant changes marked, the paper's numbers
-beside); Table IV (Cvr); the figures (paper Figs. 3–8, distributions); and per condition the
+Table I (cp, cm derived beside the paper's, and which constants each source's constant runs
+used); Tables II/III (α, β of the mean and the standard deviation of each quantity, bootstrap
+95 % CIs, significant changes marked, the paper's numbers beside, and again which constants);
+Table IV (Cvr); the figures (paper Figs. 3–8, distributions); and per condition the
 twin beside the hardware (metric table with differences, overlays of force, θr, θ̇r).
 """
 
@@ -26,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from rigtwin.pipeline.analysis.metrics import PAPER_TABLE_I
+from rigtwin.pipeline.report import constants_used as used
 from rigtwin.pipeline.report import figures as fig
 from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
 from rigtwin.pipeline.report.paper_tables import (
@@ -391,7 +393,15 @@ def _table_i(content: PageContent) -> str:
         row += [_num(paper[0], 3), _num(paper[1], 3)] if paper else ["—", "—"]
         rows.append(row)
     parts.append(table(header, rows, cls="num"))
+    parts.append(_constants_used(constants, sources))
     return "\n".join(parts)
+
+
+def _constants_used(constants: pd.DataFrame, sources: Sequence[str]) -> str:
+    """Per source, which constants its constant-damping runs used (constants.csv's
+    ``constants_used``): Table I's published ones, as the paper's simulation did, or derived."""
+    lines = [text for s in sources if (text := used.describe(constants, s))]
+    return "".join(f"<p class='constants-used'>{esc(text)}</p>" for text in lines)
 
 
 _QUANTITY_TITLES = {
@@ -487,6 +497,7 @@ def _tables_ii_iii(content: PageContent) -> str:
         paper, name = ((PAPER_TABLE_II, "Table II") if source in SIMULATED_SOURCES
                        else (PAPER_TABLE_III, "Table III"))
         parts.append(f"<h3>{esc(source)}</h3>")
+        parts.append(_constants_used(content.constants, [source]))
         parts.append(_ratio_table(content, source, columns, paper, name))
     return "\n".join(parts)
 

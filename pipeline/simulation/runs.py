@@ -30,6 +30,7 @@ import pandas as pd
 from rigtwin import twin
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.analysis.metrics import (
+    CONSTANT_DECIMALS,
     PAPER_TABLE_I,
     derive_constants,
     summary_table,
@@ -69,10 +70,6 @@ PROTOCOL_ETAS: tuple[float, ...] = (0.0, 0.5, 1.0, 1.5)
 
 PROTOCOL_CAMPAIGN = "paper-protocol"
 """``campaign`` of protocol runs (no manifest)."""
-
-CONSTANT_DECIMALS = 4
-"""Derived ``cp``/``cm`` are rounded to this many decimals [N·m·s/rad] before they are run, so
-they read well in log names and keys do not hinge on the last bits of a float."""
 
 
 def get_simulator(model: str) -> Simulator:
