@@ -1,10 +1,11 @@
 """The sweep on a Dask cluster: chunks as tasks of an existing ``dask.distributed`` scheduler.
 
 :class:`DaskCluster` (``--cluster ADDRESS``) is a ``dask.distributed.Client`` connected to an
-existing scheduler (``tcp://host:8786``); one task per chunk, named by its content key (so a task
-submitted twice is computed once), retried if its worker is lost. Every worker needs rigtwin
-installed, in the same version as the driver. It takes the tasks and yields the tables as the
-other back-ends of :mod:`rigtwin.pipeline.sweep.executors` do.
+existing scheduler (``tcp://host:8786``, :func:`rigtwin.pipeline.cluster.connect`); one task
+per chunk, named by its content key (so a task submitted twice is computed once), retried if
+its worker is lost. Every worker needs rigtwin installed, in the same version as the driver. It
+takes the tasks and yields the tables as the other back-ends of
+:mod:`rigtwin.pipeline.sweep.executors` do.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 import pyarrow as pa
-from distributed import Client, as_completed
+from distributed import as_completed
 
-from rigtwin.pipeline.errors import ClusterError
+from rigtwin.pipeline.cluster import connect
 from rigtwin.pipeline.sweep.evaluate import evaluate_chunk
 from rigtwin.pipeline.sweep.executors import Task
 
@@ -29,15 +30,9 @@ class DaskCluster:
 
     def __init__(self, address: str, *, timeout_s: float = 10.0) -> None:
         self.address = address
-        try:
-            self._client: Any = Client(address, timeout=f"{timeout_s}s")  # type: ignore[no-untyped-call]
-        except (OSError, TimeoutError, ValueError) as err:
-            raise ClusterError(
-                f"--cluster {address!r}: cannot reach a Dask scheduler there ({err}); start one "
-                "(`dask scheduler` and `dask worker ADDRESS` on each machine) or fix the address"
-            ) from err
-        info = self._client.scheduler_info()
-        self.workers = sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values())
+        connection = connect(address, timeout_s=timeout_s)  # its errors say what to do
+        self._client: Any = connection.client
+        self.workers = connection.threads
 
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[str, pa.Table]]:
         futures = {}
