@@ -102,6 +102,7 @@ def identify(
     holdout: float = 0.2,
     logs: Sequence[str] = (),
     workers: int = 2,
+    cluster: str | None = None,
     seed: int = 0,
     model: str = "twin",
     max_nfev: int | None = None,
@@ -120,7 +121,9 @@ def identify(
     ``identified.toml`` and (``page=True``) the fit page go there. ``max_nfev`` caps the solver's
     evaluations (a quick look rather than a converged fit). ``structure`` chooses the actuator
     model as ``rigtwin identify --structure`` does (``"auto"``: every candidate, the simplest
-    within noise of the best; or names such as ``"viscous"``).
+    within noise of the best; or names such as ``"viscous"``). The collision windows are shared
+    by ``workers`` local processes, or by the workers of the Dask scheduler at ``cluster``
+    (``rigtwin identify --cluster``; docs/rig.md, "Where the work runs").
 
     Example::
 
@@ -130,8 +133,8 @@ def identify(
     """
     return fit_identify(Path(dataset), None if out is None else Path(out), params=params,
                         nuisance=nuisance, structure=structure, holdout=holdout, logs=logs,
-                        workers=workers, seed=seed, model=model, max_nfev=max_nfev,
-                        progress=progress, page=page)
+                        workers=workers, cluster=cluster, seed=seed, model=model,
+                        max_nfev=max_nfev, progress=progress, page=page)
 
 
 def report(datasets: str | Path | Sequence[str | Path], out: str | Path, *,

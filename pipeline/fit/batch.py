@@ -1,10 +1,10 @@
 """The identification's fast inner loop: every collision window's robot side in one numpy batch.
 
-The PyBullet evaluation (:func:`rigtwin.pipeline.fit.evaluator._simulate_log`) replays each log
-from its first window's start to its last one's end. Here each collision window is its own run
-of :func:`rigtwin.twin.model2_batch.simulate_robot_windows`, the twin's step scheme written out
-in numpy, and every window of every log — for every parameter vector an evaluation or a
-Jacobian asks for — is integrated at once:
+A PyBullet evaluation replays each collision window on its own
+(:func:`rigtwin.pipeline.fit.driver.replay_window`). Here each window is one row of
+:func:`rigtwin.twin.model2_batch.simulate_robot_windows`, the twin's step scheme written out in
+numpy, and every window of a task — every shard (:mod:`rigtwin.pipeline.fit.shards`) of every log,
+for every parameter vector an evaluation or a Jacobian asks for — is integrated at once:
 
 - the plate follows the recorded θe, θ̇e of the window (gaps filled), moved by the strike's
   contact offset ``−ε`` (:func:`rigtwin.pipeline.analysis.align.contact_offset`, with the
@@ -12,10 +12,10 @@ Jacobian asks for — is integrated at once:
 - the robot starts from the recorded θr, θ̇r at the window's first sample, as a replay started
   there does (the hyperbolic profile's θ0 latched at the first step in contact).
 
-Outputs are laid out as the replay's: per log an array ``(3, stop)`` of θr [rad], θ̇r [rad/s]
-and F [N] on the log's samples, NaN outside the collision windows (which are all the residuals
-read). At nominal parameters the batch and a PyBullet replay of the same window agree to the
-round-off of Bullet's solver (``tests/pipeline/fit/test_batch.py``).
+Outputs are per window, as the replays': an array ``(3, n)`` of θr [rad], θ̇r [rad/s] and F [N]
+on the window's samples. At nominal parameters the batch and a PyBullet replay of the same window
+agree to the round-off of Bullet's solver (``tests/pipeline/fit/test_batch.py``). The rows of a
+batch do not mix, so a window's numbers do not depend on what else its batch holds.
 """
 
 from __future__ import annotations
@@ -28,66 +28,52 @@ import numpy.typing as npt
 from rigtwin.pipeline.analysis.align import contact_offset, fill_gaps
 from rigtwin.pipeline.fit.driver import twin_step
 from rigtwin.pipeline.fit.parameters import rig_overrides
-from rigtwin.pipeline.fit.problem import LogData
+from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Shard
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.model2_batch import RobotWindow, simulate_robot_windows
 
-__all__ = ["BATCH_SHIFT_KEYS", "batch_log_outputs"]
+__all__ = ["BATCH_SHIFT_KEYS", "batch_outputs"]
 
 FloatArray = npt.NDArray[np.float64]
 
-BATCH_SHIFT_KEYS = ("load_cell_delay_s", "contact_offset_shift_rad")
+BATCH_SHIFT_KEYS = ("load_cell_delay_s", EPS_SHIFT)
 """Robot-side values that are not rig parameters: the load-cell delay (it moves each strike's ε)
 and the pseudo-parameter shifting every ε."""
 
 
-def _windows_of(log: LogData, values: Mapping[str, float]) -> list[RobotWindow]:
-    """The batch windows of one log at the robot-side ``values``."""
+def _windows_of(shard: Shard, values: Mapping[str, float]) -> list[RobotWindow]:
+    """The batch windows of one shard at the robot-side ``values``."""
     overrides = rig_overrides(values)
-    params = log.params.with_overrides(**overrides) if overrides else log.params
-    delay = values.get("load_cell_delay_s", log.delay_s)
-    shift = values.get("contact_offset_shift_rad", 0.0)
-    profile = log.profile
+    params = shard.params.with_overrides(**overrides) if overrides else shard.params
+    delay = values.get("load_cell_delay_s", shard.delay_s)
+    shift = values.get(EPS_SHIFT, 0.0)
+    profile = shard.profile
     if not isinstance(profile, (Hyperbolic, Constant)):
-        raise ParameterError(f"{log.name}: the batched robot side takes a hyperbolic or constant "
+        raise ParameterError(f"{shard.name}: the batched robot side takes a hyperbolic or constant "
                              f"damping profile, not {type(profile).__name__}")
-    sig = log.signals
     out = []
-    for w in log.windows:
-        eps = contact_offset(w, delay, offset_n=log.force_offset_n, params=params) + shift
+    for w, (theta_r0, omega_r0) in zip(shard.windows, shard.starts, strict=True):
+        eps = contact_offset(w, delay, offset_n=shard.offset_n, params=params) + shift
         out.append(RobotWindow(
             params=params, profile=profile,
             theta_e_rad=fill_gaps(np.asarray(w.theta_e_rad, dtype=float)) - eps,
             omega_e_rad_s=fill_gaps(np.asarray(w.omega_e_rad_s, dtype=float)),
-            theta_r0_rad=float(np.nan_to_num(sig.theta_r_rad[w.index])),
-            omega_r0_rad_s=float(np.nan_to_num(sig.omega_r_rad_s[w.index]))))
+            theta_r0_rad=theta_r0, omega_r0_rad_s=omega_r0))
     return out
 
 
-def batch_log_outputs(
-    logs: Mapping[int, LogData],
-    jobs: Sequence[tuple[int, tuple[tuple[str, float], ...]]],
-) -> list[FloatArray]:
-    """Each job's ``(3, stop)`` array (module docstring): job ``(log index, robot values)``.
-
-    Windows of logs that share a sample rate run in one batch.
-    """
-    by_rate: dict[float, list[tuple[int, int, RobotWindow]]] = {}
-    for j, (index, values) in enumerate(jobs):
-        log = logs[index]
-        for k, rw in enumerate(_windows_of(log, dict(values))):
-            by_rate.setdefault(log.sample_rate_hz, []).append((j, k, rw))
-    results: list[FloatArray] = []
-    for index, _values in jobs:
-        log = logs[index]
-        last = log.windows[-1]
-        results.append(np.full((3, last.index + len(last.t_s)), np.nan))
-    for fs, items in by_rate.items():
-        run = simulate_robot_windows([rw for _, _, rw in items], sample_rate_hz=fs,
+def batch_outputs(items: Sequence[Item]) -> list[list[FloatArray]]:
+    """Per item ``(shard, robot values)``, each of its windows' ``(3, n)`` array (module
+    docstring). Windows that share a sample rate run in one batch."""
+    by_rate: dict[float, list[tuple[int, RobotWindow]]] = {}
+    for j, (shard, values) in enumerate(items):
+        for rw in _windows_of(shard, dict(values)):
+            by_rate.setdefault(shard.sample_rate_hz, []).append((j, rw))
+    results: list[list[FloatArray]] = [[] for _ in items]
+    for fs, rows in by_rate.items():
+        run = simulate_robot_windows([rw for _, rw in rows], sample_rate_hz=fs,
                                      dt_s=twin_step(fs))
-        for row, (j, k, _rw) in enumerate(items):
-            w = logs[jobs[j][0]].windows[k]
-            th, om, f = run.window(row)
-            results[j][:, w.index:w.index + len(th)] = np.vstack([th, om, f])
+        for row, (j, _rw) in enumerate(rows):
+            results[j].append(np.vstack(run.window(row)))
     return results

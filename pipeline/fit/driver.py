@@ -5,7 +5,8 @@ follows the log's θe, θ̇e while the twin predicts the robot's θr, θ̇r and 
 Each strike's unseen contact offset ε (``rigtwin.pipeline.analysis.align.contact_offset``) moves
 the prescribed plate to ``θe − ε`` on that strike's cycle (the cycles meet half-way between onsets,
 where the plate is farthest from the robot). :func:`replay_run` is the evaluation both
-``rigtwin replay`` and ``rigtwin identify`` use.
+``rigtwin replay`` uses; :func:`replay_window` is one collision window's run from the recorded
+state at its first sample, the unit ``rigtwin identify`` evaluates and shares among its workers.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import DEFAULT_DT_S
 from rigtwin.twin.signals import PrescribedMotion, Signals
 
-__all__ = ["prescribed_motion", "replay_run", "twin_step"]
+__all__ = ["prescribed_motion", "replay_run", "replay_window", "twin_step"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -88,14 +89,47 @@ def replay_run(
     offsets = [contact_offset(w, delay_s, offset_n=offset_n, params=params) + shift_rad
                for w in windows]
     motion = prescribed_motion(signals, windows, offsets, start=start, stop=stop)
+    robot = (float(np.nan_to_num(signals.theta_r_rad[start])),
+             float(np.nan_to_num(signals.omega_r_rad_s[start])))
+    run = _run(params, profile, motion, robot, model=model, sample_rate_hz=sample_rate_hz,
+               simulator=simulator, **frames)
+    return run, offsets
+
+
+def replay_window(
+    window: CollisionWindow,
+    robot_start: tuple[float, float],
+    params: RigParams,
+    profile: DampingProfile,
+    *,
+    delay_s: float,
+    offset_n: float,
+    shift_rad: float = 0.0,
+    model: str = "twin",
+    sample_rate_hz: float = 1000.0,
+    simulator: Any = None,
+) -> Signals:
+    """One twin run over one collision window, from the recorded robot state ``robot_start``
+    (θr [rad], θ̇r [rad/s] at the window's first sample), the plate driven by the window's own
+    recording moved by its ``−ε`` (plus ``shift_rad``); the window's samples are all it reads.
+
+    It is :func:`replay_run` of the log's samples of the window (``start = window.index``),
+    which needs the whole log."""
+    eps = contact_offset(window, delay_s, offset_n=offset_n, params=params) + shift_rad
+    return _run(params, profile, window.prescribed(eps), robot_start, model=model,
+                sample_rate_hz=sample_rate_hz, simulator=simulator)
+
+
+def _run(params: RigParams, profile: DampingProfile, motion: PrescribedMotion,
+         robot: tuple[float, float], *, model: str, sample_rate_hz: float, simulator: Any,
+         **frames: Any) -> Signals:
     # the Simulator protocol has no ``initial``; the twin and the physical ODE both take it
     sim: Any = twin.get_simulator(model) if simulator is None else simulator
     kwargs: dict[str, Any] = dict(frames)
     if model == "twin":
         kwargs["dt_s"] = twin_step(sample_rate_hz)
-    theta_r = float(np.nan_to_num(signals.theta_r_rad[start]))
-    omega_r = float(np.nan_to_num(signals.omega_r_rad_s[start]))
-    initial = (theta_r, omega_r, float(motion.theta_e_rad[0]), float(motion.omega_e_rad_s[0]))
-    run = sim(params, profile, duration_s=float(motion.t_s[-1]) + 0.5 / sample_rate_hz,
-              sample_rate_hz=sample_rate_hz, prescribed=motion, initial=initial, **kwargs)
-    return run, offsets
+    initial = (*robot, float(motion.theta_e_rad[0]), float(motion.omega_e_rad_s[0]))
+    run: Signals = sim(params, profile, duration_s=float(motion.t_s[-1]) + 0.5 / sample_rate_hz,
+                       sample_rate_hz=sample_rate_hz, prescribed=motion, initial=initial,
+                       **kwargs)
+    return run

@@ -1,18 +1,24 @@
 """The identification's evaluator: residuals and Jacobian of a parameter vector, and its workers.
 
-An evaluation runs the robot side of every collision window in one numpy batch
-(:mod:`rigtwin.pipeline.fit.batch`; ``inner="batch"``, the default for the twin model) or replays
-every log (:func:`rigtwin.pipeline.fit.driver.replay_run`, in a process pool across logs;
-``inner="replay"``, the confirmation and the ODE model), cached by the robot-side values,
-solves the environment's linear model (:func:`rigtwin.twin.environment.environment_response`)
-and compares both with the log through the load-cell model ``F_log(t) = gain·F(t − delay) +
-offset``. Residuals on θr, F (each collision window) and θe (the whole log) are divided by each
-log's noise level. The Jacobian is by forward differences; a Jacobian's robot-side runs go in one
-batch (to the pool, or into one numpy batch).
+An evaluation runs the robot side of every collision window, each from the recorded state at its
+first sample: in one numpy batch (:mod:`rigtwin.pipeline.fit.batch`; ``inner="batch"``, the
+default for the twin model) or by one replay per window
+(:func:`rigtwin.pipeline.fit.driver.replay_window`; ``inner="replay"``, the PyBullet
+confirmation and the ODE model). The windows are the unit of work: the ones an evaluation needs
+are cut into balanced shards (:func:`rigtwin.pipeline.fit.shards.split`), one task per worker of
+the executor (the local pool, or a Dask cluster), so one long log keeps every worker busy; a
+worker receives only its shard's windows. The numpy batch stays in this process below
+:data:`BATCH_SHARD_MIN_RUNS` window runs, where shipping the windows costs more than it saves.
+Results are cached by the robot-side values; the evaluator then solves the environment's linear
+model (:func:`rigtwin.twin.environment.environment_response`) and compares both with the log
+through the load-cell model ``F_log(t) = gain·F(t − delay) + offset``. Residuals on θr, F (each
+collision window) and θe (the whole log) are divided by each log's noise level. The Jacobian is
+by forward differences; a Jacobian's robot-side runs go in one batch of tasks.
 """
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor
@@ -24,71 +30,67 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from rigtwin.pipeline.analysis.align import CollisionWindow
-from rigtwin.pipeline.fit.batch import batch_log_outputs
-from rigtwin.pipeline.fit.driver import replay_run
+from rigtwin.pipeline.fit.batch import batch_outputs
+from rigtwin.pipeline.fit.driver import replay_window
 from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec, rig_overrides
 from rigtwin.pipeline.fit.problem import LogData, Problem
+from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Values, shard_of, split
 from rigtwin.pipeline.pool import process_pool
-from rigtwin.twin.damping import DampingProfile
+from rigtwin.pipeline.storage.atomic import pause_point
 from rigtwin.twin.environment import environment_response
-from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import PyBulletTwin
-from rigtwin.twin.signals import Signals
 
-__all__ = ["EPS_SHIFT", "Evaluator", "TracePoint", "start_workers"]
+__all__ = ["BATCH_SHARD_MIN_RUNS", "EPS_SHIFT", "TASKS_SUBMITTED", "Evaluator", "TracePoint",
+           "run_shards", "start_pool"]
 
 FloatArray = npt.NDArray[np.float64]
 
-EPS_SHIFT = "contact_offset_shift_rad"
-"""Pseudo-parameter: every window's contact offset ε moved by this much (for the sensitivity of
-the fit to the alignment, :func:`rigtwin.pipeline.fit.intervals.alignment_covariance`)."""
+TASKS_SUBMITTED = "identify-tasks-submitted"
+"""The test hook's point (:func:`rigtwin.pipeline.storage.atomic.pause_point`) once an
+evaluation's tasks are with the workers: where a kill test stops the command."""
+
+BATCH_SHARD_MIN_RUNS = 2000
+"""Window runs (windows × parameter vectors) from which a numpy batch is sharded across the
+workers; below it the batch runs in this process (benchmark ``identify_long_log_speedup``)."""
 
 
+def run_shards(inner: str, model: str, items: Sequence[Item]) -> list[list[FloatArray]]:
+    """The task a worker runs: per ``(shard, values)`` item, each window's ``(3, n)`` array of
+    the twin's θr [rad], θ̇r [rad/s] and F [N] on the window's samples.
 
-@dataclass(frozen=True, kw_only=True, eq=False)
-class _LogTask:
-    params: RigParams
-    profile: DampingProfile
-    signals: Signals
-    windows: tuple[CollisionWindow, ...]
-    delay_s: float
-    offset_n: float
-    sample_rate_hz: float
-
-
-_TASKS: dict[int, _LogTask] = {}
-_MODEL: list[str] = ["twin"]
-_SIMULATOR: list[Any] = [None]
-
-
-def _init_worker(tasks: dict[int, _LogTask], model: str) -> None:
-    _TASKS.clear()
-    _TASKS.update(tasks)
-    _MODEL[0] = model
-    _SIMULATOR[0] = None
-    if model == "twin":  # one PyBullet rig per worker, reset for every replay
-        _SIMULATOR[0] = PyBulletTwin(reuse=True)
+    ``inner="batch"``: every window of every item in one numpy batch; ``inner="replay"``: one
+    ``model`` run per window (``"twin"``: PyBullet, on this process's reused rig;
+    ``"physical"``: the ODE)."""
+    if inner == "batch":
+        return batch_outputs(items)
+    if model != "twin":
+        return _replays(model, items, None)
+    # the reused rig is this process's: tasks in threads of one process (a Dask worker's) take
+    # turns on it
+    with _RIG_LOCK:
+        return _replays(model, items, PyBulletTwin(reuse=True))
 
 
-def _simulate_log(job: tuple[int, tuple[tuple[str, float], ...]]) -> FloatArray:
-    """Worker: one twin replay of a log (``rigtwin.pipeline.fit.driver.replay_run``) from its first
-    window's start to its last one's end, with the robot-side values ``job[1]``: an array ``(3, n)``
-    of θr, θ̇r and F on the log's samples up to the last window's end."""
-    index, values = job
-    task = _TASKS[index]
-    given = dict(values)
-    overrides = rig_overrides(given)
-    params = task.params.with_overrides(**overrides) if overrides else task.params
-    start, last = task.windows[0].index, task.windows[-1]
-    stop = last.index + len(last.t_s)
-    sig, _ = replay_run(task.signals, task.windows, params, task.profile,
-                        delay_s=given.get("load_cell_delay_s", task.delay_s),
-                        offset_n=task.offset_n, shift_rad=given.get(EPS_SHIFT, 0.0),
-                        start=start, stop=stop, model=_MODEL[0],
-                        sample_rate_hz=task.sample_rate_hz, simulator=_SIMULATOR[0])
-    out = np.full((3, stop), np.nan)  # before the first window: not simulated
-    n = stop - start
-    out[:, start:] = np.vstack([sig.theta_r_rad[:n], sig.omega_r_rad_s[:n], sig.force_n[:n]])
+_RIG_LOCK = threading.Lock()
+
+
+def _replays(model: str, items: Sequence[Item], simulator: Any) -> list[list[FloatArray]]:
+    out: list[list[FloatArray]] = []
+    for shard, values in items:
+        given = dict(values)
+        overrides = rig_overrides(given)
+        params = shard.params.with_overrides(**overrides) if overrides else shard.params
+        runs = []
+        for w, start in zip(shard.windows, shard.starts, strict=True):
+            sig = replay_window(w, start, params, shard.profile,
+                                delay_s=given.get("load_cell_delay_s", shard.delay_s),
+                                offset_n=shard.offset_n, shift_rad=given.get(EPS_SHIFT, 0.0),
+                                model=model, sample_rate_hz=shard.sample_rate_hz,
+                                simulator=simulator)
+            n = len(w.t_s)
+            runs.append(np.vstack([sig.theta_r_rad[:n], sig.omega_r_rad_s[:n],
+                                   sig.force_n[:n]]))
+        out.append(runs)
     return out
 
 
@@ -108,17 +110,27 @@ class Evaluator:
 
     problem: Problem
     executor: Executor | None
+    """Where the tasks run (``None``: in this process); a ``concurrent.futures`` executor such
+    as the local pool (:func:`start_pool`) or a Dask client's."""
+    workers: int = 1
+    """How many tasks the executor runs at once: an evaluation is cut into that many shards."""
+    shard_min_runs: int = BATCH_SHARD_MIN_RUNS
+    """Window runs from which the numpy batch goes to the executor too."""
     progress: tqdm[Any] | None = None
     """Counts the twin replays (and shows the cost) when given."""
-    cache: OrderedDict[tuple[Any, ...], FloatArray] = field(default_factory=OrderedDict)
+    cache: OrderedDict[tuple[Any, ...], list[FloatArray]] = field(default_factory=OrderedDict)
+    """Per ``(log index, robot values)``: each window's ``(3, n)`` θr, θ̇r, F."""
     trace: list[TracePoint] = field(default_factory=list)
     twin_runs: int = 0
     batch_runs: int = 0
     """Log evaluations done by the batched robot side (:mod:`rigtwin.pipeline.fit.batch`)."""
+    tasks: int = 0
+    """Tasks sent to the executor."""
     which: str = "train"
     inner: str = "batch"
     """``"batch"``: the robot side of the twin model by the numpy batch of every window
-    (:mod:`rigtwin.pipeline.fit.batch`); ``"replay"``: PyBullet (or ODE) replays of each log."""
+    (:mod:`rigtwin.pipeline.fit.batch`); ``"replay"``: a PyBullet (or ODE) replay of each
+    window."""
 
     def __post_init__(self) -> None:
         self.scales = np.array([self._scale(s) for s in self.problem.fitted])
@@ -149,7 +161,7 @@ class Evaluator:
         return lo, hi
 
     # robot side
-    def _robot_values(self, vals: Mapping[str, float]) -> tuple[tuple[str, float], ...]:
+    def _robot_values(self, vals: Mapping[str, float]) -> Values:
         # held parameters too (a refit holds what the data cannot determine): the Stribeck
         # hump needs its velocity whether that is fitted or held
         out = tuple((k, float(vals[k])) for k in ROBOT_KEYS if k in vals
@@ -160,8 +172,9 @@ class Evaluator:
 
     def prefetch(self, all_vals: Sequence[Mapping[str, float]], *,
                  only: int | None = None) -> None:
-        """Run (in the pool, all at once) the twin replays missing from the cache."""
-        jobs: list[tuple[int, tuple[tuple[str, float], ...]]] = []
+        """Run (all at once, in shards across the executor's workers) the robot-side runs
+        missing from the cache."""
+        jobs: list[tuple[int, Values]] = []
         for vals in all_vals:
             rv = self._robot_values(vals)
             for log in self.problem.logs:
@@ -172,17 +185,12 @@ class Evaluator:
                     jobs.append(job)
         if not jobs:
             return
-        if self.batched:
-            results = batch_log_outputs({log.index: log for log in self.problem.logs}, jobs)
-            self.batch_runs += len(jobs)
-        elif self.executor is None:
-            results = [_simulate_log(job) for job in jobs]
-            self.twin_runs += len(jobs)
-        else:
-            results = list(self.executor.map(_simulate_log, jobs))
-            self.twin_runs += len(jobs)
-        for job, res in zip(jobs, results, strict=True):
+        for job, res in zip(jobs, self._run(jobs), strict=True):
             self.cache[job] = res
+        if self.batched:
+            self.batch_runs += len(jobs)
+        else:
+            self.twin_runs += len(jobs)
         limit = 2 * len(self.problem.logs) * (len(self.problem.fitted) + 2)
         pinned = self._robot_values(self.problem.initial)  # the "before" of the fit page
         for key in list(self.cache):
@@ -193,6 +201,31 @@ class Evaluator:
         if self.progress is not None:
             self.progress.update(len(jobs))
 
+    def _run(self, jobs: Sequence[tuple[int, Values]]) -> list[list[FloatArray]]:
+        """Each job's per-window outputs, in shards on the executor or here."""
+        inner = "batch" if self.batched else "replay"
+        logs = {log.index: log for log in self.problem.logs}
+        work: list[tuple[LogData, Values]] = [(logs[i], rv) for i, rv in jobs]
+        runs = sum(len(log.windows) for log, _ in work)
+        local = (self.executor is None or self.workers <= 1
+                 or (self.batched and runs < self.shard_min_runs))
+        if local:
+            return run_shards(inner, self.problem.model, [(shard_of(log), rv)
+                                                           for log, rv in work])
+        assert self.executor is not None
+        tasks = split(work, self.workers)
+        futures = [self.executor.submit(run_shards, inner, self.problem.model, task)
+                   for task in tasks]
+        self.tasks += len(futures)
+        pause_point(TASKS_SUBMITTED)
+        out: list[list[FloatArray]] = [[] for _ in jobs]
+        # the tasks cut the jobs in order: job j's windows are the items naming it, in turn
+        order = {(i, rv): j for j, (i, rv) in enumerate(jobs)}
+        for task, future in zip(tasks, futures, strict=True):
+            for (shard, rv), windows in zip(task, future.result(), strict=True):
+                out[order[(shard.log, rv)]].extend(windows)
+        return out
+
     def robot_outputs(self, log: LogData, vals: Mapping[str, float], *,
                       held_out: bool = False) -> list[FloatArray]:
         """The twin's ``(θr, θ̇r, F)`` of the log's training (or held-out) windows."""
@@ -200,9 +233,8 @@ class Evaluator:
         if key not in self.cache:
             self.prefetch([vals], only=log.index)
         self.cache.move_to_end(key)
-        whole = self.cache[key]
-        return [whole[:, w.index:w.index + len(w.t_s)] for w in self.selected(
-            log, held_out=held_out)]
+        return [out for out, tr in zip(self.cache[key], log.train, strict=True)
+                if tr != held_out]
 
     def selected(self, log: LogData, *, held_out: bool) -> list[CollisionWindow]:
         return [w for w, tr in zip(log.windows, log.train, strict=True) if tr != held_out]
@@ -306,18 +338,10 @@ class Evaluator:
         return self.jac_fd(x)
 
 
-def _tasks(problem: Problem) -> dict[int, _LogTask]:
-    return {log.index: _LogTask(params=log.params, profile=log.profile, signals=log.signals,
-                                windows=log.windows, delay_s=log.delay_s,
-                                offset_n=log.force_offset_n,
-                                sample_rate_hz=log.sample_rate_hz)
-            for log in problem.logs}
-
-
-def start_workers(problem: Problem, workers: int) -> Executor | None:
-    """The pool the twin replays of ``problem`` run in (``None``: in this process, ready)."""
+def start_pool(workers: int) -> Executor | None:
+    """The local pool the tasks of an evaluation run in (``None`` for one worker: in this
+    process); the caller shuts it down. Workers need no set-up: every task carries its
+    windows."""
     if workers <= 1:
-        _init_worker(_tasks(problem), problem.model)
         return None
-    return process_pool(workers, preload=(__name__,), initializer=_init_worker,
-                        initargs=(_tasks(problem), problem.model))
+    return process_pool(workers, preload=(__name__,))

@@ -22,9 +22,10 @@ What one evaluation simulates, and why (docs/rig.md, Model 2):
   collision window (``rigtwin.pipeline.analysis.align.collision_windows``: 30 ms before the onset
   to the end of the metrics window) are compared with the log. Driving the plate with its
   recording takes everything on the environment side out of the robot's fit. The PyBullet twin
-  confirms the optimum: one replay of every log (``rigtwin.pipeline.fit.driver.replay_run``), its
-  held-out errors reported as ``"confirmation"`` (``"confirmed_by": "pybullet"``) in
-  identification.json. ``--model physical`` fits on ODE replays of each log instead.
+  confirms the optimum: one replay of every window from the same recorded start state
+  (``rigtwin.pipeline.fit.driver.replay_window``), its held-out errors reported as
+  ``"confirmation"`` (``"confirmed_by": "pybullet"``) in identification.json. ``--model
+  physical`` fits on ODE replays of each window instead.
 - **The environment side** (``cie``): the plate's motion under its PD controller and
   feed-forward (``ĉie`` nominal), pushed by the *recorded* contact force, over the whole log.
   Model 2's environment equation is linear,
@@ -41,9 +42,11 @@ What one evaluation simulates, and why (docs/rig.md, Model 2):
 Residuals on θr, F (each collision window) and θe (the whole log) are divided by each log's
 noise level (``rigtwin.pipeline.analysis.align.noise_levels``). Parameters are scaled by their
 initial values. The Jacobian is by forward differences, computed by block: a robot-side parameter
-needs one twin replay of every log, a load-cell or environment parameter none. Twin replays run in a
-process pool across logs (``--workers``, 2 by default; a Jacobian's replays go to the pool in
-one batch) and are cached by parameter values.
+needs the robot side of every window again, a load-cell or environment parameter none. The work
+is split by collision windows, not by logs (:mod:`rigtwin.pipeline.fit.shards`): an evaluation's
+windows (a Jacobian's for all its parameter vectors at once) are cut into balanced shards, one
+per worker of a local pool (``--workers``, 2 by default) or of a Dask cluster (``--cluster``),
+so one long log keeps every worker busy; results are cached by parameter values.
 
 95 % intervals come from the Jacobian at the optimum: ``(JᵀJ)⁻¹`` scaled by the residual
 variance, and — since the residuals of one strike are correlated (unseen strike-to-strike
@@ -59,15 +62,18 @@ before and after.
 Speed: the default fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and the
 nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed
 parameter vectors are one batch of every window (about 660 windows), a few tenths of a second,
-and the whole fit about 15 s, of which the PyBullet confirmation is a few seconds (12 replays in
-the ``--workers`` pool, each worker on one reused rig, ``PyBulletTwin(reuse=True)``).
+and the whole fit about 15 s, of which the PyBullet confirmation is a few seconds (a replay of
+every window, in the workers' shards, each worker on one reused rig,
+``PyBulletTwin(reuse=True)``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import Executor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -76,8 +82,9 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
+from rigtwin.pipeline.cluster import dask_executor
 from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
-from rigtwin.pipeline.fit.evaluator import Evaluator, start_workers
+from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool
 from rigtwin.pipeline.fit.intervals import intervals
 from rigtwin.pipeline.fit.outputs import write_outputs
 from rigtwin.pipeline.fit.parameters import (
@@ -108,10 +115,25 @@ __all__ = ["confirm", "fit", "fit_structures", "identify"]
 FloatArray = npt.NDArray[np.float64]
 
 
+@contextlib.contextmanager
+def _pool(workers: int, executor: Executor | None) -> Iterator[Executor | None]:
+    """``executor``, or a local pool of ``workers`` made (and shut down) for this block."""
+    if executor is not None:
+        yield executor
+        return
+    pool = start_pool(workers)
+    try:
+        yield pool
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+
+
 def fit(
     problem: Problem,
     *,
     workers: int = 2,
+    executor: Executor | None = None,
     max_nfev: int | None = None,
     progress: bool = False,
     ftol: float = 1e-4,
@@ -125,13 +147,13 @@ def fit(
     moves the parameters by less than a hundredth of a per cent, far inside their intervals.
     ``confirm``: the PyBullet twin's replay at the optimum of a batched fit. ``start``: values
     the solver starts from instead of ``problem.initial`` (which stays the "before").
+    ``executor``: where the tasks of ``workers`` shards run (default: a local pool of
+    ``workers`` processes made for this fit).
     """
     started = time.perf_counter()
-    batched = problem.model == "twin"
-    executor = start_workers(problem, workers) if confirm or not batched else None
-    bar = progress_bar(desc="identify: robot-side runs", unit="log", show=progress)
-    try:
-        ev = Evaluator(problem=problem, executor=executor, progress=bar)
+    with _pool(workers, executor) as executor, progress_bar(
+            desc="identify: robot-side runs", unit="log", show=progress) as bar:
+        ev = Evaluator(problem=problem, executor=executor, workers=workers, progress=bar)
         begin = {**problem.initial, **{k: v for k, v in (start or {}).items()
                                        if k in problem.initial}}
         sol, vals, parameters, r = _solve(ev, begin, max_nfev, ftol, xtol)
@@ -144,8 +166,9 @@ def fit(
             ev2 = Evaluator(problem=replace(
                 problem, specs=tuple(s for s in problem.specs if s not in flagged),
                 nuisance=tuple(s for s in problem.nuisance if s not in flagged)),
-                executor=executor, progress=bar, cache=ev.cache, trace=ev.trace,
-                twin_runs=ev.twin_runs)
+                executor=executor, workers=workers, progress=bar, cache=ev.cache,
+                trace=ev.trace, twin_runs=ev.twin_runs, batch_runs=ev.batch_runs,
+                tasks=ev.tasks)
             start = {**problem.initial, **{s.key: vals[s.key] for s in rest}}
             sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol)
             nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
@@ -159,11 +182,7 @@ def fit(
         checks = validation(ev, vals)
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)
-        confirmation = _confirm(ev, vals, executor, bar) if confirm else {}
-    finally:
-        bar.close()
-        if executor is not None:
-            executor.shutdown()
+        confirmation = _confirm(ev, vals, bar) if confirm else {}
     return FitResult(
         problem=problem, values=vals, initial=dict(problem.initial),
         converged=bool(sol.status > 0), status=int(sol.status), message=str(sol.message),
@@ -178,16 +197,15 @@ def fit(
     )
 
 
-def _confirm(ev: Evaluator, vals: Mapping[str, float], executor: Any, bar: Any
-             ) -> dict[str, Any]:
+def _confirm(ev: Evaluator, vals: Mapping[str, float], bar: Any) -> dict[str, Any]:
     """The PyBullet twin's check of a fit made with the batched robot side: one replay of every
-    log at the optimum, scored on the held-out collisions (and the training ones) as the fit's
-    own validation is. Empty when the fit ran on replays already."""
+    collision window at the optimum (in ``ev``'s executor), scored on the held-out collisions
+    (and the training ones) as the fit's own validation is. Empty when the fit ran on replays
+    already."""
     if not ev.batched:
         return {}
-    if executor is None:
-        executor = start_workers(ev.problem, 1)
-    twin = Evaluator(problem=ev.problem, executor=executor, progress=bar, inner="replay")
+    twin = Evaluator(problem=ev.problem, executor=ev.executor, workers=ev.workers, progress=bar,
+                     inner="replay")
     twin.prefetch([vals])
     held = collision_scores(twin, vals, held_out=True) if ev.problem.n_holdout else []
     return {"confirmed_by": "pybullet", "twin_runs": twin.twin_runs,
@@ -214,18 +232,14 @@ def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol
     return sol, vals, intervals(ev, sol.x, J, r, np.concatenate(groups)), r
 
 
-def confirm(result: FitResult, *, workers: int = 2, progress: bool = False) -> FitResult:
-    """``result`` with the PyBullet twin's confirmation at its optimum (:func:`_confirm`), in a
-    pool of ``workers`` set up for ``result``'s own problem (a loop structure's logs differ)."""
-    executor = start_workers(result.problem, workers)
-    bar = progress_bar(desc="identify: PyBullet confirmation", unit="log", show=progress)
-    try:
-        ev = replace(result.evaluator, executor=executor, progress=bar)
-        confirmation = _confirm(ev, result.values, executor, bar)
-    finally:
-        bar.close()
-        if executor is not None:
-            executor.shutdown()
+def confirm(result: FitResult, *, workers: int = 2, executor: Executor | None = None,
+            progress: bool = False) -> FitResult:
+    """``result`` with the PyBullet twin's confirmation at its optimum (:func:`_confirm`), in
+    ``workers`` shards on ``executor`` (default: a local pool made for it)."""
+    with _pool(workers, executor) as executor, progress_bar(
+            desc="identify: PyBullet confirmation", unit="log", show=progress) as bar:
+        ev = replace(result.evaluator, executor=executor, workers=workers, progress=bar)
+        confirmation = _confirm(ev, result.values, bar)
     return replace(result, confirmation=confirmation,
                    twin_runs=result.twin_runs + int(confirmation.get("twin_runs", 0)))
 
@@ -235,12 +249,22 @@ def fit_structures(
     structures: Sequence[Structure],
     *,
     workers: int = 2,
+    executor: Executor | None = None,
     max_nfev: int | None = None,
     progress: bool = False,
 ) -> FitResult:
     """Fit every candidate of ``structures`` on ``problem`` (its ``--params``), compare them and
     return the selected one's result, confirmed by the PyBullet twin, carrying the comparison
-    (:mod:`rigtwin.pipeline.fit.structures`)."""
+    (:mod:`rigtwin.pipeline.fit.structures`). Every fit's tasks run in ``workers`` shards on
+    ``executor`` (default: one local pool made for them all)."""
+    with _pool(workers, executor) as pool:
+        return _fit_structures(problem, structures, workers=workers, executor=pool,
+                               max_nfev=max_nfev, progress=progress)
+
+
+def _fit_structures(problem: Problem, structures: Sequence[Structure], *, workers: int,
+                    executor: Executor | None, max_nfev: int | None, progress: bool
+                    ) -> FitResult:
     started = time.perf_counter()
     results: dict[str, FitResult] = {}
     grids: dict[str, dict[str, Any]] = {}
@@ -254,8 +278,8 @@ def fit_structures(
             start = max(simpler, key=lambda r: len(r.problem.fitted)).values if simpler else None
             specs = tuple(PARAMETERS[f] for f in friction)
             continuous[friction] = fit(with_specs(problem, specs), workers=workers,
-                                       max_nfev=max_nfev, progress=progress, confirm=False,
-                                       start=start)
+                                       executor=executor, max_nfev=max_nfev,
+                                       progress=progress, confirm=False, start=start)
         return continuous[friction]
 
     for st in structures:
@@ -266,8 +290,8 @@ def fit_structures(
         costs = grid_costs(base.problem, base.values)
         delay, average = min(costs, key=lambda k: costs[k])
         looped = loop_problem(base.problem, delay, average)
-        results[st.name] = fit(looped, workers=workers, max_nfev=max_nfev, progress=progress,
-                               confirm=False, start=base.values)
+        results[st.name] = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
+                               progress=progress, confirm=False, start=base.values)
         grids[st.name] = {"controller_delay_periods": delay,
                           "velocity_average_samples": average,
                           "controller_period_s": looped.logs[0].params.controller_period_s,
@@ -284,7 +308,7 @@ def fit_structures(
                                            comparison["mean_score"][st.name])
         entries[st.name]["diagnostics"] = phase_diagnostics(res)
     selected = select(structures, comparison, bic)
-    chosen = confirm(results[selected], workers=workers, progress=progress)
+    chosen = confirm(results[selected], workers=workers, executor=executor, progress=progress)
     return replace(chosen, structures=entries, selected=selected,
                    selection={k: v for k, v in comparison.items() if k != "versus_best"},
                    seconds=time.perf_counter() - started)
@@ -300,6 +324,7 @@ def identify(
     holdout: float = 0.2,
     logs: Sequence[str] = (),
     workers: int = 2,
+    cluster: str | None = None,
     seed: int = 0,
     model: str = "twin",
     max_nfev: int | None = None,
@@ -307,15 +332,23 @@ def identify(
     page: bool = True,
 ) -> FitResult:
     """Read ``dataset``, fit every ``structure`` candidate and return the selected one's result;
-    its outputs (and the comparison) are written to ``out`` when one is given."""
+    its outputs (and the comparison) are written to ``out`` when one is given.
+
+    The tasks run in a local pool of ``workers`` processes, or with ``cluster`` (a Dask
+    scheduler's address) on that cluster's workers, as many shards as it has threads."""
     specs = parse_params(params)
     candidates = parse_structures(structure)
     records = read_logs(Path(dataset))
     problem = build_problem(records, specs=specs, nuisance=parse_nuisance(nuisance, specs),
                             holdout=holdout, seed=seed, model=model, logs=logs,
                             dataset=str(dataset))
-    result = fit_structures(problem, candidates, workers=workers, max_nfev=max_nfev,
-                            progress=progress)
+    if cluster is None:
+        result = fit_structures(problem, candidates, workers=workers, max_nfev=max_nfev,
+                                progress=progress)
+    else:
+        with dask_executor(cluster) as (executor, threads):
+            result = fit_structures(problem, candidates, workers=threads, executor=executor,
+                                    max_nfev=max_nfev, progress=progress)
     if out is not None:
         write_outputs(result, out, page=page)
     return result

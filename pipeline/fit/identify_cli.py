@@ -43,8 +43,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "(default 0.2)")
     parser.add_argument("--logs", nargs="+", default=[], metavar="LOG",
                         help="only these logs (manifest path or content key)")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="processes for the twin evaluations (default 2)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, metavar="N",
+                       help="local worker processes (default 2; 1 = in this process). Work is "
+                            "split by collision windows, not by logs: each evaluation's windows "
+                            "are cut into N shards of equal samples, so one long log uses every "
+                            "worker (docs/architecture.md)")
+    where.add_argument("--cluster", metavar="ADDRESS",
+                       help="Dask scheduler to run the shards on, e.g. tcp://10.0.0.5:8786, as "
+                            "many as its workers have threads (every worker needs rigtwin "
+                            "installed)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
     parser.add_argument("--model", default="twin", choices=list(REPLAYING),
                         help="the model fitted on the robot side (default: the PyBullet twin)")
@@ -104,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         raise IdentifyError(f"--workers {args.workers}: must be >= 1")
     result = identify(args.dataset, args.out, params=args.params, nuisance=args.nuisance,
                       structure=args.structure, holdout=args.holdout, logs=args.logs,
-                      workers=args.workers, seed=args.seed,
+                      workers=args.workers, cluster=args.cluster, seed=args.seed,
                       model=args.model, max_nfev=args.max_nfev, progress=not args.quiet)
     _print_summary(result, args.out)
     return 0

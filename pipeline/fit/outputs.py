@@ -19,7 +19,7 @@ from rigtwin.pipeline.errors import ReplayError
 from rigtwin.pipeline.fit.page import write_fit_page
 from rigtwin.pipeline.fit.parameters import rig_overrides
 from rigtwin.pipeline.fit.result import FitResult
-from rigtwin.pipeline.storage.atomic import atomic_output, write_json
+from rigtwin.pipeline.storage.atomic import atomic_output, remove_stale_partials, write_json
 from rigtwin.twin.params import RigParams
 
 __all__ = ["identified_params", "load_identified", "write_outputs"]
@@ -52,17 +52,22 @@ def _toml(result: FitResult) -> str:
 
 
 def write_outputs(result: FitResult, out: Path, *, page: bool = True) -> dict[str, Path]:
-    """``identification.json``, ``identified.toml`` and (``page``) the fit page in ``out``."""
+    """``identification.json``, ``identified.toml`` and (``page``) the fit page in ``out``.
+
+    Each file is written atomically, so a killed run leaves no partial file, and
+    ``identification.json``, the result the other commands read, comes last: once it is there
+    the rest of its run is too. Temporary files a killed earlier run left in ``out`` are removed
+    first (only rigtwin's own, of processes that are gone)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_partials(out)
     paths: dict[str, Path] = {}
-    doc = result.as_json()
-    paths["json"] = write_json(out / "identification.json", doc, default=float)
     with atomic_output(out / "identified.toml") as tmp:
         tmp.write_text(_toml(result), encoding="utf-8")
     paths["toml"] = out / "identified.toml"
     if page:
         paths["page"] = write_fit_page(result, out)
+    paths["json"] = write_json(out / "identification.json", result.as_json(), default=float)
     return paths
 
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigtwin.pipeline.fit.batch import batch_log_outputs
+from rigtwin.pipeline.fit.batch import batch_outputs
 from rigtwin.pipeline.fit.driver import replay_run
-from rigtwin.pipeline.fit.evaluator import Evaluator, start_workers
+from rigtwin.pipeline.fit.evaluator import Evaluator
 from rigtwin.pipeline.fit.problem import Problem, build_problem
+from rigtwin.pipeline.fit.shards import shard_of
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.twin.pybullet_twin import PyBulletTwin
 from tests.pipeline.emulated_logs import emulate_dataset
@@ -22,18 +23,16 @@ def problem(tmp_path_factory: pytest.TempPathFactory) -> Problem:
 
 
 def test_batch_matches_a_pybullet_replay_of_every_window(problem: Problem) -> None:
-    logs = {log.index: log for log in problem.logs}
-    jobs = [(log.index, ()) for log in problem.logs]
-    outputs = batch_log_outputs(logs, jobs)
+    outputs = batch_outputs([(shard_of(log), ()) for log in problem.logs])
     sim = PyBulletTwin(reuse=True)
     for log, out in zip(problem.logs, outputs, strict=True):
-        for w in log.windows:
+        for w, batch in zip(log.windows, out, strict=True):
             run, _ = replay_run(log.signals, [w], log.params, log.profile, delay_s=log.delay_s,
                                 offset_n=log.force_offset_n, start=w.index,
                                 stop=w.index + len(w.t_s), sample_rate_hz=log.sample_rate_hz,
                                 simulator=sim)
             n = len(w.t_s)
-            batch = out[:, w.index:w.index + n]
+            assert batch.shape == (3, n)
             twin = np.vstack([run.theta_r_rad[:n], run.omega_r_rad_s[:n], run.force_n[:n]])
             assert np.all(np.isfinite(batch))
             scale = np.max(np.abs(twin), axis=1, keepdims=True)
@@ -41,29 +40,23 @@ def test_batch_matches_a_pybullet_replay_of_every_window(problem: Problem) -> No
 
 
 def test_batch_and_replay_evaluators_give_the_same_residuals(problem: Problem) -> None:
-    """At nominal parameters the residual vectors agree, though the replay runs each log from
-    its first window while the batch restarts every window from the recording: both start from
-    recorded states of a plant the fit reproduces, so the difference is noise-level."""
+    """At nominal parameters the residual vectors agree to the round-off of Bullet's solver:
+    both run every window from the recorded state at its first sample."""
     batch = Evaluator(problem=problem, executor=None, inner="batch")
     r_batch = batch.residuals(problem.initial)
     assert batch.batch_runs == len(problem.logs)
     assert batch.twin_runs == 0
-    start_workers(problem, 1)
     replay = Evaluator(problem=problem, executor=None, inner="replay")
     r_replay = replay.residuals(problem.initial)
     assert replay.twin_runs == len(problem.logs)
     assert r_batch.shape == r_replay.shape
     cost_b, cost_r = float(r_batch @ r_batch), float(r_replay @ r_replay)
-    assert cost_b == pytest.approx(cost_r, rel=0.05)
-    assert np.corrcoef(r_batch, r_replay)[0, 1] > 0.99
+    assert cost_b == pytest.approx(cost_r, rel=1e-6)
+    assert np.corrcoef(r_batch, r_replay)[0, 1] > 0.999999
 
 
 def test_batch_follows_the_parameters(problem: Problem) -> None:
-    logs = {log.index: log for log in problem.logs}
-    log = problem.logs[0]
-    base, stiff = batch_log_outputs(logs, [(log.index, ()),
-                                           (log.index, (("kr_nm_per_rad", 12.0),))])
-    w = log.windows[0]
-    sl = slice(w.index, w.index + len(w.t_s))
-    assert not np.allclose(base[0, sl], stiff[0, sl])
-    assert np.all(np.isnan(base[:, :w.index]))
+    shard = shard_of(problem.logs[0])
+    base, stiff = batch_outputs([(shard, ()), (shard, (("kr_nm_per_rad", 12.0),))])
+    assert len(base) == len(stiff) == len(shard.windows)
+    assert not np.allclose(base[0][0], stiff[0][0])

@@ -108,6 +108,35 @@ def test_parallel_workers_give_the_same_answer(campaign: Path) -> None:
         assert two.values[key] == pytest.approx(one.values[key], rel=1e-12)
 
 
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_local_pools_result(campaign: Path, tmp_path: Path) -> None:
+    """``rigtwin identify --cluster``: the shards on a real local Dask cluster (two worker
+    processes) give exactly what the local pool of two gives."""
+    distributed = pytest.importorskip("distributed")
+    options = {"params": "kr,cir", "nuisance": "none", "structure": "viscous", "max_nfev": 3}
+    local = identify(campaign, tmp_path / "local", workers=2, **options)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = identify(campaign, tmp_path / "dask", cluster=cluster.scheduler_address,
+                          **options)
+    assert remote.workers == local.workers == 2
+    assert remote.values == local.values
+    assert remote.confirmation == local.confirmation
+    assert remote.confirmation["twin_runs"] == len(remote.problem.logs)
+    doc = json.loads((tmp_path / "dask" / "identification.json").read_text())
+    assert doc["parameters"] == json.loads(
+        (tmp_path / "local" / "identification.json").read_text())["parameters"]
+
+
+def test_an_unreachable_cluster_is_refused_by_name(campaign: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["identify", str(campaign), "--out", str(tmp_path / "o"), "--cluster",
+                 "tcp://127.0.0.1:9", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "rigtwin: error: --cluster 'tcp://127.0.0.1:9': cannot reach a Dask scheduler" in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_unobservable_cie_is_flagged_when_the_plate_never_moves(tmp_path: Path) -> None:
     """The plate held still, pressed into the robot (trajectory amplitude 0): the robot's
     response to the preload determines kr and cir, nothing determines cie. (θe as a bag

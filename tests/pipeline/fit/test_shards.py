@@ -1,0 +1,102 @@
+"""Work split by collision windows: balanced shards, and sharded runs equal to unsharded ones."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from concurrent.futures import Executor
+
+import numpy as np
+import pytest
+
+from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool
+from rigtwin.pipeline.fit.problem import Problem, build_problem
+from rigtwin.pipeline.fit.shards import split
+from rigtwin.pipeline.storage.dataset import read_logs
+from tests.pipeline.emulated_logs import emulate_dataset
+
+
+@pytest.fixture(scope="module")
+def problem(tmp_path_factory: pytest.TempPathFactory) -> Problem:
+    """One log of seven collisions: a single log whose windows must go to both workers."""
+    dataset = tmp_path_factory.mktemp("shards") / "dataset"
+    emulate_dataset(dataset, conditions=(("hyperbolic", 1.0, None),), n_collisions=7, seed=5)
+    return build_problem(read_logs(dataset), holdout=0.3)
+
+
+@pytest.fixture(scope="module")
+def pool() -> Iterator[Executor]:
+    executor = start_pool(2)
+    assert executor is not None
+    yield executor
+    executor.shutdown()
+
+
+def test_split_covers_every_window_once_in_balanced_tasks(problem: Problem) -> None:
+    log = problem.logs[0]
+    values = [(), (("kr_nm_per_rad", 9.0),), (("kr_nm_per_rad", 10.0),)]
+    jobs = [(log, v) for v in values]
+    for parts in (1, 2, 3, 5, 50):
+        tasks = split(jobs, parts)
+        assert len(tasks) == min(parts, 3 * len(log.windows))
+        seen = [(v, shard.first + k) for task in tasks for shard, v in task
+                for k in range(len(shard.windows))]
+        assert seen == [(v, k) for v in values for k in range(len(log.windows))]
+        for task in tasks:
+            for shard, _ in task:
+                assert shard.windows == log.windows[shard.first:shard.first + len(shard.windows)]
+        costs = [sum(shard.samples for shard, _ in task) for task in tasks]
+        longest = max(len(w.t_s) for w in log.windows)
+        assert max(costs) - min(costs) <= longest, (parts, costs)
+
+
+def test_one_log_goes_to_every_worker_carrying_only_its_windows(problem: Problem) -> None:
+    log = problem.logs[0]
+    tasks = split([(log, ())], 2)
+    assert len(tasks) == 2
+    (first, _), = tasks[0]
+    (second, _), = tasks[1]
+    assert first.log == second.log == log.index
+    assert len(first.windows) + len(second.windows) == len(log.windows)
+    assert first.windows
+    assert second.windows
+    # a shard holds its windows' samples, not the log's
+    assert first.samples + second.samples < len(log.signals.t_s)
+    assert not hasattr(first, "signals")
+
+
+def _outputs(ev: Evaluator, values: list[dict[str, float]]) -> list[list[np.ndarray]]:
+    ev.prefetch(values)
+    return [ev.cache[(log.index, ev._robot_values(v))] for v in values for log in ev.problem.logs]
+
+
+@pytest.mark.parametrize(("model", "inner"), [("twin", "batch"), ("twin", "replay"),
+                                              ("physical", "replay")])
+def test_sharded_runs_equal_the_unsharded_ones_bit_for_bit(
+        problem: Problem, pool: Executor, model: str, inner: str) -> None:
+    """The windows of one log in two workers' shards give exactly the numbers of one run of
+    them all in this process: every window starts from its own recorded state, and a window's
+    run does not depend on what else its shard holds (nor, for PyBullet, on the reused rig's
+    history)."""
+    prob = Problem(logs=problem.logs, specs=problem.specs, initial=problem.initial,
+                   nuisance=problem.nuisance, model=model, holdout=problem.holdout)
+    values = [dict(prob.initial), {**prob.initial, "kr_nm_per_rad": 9.5}]
+    here = Evaluator(problem=prob, executor=None, inner=inner)
+    sharded = Evaluator(problem=prob, executor=pool, workers=2, shard_min_runs=0, inner=inner)
+    expected = _outputs(here, values)
+    got = _outputs(sharded, values)
+    assert here.tasks == 0
+    assert sharded.tasks == 2
+    assert len(got) == len(expected)
+    for a, b in zip(got, expected, strict=True):
+        assert len(a) == len(b) == len(prob.logs[0].windows)
+        for x, y in zip(a, b, strict=True):
+            assert x.shape == y.shape
+            assert np.array_equal(x, y, equal_nan=True)
+    np.testing.assert_array_equal(sharded.residuals(values[1]), here.residuals(values[1]))
+
+
+def test_a_small_batch_stays_in_this_process(problem: Problem, pool: Executor) -> None:
+    ev = Evaluator(problem=problem, executor=pool, workers=2)
+    ev.prefetch([problem.initial])
+    assert ev.tasks == 0
+    assert ev.batch_runs == 1
