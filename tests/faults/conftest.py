@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,8 @@ import pytest
 from rigtwin.pipeline.storage.atomic import PAUSE_AT_ENV
 
 REPOSITORY = Path(__file__).resolve().parents[2]
+WAIT_S = 60.0
+"""An upper bound for the events the fault tests poll for, never a measured duration."""
 
 
 def rigtwin_cmd(*args: str) -> list[str]:
@@ -39,3 +42,45 @@ def kill_at(cmd: list[str], point: str) -> None:
                     f"{out.decode()}{err.decode()}")
     os.kill(proc.pid, signal.SIGKILL)
     assert proc.wait() == -signal.SIGKILL
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped, counts as gone)."""
+    try:
+        os.kill(pid, 0)
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except (ProcessLookupError, FileNotFoundError):
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def descendants(root: int) -> set[int]:
+    """Every process below ``root`` (from /proc's parent links)."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        parents[int(entry.name)] = int(fields[1])
+    found: set[int] = set()
+    frontier = {root}
+    while frontier:
+        frontier = {pid for pid, ppid in parents.items() if ppid in frontier} - found
+        found |= frontier
+    return found
+
+
+def outliving(pids: set[int]) -> list[int]:
+    """Those of ``pids`` still running once all have had :data:`WAIT_S` to end (polled, so
+    this returns as soon as they are gone); they are killed, to leave the machine clean
+    whatever the verdict."""
+    deadline = time.monotonic() + WAIT_S
+    while any(alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    orphans = sorted(pid for pid in pids if alive(pid))
+    for pid in orphans:
+        os.kill(pid, signal.SIGKILL)
+    return orphans

@@ -10,38 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from tests.faults.conftest import REPOSITORY, child_env, rigtwin_cmd
-
-WAIT_S = 60.0  # an upper bound for the events polled below, never a measured duration
-
-
-def _alive(pid: int) -> bool:
-    """Whether ``pid`` runs (a zombie, dead but not yet reaped, counts as gone)."""
-    try:
-        os.kill(pid, 0)
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except (ProcessLookupError, FileNotFoundError):
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
-def _descendants(root: int) -> set[int]:
-    """Every process below ``root`` (from /proc's parent links)."""
-    parents: dict[int, int] = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-        parents[int(entry.name)] = int(fields[1])
-    found: set[int] = set()
-    frontier = {root}
-    while frontier:
-        frontier = {pid for pid, ppid in parents.items() if ppid in frontier} - found
-        found |= frontier
-    return found
+from tests.faults.conftest import (
+    REPOSITORY,
+    WAIT_S,
+    alive,
+    child_env,
+    descendants,
+    outliving,
+    rigtwin_cmd,
+)
 
 
 @pytest.mark.slow
@@ -56,7 +33,7 @@ def test_kill_9_of_sweep_leaves_no_worker(tmp_path: Path) -> None:
         pool: set[int] = set()
         # the forkserver and its two workers: three processes below the command
         while len(pool) < 3 and proc.poll() is None and time.monotonic() < deadline:
-            pool = {pid for pid in _descendants(proc.pid) if _alive(pid)}
+            pool = {pid for pid in descendants(proc.pid) if alive(pid)}
             time.sleep(0.05)
         assert proc.poll() is None, "the sweep ended before its workers were seen"
         assert len(pool) >= 3, f"no pool of 2 workers below the sweep: {sorted(pool)}"
@@ -64,10 +41,4 @@ def test_kill_9_of_sweep_leaves_no_worker(tmp_path: Path) -> None:
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-    deadline = time.monotonic() + WAIT_S
-    while any(_alive(pid) for pid in pool) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    orphans = sorted(pid for pid in pool if _alive(pid))
-    for pid in orphans:  # leave the machine clean whatever the verdict
-        os.kill(pid, signal.SIGKILL)
-    assert not orphans, f"worker processes {orphans} outlived the killed sweep"
+    assert not outliving(pool), "worker processes outlived the killed sweep"

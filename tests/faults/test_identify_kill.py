@@ -1,0 +1,70 @@
+"""``rigtwin identify`` killed with SIGKILL, while its workers hold shards or while it writes its
+outputs, leaves no live worker and no visible partial output, and the next run succeeds."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from rigtwin.pipeline.fit.evaluator import TASKS_SUBMITTED
+from rigtwin.pipeline.storage.atomic import PAUSE_AT_ENV
+from tests.faults.conftest import (
+    REPOSITORY,
+    alive,
+    child_env,
+    descendants,
+    outliving,
+    rigtwin_cmd,
+)
+from tests.pipeline.emulated_logs import emulate_dataset
+
+OUTPUTS = ("identification.json", "identified.toml", "index.html")
+
+
+def _identify(dataset: Path, out: Path) -> list[str]:
+    return rigtwin_cmd("identify", str(dataset), "--out", str(out), "--structure", "viscous",
+                       "--params", "kr", "--nuisance", "none", "--max-nfev", "2",
+                       "--workers", "2", "--quiet")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+@pytest.mark.parametrize("point", [TASKS_SUBMITTED, "before-rename"])
+def test_kill_9_of_identify_leaves_no_worker_and_no_partial_output(
+        tmp_path: Path, point: str) -> None:
+    dataset = tmp_path / "dataset"
+    emulate_dataset(dataset, conditions=(("hyperbolic", 1.0, None),), n_collisions=4, seed=2)
+    out = tmp_path / "fit"
+    proc = subprocess.Popen(_identify(dataset, out), cwd=REPOSITORY,
+                            env=child_env(**{PAUSE_AT_ENV: point}), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    _, status = os.waitpid(proc.pid, os.WUNTRACED)  # stopped at the point: an event
+    if not os.WIFSTOPPED(status):
+        stdout, stderr = proc.communicate()
+        pytest.fail(f"identify ended (status {status}) without stopping at {point!r}:\n"
+                    f"{stdout.decode()}{stderr.decode()}")
+    below = {pid for pid in descendants(proc.pid) if alive(pid)}
+    os.kill(proc.pid, signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL
+    if point == TASKS_SUBMITTED:  # the forkserver and two workers holding their shards
+        assert len(below) >= 3, f"no pool of 2 workers below identify: {sorted(below)}"
+
+    assert not outliving(below), f"processes outlived identify killed at {point!r}"
+
+    visible = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
+                     if not p.name.startswith(".")) if out.exists() else []
+    assert not any(name in visible for name in OUTPUTS), visible
+    if point == "before-rename":
+        assert [p.name for p in out.iterdir() if p.name.endswith(".partial")]  # hidden, left
+
+    done = subprocess.run(_identify(dataset, out), cwd=REPOSITORY, env=child_env(),
+                          capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert all((out / name).is_file() for name in OUTPUTS)
+    assert json.loads((out / "identification.json").read_text())["parameters"]["kr_nm_per_rad"]
+    assert not [p for p in out.rglob(".*") if p.name.endswith(".partial")]
