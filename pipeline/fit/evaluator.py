@@ -7,8 +7,8 @@ default for the twin model) or by one replay per window
 confirmation and the ODE model). The windows are the unit of work: the ones an evaluation needs
 are cut into balanced shards (:func:`rigtwin.pipeline.fit.shards.split`), one task per worker of
 the executor (the local pool, or a Dask cluster), so one long log keeps every worker busy; a
-worker receives only its shard's windows. The numpy batch stays in this process below
-:data:`BATCH_SHARD_MIN_RUNS` window runs, where shipping the windows costs more than it saves.
+worker receives only its shard's windows. The numpy batch stays in this process unless asked
+(:data:`BATCH_SHARD_MIN_RUNS`): shipping its windows costs about what it saves.
 Results are cached by the robot-side values; the evaluator then solves the environment's linear
 model (:func:`rigtwin.twin.environment.environment_response`) and compares both with the log
 through the load-cell model ``F_log(t) = gain·F(t − delay) + offset``. Residuals on θr, F (each
@@ -49,9 +49,14 @@ TASKS_SUBMITTED = "identify-tasks-submitted"
 """The test hook's point (:func:`rigtwin.pipeline.storage.atomic.pause_point`) once an
 evaluation's tasks are with the workers: where a kill test stops the command."""
 
-BATCH_SHARD_MIN_RUNS = 2000
-"""Window runs (windows × parameter vectors) from which a numpy batch is sharded across the
-workers; below it the batch runs in this process (benchmark ``identify_long_log_speedup``)."""
+BATCH_SHARD_MIN_RUNS: int | None = None
+"""Window runs (windows × parameter vectors) from which the numpy batch is sharded across the
+workers too; ``None``: never, the default, because on a local pool it does not pay. Measured on
+one log of 600 collisions with 2 workers: a Jacobian's batch (5 parameter vectors, 3 000 window
+runs) took 1.3 s in this process against 1.8–2.3 s in two shards, and the whole ``rigtwin
+identify --structure viscous`` 35–52 s against 55–59 s with the batch sharded from 2 000 runs:
+shipping every window to the workers and the outputs back costs about what the batch itself
+does. The replays, each window a PyBullet or ODE run, always go to the workers."""
 
 
 def run_shards(inner: str, model: str, items: Sequence[Item]) -> list[list[FloatArray]]:
@@ -114,12 +119,14 @@ class Evaluator:
     as the local pool (:func:`start_pool`) or a Dask client's."""
     workers: int = 1
     """How many tasks the executor runs at once: an evaluation is cut into that many shards."""
-    shard_min_runs: int = BATCH_SHARD_MIN_RUNS
-    """Window runs from which the numpy batch goes to the executor too."""
+    shard_min_runs: int | None = BATCH_SHARD_MIN_RUNS
+    """Window runs from which the numpy batch goes to the executor too (``None``: never)."""
     progress: tqdm[Any] | None = None
     """Counts the twin replays (and shows the cost) when given."""
     cache: OrderedDict[tuple[Any, ...], list[FloatArray]] = field(default_factory=OrderedDict)
     """Per ``(log index, robot values)``: each window's ``(3, n)`` θr, θ̇r, F."""
+    plate: OrderedDict[tuple[Any, ...], FloatArray] = field(default_factory=OrderedDict)
+    """Per ``(log index, delay, gain, offset, cie)``: the plate's θe over the log."""
     trace: list[TracePoint] = field(default_factory=list)
     twin_runs: int = 0
     batch_runs: int = 0
@@ -207,8 +214,8 @@ class Evaluator:
         logs = {log.index: log for log in self.problem.logs}
         work: list[tuple[LogData, Values]] = [(logs[i], rv) for i, rv in jobs]
         runs = sum(len(log.windows) for log, _ in work)
-        local = (self.executor is None or self.workers <= 1
-                 or (self.batched and runs < self.shard_min_runs))
+        local = (self.executor is None or self.workers <= 1 or (self.batched and (
+            self.shard_min_runs is None or runs < self.shard_min_runs)))
         if local:
             return run_shards(inner, self.problem.model, [(shard_of(log), rv)
                                                            for log, rv in work])
@@ -253,11 +260,25 @@ class Evaluator:
         return np.asarray(gain * shifted + offset, dtype=float)
 
     def environment(self, log: LogData, vals: Mapping[str, float]) -> FloatArray:
+        """The plate's θe [rad] over the whole log (module docstring), kept for the last few
+        environment and sensor values: a Jacobian's robot-side columns leave them unchanged."""
         delay, gain, offset = self.sensor(log, vals)
+        cie = vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad)
+        key = (log.index, delay, gain, offset, cie)
+        if key not in self.plate:
+            theta_e = self._environment(log, delay, gain, offset, cie)
+            theta_e.flags.writeable = False  # shared by every caller
+            self.plate[key] = theta_e
+            while len(self.plate) > 2 * len(self.problem.logs):
+                self.plate.popitem(last=False)
+        self.plate.move_to_end(key)
+        return self.plate[key]
+
+    def _environment(self, log: LogData, delay: float, gain: float, offset: float,
+                     cie: float) -> FloatArray:
         sig = log.signals
         f = np.nan_to_num(sig.force_n - offset) / gain
         f = np.interp(sig.t_s + delay, sig.t_s, f)
-        cie = vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad)
         params = log.params
         return environment_response(sig.t_s, f, params, cie_nms_per_rad=cie,
                                     initial=(float(sig.theta_e_rad[0]),

@@ -48,7 +48,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                        help="local worker processes (default 2; 1 = in this process). Work is "
                             "split by collision windows, not by logs: each evaluation's windows "
                             "are cut into N shards of equal samples, so one long log uses every "
-                            "worker (docs/architecture.md)")
+                            "worker (docs/rig.md, \"Where the work runs\")")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run the shards on, e.g. tcp://10.0.0.5:8786, as "
                             "many as its workers have threads (every worker needs rigtwin "

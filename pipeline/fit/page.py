@@ -236,10 +236,11 @@ def _residual_figure(result: FitResult, path: Path) -> Path:
     for ax, name in zip(axes[1][:2], ("θr", "F"), strict=True):
         pairs = np.array(rms[name]) if rms[name] else np.zeros((0, 2))
         idx = np.arange(len(pairs))
-        ax.bar(idx - 0.2, pairs[:, 0] if len(pairs) else [], 0.4, color=_BEFORE_C,
-               label="initial")
-        ax.bar(idx + 0.2, pairs[:, 1] if len(pairs) else [], 0.4, color=_AFTER_C,
-               label="identified")
+        # one marker line per series: a bar per collision takes seconds to draw for a long log
+        ax.plot(idx, pairs[:, 0] if len(pairs) else [], ls="none", marker="o", ms=3,
+                color=_BEFORE_C, label="initial")
+        ax.plot(idx, pairs[:, 1] if len(pairs) else [], ls="none", marker="o", ms=3,
+                color=_AFTER_C, label="identified")
         ax.set_yscale("log")
         ax.set_title(f"RMS {name} residual ÷ noise, per collision", fontsize=9)
         ax.set_xlabel("training collision")
