@@ -10,14 +10,24 @@
 Both goals are absolute budgets, NOT ratios measured in the same run: ``value`` is the time in
 seconds and ``ratio`` is that same number (``baseline`` null), so the verdict depends on how busy
 this shared machine is. ``--quick`` fits 4 of the 12 logs and stops after 3 evaluations.
+
+- ``identify_long_log_speedup``: ``rigtwin identify --structure viscous`` of ONE emulated log of
+  600 collisions (:mod:`long_log`, made once and cached in the system's temporary folder) with
+  ``--workers 1`` (the baseline) and ``--workers 2``, each the whole command in its own process;
+  ratio = time(1) / time(2), goal ≥ 1.7. Work is split by collision windows, so the one log's
+  windows are shared by both workers. ``--quick``: 60 collisions, 3 evaluations.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from long_log import long_log_dataset
 
 from rigtwin.pipeline.demo import find_campaign
 from rigtwin.pipeline.fit.identify import fit_structures
@@ -59,7 +69,30 @@ def identify_auto_seconds(quick: bool) -> dict[str, Any]:
             "baseline": None, "ratio": seconds, "goal": "<= 60"}
 
 
+_LONG_LOG_CACHE = Path(tempfile.gettempdir()) / "rigtwin-bench-identify-long-log"
+
+
+def _identify_command_seconds(dataset: Path, workers: int, quick: bool) -> float:
+    out = Path(tempfile.mkdtemp(prefix="rigtwin-bench-identify-out-"))
+    cmd = [sys.executable, "-m", "rigtwin.pipeline.cli", "identify", str(dataset), "--out",
+           str(out / "fit"), "--structure", "viscous", "--workers", str(workers), "--quiet"]
+    if quick:
+        cmd += ["--max-nfev", "3"]
+    started = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - started
+
+
+def identify_long_log_speedup(quick: bool) -> dict[str, Any]:
+    dataset = long_log_dataset(_LONG_LOG_CACHE, 60 if quick else 600)
+    one = _identify_command_seconds(dataset, 1, quick)
+    two = _identify_command_seconds(dataset, 2, quick)
+    return {"value": two, "unit": f"s with 2 workers (1 worker: {one:.1f} s)", "baseline": one,
+            "ratio": one / two, "goal": ">= 1.7"}
+
+
 BENCHMARKS = [
     ("identify_seconds", identify_seconds),
     ("identify_auto_seconds", identify_auto_seconds),
+    ("identify_long_log_speedup", identify_long_log_speedup),
 ]
