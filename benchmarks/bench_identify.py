@@ -15,7 +15,9 @@ this shared machine is. ``--quick`` fits 4 of the 12 logs and stops after 3 eval
   600 collisions (:mod:`long_log`, made once and cached in the system's temporary folder) with
   ``--workers 1`` (the baseline) and ``--workers 2``, each the whole command in its own process;
   ratio = time(1) / time(2), goal ≥ 1.7. Work is split by collision windows, so the one log's
-  windows are shared by both workers. ``--quick``: 60 collisions, 3 evaluations.
+  windows are shared by both workers. The machine's own 2-process CPU scaling, measured before
+  and after, is the ceiling (other work on the machine lowers it). ``--quick``: 60 collisions,
+  3 evaluations.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench_sweep import _cpu_ceiling
 from long_log import long_log_dataset
 
 from rigtwin.pipeline.demo import find_campaign
@@ -85,10 +88,14 @@ def _identify_command_seconds(dataset: Path, workers: int, quick: bool) -> float
 
 def identify_long_log_speedup(quick: bool) -> dict[str, Any]:
     dataset = long_log_dataset(_LONG_LOG_CACHE, 60 if quick else 600)
+    ceilings = [_cpu_ceiling(5_000_000 if quick else 10_000_000)]
     one = _identify_command_seconds(dataset, 1, quick)
     two = _identify_command_seconds(dataset, 2, quick)
-    return {"value": two, "unit": f"s with 2 workers (1 worker: {one:.1f} s)", "baseline": one,
-            "ratio": one / two, "goal": ">= 1.7"}
+    ceilings.append(_cpu_ceiling(5_000_000 if quick else 10_000_000))
+    return {"value": two, "unit": f"s with 2 workers (1 worker: {one:.1f} s; the machine's own "
+                                  f"2-process CPU scaling, same run: {min(ceilings):.2f}-"
+                                  f"{max(ceilings):.2f})",
+            "baseline": one, "ratio": one / two, "goal": ">= 1.7"}
 
 
 BENCHMARKS = [

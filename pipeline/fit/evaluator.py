@@ -31,14 +31,15 @@ from tqdm import tqdm
 
 from rigtwin.pipeline.analysis.align import CollisionWindow
 from rigtwin.pipeline.fit.batch import batch_outputs
-from rigtwin.pipeline.fit.driver import replay_window
+from rigtwin.pipeline.fit.driver import replay_window, twin_step
 from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec, rig_overrides
 from rigtwin.pipeline.fit.problem import LogData, Problem
 from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Values, shard_of, split
 from rigtwin.pipeline.pool import process_pool
 from rigtwin.pipeline.storage.atomic import pause_point
 from rigtwin.twin.environment import environment_response
-from rigtwin.twin.pybullet_twin import PyBulletTwin
+from rigtwin.twin.params import RigParams
+from rigtwin.twin.pybullet_twin import PyBulletTwin, shared_rig
 
 __all__ = ["BATCH_SHARD_MIN_RUNS", "EPS_SHIFT", "TASKS_SUBMITTED", "Evaluator", "TracePoint",
            "run_shards", "start_pool"]
@@ -359,10 +360,20 @@ class Evaluator:
         return self.jac_fd(x)
 
 
-def start_pool(workers: int) -> Executor | None:
+def start_pool(workers: int, problem: Problem | None = None) -> Executor | None:
     """The local pool the tasks of an evaluation run in (``None`` for one worker: in this
     process); the caller shuts it down. Workers need no set-up: every task carries its
-    windows."""
+    windows. With ``problem`` (the twin model), each worker starts connecting its PyBullet rig
+    at once, while this process reads and fits: the confirmation's replays find it ready."""
     if workers <= 1:
         return None
-    return process_pool(workers, preload=(__name__,))
+    pool = process_pool(workers, preload=(__name__,))
+    if problem is not None and problem.model == "twin":
+        log = problem.logs[0]
+        for _ in range(workers):
+            pool.submit(_warm_rig, log.params, twin_step(log.sample_rate_hz))
+    return pool
+
+
+def _warm_rig(params: RigParams, dt_s: float) -> None:
+    shared_rig(params, dt_s=dt_s)

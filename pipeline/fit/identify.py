@@ -116,12 +116,14 @@ FloatArray = npt.NDArray[np.float64]
 
 
 @contextlib.contextmanager
-def _pool(workers: int, executor: Executor | None) -> Iterator[Executor | None]:
-    """``executor``, or a local pool of ``workers`` made (and shut down) for this block."""
+def _pool(workers: int, executor: Executor | None, problem: Problem | None = None
+          ) -> Iterator[Executor | None]:
+    """``executor``, or a local pool of ``workers`` made (and shut down) for this block, its
+    workers readied for ``problem``'s replays."""
     if executor is not None:
         yield executor
         return
-    pool = start_pool(workers)
+    pool = start_pool(workers, problem)
     try:
         yield pool
     finally:
@@ -151,7 +153,7 @@ def fit(
     ``workers`` processes made for this fit).
     """
     started = time.perf_counter()
-    with _pool(workers, executor) as executor, progress_bar(
+    with _pool(workers, executor, problem) as executor, progress_bar(
             desc="identify: robot-side runs", unit="log", show=progress) as bar:
         ev = Evaluator(problem=problem, executor=executor, workers=workers, progress=bar)
         begin = {**problem.initial, **{k: v for k, v in (start or {}).items()
@@ -236,7 +238,7 @@ def confirm(result: FitResult, *, workers: int = 2, executor: Executor | None = 
             progress: bool = False) -> FitResult:
     """``result`` with the PyBullet twin's confirmation at its optimum (:func:`_confirm`), in
     ``workers`` shards on ``executor`` (default: a local pool made for it)."""
-    with _pool(workers, executor) as executor, progress_bar(
+    with _pool(workers, executor, result.problem) as executor, progress_bar(
             desc="identify: PyBullet confirmation", unit="log", show=progress) as bar:
         ev = replace(result.evaluator, executor=executor, workers=workers, progress=bar)
         confirmation = _confirm(ev, result.values, bar)
@@ -257,7 +259,7 @@ def fit_structures(
     return the selected one's result, confirmed by the PyBullet twin, carrying the comparison
     (:mod:`rigtwin.pipeline.fit.structures`). Every fit's tasks run in ``workers`` shards on
     ``executor`` (default: one local pool made for them all)."""
-    with _pool(workers, executor) as pool:
+    with _pool(workers, executor, problem) as pool:
         return _fit_structures(problem, structures, workers=workers, executor=pool,
                                max_nfev=max_nfev, progress=progress)
 
