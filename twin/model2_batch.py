@@ -258,8 +258,9 @@ class _Loops:
             for lp in loops], dtype=np.intp)
         self.n_avg = np.array([lp.average_samples for lp in loops], dtype=np.intp)
         self.depth = np.array([lp.delay_periods + 1 for lp in loops], dtype=np.intp)
-        self.uniform = bool(self.sampled.all()) and all(
-            len(set(x.tolist())) == 1 for x in (self.per_tick, self.n_avg, self.depth))
+        self.same_period = bool(self.sampled.all()) and len(set(self.per_tick.tolist())) == 1
+        self.uniform = self.same_period and all(
+            len(set(x.tolist())) == 1 for x in (self.n_avg, self.depth))
         self.avg_mask = np.arange(int(self.n_avg.max()))[None, :] < self.n_avg[:, None]
         self.velocities = np.zeros((n, int(self.n_avg.max())))
         self.commands = np.zeros((n, int(self.depth.max())))
@@ -272,9 +273,12 @@ class _Loops:
         """The torque each window's controller applies on step ``i`` (the continuous ``tau``
         where the loop is not sampled) and the hold's jump correction ``½·(u⁻ − u⁺)``; ``c`` is
         the profile's damping at this step's θr."""
-        if self.uniform:
+        if self.same_period:
             if i % int(self.per_tick[0]) == 0:
-                self._tick_all(i, thr, wr, c, kr, limit)
+                if self.uniform:
+                    self._tick_all(i, thr, wr, c, kr, limit)
+                else:
+                    self._tick_mixed(i, thr, wr, c, kr, limit)
             jump = 0.5 * (self.u_prev - self.u_now)
             self.u_prev = self.u_now.copy()
             return self.u_now, jump
@@ -319,6 +323,32 @@ class _Loops:
         else:
             self.commands[:, k % depth] = u
         self.u_now = self.commands[:, (k + 1) % depth].copy()
+        self.ticks += 1
+        if i == 0:
+            self.u_prev = self.u_now.copy()
+
+    def _tick_mixed(self, i: int, thr: FloatArray, wr: FloatArray, c: FloatArray,
+                    kr: FloatArray, limit: FloatArray) -> None:
+        """A loop instant of every window at once, the windows on one period but with their own
+        averaging and delay (a grid of loop candidates in one batch): rings as wide as the
+        largest, the tick ``k`` in column ``k mod width``; a window averages the columns of its
+        last ``N`` ticks and applies the command of ``d`` ticks ago."""
+        k = int(self.ticks[0])
+        width_v, width_c = self.velocities.shape[1], self.commands.shape[1]
+        if i == 0:
+            self.velocities[:] = wr[:, None]
+        else:
+            self.velocities[:, k % width_v] = wr
+        age = (k - np.arange(width_v)) % width_v  # ticks since each column was written
+        mask = age[None, :] < self.n_avg[:, None]
+        mean = np.where(mask, self.velocities, 0.0).sum(axis=1) / self.n_avg
+        u = np.clip(-kr * thr - c * mean, -limit, limit)
+        if i == 0:
+            self.commands[:] = u[:, None]
+        else:
+            self.commands[:, k % width_c] = u
+        col = (k - (self.depth - 1)) % width_c
+        self.u_now = self.commands[np.arange(len(col)), col].copy()
         self.ticks += 1
         if i == 0:
             self.u_prev = self.u_now.copy()

@@ -114,6 +114,27 @@ def test_windows_with_different_loops_and_friction_in_one_batch() -> None:
         assert np.allclose(batch.tau_r_nm[i, :len(theta)], run.tau_r_nm, atol=1e-12)
 
 
+def test_a_grid_of_delays_and_averages_on_one_period_is_each_loop_alone() -> None:
+    """Every window on the same 1 ms loop but with its own delay and averaging (a loop grid in
+    one batch, shared rings as wide as the largest): each window equals its loop batched
+    alone (to the round-off of summing the average in another order), and the twin's replay."""
+    prof = Hyperbolic(eta=1.0)
+    (w, *_) = recorded_windows(RigParams(), prof, seed=3)
+    variants = [RigParams(controller_period_s=1e-3, controller_delay_periods=d,
+                          velocity_average_samples=n, robot_coulomb_nm=0.05)
+                for d, n in ((0, 1), (2, 4), (3, 1), (1, 8), (3, 7))]
+    batch = simulate_robot_windows([batch_window(w, p, prof) for p in variants])
+    twin = PyBulletTwin(reuse=True)
+    for i, p in enumerate(variants):
+        alone = simulate_robot_windows([batch_window(w, p, prof)])
+        assert peak(batch.theta_r_rad[i] - alone.theta_r_rad[0]) < 1e-13
+        assert peak(batch.force_n[i] - alone.force_n[0]) < 1e-10
+        run = twin(p, prof, duration_s=w.duration_s, prescribed=w.prescribed(),
+                   initial=w.initial())
+        assert peak(batch.window(i)[0] - run.theta_r_rad) < 1e-11
+    assert peak(batch.theta_r_rad[1] - batch.theta_r_rad[0]) > 1e-5  # the loops differ
+
+
 def test_substeps_interpolate_the_plate_like_the_twin() -> None:
     """A 500 Hz recording: two 1 ms steps per sample, the plate linear between samples."""
     params = RigParams(**ROBOT_TERMS)
