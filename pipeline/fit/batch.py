@@ -20,18 +20,21 @@ round-off of Bullet's solver (``tests/pipeline/fit/test_batch.py``).
 
 from __future__ import annotations
 
+import math
+import weakref
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.pipeline.analysis.align import contact_offset, fill_gaps
+from rigtwin.pipeline.analysis.align import CollisionWindow, contact_offset, fill_gaps
 from rigtwin.pipeline.fit.driver import twin_step
 from rigtwin.pipeline.fit.parameters import rig_overrides
 from rigtwin.pipeline.fit.problem import LogData
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.model2_batch import RobotWindow, simulate_robot_windows
+from rigtwin.twin.params import RigParams
 
 __all__ = ["BATCH_SHIFT_KEYS", "batch_log_outputs"]
 
@@ -40,6 +43,42 @@ FloatArray = npt.NDArray[np.float64]
 BATCH_SHIFT_KEYS = ("load_cell_delay_s", "contact_offset_shift_rad")
 """Robot-side values that are not rig parameters: the load-cell delay (it moves each strike's ε)
 and the pseudo-parameter shifting every ε."""
+
+
+_Static = tuple[FloatArray, FloatArray, float, float]
+_STATIC: weakref.WeakKeyDictionary[CollisionWindow, _Static] = weakref.WeakKeyDictionary()
+_EPS: weakref.WeakKeyDictionary[CollisionWindow, dict[tuple[float, ...], float]] = (
+    weakref.WeakKeyDictionary())
+"""Per window, what does not depend on the evaluation (the plate's filled motion, the start
+state) and its contact offsets ε by what they depend on (delay, force offset, r, kc, dc): the
+same windows are batched for every parameter vector and every loop grid point."""
+
+
+def _finite(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
+
+
+def _static(log: LogData, w: CollisionWindow) -> _Static:
+    got = _STATIC.get(w)
+    if got is None:
+        sig = log.signals
+        got = (fill_gaps(np.asarray(w.theta_e_rad, dtype=float)),
+               fill_gaps(np.asarray(w.omega_e_rad_s, dtype=float)),
+               _finite(float(sig.theta_r_rad[w.index])),
+               _finite(float(sig.omega_r_rad_s[w.index])))
+        _STATIC[w] = got
+    return got
+
+
+def _eps(log: LogData, w: CollisionWindow, delay: float, params: RigParams) -> float:
+    key = (delay, log.force_offset_n, params.pinion_radius_m, params.contact_stiffness_n_per_m,
+           params.contact_damping_ns_per_m)
+    known = _EPS.setdefault(w, {})
+    if key not in known:
+        if len(known) > 64:
+            known.clear()
+        known[key] = contact_offset(w, delay, offset_n=log.force_offset_n, params=params)
+    return known[key]
 
 
 def _windows_of(log: LogData, values: Mapping[str, float]) -> list[RobotWindow]:
@@ -52,16 +91,13 @@ def _windows_of(log: LogData, values: Mapping[str, float]) -> list[RobotWindow]:
     if not isinstance(profile, (Hyperbolic, Constant)):
         raise ParameterError(f"{log.name}: the batched robot side takes a hyperbolic or constant "
                              f"damping profile, not {type(profile).__name__}")
-    sig = log.signals
     out = []
     for w in log.windows:
-        eps = contact_offset(w, delay, offset_n=log.force_offset_n, params=params) + shift
+        theta_e, omega_e, theta_r0, omega_r0 = _static(log, w)
         out.append(RobotWindow(
             params=params, profile=profile,
-            theta_e_rad=fill_gaps(np.asarray(w.theta_e_rad, dtype=float)) - eps,
-            omega_e_rad_s=fill_gaps(np.asarray(w.omega_e_rad_s, dtype=float)),
-            theta_r0_rad=float(np.nan_to_num(sig.theta_r_rad[w.index])),
-            omega_r0_rad_s=float(np.nan_to_num(sig.omega_r_rad_s[w.index]))))
+            theta_e_rad=theta_e - (_eps(log, w, delay, params) + shift),
+            omega_e_rad_s=omega_e, theta_r0_rad=theta_r0, omega_r0_rad_s=omega_r0))
     return out
 
 

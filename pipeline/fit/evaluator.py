@@ -119,6 +119,9 @@ class Evaluator:
     inner: str = "batch"
     """``"batch"``: the robot side of the twin model by the numpy batch of every window
     (:mod:`rigtwin.pipeline.fit.batch`); ``"replay"``: PyBullet (or ODE) replays of each log."""
+    env_cache: dict[tuple[float, ...], FloatArray] = field(default_factory=dict)
+    """The plate's linear model per log by ``(log, delay, gain, offset, cie)``; evaluators of
+    one problem's loop variants may share it (the loop is on the robot side)."""
 
     def __post_init__(self) -> None:
         self.scales = np.array([self._scale(s) for s in self.problem.fitted])
@@ -222,10 +225,19 @@ class Evaluator:
 
     def environment(self, log: LogData, vals: Mapping[str, float]) -> FloatArray:
         delay, gain, offset = self.sensor(log, vals)
+        cie = vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad)
+        key = (log.index, delay, gain, offset, cie)  # a robot-side column leaves it as it was
+        if key not in self.env_cache:
+            if len(self.env_cache) >= 8 * len(self.problem.logs):
+                self.env_cache.clear()
+            self.env_cache[key] = self._environment(log, delay, gain, offset, cie)
+        return self.env_cache[key]
+
+    def _environment(self, log: LogData, delay: float, gain: float, offset: float,
+                     cie: float) -> FloatArray:
         sig = log.signals
         f = np.nan_to_num(sig.force_n - offset) / gain
         f = np.interp(sig.t_s + delay, sig.t_s, f)
-        cie = vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad)
         params = log.params
         return environment_response(sig.t_s, f, params, cie_nms_per_rad=cie,
                                     initial=(float(sig.theta_e_rad[0]),
