@@ -4,7 +4,8 @@
 
 The paper's protocol (η ∈ {0, 0.5, 1, 1.5} × hyperbolic, peak constant, medium constant), one
 log per condition, the forms mixed across conditions, each log made from Model 2 with plant
-parameters that differ from the manifest's nominal ones (see pipeline/emulation/campaign.py).
+parameters that differ from the manifest's nominal ones and actuator terms the manifest does not
+know (gearhead friction, the EPOS loop; see pipeline/emulation/campaign.py).
 The constant dampings come from the emulated hyperbolic runs by the Table I procedure. TRUTH.toml
 records the true plant and each log's hidden dressing (clock offsets, counter start, seeds) for
 the tests of identification and ingest; campaign.toml holds only what an operator would know.
@@ -24,6 +25,7 @@ import tomli_w
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from rigtwin.pipeline.emulation.campaign import (
+    PLANT_ACTUATOR,
     PLANT_FACTORS,
     Dress,
     emulate_signals,
@@ -157,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
         "about": "TRUE plant parameters of the EMULATED campaign (not known to the pipeline; "
                  "for identification and ingest tests only)",
         "plant": {k: float(f"{getattr(plant, k):.10g}") for k in PLANT_FACTORS}
-        | {"cie_feedforward_nms_per_rad": plant.cie_ff_nms_per_rad},
+        | {"cie_feedforward_nms_per_rad": plant.cie_ff_nms_per_rad}
+        | {k: getattr(plant, k) for k in PLANT_ACTUATOR},
         "factors_vs_nominal": dict(PLANT_FACTORS),
         "variation": {"contact_stiffness_rel_std": variation.contact_stiffness_rel_std,
                       "friction_rel_std": variation.friction_rel_std,

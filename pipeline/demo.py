@@ -30,6 +30,7 @@ import numpy as np
 from rigtwin.pipeline.analysis.align import pair_runs
 from rigtwin.pipeline.errors import DemoError
 from rigtwin.pipeline.fit.identify import identify
+from rigtwin.pipeline.fit.identify_cli import structure_table
 from rigtwin.pipeline.fit.outputs import identified_params
 from rigtwin.pipeline.fit.parameters import DEFAULT_PARAMS
 from rigtwin.pipeline.ingest.batch import ingest, summary
@@ -95,7 +96,10 @@ def demo(
     fit = identify(hardware, out / "identify", params=params, workers=workers,
                    progress=progress)
     status = "converged" if fit.converged else "NOT converged"
-    print(f"demo: identification {status} in {fit.seconds:.1f} s", flush=True)
+    print(f"demo: identification {status} in {fit.seconds:.1f} s; structure {fit.selected} "
+          "selected of", flush=True)
+    for line in structure_table(fit):
+        print(line, flush=True)
     for key, entry in fit.entries().items():
         ci = entry["ci95"]
         interval = f"[{ci[0]:.4g}, {ci[1]:.4g}]" if ci else "not identifiable"

@@ -4,9 +4,14 @@ docs/logs.md.
 The *plant* (what "the rig" really is) differs from the manifest's nominal parameters, as a real
 rig does: ``kr`` ×1.08, ``cir`` ×0.85, ``cie`` ×1.2, contact stiffness ×1.25 and contact damping
 ×0.8, while the environment controller's friction feed-forward stays at the nominal ``cie``
-(docs/rig.md, Model 2). Each log adds what a recording adds: strike-to-strike variation the operator
-cannot see (:class:`rigtwin.twin.variation.StrikeVariation`), encoder quantisation (quadrature
-counts of each motor), velocity, torque and load-cell noise, stamp jitter and receive latency on
+(docs/rig.md, Model 2). The plant also has the actuator terms the paper's Model 2 leaves out
+(:data:`PLANT_ACTUATOR`, docs/actuator.md): Coulomb friction in the robot's gearhead and in the
+plate's drive and rack, and the robot's EPOS loop (1 kHz, the command computed from the previous
+period's sample and held, the velocity averaged over two samples, the torque limited with a
+margin above the strikes' commands). The manifest knows none of them. Each log adds what a
+recording adds: strike-to-strike variation the operator cannot see
+(:class:`rigtwin.twin.variation.StrikeVariation`), encoder quantisation (quadrature counts of
+each motor), velocity, torque and load-cell noise, stamp jitter and receive latency on
 bags, and for CSV trios the DAQ's own clock (unknown offset to the PC clock) and an int32 counter
 that may start near 2³¹ and wrap.
 
@@ -35,6 +40,7 @@ from rigtwin.twin.signals import Signals
 from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
+    "PLANT_ACTUATOR",
     "PLANT_FACTORS",
     "Dress",
     "emulate_signals",
@@ -54,6 +60,18 @@ PLANT_FACTORS: Mapping[str, float] = {
 }
 """The plant's parameters relative to the manifest's nominal ones."""
 
+PLANT_ACTUATOR: Mapping[str, float | int] = {
+    "robot_coulomb_nm": 0.04,
+    "environment_coulomb_nm": 0.2,
+    "controller_period_s": 1e-3,
+    "controller_delay_periods": 1,
+    "velocity_average_samples": 2,
+    "robot_torque_limit_nm": 0.8,
+}
+"""The plant's actuator terms (docs/actuator.md), absent from the nominal parameters: the robot
+gearhead's and the plate drive's Coulomb levels, and the robot's EPOS loop (period, delay,
+velocity averaging, torque limit)."""
+
 SIM_RATE_HZ = 5000.0
 """Model 2 is sampled this finely, then resampled at each stream's own (jittered) times."""
 
@@ -61,7 +79,8 @@ SIM_RATE_HZ = 5000.0
 def plant_params(nominal: RigParams) -> RigParams:
     """The true plant behind the emulated logs (module docstring)."""
     changes = {k: getattr(nominal, k) * f for k, f in PLANT_FACTORS.items()}
-    return replace(nominal, **changes, cie_feedforward_nms_per_rad=nominal.cie_nms_per_rad)
+    return replace(nominal, **changes, cie_feedforward_nms_per_rad=nominal.cie_nms_per_rad
+                   ).with_overrides(**PLANT_ACTUATOR)
 
 
 def emulate_signals(plant: RigParams, profile: DampingProfile, *, n_collisions: int,

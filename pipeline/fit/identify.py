@@ -8,7 +8,7 @@ damping): fitted with the requested ``--params`` and reported apart, under ``"nu
 identification.json (same entries: value, ci95, initial, identifiable). The robot's θr and F
 around an impact depend on the contact as much as on ``kr`` and ``cir``; a contact held at
 nominal values that the plant does not have biases the requested parameters and makes their
-intervals confidently wrong (the shipped campaign: kr 6.9 [6.8, 6.9] against a true 8.64).
+intervals confidently wrong (the shipped campaign: kr 7.2 [7.0, 7.3] against a true 8.64).
 Fitted, they are columns of the same Jacobian, so the requested parameters' intervals include
 their uncertainty. ``--nuisance none`` holds them at nominal.
 
@@ -93,11 +93,12 @@ from rigtwin.pipeline.fit.structures import (
     Structure,
     compare,
     criterion,
-    grid_costs,
+    grid_search,
     loop_problem,
     parse_structures,
     select,
     structure_entry,
+    with_load_cell_delay,
 )
 from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores, summary, validation
 from rigtwin.pipeline.progress import progress_bar
@@ -263,11 +264,13 @@ def fit_structures(
             results[st.name] = fit_friction(st.friction)
             continue
         base = fit_friction(st.friction)
-        costs = grid_costs(base.problem, base.values)
+        timed = with_load_cell_delay(base.problem)
+        held = [k for k, e in base.entries().items() if not e["identifiable"]]
+        costs, profiled = grid_search(timed, {**timed.initial, **base.values}, held=held)
         delay, average = min(costs, key=lambda k: costs[k])
-        looped = loop_problem(base.problem, delay, average)
+        looped = loop_problem(timed, delay, average)
         results[st.name] = fit(looped, workers=workers, max_nfev=max_nfev, progress=progress,
-                               confirm=False, start=base.values)
+                               confirm=False, start=profiled[(delay, average)])
         grids[st.name] = {"controller_delay_periods": delay,
                           "velocity_average_samples": average,
                           "controller_period_s": looped.logs[0].params.controller_period_s,

@@ -53,6 +53,30 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_quiet(parser)
 
 
+def structure_table(result: FitResult) -> list[str]:
+    """The structure comparison as printed lines (none when one structure was fitted): per
+    candidate its parameters, held-out errors, BIC, whether it is within noise of the best, and
+    a loop's integers."""
+    if len(result.structures) <= 1:
+        return []
+    lines = [f"  {'structure':10s} {'params':>6s} {'NRMSE(θr)':>10s} {'NRMSE(F)':>9s} "
+             f"{'|peak| %':>9s} {'BIC':>12s}  within noise"]
+    for name, e in result.structures.items():
+        h = e["held_out"]
+        vb = e.get("versus_best") or {}
+        mark = "selected" if name == result.selected else (
+            "yes" if vb.get("within_noise") else "no")
+        loop = e.get("loop") or {}
+        integers = (f"  (delay {loop['controller_delay_periods']}, average "
+                    f"{loop['velocity_average_samples']})" if loop else "")
+        lines.append(f"  {name:10s} {e['n_parameters']:>6d} "
+                     f"{h.get('nrmse_theta_r', float('nan')):>10.4f} "
+                     f"{h.get('nrmse_force', float('nan')):>9.4f} "
+                     f"{h.get('peak_force_error_pct', float('nan')):>9.2f} "
+                     f"{e['criterion']['bic']:>12.1f}  {mark}{integers}")
+    return lines
+
+
 def _print_summary(result: FitResult, out: Path) -> None:
     if result.selected:
         print(f"identify: structure {result.selected} selected")
@@ -72,19 +96,8 @@ def _print_summary(result: FitResult, out: Path) -> None:
         print(f"  held out: {v['n_collisions']} collisions, NRMSE(F) {f['before']['mean']:.3f} → "
               f"{f['after']['mean']:.3f}, |peak-force error| {pk['before']['mean_abs']:.1f} % → "
               f"{pk['after']['mean_abs']:.1f} %")
-    if len(result.structures) > 1:
-        print(f"  {'structure':10s} {'params':>6s} {'NRMSE(θr)':>10s} {'NRMSE(F)':>9s} "
-              f"{'|peak| %':>9s} {'BIC':>12s}  within noise")
-        for name, e in result.structures.items():
-            h = e["held_out"]
-            vb = e.get("versus_best") or {}
-            mark = "selected" if name == result.selected else (
-                "yes" if vb.get("within_noise") else "no")
-            print(f"  {name:10s} {e['n_parameters']:>6d} "
-                  f"{h.get('nrmse_theta_r', float('nan')):>10.4f} "
-                  f"{h.get('nrmse_force', float('nan')):>9.4f} "
-                  f"{h.get('peak_force_error_pct', float('nan')):>9.2f} "
-                  f"{e['criterion']['bic']:>12.1f}  {mark}")
+    for line in structure_table(result):
+        print(line)
     held = result.confirmation.get("held_out")
     if held:
         print(f"  confirmed by the PyBullet twin ({result.confirmation['twin_runs']} replays): "

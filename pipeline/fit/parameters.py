@@ -94,7 +94,7 @@ DEFAULT_NUISANCE: tuple[str, ...] = ("kc", "dc")
 stiffness and damping. A plant whose contact differs from the nominal one makes the twin's
 peak forces wrong whatever ``kr``/``cir`` are; held at nominal, the fit bends ``kr`` and ``cir``
 to make up for it and reports them with confident, wrong intervals (the shipped campaign's
-contact is 25 % stiffer: kr 20 % low). Fitted, they take up that difference, and the
+contact is 25 % stiffer: kr 17 % low). Fitted, they take up that difference, and the
 intervals of the requested parameters account for them (one Jacobian)."""
 
 

@@ -12,8 +12,12 @@ The candidates (docs/actuator.md), from the simplest:
 - ``full``: the union (Coulomb–Stribeck and the loop).
 
 Each is fitted (:func:`rigtwin.pipeline.fit.identify.fit`, the batched inner loop). A loop's
-integers are chosen first: every grid point's training cost at the continuous parameters of the
-structure without the loop, then the continuous parameters refitted at the best point.
+integers are chosen first, on a profile of the grid (:func:`grid_search`): from the fit of the
+structure without the loop, every grid point's robot-side parameters take a few Gauss–Newton
+steps, all grid points in one numpy batch per step, on the first training collisions of each
+log; the point of lowest training cost wins and the continuous parameters are refitted there.
+(Scored at the loop-free fit's parameters, the grid chose wrong integers: those parameters had
+already made up for the missing loop — a delay acts much like less damping.)
 
 The comparison, on the held-out collisions: per collision the score
 ``NRMSE(θr) + NRMSE(F) + |peak-force error| / 100``, and on the training residuals (normalised by
@@ -31,16 +35,17 @@ is (BIC, on the training residuals alone, prefers friction terms that fit noise)
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from rigtwin.pipeline.errors import IdentifyError
+from rigtwin.pipeline.fit.batch import batch_log_outputs
 from rigtwin.pipeline.fit.evaluator import Evaluator
-from rigtwin.pipeline.fit.parameters import PARAMETERS, ParamSpec
-from rigtwin.pipeline.fit.problem import Problem
+from rigtwin.pipeline.fit.parameters import PARAMETERS, ParamSpec, Side
+from rigtwin.pipeline.fit.problem import Problem, initial_values
 from rigtwin.pipeline.fit.result import FitResult
 
 __all__ = [
@@ -50,11 +55,12 @@ __all__ = [
     "Structure",
     "compare",
     "criterion",
-    "grid_costs",
+    "grid_search",
     "loop_problem",
     "parse_structures",
     "select",
     "structure_entry",
+    "with_load_cell_delay",
 ]
 
 DELAY_GRID = (0, 1, 2, 3)
@@ -116,6 +122,21 @@ def parse_structures(text: str) -> tuple[Structure, ...]:
     return tuple(s for s in STRUCTURES.values() if s.name in names)
 
 
+def with_load_cell_delay(problem: Problem) -> Problem:
+    """``problem`` fitting one load-cell delay for every log (a nuisance parameter, from the
+    median of the alignment's estimates) instead of holding each log's estimate.
+
+    The alignment estimates a log's delay from Model 2's robot equation with a continuous
+    controller (:func:`rigtwin.pipeline.analysis.align.load_cell_delay`); on a plant with the
+    EPOS loop that estimate takes up the loop's lag (about a millisecond and a half for two
+    periods' delay), and a loop structure held at it finds no delay in the controller."""
+    spec = PARAMETERS["delay"]
+    if spec in problem.fitted:
+        return problem
+    return replace(problem, nuisance=(*problem.nuisance, spec),
+                   initial={**problem.initial, **initial_values(problem.logs, (spec,))})
+
+
 def loop_problem(problem: Problem, delay_periods: int, average_samples: int) -> Problem:
     """``problem`` with every log's robot on the sampled EPOS loop (its period the campaign's,
     or :data:`DEFAULT_PERIOD_S`), the given delay and averaging."""
@@ -128,15 +149,99 @@ def loop_problem(problem: Problem, delay_periods: int, average_samples: int) -> 
     return replace(problem, logs=tuple(logs))
 
 
-def grid_costs(problem: Problem, values: Mapping[str, float]) -> dict[tuple[int, int], float]:
-    """The training cost ``½·Σr²`` at ``values`` of every loop grid point (batched inner loop)."""
-    out: dict[tuple[int, int], float] = {}
-    for d in DELAY_GRID:
-        for n in AVERAGE_GRID:
-            ev = Evaluator(problem=loop_problem(problem, d, n), executor=None)
-            r = ev.residuals(values)
-            out[(d, n)] = 0.5 * float(r @ r)
-    return out
+GRID_ITERATIONS = 2
+"""Gauss–Newton steps of the robot-side parameters at every loop grid point."""
+GRID_COLLISIONS = 4
+"""Training collisions per log the grid is scored on."""
+
+
+def grid_problem(problem: Problem, per_log: int) -> Problem:
+    """``problem`` with each log's first ``per_log`` training collisions only (the grid's)."""
+    logs = []
+    for log in problem.logs:
+        keep = tuple(w for w, tr in zip(log.windows, log.train, strict=True) if tr)[:per_log]
+        logs.append(replace(log, windows=keep, train=(True,) * len(keep)))
+    return replace(problem, logs=tuple(logs))
+
+
+def grid_search(problem: Problem, values: Mapping[str, float], *,
+                iterations: int = GRID_ITERATIONS, per_log: int = GRID_COLLISIONS,
+                held: Collection[str] | None = None
+                ) -> tuple[dict[tuple[int, int], float], dict[tuple[int, int], dict[str, float]]]:
+    """Every loop grid point's training cost ``½·Σr²`` with the robot-side parameters refitted
+    there (profiled), and those parameters.
+
+    From ``values`` (the fit of the structure without the loop), ``iterations`` Gauss–Newton
+    steps of the fitted robot-side parameters at every grid point at once: each step's
+    residuals and forward-difference Jacobians of every grid point are ONE numpy batch of every
+    window (:func:`rigtwin.pipeline.fit.batch.batch_log_outputs`); the plate's side does not
+    depend on the loop. The cost is the one at the last step's parameters. ``held``: keys kept at
+    their value in ``values`` (what the loop-free fit could not identify). Scoring the grid at
+    ``values`` instead would score it with parameters that made up for the missing loop.
+    """
+    grid = [(d, n) for d in DELAY_GRID for n in AVERAGE_GRID]
+    env_cache: dict[tuple[float, ...], Any] = {}
+    sub = grid_problem(problem, per_log)
+    evs = {g: Evaluator(problem=loop_problem(sub, *g), executor=None, env_cache=env_cache)
+           for g in grid}
+    robot = [i for i, s in enumerate(problem.fitted) if s.side == Side.ROBOT
+             and (held is None or s.key not in held)]
+    lo, hi = evs[grid[0]].bounds()
+    xs = {g: np.clip(evs[g].x_of(values), lo, hi) for g in grid}
+    costs: dict[tuple[int, int], float] = {}
+    for step in range(iterations + 1):
+        last = step == iterations
+        vectors: dict[tuple[int, int], list[tuple[float, dict[str, float]]]] = {}
+        for g in grid:
+            ev, x = evs[g], xs[g]
+            vectors[g] = [(0.0, ev.values(x))]
+            if not last:
+                for i in robot:
+                    h = 1e-3 * max(abs(x[i]), 1.0)
+                    h = -h if x[i] + h > hi[i] else h
+                    xp = x.copy()
+                    xp[i] += h
+                    vectors[g].append((h, ev.values(xp)))
+        _prefetch_all({g: (evs[g], [v for _, v in vectors[g]]) for g in grid})
+        for g in grid:
+            ev, x = evs[g], xs[g]
+            r0 = ev.residuals(vectors[g][0][1])
+            costs[g] = 0.5 * float(r0 @ r0)
+            if last:
+                continue
+            J = np.column_stack([(ev.residuals(v) - r0) / h for h, v in vectors[g][1:]])
+            delta = np.linalg.lstsq(J, -r0, rcond=None)[0]
+            x_new = x.copy()
+            x_new[robot] = np.clip(x[robot] + delta, lo[robot], hi[robot])
+            xs[g] = x_new
+            ev.cache.clear()  # the next step's vectors are new ones
+    return costs, {g: evs[g].values(xs[g]) for g in grid}
+
+
+def _prefetch_all(jobs: Mapping[Any, tuple[Evaluator, Sequence[Mapping[str, float]]]]) -> None:
+    """Fill the caches of several evaluators of one problem's loop variants with ONE numpy batch
+    of every window of every log, for every parameter vector of every evaluator."""
+    logs: dict[int, Any] = {}
+    batch: list[tuple[int, tuple[tuple[str, float], ...]]] = []
+    owners: list[tuple[Evaluator, tuple[int, tuple[tuple[str, float], ...]]]] = []
+    seen: set[tuple[int, tuple[int, tuple[tuple[str, float], ...]]]] = set()
+    for k, (ev, all_vals) in enumerate(jobs.values()):
+        n_logs = len(ev.problem.logs)
+        for vals in all_vals:
+            rv = ev._robot_values(vals)
+            for j, log in enumerate(ev.problem.logs):
+                key = (log.index, rv)
+                if key in ev.cache or (k, key) in seen:
+                    continue
+                seen.add((k, key))
+                logs[k * n_logs + j] = log
+                batch.append((k * n_logs + j, rv))
+                owners.append((ev, key))
+    if not batch:
+        return
+    for (ev, key), out in zip(owners, batch_log_outputs(logs, batch), strict=True):
+        ev.cache[key] = out
+        ev.batch_runs += 1
 
 
 def held_out_scores(result: FitResult) -> dict[tuple[str, int], float]:
