@@ -140,23 +140,30 @@ def fit(
         fitted = problem.fitted
         flagged = [s for s in fitted if not parameters[s.key]["identifiable"]]
         if flagged and len(flagged) < len(fitted) and sol.status > 0:
-            # hold what the data cannot determine at its initial value, refit the rest
+            # hold what the data cannot determine where the solve started (its initial value
+            # unless ``start`` says otherwise: a loop structure's friction stays at the
+            # loop-free fit's, not at none), refit the rest
             rest = tuple(s for s in fitted if s not in flagged)
+            held = {s.key: begin[s.key] for s in flagged}
             ev2 = Evaluator(problem=replace(
                 problem, specs=tuple(s for s in problem.specs if s not in flagged),
-                nuisance=tuple(s for s in problem.nuisance if s not in flagged)),
+                nuisance=tuple(s for s in problem.nuisance if s not in flagged),
+                initial={**problem.initial, **held}),
                 executor=executor, progress=bar, cache=ev.cache, trace=ev.trace,
                 twin_runs=ev.twin_runs)
-            start = {**problem.initial, **{s.key: vals[s.key] for s in rest}}
+            start = {**problem.initial, **held, **{s.key: vals[s.key] for s in rest}}
             sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol)
             nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
+            where = "its initial value" if held == {k: problem.initial[k] for k in held} else (
+                "the value the fit started from")
             for spec in flagged:
                 entry = parameters[spec.key]
                 entry["fitted_value"] = entry["value"]
-                entry["value"] = problem.initial[spec.key]
-                entry["reason"] += "; held at its initial value and the others refitted"
+                entry["value"] = held[spec.key]
+                entry["reason"] += f"; held at {where} and the others refitted"
             parameters = {s.key: second.get(s.key, parameters[s.key]) for s in fitted}
-            ev = ev2
+            # the "before" of the validation stays the problem's initial values
+            ev = replace(ev2, problem=replace(ev2.problem, initial=problem.initial))
         checks = validation(ev, vals)
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)

@@ -153,6 +153,9 @@ GRID_ITERATIONS = 2
 """Gauss–Newton steps of the robot-side parameters at every loop grid point."""
 GRID_COLLISIONS = 4
 """Training collisions per log the grid is scored on."""
+GRID_STEP = 0.25
+"""The largest Gauss–Newton step of the grid, relative to each parameter (scaled: its initial
+value, or its scale when that is 0): a step beyond it is cut back to it."""
 
 
 def grid_problem(problem: Problem, per_log: int) -> Problem:
@@ -211,6 +214,9 @@ def grid_search(problem: Problem, values: Mapping[str, float], *,
                 continue
             J = np.column_stack([(ev.residuals(v) - r0) / h for h, v in vectors[g][1:]])
             delta = np.linalg.lstsq(J, -r0, rcond=None)[0]
+            # a trust region: at most GRID_STEP of each (scaled) parameter per step
+            delta = np.clip(delta, -GRID_STEP * np.maximum(np.abs(x[robot]), 1.0),
+                            GRID_STEP * np.maximum(np.abs(x[robot]), 1.0))
             x_new = x.copy()
             x_new[robot] = np.clip(x[robot] + delta, lo[robot], hi[robot])
             xs[g] = x_new
