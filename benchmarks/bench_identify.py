@@ -4,8 +4,10 @@
   kr,cir,cie`` with the default ``--nuisance kc,dc``: five fitted parameters on the batched inner
   loop, then the PyBullet confirmation in 2 workers; no fit page) on ``data/campaign`` ingested
   into a temporary dataset. Goal ≤ 30 s on 2 cores.
-- ``identify_auto_seconds``: the same with ``--structure auto`` (five candidate structures,
-  the loop's 32-point grid twice, the comparison, the selected one confirmed). Goal ≤ 60 s.
+- ``identify_auto_seconds``: the same with ``--structure auto`` (five candidate structures;
+  for each of the two loop structures its 32-point grid profiled by two batched Gauss–Newton
+  steps, every grid point in one numpy batch per step; the comparison; only the selected one
+  confirmed by PyBullet). Goal ≤ 60 s.
 
 Both goals are absolute budgets, NOT ratios measured in the same run: ``value`` is the time in
 seconds and ``ratio`` is that same number (``baseline`` null), so the verdict depends on how busy

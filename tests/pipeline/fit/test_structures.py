@@ -55,6 +55,17 @@ def test_the_selected_structure_beats_the_nominal_model_on_held_out_collisions(
     assert selected["score"] < viscous["score"]
 
 
+def test_loop_structures_fit_the_load_cell_delay_the_alignment_gave_to_the_loop(
+        friction_fit: dict) -> None:
+    """The plant's load cell has no delay; the alignment's estimate (Model 2's continuous
+    controller) takes up the EPOS loop's lag instead. A loop structure fits one delay for every
+    log; with the plant's friction too (``full``) it finds the load cell's own: none."""
+    assert "load_cell_delay_s" in friction_fit["structures"]["loop"]["parameters"]
+    delay = friction_fit["structures"]["full"]["parameters"]["load_cell_delay_s"]
+    assert abs(delay["value"]) < 5e-4, delay
+    assert "load_cell_delay_s" not in friction_fit["structures"]["coulomb"]["parameters"]
+
+
 @pytest.mark.parametrize(("key", "value", "message"), [
     ("robot_coulomb_nm", -0.1, "robot_coulomb_nm = -0.1 must be a finite friction torque >= 0"),
     ("controller_delay_periods", 1.5, "controller_delay_periods"),
