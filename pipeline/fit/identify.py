@@ -56,11 +56,15 @@ initial value, and the others are refitted without it. Held-out collisions (``--
 seeded split per log) validate the fit: NRMSE of θr, θ̇r, θe and F, and the peak-force error,
 before and after.
 
-Speed: the default fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and the
-nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed
-parameter vectors are one batch of every window (about 660 windows), a few tenths of a second,
-and the whole fit about 15 s, of which the PyBullet confirmation is a few seconds (12 replays in
-the ``--workers`` pool, each worker on one reused rig, ``PyBulletTwin(reuse=True)``).
+Speed: one structure's fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and
+the nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed
+parameter vectors are one batch of every window (about 660 windows), a few tenths of a second
+(each window's plate motion, start state and contact offsets are cached across evaluations, the
+plate's linear model by its inputs), and ``--structure viscous`` about 4 s with the PyBullet
+confirmation (12 replays in the ``--workers`` pool, each worker on one reused rig,
+``PyBulletTwin(reuse=True)``). ``--structure auto`` fits five structures and profiles two loop
+grids (:func:`rigtwin.pipeline.fit.structures.grid_search`), about 45 s, and confirms only the
+selected one.
 """
 
 from __future__ import annotations
