@@ -81,10 +81,26 @@ def _eps(log: LogData, w: CollisionWindow, delay: float, params: RigParams) -> f
     return known[key]
 
 
+_PARAMS: dict[tuple[RigParams, tuple[tuple[str, float], ...]], RigParams] = {}
+
+
+def _params(base: RigParams, overrides: Mapping[str, float]) -> RigParams:
+    """``base`` with the fitted ``overrides`` (the same few vectors recur across a fit's
+    evaluations and across the logs of one campaign)."""
+    if not overrides:
+        return base
+    key = (base, tuple(sorted(overrides.items())))
+    got = _PARAMS.get(key)
+    if got is None:
+        if len(_PARAMS) > 4096:
+            _PARAMS.clear()
+        got = _PARAMS[key] = base.with_overrides(**overrides)
+    return got
+
+
 def _windows_of(log: LogData, values: Mapping[str, float]) -> list[RobotWindow]:
     """The batch windows of one log at the robot-side ``values``."""
-    overrides = rig_overrides(values)
-    params = log.params.with_overrides(**overrides) if overrides else log.params
+    params = _params(log.params, rig_overrides(values))
     delay = values.get("load_cell_delay_s", log.delay_s)
     shift = values.get("contact_offset_shift_rad", 0.0)
     profile = log.profile
