@@ -1,4 +1,4 @@
-"""The demo end to end on the shipped campaign (the one slow test of identification)."""
+"""The demo end to end on the shipped campaign: one run (a module fixture), several checks."""
 
 from __future__ import annotations
 
