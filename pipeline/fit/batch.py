@@ -20,18 +20,20 @@ batch do not mix, so a window's numbers do not depend on what else its batch hol
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.pipeline.analysis.align import contact_offset, fill_gaps
+from rigtwin.pipeline.analysis.align import CollisionWindow, contact_offset, fill_gaps
 from rigtwin.pipeline.fit.driver import twin_step
 from rigtwin.pipeline.fit.parameters import rig_overrides
 from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Shard
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.model2_batch import RobotWindow, simulate_robot_windows
+from rigtwin.twin.params import RigParams
 
 __all__ = ["BATCH_SHIFT_KEYS", "batch_outputs"]
 
@@ -42,10 +44,55 @@ BATCH_SHIFT_KEYS = ("load_cell_delay_s", EPS_SHIFT)
 and the pseudo-parameter shifting every ε."""
 
 
+_STATIC: weakref.WeakKeyDictionary[CollisionWindow, tuple[FloatArray, FloatArray]] = (
+    weakref.WeakKeyDictionary())
+_EPS: weakref.WeakKeyDictionary[CollisionWindow, dict[tuple[float, ...], float]] = (
+    weakref.WeakKeyDictionary())
+"""Per window, what does not depend on the evaluation (the plate's filled motion) and its contact
+offsets ε by what they depend on (delay, force offset, r, kc, dc): the same windows are batched
+for every parameter vector and every loop grid point."""
+
+
+def _static(w: CollisionWindow) -> tuple[FloatArray, FloatArray]:
+    got = _STATIC.get(w)
+    if got is None:
+        got = (fill_gaps(np.asarray(w.theta_e_rad, dtype=float)),
+               fill_gaps(np.asarray(w.omega_e_rad_s, dtype=float)))
+        _STATIC[w] = got
+    return got
+
+
+def _eps(shard: Shard, w: CollisionWindow, delay: float, params: RigParams) -> float:
+    key = (delay, shard.offset_n, params.pinion_radius_m, params.contact_stiffness_n_per_m,
+           params.contact_damping_ns_per_m)
+    known = _EPS.setdefault(w, {})
+    if key not in known:
+        if len(known) > 64:
+            known.clear()
+        known[key] = contact_offset(w, delay, offset_n=shard.offset_n, params=params)
+    return known[key]
+
+
+_PARAMS: dict[tuple[RigParams, tuple[tuple[str, float], ...]], RigParams] = {}
+
+
+def _params(base: RigParams, overrides: Mapping[str, float]) -> RigParams:
+    """``base`` with the fitted ``overrides`` (the same few vectors recur across a fit's
+    evaluations and across the logs of one campaign)."""
+    if not overrides:
+        return base
+    key = (base, tuple(sorted(overrides.items())))
+    got = _PARAMS.get(key)
+    if got is None:
+        if len(_PARAMS) > 4096:
+            _PARAMS.clear()
+        got = _PARAMS[key] = base.with_overrides(**overrides)
+    return got
+
+
 def _windows_of(shard: Shard, values: Mapping[str, float]) -> list[RobotWindow]:
     """The batch windows of one shard at the robot-side ``values``."""
-    overrides = rig_overrides(values)
-    params = shard.params.with_overrides(**overrides) if overrides else shard.params
+    params = _params(shard.params, rig_overrides(values))
     delay = values.get("load_cell_delay_s", shard.delay_s)
     shift = values.get(EPS_SHIFT, 0.0)
     profile = shard.profile
@@ -54,12 +101,11 @@ def _windows_of(shard: Shard, values: Mapping[str, float]) -> list[RobotWindow]:
                              f"damping profile, not {type(profile).__name__}")
     out = []
     for w, (theta_r0, omega_r0) in zip(shard.windows, shard.starts, strict=True):
-        eps = contact_offset(w, delay, offset_n=shard.offset_n, params=params) + shift
+        theta_e, omega_e = _static(w)
         out.append(RobotWindow(
             params=params, profile=profile,
-            theta_e_rad=fill_gaps(np.asarray(w.theta_e_rad, dtype=float)) - eps,
-            omega_e_rad_s=fill_gaps(np.asarray(w.omega_e_rad_s, dtype=float)),
-            theta_r0_rad=theta_r0, omega_r0_rad_s=omega_r0))
+            theta_e_rad=theta_e - (_eps(shard, w, delay, params) + shift),
+            omega_e_rad_s=omega_e, theta_r0_rad=theta_r0, omega_r0_rad_s=omega_r0))
     return out
 
 

@@ -127,7 +127,9 @@ class Evaluator:
     cache: OrderedDict[tuple[Any, ...], list[FloatArray]] = field(default_factory=OrderedDict)
     """Per ``(log index, robot values)``: each window's ``(3, n)`` θr, θ̇r, F."""
     plate: OrderedDict[tuple[Any, ...], FloatArray] = field(default_factory=OrderedDict)
-    """Per ``(log index, delay, gain, offset, cie)``: the plate's θe over the log."""
+    """Per ``(log index, delay, gain, offset, cie)``: the plate's θe over the log, for the last
+    few such values; evaluators of one problem's loop variants may share it (the loop is on the
+    robot side)."""
     trace: list[TracePoint] = field(default_factory=list)
     twin_runs: int = 0
     batch_runs: int = 0
@@ -265,12 +267,12 @@ class Evaluator:
         environment and sensor values: a Jacobian's robot-side columns leave them unchanged."""
         delay, gain, offset = self.sensor(log, vals)
         cie = vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad)
-        key = (log.index, delay, gain, offset, cie)
+        key = (log.index, delay, gain, offset, cie)  # a robot-side column leaves it as it was
         if key not in self.plate:
             theta_e = self._environment(log, delay, gain, offset, cie)
             theta_e.flags.writeable = False  # shared by every caller
             self.plate[key] = theta_e
-            while len(self.plate) > 2 * len(self.problem.logs):
+            while len(self.plate) > 8 * len(self.problem.logs):
                 self.plate.popitem(last=False)
         self.plate.move_to_end(key)
         return self.plate[key]

@@ -8,7 +8,7 @@ damping): fitted with the requested ``--params`` and reported apart, under ``"nu
 identification.json (same entries: value, ci95, initial, identifiable). The robot's θr and F
 around an impact depend on the contact as much as on ``kr`` and ``cir``; a contact held at
 nominal values that the plant does not have biases the requested parameters and makes their
-intervals confidently wrong (the shipped campaign: kr 6.9 [6.8, 6.9] against a true 8.64).
+intervals confidently wrong (the shipped campaign: kr 7.2 [7.0, 7.3] against a true 8.64).
 Fitted, they are columns of the same Jacobian, so the requested parameters' intervals include
 their uncertainty. ``--nuisance none`` holds them at nominal.
 
@@ -59,12 +59,15 @@ initial value, and the others are refitted without it. Held-out collisions (``--
 seeded split per log) validate the fit: NRMSE of θr, θ̇r, θe and F, and the peak-force error,
 before and after.
 
-Speed: the default fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and the
-nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed
-parameter vectors are one batch of every window (about 660 windows), a few tenths of a second,
-and the whole fit about 15 s, of which the PyBullet confirmation is a few seconds (a replay of
-every window, in the workers' shards, each worker on one reused rig,
-``PyBulletTwin(reuse=True)``).
+Speed: one structure's fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and
+the nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed
+parameter vectors are one batch of every window (about 660 windows), a few tenths of a second
+(each window's plate motion and contact offsets are cached across evaluations, the plate's
+linear model by its inputs), and ``--structure viscous`` about 4 s with the PyBullet
+confirmation (a replay of every window, in the workers' shards, each worker on one reused rig,
+``PyBulletTwin(reuse=True)``). ``--structure auto`` fits five structures and profiles two loop
+grids (:func:`rigtwin.pipeline.fit.structures.grid_search`), about 45 s, and confirms only the
+selected one.
 """
 
 from __future__ import annotations
@@ -100,11 +103,12 @@ from rigtwin.pipeline.fit.structures import (
     Structure,
     compare,
     criterion,
-    grid_costs,
+    grid_search,
     loop_problem,
     parse_structures,
     select,
     structure_entry,
+    with_load_cell_delay,
 )
 from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores, summary, validation
 from rigtwin.pipeline.progress import progress_bar
@@ -163,24 +167,31 @@ def fit(
         fitted = problem.fitted
         flagged = [s for s in fitted if not parameters[s.key]["identifiable"]]
         if flagged and len(flagged) < len(fitted) and sol.status > 0:
-            # hold what the data cannot determine at its initial value, refit the rest
+            # hold what the data cannot determine where the solve started (its initial value
+            # unless ``start`` says otherwise: a loop structure's friction stays at the
+            # loop-free fit's, not at none), refit the rest
             rest = tuple(s for s in fitted if s not in flagged)
+            held = {s.key: begin[s.key] for s in flagged}
             ev2 = Evaluator(problem=replace(
                 problem, specs=tuple(s for s in problem.specs if s not in flagged),
-                nuisance=tuple(s for s in problem.nuisance if s not in flagged)),
+                nuisance=tuple(s for s in problem.nuisance if s not in flagged),
+                initial={**problem.initial, **held}),
                 executor=executor, workers=workers, progress=bar, cache=ev.cache,
                 trace=ev.trace, twin_runs=ev.twin_runs, batch_runs=ev.batch_runs,
                 tasks=ev.tasks)
-            start = {**problem.initial, **{s.key: vals[s.key] for s in rest}}
+            start = {**problem.initial, **held, **{s.key: vals[s.key] for s in rest}}
             sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol)
             nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
+            where = "its initial value" if held == {k: problem.initial[k] for k in held} else (
+                "the value the fit started from")
             for spec in flagged:
                 entry = parameters[spec.key]
                 entry["fitted_value"] = entry["value"]
-                entry["value"] = problem.initial[spec.key]
-                entry["reason"] += "; held at its initial value and the others refitted"
+                entry["value"] = held[spec.key]
+                entry["reason"] += f"; held at {where} and the others refitted"
             parameters = {s.key: second.get(s.key, parameters[s.key]) for s in fitted}
-            ev = ev2
+            # the "before" of the validation stays the problem's initial values
+            ev = replace(ev2, problem=replace(ev2.problem, initial=problem.initial))
         checks = validation(ev, vals)
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)
@@ -289,11 +300,14 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
             results[st.name] = fit_friction(st.friction)
             continue
         base = fit_friction(st.friction)
-        costs = grid_costs(base.problem, base.values)
+        timed = with_load_cell_delay(base.problem)
+        held = [k for k, e in base.entries().items() if not e["identifiable"]]
+        costs, profiled = grid_search(timed, {**timed.initial, **base.values}, held=held)
         delay, average = min(costs, key=lambda k: costs[k])
-        looped = loop_problem(base.problem, delay, average)
+        looped = loop_problem(timed, delay, average)
         results[st.name] = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
-                               progress=progress, confirm=False, start=base.values)
+                               progress=progress, confirm=False,
+                               start=profiled[(delay, average)])
         grids[st.name] = {"controller_delay_periods": delay,
                           "velocity_average_samples": average,
                           "controller_period_s": looped.logs[0].params.controller_period_s,
