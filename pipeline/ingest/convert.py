@@ -19,7 +19,7 @@ _SPAN = 2**32
 def wrap_difference(d: npt.ArrayLike) -> npt.NDArray[np.int64]:
     """Integer differences folded into [−2³¹, 2³¹): a jump near ±2³² is a wrap, not motion."""
     d = np.asarray(d, dtype=np.int64)
-    return ((d + 2**31) % _SPAN) - 2**31
+    return np.asarray(((d + 2**31) % _SPAN) - 2**31, dtype=np.int64)
 
 
 def unwrap_int32(counts: npt.ArrayLike) -> npt.NDArray[np.int64]:

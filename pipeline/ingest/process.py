@@ -163,6 +163,27 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
     return value, null
 
 
+def _latched(theta_r: FloatArray, collisions: list[Collision], lo: int, hi: int) -> FloatArray:
+    """θ0 on samples ``lo … hi − 1``: θr at the onset of the latest collision begun by each
+    sample, 0 before the first (one pass, not one per collision)."""
+    onsets = np.asarray([c.i_on for c in collisions], dtype=np.int64)
+    k = np.searchsorted(onsets, np.arange(lo, hi), side="right") - 1
+    at_onset = theta_r[onsets] if len(onsets) else np.zeros(1)
+    return np.where(k >= 0, at_onset[np.maximum(k, 0)], 0.0)
+
+
+def _count_in(sorted_t: FloatArray, lo: float, hi: float) -> int:
+    """How many of the sorted times lie in ``[lo, hi)``."""
+    return int(np.searchsorted(sorted_t, hi, side="left")
+               - np.searchsorted(sorted_t, lo, side="left"))
+
+
+def _overlaps(spans: FloatArray, lo: float, hi: float) -> bool:
+    """Whether one of the time-ordered, disjoint spans ``(a, b)`` has ``a < hi`` and ``b > lo``."""
+    k = int(np.searchsorted(spans[:, 1], lo, side="right"))
+    return k < len(spans) and bool(spans[k, 0] < hi)
+
+
 def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             damping_nms_per_rad: float | None, thresholds: SegmentThresholds,
             rate_hz: float = 1000.0, where: str = "",
@@ -268,15 +289,17 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     f_split = np.where(null, np.nan, force)
     collisions = split_collisions(grid_rel, f_split, thresholds)
     prof = make_profile(profile, eta=eta, params=rig, damping_nms_per_rad=damping_nms_per_rad)
-    theta0 = np.zeros(n)
-    for c in collisions:
-        theta0[c.i_on:] = theta_r[c.i_on]
-    damping = prof.damping_array(theta_r, theta0)
+    damping = prof.damping_array(theta_r, _latched(theta_r, collisions, 0, n))
 
     limit = SATURATION_FRACTION * rig.load_cell_range_n
     t_in = t_force - t0
     saturated = np.abs(np.where(np.isnan(lc.force_n), 0.0, lc.force_n)) >= limit
     nan_in = np.isnan(lc.force_n) & ~lc.missing
+    shifts = {"load_cell": force_shift_s - t0}
+    masked_at = {name: np.sort(m.t_s + shifts.get(name, -t0)) for name, m in masked.items()
+                 if len(m.t_s)}
+    spans = [np.asarray(g.get("spans_s", []), dtype=np.float64).reshape(-1, 2)
+             for g in gaps.values()]
     per: list[dict[str, Any]] = []
     for c in collisions:
         lo, hi = np.searchsorted(t_in, [c.t_on_s, c.t_end_s])
@@ -286,15 +309,11 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                 "missing_readings": int(lc.missing[lo:hi].sum()),
                 "null_samples": int(null[c.i_on:c.i_end].sum())}
         item["saturated"] = item["saturated_readings"] > 0
-        shifts = {"load_cell": force_shift_s - t0}
-        implausible = {
-            name: int(np.count_nonzero((m.t_s + shifts.get(name, -t0) >= c.t_on_s)
-                                       & (m.t_s + shifts.get(name, -t0) < c.t_end_s)))
-            for name, m in masked.items() if len(m.t_s)}
+        implausible = {name: _count_in(at, c.t_on_s, c.t_end_s)
+                       for name, at in masked_at.items()}
         item["implausible_readings"] = implausible
         item["implausible"] = sum(implausible.values()) > 0
-        item["gap"] = any(a < c.t_end_s + t0 and b > c.t_on_s + t0
-                          for g in gaps.values() for a, b in g.get("spans_s", []))
+        item["gap"] = any(_overlaps(ab, c.t_on_s + t0, c.t_end_s + t0) for ab in spans)
         per.append(item)
     quality["collisions"] = per
     quality["load_cell"] = {"saturation_limit_n": limit,
