@@ -22,11 +22,13 @@ are only ever read.
 
 from __future__ import annotations
 
+import math
 import shutil
 import sqlite3
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +40,7 @@ from rosbags.typesys.store import Typestore
 
 from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
-from rigtwin.pipeline.ingest.decode import decode_fields, numeric_fields
+from rigtwin.pipeline.ingest.decode import decode_fields, has_stamp, numeric_fields
 from rigtwin.pipeline.ingest.files import read_file_signal
 from rigtwin.pipeline.storage.atomic import scratch_dir, scratch_prefix
 from rigtwin.pipeline.storage.manifest import Channel
@@ -206,7 +208,6 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
     by_topic: dict[str, list[Any]] = {}
     for conn in reader.connections:
         by_topic.setdefault(conn.topic, []).append(conn)
-    cache: dict[str, tuple[npt.NDArray[np.int64], list[bytes]]] = {}
     out: dict[str, SignalData] = {}
     labels: dict[str, str] = {}
     ros1 = form == "ros1"
@@ -240,26 +241,14 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
         paths, joint, ok = _plan(stream, topic, msgtype, channel, numeric, fielddefs, problems)
         if not ok:
             continue
-        if topic not in cache:
-            got = _messages(reader, conns, topic, form, problems)
-            if got is None:
-                continue
-            cache[topic] = got
-        receive, raws = cache[topic]
-
-        def deserialize(raw: bytes, msgtype: str = msgtype) -> Any:
-            return reader.deserialize(raw, msgtype)
-
-        if stream != "load_cell" and joint is None and "name" in dict(fielddefs[msgtype][1]):
-            joint = _default_joint(stream, deserialize(raws[0]))
-        try:
-            decoded = decode_fields(raws, msgtype=msgtype, fielddefs=fielddefs, ros1=ros1,
-                                    paths=list(paths.values()), deserialize=deserialize,
-                                    joint=joint, bulk=ctx.decode == "bulk")
-        except Exception as err:
-            problems.append(f"topic {topic!r}: a message cannot be decoded as {msgtype} "
-                            f"({type(err).__name__}: {err}); the bag is corrupt: {_remedy(form)}")
+        stamp_mode = str(channel.get("stamp", "header")) if channel is not None else "header"
+        decoded = _decode_topic(reader, conns, topic, form, problems, msgtype=msgtype,
+                                paths=paths, joint=joint, stream=stream, ros1=ros1,
+                                bulk=ctx.decode == "bulk", receive_times=stamp_mode == "receive",
+                                chunk=ctx.chunk_messages)
+        if decoded is None:
             continue
+        joint = decoded.joint
         notes.setdefault("bulk_decoded", {})[topic] = decoded.bulk
         keep = ~decoded.joint_missing
         if stream != "load_cell" and not keep.any():
@@ -280,21 +269,16 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
         if not keep.all():
             notes.setdefault("messages_without_joint", {})[f"{topic} {joint}"] = int(
                 (~keep).sum())
-        stamp_mode = str(channel.get("stamp", "header")) if channel is not None else "header"
-        stamp = decoded.stamp_ns
-        if stamp is None or stamp_mode == "receive":
-            t_ns = receive.copy()
-            how = "receive (the type has no header)" if stamp is None else "receive"
+        if not decoded.has_stamp or stamp_mode == "receive":
+            how = "receive (the type has no header)" if not decoded.has_stamp else "receive"
         else:
-            t_ns = stamp.copy()
-            zero = t_ns == 0
             how = "header"
-            if zero.any():
-                t_ns[zero] = receive[zero]
-                notes.setdefault("zero_stamps", {})[topic] = int(zero.sum())
-                how = ("receive (header.stamp never set)" if zero.all() else
-                       f"header (receive where zero: {int(zero.sum())})")
-        values = {role: decoded.values[p][keep] for role, p in paths.items()
+            if decoded.zero_stamps:
+                notes.setdefault("zero_stamps", {})[topic] = decoded.zero_stamps
+                how = ("receive (header.stamp never set)"
+                       if decoded.zero_stamps == len(keep) else
+                       f"header (receive where zero: {decoded.zero_stamps})")
+        values = {role: decoded.values[p] for role, p in paths.items()
                   if role in ("position", "velocity", "effort", "force")}
         index = np.flatnonzero(keep).astype(np.int64)
         kinds = {role: numeric.get(p.rstrip("]").rsplit("[", 1)[0], numeric.get(p, ""))
@@ -304,7 +288,7 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
             "origin": channel.origin if channel is not None else "default (docs/logs.md Form 1)"}
         if stream == "load_cell":
             mapping["field"] = paths["force"]
-            axis = _axis_problem(topic, paths["force"], decoded.values, keep)
+            axis = _axis_problem(topic, paths["force"], decoded.ranges)
             if axis:
                 problems.append(axis)
                 continue
@@ -312,7 +296,7 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
             mapping["joint"] = joint
             mapping["fields"] = dict(paths)
             labels[stream] = f"field (joint {joint!r}) " if joint else "field "
-        t_kept = t_ns[keep]
+        t_kept = decoded.t_ns
         order = stamp_order(t_kept)
         if order is not None:
             notes.setdefault("reordered_by_stamp", {})[topic] = int(
@@ -401,50 +385,177 @@ def _plan(stream: str, topic: str, msgtype: str, channel: Channel | None,
     return paths, get("joint"), True
 
 
-def _messages(reader: AnyReader, conns: list[Any], topic: str, form: str,
-              problems: list[str]) -> tuple[npt.NDArray[np.int64], list[bytes]] | None:
-    """The topic's messages in receive-time order (split storage files may come in any order)."""
+@dataclass(kw_only=True, eq=False)
+class _Decoded:
+    """One stream decoded from its topic, chunk by chunk: per message kept (the joint named),
+    in receive order, the sample time [ns] (``header.stamp``, or the receive time as the
+    channel says) and the numbers of each path; ``ranges`` holds, per path, what
+    :func:`_axis_problem` needs (whether a finite value occurs, the least and greatest value,
+    the greatest magnitude)."""
+
+    t_ns: npt.NDArray[np.int64]
+    values: dict[str, npt.NDArray[np.float64]]
+    joint_missing: npt.NDArray[np.bool_]
+    names: set[tuple[str, ...]]
+    joint: str | None
+    bulk: int
+    has_stamp: bool
+    zero_stamps: int
+    ranges: dict[str, tuple[bool, float, float, float]]
+
+
+def _chunks(reader: AnyReader, conns: list[Any],
+            size: int) -> Iterator[tuple[npt.NDArray[np.int64], list[bytes]]]:
+    """The topic's messages, ``size`` at a time: receive times [ns] and raw bytes."""
+    times: list[int] = []
+    raws: list[bytes] = []
+    for _, ts, raw in reader.messages(connections=conns):
+        times.append(ts)
+        raws.append(raw)
+        if len(raws) >= size:
+            yield np.asarray(times, dtype=np.int64), raws
+            times, raws = [], []
+    if raws:
+        yield np.asarray(times, dtype=np.int64), raws
+
+
+def _ranges(values: dict[str, npt.NDArray[np.float64]],
+            into: dict[str, tuple[bool, float, float, float]]) -> None:
+    for path, v in values.items():
+        finite = bool(np.isfinite(v).any())
+        real = v[~np.isnan(v)]
+        if not len(real):
+            lo, hi, top = math.nan, math.nan, math.nan
+        else:
+            lo, hi, top = float(real.min()), float(real.max()), float(np.abs(real).max())
+        was = into.get(path)
+        if was is not None:
+            finite |= was[0]
+            lo, hi, top = (float(np.fmin(was[1], lo)), float(np.fmax(was[2], hi)),
+                           float(np.fmax(was[3], top)))
+        into[path] = finite, lo, hi, top
+
+
+def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
+                  problems: list[str], *, msgtype: str, paths: dict[str, str],
+                  joint: str | None, stream: str, ros1: bool, bulk: bool, receive_times: bool,
+                  chunk: int, pick: bool = True) -> _Decoded | None:
+    """Read and decode one stream's messages ``chunk`` at a time (only the numbers kept, never
+    the whole topic's bytes); ``None`` with the problem recorded where the topic cannot be read.
+
+    Messages are decoded in the order the bag yields them; should their receive times not be
+    in order (split storage files), the decoded messages are put in receive order after."""
+    fielddefs = reader.typestore.fielddefs
+    stamped = has_stamp(msgtype, fielddefs)
+    pick_joint = pick and stream != "load_cell" and joint is None and "name" in dict(
+        fielddefs[msgtype][1])
+
+    def deserialize(raw: bytes, msgtype: str = msgtype) -> Any:
+        return reader.deserialize(raw, msgtype)
+
+    receive_parts: list[npt.NDArray[np.int64]] = []
+    stamp_parts: list[npt.NDArray[np.int64]] = []
+    value_parts: dict[str, list[npt.NDArray[np.float64]]] = {p: [] for p in paths.values()}
+    missing_parts: list[npt.NDArray[np.bool_]] = []
+    names: set[tuple[str, ...]] = set()
+    done = 0
+    first: bytes | None = None
     try:
-        items = [(ts, raw) for _, ts, raw in reader.messages(connections=conns)]
+        for receive, raws in _chunks(reader, conns, chunk):
+            if first is None:
+                first = raws[0]
+                if pick_joint:
+                    joint = _default_joint(stream, deserialize(first))
+            try:
+                got = decode_fields(raws, msgtype=msgtype, fielddefs=fielddefs, ros1=ros1,
+                                    paths=list(paths.values()), deserialize=deserialize,
+                                    joint=joint, bulk=bulk)
+            except Exception as err:
+                problems.append(f"topic {topic!r}: a message cannot be decoded as {msgtype} "
+                                f"({type(err).__name__}: {err}); the bag is corrupt: "
+                                f"{_remedy(form)}")
+                return None
+            receive_parts.append(receive)
+            if got.stamp_ns is not None:
+                stamp_parts.append(got.stamp_ns)
+            for path in value_parts:
+                value_parts[path].append(got.values[path])
+            missing_parts.append(got.joint_missing)
+            names |= set(got.names)
+            done += got.bulk
     except Exception as err:
         problems.append(f"topic {topic!r}: reading messages failed ({type(err).__name__}: "
                         f"{err}); the bag is truncated or corrupt: {_remedy(form)}")
         return None
+    receive_all = _joined(receive_parts, np.int64)
+    count = len(receive_all)
     declared = sum(max(c.msgcount, 0) for c in conns)
-    if declared and declared != len(items):
+    if declared and declared != count:
         problems.append(f"topic {topic!r}: the bag's metadata declares {declared} messages "
-                        f"but {len(items)} are present; the bag is incomplete or its "
+                        f"but {count} are present; the bag is incomplete or its "
                         f"metadata stale: {_remedy(form)}")
         return None
-    if not items:
+    if not count:
         problems.append(f"topic {topic!r} has no messages; re-record")
         return None
-    receive = np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
-    order = np.argsort(receive, kind="stable")
-    if np.any(np.diff(order) != 1):
-        receive = receive[order]
-        items = [items[int(i)] for i in order]
-    return receive, [r for _, r in items]
+    stamp = _joined(stamp_parts, np.int64) if stamped else None
+    values = {path: _joined(parts, np.float64) for path, parts in value_parts.items()}
+    missing = _joined(missing_parts, np.bool_)
+    if np.any(receive_all[1:] < receive_all[:-1]):
+        order = np.argsort(receive_all, kind="stable")
+        receive_all = receive_all[order]
+        stamp = None if stamp is None else stamp[order]
+        values = {path: v[order] for path, v in values.items()}
+        missing = missing[order]
+        if pick_joint and order[0] != 0:  # the first received decides the default joint
+            raw = next(r for k, (_, _, r) in enumerate(reader.messages(connections=conns))
+                       if k == int(order[0]))
+            right = _default_joint(stream, deserialize(raw))
+            if right != joint:
+                return _decode_topic(reader, conns, topic, form, problems, msgtype=msgtype,
+                                     paths=paths, joint=right, stream=stream, ros1=ros1,
+                                     bulk=bulk, receive_times=receive_times, chunk=chunk,
+                                     pick=False)
+    zero_stamps = 0
+    if stamp is None or receive_times:
+        t_ns = receive_all
+    else:
+        t_ns = stamp
+        zero = t_ns == 0
+        zero_stamps = int(zero.sum())
+        if zero_stamps:
+            t_ns[zero] = receive_all[zero]
+    keep = ~missing
+    ranges: dict[str, tuple[bool, float, float, float]] = {}
+    if stream == "load_cell":
+        _ranges({path: v[keep] for path, v in values.items()}, ranges)
+        values = {paths["force"]: values[paths["force"]]}
+    return _Decoded(t_ns=t_ns[keep], values={path: v[keep] for path, v in values.items()},
+                    joint_missing=missing, names=names, joint=joint, bulk=done,
+                    has_stamp=stamped, zero_stamps=zero_stamps, ranges=ranges)
 
 
-def _axis_problem(topic: str, field: str, values: dict[str, npt.NDArray[np.float64]],
-                  keep: npt.NDArray[np.bool_]) -> str | None:
+def _joined(parts: list[Any], dtype: Any) -> Any:
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
+def _axis_problem(topic: str, field: str,
+                  ranges: dict[str, tuple[bool, float, float, float]]) -> str | None:
     """An axis that is all NaN or all zero while another carries the signal."""
-    mine = values[field][keep]
-    if np.isfinite(mine).any() and np.nanmax(np.abs(mine)) > 0:
+    finite, _, _, top = ranges[field]
+    if finite and top > 0:
         return None
     spans = {}
-    for other, v in values.items():
-        v = v[keep]
-        if other == field or not np.isfinite(v).any():
+    for other, (other_finite, lo, hi, _) in ranges.items():
+        if other == field or not other_finite:
             continue
-        span = float(np.nanmax(v) - np.nanmin(v))
+        span = float(hi - lo)
         if span > 0:
-            spans[other] = (span, float(np.nanmin(v)), float(np.nanmax(v)))
+            spans[other] = (span, lo, hi)
     if not spans:
         return None
     best = max(spans, key=lambda k: spans[k][0])
-    what = "NaN" if not np.isfinite(mine).any() else "zero"
+    what = "NaN" if not finite else "zero"
     return (f"topic {topic!r} (load_cell): field {field!r} is {what} in every message while "
             f"{best!r} carries a signal ({spans[best][1]:.3g} to {spans[best][2]:.3g}); the cell "
             f"is on another axis: set [channels.load_cell] field = \"{best}\"")

@@ -22,6 +22,7 @@ from rigtwin.pipeline.storage.manifest import Channel
 from rigtwin.twin.params import RigParams
 
 __all__ = [
+    "CHUNK_MESSAGES",
     "JointSamples",
     "LogReader",
     "LogRefusedError",
@@ -32,6 +33,8 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
+CHUNK_MESSAGES = 100_000
+"""Default of :attr:`ReadContext.chunk_messages`."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -96,6 +99,10 @@ class ReadContext:
     onset_force_n: float = 1.0
     """F_on of the campaign (docs/metrics.md): what counts as a collision for ``tare = auto``
     and the sign check."""
+    chunk_messages: int = CHUNK_MESSAGES
+    """How many messages of a topic a bag reader holds as bytes at once (decoded chunk by
+    chunk, so memory does not grow with the bag's size in bytes; the result is the same for
+    any chunk size)."""
 
 
 class LogReader(Protocol):

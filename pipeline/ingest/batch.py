@@ -5,8 +5,9 @@ the :class:`~rigtwin.pipeline.ingest.base.LogReader` protocol) through the chann
 signal (the manifest's ``[channels]``, the log's own ``[log.channels.*]``, ``[topics]``;
 docs/logs.md Form 4 and docs/channels.md: the mapping applied is reported per log), checked,
 aligned, resampled and split into collisions (``process.py``), and written as one canonical
-trial table with ``source = "hardware"`` by :func:`rigtwin.pipeline.storage.dataset.write_log`
-(atomic, keyed by content).
+trial table with ``source = "hardware"`` by
+:func:`rigtwin.pipeline.storage.dataset.write_log_chunks` (atomic, keyed by content; the rows are
+made and written a chunk at a time, docs/logs.md "How ingest streams").
 
 Every log is validated on its own and every failure of every log is reported, together, at the
 end; good logs land whatever happens to the others, a refused log leaves nothing behind, and the
@@ -29,18 +30,24 @@ from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
-from rigtwin.pipeline.ingest.base import LogReader, LogRefusedError, ReadContext, sha256_file
+from rigtwin.pipeline.ingest.base import (
+    CHUNK_MESSAGES,
+    LogReader,
+    LogRefusedError,
+    ReadContext,
+    sha256_file,
+)
 from rigtwin.pipeline.ingest.channels import describe
 from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
 from rigtwin.pipeline.ingest.files import FilesReader
-from rigtwin.pipeline.ingest.process import process
+from rigtwin.pipeline.ingest.process import CHUNK_SAMPLES, process
 from rigtwin.pipeline.storage.atomic import scratch_in
 from rigtwin.pipeline.storage.dataset import (
     dataset_temp_dir,
     find_key,
     read_log,
     remove_stale_partials,
-    write_log,
+    write_log_chunks,
 )
 from rigtwin.pipeline.storage.manifest import Channel, LogEntry, Manifest
 from rigtwin.pipeline.storage.schema import LogMeta, content_key
@@ -124,8 +131,12 @@ def _present(entry: LogEntry, form: str, key: str, existing: Path) -> LogResult:
 
 
 def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: float = 1000.0,
-               decode: str = "bulk") -> LogResult:
-    """Ingest one log of ``manifest``; never raises for bad input (the result says why)."""
+               decode: str = "bulk", chunk_messages: int = CHUNK_MESSAGES,
+               chunk_samples: int = CHUNK_SAMPLES) -> LogResult:
+    """Ingest one log of ``manifest``; never raises for bad input (the result says why).
+
+    ``chunk_messages`` (bag messages decoded at a time) and ``chunk_samples`` (table rows made
+    and written at a time) bound the memory; any sizes give the same file contents."""
     path = manifest.log_path(entry)
     where = f"{path} (manifest line {entry.line})"
     if entry.problems:
@@ -144,11 +155,13 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
             return _present(entry, reader.form, key, existing)
         ctx = ReadContext(rig=manifest.rig, topics=asdict(manifest.topics), decode=decode,
                           channels=channels, types=manifest.types,
-                          onset_force_n=manifest.thresholds.onset_force_n)
+                          onset_force_n=manifest.thresholds.onset_force_n,
+                          chunk_messages=chunk_messages)
         raw = reader.read(path, ctx)
         done = process(raw, rig=manifest.rig, profile=entry.profile, eta=entry.eta,
                        damping_nms_per_rad=entry.damping_nms_per_rad,
-                       thresholds=manifest.thresholds, rate_hz=rate_hz, where=where)
+                       thresholds=manifest.thresholds, rate_hz=rate_hz, where=where,
+                       chunk_samples=chunk_samples)
     except LogRefusedError as err:
         return LogResult(entry=entry, status="refused",
                          problems=[f"{where}: {p}" for p in err.problems])
@@ -169,7 +182,7 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
                                        "manifest": str(manifest.path)},
         clock_offset_s=done.clock_offset_s, quality=done.quality,
         thresholds=asdict(manifest.thresholds))
-    out, written = write_log(dataset, meta, done.table)
+    out, written = write_log_chunks(dataset, meta, done.batches())
     return LogResult(entry=entry, status="written" if written else "present", form=raw.form,
                      key=key, path=str(out), collisions=len(done.collisions),
                      complete=sum(c.complete for c in done.collisions), flags=done.flags,
@@ -183,7 +196,8 @@ def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode
 
     Temporary files and working copies a killed earlier run left in the dataset's temporary
     folder are removed first; another ingest's live ones stay, so two ingests may run into one
-    dataset at once (each log lands once: see :func:`~rigtwin.pipeline.storage.dataset.write_log`).
+    dataset at once (each log lands once: see
+    :func:`~rigtwin.pipeline.storage.dataset.write_log_chunks`).
     Working copies of bags are made in that folder too.
     """
     dataset = Path(dataset)

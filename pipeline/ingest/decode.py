@@ -42,6 +42,7 @@ __all__ = [
     "decode_fields",
     "decode_joint_states",
     "decode_wrenches",
+    "has_stamp",
     "message_layout",
     "numeric_fields",
     "value_at",
@@ -329,8 +330,8 @@ def decode_fields(raws: Sequence[bytes], *, msgtype: str, fielddefs: Mapping[str
     sequence beside it), or the only element. The caller has checked that the paths exist."""
     n = len(raws)
     values = {path: np.full(n, np.nan) for path in paths}
-    has_stamp = _has_stamp(msgtype, fielddefs)
-    stamp = np.zeros(n, dtype=np.int64) if has_stamp else None
+    stamped = has_stamp(msgtype, fielddefs)
+    stamp = np.zeros(n, dtype=np.int64) if stamped else None
     missing = np.zeros(n, dtype=bool)
     names: set[tuple[str, ...]] = set()
     done = 0
@@ -395,7 +396,8 @@ def _stamp_of(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
-def _has_stamp(msgtype: str, fielddefs: Mapping[str, Any]) -> bool:
+def has_stamp(msgtype: str, fielddefs: Mapping[str, Any]) -> bool:
+    """Whether ``msgtype`` has a ``std_msgs/Header`` ``header`` (so a ``header.stamp``)."""
     fields = dict(fielddefs[msgtype][1])
     header = fields.get("header")
     return header is not None and header[0] == _NAME and header[1] in (

@@ -29,6 +29,7 @@ profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,6 +57,8 @@ __all__ = ["Processed", "process"]
 FloatArray = npt.NDArray[np.float64]
 SATURATION_FRACTION = 0.98
 GAP_FACTOR = 1.5
+CHUNK_SAMPLES = 262_144
+"""Rows of the canonical table made and written at a time (one Parquet row group each)."""
 GRID_FACTOR = 4.0
 """The resampled table may hold at most this many times the samples of the longer encoder
 stream (plus one second): beyond it a time jump, not a recording, sets the grid's length."""
@@ -63,13 +66,20 @@ stream (plus one second): beyond it a time jump, not a recording, sets the grid'
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Processed:
-    """The canonical table of a log and what was found on the way."""
+    """The canonical table of a log, made ``chunk`` rows at a time by ``batches(chunk)`` (the
+    same rows for any chunk size), and what was found on the way."""
 
-    table: pa.Table
+    batches: Callable[..., Iterator[pa.RecordBatch]]
+    rows: int
     collisions: list[Collision]
     clock_offset_s: float | None
     quality: dict[str, Any]
     flags: list[str]
+
+    @property
+    def table(self) -> pa.Table:
+        """The whole table at once (for small logs and tests)."""
+        return pa.Table.from_batches(list(self.batches(max(self.rows, 1))), schema=TRIAL_SCHEMA)
 
 
 def _times_problems(name: str, s: JointSamples | WrenchSamples, reference: str) -> list[str]:
@@ -163,15 +173,6 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
     return value, null
 
 
-def _latched(theta_r: FloatArray, collisions: list[Collision], lo: int, hi: int) -> FloatArray:
-    """θ0 on samples ``lo … hi − 1``: θr at the onset of the latest collision begun by each
-    sample, 0 before the first (one pass, not one per collision)."""
-    onsets = np.asarray([c.i_on for c in collisions], dtype=np.int64)
-    k = np.searchsorted(onsets, np.arange(lo, hi), side="right") - 1
-    at_onset = theta_r[onsets] if len(onsets) else np.zeros(1)
-    return np.where(k >= 0, at_onset[np.maximum(k, 0)], 0.0)
-
-
 def _count_in(sorted_t: FloatArray, lo: float, hi: float) -> int:
     """How many of the sorted times lie in ``[lo, hi)``."""
     return int(np.searchsorted(sorted_t, hi, side="left")
@@ -187,7 +188,8 @@ def _overlaps(spans: FloatArray, lo: float, hi: float) -> bool:
 def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             damping_nms_per_rad: float | None, thresholds: SegmentThresholds,
             rate_hz: float = 1000.0, where: str = "",
-            bounds: PlausibilityBounds | None = None) -> Processed:
+            bounds: PlausibilityBounds | None = None,
+            chunk_samples: int = CHUNK_SAMPLES) -> Processed:
     """Check, align, resample and segment one log (module docstring); raise LogRefusedError."""
     bounds = bounds or PlausibilityBounds()
     streams: dict[str, JointSamples | WrenchSamples] = {
@@ -275,21 +277,21 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             "cut the log where its times jump"])
     grid_rel = np.arange(n, dtype=np.float64) / rate_hz
     grid = t0 + grid_rel
-    theta_r = np.interp(grid, robot.t_s, robot.theta_rad)
-    theta_e = np.interp(grid, env.t_s, env.theta_rad)
-    omega_r = (np.interp(grid, robot.t_s, robot.omega_rad_s) if robot.omega_rad_s is not None
-               else np.gradient(theta_r, grid_rel))
-    omega_e = (np.interp(grid, env.t_s, env.omega_rad_s) if env.omega_rad_s is not None
-               else np.gradient(theta_e, grid_rel))
     force, null = _bin_max(grid, t_force, lc.force_n, lc.missing,
                            gaps["load_cell"]["nominal_period_s"], rate_hz)
-    tau = (np.interp(grid, robot.t_s, robot.effort_nm) if robot.effort_nm is not None
-           else None)
-
-    f_split = np.where(null, np.nan, force)
-    collisions = split_collisions(grid_rel, f_split, thresholds)
+    half = 0.5 / rate_hz
+    outside = (grid < t_force[0] - half) | (grid > t_force[-1] + half)
+    uncovered = int(outside.sum())
+    covered_null = bool((null & ~outside).any())
+    del grid, outside
+    collisions = split_collisions(grid_rel, np.where(null, np.nan, force), thresholds)
+    steps = np.diff(grid_rel)
+    uniform_dx = float(steps[0]) if len(steps) and bool((steps == steps[0]).all()) else None
+    del grid_rel, steps
     prof = make_profile(profile, eta=eta, params=rig, damping_nms_per_rad=damping_nms_per_rad)
-    damping = prof.damping_array(theta_r, _latched(theta_r, collisions, 0, n))
+    onsets = np.asarray([c.i_on for c in collisions], dtype=np.int64)
+    theta_at_onsets = np.interp(t0 + onsets.astype(np.float64) / rate_hz, robot.t_s,
+                                robot.theta_rad)
 
     limit = SATURATION_FRACTION * rig.load_cell_range_n
     t_in = t_force - t0
@@ -333,29 +335,83 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         flags.append("saturated")
     if nan_in.any():
         flags.append("nan_force")
-    half = 0.5 / rate_hz
-    uncovered = (grid < t_force[0] - half) | (grid > t_force[-1] + half)
-    quality["load_cell"]["uncovered_samples"] = int(uncovered.sum())
-    if lc.missing.any() or (null & ~uncovered).any():
+    quality["load_cell"]["uncovered_samples"] = uncovered
+    if lc.missing.any() or covered_null:
         flags.append("missing_force")
     quality["resampling"] = {"rate_hz": rate_hz, "encoders": "linear interpolation",
                              "force": "bin maximum (peaks preserved), gaps null",
                              "t0_source_s": float(t0)}
     quality["flags"] = flags
 
-    columns = {"t_s": grid_rel, "theta_r_rad": theta_r, "omega_r_rad_s": omega_r,
-               "theta_e_rad": theta_e, "omega_e_rad_s": omega_e, "force_n": force,
-               "tau_r_nm": tau, "damping_nms_per_rad": damping}
+    def batches(chunk: int = chunk_samples) -> Iterator[pa.RecordBatch]:
+        for lo in range(0, n, chunk):
+            yield _rows(lo, min(lo + chunk, n), n=n, t0=t0, rate_hz=rate_hz, robot=robot,
+                        env=env, force=force, null=null, prof=prof, onsets=onsets,
+                        theta_at_onsets=theta_at_onsets, uniform_dx=uniform_dx)
+
+    return Processed(batches=batches, rows=n, collisions=collisions, clock_offset_s=offset,
+                     quality=quality, flags=flags)
+
+
+def _rows(lo: int, hi: int, *, n: int, t0: float, rate_hz: float, robot: JointSamples,
+          env: JointSamples, force: FloatArray, null: npt.NDArray[np.bool_], prof: Any,
+          onsets: npt.NDArray[np.int64], theta_at_onsets: FloatArray,
+          uniform_dx: float | None) -> pa.RecordBatch:
+    """Rows ``lo … hi − 1`` of the canonical table: every column depends on its own sample
+    only (a derived θ̇ on its neighbours, so those are computed with one sample either side)."""
+    a, b = max(lo - 1, 0), min(hi + 1, n)
+    grid_rel = np.arange(a, b, dtype=np.float64) / rate_hz
+    grid = t0 + grid_rel
+    inner = slice(lo - a, lo - a + hi - lo)
+    theta_r = np.interp(grid, robot.t_s, robot.theta_rad)
+    theta_e = np.interp(grid, env.t_s, env.theta_rad)
+    omega_r = (np.interp(grid[inner], robot.t_s, robot.omega_rad_s)
+               if robot.omega_rad_s is not None else _derived(theta_r, grid_rel, inner, uniform_dx))
+    omega_e = (np.interp(grid[inner], env.t_s, env.omega_rad_s)
+               if env.omega_rad_s is not None else _derived(theta_e, grid_rel, inner, uniform_dx))
+    tau = (np.interp(grid[inner], robot.t_s, robot.effort_nm) if robot.effort_nm is not None
+           else None)
+    k = np.searchsorted(onsets, np.arange(lo, hi), side="right") - 1
+    theta0 = np.where(k >= 0, theta_at_onsets[np.maximum(k, 0)] if len(onsets) else 0.0, 0.0)
+    theta_r, theta_e = theta_r[inner], theta_e[inner]
+    columns = {"t_s": grid_rel[inner], "theta_r_rad": theta_r, "omega_r_rad_s": omega_r,
+               "theta_e_rad": theta_e, "omega_e_rad_s": omega_e, "force_n": force[lo:hi],
+               "tau_r_nm": tau, "damping_nms_per_rad": prof.damping_array(theta_r, theta0)}
     arrays = []
     for name in SIGNAL_COLUMNS:
         values = columns[name]
         if values is None:
-            arrays.append(pa.nulls(n, type=pa.float64()))
+            arrays.append(pa.nulls(hi - lo, type=pa.float64()))
         elif name == "force_n":
-            arrays.append(pa.array(values, type=pa.float64(), mask=null, from_pandas=False))
+            arrays.append(pa.array(values, type=pa.float64(), mask=null[lo:hi],
+                                   from_pandas=False))
         else:
             arrays.append(pa.array(np.asarray(values, dtype=np.float64), type=pa.float64(),
                                    from_pandas=False))
-    table = pa.Table.from_arrays(arrays, schema=TRIAL_SCHEMA)
-    return Processed(table=table, collisions=collisions, clock_offset_s=offset,
-                     quality=quality, flags=flags)
+    return pa.RecordBatch.from_arrays(arrays, schema=TRIAL_SCHEMA)
+
+
+def _derived(f: FloatArray, grid_rel: FloatArray, inner: slice,
+             uniform_dx: float | None) -> FloatArray:
+    """θ̇ on the rows ``inner`` of a window holding their neighbours: ``np.gradient(θ, t)`` of
+    the whole table, term by term (second-order central differences inside, one-sided at the
+    table's ends), with its choice of the uniform-spacing formula made for the whole table
+    (``uniform_dx``), so every chunk gets the very numbers the whole table would."""
+    out = np.empty_like(f)
+    if len(f) < 2:
+        out[:] = 0.0
+        return out[inner]
+    if uniform_dx is not None:
+        out[1:-1] = (f[2:] - f[:-2]) / (2. * uniform_dx)
+        out[0] = (f[1] - f[0]) / uniform_dx
+        out[-1] = (f[-1] - f[-2]) / uniform_dx
+    else:
+        dx = np.diff(grid_rel)
+        dx1, dx2 = dx[0:-1], dx[1:]
+        a = -(dx2) / (dx1 * (dx1 + dx2))
+        b = (dx2 - dx1) / (dx1 * dx2)
+        c = dx1 / (dx2 * (dx1 + dx2))
+        out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+        out[0] = (f[1] - f[0]) / dx[0]
+        out[-1] = (f[-1] - f[-2]) / dx[-1]
+    return out[inner]

@@ -20,10 +20,12 @@ stays atomic); :func:`remove_stale_partials` clears there what killed runs left,
 from __future__ import annotations
 
 import hashlib
+import math
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -35,6 +37,7 @@ from rigtwin.pipeline.storage.atomic import atomic_write
 from rigtwin.pipeline.storage.schema import (
     META_KEY,
     META_SHA256_KEY,
+    TRIAL_SCHEMA,
     LogMeta,
     signals_from_table,
     validate_table,
@@ -57,6 +60,7 @@ __all__ = [
     "read_logs",
     "remove_stale_partials",
     "write_log",
+    "write_log_chunks",
 ]
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
@@ -160,6 +164,41 @@ def write_log(dataset: Path, meta: LogMeta, table: pa.Table) -> tuple[Path, bool
         atomic_write(final, lambda handle: pq.write_table(
             table, handle, compression="zstd", write_page_checksum=True, write_statistics=True),
             temp_dir=dataset_temp_dir(dataset))
+    return final, True
+
+
+def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBatch],
+                     ) -> tuple[Path, bool]:
+    """Write one log atomically from its rows in chunks, one Parquet row group each (so the
+    whole table is never in memory); return ``(path, written)`` as :func:`write_log` does.
+
+    Each chunk is validated as :func:`write_log` validates a table, ``t_s`` increasing across
+    chunks too. The batches are consumed only when the key is not yet in the dataset.
+    """
+    schema = with_meta(TRIAL_SCHEMA.empty_table(), meta).schema
+    final = log_path(dataset, meta)
+    where = f"log {meta.log!r}"
+
+    def write(handle: BinaryIO) -> None:
+        last = -math.inf
+        with pq.ParquetWriter(handle, schema, compression="zstd", write_page_checksum=True,
+                              write_statistics=True) as writer:
+            for batch in batches:
+                table = pa.Table.from_batches([batch], schema=TRIAL_SCHEMA)
+                validate_table(table, where=where)
+                t = batch.column(0)
+                if len(t) and not t[0].as_py() > last:
+                    raise DatasetError(f"{where}: t_s does not increase across chunks "
+                                       f"(t = {t[0].as_py()} after {last})")
+                if len(t):
+                    last = t[len(t) - 1].as_py()
+                writer.write_table(table.replace_schema_metadata(schema.metadata))
+
+    with dataset_lock(dataset):
+        existing = find_key(dataset, meta.key)
+        if existing is not None:
+            return existing, False
+        atomic_write(final, write, temp_dir=dataset_temp_dir(dataset))
     return final, True
 
 

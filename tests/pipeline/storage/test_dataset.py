@@ -37,6 +37,7 @@ from rigtwin.pipeline.storage.dataset import (
     read_logs,
     remove_stale_partials,
     write_log,
+    write_log_chunks,
 )
 from rigtwin.pipeline.storage.schema import (
     TRIAL_SCHEMA,
@@ -88,6 +89,35 @@ def test_write_read_round_trip_keeps_nan_and_metadata(tmp_path: Path) -> None:
     for name in SIGNAL_COLUMNS:
         np.testing.assert_array_equal(getattr(back, name), getattr(signals, name))
     assert record.table.column("force_n").null_count == 0  # NaN is not null
+
+
+def test_a_log_written_in_chunks_reads_back_as_written_whole(tmp_path: Path) -> None:
+    force = np.linspace(0, 1, 50)
+    force[7] = np.nan
+    meta = make_meta(quality={"gaps": 0})
+    table = table_from_signals(make_signals(force=force), meta)
+    whole, _ = write_log(tmp_path / "whole", meta, table)
+    path, written = write_log_chunks(tmp_path / "chunks", meta,
+                                     table.to_batches(max_chunksize=7))
+    assert written
+    assert pq.ParquetFile(path).num_row_groups == 8
+    back, ref = read_log(path), read_log(whole)
+    assert back.meta == ref.meta == meta
+    assert back.table.schema.equals(ref.table.schema, check_metadata=True)
+    for name in SIGNAL_COLUMNS:  # NaN included
+        np.testing.assert_array_equal(back.table.column(name).to_numpy(zero_copy_only=False),
+                                      ref.table.column(name).to_numpy(zero_copy_only=False))
+    again, written = write_log_chunks(tmp_path / "chunks", meta, iter(()))
+    assert (again, written) == (path, False)  # the key is there: the rows are not even asked for
+
+
+def test_chunks_whose_times_do_not_increase_leave_nothing(tmp_path: Path) -> None:
+    meta = make_meta()
+    batches = table_from_signals(make_signals(20), meta).to_batches(max_chunksize=10)
+    with pytest.raises(DatasetError, match=r"t_s does not increase across chunks"):
+        write_log_chunks(tmp_path, meta, [batches[1], batches[0]])
+    assert not list(tmp_path.rglob("*.parquet"))
+    assert not list((tmp_path / TEMP_DIR_NAME).iterdir())
 
 
 def test_nulls_and_nans_are_distinct(tmp_path: Path) -> None:
