@@ -453,10 +453,11 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
     def deserialize(raw: bytes, msgtype: str = msgtype) -> Any:
         return reader.deserialize(raw, msgtype)
 
-    receive_parts: list[npt.NDArray[np.int64]] = []
-    stamp_parts: list[npt.NDArray[np.int64]] = []
-    value_parts: dict[str, list[npt.NDArray[np.float64]]] = {p: [] for p in paths.values()}
-    missing_parts: list[npt.NDArray[np.bool_]] = []
+    declared = sum(max(c.msgcount, 0) for c in conns)
+    receive_col = _Column(np.int64, declared)
+    stamp_col = _Column(np.int64, declared)
+    value_cols = {p: _Column(np.float64, declared) for p in paths.values()}
+    missing_col = _Column(np.bool_, declared)
     names: set[tuple[str, ...]] = set()
     done = 0
     first: bytes | None = None
@@ -475,21 +476,20 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
                                 f"({type(err).__name__}: {err}); the bag is corrupt: "
                                 f"{_remedy(form)}")
                 return None
-            receive_parts.append(receive)
+            receive_col.append(receive)
             if got.stamp_ns is not None:
-                stamp_parts.append(got.stamp_ns)
-            for path in value_parts:
-                value_parts[path].append(got.values[path])
-            missing_parts.append(got.joint_missing)
+                stamp_col.append(got.stamp_ns)
+            for path, column in value_cols.items():
+                column.append(got.values[path])
+            missing_col.append(got.joint_missing)
             names |= set(got.names)
             done += got.bulk
     except Exception as err:
         problems.append(f"topic {topic!r}: reading messages failed ({type(err).__name__}: "
                         f"{err}); the bag is truncated or corrupt: {_remedy(form)}")
         return None
-    receive_all = _joined(receive_parts, np.int64)
+    receive_all = receive_col.array()
     count = len(receive_all)
-    declared = sum(max(c.msgcount, 0) for c in conns)
     if declared and declared != count:
         problems.append(f"topic {topic!r}: the bag's metadata declares {declared} messages "
                         f"but {count} are present; the bag is incomplete or its "
@@ -498,9 +498,10 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
     if not count:
         problems.append(f"topic {topic!r} has no messages; re-record")
         return None
-    stamp = _joined(stamp_parts, np.int64) if stamped else None
-    values = {path: _joined(parts, np.float64) for path, parts in value_parts.items()}
-    missing = _joined(missing_parts, np.bool_)
+    stamp = stamp_col.array() if stamped else None
+    values = {path: column.array() for path, column in value_cols.items()}
+    missing = missing_col.array()
+    del receive_col, stamp_col, value_cols, missing_col
     if np.any(receive_all[1:] < receive_all[:-1]):
         order = np.argsort(receive_all, kind="stable")
         receive_all = receive_all[order]
@@ -526,17 +527,39 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
         if zero_stamps:
             t_ns[zero] = receive_all[zero]
     keep = ~missing
+    every = bool(keep.all())
+
+    def kept(v: Any) -> Any:
+        return v if every else v[keep]
+
     ranges: dict[str, tuple[bool, float, float, float]] = {}
     if stream == "load_cell":
-        _ranges({path: v[keep] for path, v in values.items()}, ranges)
+        _ranges({path: kept(v) for path, v in values.items()}, ranges)
         values = {paths["force"]: values[paths["force"]]}
-    return _Decoded(t_ns=t_ns[keep], values={path: v[keep] for path, v in values.items()},
+    return _Decoded(t_ns=kept(t_ns), values={path: kept(v) for path, v in values.items()},
                     joint_missing=missing, names=names, joint=joint, bulk=done,
                     has_stamp=stamped, zero_stamps=zero_stamps, ranges=ranges)
 
 
-def _joined(parts: list[Any], dtype: Any) -> Any:
-    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+class _Column:
+    """A column filled chunk by chunk: allocated once at the bag's declared message count (so
+    the whole column is never held twice), grown by doubling where that count is wrong."""
+
+    def __init__(self, dtype: Any, capacity: int) -> None:
+        self.data = np.empty(max(capacity, 1), dtype=dtype)
+        self.size = 0
+
+    def append(self, values: npt.NDArray[Any]) -> None:
+        end = self.size + len(values)
+        if end > len(self.data):
+            grown = np.empty(max(end, 2 * len(self.data)), dtype=self.data.dtype)
+            grown[:self.size] = self.data[:self.size]
+            self.data = grown
+        self.data[self.size:end] = values
+        self.size = end
+
+    def array(self) -> Any:
+        return self.data[:self.size]
 
 
 def _axis_problem(topic: str, field: str,

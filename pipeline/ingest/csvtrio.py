@@ -43,15 +43,31 @@ _UNITS = {"time_s": "seconds", "position_qc": "quadrature counts", "velocity_rpm
           "current_ma": "mA", "force_n": "newtons"}
 
 
-def without_comments(path: Path) -> tuple[bytes, list[int]]:
-    """The file without ``#`` comment lines, and the 1-based file line of each kept line.
+_WHITESPACE = np.frombuffer(b" \t\n\r\x0b\x0c", dtype=np.uint8)
 
-    A UTF-8 byte-order mark (spreadsheet exports write one) is not part of the first name."""
+
+def without_comments(path: Path) -> tuple[bytes, list[int]]:
+    """The file without ``#`` comment lines and blank lines, and the 1-based file line of each
+    kept line (lines end as ``bytes.splitlines`` ends them: ``\\n``, ``\\r\\n``, ``\\r``).
+
+    A UTF-8 byte-order mark (spreadsheet exports write one) is not part of the first name. The
+    lines are found with array operations over the file's bytes, in time linear in its size (a
+    Python object per line made hour-long logs slow beyond proportion)."""
     data = path.read_bytes().removeprefix(b"\xef\xbb\xbf")
-    lines = data.splitlines(keepends=True)
-    kept = [(i + 1, line) for i, line in enumerate(lines)
-            if not line.lstrip().startswith(b"#") and line.strip()]
-    return b"".join(line for _, line in kept), [n for n, _ in kept]
+    if not data:
+        return b"", []
+    raw = np.frombuffer(data, dtype=np.uint8)
+    newline, cr = raw == 0x0A, raw == 0x0D
+    lone_cr = cr & ~np.r_[newline[1:], False]
+    ends = np.flatnonzero(newline | lone_cr) + 1
+    if not len(ends) or ends[-1] != len(raw):
+        ends = np.r_[ends, len(raw)]
+    starts = np.r_[0, ends[:-1]]
+    visible = np.r_[np.flatnonzero(~np.isin(raw, _WHITESPACE)), len(raw)]  # + a sentinel
+    first = visible[np.searchsorted(visible, starts)]  # each line's first visible byte
+    keep = (first < ends) & (raw[np.minimum(first, len(raw) - 1)] != ord("#"))
+    kept = raw[np.repeat(keep, ends - starts)].tobytes()
+    return kept, (np.flatnonzero(keep) + 1).tolist()
 
 
 def without_truncated_tail(data: bytes, numbers: list[int]) -> tuple[bytes, list[int],

@@ -1,6 +1,10 @@
-"""Hypothesis: the unit conversions invert, and the int32 unwrap is exact across wraps."""
+"""Hypothesis: the unit conversions invert, the int32 unwrap is exact across wraps, and the CSV
+reader drops exactly the comment and blank lines a line-by-line reading drops."""
 
 from __future__ import annotations
+
+import tempfile
+from pathlib import Path
 
 import numpy as np
 from hypothesis import given, settings
@@ -8,6 +12,7 @@ from hypothesis import strategies as st
 
 from rigtwin.pipeline.emulation.logwriters import wrap_int32
 from rigtwin.pipeline.ingest.convert import unwrap_int32
+from rigtwin.pipeline.ingest.csvtrio import without_comments
 from rigtwin.twin.params import MotorParams
 
 motors = st.builds(
@@ -44,3 +49,23 @@ def test_unwrap_int32_is_exact(start: int, steps: list[int]) -> None:
 def test_unwrap_forward_and_backward_wrap() -> None:
     counts = np.array([2**31 - 2, 2**31 - 1, -(2**31), -(2**31) + 5, 2**31 - 3], dtype=np.int64)
     assert unwrap_int32(counts).tolist() == [2**31 - 2, 2**31 - 1, 2**31, 2**31 + 5, 2**31 - 3]
+
+
+def _line_by_line(data: bytes) -> tuple[bytes, list[int]]:
+    """What ``without_comments`` must return: the plain reading, one line at a time."""
+    lines = data.removeprefix(b"\xef\xbb\xbf").splitlines(keepends=True)
+    kept = [(i + 1, line) for i, line in enumerate(lines)
+            if not line.lstrip().startswith(b"#") and line.strip()]
+    return b"".join(line for _, line in kept), [n for n, _ in kept]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.booleans(), st.lists(st.sampled_from(
+    [b"1", b"a,", b"#", b" ", b"\t", b"\n", b"\r", b"\r\n", b"\x0b", b"\x0c", b"x#", b"\xef"]),
+    max_size=40))
+def test_comment_lines_are_dropped_as_line_by_line(bom: bool, parts: list[bytes]) -> None:
+    data = (b"\xef\xbb\xbf" if bom else b"") + b"".join(parts)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "f.csv"
+        path.write_bytes(data)
+        assert without_comments(path) == _line_by_line(data)
