@@ -51,18 +51,14 @@ def _rising(mask: npt.NDArray[np.bool_], t: FloatArray, before_s: float,
     if len(edges) == 0:
         return edges
     last_true = np.maximum.accumulate(np.where(mask, np.arange(len(mask)), -1))
-    keep = []
     falls = np.flatnonzero(~mask[1:] & mask[:-1]) + 1
-    for i in edges:
-        prev = last_true[i - 1]
-        if prev >= 0 and t[i] - t[prev] < before_s:
-            continue
-        k = np.searchsorted(falls, i)
-        end = t[falls[k]] if k < len(falls) else t[-1]
-        if end - t[i] < after_s:
-            continue
-        keep.append(i)
-    return np.asarray(keep, dtype=np.intp)
+    prev = last_true[edges - 1]
+    held_false = ~((prev >= 0) & (t[edges] - t[np.maximum(prev, 0)] < before_s))
+    k = np.searchsorted(falls, edges)
+    end = (np.where(k < len(falls), t[falls[np.minimum(k, len(falls) - 1)]], t[-1])
+           if len(falls) else np.full(len(edges), t[-1]))
+    held_true = ~(end - t[edges] < after_s)
+    return np.asarray(edges[held_false & held_true], dtype=np.intp)
 
 
 def contact_times(t_s: FloatArray, theta_r_rad: FloatArray, t_e_s: FloatArray,

@@ -51,8 +51,9 @@ def without_comments(path: Path) -> tuple[bytes, list[int]]:
     kept line (lines end as ``bytes.splitlines`` ends them: ``\\n``, ``\\r\\n``, ``\\r``).
 
     A UTF-8 byte-order mark (spreadsheet exports write one) is not part of the first name. The
-    lines are found with array operations over the file's bytes, in time linear in its size (a
-    Python object per line made hour-long logs slow beyond proportion)."""
+    lines are found with array operations over the file's bytes and the kept ones copied as runs,
+    in time linear in the file's size; only a line that begins with white space is looked at
+    on its own (a Python object per line made hour-long logs slow beyond proportion)."""
     data = path.read_bytes().removeprefix(b"\xef\xbb\xbf")
     if not data:
         return b"", []
@@ -63,10 +64,15 @@ def without_comments(path: Path) -> tuple[bytes, list[int]]:
     if not len(ends) or ends[-1] != len(raw):
         ends = np.r_[ends, len(raw)]
     starts = np.r_[0, ends[:-1]]
-    visible = np.r_[np.flatnonzero(~np.isin(raw, _WHITESPACE)), len(raw)]  # + a sentinel
-    first = visible[np.searchsorted(visible, starts)]  # each line's first visible byte
-    keep = (first < ends) & (raw[np.minimum(first, len(raw) - 1)] != ord("#"))
-    kept = raw[np.repeat(keep, ends - starts)].tobytes()
+    lead = raw[starts]
+    indented = np.isin(lead, _WHITESPACE)
+    keep = ~indented & (lead != ord("#"))
+    for k in np.flatnonzero(indented):
+        line = data[starts[k]:ends[k]]
+        keep[k] = bool(line.strip()) and not line.lstrip().startswith(b"#")
+    edges = np.flatnonzero(np.diff(np.r_[False, keep, False]))
+    runs = zip(starts[edges[0::2]].tolist(), ends[edges[1::2] - 1].tolist(), strict=True)
+    kept = data if keep.all() else b"".join(data[a:b] for a, b in runs)
     return kept, (np.flatnonzero(keep) + 1).tolist()
 
 

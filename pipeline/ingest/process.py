@@ -23,6 +23,12 @@ sample (``t_s = 0`` there) to the last:
   maximum over any run of whole bins equals the maximum of the readings in them: a collision's
   peak force survives resampling unchanged and is displaced by at most T/2.
 
+What needs the whole log is computed first and kept small (the resampled force and its null
+mask for the collision split, gaps, plausibility counts, the clock fit); the table's rows are then
+made :data:`CHUNK_SAMPLES` at a time by :attr:`Processed.batches` (each column of a row depends
+on that row alone, a derived θ̇ on its two neighbours), the same rows for any chunk size.
+Per-collision counts are searches in sorted times, so the whole is linear in the log's length.
+
 The damping column is the profile's damping at each sample (paper eq. 1 for the hyperbolic
 profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs/rig.md).
 """
