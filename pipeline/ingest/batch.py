@@ -158,10 +158,12 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
                           onset_force_n=manifest.thresholds.onset_force_n,
                           chunk_messages=chunk_messages)
         raw = reader.read(path, ctx)
+        form = raw.form
         done = process(raw, rig=manifest.rig, profile=entry.profile, eta=entry.eta,
                        damping_nms_per_rad=entry.damping_nms_per_rad,
                        thresholds=manifest.thresholds, rate_hz=rate_hz, where=where,
                        chunk_samples=chunk_samples)
+        del raw  # what the rows still need, ``done`` holds; the rest is freed before writing
     except LogRefusedError as err:
         return LogResult(entry=entry, status="refused",
                          problems=[f"{where}: {p}" for p in err.problems])
@@ -183,7 +185,7 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
         clock_offset_s=done.clock_offset_s, quality=done.quality,
         thresholds=asdict(manifest.thresholds))
     out, written = write_log_chunks(dataset, meta, done.batches())
-    return LogResult(entry=entry, status="written" if written else "present", form=raw.form,
+    return LogResult(entry=entry, status="written" if written else "present", form=form,
                      key=key, path=str(out), collisions=len(done.collisions),
                      complete=sum(c.complete for c in done.collisions), flags=done.flags,
                      clock_offset_s=done.clock_offset_s,

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
@@ -46,17 +47,49 @@ _UNITS = {"time_s": "seconds", "position_qc": "quadrature counts", "velocity_rpm
 _WHITESPACE = np.frombuffer(b" \t\n\r\x0b\x0c", dtype=np.uint8)
 
 
-def without_comments(path: Path) -> tuple[bytes, list[int]]:
+_BLOCK_BYTES = 1 << 22
+"""The CSV reader looks for comment lines this many bytes at a time (cache-sized arrays)."""
+
+
+def without_comments(path: Path, block_bytes: int = _BLOCK_BYTES) -> tuple[bytes, list[int]]:
     """The file without ``#`` comment lines and blank lines, and the 1-based file line of each
     kept line (lines end as ``bytes.splitlines`` ends them: ``\\n``, ``\\r\\n``, ``\\r``).
 
     A UTF-8 byte-order mark (spreadsheet exports write one) is not part of the first name. The
-    lines are found with array operations over the file's bytes and the kept ones copied as runs,
-    in time linear in the file's size; only a line that begins with white space is looked at
-    on its own (a Python object per line made hour-long logs slow beyond proportion)."""
-    data = path.read_bytes().removeprefix(b"\xef\xbb\xbf")
-    if not data:
-        return b"", []
+    file is read ``block_bytes`` at a time (a line cut by a block's end is carried into the
+    next), each block's lines found with array operations and the kept ones copied as runs: time
+    linear in the file's size (a Python object per line made hour-long logs slow beyond
+    proportion)."""
+    kept: list[bytes] = []
+    numbers: list[npt.NDArray[np.int64]] = []
+    lines = 0
+    carry = b""
+    with open(path, "rb") as handle:
+        block = handle.read(max(block_bytes, 3))
+        last = not block
+        block = block.removeprefix(b"\xef\xbb\xbf")
+        while True:
+            data = carry + block
+            if last:
+                cut = len(data)
+            else:  # up to the last line end; a final \r may be half of a \r\n
+                body = data[:-1] if data.endswith(b"\r") else data
+                cut = max(body.rfind(b"\n"), body.rfind(b"\r")) + 1
+            if cut > 0:
+                part, found, count = _kept_lines(data[:cut])
+                kept.append(part)
+                numbers.append(found + lines)
+                lines += count
+            carry = data[cut:]
+            if last:
+                return b"".join(kept), np.concatenate([np.zeros(0, np.int64), *numbers]).tolist()
+            block = handle.read(max(block_bytes, 3))
+            last = not block
+
+
+def _kept_lines(data: bytes) -> tuple[bytes, npt.NDArray[np.int64], int]:
+    """The kept lines of whole lines ``data`` (see :func:`without_comments`), their 1-based
+    numbers within it, and how many lines it holds."""
     raw = np.frombuffer(data, dtype=np.uint8)
     newline, cr = raw == 0x0A, raw == 0x0D
     lone_cr = cr & ~np.r_[newline[1:], False]
@@ -72,8 +105,8 @@ def without_comments(path: Path) -> tuple[bytes, list[int]]:
         keep[k] = bool(line.strip()) and not line.lstrip().startswith(b"#")
     edges = np.flatnonzero(np.diff(np.r_[False, keep, False]))
     runs = zip(starts[edges[0::2]].tolist(), ends[edges[1::2] - 1].tolist(), strict=True)
-    kept = data if keep.all() else b"".join(data[a:b] for a, b in runs)
-    return kept, (np.flatnonzero(keep) + 1).tolist()
+    part = data if keep.all() else b"".join(data[a:b] for a, b in runs)
+    return part, (np.flatnonzero(keep) + 1).astype(np.int64), len(starts)
 
 
 def without_truncated_tail(data: bytes, numbers: list[int]) -> tuple[bytes, list[int],

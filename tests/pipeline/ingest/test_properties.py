@@ -62,10 +62,13 @@ def _line_by_line(data: bytes) -> tuple[bytes, list[int]]:
 @settings(max_examples=300, deadline=None)
 @given(st.booleans(), st.lists(st.sampled_from(
     [b"1", b"a,", b"#", b" ", b"\t", b"\n", b"\r", b"\r\n", b"\x0b", b"\x0c", b"x#", b"\xef"]),
-    max_size=40))
-def test_comment_lines_are_dropped_as_line_by_line(bom: bool, parts: list[bytes]) -> None:
+    max_size=40), st.integers(1, 9))
+def test_comment_lines_are_dropped_as_line_by_line(bom: bool, parts: list[bytes],
+                                                   block: int) -> None:
+    """Also when the file is read a few bytes at a time (blocks cut lines and \\r\\n pairs)."""
     data = (b"\xef\xbb\xbf" if bom else b"") + b"".join(parts)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "f.csv"
         path.write_bytes(data)
         assert without_comments(path) == _line_by_line(data)
+        assert without_comments(path, block_bytes=block) == _line_by_line(data)
