@@ -456,7 +456,10 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
     declared = sum(max(c.msgcount, 0) for c in conns)
     receive_col = _Column(np.int64, declared)
     stamp_col = _Column(np.int64, declared)
-    value_cols = {p: _Column(np.float64, declared) for p in paths.values()}
+    # the load cell's other axes are only summed up (ranges), never stored
+    stored = [paths["force"]] if stream == "load_cell" else list(paths.values())
+    value_cols = {p: _Column(np.float64, declared) for p in stored}
+    ranges: dict[str, tuple[bool, float, float, float]] = {}
     missing_col = _Column(np.bool_, declared)
     names: set[tuple[str, ...]] = set()
     done = 0
@@ -482,6 +485,9 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
             for path, column in value_cols.items():
                 column.append(got.values[path])
             missing_col.append(got.joint_missing)
+            if stream == "load_cell":
+                named = ~got.joint_missing
+                _ranges({path: v[named] for path, v in got.values.items()}, ranges)
             names |= set(got.names)
             done += got.bulk
     except Exception as err:
@@ -532,10 +538,6 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
     def kept(v: Any) -> Any:
         return v if every else v[keep]
 
-    ranges: dict[str, tuple[bool, float, float, float]] = {}
-    if stream == "load_cell":
-        _ranges({path: kept(v) for path, v in values.items()}, ranges)
-        values = {paths["force"]: values[paths["force"]]}
     return _Decoded(t_ns=kept(t_ns), values={path: kept(v) for path, v in values.items()},
                     joint_missing=missing, names=names, joint=joint, bulk=done,
                     has_stamp=stamped, zero_stamps=zero_stamps, ranges=ranges)

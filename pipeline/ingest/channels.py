@@ -297,19 +297,23 @@ def describe(signal: str, mapping: Mapping[str, Any]) -> str:
     return " ".join(parts)
 
 
-def assemble(signals: Mapping[str, SignalData], channels: Mapping[str, Channel], rig: RigParams,
+def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], rig: RigParams,
              *, form: str, files: tuple[Any, ...], notes: dict[str, Any], where: str,
              onset_force_n: float, labels: Mapping[str, str] | None = None) -> RawLog:
     """The :class:`RawLog` of three converted signals; raise :class:`LogRefusedError` with every
     problem. Times count from the robot's first sample; a load cell on its own clock counts from
-    its own first sample (its offset is estimated later, ``process.py``)."""
+    its own first sample (its offset is estimated later, ``process.py``).
+
+    The signals are taken out of ``signals`` as they are converted, so each one's recorded
+    numbers are freed before the next is converted (a long log is not held twice)."""
     labels = labels or {}
     problems: list[str] = []
-    robot = signals["robot"]
-    ref_ns = int(robot.t_ns[0])
+    names = ("robot", "environment", "load_cell")
+    mappings = {name: signals[name].mapping for name in names}
+    ref_ns = int(signals["robot"].t_ns[0])
     joints: dict[str, JointSamples] = {}
     for name, motor in (("robot", rig.robot_motor), ("environment", rig.environment_motor)):
-        data = signals[name]
+        data = signals.pop(name)
         conv, found = convert_joint(data, channels.get(name), motor,
                                     environment=name == "environment",
                                     label=labels.get(name, "field "))
@@ -324,7 +328,8 @@ def assemble(signals: Mapping[str, SignalData], channels: Mapping[str, Channel],
                                     theta_rad=conv["position"], omega_rad_s=conv["velocity"],
                                     effort_nm=conv["effort"], index=data.index, where=data.where)
         data.mapping["clock"] = "shared"
-    lc = signals["load_cell"]
+    del data
+    lc = signals.pop("load_cell")
     force, found = convert_force(lc, channels.get("load_cell"), onset_force_n=onset_force_n,
                                  label=labels.get("load_cell", "field "))
     problems += found
@@ -344,8 +349,7 @@ def assemble(signals: Mapping[str, SignalData], channels: Mapping[str, Channel],
     else:
         t_force = (lc.t_ns - ref_ns) / 1e9
     notes["stamp_reference_ns"] = ref_ns
-    notes["channels"] = {name: signals[name].mapping for name in ("robot", "environment",
-                                                                   "load_cell")}
+    notes["channels"] = mappings
     load_cell = WrenchSamples(source=lc.source, t_s=t_force, force_n=force,
                               missing=np.zeros(len(force), dtype=bool), index=lc.index,
                               where=lc.where)

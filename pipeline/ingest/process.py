@@ -147,26 +147,39 @@ def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any
 
 def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
              nominal_s: float, rate_hz: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask."""
+    """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask.
+
+    Written to hold few log-long arrays at once: a selection that keeps every reading is not
+    copied, and what is done with is dropped."""
     n = len(grid)
-    b = np.floor((t - grid[0]) * rate_hz + 0.5).astype(np.int64)
-    inside = (b >= 0) & (b < n)
+    b = t - grid[0]
+    b *= rate_hz
+    b += 0.5
+    np.floor(b, out=b)
+    b = b.astype(np.int64)
+    real = (b >= 0) & (b < n) & ~missing
+    is_nan = np.isnan(f)
+    finite = real & ~is_nan
+    every = bool(finite.all())
     out = np.full(n, -np.inf)
     has = np.zeros(n, dtype=bool)
     nan_bin = np.zeros(n, dtype=bool)
-    real = inside & ~missing
-    finite = real & ~np.isnan(f)
+    nan_bin[b[real & is_nan]] = True
+    del real, is_nan
     if finite.any():
-        bb, ff = b[finite], f[finite]
+        bb = b if every else b[finite]
         starts = np.flatnonzero(np.r_[True, bb[1:] != bb[:-1]])
-        out[bb[starts]] = np.maximum.reduceat(ff, starts)
+        out[bb[starts]] = np.maximum.reduceat(f if every else f[finite], starts)
         has[bb] = True
-    nan_bin[b[real & np.isnan(f)]] = True
+        del bb, starts
+    del b
     value = np.where(has, out, np.nan)
+    del out
     value[nan_bin] = np.nan
     null = ~(has | nan_bin)
+    del has, nan_bin
     if finite.any():
-        tv, fv = t[finite], f[finite]
+        tv, fv = (t, f) if every else (t[finite], f[finite])
         empty = np.flatnonzero(null)
         k = np.searchsorted(tv, grid[empty])
         ok = (k > 0) & (k < len(tv))
