@@ -23,12 +23,19 @@ sample (``t_s = 0`` there) to the last:
   maximum over any run of whole bins equals the maximum of the readings in them: a collision's
   peak force survives resampling unchanged and is displaced by at most T/2.
 
+What needs the whole log is computed first and kept small (the resampled force and its null
+mask for the collision split, gaps, plausibility counts, the clock fit); the table's rows are then
+made :data:`CHUNK_SAMPLES` at a time by :attr:`Processed.batches` (each column of a row depends
+on that row alone, a derived θ̇ on its two neighbours), the same rows for any chunk size.
+Per-collision counts are searches in sorted times, so the whole is linear in the log's length.
+
 The damping column is the profile's damping at each sample (paper eq. 1 for the hyperbolic
 profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs/rig.md).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,6 +63,8 @@ __all__ = ["Processed", "process"]
 FloatArray = npt.NDArray[np.float64]
 SATURATION_FRACTION = 0.98
 GAP_FACTOR = 1.5
+CHUNK_SAMPLES = 262_144
+"""Rows of the canonical table made and written at a time (one Parquet row group each)."""
 GRID_FACTOR = 4.0
 """The resampled table may hold at most this many times the samples of the longer encoder
 stream (plus one second): beyond it a time jump, not a recording, sets the grid's length."""
@@ -63,13 +72,20 @@ stream (plus one second): beyond it a time jump, not a recording, sets the grid'
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Processed:
-    """The canonical table of a log and what was found on the way."""
+    """The canonical table of a log, made ``chunk`` rows at a time by ``batches(chunk)`` (the
+    same rows for any chunk size), and what was found on the way."""
 
-    table: pa.Table
+    batches: Callable[..., Iterator[pa.RecordBatch]]
+    rows: int
     collisions: list[Collision]
     clock_offset_s: float | None
     quality: dict[str, Any]
     flags: list[str]
+
+    @property
+    def table(self) -> pa.Table:
+        """The whole table at once (for small logs and tests)."""
+        return pa.Table.from_batches(list(self.batches(max(self.rows, 1))), schema=TRIAL_SCHEMA)
 
 
 def _times_problems(name: str, s: JointSamples | WrenchSamples, reference: str) -> list[str]:
@@ -131,26 +147,39 @@ def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any
 
 def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
              nominal_s: float, rate_hz: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask."""
+    """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask.
+
+    Written to hold few log-long arrays at once: a selection that keeps every reading is not
+    copied, and what is done with is dropped."""
     n = len(grid)
-    b = np.floor((t - grid[0]) * rate_hz + 0.5).astype(np.int64)
-    inside = (b >= 0) & (b < n)
+    b = t - grid[0]
+    b *= rate_hz
+    b += 0.5
+    np.floor(b, out=b)
+    b = b.astype(np.int64)
+    real = (b >= 0) & (b < n) & ~missing
+    is_nan = np.isnan(f)
+    finite = real & ~is_nan
+    every = bool(finite.all())
     out = np.full(n, -np.inf)
     has = np.zeros(n, dtype=bool)
     nan_bin = np.zeros(n, dtype=bool)
-    real = inside & ~missing
-    finite = real & ~np.isnan(f)
+    nan_bin[b[real & is_nan]] = True
+    del real, is_nan
     if finite.any():
-        bb, ff = b[finite], f[finite]
+        bb = b if every else b[finite]
         starts = np.flatnonzero(np.r_[True, bb[1:] != bb[:-1]])
-        out[bb[starts]] = np.maximum.reduceat(ff, starts)
+        out[bb[starts]] = np.maximum.reduceat(f if every else f[finite], starts)
         has[bb] = True
-    nan_bin[b[real & np.isnan(f)]] = True
+        del bb, starts
+    del b
     value = np.where(has, out, np.nan)
+    del out
     value[nan_bin] = np.nan
     null = ~(has | nan_bin)
+    del has, nan_bin
     if finite.any():
-        tv, fv = t[finite], f[finite]
+        tv, fv = (t, f) if every else (t[finite], f[finite])
         empty = np.flatnonzero(null)
         k = np.searchsorted(tv, grid[empty])
         ok = (k > 0) & (k < len(tv))
@@ -163,10 +192,23 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
     return value, null
 
 
+def _count_in(sorted_t: FloatArray, lo: float, hi: float) -> int:
+    """How many of the sorted times lie in ``[lo, hi)``."""
+    return int(np.searchsorted(sorted_t, hi, side="left")
+               - np.searchsorted(sorted_t, lo, side="left"))
+
+
+def _overlaps(spans: FloatArray, lo: float, hi: float) -> bool:
+    """Whether one of the time-ordered, disjoint spans ``(a, b)`` has ``a < hi`` and ``b > lo``."""
+    k = int(np.searchsorted(spans[:, 1], lo, side="right"))
+    return k < len(spans) and bool(spans[k, 0] < hi)
+
+
 def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             damping_nms_per_rad: float | None, thresholds: SegmentThresholds,
             rate_hz: float = 1000.0, where: str = "",
-            bounds: PlausibilityBounds | None = None) -> Processed:
+            bounds: PlausibilityBounds | None = None,
+            chunk_samples: int = CHUNK_SAMPLES) -> Processed:
     """Check, align, resample and segment one log (module docstring); raise LogRefusedError."""
     bounds = bounds or PlausibilityBounds()
     streams: dict[str, JointSamples | WrenchSamples] = {
@@ -254,29 +296,31 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             "cut the log where its times jump"])
     grid_rel = np.arange(n, dtype=np.float64) / rate_hz
     grid = t0 + grid_rel
-    theta_r = np.interp(grid, robot.t_s, robot.theta_rad)
-    theta_e = np.interp(grid, env.t_s, env.theta_rad)
-    omega_r = (np.interp(grid, robot.t_s, robot.omega_rad_s) if robot.omega_rad_s is not None
-               else np.gradient(theta_r, grid_rel))
-    omega_e = (np.interp(grid, env.t_s, env.omega_rad_s) if env.omega_rad_s is not None
-               else np.gradient(theta_e, grid_rel))
     force, null = _bin_max(grid, t_force, lc.force_n, lc.missing,
                            gaps["load_cell"]["nominal_period_s"], rate_hz)
-    tau = (np.interp(grid, robot.t_s, robot.effort_nm) if robot.effort_nm is not None
-           else None)
-
-    f_split = np.where(null, np.nan, force)
-    collisions = split_collisions(grid_rel, f_split, thresholds)
+    half = 0.5 / rate_hz
+    outside = (grid < t_force[0] - half) | (grid > t_force[-1] + half)
+    uncovered = int(outside.sum())
+    covered_null = bool((null & ~outside).any())
+    del grid, outside
+    collisions = split_collisions(grid_rel, np.where(null, np.nan, force), thresholds)
+    steps = np.diff(grid_rel)
+    uniform_dx = float(steps[0]) if len(steps) and bool((steps == steps[0]).all()) else None
+    del grid_rel, steps
     prof = make_profile(profile, eta=eta, params=rig, damping_nms_per_rad=damping_nms_per_rad)
-    theta0 = np.zeros(n)
-    for c in collisions:
-        theta0[c.i_on:] = theta_r[c.i_on]
-    damping = prof.damping_array(theta_r, theta0)
+    onsets = np.asarray([c.i_on for c in collisions], dtype=np.int64)
+    theta_at_onsets = np.interp(t0 + onsets.astype(np.float64) / rate_hz, robot.t_s,
+                                robot.theta_rad)
 
     limit = SATURATION_FRACTION * rig.load_cell_range_n
     t_in = t_force - t0
     saturated = np.abs(np.where(np.isnan(lc.force_n), 0.0, lc.force_n)) >= limit
     nan_in = np.isnan(lc.force_n) & ~lc.missing
+    shifts = {"load_cell": force_shift_s - t0}
+    masked_at = {name: np.sort(m.t_s + shifts.get(name, -t0)) for name, m in masked.items()
+                 if len(m.t_s)}
+    spans = [np.asarray(g.get("spans_s", []), dtype=np.float64).reshape(-1, 2)
+             for g in gaps.values()]
     per: list[dict[str, Any]] = []
     for c in collisions:
         lo, hi = np.searchsorted(t_in, [c.t_on_s, c.t_end_s])
@@ -286,15 +330,11 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                 "missing_readings": int(lc.missing[lo:hi].sum()),
                 "null_samples": int(null[c.i_on:c.i_end].sum())}
         item["saturated"] = item["saturated_readings"] > 0
-        shifts = {"load_cell": force_shift_s - t0}
-        implausible = {
-            name: int(np.count_nonzero((m.t_s + shifts.get(name, -t0) >= c.t_on_s)
-                                       & (m.t_s + shifts.get(name, -t0) < c.t_end_s)))
-            for name, m in masked.items() if len(m.t_s)}
+        implausible = {name: _count_in(at, c.t_on_s, c.t_end_s)
+                       for name, at in masked_at.items()}
         item["implausible_readings"] = implausible
         item["implausible"] = sum(implausible.values()) > 0
-        item["gap"] = any(a < c.t_end_s + t0 and b > c.t_on_s + t0
-                          for g in gaps.values() for a, b in g.get("spans_s", []))
+        item["gap"] = any(_overlaps(ab, c.t_on_s + t0, c.t_end_s + t0) for ab in spans)
         per.append(item)
     quality["collisions"] = per
     quality["load_cell"] = {"saturation_limit_n": limit,
@@ -314,29 +354,83 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         flags.append("saturated")
     if nan_in.any():
         flags.append("nan_force")
-    half = 0.5 / rate_hz
-    uncovered = (grid < t_force[0] - half) | (grid > t_force[-1] + half)
-    quality["load_cell"]["uncovered_samples"] = int(uncovered.sum())
-    if lc.missing.any() or (null & ~uncovered).any():
+    quality["load_cell"]["uncovered_samples"] = uncovered
+    if lc.missing.any() or covered_null:
         flags.append("missing_force")
     quality["resampling"] = {"rate_hz": rate_hz, "encoders": "linear interpolation",
                              "force": "bin maximum (peaks preserved), gaps null",
                              "t0_source_s": float(t0)}
     quality["flags"] = flags
 
-    columns = {"t_s": grid_rel, "theta_r_rad": theta_r, "omega_r_rad_s": omega_r,
-               "theta_e_rad": theta_e, "omega_e_rad_s": omega_e, "force_n": force,
-               "tau_r_nm": tau, "damping_nms_per_rad": damping}
+    def batches(chunk: int = chunk_samples) -> Iterator[pa.RecordBatch]:
+        for lo in range(0, n, chunk):
+            yield _rows(lo, min(lo + chunk, n), n=n, t0=t0, rate_hz=rate_hz, robot=robot,
+                        env=env, force=force, null=null, prof=prof, onsets=onsets,
+                        theta_at_onsets=theta_at_onsets, uniform_dx=uniform_dx)
+
+    return Processed(batches=batches, rows=n, collisions=collisions, clock_offset_s=offset,
+                     quality=quality, flags=flags)
+
+
+def _rows(lo: int, hi: int, *, n: int, t0: float, rate_hz: float, robot: JointSamples,
+          env: JointSamples, force: FloatArray, null: npt.NDArray[np.bool_], prof: Any,
+          onsets: npt.NDArray[np.int64], theta_at_onsets: FloatArray,
+          uniform_dx: float | None) -> pa.RecordBatch:
+    """Rows ``lo … hi − 1`` of the canonical table: every column depends on its own sample
+    only (a derived θ̇ on its neighbours, so those are computed with one sample either side)."""
+    a, b = max(lo - 1, 0), min(hi + 1, n)
+    grid_rel = np.arange(a, b, dtype=np.float64) / rate_hz
+    grid = t0 + grid_rel
+    inner = slice(lo - a, lo - a + hi - lo)
+    theta_r = np.interp(grid, robot.t_s, robot.theta_rad)
+    theta_e = np.interp(grid, env.t_s, env.theta_rad)
+    omega_r = (np.interp(grid[inner], robot.t_s, robot.omega_rad_s)
+               if robot.omega_rad_s is not None else _derived(theta_r, grid_rel, inner, uniform_dx))
+    omega_e = (np.interp(grid[inner], env.t_s, env.omega_rad_s)
+               if env.omega_rad_s is not None else _derived(theta_e, grid_rel, inner, uniform_dx))
+    tau = (np.interp(grid[inner], robot.t_s, robot.effort_nm) if robot.effort_nm is not None
+           else None)
+    k = np.searchsorted(onsets, np.arange(lo, hi), side="right") - 1
+    theta0 = np.where(k >= 0, theta_at_onsets[np.maximum(k, 0)] if len(onsets) else 0.0, 0.0)
+    theta_r, theta_e = theta_r[inner], theta_e[inner]
+    columns = {"t_s": grid_rel[inner], "theta_r_rad": theta_r, "omega_r_rad_s": omega_r,
+               "theta_e_rad": theta_e, "omega_e_rad_s": omega_e, "force_n": force[lo:hi],
+               "tau_r_nm": tau, "damping_nms_per_rad": prof.damping_array(theta_r, theta0)}
     arrays = []
     for name in SIGNAL_COLUMNS:
         values = columns[name]
         if values is None:
-            arrays.append(pa.nulls(n, type=pa.float64()))
+            arrays.append(pa.nulls(hi - lo, type=pa.float64()))
         elif name == "force_n":
-            arrays.append(pa.array(values, type=pa.float64(), mask=null, from_pandas=False))
+            arrays.append(pa.array(values, type=pa.float64(), mask=null[lo:hi],
+                                   from_pandas=False))
         else:
             arrays.append(pa.array(np.asarray(values, dtype=np.float64), type=pa.float64(),
                                    from_pandas=False))
-    table = pa.Table.from_arrays(arrays, schema=TRIAL_SCHEMA)
-    return Processed(table=table, collisions=collisions, clock_offset_s=offset,
-                     quality=quality, flags=flags)
+    return pa.RecordBatch.from_arrays(arrays, schema=TRIAL_SCHEMA)
+
+
+def _derived(f: FloatArray, grid_rel: FloatArray, inner: slice,
+             uniform_dx: float | None) -> FloatArray:
+    """θ̇ on the rows ``inner`` of a window holding their neighbours: ``np.gradient(θ, t)`` of
+    the whole table, term by term (second-order central differences inside, one-sided at the
+    table's ends), with its choice of the uniform-spacing formula made for the whole table
+    (``uniform_dx``), so every chunk gets the very numbers the whole table would."""
+    out = np.empty_like(f)
+    if len(f) < 2:
+        out[:] = 0.0
+        return out[inner]
+    if uniform_dx is not None:
+        out[1:-1] = (f[2:] - f[:-2]) / (2. * uniform_dx)
+        out[0] = (f[1] - f[0]) / uniform_dx
+        out[-1] = (f[-1] - f[-2]) / uniform_dx
+    else:
+        dx = np.diff(grid_rel)
+        dx1, dx2 = dx[0:-1], dx[1:]
+        a = -(dx2) / (dx1 * (dx1 + dx2))
+        b = (dx2 - dx1) / (dx1 * dx2)
+        c = dx1 / (dx2 * (dx1 + dx2))
+        out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+        out[0] = (f[1] - f[0]) / dx[0]
+        out[-1] = (f[-1] - f[-2]) / dx[-1]
+    return out[inner]
