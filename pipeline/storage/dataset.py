@@ -33,7 +33,7 @@ from filelock import FileLock
 
 from rigtwin.pipeline.errors import DatasetConflictError, DatasetError
 from rigtwin.pipeline.storage import atomic
-from rigtwin.pipeline.storage.atomic import atomic_write
+from rigtwin.pipeline.storage.atomic import atomic_output, atomic_write, pause_point
 from rigtwin.pipeline.storage.schema import (
     META_KEY,
     META_SHA256_KEY,
@@ -173,7 +173,8 @@ def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBa
     whole table is never in memory); return ``(path, written)`` as :func:`write_log` does.
 
     Each chunk is validated as :func:`write_log` validates a table, ``t_s`` increasing across
-    chunks too. The batches are consumed only when the key is not yet in the dataset.
+    chunks too. The batches are consumed only when the key is not yet in the dataset; they are
+    written outside the dataset's lock, which is held for the second check and the rename only.
     """
     schema = with_meta(TRIAL_SCHEMA.empty_table(), meta).schema
     final = log_path(dataset, meta)
@@ -196,10 +197,35 @@ def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBa
 
     with dataset_lock(dataset):
         existing = find_key(dataset, meta.key)
-        if existing is not None:
-            return existing, False
-        atomic_write(final, write, temp_dir=dataset_temp_dir(dataset))
+    if existing is not None:
+        return existing, False
+    # The rows are computed and written outside the lock (a long log takes a while, and another
+    # writer of the dataset need not wait for it); the check is repeated and the rename made
+    # under the lock, so a key written meanwhile by another run is kept and this copy dropped.
+    lock = dataset_lock(dataset)
+    try:
+        with atomic_output(final, temp_dir=dataset_temp_dir(dataset)) as tmp:
+            with open(tmp, "wb") as handle:
+                write(handle)
+            pause_point("after-temp-write")
+            lock.acquire()
+            existing = find_key(dataset, meta.key)
+            if existing is not None:
+                raise _AlreadyWritten(existing)
+    except _AlreadyWritten as already:
+        return already.path, False
+    finally:
+        if lock.is_locked:
+            lock.release()
     return final, True
+
+
+class _AlreadyWritten(Exception):
+    """Another run wrote the key while this one wrote its copy (which is then dropped)."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(str(path))
+        self.path = path
 
 
 def read_log(path: Path) -> LogRecord:
