@@ -36,8 +36,10 @@ What the paper leaves open (:class:`PaperOptions`)
   pull). After a separation, contact is re-armed only once the surfaces have separated (``δ <
   0``), so a robot left "inside" the plate by a force separation does not re-collide at once.
 
-The paper's protocol (:data:`PAPER_PROTOCOL`, :class:`PaperModel`'s default, what ``rigtwin
-simulate --model paper`` runs): ``impact="none", separation="position"``. Why:
+The paper's protocol (:data:`PAPER_PROTOCOL`, equal to ``PaperOptions()``): ``impact="none",
+separation="position"``. It is the default of :class:`PaperModel`, :func:`simulate_paper` and
+:func:`simulate_paper_batch`, so every command's ``--model paper`` runs it: ``rigtwin simulate``,
+``rigtwin sweep`` and ``rigtwin calibrate`` (the last two through the batched integrator). Why:
 
 - *How contact ends.* §IV-A defines the two phases by the bodies, "when the robot and the
   environmental object are independent, and when they are coupled during impact", the coupling
@@ -87,10 +89,9 @@ with the damping *at impact*: the hyperbolic profile starts every collision at `
 is flat across ``η`` (≈ 265 N), while ``cp(η)`` and ``cm(η)`` rise with ``η`` (Fig. 4(a): "no
 matter what the value of η the peak collision force will stay constant").
 
-``PaperOptions()`` itself keeps ``separation="force"``, the unilateral contact: it is the default
-of :func:`simulate_paper` and :func:`simulate_paper_batch`, which ``rigtwin sweep --model paper``
-runs to compare damping designs for the rig. Every option stays switchable so the choice can be
-revisited.
+The force rule, the unilateral contact, stays available explicitly,
+``PaperOptions(separation="force")``, to either integrator; every option stays switchable so the
+choice can be revisited.
 
 A 1 kHz grid would miss the top of the inception jump (the force relaxes within ≈ 8 ms) and read
 the peak up to ≈ 12 % low, depending on where the strike falls between samples. So ``force_n`` is
@@ -159,10 +160,13 @@ SeparationRule = Literal["force", "position"]
 
 @dataclass(frozen=True, kw_only=True)
 class PaperOptions:
-    """The choices the paper leaves open (module docstring) and the reference solver's settings."""
+    """The choices the paper leaves open (module docstring) and the reference solver's settings.
+
+    The defaults are the paper's protocol (:data:`PAPER_PROTOCOL`); the force rule is
+    ``PaperOptions(separation="force")``."""
 
     impact: ImpactRule = "none"
-    separation: SeparationRule = "force"
+    separation: SeparationRule = "position"
     method: str = "DOP853"
     rtol: float = 1e-9
     atol: float = 1e-11
@@ -181,8 +185,9 @@ class PaperOptions:
 
 PAPER_PROTOCOL = PaperOptions(impact="none", separation="position")
 """The paper's own protocol for Model 1 (module docstring): no momentum jump at inception, contact
-while the surfaces overlap. :class:`PaperModel`'s default, so ``rigtwin simulate --model paper``
-runs it."""
+while the surfaces overlap; equal to ``PaperOptions()``. The default of :class:`PaperModel`,
+:func:`simulate_paper` and :func:`simulate_paper_batch`, so ``rigtwin simulate``, ``sweep`` and
+``calibrate`` run it with ``--model paper``."""
 
 
 # ---------------------------------------------------------------------------- reference model
@@ -240,7 +245,7 @@ def simulate_paper(
     variation: StrikeVariation | None = None,
     sample_rate_hz: float = 1000.0,
     prescribed: PrescribedMotion | None = None,
-    options: PaperOptions = PaperOptions(),
+    options: PaperOptions = PAPER_PROTOCOL,
 ) -> Signals:
     """Run Model 1 (eqs. 2–6) with ``solve_ivp`` and sample it uniformly at ``sample_rate_hz``.
 
@@ -248,7 +253,7 @@ def simulate_paper(
     (contact inception, separation, re-arming) and each cycle boundary ends a solver segment, so
     the switches are located to the solver's tolerance. Returns
     :class:`rigtwin.twin.signals.Signals` (``force_n = −τc/r`` in contact, 0 in free motion;
-    ``tau_r_nm`` = eq. 5).
+    ``tau_r_nm`` = eq. 5). ``options`` default to the paper's protocol, :data:`PAPER_PROTOCOL`.
     """
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ParameterError(f"duration_s = {duration_s!r} must be finite and > 0")
@@ -557,7 +562,7 @@ def simulate_paper_batch(
     n_strikes: int,
     variations: StrikeVariation | Sequence[StrikeVariation | None] | None = None,
     dt_s: float = 1e-3,
-    options: PaperOptions = PaperOptions(),
+    options: PaperOptions = PAPER_PROTOCOL,
     f_on_n: float = 1.0,
     window_s: float = 0.5,
 ) -> PaperBatchResult:
@@ -574,7 +579,10 @@ def simulate_paper_batch(
     refined by a parabola through the last three samples. Metrics use the step grid as the uniform
     grid of docs/metrics.md, so ``dt_s = 1e-3`` matches a 1 kHz log. At the default ``dt_s`` the
     peak force agrees with :func:`simulate_paper`'s exact peaks to well within 0.5 %
-    (``tests/twin/test_paper.py``). Prescribed plate motion is not supported here.
+    (``tests/twin/test_paper.py``), with either separation rule. ``options`` default to the
+    paper's protocol, :data:`PAPER_PROTOCOL`, as :func:`simulate_paper`'s do; only ``impact`` and
+    ``separation`` apply here (the rest are the reference solver's). Prescribed plate motion is not
+    supported here.
     """
     n = len(profiles)
     if n == 0:

@@ -22,7 +22,9 @@ For every candidate (``rigtwin.pipeline.sweep.grid.Candidate``):
 
 Models: ``"paper"`` runs Model 1 through the batched, vectorised integrator
 (``rigtwin.twin.paper.simulate_paper_batch``: one call for the chunk's hyperbolic runs, one for its
-constants), whose per-strike metrics follow docs/metrics.md on its own grid. ``"physical"`` and
+constants), whose per-strike metrics follow docs/metrics.md on its own grid, with the paper's
+protocol (``rigtwin.twin.paper.PAPER_PROTOCOL``, recorded as the fingerprint's ``paper_options``),
+the Model 1 ``rigtwin simulate --model paper`` runs. ``"physical"`` and
 ``"twin"`` run ``twin.get_simulator(name)`` once per candidate and profile for the whole strike
 series, and segment and measure it with ``rigtwin.pipeline.analysis.metrics.log_trials``
 (docs/metrics.md exactly).
@@ -62,7 +64,7 @@ from rigtwin.pipeline.storage.schema import LogMeta
 from rigtwin.pipeline.sweep.grid import PARAM_COLUMNS, Candidate, candidate_seed
 from rigtwin.twin import SIMULATORS, Model, get_simulator
 from rigtwin.twin.damping import PROFILE_KINDS, Constant, DampingProfile, Hyperbolic
-from rigtwin.twin.paper import simulate_paper_batch
+from rigtwin.twin.paper import PAPER_PROTOCOL, simulate_paper_batch
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
@@ -186,6 +188,10 @@ class SweepConfig:
             "variation": variation,
             "thresholds": self.thresholds.as_dict(),
             "paper_dt_s": self.paper_dt_s if self.model == "paper" else None,
+            "paper_options": (
+                {"impact": PAPER_PROTOCOL.impact, "separation": PAPER_PROTOCOL.separation}
+                if self.model == "paper" else None
+            ),
             "sample_rate_hz": self.sample_rate_hz if self.model != "paper" else None,
             "code": code_hash(self.model),
         }
@@ -272,7 +278,7 @@ def _paper_trials(
         return []
     result = simulate_paper_batch(
         list(rigs), list(profiles), n_strikes=config.strikes, variations=list(variations),
-        dt_s=config.paper_dt_s, f_on_n=config.thresholds.onset_force_n,
+        dt_s=config.paper_dt_s, options=PAPER_PROTOCOL, f_on_n=config.thresholds.onset_force_n,
         window_s=config.thresholds.window_s,
     )
     out = []

@@ -32,8 +32,11 @@ ETAS = (0.5, 1.0, 1.5)
 N_COLLISIONS = 2
 
 
-def collision_metrics(s: Signals, *, f_on: float = 1.0, f_off: float = 0.5) -> np.ndarray:
-    """Per collision (docs/metrics.md): rows of (peak force, RMS power) from the 1 kHz signals."""
+def collision_metrics(
+    s: Signals, *, f_on: float = 1.0, f_off: float = 0.5, travel: bool = False
+) -> np.ndarray:
+    """Per collision (docs/metrics.md): rows of (peak force, RMS power) from the 1 kHz signals,
+    with ``travel`` also the window's peak displacement and peak velocity."""
     force, n_win = s.force_n, round(0.5 * 1000.0)
     rows, quiet_since, i = [], 0, 0
     while i < len(force):
@@ -44,7 +47,11 @@ def collision_metrics(s: Signals, *, f_on: float = 1.0, f_off: float = 0.5) -> n
             window = slice(i, i + n_win)
             if i + n_win <= len(force):
                 power = s.tau_r_nm[window] * s.omega_r_rad_s[window]
-                rows.append((force[i : end + 1].max(), np.sqrt(np.mean(power**2))))
+                row = [force[i : end + 1].max(), np.sqrt(np.mean(power**2))]
+                if travel:
+                    row += [np.abs(s.theta_r_rad[window] - s.theta_r_rad[i]).max(),
+                            np.abs(s.omega_r_rad_s[window]).max()]
+                rows.append(row)
             i, quiet_since = end, end
             continue
         if force[i] >= f_off:
@@ -92,29 +99,67 @@ def _exact_strike_peaks(s: Signals, n: int) -> np.ndarray:
     return peaks
 
 
+def test_every_default_is_the_papers_protocol() -> None:
+    """``--model paper`` is one Model 1 whichever command runs it: the options' defaults, the
+    reference integrator's, the batched one's and the simulator's are all the protocol."""
+    assert PaperOptions() == PAPER_PROTOCOL
+    assert PaperModel().options == PAPER_PROTOCOL
+    s = simulate_paper(PARAMS, Constant(c_nms_per_rad=1.0), duration_s=1.0)
+    assert (s.info["impact"], s.info["separation"]) == ("none", "position")
+    batch = simulate_paper_batch(PARAMS, [Constant(c_nms_per_rad=1.0)], n_strikes=1)
+    assert batch.options == PAPER_PROTOCOL
+
+
 @pytest.mark.parametrize(
-    "options", [PaperOptions(), PaperOptions(impact="plastic"), PAPER_PROTOCOL],
-    ids=["default", "plastic", "protocol"],
+    "options",
+    [PAPER_PROTOCOL, PaperOptions(separation="force"),
+     PaperOptions(impact="plastic", separation="force")],
+    ids=["protocol", "force", "plastic-force"],
 )
-def test_batch_matches_solve_ivp_peak_force(options: PaperOptions) -> None:
-    profiles = [Hyperbolic(eta=1.0), Constant(c_nms_per_rad=1.6)]
+def test_batch_matches_solve_ivp(options: PaperOptions) -> None:
+    """Per strike, the batched RK4 gives the reference's exact peak force and, over the window,
+    its RMS power, peak displacement and peak velocity (the ones the separation rule moves)."""
+    profiles = [Hyperbolic(eta=1.0), Constant(c_nms_per_rad=1.6),
+                Hyperbolic(eta=0.5, cmax_nms_per_rad=4.0)]
+    rigs = [PARAMS, PARAMS, RigParams(kr_nm_per_rad=0.8 * PARAMS.kr_nm_per_rad)]
     variation = StrikeVariation(seed=3)
     batch = simulate_paper_batch(
-        PARAMS, profiles, n_strikes=N_COLLISIONS, variations=variation, options=options
+        rigs, profiles, n_strikes=N_COLLISIONS, variations=variation, options=options
     )
     assert batch.complete.all()
+    assert batch.options == options
     for i, profile in enumerate(profiles):
         s = simulate_paper(
-            PARAMS,
+            rigs[i],
             profile,
-            duration_s=PARAMS.trajectory.duration_for(N_COLLISIONS),
+            duration_s=rigs[i].trajectory.duration_for(N_COLLISIONS),
             variation=variation,
             options=options,
         )
+        assert s.info["separation"] == options.separation
         ref = _exact_strike_peaks(s, N_COLLISIONS)
         np.testing.assert_allclose(batch.peak_force_n[i], ref, rtol=5e-3)
-        rows = collision_metrics(s)
+        rows = collision_metrics(s, travel=True)
+        assert len(rows) == N_COLLISIONS
         np.testing.assert_allclose(batch.rms_power_w[i], rows[:, 1], rtol=2e-2)
+        np.testing.assert_allclose(batch.peak_displacement_rad[i], rows[:, 2], rtol=2e-2)
+        np.testing.assert_allclose(batch.peak_velocity_rad_s[i], rows[:, 3], rtol=2e-2)
+
+
+def test_batch_separation_rules_differ_as_the_references_do() -> None:
+    """Contact until the surfaces are level carries the robot about twice as far as contact until
+    the force falls to 0, in the batched integrator as in the reference."""
+    profile = Constant(c_nms_per_rad=1.6)
+    travel = {}
+    for rule in ("position", "force"):
+        options = PaperOptions(separation=rule)  # type: ignore[arg-type]
+        batch = simulate_paper_batch(PARAMS, [profile], n_strikes=1, options=options)
+        s = simulate_paper(PARAMS, profile, duration_s=PARAMS.trajectory.duration_for(1),
+                           options=options)
+        reference = collision_metrics(s, travel=True)[0, 2]
+        assert batch.peak_displacement_rad[0, 0] == pytest.approx(reference, rel=2e-2)
+        travel[rule] = reference
+    assert travel["position"] > 1.5 * travel["force"]
 
 
 @pytest.mark.parametrize(

@@ -24,7 +24,8 @@ from rigtwin.twin.params import RigParams
 # 3 strikes) takes a fraction of a second, so a whole calibration runs in seconds.
 SETTINGS = Settings(model="paper", strikes=3, seed=5, paper_dt_s=2e-3)
 TRUTH = {"gain_scale": 0.6, "l0": 4.45}
-# kc is free too, but Model 1 has no contact spring: no target can see it.
+# kc is free too, but Model 1 has no contact spring: no target can see it. The RMS power
+# (eq. 5's τr carries the gains) pins gain_scale, which the other targets leave loose at 2 %.
 SPEC = "gain_scale=0.2:0.9:2,l0=4.2:4.6:4.8,kc=500:2000:8000"
 
 STATISTICS = """
@@ -51,6 +52,16 @@ group = "travel"
 statistic = "mean"
 quantity = "peak_displacement"
 profile = "peak_constant"
+eta = {eta}
+value = 0
+tolerance = 1
+source = "truth"
+
+[[target]]
+group = "power"
+statistic = "mean"
+quantity = "rms_power"
+profile = "hyperbolic"
 eta = {eta}
 value = 0
 tolerance = 1
@@ -132,10 +143,10 @@ def test_the_page_the_json_and_the_calibrated_rig(recovered) -> None:
     for name in ("targets", "parameters", "convergence", "refits"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 1000
     doc = json.loads((out / "calibration.json").read_text(encoding="utf-8"))
-    assert [g["name"] for g in doc["groups"]] == ["Table I", "forces", "travel"]
+    assert [g["name"] for g in doc["groups"]] == ["Table I", "forces", "travel", "power"]
     assert all(len(t["interval"]) == 2 for t in doc["targets"])
     # start, CMA-ES, polish (J + 2 trials per iteration), J, 2 refits per group, bootstrap
-    most = 1 + 28 + 2 * (3 + 2) + 3 + 2 * 3 + 3
+    most = 1 + 28 + 2 * (3 + 2) + 3 + 2 * 4 + 3
     assert doc["evaluations"]["total"] == len(outcome.history) <= most
     rig_table = tomllib.loads((out / "calibrated.toml").read_text(encoding="utf-8"))["rig"]
     rig = RigParams.from_manifest(rig_table)  # a valid [rig] table for a manifest

@@ -22,11 +22,18 @@ from rigtwin.pipeline.errors import ClusterError, PipelineError
 from rigtwin.pipeline.sweep.analysis import argmin_cvr, pareto_front, pareto_mask
 from rigtwin.pipeline.sweep.cli import configure, run
 from rigtwin.pipeline.sweep.cluster import DaskCluster
-from rigtwin.pipeline.sweep.evaluate import SweepConfig, evaluate_chunk
+from rigtwin.pipeline.sweep.evaluate import (
+    SweepConfig,
+    _hyperbolic,
+    _run_series,
+    _variation,
+    evaluate_chunk,
+)
 from rigtwin.pipeline.sweep.executors import InProcess, LocalPool, make_executor
 from rigtwin.pipeline.sweep.grid import parse_grid
 from rigtwin.pipeline.sweep.runner import plan_chunks, run_sweep
 from rigtwin.pipeline.sweep.store import chunk_path, done_keys
+from rigtwin.twin import get_simulator
 
 GRID = "eta=0:1.5:3,cmax=4:5:2"  # 6 candidates
 CONFIG = SweepConfig(model="paper", strikes=3, seed=11, paper_dt_s=2e-3)
@@ -245,6 +252,26 @@ def test_physical_model_chunk() -> None:
     assert (rows["source"] == "physical").all()
     assert (rows["n"] == 2).all()
     assert (rows["peak_force_mean"] > 1.0).all()
+
+
+def test_paper_sweep_runs_the_model_simulate_runs() -> None:
+    """``sweep --model paper`` (batched RK4) measures the strikes of ``simulate --model paper``'s
+    Model 1 (the reference integrator, measured by docs/metrics.md): the paper's protocol."""
+    cfg = SweepConfig(model="paper", strikes=2, seed=3)
+    [candidate] = parse_grid("eta=1,cmax=4").candidates()
+    rows = evaluate_chunk(cfg, [candidate]).to_pandas().set_index("profile")
+    meta = json.loads(evaluate_chunk(cfg, [candidate]).schema.metadata[b"rigtwin.sweep"])
+    assert meta["paper_options"] == {"impact": "none", "separation": "position"}
+    rig = candidate.rig(cfg.rig)
+    reference = _run_series(cfg, get_simulator("paper"), candidate, rig, _variation(cfg, candidate),
+                            "hyperbolic", _hyperbolic(candidate))
+    assert len(reference) == 2
+    hyper = rows.loc["hyperbolic"]
+    for column, quantity in (("peak_force_n", "peak_force"), ("rms_power_w", "rms_power"),
+                             ("peak_displacement_rad", "peak_displacement"),
+                             ("peak_velocity_rad_s", "peak_velocity")):
+        batched = np.asarray(hyper[f"strike_{quantity}_{_UNIT[quantity]}"], dtype=float)
+        np.testing.assert_allclose(batched, reference[column], rtol=2e-2, err_msg=column)
 
 
 def test_bad_config_is_a_pipeline_error() -> None:
