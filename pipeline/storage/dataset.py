@@ -211,8 +211,8 @@ def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBa
             lock.acquire()
             existing = find_key(dataset, meta.key)
             if existing is not None:
-                raise _AlreadyWritten(existing)
-    except _AlreadyWritten as already:
+                raise _AlreadyWrittenError(existing)
+    except _AlreadyWrittenError as already:
         return already.path, False
     finally:
         if lock.is_locked:
@@ -220,7 +220,7 @@ def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBa
     return final, True
 
 
-class _AlreadyWritten(Exception):
+class _AlreadyWrittenError(Exception):
     """Another run wrote the key while this one wrote its copy (which is then dropped)."""
 
     def __init__(self, path: Path) -> None:
