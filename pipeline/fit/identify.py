@@ -100,7 +100,9 @@ from rigtwin.pipeline.fit.parameters import (
 from rigtwin.pipeline.fit.problem import Problem, build_problem, with_specs
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.fit.structures import (
+    INTERVAL_RULE,
     Structure,
+    across_structures,
     compare,
     criterion,
     grid_search,
@@ -325,8 +327,14 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         entries[st.name]["diagnostics"] = phase_diagnostics(res)
     selected = select(structures, comparison, bic)
     chosen = confirm(results[selected], workers=workers, executor=executor, progress=progress)
+    widened = across_structures(selected, {**{n: r.entries() for n, r in results.items()},
+                                          selected: chosen.entries()},
+                                comparison["candidates"])
     return replace(chosen, structures=entries, selected=selected,
-                   selection={k: v for k, v in comparison.items() if k != "versus_best"},
+                   parameters={k: widened[k] for k in chosen.parameters},
+                   nuisance={k: widened[k] for k in chosen.nuisance},
+                   selection={**{k: v for k, v in comparison.items() if k != "versus_best"},
+                              "interval_rule": INTERVAL_RULE},
                    seconds=time.perf_counter() - started)
 
 

@@ -6,6 +6,11 @@ cluster per collision) estimate; the wider of the two is reported, widened by th
 uncertainty (each strike's ε is estimated, not fitted: :func:`alignment_covariance`). A parameter
 whose column is negligible, which lies in a near-null direction of ``J``, or whose interval spans
 more than ±50 % of its value is flagged ``"identifiable": false`` with no interval.
+
+These intervals are conditional on the fitted structure; ``rigtwin identify --structure``
+reports the selected structure's widened over the candidates within noise of the best
+(:func:`rigtwin.pipeline.fit.structures.across_structures`) and keeps these as
+``ci95_within_structure``.
 """
 
 from __future__ import annotations

@@ -275,19 +275,33 @@ def _img(path: Path, out: Path, caption: str) -> str:
 
 _PARAMETER_HEADER = ["parameter", "unit", "initial", "identified", "change", "95 % CI",
                      "s.e. (JᵀJ)", "s.e. (cluster)"]
+_ACROSS_HEADER = [*_PARAMETER_HEADER[:5], "95 % CI (across structures)",
+                  "95 % CI (selected structure)", "structures", *_PARAMETER_HEADER[6:]]
+"""The header when the intervals account for the structure choice (``--structure``)."""
+
+
+def _ci(ci: list[float] | None, e: dict[str, Any]) -> str:
+    return (f"[{_num(ci[0])}, {_num(ci[1])}]" if ci else
+            f'<span class="bad">not identifiable: {esc(e.get("reason", ""))}</span>')
+
+
+def _parameter_header(entries: dict[str, Any]) -> list[str]:
+    across = any("ci95_within_structure" in e for e in entries.values())
+    return _ACROSS_HEADER if across else _PARAMETER_HEADER
 
 
 def _parameter_rows(result: FitResult, entries: dict[str, Any] | None = None) -> list[list[str]]:
     rows = []
-    for key, e in (result.parameters if entries is None else entries).items():
-        ci = e["ci95"]
+    entries = result.parameters if entries is None else entries
+    across = _parameter_header(entries) is _ACROSS_HEADER
+    for key, e in entries.items():
         change = (100.0 * (e["value"] - e["initial"]) / e["initial"]
                   if abs(e["initial"]) > 1e-12 else math.nan)
         rows.append([
             f"<code>{esc(key)}</code>", esc(e["unit"]), _num(e["initial"]), _num(e["value"]),
-            _num(change, 3) + (" %" if math.isfinite(change) else ""),
-            (f"[{_num(ci[0])}, {_num(ci[1])}]" if ci else
-             f'<span class="bad">not identifiable: {esc(e.get("reason", ""))}</span>'),
+            _num(change, 3) + (" %" if math.isfinite(change) else ""), _ci(e["ci95"], e),
+            *([_ci(e.get("ci95_within_structure"), e),
+               esc(", ".join(e.get("ci95_structures", [])))] if across else []),
             _num(e.get("std_error_classic"), 3), _num(e.get("std_error_cluster"), 3),
         ])
     return rows
@@ -377,19 +391,22 @@ def write_fit_page(result: FitResult, out: Path) -> Path:
     parts.append("<h2>Parameters</h2>" + (f"<p>Of the selected structure, "
                                           f"<b>{esc(result.selected)}</b>.</p>"
                                           if result.selected else ""))
-    parts.append(table(_PARAMETER_HEADER, _parameter_rows(result), cls="num"))
+    parts.append(table(_parameter_header(result.parameters), _parameter_rows(result),
+                       cls="num"))
     if result.nuisance:
         parts.append("<h3>Nuisance parameters</h3><p>Fitted with the parameters above (one "
                      "Jacobian: the intervals above account for them) and reported apart "
                      "(<code>--nuisance</code>; <code>--nuisance none</code> holds them at their "
                      "nominal values).</p>")
-        parts.append(table(_PARAMETER_HEADER, _parameter_rows(result, result.nuisance),
-                           cls="num"))
+        parts.append(table(_parameter_header(result.nuisance),
+                           _parameter_rows(result, result.nuisance), cls="num"))
     parts.append("<p>Intervals: the wider of the classical <code>s²(JᵀJ)⁻¹</code> and the "
                  "cluster-robust (one cluster per collision) estimate at the optimum. A parameter "
                  "is flagged not identifiable, with no interval, when its Jacobian column "
                  "vanishes, it lies in a near-null direction of J, or its interval exceeds ±50 % "
-                 "of its value.</p>")
+                 "of its value."
+                 + (" Across structures: " + esc(result.selection["interval_rule"]) + "."
+                    if "interval_rule" in result.selection else "") + "</p>")
     parts.append("<h2>Held-out validation</h2>" + _validation_html(result.validation))
     parts.append(_confirmation_html(result.confirmation, result.validation))
     parts.append("<h2>Optimisation trace</h2>" + _img(trace, out, "cost and parameters per "

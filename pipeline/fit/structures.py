@@ -30,6 +30,20 @@ bootstrapped (2000 resamples of the collisions, seeded); a structure is within n
 2.5 % quantile of its mean difference is ≤ 0 (the data cannot say it is worse). The simplest
 (fewest parameters) within noise is selected. With no held-out collision the simplest candidate
 is (BIC, on the training residuals alone, prefers friction terms that fit noise).
+
+Intervals across the structures (:func:`across_structures`): a within-structure interval is
+conditional on the selected structure being right; when it lacks a term the plant has (the
+shipped campaign's ``coulomb`` has no EPOS loop) its parameters take up the missing term and the
+interval misses the truth however narrow the noise. The selected structure's reported ``ci95``
+is therefore the hull of the within-structure 95 % intervals of every candidate within noise of
+the best that fits the parameter (and identifies it); the conditional one stays as
+``ci95_within_structure``. This follows the selection rule: the held-out collisions cannot tell
+those candidates apart, so the parameter is known only as well as they agree. Model-averaged
+"unconditional" standard errors (Burnham & Anderson 2002, §4.3, Akaike weights) were not taken:
+with some 10⁵ residuals the candidates' AIC differ by hundreds or more, so the weights are 0 or 1
+on the lowest AIC — a richer structure than the held-out rule selected (the training residuals
+favour richer ones) — and the average is that one structure's interval again, centred off the
+reported value.
 """
 
 from __future__ import annotations
@@ -53,8 +67,10 @@ from rigtwin.pipeline.fit.shards import Item, Values, shard_of
 __all__ = [
     "AVERAGE_GRID",
     "DELAY_GRID",
+    "INTERVAL_RULE",
     "STRUCTURES",
     "Structure",
+    "across_structures",
     "compare",
     "criterion",
     "grid_search",
@@ -308,6 +324,38 @@ def select(structures: Sequence[Structure], comparison: Mapping[str, Any],
         return min(allowed, key=lambda s: s.n_extra).name
     fewest = min(s.n_extra for s in allowed)
     return min((s for s in allowed if s.n_extra == fewest), key=lambda s: bic[s.name]).name
+
+
+INTERVAL_RULE = ("ci95: the hull of the within-structure 95 % intervals of every candidate within "
+                 "noise of the best that identifies the parameter (the held-out collisions cannot "
+                 "tell them apart); ci95_within_structure: the selected structure's own")
+"""identification.json's ``selection.interval_rule`` (module docstring)."""
+
+
+def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mapping[str, Any]]],
+                      within: Collection[str]) -> dict[str, dict[str, Any]]:
+    """The ``selected`` structure's parameter entries with ``ci95`` across the structures.
+
+    ``parameters``: per candidate, its entries (``value``, ``ci95``, ``identifiable``);
+    ``within``: the candidates within noise of the best. Each identifiable parameter's ``ci95``
+    becomes the hull of its own interval and those of the other candidates in ``within`` that
+    identify it (``ci95_within_structure`` keeps its own, ``ci95_structures`` names the
+    candidates the hull is over); a candidate without the parameter, or that cannot identify
+    it (its value is then the nominal one held, not an estimate), does not widen it. A
+    parameter the selected structure cannot identify keeps ``ci95`` ``None``."""
+    out: dict[str, dict[str, Any]] = {}
+    for key, entry in parameters[selected].items():
+        own = entry["ci95"]
+        new = {**entry, "ci95_within_structure": list(own) if own else None}
+        if own and entry["identifiable"]:
+            names = [selected] + [n for n in parameters if n != selected and n in within
+                                  and parameters[n].get(key, {}).get("identifiable")
+                                  and parameters[n][key]["ci95"]]
+            cis = [parameters[n][key]["ci95"] for n in names]
+            new["ci95"] = [float(min(c[0] for c in cis)), float(max(c[1] for c in cis))]
+            new["ci95_structures"] = names
+        out[key] = new
+    return out
 
 
 def structure_entry(st: Structure, result: FitResult, crit: Mapping[str, float],

@@ -61,18 +61,20 @@ def test_demo_end_to_end_recovers_the_emulated_plant(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("key", [
-    pytest.param("kr_nm_per_rad", marks=pytest.mark.xfail(
-        strict=True, reason="the selected structure has no EPOS loop, whose integers this "
-                            "campaign does not pin: kr is 1.9 % high, its interval 0.2 % short")),
-    "cir_nms_per_rad",
-    "cie_nms_per_rad",
-])
+@pytest.mark.parametrize("key", ["kr_nm_per_rad", "cir_nms_per_rad", "cie_nms_per_rad",
+                                 "robot_coulomb_nm"])
 def test_demo_intervals_cover_the_truth(demo: tuple[Path, str, dict[str, Any]],
                                         key: str) -> None:
+    """The reported intervals account for the structure choice (they span every candidate
+    within noise of the best), so they cover the truth although the selected structure lacks
+    the plant's EPOS loop."""
     _, _, doc = demo
-    lo, hi = doc["parameters"][key]["ci95"]
+    entry = doc["parameters"][key]
+    lo, hi = entry["ci95"]
     assert lo <= _truth()[key] <= hi, (key, lo, hi)
+    within = entry["ci95_within_structure"]
+    assert lo <= within[0] <= within[1] <= hi, (key, within, lo, hi)
+    assert doc["selected"] in entry["ci95_structures"]
 
 
 def _readme_table_matches(doc: dict[str, Any]) -> None:

@@ -245,12 +245,21 @@ def test_auto_compares_every_structure_and_keeps_viscous_on_a_viscous_plant(
     assert loop["controller_delay_periods"] in range(4)
     assert loop["velocity_average_samples"] in range(1, 9)
     assert "bootstrap" in doc["selection"]["rule"]
+    assert "within noise" in doc["selection"]["interval_rule"]
+    for key, e in doc["parameters"].items():  # intervals across the structures within noise
+        own = doc["structures"]["viscous"]["parameters"][key]["ci95"]
+        assert e["ci95_within_structure"] == (pytest.approx(own) if own else None), key
+        if e["identifiable"]:
+            assert e["ci95"][0] <= own[0] <= own[1] <= e["ci95"][1], key
+            assert e["ci95_structures"][0] == "viscous"
+            assert set(e["ci95_structures"]) <= set(doc["selection"]["candidates"])
     assert doc["confirmed_by"] == "pybullet"
     twin_scores = doc["confirmation"]["held_out"]
     assert twin_scores["force"]["mean"] == pytest.approx(
         doc["validation"]["nrmse"]["force"]["after"]["mean"], rel=0.2)
     page = (identified["out"] / "index.html").read_text()
     assert "Model structure" in page
+    assert "95 % CI (across structures)" in page
     assert "Confirmed by the PyBullet twin" in page
     assert (identified["out"] / "figures" / "fit_structures.png").stat().st_size > 1000
 

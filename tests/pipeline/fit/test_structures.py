@@ -11,6 +11,7 @@ import pytest
 
 from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.fit.identify import identify
+from rigtwin.pipeline.fit.structures import across_structures
 from rigtwin.pipeline.storage.dataset import read_logs, write_log
 from rigtwin.pipeline.storage.schema import content_key, table_from_signals
 from tests.pipeline.emulated_logs import PLANT, emulate_dataset
@@ -41,6 +42,40 @@ def test_auto_selects_friction_and_recovers_the_plant(friction_fit: dict) -> Non
         assert p[key]["value"] == pytest.approx(truth, rel=tol), key
         lo, hi = p[key]["ci95"]
         assert lo <= truth <= hi, (key, lo, hi, truth)
+
+
+def _entry(value: float, half: float | None) -> dict:
+    return {"value": value, "ci95": None if half is None else [value - half, value + half],
+            "identifiable": half is not None}
+
+
+def test_intervals_across_structures_span_every_candidate_within_noise() -> None:
+    """Hand-made candidates: ``coulomb`` selected; ``full`` (the best) and ``loop`` within noise,
+    ``viscous`` not. kr's interval is the hull of coulomb's, loop's and full's; viscous's far
+    kr does not widen it; fc is widened by full only (loop has none, stribeck is not within
+    noise); a parameter full cannot identify is not widened by it, one coulomb cannot identify
+    stays without an interval."""
+    parameters = {
+        "viscous": {"kr": _entry(9.5, 0.01)},
+        "coulomb": {"kr": _entry(8.8, 0.1), "fc": _entry(0.043, 0.001),
+                    "cir": _entry(0.02, 0.001), "kc": _entry(1.0e5, None)},
+        "stribeck": {"kr": _entry(8.7, 0.1), "fc": _entry(0.030, 0.001)},
+        "loop": {"kr": _entry(8.5, 0.05), "cir": _entry(0.03, None)},
+        "full": {"kr": _entry(8.6, 0.2), "fc": _entry(0.040, 0.002),
+                 "cir": _entry(0.025, None), "kc": _entry(2.0e5, 1.0e4)},
+    }
+    out = across_structures("coulomb", parameters, ["coulomb", "loop", "full"])
+    assert out["kr"]["ci95"] == pytest.approx([8.4, 8.9])
+    assert out["kr"]["ci95_within_structure"] == pytest.approx([8.7, 8.9])
+    assert out["kr"]["ci95_structures"] == ["coulomb", "loop", "full"]
+    assert out["kr"]["value"] == 8.8
+    assert out["fc"]["ci95"] == pytest.approx([0.038, 0.044])
+    assert out["fc"]["ci95_structures"] == ["coulomb", "full"]
+    assert out["cir"]["ci95"] == pytest.approx([0.019, 0.021])
+    assert out["kc"]["ci95"] is None
+    assert out["kc"]["ci95_within_structure"] is None
+    assert out["kc"]["identifiable"] is False
+    assert parameters["coulomb"]["kr"]["ci95"] == pytest.approx([8.7, 8.9])  # not modified
 
 
 def test_the_selected_structure_beats_the_nominal_model_on_held_out_collisions(
