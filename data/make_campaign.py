@@ -1,12 +1,16 @@
 """Make the emulated campaign in data/campaign/: manifest, logs in all four forms, TRUTH.toml.
 
     python data/make_campaign.py [--out data/campaign] [--collisions 11] [--seed 2026]
+                                 [--etas 0,0.5,1,1.5] [--plant KEY=VALUE ...]
 
 The paper's protocol (η ∈ {0, 0.5, 1, 1.5} × hyperbolic, peak constant, medium constant), one
 log per condition, the forms mixed across conditions, each log made from Model 2 with plant
 parameters that differ from the manifest's nominal ones and actuator terms the manifest does not
 know (gearhead friction, the EPOS loop; see pipeline/emulation/campaign.py).
-The constant dampings come from the emulated hyperbolic runs by the Table I procedure. TRUTH.toml
+The constant dampings come from the emulated hyperbolic runs by the Table I procedure.
+``--etas`` picks fewer conditions (a small campaign); ``--plant KEY=VALUE`` makes another plant:
+a key of ``PLANT_FACTORS`` sets its factor against the nominal value, a key of
+``PLANT_ACTUATOR`` its actuator term (the defaults make the shipped campaign). TRUTH.toml
 records the true plant and each log's hidden dressing (clock offsets, counter start, seeds) for
 the tests of identification and ingest; campaign.toml holds only what an operator would know.
 """
@@ -90,19 +94,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "campaign")
     parser.add_argument("--collisions", type=int, default=11)
     parser.add_argument("--seed", type=int, default=2026)
+    parser.add_argument("--etas", default=",".join(f"{e:g}" for e in ETAS))
+    parser.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
+    etas = tuple(float(e) for e in args.etas.split(","))
+    factors, actuator = dict(PLANT_FACTORS), dict(PLANT_ACTUATOR)
+    for item in args.plant:
+        key, _, value = item.partition("=")
+        if key in factors:
+            factors[key] = float(value)
+        elif key in actuator:
+            actuator[key] = int(value) if isinstance(actuator[key], int) else float(value)
+        else:
+            parser.error(f"--plant {item}: the key must be one of "
+                         f"{', '.join([*PLANT_FACTORS, *PLANT_ACTUATOR])}")
     out: Path = args.out
     if (out / "logs").exists():  # regenerate the logs; README.md and the rest stay
         shutil.rmtree(out / "logs")
     (out / "logs").mkdir(parents=True)
-    plant = plant_params(NOMINAL)
+    plant = plant_params(NOMINAL, factors=factors, actuator=actuator)
     variation = StrikeVariation(seed=args.seed)
     entries: list[dict[str, Any]] = []
     truth_logs: list[dict[str, Any]] = []
     cp: dict[float, float] = {}
     i = 0
     for kind in ("hyperbolic", "peak_constant", "medium_constant"):
-        for eta in ETAS:
+        for eta in etas:
             seed = args.seed + 17 * i
             var = StrikeVariation(contact_stiffness_rel_std=variation.contact_stiffness_rel_std,
                                   friction_rel_std=variation.friction_rel_std,
@@ -161,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         "plant": {k: float(f"{getattr(plant, k):.10g}") for k in PLANT_FACTORS}
         | {"cie_feedforward_nms_per_rad": plant.cie_ff_nms_per_rad}
         | {k: getattr(plant, k) for k in PLANT_ACTUATOR},
-        "factors_vs_nominal": dict(PLANT_FACTORS),
+        "factors_vs_nominal": factors,
         "variation": {"contact_stiffness_rel_std": variation.contact_stiffness_rel_std,
                       "friction_rel_std": variation.friction_rel_std,
                       "contact_offset_std_rad": variation.contact_offset_std_rad},

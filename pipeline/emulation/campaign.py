@@ -76,11 +76,13 @@ SIM_RATE_HZ = 5000.0
 """Model 2 is sampled this finely, then resampled at each stream's own (jittered) times."""
 
 
-def plant_params(nominal: RigParams) -> RigParams:
-    """The true plant behind the emulated logs (module docstring)."""
-    changes = {k: getattr(nominal, k) * f for k, f in PLANT_FACTORS.items()}
+def plant_params(nominal: RigParams, *, factors: Mapping[str, float] = PLANT_FACTORS,
+                 actuator: Mapping[str, float | int] = PLANT_ACTUATOR) -> RigParams:
+    """The true plant behind the emulated logs (module docstring); ``factors`` and ``actuator``
+    replace :data:`PLANT_FACTORS` and :data:`PLANT_ACTUATOR` for another plant."""
+    changes = {k: getattr(nominal, k) * f for k, f in factors.items()}
     return replace(nominal, **changes, cie_feedforward_nms_per_rad=nominal.cie_nms_per_rad
-                   ).with_overrides(**PLANT_ACTUATOR)
+                   ).with_overrides(**actuator)
 
 
 def emulate_signals(plant: RigParams, profile: DampingProfile, *, n_collisions: int,
