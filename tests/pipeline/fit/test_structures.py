@@ -4,6 +4,9 @@ hidden from the fit (the logs carry the nominal, friction-free parameters)."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -132,3 +135,50 @@ def test_residuals_are_split_by_phase_and_the_missing_friction_is_named(
     assert viscous["phases"]["contact"]["force"]["rms"] > 0
     selected = friction_fit["structures"][friction_fit["selected"]]["diagnostics"]
     assert not any("static friction" in n for n in selected["notes"])
+
+
+UNSEEN_PLANT = ("kr_nm_per_rad=0.94", "cir_nms_per_rad=1.12", "cie_nms_per_rad=0.88",
+                "contact_stiffness_n_per_m=1.15", "contact_damping_ns_per_m=0.9",
+                "robot_coulomb_nm=0.05", "environment_coulomb_nm=0",
+                "controller_delay_periods=2")
+"""A plant unlike the shipped campaign's (data/campaign/TRUTH.toml): other factors against the
+nominal parameters, other gearhead friction, two periods' loop delay. The plate drive has no
+Coulomb friction: no candidate structure fits one, and ``cie`` takes it up (with 0.15 N·m, 0.367
+[0.356, 0.378] against a true 0.352 on this campaign)."""
+
+
+def _campaign_identified(root: Path, seed: int, plant: tuple[str, ...]) -> tuple[dict, dict]:
+    """``data/make_campaign.py`` (one η, three logs: CSV with its DAQ clock offset, rosbag2,
+    ROS 1; ten strikes each, strike-to-strike variation on), then ``rigtwin ingest`` and
+    ``rigtwin identify`` with their defaults. Returns the truth and identification.json."""
+    script = Path(__file__).resolve().parents[3] / "data" / "make_campaign.py"
+    subprocess.run([sys.executable, str(script), "--out", str(root / "campaign"),
+                    "--collisions", "10", "--seed", str(seed), "--etas", "0.5",
+                    *(a for p in plant for a in ("--plant", p))],
+                   check=True, capture_output=True)
+    assert main(["ingest", str(root / "campaign" / "campaign.toml"), "--dataset",
+                 str(root / "dataset"), "--quiet"]) == 0
+    assert main(["identify", str(root / "dataset"), "--out", str(root / "out"),
+                 "--quiet"]) == 0
+    truth = tomllib.loads((root / "campaign" / "TRUTH.toml").read_text())
+    return truth, json.loads((root / "out" / "identification.json").read_text())
+
+
+@pytest.mark.slow
+def test_identify_recovers_an_unseen_campaign_with_friction_and_the_loop(
+        tmp_path: Path) -> None:
+    truth, doc = _campaign_identified(tmp_path, 31, UNSEEN_PLANT)
+    assert truth["log"][0]["daq_clock_offset_s"] != 0
+    plant, p = truth["plant"], doc["parameters"]
+    assert doc["selected"] != "viscous"
+    assert p["robot_coulomb_nm"]["identifiable"]
+    for key, tol in (("kr_nm_per_rad", 0.05), ("cir_nms_per_rad", 0.10),
+                     ("cie_nms_per_rad", 0.10), ("robot_coulomb_nm", 0.20)):
+        assert p[key]["value"] == pytest.approx(plant[key], rel=tol), key
+        lo, hi = p[key]["ci95"]
+        assert lo <= plant[key] <= hi, (key, lo, hi, plant[key])
+    v = doc["validation"]
+    for name in ("theta_r", "force"):
+        assert v["nrmse"][name]["after"]["mean"] < v["nrmse"][name]["before"]["mean"], name
+    pk = v["peak_force_error_pct"]
+    assert pk["after"]["mean_abs"] < pk["before"]["mean_abs"]
