@@ -10,7 +10,8 @@ know (gearhead friction, the EPOS loop; see pipeline/emulation/campaign.py).
 The constant dampings come from the emulated hyperbolic runs by the Table I procedure.
 ``--etas`` picks fewer conditions (a small campaign); ``--plant KEY=VALUE`` makes another plant:
 a key of ``PLANT_FACTORS`` sets its factor against the nominal value, a key of
-``PLANT_ACTUATOR`` its actuator term (the defaults make the shipped campaign). TRUTH.toml
+``PLANT_ACTUATOR`` its actuator term, ``none`` turning it off (a continuous controller without
+``controller_period_s``, no torque limit); the defaults make the shipped campaign. TRUTH.toml
 records the true plant and each log's hidden dressing (clock offsets, counter start, seeds) for
 the tests of identification and ingest; campaign.toml holds only what an operator would know.
 """
@@ -98,13 +99,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
     etas = tuple(float(e) for e in args.etas.split(","))
-    factors, actuator = dict(PLANT_FACTORS), dict(PLANT_ACTUATOR)
+    factors: dict[str, float] = dict(PLANT_FACTORS)
+    actuator: dict[str, float | int | None] = dict(PLANT_ACTUATOR)
     for item in args.plant:
         key, _, value = item.partition("=")
         if key in factors:
             factors[key] = float(value)
-        elif key in actuator:
-            actuator[key] = int(value) if isinstance(actuator[key], int) else float(value)
+        elif key in PLANT_ACTUATOR:
+            actuator[key] = None if value == "none" else (
+                int(value) if isinstance(PLANT_ACTUATOR[key], int) else float(value))
         else:
             parser.error(f"--plant {item}: the key must be one of "
                          f"{', '.join([*PLANT_FACTORS, *PLANT_ACTUATOR])}")
@@ -112,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     if (out / "logs").exists():  # regenerate the logs; README.md and the rest stay
         shutil.rmtree(out / "logs")
     (out / "logs").mkdir(parents=True)
-    plant = plant_params(NOMINAL, factors=factors, actuator=actuator)
+    plant = plant_params(NOMINAL, factors=factors,
+                         actuator={k: v for k, v in actuator.items() if v is not None})
     variation = StrikeVariation(seed=args.seed)
     entries: list[dict[str, Any]] = []
     truth_logs: list[dict[str, Any]] = []
@@ -177,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
                  "for identification and ingest tests only)",
         "plant": {k: float(f"{getattr(plant, k):.10g}") for k in PLANT_FACTORS}
         | {"cie_feedforward_nms_per_rad": plant.cie_ff_nms_per_rad}
-        | {k: getattr(plant, k) for k in PLANT_ACTUATOR},
+        | {k: getattr(plant, k) for k in PLANT_ACTUATOR if getattr(plant, k) is not None},
         "factors_vs_nominal": factors,
         "variation": {"contact_stiffness_rel_std": variation.contact_stiffness_rel_std,
                       "friction_rel_std": variation.friction_rel_std,

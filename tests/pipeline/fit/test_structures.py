@@ -182,3 +182,19 @@ def test_identify_recovers_an_unseen_campaign_with_friction_and_the_loop(
         assert v["nrmse"][name]["after"]["mean"] < v["nrmse"][name]["before"]["mean"], name
     pk = v["peak_force_error_pct"]
     assert pk["after"]["mean_abs"] < pk["before"]["mean_abs"]
+
+
+@pytest.mark.slow
+def test_identify_selects_viscous_on_an_unseen_campaign_without_friction_or_the_loop(
+        tmp_path: Path) -> None:
+    """The same campaign's plant without gearhead or plate friction and with a continuous
+    controller (Model 2 as the paper has it): ``auto`` keeps the paper's structure."""
+    off = ("robot_coulomb_nm=0", "environment_coulomb_nm=0", "controller_period_s=none",
+           "controller_delay_periods=0", "velocity_average_samples=1",
+           "robot_torque_limit_nm=none")
+    plant = tuple(p for p in UNSEEN_PLANT if p.split("=")[0] not in {
+        o.split("=")[0] for o in off}) + off
+    truth, doc = _campaign_identified(tmp_path, 47, plant)
+    assert "controller_period_s" not in truth["plant"]
+    assert truth["plant"]["robot_coulomb_nm"] == 0
+    assert doc["selected"] == "viscous"
