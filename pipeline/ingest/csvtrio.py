@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import io
 import re
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +53,13 @@ _BLOCK_BYTES = 1 << 22
 
 
 def without_comments(path: Path, block_bytes: int = _BLOCK_BYTES) -> tuple[bytes, list[int]]:
+    """:func:`kept_text` with the line numbers as a list."""
+    data, numbers = kept_text(path, block_bytes)
+    return data, numbers.tolist()
+
+
+def kept_text(path: Path, block_bytes: int = _BLOCK_BYTES,
+              ) -> tuple[bytes, npt.NDArray[np.int64]]:
     """The file without ``#`` comment lines and blank lines, and the 1-based file line of each
     kept line (lines end as ``bytes.splitlines`` ends them: ``\\n``, ``\\r\\n``, ``\\r``).
 
@@ -59,7 +67,7 @@ def without_comments(path: Path, block_bytes: int = _BLOCK_BYTES) -> tuple[bytes
     file is read ``block_bytes`` at a time (a line cut by a block's end is carried into the
     next), each block's lines found with array operations and the kept ones copied as runs: time
     linear in the file's size (a Python object per line made hour-long logs slow beyond
-    proportion)."""
+    proportion; so does a list of their numbers, which is why they are an array here)."""
     kept: list[bytes] = []
     numbers: list[npt.NDArray[np.int64]] = []
     lines = 0
@@ -82,7 +90,7 @@ def without_comments(path: Path, block_bytes: int = _BLOCK_BYTES) -> tuple[bytes
                 lines += count
             carry = data[cut:]
             if last:
-                return b"".join(kept), np.concatenate([np.zeros(0, np.int64), *numbers]).tolist()
+                return b"".join(kept), np.concatenate([np.zeros(0, np.int64), *numbers])
             block = handle.read(max(block_bytes, 3))
             last = not block
 
@@ -109,23 +117,23 @@ def _kept_lines(data: bytes) -> tuple[bytes, npt.NDArray[np.int64], int]:
     return part, (np.flatnonzero(keep) + 1).astype(np.int64), len(starts)
 
 
-def without_truncated_tail(data: bytes, numbers: list[int]) -> tuple[bytes, list[int],
-                                                                     int | None]:
+def without_truncated_tail(data: bytes, numbers: npt.NDArray[np.int64],
+                           ) -> tuple[bytes, npt.NDArray[np.int64], int | None]:
     """Drop a last data row the file does not end (no line break after it: the export was cut
     off mid-row, so its last field may be cut short too); returns its file line, or ``None``."""
     if len(numbers) < 2 or data.endswith((b"\n", b"\r")):
         return data, numbers, None
-    return data[:data.rfind(b"\n") + 1], numbers[:-1], numbers[-1]
+    return data[:data.rfind(b"\n") + 1], numbers[:-1], int(numbers[-1])
 
 
-def locate_bad_row(data: bytes, numbers: list[int], columns: dict[str, Any], name: str,
-                   delimiter: str = ",") -> str:
+def locate_bad_row(data: bytes, numbers: Sequence[int] | npt.NDArray[np.int64],
+                   columns: dict[str, Any], name: str, delimiter: str = ",") -> str:
     """Find the first row that pyarrow refused, for a message naming its line."""
     reader = csv.reader(io.StringIO(data.decode("utf-8", "replace")), delimiter=delimiter)
     header = [h.strip() for h in next(reader)]
     wanted = {c: header.index(c) for c in columns}
     for k, row in enumerate(reader, start=1):
-        line = numbers[k] if k < len(numbers) else numbers[-1] + 1
+        line = int(numbers[k]) if k < len(numbers) else int(numbers[-1]) + 1
         if len(row) != len(header):
             return (f"{name}: line {line} has {len(row)} fields, the header {len(header)}; the "
                     "file is truncated or damaged there: re-export it from the logger")
@@ -163,8 +171,8 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str],
     if not path.is_file():
         problems.append(f"{name}: file missing; a CSV trio needs {', '.join(FILES)}")
         return None
-    data, numbers = without_comments(path)
-    if not numbers:
+    data, numbers = kept_text(path)
+    if not len(numbers):
         problems.append(f"{name}: empty file (no header row); re-export it from the logger")
         return None
     data, numbers, cut = without_truncated_tail(data, numbers)
@@ -206,10 +214,10 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str],
         if column != "force_n" and table.column(column).null_count:
             k = int(np.flatnonzero(table.column(column).is_null().to_numpy(
                 zero_copy_only=False))[0])
-            problems.append(f"{name}: line {numbers[k + 1]}, column {column!r} is empty; "
+            problems.append(f"{name}: line {int(numbers[k + 1])}, column {column!r} is empty; "
                             "fix or remove that row")
             return None
-    return table, np.asarray(numbers[1:], dtype=np.int64)
+    return table, numbers[1:]
 
 
 def _joint(path: Path, motor: MotorParams, environment: bool, problems: list[str],
