@@ -297,6 +297,15 @@ def describe(signal: str, mapping: Mapping[str, Any]) -> str:
     return " ".join(parts)
 
 
+def _seconds(t_ns: npt.NDArray[np.int64], ref_ns: Any,
+             block: int = 1 << 20) -> npt.NDArray[np.float64]:
+    """``(t_ns - ref_ns) / 1e9``, a block at a time (no log-long nanosecond temporary)."""
+    out = np.empty(len(t_ns), dtype=np.float64)
+    for a in range(0, len(t_ns), block):
+        out[a:a + block] = (t_ns[a:a + block] - ref_ns) / 1e9
+    return out
+
+
 def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], rig: RigParams,
              *, form: str, files: tuple[Any, ...], notes: dict[str, Any], where: str,
              onset_force_n: float, labels: Mapping[str, str] | None = None) -> RawLog:
@@ -324,7 +333,7 @@ def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], ri
         problems += found
         if found or conv["position"] is None:
             continue
-        joints[name] = JointSamples(source=data.source, t_s=(data.t_ns - ref_ns) / 1e9,
+        joints[name] = JointSamples(source=data.source, t_s=_seconds(data.t_ns, ref_ns),
                                     theta_rad=conv["position"], omega_rad_s=conv["velocity"],
                                     effort_nm=conv["effort"], index=data.index, where=data.where)
         data.mapping["clock"] = "shared"
@@ -343,11 +352,11 @@ def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], ri
         raise LogRefusedError(where, problems)
     lc.mapping["clock"] = lc.clock
     if own:
-        t_force = (lc.t_ns - lc.t_ns[0]) / 1e9
+        t_force = _seconds(lc.t_ns, lc.t_ns[0])
         notes["pc_clock_reference_s"] = ref_ns / 1e9
         notes["daq_clock_reference_s"] = float(lc.t_ns[0]) / 1e9
     else:
-        t_force = (lc.t_ns - ref_ns) / 1e9
+        t_force = _seconds(lc.t_ns, ref_ns)
     notes["stamp_reference_ns"] = ref_ns
     notes["channels"] = mappings
     load_cell = WrenchSamples(source=lc.source, t_s=t_force, force_n=force,

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import ctypes
 import sys
 from pathlib import Path
 
@@ -24,6 +25,26 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_deprecated_alias(parser, "--no-progress", "--quiet")
 
 
+_M_MMAP_THRESHOLD = -3
+"""glibc's ``mallopt`` parameter: allocations of at least this many bytes get a mapping of their
+own, returned to the system when freed."""
+
+
+def _arrays_mapped(threshold: int = 1 << 20) -> None:
+    """Serve every allocation of ``threshold`` bytes or more (a log's arrays) from its own
+    mapping. glibc's default threshold grows to the largest block freed so far (up to 32 MiB),
+    so once one array of a long log is freed, the next ones come from the heap, whose freed
+    middle the process keeps: its memory then ratchets up stage by stage instead of falling
+    when a stage's arrays are freed. Elsewhere than glibc this does nothing."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(_M_MMAP_THRESHOLD, threshold)
+
+
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.ingest.batch import ingest, summary
     from rigtwin.pipeline.storage.manifest import load_manifest
@@ -31,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.rate_hz > 0:
         raise IngestError(f"--rate-hz {args.rate_hz} must be > 0")
     manifest = load_manifest(args.manifest, require_paths=False)
+    _arrays_mapped()
     results = ingest(manifest, args.dataset, rate_hz=args.rate_hz, decode=args.decode,
                      progress=False if args.quiet else None)
     print(summary(results))

@@ -36,7 +36,7 @@ profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -173,7 +173,8 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
         has[bb] = True
         del bb, starts
     del b
-    value = np.where(has, out, np.nan)
+    value = out  # filled in place: NaN where no reading
+    value[~has] = np.nan
     del out
     value[nan_bin] = np.nan
     null = ~(has | nan_bin)
@@ -294,8 +295,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             f"the encoders span {t1 - t0:.6g} s, {n} samples at {rate_hz:g} Hz for "
             f"{max(len(robot.t_s), len(env.t_s))} recorded; a clock jump sets that length: "
             "cut the log where its times jump"])
-    grid_rel = np.arange(n, dtype=np.float64) / rate_hz
-    grid = t0 + grid_rel
+    grid = t0 + np.arange(n, dtype=np.float64) / rate_hz
     force, null = _bin_max(grid, t_force, lc.force_n, lc.missing,
                            gaps["load_cell"]["nominal_period_s"], rate_hz)
     half = 0.5 / rate_hz
@@ -303,6 +303,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     uncovered = int(outside.sum())
     covered_null = bool((null & ~outside).any())
     del grid, outside
+    grid_rel = np.arange(n, dtype=np.float64) / rate_hz  # made again: not held beside grid
     collisions = split_collisions(grid_rel, np.where(null, np.nan, force), thresholds)
     steps = np.diff(grid_rel)
     uniform_dx = float(steps[0]) if len(steps) and bool((steps == steps[0]).all()) else None
@@ -361,6 +362,8 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                              "force": "bin maximum (peaks preserved), gaps null",
                              "t0_source_s": float(t0)}
     quality["flags"] = flags
+    # the rows need the encoders' times and numbers only, not the sample numbers (for messages)
+    robot, env = (replace(s, index=np.zeros(0, np.int64)) for s in (robot, env))
 
     def batches(chunk: int = chunk_samples) -> Iterator[pa.RecordBatch]:
         for lo in range(0, n, chunk):
