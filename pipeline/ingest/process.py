@@ -65,6 +65,8 @@ SATURATION_FRACTION = 0.98
 GAP_FACTOR = 1.5
 CHUNK_SAMPLES = 262_144
 """Rows of the canonical table made and written at a time (one Parquet row group each)."""
+_BIN_BLOCK = 1 << 18
+"""Readings put into their force bins at a time (``_bin_max``)."""
 GRID_FACTOR = 4.0
 """The resampled table may hold at most this many times the samples of the longer encoder
 stream (plus one second): beyond it a time jump, not a recording, sets the grid's length."""
@@ -146,7 +148,8 @@ def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any
 
 
 def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
-             nominal_s: float, rate_hz: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+             nominal_s: float, rate_hz: float,
+             block: int = _BIN_BLOCK) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask.
 
     Written to hold few log-long arrays at once: a selection that keeps every reading is not
@@ -168,11 +171,19 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
     del real, is_nan
     if finite.any():
         bb = b if every else b[finite]
-        starts = np.flatnonzero(np.r_[True, bb[1:] != bb[:-1]])
-        out[bb[starts]] = np.maximum.reduceat(f if every else f[finite], starts)
+        ff = f if every else f[finite]
+        del b
+        # bins in order (times increase); a bin cut by a block's edge takes the larger part
+        for lo in range(0, len(bb), block):
+            part = bb[lo:lo + block]
+            starts = np.flatnonzero(np.r_[True, part[1:] != part[:-1]])
+            bins = part[starts]
+            out[bins] = np.maximum(out[bins], np.maximum.reduceat(ff[lo:lo + block],
+                                                                  starts))
         has[bb] = True
-        del bb, starts
-    del b
+        del bb, ff
+    else:
+        del b
     value = out  # filled in place: NaN where no reading
     value[~has] = np.nan
     del out

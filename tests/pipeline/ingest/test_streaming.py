@@ -128,3 +128,25 @@ def test_csv_in_chunks_is_the_csv_in_one(tmp_path: Path, campaign: Callable[...,
         got, got_meta = _ingest(manifest, tmp_path / name, chunk_samples=size)
         assert got.equals(table), name  # type: ignore[attr-defined]
         assert got_meta == meta, name
+
+
+@pytest.mark.parametrize("block", [1, 2, 3, 7, 64])
+def test_force_bins_in_blocks_are_the_bins_in_one(block: int) -> None:
+    """The resampled force is the same whatever number of readings is binned at a time, also
+    where a block's edge cuts a bin (2 kHz readings: two per 1 kHz bin), at a NaN reading and
+    at a missing one."""
+    from rigtwin.pipeline.ingest.process import _bin_max
+
+    rng = np.random.default_rng(5)
+    t = np.arange(200) / 2000.0 + 1e-4
+    f = rng.normal(size=200)
+    f[[9, 10]] = [7.0, 5.0]  # one bin's two readings, the larger first
+    f[40] = np.nan
+    missing = np.zeros(200, dtype=bool)
+    missing[77] = True
+    grid = np.arange(90) / 1000.0
+    whole = _bin_max(grid, t, f, missing, 5e-4, 1000.0, block=10**9)
+    cut = _bin_max(grid, t, f, missing, 5e-4, 1000.0, block=block)
+    np.testing.assert_array_equal(cut[0], whole[0])
+    np.testing.assert_array_equal(cut[1], whole[1])
+    assert whole[0][5] == 7.0
