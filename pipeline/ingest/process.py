@@ -36,7 +36,7 @@ profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -65,6 +65,8 @@ SATURATION_FRACTION = 0.98
 GAP_FACTOR = 1.5
 CHUNK_SAMPLES = 262_144
 """Rows of the canonical table made and written at a time (one Parquet row group each)."""
+_BIN_BLOCK = 1 << 18
+"""Readings put into their force bins at a time (``_bin_max``)."""
 GRID_FACTOR = 4.0
 """The resampled table may hold at most this many times the samples of the longer encoder
 stream (plus one second): beyond it a time jump, not a recording, sets the grid's length."""
@@ -146,7 +148,8 @@ def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any
 
 
 def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
-             nominal_s: float, rate_hz: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+             nominal_s: float, rate_hz: float,
+             block: int = _BIN_BLOCK) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
     """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask.
 
     Written to hold few log-long arrays at once: a selection that keeps every reading is not
@@ -168,12 +171,21 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
     del real, is_nan
     if finite.any():
         bb = b if every else b[finite]
-        starts = np.flatnonzero(np.r_[True, bb[1:] != bb[:-1]])
-        out[bb[starts]] = np.maximum.reduceat(f if every else f[finite], starts)
+        ff = f if every else f[finite]
+        del b
+        # bins in order (times increase); a bin cut by a block's edge takes the larger part
+        for lo in range(0, len(bb), block):
+            part = bb[lo:lo + block]
+            starts = np.flatnonzero(np.r_[True, part[1:] != part[:-1]])
+            bins = part[starts]
+            out[bins] = np.maximum(out[bins], np.maximum.reduceat(ff[lo:lo + block],
+                                                                  starts))
         has[bb] = True
-        del bb, starts
-    del b
-    value = np.where(has, out, np.nan)
+        del bb, ff
+    else:
+        del b
+    value = out  # filled in place: NaN where no reading
+    value[~has] = np.nan
     del out
     value[nan_bin] = np.nan
     null = ~(has | nan_bin)
@@ -294,8 +306,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             f"the encoders span {t1 - t0:.6g} s, {n} samples at {rate_hz:g} Hz for "
             f"{max(len(robot.t_s), len(env.t_s))} recorded; a clock jump sets that length: "
             "cut the log where its times jump"])
-    grid_rel = np.arange(n, dtype=np.float64) / rate_hz
-    grid = t0 + grid_rel
+    grid = t0 + np.arange(n, dtype=np.float64) / rate_hz
     force, null = _bin_max(grid, t_force, lc.force_n, lc.missing,
                            gaps["load_cell"]["nominal_period_s"], rate_hz)
     half = 0.5 / rate_hz
@@ -303,6 +314,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     uncovered = int(outside.sum())
     covered_null = bool((null & ~outside).any())
     del grid, outside
+    grid_rel = np.arange(n, dtype=np.float64) / rate_hz  # made again: not held beside grid
     collisions = split_collisions(grid_rel, np.where(null, np.nan, force), thresholds)
     steps = np.diff(grid_rel)
     uniform_dx = float(steps[0]) if len(steps) and bool((steps == steps[0]).all()) else None
@@ -361,6 +373,8 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                              "force": "bin maximum (peaks preserved), gaps null",
                              "t0_source_s": float(t0)}
     quality["flags"] = flags
+    # the rows need the encoders' times and numbers only, not the sample numbers (for messages)
+    robot, env = (replace(s, index=np.zeros(0, np.int64)) for s in (robot, env))
 
     def batches(chunk: int = chunk_samples) -> Iterator[pa.RecordBatch]:
         for lo in range(0, n, chunk):
