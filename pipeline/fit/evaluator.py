@@ -33,7 +33,7 @@ from rigtwin.pipeline.analysis.align import CollisionWindow
 from rigtwin.pipeline.fit.batch import batch_outputs
 from rigtwin.pipeline.fit.driver import replay_window, twin_step
 from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec, rig_overrides
-from rigtwin.pipeline.fit.problem import LogData, Problem
+from rigtwin.pipeline.fit.problem import LogData, Problem, cycle_bounds
 from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Values, shard_of, split
 from rigtwin.pipeline.pool import process_pool
 from rigtwin.pipeline.storage.atomic import pause_point
@@ -98,6 +98,11 @@ def _replays(model: str, items: Sequence[Item], simulator: Any) -> list[list[Flo
                                    sig.force_n[:n]]))
         out.append(runs)
     return out
+
+
+def _finite(a: FloatArray) -> FloatArray:
+    """``np.nan_to_num(a)``, without its cost when every value is finite (nearly always)."""
+    return a if np.isfinite(a).all() else np.nan_to_num(a)
 
 
 # ---------------------------------------------------------------- the evaluator
@@ -305,7 +310,7 @@ class Evaluator:
                 out = next(outs_iter)
                 r_th = (out[0] - w.theta_r_rad) / nz.theta_r_rad
                 f_pred = self.predicted_force(w, out[2], log, vals)
-                r_f = np.nan_to_num((f_pred - w.force_n) / nz.force_n)
+                r_f = _finite((f_pred - w.force_n) / nz.force_n)
                 parts += [r_th, r_f]
                 if groups is not None:
                     groups += [np.full(len(r_th) + len(r_f), gid, dtype=float)]
@@ -321,8 +326,8 @@ class Evaluator:
         t = log.signals.t_s
         half = 0.5 / log.params.trajectory.frequency_hz
         g = np.full(len(t), -(log.index + 1.0))
-        for j, w in enumerate(log.windows):
-            g[(t >= w.t_on_s - half) & (t < w.t_on_s + half)] = first + j + 1
+        for j, (lo, hi) in enumerate(cycle_bounds(t, [w.t_on_s for w in log.windows], half)):
+            g[lo:hi] = first + j + 1
         return np.asarray(g[mask], dtype=float)
 
     def fun(self, x: FloatArray) -> FloatArray:

@@ -7,6 +7,7 @@ and the parameters to fit with their initial values (the campaign's nominal ones
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
@@ -38,7 +39,7 @@ from rigtwin.twin.damping import DampingProfile
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
-__all__ = ["LogData", "Problem", "build_problem", "initial_values", "with_specs"]
+__all__ = ["LogData", "Problem", "build_problem", "cycle_bounds", "initial_values", "with_specs"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -72,13 +73,31 @@ class LogData:
         A collision's cycle is one trajectory period centred on its onset; samples in no
         collision's cycle count as training.
         """
+        return self._held_out_cycles if held_out else ~self._held_out_cycles
+
+    @functools.cached_property
+    def _held_out_cycles(self) -> npt.NDArray[np.bool_]:
+        # every fit evaluation asks for it: the cycles are found once, by search on the
+        # (increasing) sample times rather than by a comparison over the log per collision
         t = self.signals.t_s
         half = 0.5 / self.params.trajectory.frequency_hz
         out = np.zeros(len(t), dtype=bool)
-        for w, tr in zip(self.windows, self.train, strict=True):
-            if not tr:
-                out |= (t >= w.t_on_s - half) & (t < w.t_on_s + half)
-        return out if held_out else ~out
+        for lo, hi in cycle_bounds(t, [w.t_on_s for w, tr in zip(self.windows, self.train,
+                                                                   strict=True) if not tr],
+                                   half):
+            out[lo:hi] = True
+        out.flags.writeable = False
+        return out
+
+
+def cycle_bounds(t: FloatArray, onsets: Sequence[float], half_s: float
+                 ) -> list[tuple[int, int]]:
+    """Per onset, the index range ``lo:hi`` of the samples with ``onset − half ≤ t < onset +
+    half`` (``t`` increasing)."""
+    on = np.asarray(onsets, dtype=float)
+    lo = np.searchsorted(t, on - half_s, side="left")
+    hi = np.searchsorted(t, on + half_s, side="left")
+    return [(int(a), int(b)) for a, b in zip(lo, hi, strict=True)]
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -74,8 +74,9 @@ def shard_of(log: LogData, begin: int = 0, end: int | None = None) -> Shard:
     """The shard of ``log``'s windows ``begin:end`` (all by default)."""
     windows = log.windows[begin:end]
     sig = log.signals
-    starts = tuple((float(np.nan_to_num(sig.theta_r_rad[w.index])),
-                    float(np.nan_to_num(sig.omega_r_rad_s[w.index]))) for w in windows)
+    at = np.array([w.index for w in windows], dtype=np.int64)
+    starts = tuple(zip(np.nan_to_num(sig.theta_r_rad[at]).tolist(),
+                       np.nan_to_num(sig.omega_r_rad_s[at]).tolist(), strict=True))
     return Shard(log=log.index, name=log.name, first=begin, windows=windows, starts=starts,
                  params=log.params, profile=log.profile, delay_s=log.delay_s,
                  offset_n=log.force_offset_n, sample_rate_hz=log.sample_rate_hz)

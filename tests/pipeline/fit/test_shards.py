@@ -10,7 +10,7 @@ import pytest
 
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool
 from rigtwin.pipeline.fit.problem import Problem, build_problem
-from rigtwin.pipeline.fit.shards import split
+from rigtwin.pipeline.fit.shards import shard_of, split
 from rigtwin.pipeline.storage.dataset import read_logs
 from tests.pipeline.emulated_logs import emulate_dataset
 
@@ -100,3 +100,22 @@ def test_a_small_batch_stays_in_this_process(problem: Problem, pool: Executor) -
     ev.prefetch([problem.initial])
     assert ev.tasks == 0
     assert ev.batch_runs == 1
+
+
+def test_cycle_masks_and_shard_starts_are_the_per_window_definitions(problem: Problem) -> None:
+    """The searched cycle masks and the vectorised start states equal their definitions: a
+    comparison over the log per held-out collision, and each window's first recorded sample."""
+    log = problem.logs[0]
+    assert not all(log.train), "the fixture holds collisions out"
+    t = log.signals.t_s
+    half = 0.5 / log.params.trajectory.frequency_hz
+    held = np.zeros(len(t), dtype=bool)
+    for w, tr in zip(log.windows, log.train, strict=True):
+        if not tr:
+            held |= (t >= w.t_on_s - half) & (t < w.t_on_s + half)
+    assert np.array_equal(log.cycle_mask(held_out=True), held)
+    assert np.array_equal(log.cycle_mask(held_out=False), ~held)
+    shard = shard_of(log, 1, 4)
+    assert shard.starts == tuple(
+        (float(np.nan_to_num(log.signals.theta_r_rad[w.index])),
+         float(np.nan_to_num(log.signals.omega_r_rad_s[w.index]))) for w in log.windows[1:4])
