@@ -367,7 +367,8 @@ class Evaluator:
         return self.jac_fd(x)
 
 
-def start_pool(workers: int, problem: Problem | None = None) -> Executor | None:
+def start_pool(workers: int, problem: Problem | None = None, *,
+               preload: Sequence[str] = ()) -> Executor | None:
     """The local pool the tasks of an evaluation run in (``None`` for one worker: in this
     process); the caller shuts it down. Workers need no set-up: every task carries its
     windows. With ``problem`` (the twin model), each worker starts connecting its PyBullet rig

@@ -86,6 +86,7 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from rigtwin.pipeline.cluster import dask_executor
+from rigtwin.pipeline.fit import page as page_module
 from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool
 from rigtwin.pipeline.fit.intervals import intervals
@@ -129,7 +130,8 @@ def _pool(workers: int, executor: Executor | None, problem: Problem | None = Non
     if executor is not None:
         yield executor
         return
-    pool = start_pool(workers, problem)
+    # the workers draw the fit page's figures too: they import its module (matplotlib) at start
+    pool = start_pool(workers, problem, preload=(page_module.__name__,))
     try:
         yield pool
     finally:
@@ -366,13 +368,16 @@ def identify(
     problem = build_problem(records, specs=specs, nuisance=parse_nuisance(nuisance, specs),
                             holdout=holdout, seed=seed, model=model, logs=logs,
                             dataset=str(dataset))
-    if cluster is None:
-        result = fit_structures(problem, candidates, workers=workers, max_nfev=max_nfev,
-                                progress=progress)
-    else:
+    if cluster is not None:
         with dask_executor(cluster) as (executor, threads):
             result = fit_structures(problem, candidates, workers=threads, executor=executor,
                                     max_nfev=max_nfev, progress=progress)
-    if out is not None:
-        write_outputs(result, out, page=page)
+        if out is not None:  # the figures are drawn here: a cluster's workers have other disks
+            write_outputs(result, out, page=page)
+        return result
+    with _pool(workers, None, problem) as pool:
+        result = fit_structures(problem, candidates, workers=workers, executor=pool,
+                                max_nfev=max_nfev, progress=progress)
+        if out is not None:  # the page's figures are drawn by the same workers
+            write_outputs(result, out, page=page, executor=pool)
     return result

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
@@ -51,8 +52,10 @@ def _toml(result: FitResult) -> str:
     return "\n".join(lines) + "\n\n" + body
 
 
-def write_outputs(result: FitResult, out: Path, *, page: bool = True) -> dict[str, Path]:
-    """``identification.json``, ``identified.toml`` and (``page``) the fit page in ``out``.
+def write_outputs(result: FitResult, out: Path, *, page: bool = True,
+                  executor: Executor | None = None) -> dict[str, Path]:
+    """``identification.json``, ``identified.toml`` and (``page``) the fit page in ``out``, its
+    figures drawn in ``executor``'s workers when one is given (a local pool).
 
     Each file is written atomically, so a killed run leaves no partial file, and
     ``identification.json``, the result the other commands read, comes last: once it is there
@@ -66,7 +69,7 @@ def write_outputs(result: FitResult, out: Path, *, page: bool = True) -> dict[st
         tmp.write_text(_toml(result), encoding="utf-8")
     paths["toml"] = out / "identified.toml"
     if page:
-        paths["page"] = write_fit_page(result, out)
+        paths["page"] = write_fit_page(result, out, executor=executor)
     paths["json"] = write_json(out / "identification.json", result.as_json(), default=float)
     return paths
 

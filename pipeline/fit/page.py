@@ -11,6 +11,9 @@ alignment estimates per log (load-cell delay and offset, contact offsets, residu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,80 +35,129 @@ DPI = 100
 _LOG_C, _BEFORE_C, _AFTER_C = "#222222", "#999999", "#d62728"
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    with atomic_output(path) as tmp:
+@dataclass(frozen=True)
+class _Drawing:
+    """One figure of the page: its numbers, gathered from the result here, and the module-level
+    function that draws them (so the drawing can run in a worker process)."""
+
+    draw: Callable[..., Figure]
+    data: dict[str, Any]
+    path: Path
+
+
+def _draw(drawing: _Drawing) -> Path:
+    fig = drawing.draw(**drawing.data)
+    with atomic_output(drawing.path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
-    return path
+    return drawing.path
 
 
-def _trace_figure(result: FitResult, path: Path) -> Path:
-    specs = result.problem.fitted
-    fig = Figure(figsize=(8.0, 5.5), dpi=DPI, layout="constrained")
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    ev = [t.evaluation for t in result.trace]
-    cost = np.array([t.cost for t in result.trace])
-    ax1.semilogy(ev, cost, "o-", color="#1f77b4", ms=3, lw=1, label="cost at each evaluation")
-    ax1.semilogy(ev, np.minimum.accumulate(cost), color="#ff7f0e", lw=1.5, label="best so far")
-    ax1.set_ylabel("cost ½Σ(r/σ)²")
-    ax1.legend(fontsize=8)
-    ax1.grid(True, alpha=0.3)
-    for spec in specs:
+def _draw_all(drawings: Sequence[_Drawing], executor: Executor | None) -> None:
+    """Draw every figure: in ``executor``'s worker processes when one is given (they are
+    independent, and drawing is most of the page's time), else here, in turn."""
+    if executor is None:
+        for drawing in drawings:
+            _draw(drawing)
+        return
+    futures = [executor.submit(_draw, drawing) for drawing in drawings]
+    for future in futures:
+        future.result()
+
+
+def _trace_drawing(result: FitResult, path: Path) -> _Drawing:
+    series = []
+    evaluations = [t.evaluation for t in result.trace]
+    for spec in result.problem.fitted:
         init = result.initial[spec.key]
         vals = np.array([t.values[spec.key] for t in result.trace])
         rel = vals / init if abs(init) > 1e-12 else vals / spec.scale
-        ax2.plot(ev, rel, "o-", ms=3, lw=1,
-                 label=f"{spec.key} ({'÷ initial' if abs(init) > 1e-12 else '÷ scale'})")
+        series.append((f"{spec.key} ({'÷ initial' if abs(init) > 1e-12 else '÷ scale'})", rel))
+    return _Drawing(_trace_figure, {"evaluations": evaluations,
+                                    "cost": np.array([t.cost for t in result.trace]),
+                                    "series": series}, path)
+
+
+def _trace_figure(evaluations: list[int], cost: FloatArray,
+                  series: list[tuple[str, FloatArray]]) -> Figure:
+    fig = Figure(figsize=(8.0, 5.5), dpi=DPI, layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.semilogy(evaluations, cost, "o-", color="#1f77b4", ms=3, lw=1,
+                 label="cost at each evaluation")
+    ax1.semilogy(evaluations, np.minimum.accumulate(cost), color="#ff7f0e", lw=1.5,
+                 label="best so far")
+    ax1.set_ylabel("cost ½Σ(r/σ)²")
+    ax1.legend(fontsize=8)
+    ax1.grid(True, alpha=0.3)
+    for label, rel in series:
+        ax2.plot(evaluations, rel, "o-", ms=3, lw=1, label=label)
     ax2.set_xlabel("evaluation")
     ax2.set_ylabel("parameter ÷ initial")
     ax2.legend(fontsize=8)
     ax2.grid(True, alpha=0.3)
     fig.suptitle("Optimisation trace (trust-region reflective)", fontsize=11)
-    return _save(fig, path)
+    return fig
 
 
-def _structures_figure(result: FitResult, path: Path) -> Path:
-    """Held-out errors of every candidate structure (bars) and its BIC relative to the lowest."""
+_ERRORS = (("nrmse_theta_r", "NRMSE(θr)"), ("nrmse_force", "NRMSE(F)"),
+           ("peak_force_error_pct", "|peak-force error| / 100"))
+
+
+def _structures_drawing(result: FitResult, path: Path) -> _Drawing:
     names = list(result.structures)
+    errors = [(label, [result.structures[n]["held_out"].get(key, math.nan)
+                       * (0.01 if key == "peak_force_error_pct" else 1.0) for n in names])
+              for key, label in _ERRORS]
+    bic = np.array([result.structures[n]["criterion"]["bic"] for n in names])
+    return _Drawing(_structures_figure, {"names": names, "selected": result.selected,
+                                         "errors": errors, "bic": bic}, path)
+
+
+def _structures_figure(names: list[str], selected: str, errors: list[tuple[str, list[float]]],
+                       bic: FloatArray) -> Figure:
+    """Held-out errors of every candidate structure (bars) and its BIC relative to the lowest."""
     fig = Figure(figsize=(8.0, 3.6), dpi=DPI, layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
     x = np.arange(len(names))
-    for j, (key, label) in enumerate((("nrmse_theta_r", "NRMSE(θr)"),
-                                      ("nrmse_force", "NRMSE(F)"),
-                                      ("peak_force_error_pct", "|peak-force error| / 100"))):
-        scale = 0.01 if key == "peak_force_error_pct" else 1.0
-        vals = [result.structures[n]["held_out"].get(key, math.nan) * scale for n in names]
+    for j, (label, vals) in enumerate(errors):
         ax1.bar(x + (j - 1) * 0.27, vals, width=0.27, label=label)
-    ax1.set_xticks(x, [n + (" ✓" if n == result.selected else "") for n in names], fontsize=8)
+    ax1.set_xticks(x, [n + (" ✓" if n == selected else "") for n in names], fontsize=8)
     ax1.set_ylabel("held-out error (mean)")
     ax1.legend(fontsize=7)
     ax1.grid(True, axis="y", alpha=0.3)
-    bic = np.array([result.structures[n]["criterion"]["bic"] for n in names])
     ax2.bar(x, bic - bic.min(), color="#7f7f7f")
     ax2.set_xticks(x, names, fontsize=8)
     ax2.set_ylabel("BIC − lowest BIC")
     ax2.grid(True, axis="y", alpha=0.3)
-    fig.suptitle(f"Candidate structures (selected: {result.selected})", fontsize=11)
-    return _save(fig, path)
+    fig.suptitle(f"Candidate structures (selected: {selected})", fontsize=11)
+    return fig
 
 
-def _phases_figure(result: FitResult, path: Path) -> Path:
-    """Per structure, the RMS of the normalised θr and F residuals in each phase."""
-    names = list(result.structures)
-    fig = Figure(figsize=(8.0, 1.0 + 1.8 * len(names)), dpi=DPI, layout="constrained")
-    axes = np.atleast_1d(fig.subplots(len(names), 1, sharex=True))
-    phases = ("approach", "contact", "rebound", "rest")
-    x = np.arange(len(phases))
-    for ax, name in zip(axes, names, strict=True):
+_PHASES = ("approach", "contact", "rebound", "rest")
+
+
+def _phases_drawing(result: FitResult, path: Path) -> _Drawing:
+    rows = []
+    for name in result.structures:
         ph = result.structures[name].get("diagnostics", {}).get("phases", {})
-        for j, (sig, label) in enumerate((("theta_r", "θr"), ("force", "F"))):
-            vals = [(ph.get(p, {}).get(sig, {}).get("rms") or math.nan) for p in phases]
+        rows.append((name, [[(ph.get(p, {}).get(sig, {}).get("rms") or math.nan)
+                             for p in _PHASES] for sig in ("theta_r", "force")]))
+    return _Drawing(_phases_figure, {"rows": rows}, path)
+
+
+def _phases_figure(rows: list[tuple[str, list[list[float]]]]) -> Figure:
+    """Per structure, the RMS of the normalised θr and F residuals in each phase."""
+    fig = Figure(figsize=(8.0, 1.0 + 1.8 * len(rows)), dpi=DPI, layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(rows), 1, sharex=True))
+    x = np.arange(len(_PHASES))
+    for ax, (name, per_signal) in zip(axes, rows, strict=True):
+        for j, (vals, label) in enumerate(zip(per_signal, ("θr", "F"), strict=True)):
             ax.bar(x + (j - 0.5) * 0.4, vals, width=0.4, label=label)
         ax.set_ylabel(name, fontsize=8)
         ax.grid(True, axis="y", alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
-    axes[-1].set_xticks(x, phases)
+    axes[-1].set_xticks(x, _PHASES)
     fig.suptitle("RMS residual ÷ noise level, by phase (training collisions)", fontsize=11)
-    return _save(fig, path)
+    return fig
 
 
 def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
@@ -138,8 +190,7 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
              "at rest after the collision), and the term their structure suggests is missing:"
              "</p>" + (f"<ul>{''.join(notes)}</ul>" if notes else "<p>no structured residual "
                                                                    "found.</p>"))
-    phases = out / "figures" / "fit_phases.png"
-    text += _img(_phases_figure(result, phases), out, "residuals by phase per structure")
+    text += _img(out / "figures" / "fit_phases.png", out, "residuals by phase per structure")
     return text
 
 
@@ -168,8 +219,8 @@ def _signals_caption(log: LogData, collision: int) -> str:
             "identified parameters (red), from 30 ms before the onset")
 
 
-def _signals_figure(result: FitResult, log: LogData, position: int,
-                    path: Path) -> tuple[Path, str]:
+def _signals_drawing(result: FitResult, log: LogData, position: int,
+                     path: Path) -> tuple[_Drawing, str]:
     """The figure of one collision before and after the fit, and its caption."""
     ev = result.evaluator
     windows = ev.selected(log, held_out=False)
@@ -179,16 +230,24 @@ def _signals_figure(result: FitResult, log: LogData, position: int,
     sl = slice(w.index, w.index + len(w.t_s))
     te_before = ev.environment(log, result.initial)[sl]
     te_after = ev.environment(log, result.values)[sl]
-    t_ms = (w.t_s - w.onset_s) * 1e3
-    fig = Figure(figsize=(8.0, 7.0), dpi=DPI, layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True)
-    rows = (
+    rows = [
         ("θr [rad]", w.theta_r_rad, before[0], after[0]),
         ("F [N]", w.force_n, ev.predicted_force(w, before[2], log, result.initial),
          ev.predicted_force(w, after[2], log, result.values)),
         ("θe − θe,log [mrad]", np.zeros_like(w.t_s), 1e3 * (te_before - w.theta_e_rad),
          1e3 * (te_after - w.theta_e_rad)),
-    )
+    ]
+    title = figure_text(f"{log.name}, collision {w.collision} ({log.condition[0]}, η = "
+                        f"{log.condition[1]:g}): before and after")
+    return (_Drawing(_signals_figure, {"t_ms": (w.t_s - w.onset_s) * 1e3, "rows": rows,
+                                       "title": title}, path),
+            _signals_caption(log, w.collision))
+
+
+def _signals_figure(t_ms: FloatArray, rows: list[tuple[str, FloatArray, FloatArray, FloatArray]],
+                    title: str) -> Figure:
+    fig = Figure(figsize=(8.0, 7.0), dpi=DPI, layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
     for ax, (label, meas, b, a) in zip(axes, rows, strict=True):
         ax.plot(t_ms, meas, color=_LOG_C, lw=1.2, label="hardware log")
         ax.plot(t_ms, b, color=_BEFORE_C, lw=1.2, ls="--", label="twin, initial parameters")
@@ -197,15 +256,12 @@ def _signals_figure(result: FitResult, log: LogData, position: int,
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time from collision onset [ms]")
-    fig.suptitle(figure_text(f"{log.name}, collision {w.collision} ({log.condition[0]}, η = "
-                             f"{log.condition[1]:g}): before and after"), fontsize=11)
-    return _save(fig, path), _signals_caption(log, w.collision)
+    fig.suptitle(title, fontsize=11)
+    return fig
 
 
-def _residual_figure(result: FitResult, path: Path) -> Path:
+def _residual_drawing(result: FitResult, path: Path) -> _Drawing:
     ev = result.evaluator
-    fig = Figure(figsize=(9.0, 6.5), dpi=DPI, layout="constrained")
-    axes = fig.subplots(2, 3)
     chunks: dict[str, list[FloatArray]] = {"θr": [], "F": [], "θe": []}
     rms: dict[str, list[tuple[float, float]]] = {"θr": [], "F": []}
     for log in result.problem.logs:
@@ -225,22 +281,33 @@ def _residual_figure(result: FitResult, path: Path) -> Path:
         mask = log.cycle_mask(held_out=False)
         re = (ev.environment(log, result.values) - log.signals.theta_e_rad) / nz.theta_e_rad
         chunks["θe"].append(re[mask & np.isfinite(re)])
-    for ax, (name, parts) in zip(axes[0], chunks.items(), strict=True):
+    # the distributions go to the drawing as their histograms, not as every sample
+    histograms = []
+    for name, parts in chunks.items():
         values = np.concatenate(parts) if parts else np.zeros(1)
         lim = float(np.percentile(np.abs(values), 99.5)) or 1.0
-        ax.hist(np.clip(values, -lim, lim), bins=80, color="#1f77b4")
+        histograms.append((name, *np.histogram(np.clip(values, -lim, lim), bins=80)))
+    pairs = {name: np.array(v) if v else np.zeros((0, 2)) for name, v in rms.items()}
+    return _Drawing(_residual_figure, {"histograms": histograms, "pairs": pairs}, path)
+
+
+def _residual_figure(histograms: list[tuple[str, npt.NDArray[np.int64], FloatArray]],
+                     pairs: dict[str, FloatArray]) -> Figure:
+    fig = Figure(figsize=(9.0, 6.5), dpi=DPI, layout="constrained")
+    axes = fig.subplots(2, 3)
+    for ax, (name, counts, edges) in zip(axes[0], histograms, strict=True):
+        ax.hist(edges[:-1], edges, weights=counts, color="#1f77b4")
         ax.set_title(f"{name} residual ÷ noise (after)", fontsize=9)
         ax.set_xlabel(f"{name} residual ÷ noise level [1]")
         ax.set_ylabel("samples (log scale)")
         ax.set_yscale("log")
     for ax, name in zip(axes[1][:2], ("θr", "F"), strict=True):
-        pairs = np.array(rms[name]) if rms[name] else np.zeros((0, 2))
-        idx = np.arange(len(pairs))
+        pair = pairs[name]
+        idx = np.arange(len(pair))
         # one marker line per series: a bar per collision takes seconds to draw for a long log
-        ax.plot(idx, pairs[:, 0] if len(pairs) else [], ls="none", marker="o", ms=3,
-                color=_BEFORE_C, label="initial")
-        ax.plot(idx, pairs[:, 1] if len(pairs) else [], ls="none", marker="o", ms=3,
-                color=_AFTER_C, label="identified")
+        ax.plot(idx, pair[:, 0], ls="none", marker="o", ms=3, color=_BEFORE_C, label="initial")
+        ax.plot(idx, pair[:, 1], ls="none", marker="o", ms=3, color=_AFTER_C,
+                label="identified")
         ax.set_yscale("log")
         ax.set_title(f"RMS {name} residual ÷ noise, per collision", fontsize=9)
         ax.set_xlabel("training collision")
@@ -248,7 +315,7 @@ def _residual_figure(result: FitResult, path: Path) -> Path:
         ax.legend(fontsize=7)
     axes[1][2].axis("off")
     fig.suptitle("Residuals (normalised by each log's noise level)", fontsize=11)
-    return _save(fig, path)
+    return fig
 
 
 # ---------------------------------------------------------------- HTML
@@ -363,19 +430,30 @@ def _alignment_html(result: FitResult) -> str:
                   "residual delay median [ms]", "max |·| [ms]"], rows, cls="num")
 
 
-def write_fit_page(result: FitResult, out: Path) -> Path:
-    """Write the fit page of ``result`` into ``out``; return the page's path."""
+def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = None) -> Path:
+    """Write the fit page of ``result`` into ``out``; return the page's path. The figures are
+    drawn in ``executor``'s worker processes when one is given (a local pool: the workers write
+    the files), else here."""
     out = Path(out)
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     parts: list[str] = []
-    trace = _trace_figure(result, figs / "fit_trace.png")
+    # the residuals' figure takes longest: first, so the others fill the other workers
+    drawings = [_residual_drawing(result, figs / "fit_residuals.png"),
+                _trace_drawing(result, figs / "fit_trace.png")]
     examples = []
     for j, (log, pos) in enumerate(_examples(result)):
-        examples.append(_signals_figure(result, log, pos, figs / f"fit_signals_{j + 1}.png"))
-    residuals = _residual_figure(result, figs / "fit_residuals.png")
-    structures = (_structures_figure(result, figs / "fit_structures.png")
-                  if len(result.structures) > 1 else None)
+        drawing, caption = _signals_drawing(result, log, pos, figs / f"fit_signals_{j + 1}.png")
+        drawings.append(drawing)
+        examples.append((drawing.path, caption))
+    structures = None
+    if result.structures:
+        drawings.append(_phases_drawing(result, figs / "fit_phases.png"))
+        if len(result.structures) > 1:
+            drawings.append(_structures_drawing(result, figs / "fit_structures.png"))
+            structures = drawings[-1].path
+    _draw_all(drawings, executor)
+    residuals, trace = drawings[0].path, drawings[1].path
     p = result.problem
     status = ('<span class="ok">converged</span>' if result.converged else
               '<span class="bad">NOT converged</span>')

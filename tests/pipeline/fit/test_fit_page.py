@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 import rigtwin
-from rigtwin.pipeline.fit.page import _plain
+from rigtwin.pipeline.fit.evaluator import start_pool
+from rigtwin.pipeline.fit.page import _plain, write_fit_page
 
 CAMPAIGN = Path(__file__).resolve().parents[3] / "data" / "campaign" / "campaign.toml"
 
@@ -44,3 +45,25 @@ def test_status_line_has_no_backticks(page: str) -> None:
     assert _plain("`ftol` termination condition is satisfied.") == (
         "ftol termination condition is satisfied.")
     assert "`" not in page
+
+
+def test_figures_drawn_by_pool_workers_are_the_ones_drawn_here(tmp_path: Path) -> None:
+    """The page's figures drawn in a local pool's worker processes are byte for byte those
+    drawn in the command's process, and the page embeds the same images."""
+    rigtwin.ingest(CAMPAIGN, tmp_path / "ds", logs=["logs/h_eta0.5"])
+    fit = rigtwin.identify(tmp_path / "ds", params=("kr",), nuisance=(), holdout=0.0,
+                           max_nfev=1, workers=1, structure="viscous,coulomb")
+    here = write_fit_page(fit, tmp_path / "here")
+    pool = start_pool(2)
+    assert pool is not None
+    try:
+        there = write_fit_page(fit, tmp_path / "pool", executor=pool)
+    finally:
+        pool.shutdown()
+    names = sorted(p.name for p in (tmp_path / "here" / "figures").iterdir())
+    assert "fit_structures.png" in names and "fit_phases.png" in names
+    assert names == sorted(p.name for p in (tmp_path / "pool" / "figures").iterdir())
+    for name in names:
+        assert (tmp_path / "here" / "figures" / name).read_bytes() == (
+            tmp_path / "pool" / "figures" / name).read_bytes(), name
+    assert here.read_text(encoding="utf-8") == there.read_text(encoding="utf-8")
