@@ -61,7 +61,8 @@ def test_figures_drawn_by_pool_workers_are_the_ones_drawn_here(tmp_path: Path) -
     finally:
         pool.shutdown()
     names = sorted(p.name for p in (tmp_path / "here" / "figures").iterdir())
-    assert "fit_structures.png" in names and "fit_phases.png" in names
+    assert "fit_structures.png" in names
+    assert "fit_phases.png" in names
     assert names == sorted(p.name for p in (tmp_path / "pool" / "figures").iterdir())
     for name in names:
         assert (tmp_path / "here" / "figures" / name).read_bytes() == (
