@@ -331,7 +331,8 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
     chosen = confirm(results[selected], workers=workers, executor=executor, progress=progress)
     widened = across_structures(selected, {**{n: r.entries() for n, r in results.items()},
                                           selected: chosen.entries()},
-                                comparison["candidates"])
+                                comparison["candidates"],
+                                {s.key: s for s in chosen.problem.fitted})
     return replace(chosen, structures=entries, selected=selected,
                    parameters={k: widened[k] for k in chosen.parameters},
                    nuisance={k: widened[k] for k in chosen.nuisance},

@@ -23,9 +23,9 @@ import numpy as np
 import numpy.typing as npt
 
 from rigtwin.pipeline.fit.evaluator import EPS_SHIFT, Evaluator
-from rigtwin.pipeline.fit.parameters import RIG_KEYS, Side
+from rigtwin.pipeline.fit.parameters import RIG_KEYS, ParamSpec, Side
 
-__all__ = ["alignment_covariance", "intervals"]
+__all__ = ["REL_LIMIT", "alignment_covariance", "intervals", "too_wide"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -80,9 +80,25 @@ def alignment_covariance(
     return np.asarray(cov, dtype=float)
 
 
+REL_LIMIT = 0.5
+"""A parameter whose 95 % interval reaches further than this fraction of its value (of its
+scale, for a parameter that is not a rig value) from the value is not identifiable."""
+
+
+def too_wide(spec: ParamSpec, value: float, half: float, *, rel_limit: float = REL_LIMIT
+             ) -> str | None:
+    """Why an interval reaching ``half`` from ``value`` is too wide to identify ``spec``
+    (``None``: it is not)."""
+    ref = abs(value) if spec.rig or spec.short == "gain" else spec.scale
+    if half <= rel_limit * max(ref, 1e-300):
+        return None
+    return (f"±{half:.3g} {spec.unit} is wider than ±{rel_limit:.0%} of "
+            f"{'its value' if spec.rig else 'its scale'}")
+
+
 def intervals(
     ev: Evaluator, x: FloatArray, J: FloatArray, r: FloatArray, groups: FloatArray,
-    *, rel_limit: float = 0.5,
+    *, rel_limit: float = REL_LIMIT,
 ) -> dict[str, dict[str, Any]]:
     """95 % intervals from ``J`` (scaled variables) and identifiability flags (module doc),
     for every fitted parameter (requested and nuisance: one Jacobian, so each interval
@@ -143,11 +159,9 @@ def intervals(
             align = 0.0 if math.isnan(se_align[i]) else float(se_align[i])
             se = math.hypot(stat, align) * scale
         if i in keep:
-            half = 1.959964 * se
-            ref = abs(value) if spec.rig or spec.short == "gain" else spec.scale
-            if not half <= rel_limit * max(ref, 1e-300):
-                reasons[i] = (f"95 % interval ±{half:.3g} {spec.unit} is wider than "
-                              f"±{rel_limit:.0%} of {'its value' if spec.rig else 'its scale'}")
+            wide = too_wide(spec, value, 1.959964 * se, rel_limit=rel_limit)
+            if wide:
+                reasons[i] = f"95 % interval {wide}"
         if i in reasons:
             entry.update({"ci95": None, "identifiable": False, "reason": reasons[i]})
         else:

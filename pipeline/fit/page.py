@@ -483,7 +483,8 @@ def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = 
                  "is flagged not identifiable, with no interval, when its Jacobian column "
                  "vanishes, it lies in a near-null direction of J, or its interval exceeds ±50 % "
                  "of its value."
-                 + (" Across structures: " + esc(result.selection["interval_rule"]) + "."
+                 + (" Across structures: " + esc(result.selection["interval_rule"]) + "; the "
+                    "±50 % rule applies to that interval too."
                     if "interval_rule" in result.selection else "") + "</p>")
     parts.append("<h2>Held-out validation</h2>" + _validation_html(result.validation))
     parts.append(_confirmation_html(result.confirmation, result.validation))

@@ -59,6 +59,7 @@ import numpy as np
 from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.batch import batch_outputs
 from rigtwin.pipeline.fit.evaluator import Evaluator
+from rigtwin.pipeline.fit.intervals import too_wide
 from rigtwin.pipeline.fit.parameters import PARAMETERS, ParamSpec, Side
 from rigtwin.pipeline.fit.problem import Problem, initial_values
 from rigtwin.pipeline.fit.result import FitResult
@@ -333,7 +334,8 @@ INTERVAL_RULE = ("ci95: the hull of the within-structure 95 % intervals of every
 
 
 def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mapping[str, Any]]],
-                      within: Collection[str]) -> dict[str, dict[str, Any]]:
+                      within: Collection[str], specs: Mapping[str, ParamSpec] | None = None
+                      ) -> dict[str, dict[str, Any]]:
     """The ``selected`` structure's parameter entries with ``ci95`` across the structures.
 
     ``parameters``: per candidate, its entries (``value``, ``ci95``, ``identifiable``);
@@ -342,7 +344,11 @@ def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mappi
     identify it (``ci95_within_structure`` keeps its own, ``ci95_structures`` names the
     candidates the hull is over); a candidate without the parameter, or that cannot identify
     it (its value is then the nominal one held, not an estimate), does not widen it. A
-    parameter the selected structure cannot identify keeps ``ci95`` ``None``."""
+    parameter the selected structure cannot identify keeps ``ci95`` ``None``. With ``specs``
+    (the fitted parameters by key), the identifiability rule applies to the widened interval
+    too: one reaching further from the value than the rule allows
+    (:func:`rigtwin.pipeline.fit.intervals.too_wide`) leaves the parameter not identifiable,
+    its ``ci95`` ``None`` and the reason naming the structures that disagree."""
     out: dict[str, dict[str, Any]] = {}
     for key, entry in parameters[selected].items():
         own = entry["ci95"]
@@ -354,6 +360,14 @@ def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mappi
             cis = [parameters[n][key]["ci95"] for n in names]
             new["ci95"] = [float(min(c[0] for c in cis)), float(max(c[1] for c in cis))]
             new["ci95_structures"] = names
+            spec = (specs or {}).get(key)
+            value = float(entry["value"])
+            wide = spec and too_wide(spec, value, max(value - new["ci95"][0],
+                                                      new["ci95"][1] - value))
+            if wide:
+                new.update({"ci95": None, "identifiable": False, "reason": (
+                    f"95 % interval across the structures within noise of the best "
+                    f"({', '.join(names)}) {wide}")})
         out[key] = new
     return out
 

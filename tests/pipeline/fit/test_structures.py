@@ -14,6 +14,7 @@ import pytest
 
 from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.fit.identify import identify
+from rigtwin.pipeline.fit.parameters import PARAMETERS
 from rigtwin.pipeline.fit.structures import across_structures
 from rigtwin.pipeline.storage.dataset import read_logs, write_log
 from rigtwin.pipeline.storage.schema import content_key, table_from_signals
@@ -79,6 +80,31 @@ def test_intervals_across_structures_span_every_candidate_within_noise() -> None
     assert out["kc"]["ci95_within_structure"] is None
     assert out["kc"]["identifiable"] is False
     assert parameters["coulomb"]["kr"]["ci95"] == pytest.approx([8.7, 8.9])  # not modified
+
+
+def test_a_parameter_the_structures_disagree_on_beyond_the_rule_is_not_identifiable() -> None:
+    """The ±50 % rule applies to the widened interval: coulomb's fc (0.04 ± 0.001) within
+    noise of stribeck's 0.001 is not identified, and says which structures disagree; kr, on
+    which they agree to 2 %, keeps its widened interval."""
+    specs = {s.key: s for s in (PARAMETERS["kr"], PARAMETERS["fc"])}
+    parameters = {
+        "coulomb": {"kr_nm_per_rad": _entry(8.8, 0.1),
+                    "robot_coulomb_nm": _entry(0.04, 0.001)},
+        "stribeck": {"kr_nm_per_rad": _entry(8.7, 0.1),
+                     "robot_coulomb_nm": _entry(0.001, 0.0002)},
+    }
+    out = across_structures("coulomb", parameters, ["coulomb", "stribeck"], specs)
+    assert out["kr_nm_per_rad"]["ci95"] == pytest.approx([8.6, 8.9])
+    assert out["kr_nm_per_rad"]["identifiable"] is True
+    fc = out["robot_coulomb_nm"]
+    assert fc["ci95"] is None
+    assert fc["identifiable"] is False
+    assert fc["ci95_within_structure"] == pytest.approx([0.039, 0.041])
+    assert "coulomb, stribeck" in fc["reason"]
+    assert "wider than ±50% of its value" in fc["reason"]
+    # without the specs (the rule's inputs) nothing is flagged: the old behaviour
+    assert across_structures("coulomb", parameters, ["coulomb", "stribeck"])[
+        "robot_coulomb_nm"]["identifiable"] is True
 
 
 def test_the_selected_structure_beats_the_nominal_model_on_held_out_collisions(
