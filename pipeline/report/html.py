@@ -316,20 +316,33 @@ def _identified(content: PageContent) -> str:
                 "<code>identification.json</code> with <code>--identified</code> to show the "
                 "identified parameters here.</p>")
     rows = []
-    for group, role in (("parameters", ""), ("nuisance", " (nuisance)")):
-        for key, entry in dict(doc.get(group, {})).items():
-            unit = str(entry.get("unit", ""))
-            rows.append([f"<code>{esc(key)}</code>{esc(role)}",
-                         f"<b>{_num(entry.get('value'))}</b>", _ci_text(entry.get("ci95")),
-                         _num(entry.get("initial")), esc(unit)])
+    entries = [(key, role, entry) for group, role in (("parameters", ""),
+                                                      ("nuisance", " (nuisance)"))
+               for key, entry in dict(doc.get(group, {})).items()]
+    # an identification that compared structures widens each interval over the structures the
+    # held-out collisions cannot tell apart; the selected structure's own is shown beside it
+    across = any("ci95_within_structure" in entry for _k, _r, entry in entries)
+    for key, role, entry in entries:
+        row = [f"<code>{esc(key)}</code>{esc(role)}", f"<b>{_num(entry.get('value'))}</b>",
+               _ci_text(entry.get("ci95"))]
+        if across:
+            structures = entry.get("ci95_structures") or []
+            row += [_ci_text(entry.get("ci95_within_structure")), esc(", ".join(structures))]
+        rows.append([*row, _num(entry.get("initial")), esc(str(entry.get("unit", "")))])
     structure = doc.get("selected", doc.get("model_structure"))
     parts = ["<h3>Identified parameters</h3>"]
     if structure is not None:
         name = structure.get("selected", structure) if isinstance(structure, Mapping) \
             else structure
         parts.append(f"<p>Selected model structure: <b>{esc(name)}</b></p>")
-    parts.append(table(["parameter", "identified", "95 % interval", "nominal (manifest)",
-                        "unit"], rows))
+    header = ["parameter", "identified",
+              "95 % interval (across structures)" if across else "95 % interval"]
+    if across:
+        header += ["within the selected structure", "structures the interval spans"]
+    parts.append(table([*header, "nominal (manifest)", "unit"], rows))
+    rule = dict(doc.get("selection") or {}).get("interval_rule")
+    if across and rule:
+        parts.append(f"<p class='note'>Intervals across structures: {esc(rule)}.</p>")
     status = "converged" if doc.get("converged") else "NOT converged"
     link = (f" · <a href='{esc(content.fit_page)}'>the fit page</a>" if content.fit_page
             else "")

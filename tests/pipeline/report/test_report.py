@@ -3,6 +3,8 @@ bootstrap intervals, batch reports and their errors, the figures and the page's 
 
 from __future__ import annotations
 
+import json
+
 import html
 import math
 import sys
@@ -282,6 +284,28 @@ def test_first_screen_identified_parameters_found_beside_the_dataset(tmp_path: P
     assert "[7.801, 8.023]" in page
     assert "href='../identify/index.html'" in page
     assert "hardware / known: nominal (manifest)" in page
+
+
+def test_first_screen_labels_intervals_widened_across_structures(tmp_path: Path) -> None:
+    """An identification that compared structures: the table says its interval spans the
+    structures within noise, shows the selected structure's own beside it, and the rule."""
+    dataset = write_dataset(tmp_path / "out" / "dataset-hardware")
+    path = write_identification(tmp_path / "out" / "identify")
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    kr = doc["parameters"]["kr_nm_per_rad"]
+    doc["parameters"]["kr_nm_per_rad"] = {
+        **kr, "ci95": [7.5, 8.1], "ci95_within_structure": kr["ci95"],
+        "ci95_structures": ["coulomb", "stribeck"]}
+    doc["selection"] = {"interval_rule": "the hull of the candidates' intervals"}
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    result = make_report([dataset], tmp_path / "out" / "report", n_boot=50, figures=False)
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    assert "95 % interval (across structures)" in page
+    assert "within the selected structure" in page
+    assert "[7.500, 8.100]" in page
+    assert "[7.801, 8.023]" in page
+    assert "coulomb, stribeck" in page
+    assert "Intervals across structures: the hull of the candidates&#x27; intervals." in page
 
 
 def test_no_identification_says_how_to_add_one(hardware: Path, tmp_path: Path) -> None:
