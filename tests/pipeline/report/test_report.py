@@ -3,9 +3,8 @@ bootstrap intervals, batch reports and their errors, the figures and the page's 
 
 from __future__ import annotations
 
-import json
-
 import html
+import json
 import math
 import sys
 from pathlib import Path
