@@ -35,6 +35,7 @@ forces around the onsets (:func:`xcorr_delay`).
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -433,24 +434,58 @@ def contact_instant(
     (``v`` the closing speed ``θ̇r − θ̇e``), so ``t_i − t_c = (F_i/(r·v) − dc)/kc``, clipped to
     the interval. Without ``params``, linear interpolation of the level crossing.
     """
-    f = np.nan_to_num(window.force_n) - offset_n
+    c = _crossing(window, level_n, offset_n)
     t = window.t_s
-    i_on = int(np.searchsorted(t, window.onset_s - 1e-9))
-    i = min(i_on, len(t) - 1)
-    while i > 0 and f[i - 1] >= level_n:
-        i -= 1
-    if i == 0 or f[i] <= f[i - 1]:
+    i = c.index
+    if c.at_sample:
         return float(t[i])
     dt = float(t[i] - t[i - 1])
     if params is not None:
         r = params.pinion_radius_m
         v = float(window.omega_r_rad_s[i] - window.omega_e_rad_s[i])
         if v > 0 and params.contact_stiffness_n_per_m > 0:
-            back = (f[i] / (r * v) - params.contact_damping_ns_per_m) / (
+            back = (c.force_n / (r * v) - params.contact_damping_ns_per_m) / (
                 params.contact_stiffness_n_per_m)
             return float(t[i] - min(max(back, 0.0), dt))
-    frac = (level_n - f[i - 1]) / (f[i] - f[i - 1])
+    frac = (level_n - c.force_before_n) / (c.force_n - c.force_before_n)
     return float(t[i - 1] + min(max(frac, 0.0), 1.0) * dt)
+
+
+@dataclass(frozen=True)
+class _Crossing:
+    """Where a window's force (less the offset) reached the contact level before its onset: at
+    sample ``index``, from ``force_before_n`` to ``force_n``; ``at_sample``: the contact is
+    placed at that sample itself (the first one, or a force that did not rise)."""
+
+    index: int
+    at_sample: bool
+    force_n: float
+    force_before_n: float
+
+
+_CROSSINGS: weakref.WeakKeyDictionary[CollisionWindow, dict[tuple[float, float], _Crossing]] = (
+    weakref.WeakKeyDictionary())
+"""Per window, its crossings by ``(level, offset)``: a fit asks for each strike's contact instant
+at every value of the impact law's parameters, and the crossing does not depend on them."""
+
+
+def _crossing(window: CollisionWindow, level_n: float, offset_n: float) -> _Crossing:
+    known = _CROSSINGS.setdefault(window, {})
+    got = known.get((level_n, offset_n))
+    if got is not None:
+        return got
+    f = np.nan_to_num(window.force_n) - offset_n
+    i_on = int(np.searchsorted(window.t_s, window.onset_s - 1e-9))
+    i = min(i_on, len(window.t_s) - 1)
+    while i > 0 and f[i - 1] >= level_n:
+        i -= 1
+    at_sample = bool(i == 0 or f[i] <= f[i - 1])
+    got = _Crossing(index=i, at_sample=at_sample, force_n=float(f[i]),
+                    force_before_n=float(f[i - 1]) if i > 0 else math.nan)
+    if len(known) > 16:
+        known.clear()
+    known[(level_n, offset_n)] = got
+    return got
 
 
 def contact_offset(
