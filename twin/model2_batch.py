@@ -76,7 +76,7 @@ class RobotWindow:
             raise ParameterError(
                 f"robot window: theta_e_rad has {n} samples and omega_e_rad_s "
                 f"{len(self.omega_e_rad_s)}; give the same number (at least 1) of each")
-        if not (np.all(np.isfinite(self.theta_e_rad)) and np.all(np.isfinite(self.omega_e_rad_s))
+        if not (np.isfinite(self.theta_e_rad).all() and np.isfinite(self.omega_e_rad_s).all()
                 and math.isfinite(self.theta_r0_rad) and math.isfinite(self.omega_r0_rad_s)):
             raise ParameterError("robot window: the plate motion and the start state must be "
                                  "finite (fill the recording's gaps first)")
