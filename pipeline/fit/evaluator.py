@@ -42,7 +42,7 @@ from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import PyBulletTwin, shared_rig
 
 __all__ = ["BATCH_SHARD_MIN_RUNS", "EPS_SHIFT", "TASKS_SUBMITTED", "Evaluator", "TracePoint",
-           "run_shards", "start_pool"]
+           "run_shards", "start_pool", "warm_pool"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -371,16 +371,23 @@ def start_pool(workers: int, problem: Problem | None = None, *,
                preload: Sequence[str] = ()) -> Executor | None:
     """The local pool the tasks of an evaluation run in (``None`` for one worker: in this
     process); the caller shuts it down. Workers need no set-up: every task carries its
-    windows. With ``problem`` (the twin model), each worker starts connecting its PyBullet rig
-    at once, while this process reads and fits: the confirmation's replays find it ready."""
+    windows. ``preload``: further modules the workers import before their first task. With
+    ``problem``, the workers are readied for its replays (:func:`warm_pool`)."""
     if workers <= 1:
         return None
-    pool = process_pool(workers, preload=(__name__,))
-    if problem is not None and problem.model == "twin":
+    pool = process_pool(workers, preload=(__name__, *preload))
+    if problem is not None:
+        warm_pool(pool, workers, problem)
+    return pool
+
+
+def warm_pool(pool: Executor, workers: int, problem: Problem) -> None:
+    """With the twin model, each of the ``workers`` starts connecting its PyBullet rig at once,
+    while this process fits: the confirmation's replays find it ready."""
+    if problem.model == "twin":
         log = problem.logs[0]
         for _ in range(workers):
             pool.submit(_warm_rig, log.params, twin_step(log.sample_rate_hz))
-    return pool
 
 
 def _warm_rig(params: RigParams, dt_s: float) -> None:

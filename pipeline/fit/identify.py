@@ -75,8 +75,8 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Iterator, Mapping, Sequence
-from concurrent.futures import Executor
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -88,7 +88,7 @@ from scipy.optimize import least_squares
 from rigtwin.pipeline.cluster import dask_executor
 from rigtwin.pipeline.fit import page as page_module
 from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
-from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool
+from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool, warm_pool
 from rigtwin.pipeline.fit.intervals import intervals
 from rigtwin.pipeline.fit.outputs import write_outputs
 from rigtwin.pipeline.fit.parameters import (
@@ -130,11 +130,41 @@ def _pool(workers: int, executor: Executor | None, problem: Problem | None = Non
     if executor is not None:
         yield executor
         return
-    # the workers draw the fit page's figures too: they import its module (matplotlib) at start
-    pool = start_pool(workers, problem, preload=(page_module.__name__,))
+    pool = start_pool(workers, problem, preload=_PRELOAD)
     try:
         yield pool
     finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+
+
+_PRELOAD = (page_module.__name__,)
+"""What a local pool's workers import at start beside the evaluator: they draw the fit page's
+figures too (matplotlib)."""
+
+
+@contextlib.contextmanager
+def _pool_started_early(workers: int) -> Iterator[Callable[[Problem], Executor | None]]:
+    """A local pool of ``workers`` started in the background at once (its processes take a
+    second or two to start and import), while the command reads the dataset; the block gets a
+    function that waits for it and readies its workers for a problem. Shut down at the end."""
+    if workers <= 1:
+        yield lambda _problem: None
+        return
+    starter = ThreadPoolExecutor(1, thread_name_prefix="rigtwin-pool-start")
+    started = starter.submit(start_pool, workers, preload=_PRELOAD)
+    starter.shutdown(wait=False)
+
+    def ready(problem: Problem) -> Executor | None:
+        pool = started.result()
+        if pool is not None:
+            warm_pool(pool, workers, problem)
+        return pool
+
+    try:
+        yield ready
+    finally:
+        pool = started.result()
         if pool is not None:
             pool.shutdown(cancel_futures=True)
 
@@ -365,18 +395,24 @@ def identify(
     scheduler's address) on that cluster's workers, as many shards as it has threads."""
     specs = parse_params(params)
     candidates = parse_structures(structure)
-    records = read_logs(Path(dataset))
-    problem = build_problem(records, specs=specs, nuisance=parse_nuisance(nuisance, specs),
-                            holdout=holdout, seed=seed, model=model, logs=logs,
-                            dataset=str(dataset))
+    nuisance_specs = parse_nuisance(nuisance, specs)
+
+    def problem_of(dataset: Path) -> Problem:
+        return build_problem(read_logs(dataset), specs=specs, nuisance=nuisance_specs,
+                             holdout=holdout, seed=seed, model=model, logs=logs,
+                             dataset=str(dataset))
+
     if cluster is not None:
+        problem = problem_of(Path(dataset))
         with dask_executor(cluster) as (executor, threads):
             result = fit_structures(problem, candidates, workers=threads, executor=executor,
                                     max_nfev=max_nfev, progress=progress)
         if out is not None:  # the figures are drawn here: a cluster's workers have other disks
             write_outputs(result, out, page=page)
         return result
-    with _pool(workers, None, problem) as pool:
+    with _pool_started_early(workers) as ready:
+        problem = problem_of(Path(dataset))
+        pool = ready(problem)
         result = fit_structures(problem, candidates, workers=workers, executor=pool,
                                 max_nfev=max_nfev, progress=progress)
         if out is not None:  # the page's figures are drawn by the same workers

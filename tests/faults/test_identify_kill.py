@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -68,3 +69,41 @@ def test_kill_9_of_identify_leaves_no_worker_and_no_partial_output(
     assert all((out / name).is_file() for name in OUTPUTS)
     assert json.loads((out / "identification.json").read_text())["parameters"]["kr_nm_per_rad"]
     assert not [p for p in out.rglob(".*") if p.name.endswith(".partial")]
+
+
+def _session_members(sid: int) -> set[int]:
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        if int(fields[3]) == sid and fields[0] != "Z":
+            found.add(int(entry.name))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_a_dataset_identify_cannot_read_ends_the_pool_it_started_while_reading(
+        tmp_path: Path) -> None:
+    """The local pool starts while the dataset is read: when the read fails (exit 2, the error
+    naming the folder), the pool's processes end with the command, none left behind."""
+    bad = tmp_path / "not-a-dataset"
+    bad.mkdir()
+    proc = subprocess.Popen(_identify(bad, tmp_path / "fit"), cwd=REPOSITORY, env=child_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 2, stderr
+    assert "rigtwin: error:" in stderr
+    assert str(bad) in stderr
+    assert not (tmp_path / "fit").exists()
+    left = _session_members(proc.pid)
+    for _ in range(50):  # the forkserver sees its pipe close and exits on its own
+        if not left:
+            break
+        time.sleep(0.1)
+        left = _session_members(proc.pid)
+    assert not left, f"processes of the failed identify still running: {sorted(left)}"
