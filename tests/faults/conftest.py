@@ -54,17 +54,29 @@ def alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def descendants(root: int) -> set[int]:
-    """Every process below ``root`` (from /proc's parent links)."""
-    parents: dict[int, int] = {}
+def process_stats() -> dict[int, list[str]]:
+    """Per running process, the fields of its /proc stat after the command name (state,
+    parent, process group, session, ...)."""
+    stats: dict[int, list[str]] = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            stats[int(entry.name)] = (entry / "stat").read_text().rsplit(")", 1)[1].split()
         except (FileNotFoundError, ProcessLookupError):
             continue
-        parents[int(entry.name)] = int(fields[1])
+    return stats
+
+
+def session_members(sid: int) -> set[int]:
+    """The live (not zombie) processes of session ``sid``."""
+    return {pid for pid, fields in process_stats().items()
+            if int(fields[3]) == sid and fields[0] != "Z"}
+
+
+def descendants(root: int) -> set[int]:
+    """Every process below ``root`` (from /proc's parent links)."""
+    parents = {pid: int(fields[1]) for pid, fields in process_stats().items()}
     found: set[int] = set()
     frontier = {root}
     while frontier:

@@ -21,6 +21,7 @@ from tests.faults.conftest import (
     descendants,
     outliving,
     rigtwin_cmd,
+    session_members,
 )
 from tests.pipeline.emulated_logs import emulate_dataset
 
@@ -71,20 +72,6 @@ def test_kill_9_of_identify_leaves_no_worker_and_no_partial_output(
     assert not [p for p in out.rglob(".*") if p.name.endswith(".partial")]
 
 
-def _session_members(sid: int) -> set[int]:
-    found = set()
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-        if int(fields[3]) == sid and fields[0] != "Z":
-            found.add(int(entry.name))
-    return found
-
-
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 def test_a_dataset_identify_cannot_read_ends_the_pool_it_started_while_reading(
         tmp_path: Path) -> None:
@@ -100,10 +87,10 @@ def test_a_dataset_identify_cannot_read_ends_the_pool_it_started_while_reading(
     assert "rigtwin: error:" in stderr
     assert str(bad) in stderr
     assert not (tmp_path / "fit").exists()
-    left = _session_members(proc.pid)
+    left = session_members(proc.pid)
     for _ in range(50):  # the forkserver sees its pipe close and exits on its own
         if not left:
             break
         time.sleep(0.1)
-        left = _session_members(proc.pid)
+        left = session_members(proc.pid)
     assert not left, f"processes of the failed identify still running: {sorted(left)}"
