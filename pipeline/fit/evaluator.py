@@ -33,7 +33,7 @@ from rigtwin.pipeline.analysis.align import CollisionWindow
 from rigtwin.pipeline.fit.batch import batch_outputs
 from rigtwin.pipeline.fit.driver import replay_window, twin_step
 from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec, rig_overrides
-from rigtwin.pipeline.fit.problem import LogData, Problem, cycle_bounds
+from rigtwin.pipeline.fit.problem import LogData, Problem, WindowSamples, cycle_bounds
 from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Values, shard_of, split
 from rigtwin.pipeline.pool import process_pool
 from rigtwin.pipeline.storage.atomic import pause_point
@@ -295,32 +295,48 @@ class Evaluator:
     # residuals
     def residuals(self, vals: Mapping[str, float], *, held_out: bool = False,
                   groups: list[FloatArray] | None = None) -> FloatArray:
+        """Per log, window by window its θr residuals then its F residuals, then the log's θe
+        residuals; each divided by the log's noise level. ``groups`` gets each residual's
+        cluster (its collision's number; θe outside every collision's cycle: the log's)."""
         # every log's replay in one batch: robot_outputs alone would run them one at a time
         self.prefetch([vals])
         parts: list[FloatArray] = []
-        gid = 0
+        first_gid = 0
         for log in self.problem.logs:
-            outs = self.robot_outputs(log, vals, held_out=held_out)
             nz = log.noise
-            outs_iter = iter(outs)
-            for w, tr in zip(log.windows, log.train, strict=True):
-                gid += 1
-                if tr == held_out:
-                    continue
-                out = next(outs_iter)
-                r_th = (out[0] - w.theta_r_rad) / nz.theta_r_rad
-                f_pred = self.predicted_force(w, out[2], log, vals)
-                r_f = _finite((f_pred - w.force_n) / nz.force_n)
-                parts += [r_th, r_f]
+            sel = log.samples(held_out=held_out)
+            outs = self.robot_outputs(log, vals, held_out=held_out)
+            if outs:
+                block = np.empty(2 * len(sel.t_s))
+                block[sel.theta_slots] = (np.concatenate([o[0] for o in outs])
+                                          - sel.theta_r_rad) / nz.theta_r_rad
+                f_pred = self._predicted_forces(sel, np.concatenate([o[2] for o in outs]), log,
+                                                vals)
+                block[sel.force_slots] = _finite((f_pred - sel.force_n) / nz.force_n)
+                parts.append(block)
                 if groups is not None:
-                    groups += [np.full(len(r_th) + len(r_f), gid, dtype=float)]
+                    gids = first_gid + 1 + np.array(sel.positions, dtype=float)
+                    sizes = np.array([2 * (b - a) for a, b in sel.bounds], dtype=np.intp)
+                    groups.append(np.repeat(gids, sizes))
             mask = log.cycle_mask(held_out=held_out)
             theta_e = self.environment(log, vals)
             r_e = np.nan_to_num((theta_e - log.signals.theta_e_rad) / nz.theta_e_rad)[mask]
             parts.append(r_e)
             if groups is not None:
-                groups.append(self._env_groups(log, mask, gid - len(log.windows)))
+                groups.append(self._env_groups(log, mask, first_gid))
+            first_gid += len(log.windows)
         return np.concatenate(parts) if parts else np.zeros(0)
+
+    def _predicted_forces(self, sel: WindowSamples, f_true: FloatArray, log: LogData,
+                          vals: Mapping[str, float]) -> FloatArray:
+        """:meth:`predicted_force` of every window of ``sel`` (``f_true`` end to end; each
+        window's times are its own, from its start, so each is interpolated on its own)."""
+        delay, gain, offset = self.sensor(log, vals)
+        x = sel.t_s - delay
+        shifted = np.concatenate([np.interp(x[a:b], sel.t_s[a:b], f_true[a:b],
+                                            left=f_true[a], right=f_true[b - 1])
+                                  for a, b in sel.bounds])
+        return np.asarray(gain * shifted + offset, dtype=float)
 
     def _env_groups(self, log: LogData, mask: npt.NDArray[np.bool_], first: int) -> FloatArray:
         t = log.signals.t_s

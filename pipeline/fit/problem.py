@@ -39,7 +39,8 @@ from rigtwin.twin.damping import DampingProfile
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
-__all__ = ["LogData", "Problem", "build_problem", "cycle_bounds", "initial_values", "with_specs"]
+__all__ = ["LogData", "Problem", "WindowSamples", "build_problem", "cycle_bounds", "initial_values",
+           "with_specs"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -88,6 +89,57 @@ class LogData:
             out[lo:hi] = True
         out.flags.writeable = False
         return out
+
+
+    def samples(self, *, held_out: bool) -> WindowSamples:
+        """The samples of the training (or held-out) windows end to end (:class:`WindowSamples`)."""
+        return self._held_out_samples if held_out else self._training_samples
+
+    @functools.cached_property
+    def _training_samples(self) -> WindowSamples:
+        return WindowSamples.of(self, held_out=False)
+
+    @functools.cached_property
+    def _held_out_samples(self) -> WindowSamples:
+        return WindowSamples.of(self, held_out=True)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class WindowSamples:
+    """The samples of a log's training (or held-out) windows end to end, so that a fit's
+    residuals are computed over all of them at once rather than window by window."""
+
+    positions: tuple[int, ...]
+    """The windows' positions in the log's windows."""
+    t_s: FloatArray
+    """Each window's sample times, from its own start."""
+    theta_r_rad: FloatArray
+    force_n: FloatArray
+    bounds: tuple[tuple[int, int], ...]
+    """Each window's slice of the arrays."""
+    theta_slots: npt.NDArray[np.intp]
+    force_slots: npt.NDArray[np.intp]
+    """Where each sample's θr and F residual go in the log's residuals: window by window, its
+    θr residuals, then its F residuals."""
+
+    @classmethod
+    def of(cls, log: LogData, *, held_out: bool) -> WindowSamples:
+        positions = tuple(j for j, tr in enumerate(log.train) if tr != held_out)
+        windows = [log.windows[j] for j in positions]
+        lengths = np.array([len(w.t_s) for w in windows], dtype=np.intp)
+        ends = np.cumsum(lengths)
+        starts = ends - lengths
+        first = np.repeat(starts, lengths)
+        theta_slots = first + np.arange(int(ends[-1]) if len(ends) else 0)
+        return cls(positions=positions, t_s=_joined([w.t_s for w in windows]),
+                   theta_r_rad=_joined([w.theta_r_rad for w in windows]),
+                   force_n=_joined([w.force_n for w in windows]),
+                   bounds=tuple(zip(starts.tolist(), ends.tolist(), strict=True)),
+                   theta_slots=theta_slots, force_slots=theta_slots + np.repeat(lengths, lengths))
+
+
+def _joined(parts: Sequence[FloatArray]) -> FloatArray:
+    return np.concatenate(parts).astype(float, copy=False) if parts else np.zeros(0)
 
 
 def cycle_bounds(t: FloatArray, onsets: Sequence[float], half_s: float

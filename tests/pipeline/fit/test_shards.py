@@ -119,3 +119,45 @@ def test_cycle_masks_and_shard_starts_are_the_per_window_definitions(problem: Pr
     assert shard.starts == tuple(
         (float(np.nan_to_num(log.signals.theta_r_rad[w.index])),
          float(np.nan_to_num(log.signals.omega_r_rad_s[w.index]))) for w in log.windows[1:4])
+
+
+def _residuals_window_by_window(ev: Evaluator, vals: dict[str, float], held_out: bool,
+                                groups: list[np.ndarray]) -> np.ndarray:
+    """The residuals' definition, one window at a time (the evaluator computes them over every
+    window of a log at once)."""
+    parts: list[np.ndarray] = []
+    gid = 0
+    for log in ev.problem.logs:
+        nz = log.noise
+        outs = iter(ev.robot_outputs(log, vals, held_out=held_out))
+        for w, tr in zip(log.windows, log.train, strict=True):
+            gid += 1
+            if tr == held_out:
+                continue
+            out = next(outs)
+            r_th = (out[0] - w.theta_r_rad) / nz.theta_r_rad
+            r_f = np.nan_to_num((ev.predicted_force(w, out[2], log, vals) - w.force_n)
+                                / nz.force_n)
+            parts += [r_th, r_f]
+            groups.append(np.full(len(r_th) + len(r_f), gid, dtype=float))
+        mask = log.cycle_mask(held_out=held_out)
+        r_e = np.nan_to_num((ev.environment(log, vals) - log.signals.theta_e_rad)
+                            / nz.theta_e_rad)[mask]
+        parts.append(r_e)
+        groups.append(ev._env_groups(log, mask, gid - len(log.windows)))
+    return np.concatenate(parts)
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.0023, -0.0017])
+@pytest.mark.parametrize("held_out", [False, True])
+def test_residuals_over_all_windows_at_once_are_the_window_by_window_ones(
+        problem: Problem, delay_s: float, held_out: bool) -> None:
+    """Bit for bit, groups included, with the load cell's delay reaching past the windows' ends
+    either way."""
+    ev = Evaluator(problem=problem, executor=None)
+    vals = {**problem.initial, "kr_nm_per_rad": 8.3, "load_cell_delay_s": delay_s}
+    mine: list[np.ndarray] = []
+    reference: list[np.ndarray] = []
+    assert np.array_equal(ev.residuals(vals, held_out=held_out, groups=mine),
+                          _residuals_window_by_window(ev, vals, held_out, reference))
+    assert np.array_equal(np.concatenate(mine), np.concatenate(reference))
