@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
 
 __all__ = ["ClockFit", "contact_times", "estimate_offset", "force_onsets"]
 
@@ -96,6 +95,16 @@ def _pair(contacts_s: FloatArray, onsets_s: FloatArray, offset_s: float,
     return diff, np.abs(diff - offset_s) <= tolerance_s
 
 
+def _convolve_counts(a: FloatArray, b: FloatArray) -> FloatArray:
+    """The full convolution of two histograms of whole counts, by real FFT (numpy's: the
+    ingest needs nothing of scipy), rounded to the whole counts it holds (round-off ~1e-12)."""
+    size = len(a) + len(b) - 1
+    n = 1 << (size - 1).bit_length()  # a power of two: the FFT's fast size
+    spectrum = np.fft.rfft(a, n)
+    spectrum *= np.fft.rfft(b, n)
+    return np.rint(np.fft.irfft(spectrum, n)[:size])
+
+
 def _pair_counts(contacts_s: FloatArray, onsets_s: FloatArray, bin_s: float,
                  half_width: int) -> tuple[FloatArray, FloatArray]:
     """``(lags_s, counts)``: how many (contact, onset) pairs lie within ``half_width`` bins of
@@ -105,8 +114,7 @@ def _pair_counts(contacts_s: FloatArray, onsets_s: FloatArray, bin_s: float,
     oi = np.floor((onsets_s - o0) / bin_s).astype(np.intp)
     c_hist = np.bincount(ci).astype(np.float64)
     o_hist = np.bincount(oi).astype(np.float64)
-    corr = signal.fftconvolve(c_hist, o_hist[::-1])  # index m ↔ lag bin m − (len(o_hist) − 1)
-    corr = np.rint(np.asarray(corr, dtype=np.float64))  # whole counts; FFT round-off ~1e-12
+    corr = _convolve_counts(c_hist, o_hist[::-1])  # index m ↔ lag bin m − (len(o_hist) − 1)
     padded = np.concatenate([np.zeros(half_width + 1), corr, np.zeros(half_width)])
     running = np.cumsum(padded)
     counts = running[2 * half_width + 1:] - running[:len(corr)]  # sum over ±half_width bins
