@@ -38,7 +38,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
+from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext, index_take
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
 from rigtwin.pipeline.ingest.decode import decode_fields, has_stamp, numeric_fields
 from rigtwin.pipeline.ingest.files import read_file_signal
@@ -280,7 +280,7 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
                        f"header (receive where zero: {decoded.zero_stamps})")
         values = {role: decoded.values[p] for role, p in paths.items()
                   if role in ("position", "velocity", "effort", "force")}
-        index = np.flatnonzero(keep).astype(np.int64)
+        index = None if keep.all() else np.flatnonzero(keep)
         kinds = {role: numeric.get(p.rstrip("]").rsplit("[", 1)[0], numeric.get(p, ""))
                  for role, p in paths.items()}
         mapping: dict[str, Any] = {
@@ -301,7 +301,7 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
         if order is not None:
             notes.setdefault("reordered_by_stamp", {})[topic] = int(
                 np.count_nonzero(order != np.arange(len(order))))
-            t_kept, index = t_kept[order], index[order]
+            t_kept, index = t_kept[order], index_take(index, order)
             values = {role: v[order] for role, v in values.items()}
         out[stream] = SignalData(
             signal=stream, source=topic, t_ns=t_kept, values=values, index=index,

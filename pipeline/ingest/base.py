@@ -23,32 +23,54 @@ from rigtwin.twin.params import RigParams
 
 __all__ = [
     "CHUNK_MESSAGES",
+    "Index",
     "JointSamples",
     "LogReader",
     "LogRefusedError",
     "RawLog",
     "ReadContext",
     "WrenchSamples",
+    "index_take",
+    "number_of",
     "sha256_file",
 ]
 
 FloatArray = npt.NDArray[np.float64]
 CHUNK_MESSAGES = 100_000
 """Default of :attr:`ReadContext.chunk_messages`."""
+Index = npt.NDArray[np.int64] | None
+"""Each sample's number in its log, for messages (message index, file line, …); ``None`` when
+sample ``k`` is number ``k`` (every message kept, in order): a long bag then holds no array of
+numbers that only an error message would read."""
+
+
+def number_of(index: Index, k: int) -> int:
+    """The number in its log of sample ``k``."""
+    return k if index is None else int(index[k])
+
+
+def index_take(index: Index, which: npt.NDArray[Any]) -> npt.NDArray[np.int64]:
+    """The numbers of the samples ``which`` selects (a boolean mask, or positions)."""
+    if index is not None:
+        return np.asarray(index[which], dtype=np.int64)
+    if which.dtype == np.bool_:
+        return np.flatnonzero(which).astype(np.int64, copy=False)
+    return which.astype(np.int64, copy=False)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class JointSamples:
     """One joint as recorded: times [s, relative to the log's reference], θ [rad] at the pinion,
     θ̇ [rad/s], torque [N·m] (``None``: not recorded). ``where`` names each sample for messages
-    (``"message"`` or ``"row"``), ``index`` its number there (message index or file line)."""
+    (``"message"`` or ``"row"``), ``index`` its number there (message index or file line;
+    :data:`Index`)."""
 
     source: str
     t_s: FloatArray
     theta_rad: FloatArray
     omega_rad_s: FloatArray | None
     effort_nm: FloatArray | None
-    index: npt.NDArray[np.int64]
+    index: Index
     where: str = "message"
 
 
@@ -61,7 +83,7 @@ class WrenchSamples:
     t_s: FloatArray
     force_n: FloatArray
     missing: npt.NDArray[np.bool_]
-    index: npt.NDArray[np.int64]
+    index: Index
     where: str = "message"
 
 

@@ -33,7 +33,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, WrenchSamples
+from rigtwin.pipeline.ingest.base import (
+    Index,
+    JointSamples,
+    LogRefusedError,
+    RawLog,
+    WrenchSamples,
+    number_of,
+)
 from rigtwin.pipeline.ingest.convert import INT32_MAX, INT32_MIN, unwrap_int32, wrap_difference
 from rigtwin.pipeline.storage.manifest import Channel
 from rigtwin.twin.params import MotorParams, RigParams
@@ -69,7 +76,7 @@ class SignalData:
     source: str
     t_ns: npt.NDArray[np.int64]
     values: Mapping[str, FloatArray]
-    index: npt.NDArray[np.int64]
+    index: Index
     where: str = "message"
     clock: str = "shared"
     absolute: bool = True
@@ -106,18 +113,19 @@ def _nan_problems(data: SignalData, role: str, values: FloatArray, label: str,
     i = int(np.argmax(bad))
     what = "every sample" if bad.all() else f"{int(bad.sum())} of {len(bad)} samples"
     return [f"{data.source} ({data.signal}): {label} is NaN in {what}, first at {data.where} "
-            f"{int(data.index[i])} (t = {_first_time(data, i):.6f} s from its first sample); "
+            f"{number_of(data.index, i)} (t = {_first_time(data, i):.6f} s from its first sample); "
             f"the driver did not fill it: map a field that it fills, or cut the log where "
             "it is NaN"], True
 
 
 def _position(data: SignalData, values: FloatArray, unit: str, motor: MotorParams,
-              environment: bool, scale: float) -> tuple[FloatArray, str]:
-    """θ(unit) [rad at the pinion] and how its zero was set. ``environment_contact_qc`` counts
-    true counter steps, so on a scaled value (ros2_canopen's increments/1000) it is divided by
-    the scale: ``scale·θ(unit)`` is then zero where the counter reads it."""
+              environment: bool, scale: float, reuse: bool) -> tuple[FloatArray, str]:
+    """θ(unit) [rad at the pinion], a new array (``values`` itself where ``reuse``), and how
+    its zero was set. ``environment_contact_qc`` counts true counter steps, so on a scaled value
+    (ros2_canopen's increments/1000) it is divided by the scale: ``scale·θ(unit)`` is then zero
+    where the counter reads it."""
     if unit == "rad":
-        return values.astype(np.float64), "as recorded"
+        return values.astype(np.float64, copy=not reuse), "as recorded"
     if unit == "deg":
         return np.radians(values), "as recorded"
     counts_per_rev = 4.0 * motor.counts_per_turn
@@ -146,29 +154,48 @@ def _position(data: SignalData, values: FloatArray, unit: str, motor: MotorParam
     return np.asarray((motor_rad - zero) / motor.gear_ratio, dtype=np.float64), how
 
 
-def _velocity(values: FloatArray, unit: str, motor: MotorParams) -> FloatArray:
+def _velocity(values: FloatArray, unit: str, motor: MotorParams, scale: float,
+              reuse: bool) -> FloatArray:
+    """``scale·θ̇(unit)`` [rad/s], a new array (``values`` itself where ``reuse``)."""
     if unit == "rad/s":
-        return values
-    if unit == "deg/s":
-        return np.radians(values)
-    if unit == "rpm":
-        return np.asarray(motor.rpm_to_rad_s(values), dtype=np.float64)
-    return values / motor.gear_ratio  # motor_rad/s
+        out = values if reuse else values.copy()
+    elif unit == "deg/s":
+        out = np.radians(values)
+    elif unit == "rpm":
+        out = np.asarray(motor.rpm_to_rad_s(values), dtype=np.float64)
+    else:
+        out = values / motor.gear_ratio  # motor_rad/s
+    out *= scale
+    return out
 
 
-def _effort(values: FloatArray, unit: str, motor: MotorParams, rated_nm: float) -> FloatArray:
+def _effort(values: FloatArray, unit: str, motor: MotorParams, rated_nm: float, scale: float,
+            reuse: bool) -> FloatArray:
+    """``scale·τ(unit)`` [N·m], a new array (``values`` itself where ``reuse``)."""
     gear, kt = motor.gear_ratio, motor.torque_constant_nm_per_a
     factor = {"N*m": 1.0, "motor_N*m": gear, "A": kt * gear, "mA": kt * gear / 1000.0,
               "permille": rated_nm * gear / 1000.0}[unit]
-    return values * factor
+    out = np.multiply(values, factor, out=values if reuse else None)
+    out *= scale
+    return out
+
+
+def _reusable(data: SignalData, role: str, reuse: bool) -> bool:
+    """Whether ``role``'s recorded array may hold its converted numbers: the caller hands the
+    signal over (``reuse``) and no other role reads the same array."""
+    values = data.values[role]
+    return reuse and bool(values.flags.writeable) and values.dtype == np.float64 and sum(
+        v is values for v in data.values.values()) == 1
 
 
 def convert_joint(data: SignalData, channel: Channel | None, motor: MotorParams, *,
-                  environment: bool, label: str) -> tuple[dict[str, FloatArray | None],
-                                                          list[str]]:
+                  environment: bool, label: str,
+                  reuse: bool = False) -> tuple[dict[str, FloatArray | None], list[str]]:
     """θ [rad], θ̇ [rad/s] (``None``: not recorded), torque [N·m] (``None``) of one joint, and
     the problems found; fills ``data.mapping`` with every unit, scale, zero and offset used.
-    ``label`` names a field in messages (``"field 'position' of joint 'j1'"``-style prefix)."""
+    ``label`` names a field in messages (``"field 'position' of joint 'j1'"``-style prefix).
+    ``reuse``: the caller is done with ``data``'s recorded numbers, so a conversion may be made
+    in their arrays (a long log's signal is then not held twice; the numbers are the same)."""
     get = channel.get if channel is not None else (lambda key, default=None: default)
     problems: list[str] = []
     out: dict[str, FloatArray | None] = {"position": None, "velocity": None, "effort": None}
@@ -197,14 +224,18 @@ def convert_joint(data: SignalData, channel: Channel | None, motor: MotorParams,
               "effort": float(get("effort_scale", 1.0))}
     offset = float(get("position_offset_rad", 0.0))
     theta, zero = _position(data, data.values["position"], units["position"], motor,
-                            environment, scales["position"])
-    out["position"] = scales["position"] * theta + offset
+                            environment, scales["position"],
+                            _reusable(data, "position", reuse))
+    theta *= scales["position"]  # in place: the numbers of scale·θ + offset
+    theta += offset
+    out["position"] = theta
     if recorded["velocity"]:
-        out["velocity"] = scales["velocity"] * _velocity(data.values["velocity"],
-                                                         units["velocity"], motor)
+        out["velocity"] = _velocity(data.values["velocity"], units["velocity"], motor,
+                                    scales["velocity"], _reusable(data, "velocity", reuse))
     if recorded["effort"]:
-        out["effort"] = scales["effort"] * _effort(data.values["effort"], units["effort"], motor,
-                                                   float(get("rated_torque_nm", 0.0)))
+        out["effort"] = _effort(data.values["effort"], units["effort"], motor,
+                                float(get("rated_torque_nm", 0.0)), scales["effort"],
+                                _reusable(data, "effort", reuse))
     for role in ("position", "velocity", "effort"):
         if not recorded[role]:
             fields[role] = None
@@ -297,10 +328,13 @@ def describe(signal: str, mapping: Mapping[str, Any]) -> str:
     return " ".join(parts)
 
 
-def _seconds(t_ns: npt.NDArray[np.int64], ref_ns: Any,
+def _seconds(t_ns: npt.NDArray[np.int64], ref_ns: int, *, reuse: bool = False,
              block: int = 1 << 20) -> npt.NDArray[np.float64]:
-    """``(t_ns - ref_ns) / 1e9``, a block at a time (no log-long nanosecond temporary)."""
-    out = np.empty(len(t_ns), dtype=np.float64)
+    """``(t_ns - ref_ns) / 1e9``, a block at a time (no log-long nanosecond temporary); where
+    ``reuse``, written over ``t_ns``'s own memory (each block is read before it is written)."""
+    own = reuse and bool(t_ns.flags.writeable and t_ns.flags.c_contiguous) \
+        and t_ns.dtype == np.int64
+    out = t_ns.view(np.float64) if own else np.empty(len(t_ns), dtype=np.float64)
     for a in range(0, len(t_ns), block):
         out[a:a + block] = (t_ns[a:a + block] - ref_ns) / 1e9
     return out
@@ -313,8 +347,9 @@ def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], ri
     problem. Times count from the robot's first sample; a load cell on its own clock counts from
     its own first sample (its offset is estimated later, ``process.py``).
 
-    The signals are taken out of ``signals`` as they are converted, so each one's recorded
-    numbers are freed before the next is converted (a long log is not held twice)."""
+    The signals are taken out of ``signals`` as they are converted, and converted in their own
+    arrays where they can be (the seconds over the nanoseconds, θ over the recorded angle, …),
+    so a long log is not held twice: the caller hands ``signals`` over."""
     labels = labels or {}
     problems: list[str] = []
     names = ("robot", "environment", "load_cell")
@@ -325,7 +360,7 @@ def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], ri
         data = signals.pop(name)
         conv, found = convert_joint(data, channels.get(name), motor,
                                     environment=name == "environment",
-                                    label=labels.get(name, "field "))
+                                    label=labels.get(name, "field "), reuse=True)
         if not data.absolute:
             found.append(f"{data.source} ({name}): its times count from the file's start (no "
                          "start time); the encoders must share one clock: export the file "
@@ -333,7 +368,8 @@ def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], ri
         problems += found
         if found or conv["position"] is None:
             continue
-        joints[name] = JointSamples(source=data.source, t_s=_seconds(data.t_ns, ref_ns),
+        joints[name] = JointSamples(source=data.source,
+                                    t_s=_seconds(data.t_ns, ref_ns, reuse=True),
                                     theta_rad=conv["position"], omega_rad_s=conv["velocity"],
                                     effort_nm=conv["effort"], index=data.index, where=data.where)
         data.mapping["clock"] = "shared"
@@ -352,11 +388,12 @@ def assemble(signals: dict[str, SignalData], channels: Mapping[str, Channel], ri
         raise LogRefusedError(where, problems)
     lc.mapping["clock"] = lc.clock
     if own:
-        t_force = _seconds(lc.t_ns, lc.t_ns[0])
+        daq_ref_ns = int(lc.t_ns[0])
         notes["pc_clock_reference_s"] = ref_ns / 1e9
         notes["daq_clock_reference_s"] = float(lc.t_ns[0]) / 1e9
+        t_force = _seconds(lc.t_ns, daq_ref_ns, reuse=True)
     else:
-        t_force = _seconds(lc.t_ns, ref_ns)
+        t_force = _seconds(lc.t_ns, ref_ns, reuse=True)
     notes["stamp_reference_ns"] = ref_ns
     notes["channels"] = mappings
     load_cell = WrenchSamples(source=lc.source, t_s=t_force, force_n=force,

@@ -45,6 +45,15 @@ def _arrays_mapped(threshold: int = 1 << 20) -> None:
     mallopt(_M_MMAP_THRESHOLD, threshold)
 
 
+def _arrow_from_malloc() -> None:
+    """Have pyarrow allocate its buffers (the table's rows as they are written) with the
+    system's allocator, so that what it frees goes back to the system by the rule above; its
+    own pool (mimalloc) keeps what a log's row groups used, ~50 MB for an hour's log."""
+    import pyarrow as pa
+
+    pa.set_memory_pool(pa.system_memory_pool())
+
+
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.ingest.batch import ingest, summary
     from rigtwin.pipeline.storage.manifest import load_manifest
@@ -53,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         raise IngestError(f"--rate-hz {args.rate_hz} must be > 0")
     manifest = load_manifest(args.manifest, require_paths=False)
     _arrays_mapped()
+    _arrow_from_malloc()
     results = ingest(manifest, args.dataset, rate_hz=args.rate_hz, decode=args.decode,
                      progress=False if args.quiet else None)
     print(summary(results))

@@ -139,7 +139,7 @@ def _read_tdms(path: Path, channel: Channel) -> tuple[SignalData | None, list[st
     mapping = {"source": str(path.name), "type": "TDMS", "group": group_name,
                "fields": dict(roles), "timing": timing, "field": roles.get("force")}
     data = SignalData(signal=channel.signal, source=f"{path} [{group_name}]", t_ns=t_ns,
-                      values=values, index=np.arange(n, dtype=np.int64), where="sample",
+                      values=values, index=None, where="sample",
                       clock=_clock(channel), absolute=absolute, mapping=mapping)
     return data, []
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
-from rigtwin.pipeline.ingest.base import JointSamples, WrenchSamples
+from rigtwin.pipeline.ingest.base import JointSamples, WrenchSamples, index_take, number_of
 from rigtwin.twin.params import MotorParams
 
 __all__ = ["Masked", "PlausibilityBounds", "check_joint", "check_load_cell", "times_problem"]
@@ -71,7 +71,7 @@ def times_problem(name: str, s: JointSamples | WrenchSamples) -> str | None:
         return None
     k = int(np.argmax(bad))
     return (f"{s.source} ({name}): {int(bad.sum())} sample time(s) are not finite; first at "
-            f"{s.where} {int(s.index[k])}: t = {float(s.t_s[k])!r}; the recorder wrote a "
+            f"{s.where} {number_of(s.index, k)}: t = {float(s.t_s[k])!r}; the recorder wrote a "
             "damaged time stamp: fix or remove that sample and ingest the log again")
 
 
@@ -91,7 +91,7 @@ def _verdict(name: str, s: JointSamples | WrenchSamples, bad: BoolArray, first_w
     k = int(np.argmax(bad))
     return (f"{s.source} ({name}): {count} implausible reading(s) (longest run {run}; at most "
             f"{bounds.max_isolated_run} in a row and {bounds.max_isolated_fraction:.0%} of the "
-            f"stream are masked); first at {s.where} {int(s.index[k])}: {first_what}; the "
+            f"stream are masked); first at {s.where} {number_of(s.index, k)}: {first_what}; the "
             "log is damaged there: cut it before that sample or re-export it")
 
 
@@ -125,7 +125,7 @@ def check_joint(name: str, s: JointSamples, motor: MotorParams,
     kept = replace(s, t_s=s.t_s[keep], theta_rad=s.theta_rad[keep],
                    omega_rad_s=None if s.omega_rad_s is None else s.omega_rad_s[keep],
                    effort_nm=None if s.effort_nm is None else s.effort_nm[keep],
-                   index=s.index[keep])
+                   index=index_take(s.index, keep))
     return kept, Masked(t_s=s.t_s[bad], reasons=reasons), refusal
 
 

@@ -35,6 +35,7 @@ profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
@@ -44,7 +45,13 @@ import numpy.typing as npt
 import pyarrow as pa
 
 from rigtwin.pipeline.analysis.segment import Collision, SegmentThresholds, split_collisions
-from rigtwin.pipeline.ingest.base import JointSamples, LogRefusedError, RawLog, WrenchSamples
+from rigtwin.pipeline.ingest.base import (
+    JointSamples,
+    LogRefusedError,
+    RawLog,
+    WrenchSamples,
+    number_of,
+)
 from rigtwin.pipeline.ingest.clock import contact_times, estimate_offset, force_onsets
 from rigtwin.pipeline.ingest.plausible import (
     Masked,
@@ -98,12 +105,12 @@ def _times_problems(name: str, s: JointSamples | WrenchSamples, reference: str) 
         if len(where) == 0:
             continue
         i = int(where[0]) + 1
-        places = ", ".join(f"{s.where} {int(s.index[k + 1])}" for k in where[:5])
+        places = ", ".join(f"{s.where} {number_of(s.index, int(k) + 1)}" for k in where[:5])
         more = f" (and {len(where) - 5} more)" if len(where) > 5 else ""
         problems.append(
             f"{s.source} ({name}): sample times {what} at {len(where)} place"
             f"{'s' if len(where) > 1 else ''}: {places}{more}; first at {s.where} "
-            f"{int(s.index[i])}: t = {s.t_s[i]:.6f} s after t = {s.t_s[i - 1]:.6f} s (times "
+            f"{number_of(s.index, i)}: t = {s.t_s[i]:.6f} s after t = {s.t_s[i - 1]:.6f} s (times "
             f"from {reference}); the recorder's clock stepped: fix or cut the log there and "
             "ingest it again")
     return problems
@@ -141,7 +148,7 @@ def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any
     d = np.diff(s.t_s)
     k = int(np.argmax(d)) + 1
     return (f"{s.source} ({name}): the sample times jump by {gap['longest_s']:.6g} s at "
-            f"{s.where} {int(s.index[k])} (t = {s.t_s[k - 1]:.6f} s → {s.t_s[k]:.6f} s); "
+            f"{s.where} {number_of(s.index, k)} (t = {s.t_s[k - 1]:.6f} s → {s.t_s[k]:.6f} s); "
             f"resampled at {rate_hz:g} Hz the log would hold {n} samples for {len(s.t_s)} "
             "recorded: the recorder's clock stepped: fix or cut the log there and ingest it "
             "again")
@@ -150,7 +157,8 @@ def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any
 def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
              nominal_s: float, rate_hz: float,
              block: int = _BIN_BLOCK) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """Force on ``grid`` by bin maxima (module docstring); returns values and the null mask.
+    """Force on ``grid`` by bin maxima (module docstring); returns values (NaN where null) and
+    the null mask.
 
     Written to hold few log-long arrays at once: a selection that keeps every reading is not
     copied, and what is done with is dropped."""
@@ -200,8 +208,21 @@ def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArra
         fill = empty[ok]
         value[fill] = np.interp(grid[fill], tv, fv)
         null[fill] = False
-    value[null] = 0.0
     return value, null
+
+
+def _at_least(f: FloatArray, limit: float) -> npt.NDArray[np.bool_]:
+    """``|f| ≥ limit`` with NaN read as 0, without a log-long float temporary."""
+    out = (f >= limit) | (f <= -limit)
+    if limit <= 0:
+        out |= np.isnan(f)
+    return out
+
+
+def _search_shifted(sorted_t: FloatArray, shift: float, x: float) -> int:
+    """``np.searchsorted(sorted_t + shift, x)`` without making ``sorted_t + shift`` (each
+    probed element is shifted as that array would hold it)."""
+    return bisect.bisect_left(sorted_t, x, key=lambda v: v + shift)
 
 
 def _count_in(sorted_t: FloatArray, lo: float, hi: float) -> int:
@@ -315,7 +336,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     covered_null = bool((null & ~outside).any())
     del grid, outside
     grid_rel = np.arange(n, dtype=np.float64) / rate_hz  # made again: not held beside grid
-    collisions = split_collisions(grid_rel, np.where(null, np.nan, force), thresholds)
+    collisions = split_collisions(grid_rel, force, thresholds)  # NaN where null
     steps = np.diff(grid_rel)
     uniform_dx = float(steps[0]) if len(steps) and bool((steps == steps[0]).all()) else None
     del grid_rel, steps
@@ -325,8 +346,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                                 robot.theta_rad)
 
     limit = SATURATION_FRACTION * rig.load_cell_range_n
-    t_in = t_force - t0
-    saturated = np.abs(np.where(np.isnan(lc.force_n), 0.0, lc.force_n)) >= limit
+    saturated = _at_least(lc.force_n, limit)
     nan_in = np.isnan(lc.force_n) & ~lc.missing
     shifts = {"load_cell": force_shift_s - t0}
     masked_at = {name: np.sort(m.t_s + shifts.get(name, -t0)) for name, m in masked.items()
@@ -335,7 +355,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
              for g in gaps.values()]
     per: list[dict[str, Any]] = []
     for c in collisions:
-        lo, hi = np.searchsorted(t_in, [c.t_on_s, c.t_end_s])
+        lo, hi = (_search_shifted(t_force, -t0, x) for x in (c.t_on_s, c.t_end_s))
         item: dict[str, Any] = {"number": c.number, "t_on_s": c.t_on_s, "complete": c.complete,
                 "saturated_readings": int(saturated[lo:hi].sum()),
                 "nan_readings": int(nan_in[lo:hi].sum()),
@@ -408,7 +428,8 @@ def _rows(lo: int, hi: int, *, n: int, t0: float, rate_hz: float, robot: JointSa
     theta0 = np.where(k >= 0, theta_at_onsets[np.maximum(k, 0)] if len(onsets) else 0.0, 0.0)
     theta_r, theta_e = theta_r[inner], theta_e[inner]
     columns = {"t_s": grid_rel[inner], "theta_r_rad": theta_r, "omega_r_rad_s": omega_r,
-               "theta_e_rad": theta_e, "omega_e_rad_s": omega_e, "force_n": force[lo:hi],
+               "theta_e_rad": theta_e, "omega_e_rad_s": omega_e,
+               "force_n": np.where(null[lo:hi], 0.0, force[lo:hi]),
                "tau_r_nm": tau, "damping_nms_per_rad": prof.damping_array(theta_r, theta0)}
     arrays = []
     for name in SIGNAL_COLUMNS:
