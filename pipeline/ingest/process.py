@@ -74,6 +74,9 @@ CHUNK_SAMPLES = 262_144
 """Rows of the canonical table made and written at a time (one Parquet row group each)."""
 _BIN_BLOCK = 1 << 18
 """Readings put into their force bins at a time (``_bin_max``)."""
+GAP_SPANS_LISTED = 50
+"""How many gap spans a stream's quality metadata lists (``spans_s``: the first ones; its
+``count`` says how many there are). The per-collision ``gap`` flag looks at every gap."""
 GRID_FACTOR = 4.0
 """The resampled table may hold at most this many times the samples of the longer encoder
 stream (plus one second): beyond it a time jump, not a recording, sets the grid's length."""
@@ -131,16 +134,20 @@ def _sign_problems(lc: WrenchSamples, onset_force_n: float) -> list[str]:
             "of the scale it has)"]
 
 
-def _gaps(s: JointSamples | WrenchSamples) -> dict[str, Any]:
+def _gaps(s: JointSamples | WrenchSamples) -> tuple[dict[str, Any], FloatArray]:
+    """One stream's gaps: their summary for the quality metadata (``count``, ``longest_s``, the
+    first :data:`GAP_SPANS_LISTED` spans) and the span ``(a, b)`` [s, the stream's times] of
+    every one of them (for the per-collision ``gap`` flag)."""
     d = np.diff(s.t_s)
     nominal = float(np.median(d)) if len(d) else 0.0
     big = np.flatnonzero(d > GAP_FACTOR * nominal) if nominal > 0 else np.zeros(0, int)
     out: dict[str, Any] = {"nominal_period_s": nominal, "count": len(big),
                            "longest_s": float(d[big].max()) if len(big) else 0.0}
+    spans = np.column_stack((s.t_s[big], s.t_s[big + 1])).reshape(-1, 2)
     if len(big):
         out["first_at_s"] = float(s.t_s[big[0]])
-        out["spans_s"] = [[float(s.t_s[k]), float(s.t_s[k + 1])] for k in big[:50]]
-    return out
+        out["spans_s"] = spans[:GAP_SPANS_LISTED].tolist()
+    return out, spans
 
 
 def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any], n: int,
@@ -276,7 +283,10 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     if channels is not None:
         quality["channels"] = channels
     flags: list[str] = []
-    gaps = {name: _gaps(s) for name, s in streams.items()}
+    found = {name: _gaps(s) for name, s in streams.items()}
+    gaps = {name: summary for name, (summary, _) in found.items()}
+    gap_spans = {name: spans for name, (_, spans) in found.items()}
+    del found
     quality["gaps"] = gaps
     for name, g in gaps.items():
         if g["count"]:
@@ -303,6 +313,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                               for a, b in lc_gaps.get("spans_s", [])]
         if "first_at_s" in lc_gaps:
             lc_gaps["first_at_s"] += fit.offset_s
+        gap_spans["load_cell"] = gap_spans["load_cell"] + fit.offset_s
         ref_pc = float(raw.notes.get("pc_clock_reference_s", 0.0))
         ref_daq = float(raw.notes.get("daq_clock_reference_s", 0.0))
         offset = ref_pc - ref_daq + fit.offset_s
@@ -351,8 +362,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     shifts = {"load_cell": force_shift_s - t0}
     masked_at = {name: np.sort(m.t_s + shifts.get(name, -t0)) for name, m in masked.items()
                  if len(m.t_s)}
-    spans = [np.asarray(g.get("spans_s", []), dtype=np.float64).reshape(-1, 2)
-             for g in gaps.values()]
+    spans = list(gap_spans.values())
     per: list[dict[str, Any]] = []
     for c in collisions:
         lo, hi = (_search_shifted(t_force, -t0, x) for x in (c.t_on_s, c.t_end_s))

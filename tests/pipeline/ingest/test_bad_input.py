@@ -298,6 +298,31 @@ def test_gaps_nan_saturation_and_missing_are_flagged(tmp_path: Path,
     assert record.meta.clock_offset_s == pytest.approx(0.25, abs=2e-3)
 
 
+def test_a_collision_at_a_late_gap_is_flagged(tmp_path: Path, campaign: Callable[..., Path],
+                                             capsys: pytest.CaptureFixture[str],
+                                             recording: Recording) -> None:
+    """Every gap counts for the per-collision ``gap`` flag, not only the spans the metadata
+    lists: 60 dropped readings before the first strike, then one inside the last strike."""
+    lc = recording.load_cell
+    assert lc is not None
+    on = np.flatnonzero(lc.force_n > 1.0)
+    last = on[np.flatnonzero(np.diff(on) > 100)[-1] + 1]
+    keep = np.ones(len(lc.t_s), bool)
+    keep[50:650:10] = False                     # 60 gaps of 2 ms in the quiet start
+    keep[last + 5] = False                      # the 61st, in the last collision
+    rec = replace(recording, load_cell=WrenchStream(t_s=lc.t_s[keep], force_n=lc.force_n[keep]))
+    write_rosbag2(tmp_path / "logs" / "gappy", rec)
+    manifest = campaign(["logs/gappy"])
+    code = main(["ingest", str(manifest), "--dataset", str(tmp_path / "ds"), "--quiet"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    q = read_logs(tmp_path / "ds")[0].meta.quality
+    gaps = q["gaps"]["load_cell"]
+    assert gaps["count"] == 61
+    assert len(gaps["spans_s"]) == 50           # the metadata lists the first 50
+    assert [c["gap"] for c in q["collisions"]] == [False, False, True]
+
+
 def test_an_unexpected_reader_error_refuses_that_log_only(
         tmp_path: Path, campaign: Callable[..., Path], capsys: pytest.CaptureFixture[str],
         recording: Recording, monkeypatch: pytest.MonkeyPatch) -> None:
