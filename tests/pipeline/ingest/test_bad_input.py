@@ -314,7 +314,7 @@ def test_a_collision_at_a_late_gap_is_flagged(tmp_path: Path, campaign: Callable
     write_rosbag2(tmp_path / "logs" / "gappy", rec)
     manifest = campaign(["logs/gappy"])
     code = main(["ingest", str(manifest), "--dataset", str(tmp_path / "ds"), "--quiet"])
-    out, err = capsys.readouterr()
+    _, err = capsys.readouterr()
     assert code == 0, err
     q = read_logs(tmp_path / "ds")[0].meta.quality
     gaps = q["gaps"]["load_cell"]
