@@ -10,11 +10,13 @@ point) never sees a partial ``.parquet`` file. Files are keyed by content (:func
 writing a key that is already there adds nothing, so re-running is safe. Page checksums are
 written, and verified on every read.
 
-Several processes may write one dataset at once (two ingests, also under two campaign names): the
-existence check and the write of a log happen under the dataset's lock (``DIR/.rigtwin.lock``, a
-:mod:`filelock` lock), so each content key lands exactly once. Temporary files go to the
-dataset's own temporary folder (``DIR/.rigtwin-tmp``, on the same file system so the final rename
-stays atomic); :func:`remove_stale_partials` clears there what killed runs left, and only that.
+Several processes may write one dataset at once (two ingests, also under two campaign names): a
+log is written to its temporary file without the lock, and its key is checked and the file
+renamed into place under the dataset's lock (``DIR/.rigtwin.lock``, a :mod:`filelock` lock), so
+each content key lands exactly once (a copy written meanwhile by another run is dropped).
+Temporary files go to the dataset's own temporary folder (``DIR/.rigtwin-tmp``, on the same file
+system so the final rename stays atomic); :func:`remove_stale_partials` clears there what killed
+runs left, and only that.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from filelock import FileLock
 
 from rigtwin.pipeline.errors import DatasetConflictError, DatasetError
 from rigtwin.pipeline.storage import atomic
-from rigtwin.pipeline.storage.atomic import atomic_output, atomic_write, pause_point
+from rigtwin.pipeline.storage.atomic import atomic_output, pause_point
 from rigtwin.pipeline.storage.schema import (
     META_KEY,
     META_SHA256_KEY,
@@ -47,6 +49,7 @@ from rigtwin.twin.signals import Signals
 
 __all__ = [
     "LOCK_NAME",
+    "ROW_GROUP_ROWS",
     "TEMP_DIR_NAME",
     "DatasetUnion",
     "LogRecord",
@@ -146,34 +149,35 @@ def find_key(dataset: Path, key: str) -> Path | None:
     return None
 
 
+ROW_GROUP_ROWS = 1 << 20
+"""Rows per row group of a table written by :func:`write_log` (pyarrow's own default for one
+``write_table``, so the file is the one ``pq.write_table`` would make)."""
+
+
 def write_log(dataset: Path, meta: LogMeta, table: pa.Table) -> tuple[Path, bool]:
     """Write one log atomically; return ``(path, written)``.
 
     ``written`` is False when a file with the same key is already in the dataset (nothing is
-    changed then). The table is validated against the canonical schema first. The check and the
-    write hold the dataset's lock (module docstring), so concurrent writers of one key write it
-    once.
+    changed then). The table is validated against the canonical schema first, then written by
+    :func:`write_log_chunks`, :data:`ROW_GROUP_ROWS` rows a row group: the key is checked and
+    the file renamed into place under the dataset's lock (module docstring), so concurrent
+    writers of one key write it once.
     """
-    table = with_meta(table, meta)
-    validate_table(table, where=f"log {meta.log!r}")
-    final = log_path(dataset, meta)
-    with dataset_lock(dataset):
-        existing = find_key(dataset, meta.key)
-        if existing is not None:
-            return existing, False
-        atomic_write(final, lambda handle: pq.write_table(
-            table, handle, compression="zstd", write_page_checksum=True, write_statistics=True),
-            temp_dir=dataset_temp_dir(dataset))
-    return final, True
+    validate_table(with_meta(table, meta), where=f"log {meta.log!r}")
+    batches = (pa.RecordBatch.from_arrays(
+        [column.combine_chunks() for column in table.slice(lo, ROW_GROUP_ROWS).columns],
+        schema=table.schema) for lo in range(0, max(table.num_rows, 1), ROW_GROUP_ROWS))
+    return write_log_chunks(dataset, meta, batches)  # an empty table: one empty row group
 
 
 def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBatch],
                      ) -> tuple[Path, bool]:
     """Write one log atomically from its rows in chunks, one Parquet row group each (so the
-    whole table is never in memory); return ``(path, written)`` as :func:`write_log` does.
+    whole table is never in memory); return ``(path, written)``, ``written`` False when a file
+    with the same key is already in the dataset (nothing is changed then).
 
-    Each chunk is validated as :func:`write_log` validates a table, ``t_s`` increasing across
-    chunks too. The batches are consumed only when the key is not yet in the dataset; they are
+    Each chunk is validated against the canonical schema, ``t_s`` increasing across chunks
+    too. The batches are consumed only when the key is not yet in the dataset; they are
     written outside the dataset's lock, which is held for the second check and the rename only.
     """
     schema = with_meta(TRIAL_SCHEMA.empty_table(), meta).schema

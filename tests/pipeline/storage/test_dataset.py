@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import io
 import os
 import re
 import secrets
 import signal
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
-from typing import BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -26,7 +25,7 @@ from rigtwin.pipeline.storage.atomic import (
     PARTIAL_SUFFIX,
     PAUSE_AT_ENV,
     PAUSE_POINTS,
-    atomic_write,
+    atomic_output,
     pause_point,
 )
 from rigtwin.pipeline.storage.dataset import (
@@ -204,46 +203,41 @@ REPOSITORY = Path(__file__).resolve().parents[3]
 TEMP_EXISTS = frozenset({"after-temp-write", "before-fsync", "before-rename"})
 
 
-def write_in_place(path: Path, write: Callable[[BinaryIO], object], *,
-                   temp_dir: Path | None = None) -> None:
-    """Negative control: the destination itself is written, no temporary file."""
-    buffer = io.BytesIO()
-    write(buffer)
-    data = buffer.getvalue()
+@contextmanager
+def output_in_place(path: Path, *, temp_dir: Path | None = None) -> Iterator[Path]:
+    """Negative control: the destination itself is written, no temporary file (visible from
+    its first byte, before the write is done)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as handle:
-        handle.write(data[: len(data) // 2])
-        handle.flush()
-        pause_point("after-temp-write")  # its write under way: half the bytes are on disk
-        handle.write(data[len(data) // 2 :])
+    yield path
 
 
-def write_unhidden_temp(path: Path, write: Callable[[BinaryIO], object], *,
-                        temp_dir: Path | None = None) -> None:
+@contextmanager
+def output_unhidden_temp(path: Path, *, temp_dir: Path | None = None) -> Iterator[Path]:
     """Negative control: a temporary file and a rename, but under a name no one cleans up."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}")
-    with open(tmp, "wb") as handle:
-        write(handle)
+    yield tmp
     pause_point("before-rename")
     os.replace(tmp, path)
 
 
-WRITERS: dict[str, Callable[..., None]] = {
-    "atomic": atomic_write,
-    "in-place": write_in_place,
-    "unhidden-temp": write_unhidden_temp,
+OUTPUTS: dict[str, Callable[..., AbstractContextManager[Path]]] = {
+    "atomic": atomic_output,
+    "in-place": output_in_place,
+    "unhidden-temp": output_unhidden_temp,
 }
+"""What ``write_log`` writes its file through (``dataset.atomic_output``): the protocol, and
+two writers that break it."""
 
 KILLED_WRITER = """
 import os, sys
 from pathlib import Path
 from rigtwin.pipeline.storage import dataset
 from rigtwin.pipeline.storage.atomic import PAUSE_AT_ENV
-from tests.pipeline.storage.test_dataset import WRITERS, kill_log
+from tests.pipeline.storage.test_dataset import OUTPUTS, kill_log
 
 folder, writer, point = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
-dataset.atomic_write = WRITERS[writer]
+dataset.atomic_output = OUTPUTS[writer]
 for i in range(int(sys.argv[4])):
     if i == int(sys.argv[4]) - 1:
         os.environ[PAUSE_AT_ENV] = point
@@ -310,7 +304,7 @@ def check_left_as_the_protocol_says(folder: Path, point: str) -> None:
 
 @pytest.mark.parametrize(("writer", "point", "caught"), [
     *[pytest.param("atomic", point, None, id=point) for point in PAUSE_POINTS],
-    pytest.param("in-place", "after-temp-write", "is visible but not whole",
+    pytest.param("in-place", "after-temp-write", "is visible but no write of it completed",
                  id="negative-control-in-place"),
     pytest.param("unhidden-temp", "before-rename", "not the protocol's hidden temporary name",
                  id="negative-control-unhidden-temp"),
