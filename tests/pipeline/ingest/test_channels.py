@@ -351,3 +351,42 @@ def test_mapped_bags_decode_alike_in_bulk_and_with_rosbags(tmp_path: Path,
     assert bulk.keys() == plain.keys() == chosen.keys()
     for log in bulk:
         assert bulk[log].equals(plain[log]), log
+
+
+@pytest.mark.parametrize(("position_unit", "velocity_unit", "effort_unit"), [
+    ("rad", "rad/s", "N*m"), ("deg", "deg/s", "A"), ("motor_rad", "rpm", "mA"),
+    ("qc", "motor_rad/s", "permille")])
+def test_converting_in_the_recorded_arrays_gives_the_same_numbers(
+        position_unit: str, velocity_unit: str, effort_unit: str) -> None:
+    """``reuse`` (what ``assemble`` asks for: the recorded arrays may hold the converted
+    numbers) changes where the numbers are made, not one bit of them; a field read for two
+    roles is one array, converted for neither in place."""
+    motor = RIG.robot_motor
+    rng = np.random.default_rng(11)
+    recorded = {"position": np.round(rng.normal(size=200) * 1000.0), "velocity": rng.normal(
+        size=200), "effort": rng.normal(size=200)}
+    recorded["position"][3] = -0.0
+    ch = Channel(signal="robot", origin="test", settings={
+        "position_unit": position_unit, "velocity_unit": velocity_unit,
+        "effort_unit": effort_unit, "position_scale": 0.5, "position_offset_rad": -0.25,
+        "velocity_scale": -2.0, "effort_scale": 3.0, "rated_torque_nm": 0.5})
+    fresh, _ = convert_joint(_data({k: v.copy() for k, v in recorded.items()}), ch, motor,
+                             environment=False, label="")
+    data = _data({k: v.copy() for k, v in recorded.items()})
+    reused, problems = convert_joint(data, ch, motor, environment=False, label="", reuse=True)
+    assert not problems
+    for role in ("position", "velocity", "effort"):
+        assert reused[role] is not None
+        assert fresh[role] is not None
+        np.testing.assert_array_equal(reused[role], fresh[role], err_msg=role)
+        assert np.signbit(reused[role]).tolist() == np.signbit(fresh[role]).tolist()
+    shared = recorded["velocity"].copy()
+    data = SignalData(signal="robot", source="test", t_ns=np.arange(200, dtype=np.int64),
+                      values={"position": shared, "velocity": shared}, index=None)
+    ch = Channel(signal="robot", origin="test", settings={"velocity_field": "position",
+                                                         "velocity_scale": -2.0})
+    got, _ = convert_joint(data, ch, motor, environment=False, label="", reuse=True)
+    assert got["position"] is not None
+    assert got["velocity"] is not None
+    np.testing.assert_array_equal(got["position"], recorded["velocity"])
+    np.testing.assert_array_equal(got["velocity"], -2.0 * recorded["velocity"])
