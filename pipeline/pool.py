@@ -26,10 +26,10 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from typing import Any
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from typing import Any, ParamSpec, TypeVar
 
-__all__ = ["START_METHOD", "die_with", "process_pool"]
+__all__ = ["START_METHOD", "PendingPool", "die_with", "process_pool"]
 
 START_METHOD = "forkserver"
 _PR_SET_PDEATHSIG = 1
@@ -87,3 +87,42 @@ def process_pool(
     return ProcessPoolExecutor(max_workers=workers, mp_context=context,
                                initializer=_start_worker,
                                initargs=(os.getpid(), initializer, initargs))
+
+
+_P = ParamSpec("_P")
+_T = TypeVar("_T")
+
+
+class PendingPool(Executor):
+    """A pool being made in the background by ``start`` (a worker process takes a second or two
+    to start and import): the caller goes on at once, and its first task waits for the pool.
+
+    ``start`` runs in a thread of its own; if it fails, the first task raises its error.
+    :meth:`shutdown` waits for ``start`` to end and shuts the pool down (nothing to do if it
+    failed)."""
+
+    def __init__(self, start: Callable[[], Executor]) -> None:
+        self._ready: Future[Executor] = Future()
+        threading.Thread(target=self._start, args=(start,), daemon=True,
+                         name="rigtwin-pool-start").start()
+
+    def _start(self, start: Callable[[], Executor]) -> None:
+        try:
+            self._ready.set_result(start())
+        except BaseException as err:  # handed to whoever waits for the pool
+            self._ready.set_exception(err)
+
+    def pool(self) -> Executor:
+        """The pool, once made (``start``'s error if it failed)."""
+        return self._ready.result()
+
+    def submit(self, fn: Callable[_P, _T], /, *args: _P.args, **kwargs: _P.kwargs
+               ) -> Future[_T]:
+        return self.pool().submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        try:
+            pool = self._ready.result()
+        except BaseException:  # it was never made: nothing to shut down
+            return
+        pool.shutdown(wait=wait, cancel_futures=cancel_futures)

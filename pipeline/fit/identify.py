@@ -76,7 +76,7 @@ import contextlib
 import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import Executor, ThreadPoolExecutor
+from concurrent.futures import Executor, Future
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -114,6 +114,7 @@ from rigtwin.pipeline.fit.structures import (
     with_load_cell_delay,
 )
 from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores, summary, validation
+from rigtwin.pipeline.pool import PendingPool
 from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.dataset import read_logs
 
@@ -144,29 +145,35 @@ figures too (matplotlib)."""
 
 
 @contextlib.contextmanager
-def _pool_started_early(workers: int) -> Iterator[Callable[[Problem], Executor | None]]:
-    """A local pool of ``workers`` started in the background at once (its processes take a
-    second or two to start and import), while the command reads the dataset; the block gets a
-    function that waits for it and readies its workers for a problem. Shut down at the end."""
+def _pool_started_early(workers: int) -> Iterator[tuple[Executor | None,
+                                                         Callable[[Problem], None]]]:
+    """A local pool of ``workers`` made in the background (:class:`PendingPool`: its processes
+    take seconds to start and import) while the command reads the dataset and fits, and a
+    function to call with the problem once it is read: the workers then ready their PyBullet
+    rigs (:func:`warm_pool`). Shut down at the end of the block."""
     if workers <= 1:
-        yield lambda _problem: None
+        yield None, lambda _problem: None
         return
-    starter = ThreadPoolExecutor(1, thread_name_prefix="rigtwin-pool-start")
-    started = starter.submit(start_pool, workers, preload=_PRELOAD)
-    starter.shutdown(wait=False)
+    problem_read: Future[Problem] = Future()
 
-    def ready(problem: Problem) -> Executor | None:
-        pool = started.result()
-        if pool is not None:
-            warm_pool(pool, workers, problem)
+    def start() -> Executor:
+        pool = start_pool(workers, preload=_PRELOAD)
+        assert pool is not None  # more than one worker
+        try:
+            problem = problem_read.result()
+        except BaseException:
+            pool.shutdown()
+            raise
+        warm_pool(pool, workers, problem)
         return pool
 
+    pending = PendingPool(start)
     try:
-        yield ready
+        yield pending, problem_read.set_result
     finally:
-        pool = started.result()
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+        if not problem_read.done():
+            problem_read.cancel()
+        pending.shutdown(cancel_futures=True)
 
 
 def fit(
@@ -410,9 +417,9 @@ def identify(
         if out is not None:  # the figures are drawn here: a cluster's workers have other disks
             write_outputs(result, out, page=page)
         return result
-    with _pool_started_early(workers) as ready:
+    with _pool_started_early(workers) as (pool, read):
         problem = problem_of(Path(dataset))
-        pool = ready(problem)
+        read(problem)
         result = fit_structures(problem, candidates, workers=workers, executor=pool,
                                 max_nfev=max_nfev, progress=progress)
         if out is not None:  # the page's figures are drawn by the same workers

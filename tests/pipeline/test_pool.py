@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import os
+import threading
+from concurrent.futures import Executor
 
-from rigtwin.pipeline.pool import START_METHOD, process_pool
+import pytest
+
+from rigtwin.pipeline.pool import START_METHOD, PendingPool, process_pool
 
 _STATE: list[int] = []
 
@@ -26,3 +30,34 @@ def test_workers_run_the_initializer_in_their_own_processes() -> None:
     assert [values for _, values in results] == [[41], [42], [43], [44]]
     assert _STATE == []  # the initializer ran in the workers, not here
     assert START_METHOD == "forkserver"
+
+
+def test_a_pending_pool_lets_the_caller_go_on_and_its_first_task_waits_for_it() -> None:
+    """The pool is made in a thread of its own: the caller is not held up (it reaches the
+    release below while the pool is still being made), and a task submitted before the pool
+    exists runs in its workers once it does."""
+    release = threading.Event()
+
+    def start() -> Executor:
+        if not release.wait(timeout=10):  # a constructor that waited for start() lands here
+            raise RuntimeError("the caller was held up until the pool was made")
+        return process_pool(2)
+
+    pending = PendingPool(start)
+    try:
+        release.set()  # reached only because the constructor did not wait for start()
+        pid, values = pending.submit(_report, 5).result(timeout=120)
+        assert pid != os.getpid()
+        assert values == []
+    finally:
+        pending.shutdown()
+
+
+def test_a_pending_pool_that_fails_to_start_raises_its_error_at_the_first_task() -> None:
+    def start() -> Executor:
+        raise OSError("no processes today")
+
+    pending = PendingPool(start)
+    with pytest.raises(OSError, match="no processes today"):
+        pending.submit(_report, 1)
+    pending.shutdown()  # nothing was made: nothing to shut down, no error
