@@ -139,7 +139,7 @@ def _pool(workers: int, executor: Executor | None, problem: Problem | None = Non
             pool.shutdown(cancel_futures=True)
 
 
-_PRELOAD = (page_module.__name__,)
+_PRELOAD = (page_module.__name__, *page_module.DRAWING_MODULES)
 """What a local pool's workers import at start beside the evaluator: they draw the fit page's
 figures too (matplotlib)."""
 

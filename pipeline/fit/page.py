@@ -15,20 +15,25 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from matplotlib.figure import Figure
 
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.fit.problem import LogData
 from rigtwin.pipeline.fit.result import FitResult
-from rigtwin.pipeline.report.figures import figure_text
 from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
 from rigtwin.pipeline.storage.atomic import atomic_output
 
-__all__ = ["write_fit_page"]
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["DRAWING_MODULES", "write_fit_page"]
+
+DRAWING_MODULES = ("matplotlib.figure", "rigtwin.pipeline.report.figures")
+"""What drawing a figure imports; only where the figures are drawn (a pool's workers, with more
+than one worker: the command's process then needs none of it)."""
 
 FloatArray = npt.NDArray[np.float64]
 DPI = 100
@@ -43,6 +48,12 @@ class _Drawing:
     draw: Callable[..., Figure]
     data: dict[str, Any]
     path: Path
+
+
+def _new_figure(figsize: tuple[float, float]) -> Figure:
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize, dpi=DPI, layout="constrained")
 
 
 def _draw(drawing: _Drawing) -> Path:
@@ -79,7 +90,7 @@ def _trace_drawing(result: FitResult, path: Path) -> _Drawing:
 
 def _trace_figure(evaluations: list[int], cost: FloatArray,
                   series: list[tuple[str, FloatArray]]) -> Figure:
-    fig = Figure(figsize=(8.0, 5.5), dpi=DPI, layout="constrained")
+    fig = _new_figure((8.0, 5.5))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.semilogy(evaluations, cost, "o-", color="#1f77b4", ms=3, lw=1,
                  label="cost at each evaluation")
@@ -115,7 +126,7 @@ def _structures_drawing(result: FitResult, path: Path) -> _Drawing:
 def _structures_figure(names: list[str], selected: str, errors: list[tuple[str, list[float]]],
                        bic: FloatArray) -> Figure:
     """Held-out errors of every candidate structure (bars) and its BIC relative to the lowest."""
-    fig = Figure(figsize=(8.0, 3.6), dpi=DPI, layout="constrained")
+    fig = _new_figure((8.0, 3.6))
     ax1, ax2 = fig.subplots(1, 2)
     x = np.arange(len(names))
     for j, (label, vals) in enumerate(errors):
@@ -146,7 +157,7 @@ def _phases_drawing(result: FitResult, path: Path) -> _Drawing:
 
 def _phases_figure(rows: list[tuple[str, list[list[float]]]]) -> Figure:
     """Per structure, the RMS of the normalised θr and F residuals in each phase."""
-    fig = Figure(figsize=(8.0, 1.0 + 1.8 * len(rows)), dpi=DPI, layout="constrained")
+    fig = _new_figure((8.0, 1.0 + 1.8 * len(rows)))
     axes = np.atleast_1d(fig.subplots(len(rows), 1, sharex=True))
     x = np.arange(len(_PHASES))
     for ax, (name, per_signal) in zip(axes, rows, strict=True):
@@ -237,8 +248,8 @@ def _signals_drawing(result: FitResult, log: LogData, position: int,
         ("θe − θe,log [mrad]", np.zeros_like(w.t_s), 1e3 * (te_before - w.theta_e_rad),
          1e3 * (te_after - w.theta_e_rad)),
     ]
-    title = figure_text(f"{log.name}, collision {w.collision} ({log.condition[0]}, η = "
-                        f"{log.condition[1]:g}): before and after")
+    title = (f"{log.name}, collision {w.collision} ({log.condition[0]}, η = "
+             f"{log.condition[1]:g}): before and after")
     return (_Drawing(_signals_figure, {"t_ms": (w.t_s - w.onset_s) * 1e3, "rows": rows,
                                        "title": title}, path),
             _signals_caption(log, w.collision))
@@ -246,7 +257,7 @@ def _signals_drawing(result: FitResult, log: LogData, position: int,
 
 def _signals_figure(t_ms: FloatArray, rows: list[tuple[str, FloatArray, FloatArray, FloatArray]],
                     title: str) -> Figure:
-    fig = Figure(figsize=(8.0, 7.0), dpi=DPI, layout="constrained")
+    fig = _new_figure((8.0, 7.0))
     axes = fig.subplots(3, 1, sharex=True)
     for ax, (label, meas, b, a) in zip(axes, rows, strict=True):
         ax.plot(t_ms, meas, color=_LOG_C, lw=1.2, label="hardware log")
@@ -256,7 +267,9 @@ def _signals_figure(t_ms: FloatArray, rows: list[tuple[str, FloatArray, FloatArr
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time from collision onset [ms]")
-    fig.suptitle(title, fontsize=11)
+    from rigtwin.pipeline.report.figures import figure_text
+
+    fig.suptitle(figure_text(title), fontsize=11)
     return fig
 
 
@@ -293,7 +306,7 @@ def _residual_drawing(result: FitResult, path: Path) -> _Drawing:
 
 def _residual_figure(histograms: list[tuple[str, npt.NDArray[np.int64], FloatArray]],
                      pairs: dict[str, FloatArray]) -> Figure:
-    fig = Figure(figsize=(9.0, 6.5), dpi=DPI, layout="constrained")
+    fig = _new_figure((9.0, 6.5))
     axes = fig.subplots(2, 3)
     for ax, (name, counts, edges) in zip(axes[0], histograms, strict=True):
         ax.hist(edges[:-1], edges, weights=counts, color="#1f77b4")
