@@ -29,6 +29,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any, ParamSpec, TypeVar
 
+from rigtwin.pipeline.testhook import PAUSE_AT_ENV
+
 __all__ = ["START_METHOD", "PendingPool", "die_with", "process_pool"]
 
 START_METHOD = "forkserver"
@@ -69,6 +71,9 @@ def die_with(command_pid: int) -> None:
 def _start_worker(command_pid: int, initializer: Callable[..., object] | None,
                   initargs: tuple[Any, ...]) -> None:
     die_with(command_pid)
+    # the kill tests' hook stops the command at a point of its own; a worker stopped there
+    # would leave the command waiting for its task instead
+    os.environ.pop(PAUSE_AT_ENV, None)
     if initializer is not None:
         initializer(*initargs)
 

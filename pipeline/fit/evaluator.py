@@ -36,7 +36,7 @@ from rigtwin.pipeline.fit.parameters import ROBOT_KEYS, ParamSpec, rig_overrides
 from rigtwin.pipeline.fit.problem import LogData, Problem, WindowSamples, cycle_bounds
 from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Values, shard_of, split
 from rigtwin.pipeline.pool import process_pool
-from rigtwin.pipeline.storage.atomic import pause_point
+from rigtwin.pipeline.testhook import pause_point
 from rigtwin.twin.environment import environment_response
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import PyBulletTwin, shared_rig

@@ -91,6 +91,7 @@ from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool, warm_pool
 from rigtwin.pipeline.fit.intervals import intervals
 from rigtwin.pipeline.fit.outputs import write_outputs
+from rigtwin.pipeline.fit.page import Figures, draw_figures
 from rigtwin.pipeline.fit.parameters import (
     DEFAULT_NUISANCE,
     DEFAULT_PARAMS,
@@ -306,19 +307,23 @@ def fit_structures(
     executor: Executor | None = None,
     max_nfev: int | None = None,
     progress: bool = False,
+    selected: Callable[[FitResult], None] | None = None,
 ) -> FitResult:
     """Fit every candidate of ``structures`` on ``problem`` (its ``--params``), compare them and
     return the selected one's result, confirmed by the PyBullet twin, carrying the comparison
     (:mod:`rigtwin.pipeline.fit.structures`). Every fit's tasks run in ``workers`` shards on
-    ``executor`` (default: one local pool made for them all)."""
+    ``executor`` (default: one local pool made for them all). ``selected`` is called with the
+    selected structure's result (its comparison, not yet its confirmation or its intervals
+    across structures) before the confirmation starts: what needs only the fit can go on
+    beside it."""
     with _pool(workers, executor, problem) as pool:
         return _fit_structures(problem, structures, workers=workers, executor=pool,
-                               max_nfev=max_nfev, progress=progress)
+                               max_nfev=max_nfev, progress=progress, on_selected=selected)
 
 
 def _fit_structures(problem: Problem, structures: Sequence[Structure], *, workers: int,
-                    executor: Executor | None, max_nfev: int | None, progress: bool
-                    ) -> FitResult:
+                    executor: Executor | None, max_nfev: int | None, progress: bool,
+                    on_selected: Callable[[FitResult], None] | None = None) -> FitResult:
     started = time.perf_counter()
     results: dict[str, FitResult] = {}
     grids: dict[str, dict[str, Any]] = {}
@@ -365,6 +370,8 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
                                            comparison["mean_score"][st.name])
         entries[st.name]["diagnostics"] = phase_diagnostics(res)
     selected = select(structures, comparison, bic)
+    if on_selected is not None:
+        on_selected(replace(results[selected], structures=entries, selected=selected))
     chosen = confirm(results[selected], workers=workers, executor=executor, progress=progress)
     widened = across_structures(selected, {**{n: r.entries() for n, r in results.items()},
                                           selected: chosen.entries()},
@@ -420,8 +427,17 @@ def identify(
     with _pool_started_early(workers) as (pool, read):
         problem = problem_of(Path(dataset))
         read(problem)
+        figures: list[Figures] = []
+
+        def draw(chosen: FitResult) -> None:
+            # the page's figures need only the fit: the same workers draw them while they run
+            # the PyBullet confirmation
+            if out is not None and page and pool is not None:
+                figures.append(draw_figures(chosen, Path(out), pool))
+
         result = fit_structures(problem, candidates, workers=workers, executor=pool,
-                                max_nfev=max_nfev, progress=progress)
-        if out is not None:  # the page's figures are drawn by the same workers
-            write_outputs(result, out, page=page, executor=pool)
+                                max_nfev=max_nfev, progress=progress, selected=draw)
+        if out is not None:
+            write_outputs(result, out, page=page, executor=pool,
+                          figures=figures[0] if figures else None)
     return result

@@ -17,7 +17,7 @@ from typing import Any
 import tomli_w
 
 from rigtwin.pipeline.errors import ReplayError
-from rigtwin.pipeline.fit.page import write_fit_page
+from rigtwin.pipeline.fit.page import Figures, write_fit_page
 from rigtwin.pipeline.fit.parameters import rig_overrides
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.storage.atomic import atomic_output, remove_stale_partials, write_json
@@ -53,9 +53,11 @@ def _toml(result: FitResult) -> str:
 
 
 def write_outputs(result: FitResult, out: Path, *, page: bool = True,
-                  executor: Executor | None = None) -> dict[str, Path]:
+                  executor: Executor | None = None, figures: Figures | None = None
+                  ) -> dict[str, Path]:
     """``identification.json``, ``identified.toml`` and (``page``) the fit page in ``out``, its
-    figures drawn in ``executor``'s workers when one is given (a local pool).
+    ``figures`` those started already (:func:`rigtwin.pipeline.fit.page.draw_figures`), else
+    drawn in ``executor``'s workers when one is given (a local pool).
 
     Each file is written atomically, so a killed run leaves no partial file, and
     ``identification.json``, the result the other commands read, comes last: once it is there
@@ -69,7 +71,7 @@ def write_outputs(result: FitResult, out: Path, *, page: bool = True,
         tmp.write_text(_toml(result), encoding="utf-8")
     paths["toml"] = out / "identified.toml"
     if page:
-        paths["page"] = write_fit_page(result, out, executor=executor)
+        paths["page"] = write_fit_page(result, out, executor=executor, figures=figures)
     paths["json"] = write_json(out / "identification.json", result.as_json(), default=float)
     return paths
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,7 +29,7 @@ from rigtwin.pipeline.storage.atomic import atomic_output
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["DRAWING_MODULES", "write_fit_page"]
+__all__ = ["DRAWING_MODULES", "Figures", "draw_figures", "write_fit_page"]
 
 DRAWING_MODULES = ("matplotlib.figure", "rigtwin.pipeline.report.figures")
 """What drawing a figure imports; only where the figures are drawn (a pool's workers, with more
@@ -63,16 +63,58 @@ def _draw(drawing: _Drawing) -> Path:
     return drawing.path
 
 
-def _draw_all(drawings: Sequence[_Drawing], executor: Executor | None) -> None:
+def _draw_all(drawings: Sequence[_Drawing], executor: Executor | None) -> list[Future[Path]]:
     """Draw every figure: in ``executor``'s worker processes when one is given (they are
-    independent, and drawing is most of the page's time), else here, in turn."""
+    independent, and drawing is most of the page's time; the futures are returned), else here,
+    in turn."""
     if executor is None:
         for drawing in drawings:
             _draw(drawing)
-        return
-    futures = [executor.submit(_draw, drawing) for drawing in drawings]
-    for future in futures:
-        future.result()
+        return []
+    return [executor.submit(_draw, drawing) for drawing in drawings]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Figures:
+    """The fit page's figures, drawn or being drawn (:func:`draw_figures`)."""
+
+    residuals: Path
+    trace: Path
+    examples: list[tuple[Path, str]]
+    """Each example collision's figure and its caption."""
+    structures: Path | None
+    """The candidate structures' figure, when there are several."""
+    pending: list[Future[Path]]
+
+    def wait(self) -> None:
+        """Once every figure is written (a drawing's error is raised here)."""
+        for future in self.pending:
+            future.result()
+
+
+def draw_figures(result: FitResult, out: Path, executor: Executor | None = None) -> Figures:
+    """Start drawing the fit page's figures of ``result`` into ``out/figures``: in
+    ``executor``'s worker processes when one is given (a local pool: the workers write the
+    files, and this returns at once), else here. The figures do not depend on the PyBullet
+    confirmation, so they can be drawn while it runs."""
+    figs = Path(out) / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    # the residuals' figure takes longest: first, so the others fill the other workers
+    drawings = [_residual_drawing(result, figs / "fit_residuals.png"),
+                _trace_drawing(result, figs / "fit_trace.png")]
+    examples = []
+    for j, (log, pos) in enumerate(_examples(result)):
+        drawing, caption = _signals_drawing(result, log, pos, figs / f"fit_signals_{j + 1}.png")
+        drawings.append(drawing)
+        examples.append((drawing.path, caption))
+    structures = None
+    if result.structures:
+        drawings.append(_phases_drawing(result, figs / "fit_phases.png"))
+        if len(result.structures) > 1:
+            drawings.append(_structures_drawing(result, figs / "fit_structures.png"))
+            structures = drawings[-1].path
+    return Figures(residuals=drawings[0].path, trace=drawings[1].path, examples=examples,
+                   structures=structures, pending=_draw_all(drawings, executor))
 
 
 def _trace_drawing(result: FitResult, path: Path) -> _Drawing:
@@ -443,30 +485,18 @@ def _alignment_html(result: FitResult) -> str:
                   "residual delay median [ms]", "max |·| [ms]"], rows, cls="num")
 
 
-def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = None) -> Path:
-    """Write the fit page of ``result`` into ``out``; return the page's path. The figures are
-    drawn in ``executor``'s worker processes when one is given (a local pool: the workers write
-    the files), else here."""
+def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = None,
+                   figures: Figures | None = None) -> Path:
+    """Write the fit page of ``result`` into ``out``; return the page's path. Its ``figures``
+    when they were started already (:func:`draw_figures`), else they are drawn now (in
+    ``executor``'s worker processes when one is given)."""
     out = Path(out)
-    figs = out / "figures"
-    figs.mkdir(parents=True, exist_ok=True)
+    if figures is None:
+        figures = draw_figures(result, out, executor)
+    figures.wait()
     parts: list[str] = []
-    # the residuals' figure takes longest: first, so the others fill the other workers
-    drawings = [_residual_drawing(result, figs / "fit_residuals.png"),
-                _trace_drawing(result, figs / "fit_trace.png")]
-    examples = []
-    for j, (log, pos) in enumerate(_examples(result)):
-        drawing, caption = _signals_drawing(result, log, pos, figs / f"fit_signals_{j + 1}.png")
-        drawings.append(drawing)
-        examples.append((drawing.path, caption))
-    structures = None
-    if result.structures:
-        drawings.append(_phases_drawing(result, figs / "fit_phases.png"))
-        if len(result.structures) > 1:
-            drawings.append(_structures_drawing(result, figs / "fit_structures.png"))
-            structures = drawings[-1].path
-    _draw_all(drawings, executor)
-    residuals, trace = drawings[0].path, drawings[1].path
+    residuals, trace, examples, structures = (figures.residuals, figures.trace,
+                                              figures.examples, figures.structures)
     p = result.problem
     status = ('<span class="ok">converged</span>' if result.converged else
               '<span class="bad">NOT converged</span>')

@@ -24,13 +24,14 @@ import os
 import re
 import secrets
 import shutil
-import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextvars import ContextVar
 from pathlib import Path
 from typing import Any, BinaryIO
+
+from rigtwin.pipeline.testhook import pause_point
 
 __all__ = [
     "PARTIAL_SUFFIX",
@@ -52,8 +53,7 @@ process of its owner's pid is alive: pids are reused, and no write of rigtwin ta
 _OWN_PARTIAL = re.compile(
     rf"\..+\.rigtwin-(?P<pid>[0-9]+)-[0-9a-f]{{8}}{re.escape(PARTIAL_SUFFIX)}")
 
-# The test hook (not part of the API, hence not in __all__).
-PAUSE_AT_ENV = "RIGTWIN_TEST_PAUSE_AT"
+# The test hook's points (:mod:`rigtwin.pipeline.testhook`; not part of the API).
 PAUSE_POINTS = ("before-temp", "after-temp-write", "before-fsync", "before-rename",
                 "after-rename")
 FOLDER_PAUSE_POINTS = ("folder-staged", "folder-swapped")
@@ -62,15 +62,6 @@ old one, not yet swapped in; swapped in, the old one not yet deleted."""
 """The steps of an atomic write, in order: nothing made yet; the caller's write returned (the
 handle still open, so the temporary file may hold only part of it); the temporary file closed;
 fsync'ed; renamed onto the destination (the folder not yet fsync'ed)."""
-
-
-def pause_point(point: str) -> None:
-    """Test hook: stop this process with ``SIGSTOP`` if ``RIGTWIN_TEST_PAUSE_AT`` is ``point``.
-
-    Read at every call (one dictionary look-up), so a test process can arm it between writes.
-    """
-    if os.environ.get(PAUSE_AT_ENV) == point:
-        os.kill(os.getpid(), signal.SIGSTOP)
 
 
 def _fsync_path(path: Path) -> None:

@@ -35,7 +35,7 @@ from filelock import FileLock
 
 from rigtwin.pipeline.errors import DatasetConflictError, DatasetError
 from rigtwin.pipeline.storage import atomic
-from rigtwin.pipeline.storage.atomic import atomic_output, pause_point
+from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.schema import (
     META_KEY,
     META_SHA256_KEY,
@@ -45,6 +45,7 @@ from rigtwin.pipeline.storage.schema import (
     validate_table,
     with_meta,
 )
+from rigtwin.pipeline.testhook import pause_point
 from rigtwin.twin.signals import Signals
 
 __all__ = [

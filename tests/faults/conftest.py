@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rigtwin.pipeline.storage.atomic import PAUSE_AT_ENV
+from rigtwin.pipeline.testhook import PAUSE_AT_ENV
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 WAIT_S = 60.0

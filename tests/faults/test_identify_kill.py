@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from rigtwin.pipeline.fit.evaluator import TASKS_SUBMITTED
-from rigtwin.pipeline.storage.atomic import PAUSE_AT_ENV
+from rigtwin.pipeline.testhook import PAUSE_AT_ENV
 from tests.faults.conftest import (
     REPOSITORY,
     alive,

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import threading
 from concurrent.futures import Executor
+from pathlib import Path
 
 import pytest
 
 from rigtwin.pipeline.pool import START_METHOD, PendingPool, process_pool
+from rigtwin.pipeline.testhook import PAUSE_AT_ENV
 
 _STATE: list[int] = []
 
@@ -61,3 +65,31 @@ def test_a_pending_pool_that_fails_to_start_raises_its_error_at_the_first_task()
     with pytest.raises(OSError, match="no processes today"):
         pending.submit(_report, 1)
     pending.shutdown()  # nothing was made: nothing to shut down, no error
+
+
+_HOOK_IN_A_WORKER = """
+import os
+from rigtwin.pipeline.pool import process_pool
+from rigtwin.pipeline.testhook import PAUSE_AT_ENV
+
+def armed():
+    return os.environ.get(PAUSE_AT_ENV)
+
+if __name__ == "__main__":
+    with process_pool(1) as pool:
+        print(pool.submit(armed).result(timeout=120), os.environ.get(PAUSE_AT_ENV))
+"""
+
+
+def test_workers_never_stop_at_the_kill_tests_hook(tmp_path: Path) -> None:
+    """The hook is for the command's own process: a worker that inherited it would stop at a
+    point and leave the command waiting for its task. (A command of its own, armed before its
+    pool's server starts, as a kill test's command is.)"""
+    script = tmp_path / "hook.py"
+    script.write_text(_HOOK_IN_A_WORKER, encoding="utf-8")
+    env = {**os.environ, PAUSE_AT_ENV: "before-rename",
+           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
+                          text=True, timeout=180, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["None", "before-rename"]

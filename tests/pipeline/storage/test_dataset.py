@@ -21,13 +21,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from rigtwin.pipeline.errors import DatasetError
-from rigtwin.pipeline.storage.atomic import (
-    PARTIAL_SUFFIX,
-    PAUSE_AT_ENV,
-    PAUSE_POINTS,
-    atomic_output,
-    pause_point,
-)
+from rigtwin.pipeline.storage.atomic import PARTIAL_SUFFIX, PAUSE_POINTS, atomic_output
 from rigtwin.pipeline.storage.dataset import (
     LOCK_NAME,
     TEMP_DIR_NAME,
@@ -45,6 +39,7 @@ from rigtwin.pipeline.storage.schema import (
     table_from_signals,
     validate_table,
 )
+from rigtwin.pipeline.testhook import PAUSE_AT_ENV, pause_point
 from rigtwin.twin.signals import SIGNAL_COLUMNS, Signals
 
 
@@ -233,7 +228,7 @@ KILLED_WRITER = """
 import os, sys
 from pathlib import Path
 from rigtwin.pipeline.storage import dataset
-from rigtwin.pipeline.storage.atomic import PAUSE_AT_ENV
+from rigtwin.pipeline.testhook import PAUSE_AT_ENV
 from tests.pipeline.storage.test_dataset import OUTPUTS, kill_log
 
 folder, writer, point = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
