@@ -86,12 +86,11 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from rigtwin.pipeline.cluster import dask_executor
-from rigtwin.pipeline.fit import page as page_module
 from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool, warm_pool
 from rigtwin.pipeline.fit.intervals import intervals
 from rigtwin.pipeline.fit.outputs import write_outputs
-from rigtwin.pipeline.fit.page import Figures, draw_figures
+from rigtwin.pipeline.fit.page import DRAWING_MODULES, Figures, draw_figures
 from rigtwin.pipeline.fit.parameters import (
     DEFAULT_NUISANCE,
     DEFAULT_PARAMS,
@@ -140,7 +139,7 @@ def _pool(workers: int, executor: Executor | None, problem: Problem | None = Non
             pool.shutdown(cancel_futures=True)
 
 
-_PRELOAD = (page_module.__name__, *page_module.DRAWING_MODULES)
+_PRELOAD = (draw_figures.__module__, *DRAWING_MODULES)
 """What a local pool's workers import at start beside the evaluator: they draw the fit page's
 figures too (matplotlib)."""
 
