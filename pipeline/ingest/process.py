@@ -309,11 +309,10 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         t_force = lc.t_s + fit.offset_s
         force_shift_s = fit.offset_s
         lc_gaps = gaps["load_cell"]
-        lc_gaps["spans_s"] = [[a + fit.offset_s, b + fit.offset_s]
-                              for a, b in lc_gaps.get("spans_s", [])]
+        gap_spans["load_cell"] = gap_spans["load_cell"] + fit.offset_s
+        lc_gaps["spans_s"] = gap_spans["load_cell"][:GAP_SPANS_LISTED].tolist()
         if "first_at_s" in lc_gaps:
             lc_gaps["first_at_s"] += fit.offset_s
-        gap_spans["load_cell"] = gap_spans["load_cell"] + fit.offset_s
         ref_pc = float(raw.notes.get("pc_clock_reference_s", 0.0))
         ref_daq = float(raw.notes.get("daq_clock_reference_s", 0.0))
         offset = ref_pc - ref_daq + fit.offset_s
