@@ -100,6 +100,12 @@ def _replays(model: str, items: Sequence[Item], simulator: Any) -> list[list[Flo
     return out
 
 
+def _delayed(t_s: FloatArray, f: FloatArray, delay_s: float) -> FloatArray:
+    """``f(t − delay)`` on a window's times, held at its first and last values past its ends:
+    the force the load cell reads ``delay_s`` after the contact makes it."""
+    return np.asarray(np.interp(t_s - delay_s, t_s, f, left=f[0], right=f[-1]), dtype=float)
+
+
 def _finite(a: FloatArray) -> FloatArray:
     """``np.nan_to_num(a)``, without its cost when every value is finite (nearly always)."""
     return a if np.isfinite(a).all() else np.nan_to_num(a)
@@ -264,8 +270,7 @@ class Evaluator:
     def predicted_force(self, w: CollisionWindow, f_true: FloatArray, log: LogData,
                         vals: Mapping[str, float]) -> FloatArray:
         delay, gain, offset = self.sensor(log, vals)
-        shifted = np.interp(w.t_s - delay, w.t_s, f_true, left=f_true[0], right=f_true[-1])
-        return np.asarray(gain * shifted + offset, dtype=float)
+        return np.asarray(gain * _delayed(w.t_s, f_true, delay) + offset, dtype=float)
 
     def environment(self, log: LogData, vals: Mapping[str, float]) -> FloatArray:
         """The plate's θe [rad] over the whole log (module docstring), kept for the last few
@@ -332,9 +337,7 @@ class Evaluator:
         """:meth:`predicted_force` of every window of ``sel`` (``f_true`` end to end; each
         window's times are its own, from its start, so each is interpolated on its own)."""
         delay, gain, offset = self.sensor(log, vals)
-        x = sel.t_s - delay
-        shifted = np.concatenate([np.interp(x[a:b], sel.t_s[a:b], f_true[a:b],
-                                            left=f_true[a], right=f_true[b - 1])
+        shifted = np.concatenate([_delayed(sel.t_s[a:b], f_true[a:b], delay)
                                   for a, b in sel.bounds])
         return np.asarray(gain * shifted + offset, dtype=float)
 
