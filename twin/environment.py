@@ -18,7 +18,7 @@ from scipy import linalg, signal
 
 from rigtwin.twin.params import RigParams
 
-__all__ = ["environment_response"]
+__all__ = ["PlateInput", "environment_response"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -39,31 +39,52 @@ def environment_response(
     ``t + dt/2``, ``F`` the mean of the period's two samples; holding the period's first value
     instead would delay ``u`` by half a period, 0.5 ms, which at the plate's 30 rad/s is 15 mrad
     of θe and biases ``cie``): one second-order IIR filter for the forced part plus the free
-    response from ``initial = (θe, θ̇e)`` at ``t_s[0]``.
+    response from ``initial = (θe, θ̇e)`` at ``t_s[0]``. (:class:`PlateInput` keeps ``u`` for
+    several values of ``cie``.)
     """
-    t = np.asarray(t_s, dtype=float)
-    n = len(t)
-    if n < 2:
-        return np.full(n, initial[0])
-    dt = float(t[1] - t[0])
-    Je, ke, ce = params.Je_kgm2, params.ke_nm_per_rad, params.ce_nms_per_rad
-    traj = params.trajectory
-    w = 2.0 * math.pi * traj.frequency_hz
-    tm = t + 0.5 * dt
-    target = traj.l0_rad + traj.amplitude_rad * np.sin(w * tm)
-    target_w = traj.amplitude_rad * w * np.cos(w * tm)
-    f = np.nan_to_num(np.asarray(force_n, dtype=float))
-    f_mid = np.empty(n)
-    f_mid[:-1] = 0.5 * (f[:-1] + f[1:])
-    f_mid[-1] = f[-1]
-    u = ke * target + (ce + params.cie_ff_nms_per_rad) * target_w + params.pinion_radius_m * f_mid
-    b, a, inv = _discretised(Je, ke, ce + cie_nms_per_rad, dt)
-    forced = signal.lfilter(b, a, u)
-    x0 = np.asarray(initial, dtype=float)
-    past = [float((inv @ x0)[0]), float((inv @ inv @ x0)[0])]
-    zi = signal.lfiltic([1.0], a, past)
-    free, _ = signal.lfilter([1.0], a, np.zeros(n), zi=zi)
-    return np.asarray(forced + free, dtype=float)
+    return PlateInput(t_s, force_n, params).response(cie_nms_per_rad, initial)
+
+
+class PlateInput:
+    """The input torque ``u`` of :func:`environment_response` over ``t_s`` for one contact
+    force: the response to it at any ``cie`` (the identification varies ``cie`` for one force)
+    costs only the filters."""
+
+    def __init__(self, t_s: FloatArray, force_n: FloatArray, params: RigParams) -> None:
+        t = np.asarray(t_s, dtype=float)
+        self.n = n = len(t)
+        self.params = params
+        if n < 2:
+            self.dt, self.u = 0.0, np.zeros(n)
+            return
+        self.dt = dt = float(t[1] - t[0])
+        ke, ce = params.ke_nm_per_rad, params.ce_nms_per_rad
+        traj = params.trajectory
+        w = 2.0 * math.pi * traj.frequency_hz
+        tm = t + 0.5 * dt
+        target = traj.l0_rad + traj.amplitude_rad * np.sin(w * tm)
+        target_w = traj.amplitude_rad * w * np.cos(w * tm)
+        f = np.nan_to_num(np.asarray(force_n, dtype=float))
+        f_mid = np.empty(n)
+        f_mid[:-1] = 0.5 * (f[:-1] + f[1:])
+        f_mid[-1] = f[-1]
+        self.u = (ke * target + (ce + params.cie_ff_nms_per_rad) * target_w
+                  + params.pinion_radius_m * f_mid)
+
+    def response(self, cie_nms_per_rad: float, initial: tuple[float, float]) -> FloatArray:
+        """θe [rad] with the plate's damping ``cie_nms_per_rad``, from ``initial`` (θe, θ̇e)."""
+        n = self.n
+        if n < 2:
+            return np.full(n, initial[0])
+        p = self.params
+        b, a, inv = _discretised(p.Je_kgm2, p.ke_nm_per_rad, p.ce_nms_per_rad + cie_nms_per_rad,
+                                 self.dt)
+        forced = signal.lfilter(b, a, self.u)
+        x0 = np.asarray(initial, dtype=float)
+        past = [float((inv @ x0)[0]), float((inv @ inv @ x0)[0])]
+        zi = signal.lfiltic([1.0], a, past)
+        free, _ = signal.lfilter([1.0], a, np.zeros(n), zi=zi)
+        return np.asarray(forced + free, dtype=float)
 
 
 @functools.lru_cache(maxsize=256)

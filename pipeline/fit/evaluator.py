@@ -37,12 +37,12 @@ from rigtwin.pipeline.fit.problem import LogData, Problem, WindowSamples, cycle_
 from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Values, shard_of, split
 from rigtwin.pipeline.pool import process_pool
 from rigtwin.pipeline.testhook import pause_point
-from rigtwin.twin.environment import environment_response
+from rigtwin.twin.environment import PlateInput
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import PyBulletTwin, shared_rig
 
-__all__ = ["BATCH_SHARD_MIN_RUNS", "EPS_SHIFT", "TASKS_SUBMITTED", "Evaluator", "TracePoint",
-           "run_shards", "start_pool", "warm_pool"]
+__all__ = ["BATCH_SHARD_MIN_RUNS", "EPS_SHIFT", "REPLAY_TASKS_PER_WORKER", "TASKS_SUBMITTED",
+           "Evaluator", "TracePoint", "run_shards", "start_pool", "warm_pool"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -58,6 +58,11 @@ runs) took 1.3 s in this process against 1.8–2.3 s in two shards, and the whol
 identify --structure viscous`` 35–52 s against 55–59 s with the batch sharded from 2 000 runs:
 shipping every window to the workers and the outputs back costs about what the batch itself
 does. The replays, each window a PyBullet or ODE run, always go to the workers."""
+
+
+REPLAY_TASKS_PER_WORKER = 4
+"""Tasks a replay evaluation is cut into per worker: the workers draw the fit page's figures
+meanwhile, of unequal lengths, and smaller tasks let the pool's queue even them out."""
 
 
 def run_shards(inner: str, model: str, items: Sequence[Item]) -> list[list[FloatArray]]:
@@ -141,6 +146,9 @@ class Evaluator:
     """Per ``(log index, delay, gain, offset, cie)``: the plate's θe over the log, for the last
     few such values; evaluators of one problem's loop variants may share it (the loop is on the
     robot side)."""
+    plate_inputs: OrderedDict[tuple[Any, ...], PlateInput] = field(default_factory=OrderedDict)
+    """Per ``(log index, delay, gain, offset)``: the plate's input torque over the log (a
+    ``cie`` column of a Jacobian changes only the filter)."""
     trace: list[TracePoint] = field(default_factory=list)
     twin_runs: int = 0
     batch_runs: int = 0
@@ -155,6 +163,8 @@ class Evaluator:
 
     def __post_init__(self) -> None:
         self.scales = np.array([self._scale(s) for s in self.problem.fitted])
+        self._plate_residual: OrderedDict[tuple[int, bool], tuple[FloatArray, FloatArray]] = (
+            OrderedDict())
 
     @property
     def batched(self) -> bool:
@@ -234,7 +244,8 @@ class Evaluator:
             return run_shards(inner, self.problem.model, [(shard_of(log), rv)
                                                            for log, rv in work])
         assert self.executor is not None
-        tasks = split(work, self.workers)
+        # replays: several tasks a worker, so that the queue evens out what else they run
+        tasks = split(work, self.workers * (1 if self.batched else REPLAY_TASKS_PER_WORKER))
         futures = [self.executor.submit(run_shards, inner, self.problem.model, task)
                    for task in tasks]
         self.tasks += len(futures)
@@ -289,13 +300,37 @@ class Evaluator:
 
     def _environment(self, log: LogData, delay: float, gain: float, offset: float,
                      cie: float) -> FloatArray:
+        """:func:`~rigtwin.twin.environment.environment_response` to the recorded force read
+        back through the load-cell model, its input kept for the sensor's values."""
         sig = log.signals
-        f = np.nan_to_num(sig.force_n - offset) / gain
-        f = np.interp(sig.t_s + delay, sig.t_s, f)
-        params = log.params
-        return environment_response(sig.t_s, f, params, cie_nms_per_rad=cie,
-                                    initial=(float(sig.theta_e_rad[0]),
-                                             float(sig.omega_e_rad_s[0])))
+        key = (log.index, delay, gain, offset)
+        plate_input = self.plate_inputs.get(key)
+        if plate_input is None:
+            f = np.nan_to_num(sig.force_n - offset) / gain
+            f = np.interp(sig.t_s + delay, sig.t_s, f)
+            plate_input = self.plate_inputs[key] = PlateInput(sig.t_s, f, log.params)
+            while len(self.plate_inputs) > 2 * len(self.problem.logs):
+                self.plate_inputs.popitem(last=False)
+        self.plate_inputs.move_to_end(key)
+        return plate_input.response(cie, (float(sig.theta_e_rad[0]),
+                                          float(sig.omega_e_rad_s[0])))
+
+    def _plate_residuals(self, log: LogData, vals: Mapping[str, float], held_out: bool
+                         ) -> FloatArray:
+        """The log's θe residuals in the training (or held-out) cycles, kept as the plate's
+        θe is: a Jacobian's robot-side columns leave them unchanged."""
+        theta_e = self.environment(log, vals)
+        key = (id(theta_e), held_out)
+        got = self._plate_residual.get(key)
+        if got is None or got[0] is not theta_e:
+            r_e = np.nan_to_num((theta_e - log.signals.theta_e_rad) / log.noise.theta_e_rad)
+            r_e = np.asarray(r_e[log.cycle_mask(held_out=held_out)], dtype=float)
+            r_e.flags.writeable = False
+            got = self._plate_residual[key] = (theta_e, r_e)
+            while len(self._plate_residual) > 4 * len(self.problem.logs):
+                self._plate_residual.popitem(last=False)
+        self._plate_residual.move_to_end(key)
+        return got[1]
 
     # residuals
     def residuals(self, vals: Mapping[str, float], *, held_out: bool = False,
@@ -303,8 +338,19 @@ class Evaluator:
         """Per log, window by window its θr residuals then its F residuals, then the log's θe
         residuals; each divided by the log's noise level. ``groups`` gets each residual's
         cluster (its collision's number; θe outside every collision's cycle: the log's)."""
+        return self.residuals_of([vals], held_out=held_out, groups=groups)[0]
+
+    def residuals_of(self, all_vals: Sequence[Mapping[str, float]], *, held_out: bool = False,
+                     groups: list[FloatArray] | None = None) -> list[FloatArray]:
+        """:meth:`residuals` of each of ``all_vals``, their robot sides run at once (``groups``
+        of the first)."""
         # every log's replay in one batch: robot_outputs alone would run them one at a time
-        self.prefetch([vals])
+        self.prefetch(all_vals)
+        return [self._residuals(vals, held_out, groups if j == 0 else None)
+                for j, vals in enumerate(all_vals)]
+
+    def _residuals(self, vals: Mapping[str, float], held_out: bool,
+                   groups: list[FloatArray] | None) -> FloatArray:
         parts: list[FloatArray] = []
         first_gid = 0
         for log in self.problem.logs:
@@ -323,12 +369,10 @@ class Evaluator:
                     gids = first_gid + 1 + np.array(sel.positions, dtype=float)
                     sizes = np.array([2 * (b - a) for a, b in sel.bounds], dtype=np.intp)
                     groups.append(np.repeat(gids, sizes))
-            mask = log.cycle_mask(held_out=held_out)
-            theta_e = self.environment(log, vals)
-            r_e = np.nan_to_num((theta_e - log.signals.theta_e_rad) / nz.theta_e_rad)[mask]
-            parts.append(r_e)
+            parts.append(self._plate_residuals(log, vals, held_out))
             if groups is not None:
-                groups.append(self._env_groups(log, mask, first_gid))
+                groups.append(self._env_groups(log, log.cycle_mask(held_out=held_out),
+                                               first_gid))
             first_gid += len(log.windows)
         return np.concatenate(parts) if parts else np.zeros(0)
 
@@ -372,12 +416,10 @@ class Evaluator:
             xp[i] += h
             steps.append(h)
             perturbed.append(self.values(xp))
-        base = self.values(x)
-        self.prefetch([base, *perturbed])
-        r0 = self.residuals(base)
+        r0, *moved = self.residuals_of([self.values(x), *perturbed])
         J = np.zeros((len(r0), len(x)))
-        for i, v, h in zip(cols_wanted, perturbed, steps, strict=True):
-            J[:, i] = (self.residuals(v) - r0) / h
+        for i, r, h in zip(cols_wanted, moved, steps, strict=True):
+            J[:, i] = (r - r0) / h
         return J
 
     def jac(self, x: FloatArray, *_: Any) -> FloatArray:

@@ -48,10 +48,8 @@ def alignment_covariance(
     if n == 0:
         return np.zeros((0, 0))
     h = 1e-3
-    shifted = {**vals, EPS_SHIFT: h}
-    ev.prefetch([shifted])
-    r0 = ev.residuals(vals)
-    d = (ev.residuals(shifted) - r0) / h
+    r0, moved = ev.residuals_of([vals, {**vals, EPS_SHIFT: h}])
+    d = (moved - r0) / h
     Jk = J[:, keep]
     bread = np.linalg.pinv(Jk.T @ Jk)
     cov = np.zeros((n, n))

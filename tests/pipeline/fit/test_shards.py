@@ -8,7 +8,7 @@ from concurrent.futures import Executor
 import numpy as np
 import pytest
 
-from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool
+from rigtwin.pipeline.fit.evaluator import REPLAY_TASKS_PER_WORKER, Evaluator, start_pool
 from rigtwin.pipeline.fit.problem import Problem, build_problem
 from rigtwin.pipeline.fit.shards import shard_of, split
 from rigtwin.pipeline.storage.dataset import read_logs
@@ -85,7 +85,7 @@ def test_sharded_runs_equal_the_unsharded_ones_bit_for_bit(
     expected = _outputs(here, values)
     got = _outputs(sharded, values)
     assert here.tasks == 0
-    assert sharded.tasks == 2
+    assert sharded.tasks == 2 * (1 if inner == "batch" else REPLAY_TASKS_PER_WORKER)
     assert len(got) == len(expected)
     for a, b in zip(got, expected, strict=True):
         assert len(a) == len(b) == len(prob.logs[0].windows)
