@@ -163,8 +163,7 @@ class Evaluator:
 
     def __post_init__(self) -> None:
         self.scales = np.array([self._scale(s) for s in self.problem.fitted])
-        self._plate_residual: OrderedDict[tuple[int, bool], tuple[FloatArray, FloatArray]] = (
-            OrderedDict())
+        self._plate_residual: OrderedDict[tuple[Any, ...], FloatArray] = OrderedDict()
 
     @property
     def batched(self) -> bool:
@@ -286,17 +285,23 @@ class Evaluator:
     def environment(self, log: LogData, vals: Mapping[str, float]) -> FloatArray:
         """The plate's θe [rad] over the whole log (module docstring), kept for the last few
         environment and sensor values: a Jacobian's robot-side columns leave them unchanged."""
-        delay, gain, offset = self.sensor(log, vals)
-        cie = vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad)
-        key = (log.index, delay, gain, offset, cie)  # a robot-side column leaves it as it was
+        key = self._plate_key(log, vals)
         if key not in self.plate:
-            theta_e = self._environment(log, delay, gain, offset, cie)
+            theta_e = self._environment(log, *key[1:])
             theta_e.flags.writeable = False  # shared by every caller
             self.plate[key] = theta_e
             while len(self.plate) > 8 * len(self.problem.logs):
                 self.plate.popitem(last=False)
         self.plate.move_to_end(key)
         return self.plate[key]
+
+    def _plate_key(self, log: LogData, vals: Mapping[str, float]
+                   ) -> tuple[int, float, float, float, float]:
+        """What the plate's θe depends on: the log, the sensor and ``cie`` (a robot-side column
+        leaves it as it was)."""
+        delay, gain, offset = self.sensor(log, vals)
+        return (log.index, delay, gain, offset,
+                vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad))
 
     def _environment(self, log: LogData, delay: float, gain: float, offset: float,
                      cie: float) -> FloatArray:
@@ -319,18 +324,18 @@ class Evaluator:
                          ) -> FloatArray:
         """The log's θe residuals in the training (or held-out) cycles, kept as the plate's
         θe is: a Jacobian's robot-side columns leave them unchanged."""
-        theta_e = self.environment(log, vals)
-        key = (id(theta_e), held_out)
-        got = self._plate_residual.get(key)
-        if got is None or got[0] is not theta_e:
+        key = (*self._plate_key(log, vals), held_out)
+        r_e = self._plate_residual.get(key)
+        if r_e is None:
+            theta_e = self.environment(log, vals)
             r_e = np.nan_to_num((theta_e - log.signals.theta_e_rad) / log.noise.theta_e_rad)
             r_e = np.asarray(r_e[log.cycle_mask(held_out=held_out)], dtype=float)
             r_e.flags.writeable = False
-            got = self._plate_residual[key] = (theta_e, r_e)
+            self._plate_residual[key] = r_e
             while len(self._plate_residual) > 4 * len(self.problem.logs):
                 self._plate_residual.popitem(last=False)
         self._plate_residual.move_to_end(key)
-        return got[1]
+        return r_e
 
     # residuals
     def residuals(self, vals: Mapping[str, float], *, held_out: bool = False,
