@@ -21,7 +21,7 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
-from concurrent.futures import Executor
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -119,6 +119,31 @@ def _finite(a: FloatArray) -> FloatArray:
 # ---------------------------------------------------------------- the evaluator
 
 
+class _Started:
+    """Runs sent to the executor in shards: each job's per-window outputs, once its tasks are
+    done (collected once)."""
+
+    def __init__(self, jobs: Sequence[tuple[int, Values]], tasks: Sequence[Sequence[Item]],
+                 futures: Sequence[Future[list[list[FloatArray]]]]) -> None:
+        self._jobs, self._tasks, self._futures = list(jobs), list(tasks), list(futures)
+        self._result: list[list[FloatArray]] | None = None
+
+    def result(self) -> list[list[FloatArray]]:
+        if self._result is None:
+            out: list[list[FloatArray]] = [[] for _ in self._jobs]
+            # the tasks cut the jobs in order: job j's windows are the items naming it, in turn
+            order = {(i, rv): j for j, (i, rv) in enumerate(self._jobs)}
+            for task, future in zip(self._tasks, self._futures, strict=True):
+                for (shard, rv), windows in zip(task, future.result(), strict=True):
+                    out[order[(shard.log, rv)]].extend(windows)
+            self._result = out
+        return self._result
+
+    def cancel(self) -> None:
+        for future in self._futures:
+            future.cancel()
+
+
 @dataclass(kw_only=True)
 class TracePoint:
     evaluation: int
@@ -155,6 +180,8 @@ class Evaluator:
     """Log evaluations done by the batched robot side (:mod:`rigtwin.pipeline.fit.batch`)."""
     tasks: int = 0
     """Tasks sent to the executor."""
+    pending: dict[tuple[Any, ...], tuple[_Started, int]] = field(default_factory=dict)
+    """Runs sent by :meth:`start` and not yet collected: their batch and place in it."""
     which: str = "train"
     inner: str = "batch"
     """``"batch"``: the robot side of the twin model by the numpy batch of every window
@@ -200,10 +227,9 @@ class Evaluator:
             out += ((EPS_SHIFT, float(vals[EPS_SHIFT])),)
         return out
 
-    def prefetch(self, all_vals: Sequence[Mapping[str, float]], *,
-                 only: int | None = None) -> None:
-        """Run (all at once, in shards across the executor's workers) the robot-side runs
-        missing from the cache."""
+    def _missing(self, all_vals: Sequence[Mapping[str, float]], only: int | None
+                 ) -> list[tuple[int, Values]]:
+        """The ``(log index, robot values)`` runs of ``all_vals`` not in the cache, in order."""
         jobs: list[tuple[int, Values]] = []
         for vals in all_vals:
             rv = self._robot_values(vals)
@@ -213,10 +239,35 @@ class Evaluator:
                 job = (log.index, rv)
                 if job not in self.cache and job not in jobs:
                     jobs.append(job)
+        return jobs
+
+    def start(self, all_vals: Sequence[Mapping[str, float]]) -> None:
+        """Send the runs of ``all_vals`` missing from the cache to the executor's workers now,
+        without waiting for them: the next :meth:`prefetch` that needs them collects them. What
+        would run in this process (no executor, one worker, a small numpy batch) waits for that
+        prefetch instead."""
+        jobs = [job for job in self._missing(all_vals, None) if job not in self.pending]
+        if not jobs or self._local(jobs):
+            return
+        started = self._submit(jobs)
+        for position, job in enumerate(jobs):
+            self.pending[job] = (started, position)
+
+    def prefetch(self, all_vals: Sequence[Mapping[str, float]], *,
+                 only: int | None = None) -> None:
+        """Run (all at once, in shards across the executor's workers) the robot-side runs
+        missing from the cache; runs already sent by :meth:`start` are waited for."""
+        jobs = self._missing(all_vals, only)
         if not jobs:
             return
-        for job, res in zip(jobs, self._run(jobs), strict=True):
-            self.cache[job] = res
+        started = [job for job in jobs if job in self.pending]
+        rest = [job for job in jobs if job not in self.pending]
+        results = dict(zip(rest, self._run(rest), strict=True)) if rest else {}
+        for job in started:
+            batch, position = self.pending.pop(job)
+            results[job] = batch.result()[position]
+        for job in jobs:
+            self.cache[job] = results[job]
         if self.batched:
             self.batch_runs += len(jobs)
         else:
@@ -231,31 +282,45 @@ class Evaluator:
         if self.progress is not None:
             self.progress.update(len(jobs))
 
+    def _local(self, jobs: Sequence[tuple[int, Values]]) -> bool:
+        """Whether ``jobs`` run in this process rather than on the executor."""
+        if self.executor is None or self.workers <= 1:
+            return True
+        if not self.batched:
+            return False
+        logs = {log.index: log for log in self.problem.logs}
+        runs = sum(len(logs[i].windows) for i, _ in jobs)
+        return self.shard_min_runs is None or runs < self.shard_min_runs
+
     def _run(self, jobs: Sequence[tuple[int, Values]]) -> list[list[FloatArray]]:
         """Each job's per-window outputs, in shards on the executor or here."""
+        if self._local(jobs):
+            inner = "batch" if self.batched else "replay"
+            logs = {log.index: log for log in self.problem.logs}
+            return run_shards(inner, self.problem.model,
+                              [(shard_of(logs[i]), rv) for i, rv in jobs])
+        return self._submit(jobs).result()
+
+    def _submit(self, jobs: Sequence[tuple[int, Values]]) -> _Started:
+        """Send ``jobs`` to the executor in shards, without waiting for them."""
+        assert self.executor is not None
         inner = "batch" if self.batched else "replay"
         logs = {log.index: log for log in self.problem.logs}
         work: list[tuple[LogData, Values]] = [(logs[i], rv) for i, rv in jobs]
-        runs = sum(len(log.windows) for log, _ in work)
-        local = (self.executor is None or self.workers <= 1 or (self.batched and (
-            self.shard_min_runs is None or runs < self.shard_min_runs)))
-        if local:
-            return run_shards(inner, self.problem.model, [(shard_of(log), rv)
-                                                           for log, rv in work])
-        assert self.executor is not None
         # replays: several tasks a worker, so that the queue evens out what else they run
         tasks = split(work, self.workers * (1 if self.batched else REPLAY_TASKS_PER_WORKER))
         futures = [self.executor.submit(run_shards, inner, self.problem.model, task)
                    for task in tasks]
         self.tasks += len(futures)
         pause_point(TASKS_SUBMITTED)
-        out: list[list[FloatArray]] = [[] for _ in jobs]
-        # the tasks cut the jobs in order: job j's windows are the items naming it, in turn
-        order = {(i, rv): j for j, (i, rv) in enumerate(jobs)}
-        for task, future in zip(tasks, futures, strict=True):
-            for (shard, rv), windows in zip(task, future.result(), strict=True):
-                out[order[(shard.log, rv)]].extend(windows)
-        return out
+        return _Started(jobs, tasks, futures)
+
+    def cancel_started(self) -> None:
+        """Drop the runs sent by :meth:`start` and not collected; those no worker has begun are
+        cancelled."""
+        for started in {id(s): s for s, _ in self.pending.values()}.values():
+            started.cancel()
+        self.pending.clear()
 
     def robot_outputs(self, log: LogData, vals: Mapping[str, float], *,
                       held_out: bool = False) -> list[FloatArray]:

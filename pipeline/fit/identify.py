@@ -187,6 +187,7 @@ def fit(
     xtol: float = 1e-4,
     confirm: bool = True,
     start: Mapping[str, float] | None = None,
+    solved: Callable[[Evaluator, dict[str, float]], None] | None = None,
 ) -> FitResult:
     """Fit ``problem`` (see the module docstring); never raises for a fit that fails to converge.
 
@@ -195,7 +196,8 @@ def fit(
     ``confirm``: the PyBullet twin's replay at the optimum of a batched fit. ``start``: values
     the solver starts from instead of ``problem.initial`` (which stays the "before").
     ``executor``: where the tasks of ``workers`` shards run (default: a local pool of
-    ``workers`` processes made for this fit).
+    ``workers`` processes made for this fit). ``solved`` is called with the evaluator and the
+    values each time the solver stops (twice when a refit follows), before the intervals.
     """
     started = time.perf_counter()
     with _pool(workers, executor, problem) as executor, progress_bar(
@@ -203,7 +205,9 @@ def fit(
         ev = Evaluator(problem=problem, executor=executor, workers=workers, progress=bar)
         begin = {**problem.initial, **{k: v for k, v in (start or {}).items()
                                        if k in problem.initial}}
-        sol, vals, parameters, r = _solve(ev, begin, max_nfev, ftol, xtol)
+        if confirm:
+            solved = _starting_replays(solved)
+        sol, vals, parameters, r = _solve(ev, begin, max_nfev, ftol, xtol, solved)
         nfev, njev = int(sol.nfev), int(sol.njev or 0)
         fitted = problem.fitted
         flagged = [s for s in fitted if not parameters[s.key]["identifiable"]]
@@ -221,7 +225,7 @@ def fit(
                 trace=ev.trace, twin_runs=ev.twin_runs, batch_runs=ev.batch_runs,
                 tasks=ev.tasks)
             start = {**problem.initial, **held, **{s.key: vals[s.key] for s in rest}}
-            sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol)
+            sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol, solved)
             nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
             where = "its initial value" if held == {k: problem.initial[k] for k in held} else (
                 "the value the fit started from")
@@ -236,7 +240,7 @@ def fit(
         checks = validation(ev, vals)
         checks["training"] = summary(collision_scores(ev, vals, held_out=False))
         alignment = alignment_summary(ev, vals)
-        confirmation = _confirm(ev, vals, bar) if confirm else {}
+        confirmation = _confirm(ev, vals, bar, _early(solved)) if confirm else {}
     return FitResult(
         problem=problem, values=vals, initial=dict(problem.initial),
         converged=bool(sol.status > 0), status=int(sol.status), message=str(sol.message),
@@ -251,15 +255,55 @@ def fit(
     )
 
 
-def _confirm(ev: Evaluator, vals: Mapping[str, float], bar: Any) -> dict[str, Any]:
+class _StartReplays:
+    """A ``solved`` hook of :func:`fit` that sends the PyBullet confirmation's replays at the
+    solver's optimum to the workers at once (:meth:`Evaluator.start`): they run while this
+    process computes the intervals, the validation and the page's figures, and
+    :func:`_confirm` collects them. A second call (a refit follows) cancels the first's."""
+
+    def __init__(self, then: Callable[[Evaluator, dict[str, float]], None] | None) -> None:
+        self.then = then
+        self.twin: Evaluator | None = None
+
+    def __call__(self, ev: Evaluator, vals: dict[str, float]) -> None:
+        if self.twin is not None:
+            self.twin.cancel_started()
+        if ev.batched and ev.executor is not None and ev.workers > 1:
+            self.twin = _twin(ev, None)
+            self.twin.start([vals])
+        if self.then is not None:
+            self.then(ev, vals)
+
+
+def _starting_replays(solved: Callable[[Evaluator, dict[str, float]], None] | None
+                      ) -> _StartReplays:
+    return solved if isinstance(solved, _StartReplays) else _StartReplays(solved)
+
+
+def _early(solved: Callable[[Evaluator, dict[str, float]], None] | None) -> Evaluator | None:
+    """The evaluator holding the confirmation's replays ``solved`` started, if it did."""
+    return solved.twin if isinstance(solved, _StartReplays) else None
+
+
+def _twin(ev: Evaluator, bar: Any, early: Evaluator | None = None) -> Evaluator:
+    """The replay evaluator of ``ev``'s problem, with the runs ``early`` has started or done."""
+    twin = Evaluator(problem=ev.problem, executor=ev.executor, workers=ev.workers,
+                     progress=bar, inner="replay")
+    if early is not None:
+        twin.cache, twin.pending = early.cache, early.pending
+    return twin
+
+
+def _confirm(ev: Evaluator, vals: Mapping[str, float], bar: Any,
+             early: Evaluator | None = None) -> dict[str, Any]:
     """The PyBullet twin's check of a fit made with the batched robot side: one replay of every
     collision window at the optimum (in ``ev``'s executor), scored on the held-out collisions
     (and the training ones) as the fit's own validation is. Empty when the fit ran on replays
-    already."""
+    already. ``early``: the replay evaluator of :class:`_StartReplays`, whose runs at ``vals``
+    are collected rather than sent again."""
     if not ev.batched:
         return {}
-    twin = Evaluator(problem=ev.problem, executor=ev.executor, workers=ev.workers, progress=bar,
-                     inner="replay")
+    twin = _twin(ev, bar, early)
     twin.prefetch([vals])
     held = collision_scores(twin, vals, held_out=True) if ev.problem.n_holdout else []
     return {"confirmed_by": "pybullet", "twin_runs": twin.twin_runs,
@@ -272,14 +316,18 @@ def _confirm(ev: Evaluator, vals: Mapping[str, float], bar: Any) -> dict[str, An
 
 
 def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol: float,
-           xtol: float) -> tuple[Any, dict[str, float], dict[str, dict[str, Any]], FloatArray]:
+           xtol: float, solved: Callable[[Evaluator, dict[str, float]], None] | None = None,
+           ) -> tuple[Any, dict[str, float], dict[str, dict[str, Any]], FloatArray]:
     """One trust-region-reflective solve from ``start``: the solution, its values, the
-    intervals and the residuals at the optimum."""
+    intervals and the residuals at the optimum; ``solved(ev, values)`` as soon as the solver
+    stops."""
     lo, hi = ev.bounds()
     x0 = np.clip(ev.x_of(start), lo, hi)
     sol = least_squares(ev.fun, x0, jac=ev.jac, bounds=(lo, hi), method="trf",
                         x_scale=1.0, ftol=ftol, xtol=xtol, gtol=1e-10, max_nfev=max_nfev)
     vals = ev.values(sol.x)
+    if solved is not None:
+        solved(ev, vals)
     groups: list[FloatArray] = []
     r = ev.residuals(vals, groups=groups)
     J = np.asarray(sol.jac, dtype=float)  # trf's last Jacobian is the one at sol.x
@@ -287,13 +335,14 @@ def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol
 
 
 def confirm(result: FitResult, *, workers: int = 2, executor: Executor | None = None,
-            progress: bool = False) -> FitResult:
+            progress: bool = False, started: Evaluator | None = None) -> FitResult:
     """``result`` with the PyBullet twin's confirmation at its optimum (:func:`_confirm`), in
-    ``workers`` shards on ``executor`` (default: a local pool made for it)."""
+    ``workers`` shards on ``executor`` (default: a local pool made for it). ``started``: a
+    replay evaluator whose runs at the optimum were sent to ``executor`` already."""
     with _pool(workers, executor, result.problem) as executor, progress_bar(
             desc="identify: PyBullet confirmation", unit="log", show=progress) as bar:
         ev = replace(result.evaluator, executor=executor, workers=workers, progress=bar)
-        confirmation = _confirm(ev, result.values, bar)
+        confirmation = _confirm(ev, result.values, bar, started)
     return replace(result, confirmation=confirmation,
                    twin_runs=result.twin_runs + int(confirmation.get("twin_runs", 0)))
 
@@ -328,7 +377,11 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
     grids: dict[str, dict[str, Any]] = {}
     continuous: dict[tuple[str, ...], FitResult] = {}
 
-    def fit_friction(friction: tuple[str, ...]) -> FitResult:
+    # one candidate is the one confirmed: its replays start as soon as its solver stops
+    early = _StartReplays(None) if len(structures) == 1 else None
+
+    def fit_friction(friction: tuple[str, ...], solved: _StartReplays | None = None
+                     ) -> FitResult:
         if friction not in continuous:
             # warm start from the richest simpler fit done (Stribeck from Coulomb): from no
             # friction at all, the hump and its velocity have no gradient
@@ -337,12 +390,13 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
             specs = tuple(PARAMETERS[f] for f in friction)
             continuous[friction] = fit(with_specs(problem, specs), workers=workers,
                                        executor=executor, max_nfev=max_nfev,
-                                       progress=progress, confirm=False, start=start)
+                                       progress=progress, confirm=False, start=start,
+                                       solved=solved)
         return continuous[friction]
 
     for st in structures:
         if not st.loop:
-            results[st.name] = fit_friction(st.friction)
+            results[st.name] = fit_friction(st.friction, early)
             continue
         base = fit_friction(st.friction)
         timed = with_load_cell_delay(base.problem)
@@ -352,7 +406,7 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         looped = loop_problem(timed, delay, average)
         results[st.name] = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
                                progress=progress, confirm=False,
-                               start=profiled[(delay, average)])
+                               start=profiled[(delay, average)], solved=early)
         grids[st.name] = {"controller_delay_periods": delay,
                           "velocity_average_samples": average,
                           "controller_period_s": looped.logs[0].params.controller_period_s,
@@ -371,7 +425,8 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
     selected = select(structures, comparison, bic)
     if on_selected is not None:
         on_selected(replace(results[selected], structures=entries, selected=selected))
-    chosen = confirm(results[selected], workers=workers, executor=executor, progress=progress)
+    chosen = confirm(results[selected], workers=workers, executor=executor, progress=progress,
+                     started=_early(early))
     widened = across_structures(selected, {**{n: r.entries() for n, r in results.items()},
                                           selected: chosen.entries()},
                                 comparison["candidates"],
