@@ -64,6 +64,7 @@ __all__ = [
     "pair_runs",
     "params_from_meta",
     "profile_from_meta",
+    "window_delays",
     "xcorr_delay",
 ]
 
@@ -371,9 +372,9 @@ def load_cell_delay(
     profile: DampingProfile,
     *,
     max_lag_s: float = 0.006,
-) -> tuple[float, list[float]]:
-    """The load cell's lag behind the encoders [s] over ``windows`` (one log), and per window
-    (windows that start in contact, with no impact to time, are left out).
+) -> float:
+    """The load cell's lag behind the encoders [s] over ``windows`` (one log; windows that start
+    in contact, with no impact to time, are left out).
 
     Equation error of the robot's equation of Model 2: for a trial lag ``d``,
     ``r·F(t + d) + Jr·θ̈r + c(θr)·θ̇r = −kr·θr − cir·θ̇r`` is linear in ``kr`` and ``cir``; the
@@ -383,34 +384,48 @@ def load_cell_delay(
     and so the residual, at every fractional lag) and refined by a parabola through the best
     three. θ̈r is the derivative of the recorded θ̇r smoothed over 5 samples. No windows: 0.
     """
-    windows = [w for w in windows if not _starts_in_contact(w)]
-    if not windows:
-        return 0.0, []
+    timed = _timed(windows)
+    return _best_lag(timed, params, profile, max_lag_s) if timed else 0.0
 
-    def best(ws: Sequence[CollisionWindow]) -> float:
-        y, th, om, forces = _robot_regression(ws, params, profile)
-        X = np.column_stack([th, om])
-        dt = float(np.median(np.diff(ws[0].t_s)))
-        lags = np.arange(-max(1, round(max_lag_s / dt)), max(1, round(max_lag_s / dt)) + 1)
-        rss = np.empty(len(lags))
-        r = params.pinion_radius_m
-        for j, lag in enumerate(lags):
-            f = np.concatenate([np.roll(fo, -lag)[keep] for fo, keep in forces])
-            rhs = y - r * f
-            coef, *_ = np.linalg.lstsq(X, rhs, rcond=None)
-            res = rhs - X @ coef
-            rss[j] = float(res @ res)
-        k = int(np.argmin(rss))
-        frac = 0.0
-        if 0 < k < len(lags) - 1:
-            y0, y1, y2 = rss[k - 1], rss[k], rss[k + 1]
-            curv = y0 - 2.0 * y1 + y2
-            if curv > 0:
-                frac = 0.5 * (y0 - y2) / curv
-        return float((lags[k] + frac) * dt)
 
-    each = [best([w]) for w in windows]
-    return best(windows), each
+def window_delays(
+    windows: Sequence[CollisionWindow],
+    params: RigParams,
+    profile: DampingProfile,
+    *,
+    max_lag_s: float = 0.006,
+) -> list[float]:
+    """:func:`load_cell_delay` of each window on its own (those that start in contact left out):
+    their spread is how well one strike times the load cell."""
+    return [_best_lag([w], params, profile, max_lag_s) for w in _timed(windows)]
+
+
+def _timed(windows: Sequence[CollisionWindow]) -> list[CollisionWindow]:
+    return [w for w in windows if not _starts_in_contact(w)]
+
+
+def _best_lag(windows: Sequence[CollisionWindow], params: RigParams, profile: DampingProfile,
+              max_lag_s: float) -> float:
+    y, th, om, forces = _robot_regression(windows, params, profile)
+    X = np.column_stack([th, om])
+    dt = float(np.median(np.diff(windows[0].t_s)))
+    lags = np.arange(-max(1, round(max_lag_s / dt)), max(1, round(max_lag_s / dt)) + 1)
+    rss = np.empty(len(lags))
+    r = params.pinion_radius_m
+    for j, lag in enumerate(lags):
+        f = np.concatenate([np.roll(fo, -lag)[keep] for fo, keep in forces])
+        rhs = y - r * f
+        coef, *_ = np.linalg.lstsq(X, rhs, rcond=None)
+        res = rhs - X @ coef
+        rss[j] = float(res @ res)
+    k = int(np.argmin(rss))
+    frac = 0.0
+    if 0 < k < len(lags) - 1:
+        y0, y1, y2 = rss[k - 1], rss[k], rss[k + 1]
+        curv = y0 - 2.0 * y1 + y2
+        if curv > 0:
+            frac = 0.5 * (y0 - y2) / curv
+    return float((lags[k] + frac) * dt)
 
 
 def _starts_in_contact(window: CollisionWindow, *, level_n: float = CONTACT_LEVEL_N,

@@ -514,11 +514,14 @@ def start_pool(workers: int, problem: Problem | None = None, *,
 
 def warm_pool(pool: Executor, workers: int, problem: Problem) -> None:
     """With the twin model, each of the ``workers`` starts connecting its PyBullet rig at once,
-    while this process fits: the confirmation's replays find it ready."""
+    while this process fits: the confirmation's replays find it ready. The logs' per-window
+    load-cell delays, which only the intervals need, are found there meanwhile too."""
     if problem.model == "twin":
         log = problem.logs[0]
         for _ in range(workers):
             pool.submit(_warm_rig, log.params, twin_step(log.sample_rate_hz))
+    for log in problem.logs:
+        log.window_delays.start(pool)
 
 
 def _warm_rig(params: RigParams, dt_s: float) -> None:

@@ -8,8 +8,11 @@ and the parameters to fit with their initial values (the campaign's nominal ones
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Mapping, Sequence
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -23,6 +26,7 @@ from rigtwin.pipeline.analysis.align import (
     noise_levels,
     params_from_meta,
     profile_from_meta,
+    window_delays,
 )
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
 from rigtwin.pipeline.errors import IdentifyError
@@ -39,13 +43,52 @@ from rigtwin.twin.damping import DampingProfile
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
-__all__ = ["LogData", "Problem", "WindowSamples", "build_problem", "cycle_bounds", "initial_values",
-           "with_specs"]
+__all__ = ["LogData", "Problem", "WindowDelays", "WindowSamples", "build_problem", "cycle_bounds",
+           "initial_values", "with_specs"]
 
 FloatArray = npt.NDArray[np.float64]
 
 _UNSET_INITIAL = {"robot_stribeck_velocity_rad_s": 0.1}
 """Where a fit starts a rig parameter the campaign leaves unset (``None``: its term off)."""
+
+
+class WindowDelays:
+    """Per collision window of a log, the load cell's lag found from that window alone
+    (:func:`rigtwin.pipeline.analysis.align.window_delays`): their spread is the uncertainty the
+    intervals give the log's delay. One small fit per window (about a second for 600 windows),
+    needed only once the solver has stopped: found when first asked for, unless :meth:`start`
+    has sent them to a worker meanwhile."""
+
+    def __init__(self, windows: Sequence[CollisionWindow], params: RigParams,
+                 profile: DampingProfile) -> None:
+        self._args = (tuple(windows), params, profile)
+        self._lock = threading.Lock()
+        self._future: Future[list[float]] | None = None
+        self._values: tuple[float, ...] | None = None
+
+    def start(self, executor: Executor) -> None:
+        """Have ``executor`` find them now, without waiting (nothing to do once found)."""
+        with self._lock:
+            if self._values is None and self._future is None:
+                self._future = executor.submit(window_delays, *self._args)
+
+    @property
+    def values(self) -> tuple[float, ...]:
+        """The delays [s], in window order (windows that start in contact left out)."""
+        with self._lock:
+            if self._values is None:
+                found = (self._future.result() if self._future is not None
+                         else window_delays(*self._args))
+                self._values, self._future = tuple(found), None
+            return self._values
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a copy elsewhere (a pickled problem) carries the values, not this process's worker
+        return {"_args": self._args, "_values": self.values}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._args, self._values = state["_args"], state["_values"]
+        self._lock, self._future = threading.Lock(), None
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -64,9 +107,14 @@ class LogData:
     windows: tuple[CollisionWindow, ...]
     train: tuple[bool, ...]
     delay_s: float
-    delays_s: tuple[float, ...]
+    window_delays: WindowDelays
     force_offset_n: float
     sample_rate_hz: float
+
+    @property
+    def delays_s(self) -> tuple[float, ...]:
+        """Per window, the load cell's lag on its own [s] (:class:`WindowDelays`)."""
+        return self.window_delays.values
 
     def cycle_mask(self, *, held_out: bool) -> npt.NDArray[np.bool_]:
         """Samples of the log in the cycles of held-out (or of training) collisions.
@@ -237,7 +285,7 @@ def build_problem(
         windows = tuple(collision_windows(meta.log, sig, th))
         if not windows:
             continue
-        delay, delays = load_cell_delay(windows, params, profile)
+        delay = load_cell_delay(windows, params, profile)
         n = len(windows)
         k = min(round(holdout * n), n - 1)
         held = set(rng.permutation(n)[:k].tolist()) if k > 0 else set()
@@ -246,7 +294,8 @@ def build_problem(
             condition=(meta.profile, float(meta.eta), meta.damping_nms_per_rad),
             params=params, profile=profile, signals=sig, noise=noise_levels(sig, params),
             windows=windows, train=tuple(i not in held for i in range(n)),
-            delay_s=delay, delays_s=tuple(delays), force_offset_n=force_offset(sig, th),
+            delay_s=delay, window_delays=WindowDelays(windows, params, profile),
+            force_offset_n=force_offset(sig, th),
             sample_rate_hz=fs,
         ))
     if not out:

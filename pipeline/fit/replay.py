@@ -130,7 +130,7 @@ def replay(
                           "to replay")
     t = sig.t_s
     fs = 1.0 / float(np.median(np.diff(t)))
-    estimated_delay, _ = load_cell_delay(windows, params, profile)
+    estimated_delay = load_cell_delay(windows, params, profile)
     delay = sensor.get("load_cell_delay_s", estimated_delay)
     offset = sensor.get("force_offset_n", force_offset(sig, th))
     gain = sensor.get("force_gain", 1.0)

@@ -15,6 +15,7 @@ from rigtwin.pipeline.analysis.align import (
     noise_levels,
     pair_runs,
     params_from_meta,
+    window_delays,
     xcorr_delay,
 )
 from rigtwin.pipeline.analysis.segment import SegmentThresholds
@@ -94,10 +95,12 @@ def test_load_cell_delay_from_the_encoders_despite_wrong_nominal_gains(clean: Si
     sig = delayed(noisy(clean, rng), 0.0015)
     windows = collision_windows("x", sig)
     # nominal kr, cir are 13 % off the plant's: the regression fits them along with the lag
-    delay, each = load_cell_delay(windows, NOMINAL, make_profile("hyperbolic", eta=1.0,
-                                                                 params=NOMINAL))
+    profile = make_profile("hyperbolic", eta=1.0, params=NOMINAL)
+    delay = load_cell_delay(windows, NOMINAL, profile)
     assert delay == pytest.approx(0.0015, abs=3e-4)
+    each = window_delays(windows, NOMINAL, profile)
     assert len(each) == 3
+    assert np.mean(each) == pytest.approx(0.0015, abs=5e-4)
 
 
 def test_contact_offset_recovers_the_unseen_per_strike_offset() -> None:

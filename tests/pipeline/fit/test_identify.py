@@ -14,7 +14,8 @@ import pytest
 from rigtwin import twin
 from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.errors import IdentifyError
-from rigtwin.pipeline.fit.identify import fit, identify
+from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool
+from rigtwin.pipeline.fit.identify import _confirm, _StartReplays, fit, identify
 from rigtwin.pipeline.fit.parameters import parse_params
 from rigtwin.pipeline.fit.problem import build_problem
 from rigtwin.pipeline.storage.dataset import read_logs, write_log
@@ -106,6 +107,43 @@ def test_parallel_workers_give_the_same_answer(campaign: Path) -> None:
     two = fit(problem, workers=2, max_nfev=2)
     for key in one.values:
         assert two.values[key] == pytest.approx(one.values[key], rel=1e-12)
+
+
+def test_replays_started_when_the_solver_stops_confirm_what_replays_after_it_do(
+        campaign: Path, tmp_path: Path) -> None:
+    """With a pool, one candidate's PyBullet replays go to the workers as soon as its solver
+    stops, beside the intervals and the page; the confirmation is the one made after them."""
+    options = {"params": "kr,cir", "nuisance": "none", "structure": "viscous", "max_nfev": 3,
+               "holdout": 0.34, "page": False}
+    after = identify(campaign, tmp_path / "one", workers=1, **options)
+    beside = identify(campaign, tmp_path / "two", workers=2, **options)
+    assert beside.values == after.values
+    assert beside.confirmation == after.confirmation
+    assert beside.twin_runs == after.twin_runs
+
+
+def test_a_refit_drops_the_replays_started_for_the_first_solve(campaign: Path) -> None:
+    problem = build_problem(read_logs(campaign), holdout=0.34)
+    pool = start_pool(2)
+    try:
+        ev = Evaluator(problem=problem, executor=pool, workers=2)
+        seen: list[dict[str, float]] = []
+        hook = _StartReplays(lambda _ev, vals: seen.append(vals))
+        hook(ev, dict(problem.initial))
+        first = hook.twin
+        assert first is not None
+        assert len(first.pending) == len(problem.logs)
+        refit = {**problem.initial, "kr_nm_per_rad": 9.0}
+        hook(ev, refit)
+        assert not first.pending
+        assert hook.twin is not first
+        assert hook.twin is not None and len(hook.twin.pending) == len(problem.logs)
+        assert seen == [dict(problem.initial), refit]
+        confirmed = _confirm(ev, refit, None, hook.twin)
+        assert confirmed == _confirm(ev, refit, None)
+        assert not hook.twin.pending
+    finally:
+        pool.shutdown(cancel_futures=True)
 
 
 @pytest.mark.slow

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Iterator
 from concurrent.futures import Executor
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from rigtwin.pipeline.fit.evaluator import REPLAY_TASKS_PER_WORKER, Evaluator, start_pool
-from rigtwin.pipeline.fit.problem import Problem, build_problem
+from rigtwin.pipeline.fit.problem import Problem, WindowDelays, build_problem
 from rigtwin.pipeline.fit.shards import shard_of, split
 from rigtwin.pipeline.storage.dataset import read_logs
 from tests.pipeline.emulated_logs import emulate_dataset
@@ -161,3 +162,68 @@ def test_residuals_over_all_windows_at_once_are_the_window_by_window_ones(
     assert np.array_equal(ev.residuals(vals, held_out=held_out, groups=mine),
                           _residuals_window_by_window(ev, vals, held_out, reference))
     assert np.array_equal(np.concatenate(mine), np.concatenate(reference))
+
+
+def test_runs_started_early_are_collected_once_and_equal_runs_made_on_demand(
+        problem: Problem, pool: Executor) -> None:
+    """``start`` sends a replay evaluation to the workers without waiting; the prefetch that
+    needs it collects those tasks rather than sending them again, and gets exactly the numbers
+    of an evaluation made on demand."""
+    values = [{**problem.initial, "kr_nm_per_rad": 9.0}]
+    on_demand = Evaluator(problem=problem, executor=pool, workers=2, inner="replay")
+    expected = _outputs(on_demand, values)
+    early = Evaluator(problem=problem, executor=pool, workers=2, inner="replay")
+    sent = on_demand.tasks
+    assert sent > 1
+    early.start(values)
+    assert early.tasks == sent
+    assert len(early.pending) == len(problem.logs)
+    assert not early.cache
+    early.start(values)  # already on its way: nothing sent twice
+    assert early.tasks == sent
+    got = _outputs(early, values)
+    assert early.tasks == sent
+    assert not early.pending
+    assert early.twin_runs == on_demand.twin_runs == len(problem.logs)
+    for a, b in zip(got, expected, strict=True):
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y, equal_nan=True)
+
+
+def test_cancelled_early_runs_are_made_again_when_needed(problem: Problem, pool: Executor
+                                                        ) -> None:
+    values = [{**problem.initial, "cir_nms_per_rad": 0.7}]
+    ev = Evaluator(problem=problem, executor=pool, workers=2, inner="replay")
+    ev.start(values)
+    sent = ev.tasks
+    ev.cancel_started()
+    assert not ev.pending
+    _outputs(ev, values)
+    assert ev.tasks == 2 * sent
+    assert ev.twin_runs == len(problem.logs)
+
+
+def test_work_that_stays_in_this_process_is_not_started_early(problem: Problem, pool: Executor
+                                                             ) -> None:
+    batch = Evaluator(problem=problem, executor=pool, workers=2)  # a small numpy batch
+    alone = Evaluator(problem=problem, executor=None, inner="replay")
+    for ev in (batch, alone):
+        ev.start([problem.initial])
+        assert not ev.pending
+        assert ev.tasks == 0
+
+
+def test_window_delays_found_by_a_worker_are_the_ones_found_here(
+        problem: Problem, pool: Executor) -> None:
+    log = problem.logs[0]
+    here = WindowDelays(log.windows, log.params, log.profile)
+    there = WindowDelays(log.windows, log.params, log.profile)
+    there.start(pool)
+    assert there.values == here.values
+    assert len(here.values) == len(log.windows)
+    assert all(abs(d) < 0.006 for d in here.values)
+    # a copy elsewhere carries the values, not this process's pending task
+    again = WindowDelays(log.windows, log.params, log.profile)
+    again.start(pool)
+    copy = pickle.loads(pickle.dumps(again))
+    assert copy.values == here.values
