@@ -17,13 +17,15 @@ this shared machine is. ``--quick`` fits 4 of the 12 logs and stops after 3 eval
   600 collisions (:mod:`long_log`, made once and cached in the system's temporary folder) with
   ``--workers 1`` (the baseline) and ``--workers 2``, each the whole command in its own process;
   ratio = time(1) / time(2), goal ≥ 1.7. Work is split by collision windows, so the one log's
-  windows are shared by both workers. The machine's own 2-process CPU scaling, measured before
-  and after, is the ceiling (other work on the machine lowers it). ``--quick``: 60 collisions,
-  3 evaluations.
+  windows are shared by both workers. Three pairs, paired and interleaved (this shared machine's
+  load drifts by a third within minutes): the ratio is the median of the pairs' ratios. The
+  machine's own 2-process CPU scaling, measured after each pair, is the ceiling (other work on
+  the machine lowers it). ``--quick``: 60 collisions, 3 evaluations, one pair.
 """
 
 from __future__ import annotations
 
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -90,14 +92,21 @@ def _identify_command_seconds(dataset: Path, workers: int, quick: bool) -> float
 
 def identify_long_log_speedup(quick: bool) -> dict[str, Any]:
     dataset = long_log_dataset(_LONG_LOG_CACHE, 60 if quick else 600)
-    ceilings = [_cpu_ceiling(5_000_000 if quick else 10_000_000)]
-    one = _identify_command_seconds(dataset, 1, quick)
-    two = _identify_command_seconds(dataset, 2, quick)
-    ceilings.append(_cpu_ceiling(5_000_000 if quick else 10_000_000))
-    return {"value": two, "unit": f"s with 2 workers (1 worker: {one:.1f} s; the machine's own "
-                                  f"2-process CPU scaling, same run: {min(ceilings):.2f}-"
-                                  f"{max(ceilings):.2f})",
-            "baseline": one, "ratio": one / two, "goal": ">= 1.7"}
+    ones, twos, ratios, ceilings = [], [], [], []
+    for _ in range(1 if quick else 3):  # paired and interleaved: the machine's load drifts
+        one = _identify_command_seconds(dataset, 1, quick)
+        two = _identify_command_seconds(dataset, 2, quick)
+        ones.append(one)
+        twos.append(two)
+        ratios.append(one / two)
+        ceilings.append(_cpu_ceiling(5_000_000 if quick else 10_000_000))
+    pairs = ", ".join(f"{a:.1f}/{b:.1f}" for a, b in zip(ones, twos, strict=True))
+    return {"value": round(statistics.median(twos), 2),
+            "unit": f"s with 2 workers (median of {len(ratios)} interleaved pairs, 1 worker/"
+                    f"2 workers: {pairs} s; the machine's own 2-process CPU scaling, same run: "
+                    f"{min(ceilings):.2f}-{max(ceilings):.2f})",
+            "baseline": round(statistics.median(ones), 2),
+            "ratio": round(statistics.median(ratios), 3), "goal": ">= 1.7"}
 
 
 BENCHMARKS = [
