@@ -137,7 +137,8 @@ def test_a_refit_drops_the_replays_started_for_the_first_solve(campaign: Path) -
         hook(ev, refit)
         assert not first.pending
         assert hook.twin is not first
-        assert hook.twin is not None and len(hook.twin.pending) == len(problem.logs)
+        assert hook.twin is not None
+        assert len(hook.twin.pending) == len(problem.logs)
         assert seen == [dict(problem.initial), refit]
         confirmed = _confirm(ev, refit, None, hook.twin)
         assert confirmed == _confirm(ev, refit, None)
