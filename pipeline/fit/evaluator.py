@@ -190,6 +190,7 @@ class Evaluator:
 
     def __post_init__(self) -> None:
         self.scales = np.array([self._scale(s) for s in self.problem.fitted])
+        self._logs = {log.index: log for log in self.problem.logs}
         self._plate_residual: OrderedDict[tuple[Any, ...], FloatArray] = OrderedDict()
 
     @property
@@ -288,25 +289,22 @@ class Evaluator:
             return True
         if not self.batched:
             return False
-        logs = {log.index: log for log in self.problem.logs}
-        runs = sum(len(logs[i].windows) for i, _ in jobs)
+        runs = sum(len(self._logs[i].windows) for i, _ in jobs)
         return self.shard_min_runs is None or runs < self.shard_min_runs
 
     def _run(self, jobs: Sequence[tuple[int, Values]]) -> list[list[FloatArray]]:
         """Each job's per-window outputs, in shards on the executor or here."""
         if self._local(jobs):
             inner = "batch" if self.batched else "replay"
-            logs = {log.index: log for log in self.problem.logs}
             return run_shards(inner, self.problem.model,
-                              [(shard_of(logs[i]), rv) for i, rv in jobs])
+                              [(shard_of(self._logs[i]), rv) for i, rv in jobs])
         return self._submit(jobs).result()
 
     def _submit(self, jobs: Sequence[tuple[int, Values]]) -> _Started:
         """Send ``jobs`` to the executor in shards, without waiting for them."""
         assert self.executor is not None
         inner = "batch" if self.batched else "replay"
-        logs = {log.index: log for log in self.problem.logs}
-        work: list[tuple[LogData, Values]] = [(logs[i], rv) for i, rv in jobs]
+        work: list[tuple[LogData, Values]] = [(self._logs[i], rv) for i, rv in jobs]
         # replays: several tasks a worker, so that the queue evens out what else they run
         tasks = split(work, self.workers * (1 if self.batched else REPLAY_TASKS_PER_WORKER))
         futures = [self.executor.submit(run_shards, inner, self.problem.model, task)

@@ -75,6 +75,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor, Future
 from dataclasses import replace
@@ -287,11 +288,9 @@ def _early(solved: Callable[[Evaluator, dict[str, float]], None] | None) -> Eval
 
 def _twin(ev: Evaluator, bar: Any, early: Evaluator | None = None) -> Evaluator:
     """The replay evaluator of ``ev``'s problem, with the runs ``early`` has started or done."""
-    twin = Evaluator(problem=ev.problem, executor=ev.executor, workers=ev.workers,
-                     progress=bar, inner="replay")
-    if early is not None:
-        twin.cache, twin.pending = early.cache, early.pending
-    return twin
+    return Evaluator(problem=ev.problem, executor=ev.executor, workers=ev.workers, progress=bar,
+                     inner="replay", cache=OrderedDict() if early is None else early.cache,
+                     pending={} if early is None else early.pending)
 
 
 def _confirm(ev: Evaluator, vals: Mapping[str, float], bar: Any,

@@ -55,7 +55,7 @@ _UNSET_INITIAL = {"robot_stribeck_velocity_rad_s": 0.1}
 class WindowDelays:
     """Per collision window of a log, the load cell's lag found from that window alone
     (:func:`rigtwin.pipeline.analysis.align.window_delays`): their spread is the uncertainty the
-    intervals give the log's delay. One small fit per window (about a second for 600 windows),
+    intervals give the log's delay. One small fit per window (about 0.7 s for 600 windows),
     needed only once the solver has stopped: found when first asked for, unless :meth:`start`
     has sent them to a worker meanwhile."""
 
