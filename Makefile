@@ -4,15 +4,34 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out/demo
 
-.PHONY: setup browser demo test test-fast lint linktree docs bench data clean
+.PHONY: setup lock browser demo test test-fast lint linktree docs bench data clean
 
-$(BIN)/rigtwin: pyproject.toml
+# The environment is installed from requirements.lock: exact versions with their hashes, the
+# ones every published number comes from. pyproject.toml keeps the ranges a user's own
+# environment may hold; `make lock` re-resolves those ranges into the lock (CONTRIBUTING.md).
+LOCK := requirements.lock
+UV_VERSION := 0.13.15
+
+$(BIN)/rigtwin: pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,docs]'
+	$(BIN)/python -m pip install --quiet --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	@touch $@
 
 setup: $(BIN)/rigtwin
+
+# Re-resolve pyproject.toml's ranges (with the test and docs extras, and the build backend
+# that installs the checkout) into requirements.lock, with every file's hash, for CPython 3.11
+# on Linux x86-64. Run it on purpose, then `make setup` and the tests, and commit both files.
+lock:
+	$(PYTHON) -m venv build/lock-tool
+	build/lock-tool/bin/python -m pip install --quiet uv==$(UV_VERSION)
+	printf 'setuptools>=77\nwheel\n' > build/lock-tool/build.in
+	build/lock-tool/bin/uv pip compile pyproject.toml build/lock-tool/build.in \
+	    --extra test --extra docs --generate-hashes --python-version 3.11 \
+	    --python-platform x86_64-unknown-linux-gnu --no-header --quiet -o build/lock-tool/lock.txt
+	{ echo '# Exact versions and hashes for make setup, made by make lock from pyproject.toml (do not edit).'; \
+	  cat build/lock-tool/lock.txt; } > $(LOCK)
 
 demo: setup
 	$(BIN)/rigtwin demo --out $(OUT)

@@ -94,3 +94,44 @@ def test_only_rigtwin_is_importable_outside_the_repository(tmp_path: Path) -> No
     assert urdf.is_file()
     assert urdf.parent.name == "urdf", f"{urdf} is not the shipped URDF"
     assert "<robot " in urdf.read_text(encoding="utf-8")
+
+
+# --- the lock: make setup's exact versions within pyproject.toml's ranges -------------------
+
+
+def _locked() -> dict[str, tuple[str, list[str]]]:
+    """``requirements.lock``'s pins: normalised name -> (version, its sha256 hashes)."""
+    import re
+
+    pins: dict[str, tuple[str, list[str]]] = {}
+    text = (REPOSITORY / "requirements.lock").read_text(encoding="utf-8")
+    for block in re.split(r"\n(?=[A-Za-z0-9])", text):
+        head = re.match(r"([A-Za-z0-9][A-Za-z0-9._-]*)==(\S+)", block)
+        if head:
+            name = re.sub(r"[-_.]+", "-", head.group(1)).lower()
+            pins[name] = (head.group(2), re.findall(r"--hash=sha256:([0-9a-f]{64})", block))
+    return pins
+
+
+def test_the_lock_pins_every_requirement_within_its_range_with_hashes() -> None:
+    """``make setup`` installs ``requirements.lock`` with ``--require-hashes``; a dependency added
+    to pyproject.toml without ``make lock`` would be missing from it (or pinned outside the new
+    range), and the fresh clone's set-up would fail or install other versions than the ones the
+    published numbers come from."""
+    from packaging.requirements import Requirement
+
+    with open(REPOSITORY / "pyproject.toml", "rb") as handle:
+        project = tomllib.load(handle)["project"]
+    wanted = [*project["dependencies"], *project["optional-dependencies"]["test"],
+              *project["optional-dependencies"]["docs"], "setuptools>=77", "wheel"]
+    pins = _locked()
+    for text in wanted:
+        requirement = Requirement(text)
+        name = requirement.name.replace("_", "-").replace(".", "-").lower()
+        assert name in pins, f"{name} is not in requirements.lock: run make lock"
+        version, hashes = pins[name]
+        assert requirement.specifier.contains(version, prereleases=True), (
+            f"requirements.lock pins {name}=={version} outside {requirement.specifier}: "
+            "run make lock")
+    for name, (version, hashes) in pins.items():
+        assert hashes, f"{name}=={version} has no hash in requirements.lock"
