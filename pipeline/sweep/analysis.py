@@ -6,7 +6,7 @@ design and profile). The designs searched are the hyperbolic rows; the derived c
 their comparisons. :func:`analyse` puts the pieces together:
 
 1. **Force constraint.** A design is *feasible* when the largest peak force of any strike of any
-   of its three profiles (``peak_force_max``) is at most the limit: the campaign's
+   of its three profiles (``peak_force_max``) is below the limit: the campaign's
    ``load_cell_range_n`` (a reading above it saturates the cell), or ``--max-force-n`` where that
    is lower (a margin below the range). Testing a design on the rig means running its derived
    constants too (Table I), so a constant that overloads the cell rules the design out. A design
@@ -32,6 +32,16 @@ their comparisons. :func:`analyse` puts the pieces together:
    is dropped: its differences are sampling noise, and on it every design would be "optimal" in
    some digit. The front is the feasible designs that no other dominates on the objectives kept;
    with none kept, no design dominates another and the front is every feasible design.
+5. **Decisions that do not hinge on the last bit.** Each verdict above compares two numbers
+   (a peak force with the limit, two ``Cvr``, an interval's end with 0, a spread with its noise,
+   objectives for dominance). Where the two are within :data:`KNIFE_EDGE` of each other
+   (relative to the quantity's scale: far below any sampling noise, far above the last-bit
+   differences between numpy's SIMD levels or BLAS builds), the verdict is taken the cautious
+   way — infeasible (a peak at the limit may be a saturated reading), a tie for the optimum
+   broken by the lowest candidate index, indistinguishable from the best, the objective kept,
+   no dominance — and is *reported* as a knife edge (``designs.csv``'s and ``optimum.json``'s
+   ``knife_edges``), so a result that another machine could decide otherwise says so instead of
+   flipping silently.
 """
 
 from __future__ import annotations
@@ -54,6 +64,7 @@ __all__ = [
     "CI_LEVEL",
     "DEFAULT_BOOTSTRAP",
     "INDISTINGUISHABLE_METHOD",
+    "KNIFE_EDGE",
     "NEAR_LIMIT",
     "PARETO_OBJECTIVES",
     "ForceLimit",
@@ -86,6 +97,10 @@ INDISTINGUISHABLE_METHOD = (
     "jointly where the designs share strikes): indistinguishable when its 95 % interval reaches 0"
 )
 """How :attr:`SweepAnalysis.indistinguishable` is decided (module docstring, point 3)."""
+
+KNIFE_EDGE = 1e-9
+"""Relative margin within which two compared numbers count as equal for a verdict (module
+docstring, point 5): last-bit differences are ~1e-15 relative, sampling noise ~1e-2."""
 
 NEAR_LIMIT = 0.9
 """Fraction of the force limit above which the optimum's largest peak force gets a warning."""
@@ -160,27 +175,40 @@ def argmin_cvr(frame: pd.DataFrame, *, profile: str | None = "hyperbolic") -> pd
             "sweep: no candidate has a finite Cvr (each needs >= 2 complete strikes); check that "
             "the trajectory reaches the robot, or raise --collisions"
         )
-    ordered = rows.sort_values(["cvr", "candidate", "profile"], kind="stable")
-    return ordered.iloc[0]
+    return rows.loc[_cvr_ties(rows)].sort_values(["candidate", "profile"], kind="stable").iloc[0]
+
+
+def _cvr_ties(rows: pd.DataFrame) -> pd.Index:
+    """The rows whose ``cvr`` is the smallest within :data:`KNIFE_EDGE` (one row, unless the
+    smallest are on a knife edge)."""
+    cvr = rows["cvr"].to_numpy(dtype=float)
+    low = float(cvr.min())
+    return rows.index[cvr <= low + KNIFE_EDGE * abs(low)]
 
 
 def pareto_mask(values: np.ndarray) -> np.ndarray:
     """Which rows of ``values`` (``n × k``, all minimised) no other row dominates.
 
-    Row ``j`` dominates ``i`` when it is ``<=`` in every objective and ``<`` in at least one;
-    duplicates of a non-dominated point are all kept. With ``k = 0`` no row dominates another.
+    Row ``j`` dominates ``i`` when it is ``<=`` in every objective and ``<`` in at least one,
+    each beyond :data:`KNIFE_EDGE` of the objective's largest magnitude (closer values count as
+    equal); duplicates of a non-dominated point are all kept. With ``k = 0`` no row dominates
+    another.
     """
     values = np.asarray(values, dtype=float)
     n = len(values)
     keep = np.ones(n, dtype=bool)
     if values.ndim != 2 or values.shape[1] == 0:
         return keep
+    # objectives within KNIFE_EDGE of each other (of that objective's scale) count as equal
+    finite = np.where(np.isfinite(values), np.abs(values), 0.0)
+    tol = KNIFE_EDGE * finite.max(axis=0) if n else np.zeros(values.shape[1])
     order = np.lexsort(values.T[::-1])  # by the first objective, then the next, …
     for i in order:
         if not keep[i]:
             continue
         # every point that i dominates is dropped; i itself survives unless dominated earlier
-        dominated = np.all(values[i] <= values, axis=1) & np.any(values[i] < values, axis=1)
+        dominated = (np.all(values[i] <= values + tol, axis=1)
+                     & np.any(values[i] < values - tol, axis=1))
         keep &= ~dominated
     return keep
 
@@ -267,7 +295,7 @@ def bootstrap_rows(
 
     Returns ``"cvr"``, ``"peak_force_mean"`` and ``"rms_power_mean"``, each ``len(frame) ×
     n_boot``; resample ``b`` of every row sharing a strike seed drew the same strikes
-    (:func:`resample_counts`). The same ``seed`` and rows give the same values, in any row order.
+    (:func:`resample_counts`). The same ``seed`` and rows draw the same strikes, in any row order.
     """
     if n_boot < 1:
         raise SweepError(f"bootstrap resamples {n_boot}: need at least 1")
@@ -329,12 +357,19 @@ class ObjectiveNoise:
 
     @property
     def kept(self) -> bool:
-        """The spread is at least the noise (an undefined noise keeps the objective)."""
-        return not (self.spread < self.noise_se)
+        """The spread is at least the noise, within :data:`KNIFE_EDGE` (an undefined noise
+        keeps the objective)."""
+        return not (self.spread < self.noise_se * (1.0 - KNIFE_EDGE))
+
+    @property
+    def knife_edge(self) -> bool:
+        """The spread and the noise are within :data:`KNIFE_EDGE` of each other."""
+        return _within(self.spread, self.noise_se, abs(self.noise_se))
 
     def as_dict(self) -> dict[str, object]:
         return {"objective": self.objective, "spread": _finite_or_none(self.spread),
-                "noise_se": _finite_or_none(self.noise_se), "kept": self.kept}
+                "noise_se": _finite_or_none(self.noise_se), "kept": self.kept,
+                "knife_edge": self.knife_edge}
 
 
 def prune_objectives(
@@ -453,6 +488,26 @@ class SweepAnalysis:
         return ("no feasible design has a finite Cvr (each needs >= 2 complete strikes of every "
                 "profile); check that the trajectory reaches the robot, or raise --collisions")
 
+    @property
+    def knife_edges(self) -> list[str]:
+        """Each verdict taken within :data:`KNIFE_EDGE` of its threshold (module docstring,
+        point 5), as a sentence; empty when every verdict has room to spare."""
+        out = []
+        what = {"feasibility": "its largest peak force equals the force limit (taken as "
+                               "infeasible)",
+                "optimum": "its Cvr ties the smallest (the lowest candidate index is taken)",
+                "indistinguishable": "its Cvr difference interval ends at 0 (taken as "
+                                     "indistinguishable)"}
+        for _, row in self.designs.iterrows():
+            for name in filter(None, str(row.get("knife_edges", "")).split(";")):
+                out.append(f"candidate {int(row['candidate'])}: {what[name]}, within "
+                           f"{KNIFE_EDGE:g} relative; another machine may decide it otherwise")
+        for objective in self.objectives:
+            if objective.knife_edge:
+                out.append(f"objective {objective.objective}: its spread equals its noise within "
+                           f"{KNIFE_EDGE:g} relative (kept on the front)")
+        return out
+
     def document(self, spec: GridSpec) -> dict[str, Any]:
         """``optimum.json``: what scripts need, JSON-ready (README, "Design sweeps").
 
@@ -480,6 +535,7 @@ class SweepAnalysis:
             "pareto_objectives_dropped": [o.as_dict() for o in self.dropped_objectives],
             "pareto_objective_noise": [o.as_dict() for o in self.objectives],
             "pareto_front_candidates": [int(c) for c in self.front["candidate"]],
+            "knife_edges": self.knife_edges,
             "bootstrap": {"resamples": self.n_boot, "seed": self.seed, "level": CI_LEVEL},
         }
 
@@ -524,7 +580,8 @@ def _design_columns(rows: pd.DataFrame, limit: ForceLimit) -> pd.DataFrame:
     force = by["peak_force_max"].agg(lambda s: float(s.max()) if s.notna().all() else math.nan)
     measured = by["n"].min() > 0
     status = np.where(~measured | ~np.isfinite(force.to_numpy(float)), "unmeasured",
-                      np.where(force.to_numpy(float) <= limit.limit_n, "feasible", "infeasible"))
+                      np.where(force.to_numpy(float) < limit.limit_n * (1.0 - KNIFE_EDGE),
+                               "feasible", "infeasible"))
     return pd.DataFrame({"candidate": force.index, "design_peak_force_max": force.to_numpy(float),
                          "status": status}).astype({"candidate": "int64"})
 
@@ -564,6 +621,16 @@ def analyse(
 
     designs = hyper.assign(cvr_diff_ci95_low=math.nan, cvr_diff_ci95_high=math.nan,
                            indistinguishable=False, ci_overlaps_best=False, on_front=False)
+    edges: dict[int, list[str]] = {int(i): [] for i in designs.index}
+    for position, row in designs.iterrows():
+        force = float(row["design_peak_force_max"])
+        if _within(force, limit.limit_n, limit.limit_n):
+            edges[int(position)].append("feasibility")  # type: ignore[call-overload]
+    if optimum is not None:
+        ties = _cvr_ties(candidates)
+        if len(ties) > 1:
+            for position in ties:
+                edges[int(position)].append("optimum")
     if optimum is not None:
         designs.loc[candidates.index, "ci_overlaps_best"] = (
             (candidates["cvr_ci95_low"] <= optimum["cvr_ci95_high"])
@@ -573,12 +640,16 @@ def analyse(
         for position in candidates.index:
             low, high = _interval(boot["cvr"][position] - best)
             designs.loc[position, ["cvr_diff_ci95_low", "cvr_diff_ci95_high"]] = (low, high)
-            designs.loc[position, "indistinguishable"] = bool(low <= 0.0)
+            scale = KNIFE_EDGE * abs(float(optimum["cvr"]))
+            designs.loc[position, "indistinguishable"] = bool(low <= scale)
+            if position != optimum.name and abs(low) <= scale:
+                edges[int(position)].append("indistinguishable")
         designs.loc[optimum.name, "indistinguishable"] = True
     objectives = prune_objectives(candidates)
     kept = tuple(o.objective for o in objectives if o.kept)
     front = pareto_front(candidates, objectives=kept)
     designs.loc[designs["candidate"].isin(front["candidate"]), "on_front"] = True
+    designs["knife_edges"] = [";".join(edges[int(i)]) for i in designs.index]
     return SweepAnalysis(
         rows=rows,
         designs=designs.sort_values("candidate", kind="stable").reset_index(drop=True),
@@ -591,6 +662,11 @@ def analyse(
         n_boot=n_boot,
         seed=seed,
     )
+
+
+def _within(a: float, b: float, scale: float) -> bool:
+    """``a`` and ``b`` are within :data:`KNIFE_EDGE` of ``scale`` (both finite)."""
+    return bool(math.isfinite(a) and math.isfinite(b) and abs(a - b) <= KNIFE_EDGE * abs(scale))
 
 
 def _finite_or_none(value: float) -> float | None:

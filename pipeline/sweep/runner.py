@@ -81,7 +81,7 @@ DESIGN_COLUMNS: tuple[str, ...] = (
     "cvr_diff_ci95_low", "cvr_diff_ci95_high", "indistinguishable", "ci_overlaps_best",
     "on_front", "n",
     "peak_force_mean", "peak_force_mean_se", "peak_force_max", "rms_power_mean",
-    "rms_power_mean_se", "cvr_se",
+    "rms_power_mean_se", "cvr_se", "knife_edges",
 )
 """``designs.csv`` after the swept parameters: one row per design (its hyperbolic profile;
 ``design_peak_force_max`` over all three profiles), the analysis' verdicts beside it."""

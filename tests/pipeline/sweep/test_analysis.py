@@ -183,11 +183,13 @@ def test_the_bootstrap_is_deterministic_under_a_seed() -> None:
     for name in ("cvr", "peak_force_mean", "rms_power_mean"):
         np.testing.assert_array_equal(first[name], again[name])
         assert not np.array_equal(first[name], other[name])
-    # a row's resamples do not depend on the rows around it or their order
+    # a row's resamples do not depend on the rows around it or their order: the strikes drawn
+    # are the same (below, by their counts), and so are the statistics up to the rounding of
+    # sums that numpy blocks otherwise for another number of rows (1e-15 relative)
     reversed_rows = bootstrap_rows(table.iloc[::-1].reset_index(drop=True), n_boot=400, seed=7)
-    np.testing.assert_array_equal(reversed_rows["cvr"][::-1], first["cvr"])
+    np.testing.assert_allclose(reversed_rows["cvr"][::-1], first["cvr"], rtol=1e-12)
     alone = bootstrap_rows(table.iloc[3:6].reset_index(drop=True), n_boot=400, seed=7)
-    np.testing.assert_array_equal(alone["cvr"], first["cvr"][3:6])
+    np.testing.assert_allclose(alone["cvr"], first["cvr"][3:6], rtol=1e-12)
     # each resample's statistics are docs/metrics.md's, on the strikes it drew
     counts = resample_counts(7, int(table.loc[4, "seed"]), n_boot=400, strikes=STRIKES)
     assert (counts.sum(axis=1) == STRIKES).all()
@@ -323,3 +325,69 @@ def test_the_force_limit() -> None:
         with pytest.raises(PipelineError, match=r"--max-force-n .*: the force limit must be a "
                                                 r"number > 0"):
             force_limit(50.0, bad)
+
+
+# ---------------------------------------------------------------- verdicts and the last bit
+
+
+def _verdicts(table: pd.DataFrame) -> tuple[object, ...]:
+    analysis = analyse(table, limit=LIMIT, n_boot=300, seed=0)
+    designs = analysis.designs
+    return (None if analysis.optimum is None else int(analysis.optimum["candidate"]),
+            tuple(designs["status"]), tuple(designs["indistinguishable"]),
+            tuple(designs["on_front"]), analysis.kept_objectives, tuple(designs["knife_edges"]))
+
+
+def _perturbed(table: pd.DataFrame, seed: int, rel: float = 1e-12) -> pd.DataFrame:
+    """Every strike value and statistic moved by up to ``rel`` of itself (random signs)."""
+    rng = np.random.default_rng(seed)
+    out = table.copy()
+    for column in out.columns:
+        if column in STRIKE_COLUMNS.values():
+            out[column] = [list(np.asarray(v, float) * (1 + rel * rng.uniform(-1, 1, len(v))))
+                           for v in out[column]]
+        elif out[column].dtype == float and column not in ("eta", "damping_nms_per_rad"):
+            out[column] = out[column] * (1 + rel * rng.uniform(-1, 1, len(out)))
+    return out
+
+
+def test_verdicts_on_a_knife_edge_do_not_flip_under_last_bit_perturbations() -> None:
+    """Ties that another machine's last bits could break either way: two designs of the same
+    strikes (their Cvr equal: the optimum a tie, each indistinguishable from the other, neither
+    dominating) and a design whose largest peak sits at the 50 N limit. Perturbed by 1e-12
+    relative, as other SIMD kernels or BLAS would, every verdict stays, and each is reported as
+    a knife edge."""
+    same = _design(0, seed=5, force_n=30.0)
+    twin = [{**row, "candidate": 1, "candidate_key": "design-1", "eta": 0.5} for row in same]
+    at_limit = _design(2, seed=9, force_n=30.0, scatter=0.05)
+    for row in at_limit:  # its largest strike peaks exactly at the limit
+        strikes = np.asarray(row["strike_peak_force_n"], dtype=float)
+        strikes[np.argmax(strikes)] = 50.0
+        row.update(_row(2, str(row["profile"]), {
+            "peak_force": strikes, **{q: np.asarray(row[c], float) for q, c in
+                                      STRIKE_COLUMNS.items() if q != "peak_force"}},
+            seed=9))
+    table = _table(same, twin, at_limit, _design(3, seed=11, force_n=31.0, scatter=0.2))
+    reference = _verdicts(table)
+    optimum, status, indistinguishable, _, _, edges = reference
+    assert optimum in (0, 1)
+    assert optimum == 0  # the tie goes to the lowest candidate
+    assert status[2] == "infeasible"  # a peak at the limit may be a saturated reading
+    assert indistinguishable[0]
+    assert indistinguishable[1]
+    assert "optimum" in edges[0]
+    assert "optimum" in edges[1]
+    assert "feasibility" in edges[2]
+    document = analyse(table, limit=LIMIT, n_boot=300, seed=0).document(parse_grid("eta=0:1.5:4"))
+    assert any("candidate 2" in line and "force limit" in line
+               for line in document["knife_edges"])
+    for seed in range(6):
+        assert _verdicts(_perturbed(table, seed)) == reference, seed
+
+
+def test_verdicts_with_room_to_spare_report_no_knife_edge() -> None:
+    table = _table(_design(0, seed=1, force_n=30.0), _design(1, seed=2, force_n=32.0,
+                                                             scatter=0.3))
+    analysis = analyse(table, limit=LIMIT, n_boot=300, seed=0)
+    assert list(analysis.designs["knife_edges"]) == ["", ""]
+    assert analysis.document(parse_grid("eta=0:1.5:4"))["knife_edges"] == []
