@@ -1,11 +1,13 @@
 """Gearhead friction and the EPOS loop (docs/actuator.md): hand-derived cases in both
-realisations of Model 2, stick-slip without chatter or energy gain, default runs bitwise as
-before. (The twin's agreement with the ODE with every term on: tests/twin/test_pybullet_twin.py.)"""
+realisations of Model 2, stick-slip without chatter or energy gain, default runs as before
+(within the last bits of numpy's kernels). (The twin's agreement with the ODE with every term
+on: tests/twin/test_pybullet_twin.py.)"""
 
 from __future__ import annotations
 
-import hashlib
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,12 +25,6 @@ from rigtwin.twin.variation import StrikeVariation
 FAR = Trajectory(l0_rad=20.0, amplitude_rad=0.0)  # no drive, the plate never touches
 AT_REST_FAR = (20.0, 0.0)
 SIMULATORS = [pytest.param(simulate_physical, id="ode"), pytest.param(simulate_twin, id="twin")]
-
-
-def signals_digest(s: Signals) -> str:
-    columns = np.stack([s.theta_r_rad, s.omega_r_rad_s, s.theta_e_rad, s.omega_e_rad_s,
-                        s.force_n, s.tau_r_nm, s.damping_nms_per_rad])
-    return hashlib.sha256(np.ascontiguousarray(columns).tobytes()).hexdigest()[:16]
 
 
 # ---------------------------------------------------------------- off by default: bitwise
@@ -58,33 +54,60 @@ def test_runs_with_terms_given_as_off_are_bitwise_todays(sim: PhysicalModel) -> 
     assert a.info == b.info
 
 
-# sha256 (first 16 hex digits) of the seven signal columns of runs made before the actuator terms
-# existed; the runs below must reproduce them bit for bit
-BEFORE = {
-    ("twin", "free"): "687d0154134e14f3",
-    ("physical", "free"): "77874fa1d11a2fd7",
-    ("twin", "replay"): "32949e0550dbdbdf",
-    ("physical", "replay"): "76ae61fc233cc828",
-}
+REFERENCE = Path(__file__).with_name("default_runs.json")
+"""The seven signal columns of four default runs (every 20th sample), recorded from the code
+before the actuator terms existed: ``python -m tests.twin.test_actuator`` rewrites it, on purpose
+only. Its runs must be reproduced to :data:`RUN_TOLERANCE` of each signal's largest magnitude."""
+RUN_TOLERANCE = 1e-9
+"""PyBullet's stepping and the ODE's DOP853 are deterministic, but numpy's kernels (the damping
+profile's transcendental functions, the ODE's norms) differ in the last bits between SIMD levels
+and library builds; over 1.2 s of damped motion those bits grow to ~1e-13 of a signal's scale.
+A change of the default model moves the signals by 1e-4 or more."""
+STRIDE = 20
 
 
-def test_default_runs_reproduce_the_signals_from_before_the_terms() -> None:
+def default_runs() -> dict[str, Signals]:
+    """Free runs of the twin and the ODE, and replays of the ODE's plate motion by both."""
     var = StrikeVariation(contact_stiffness_rel_std=0.05, friction_rel_std=0.1,
                           contact_offset_std_rad=0.02, seed=3)
     p = RigParams()
-    runs = {("twin", "free"): simulate_twin(p, Hyperbolic(eta=1.0), duration_s=1.2,
-                                            variation=var),
-            ("physical", "free"): simulate_physical(p, Hyperbolic(eta=1.0), duration_s=1.2,
-                                                    variation=var)}
-    ode = runs["physical", "free"]
+    runs = {"twin/free": simulate_twin(p, Hyperbolic(eta=1.0), duration_s=1.2, variation=var),
+            "physical/free": simulate_physical(p, Hyperbolic(eta=1.0), duration_s=1.2,
+                                               variation=var)}
+    ode = runs["physical/free"]
     motion = PrescribedMotion(t_s=ode.t_s, theta_e_rad=ode.theta_e_rad,
                               omega_e_rad_s=ode.omega_e_rad_s)
     for name, sim in (("twin", simulate_twin), ("physical", simulate_physical)):
-        runs[name, "replay"] = sim(p, Constant(c_nms_per_rad=1.0), duration_s=1.2,
-                                   prescribed=motion, initial=(0.01, -0.2, 4.0, 1.0))
-    assert {k: signals_digest(s) for k, s in runs.items()} == BEFORE
-    assert float(runs["twin", "free"].force_n.max()).hex() == "0x1.58fdce6f2fdf9p+4"
-    assert float(ode.theta_r_rad[900]).hex() == "-0x1.4dcc1f62c6564p-6"
+        runs[f"{name}/replay"] = sim(p, Constant(c_nms_per_rad=1.0), duration_s=1.2,
+                                     prescribed=motion, initial=(0.01, -0.2, 4.0, 1.0))
+    return runs
+
+
+def _sampled(s: Signals) -> dict[str, list[float]]:
+    return {name: [float(v) for v in getattr(s, name)[::STRIDE]] for name in SIGNAL_COLUMNS}
+
+
+SIGNAL_COLUMNS = ("theta_r_rad", "omega_r_rad_s", "theta_e_rad", "omega_e_rad_s", "force_n",
+                  "tau_r_nm", "damping_nms_per_rad")
+
+
+def test_default_runs_reproduce_the_signals_from_before_the_terms() -> None:
+    """With every actuator term at its default (off), the twin and the ODE run as they did
+    before the terms existed: what this protects is the default model itself."""
+    expected = json.loads(REFERENCE.read_text(encoding="utf-8"))
+    runs = default_runs()
+    # two values printed (as float.hex) by the code before the terms, on another machine
+    assert float(runs["twin/free"].force_n.max()) == pytest.approx(
+        float.fromhex("0x1.58fdce6f2fdf9p+4"), rel=RUN_TOLERANCE)
+    assert float(runs["physical/free"].theta_r_rad[900]) == pytest.approx(
+        float.fromhex("-0x1.4dcc1f62c6564p-6"), rel=RUN_TOLERANCE)
+    for name, signals in runs.items():
+        assert len(signals.t_s) == expected[name]["samples"], name
+        for column, values in _sampled(signals).items():
+            want = np.asarray(expected[name]["columns"][column])
+            scale = float(np.abs(want).max())
+            np.testing.assert_allclose(values, want, rtol=0, atol=RUN_TOLERANCE * scale,
+                                       err_msg=f"{name}: {column}")
 
 
 # ---------------------------------------------------------------- friction, hand-derived
@@ -360,3 +383,9 @@ def test_loop_period_must_be_whole_twin_steps() -> None:
         PyBulletTwin()(params, Constant(c_nms_per_rad=1.0), duration_s=0.1)
     out = PyBulletTwin(dt_s=5e-4)(params, Constant(c_nms_per_rad=1.0), duration_s=0.1)
     assert out.info["controller"]["period_s"] == 1.5e-3
+
+
+if __name__ == "__main__":  # rewrites default_runs.json from the code as it is (on purpose only)
+    document = {name: {"samples": len(s.t_s), "stride": STRIDE, "columns": _sampled(s)}
+                for name, s in default_runs().items()}
+    REFERENCE.write_text(json.dumps(document, indent=0) + "\n", encoding="utf-8")
