@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out/demo
 
-.PHONY: setup lock browser demo test test-fast lint linktree docs bench data clean
+.PHONY: setup lock browser demo test test-simd test-fast lint linktree docs bench readme-numbers data clean
 
 # The environment is installed from requirements.lock: exact versions with their hashes, the
 # ones every published number comes from. pyproject.toml keeps the ranges a user's own
@@ -44,6 +44,18 @@ browser:
 test: setup browser
 	$(BIN)/python -m pytest -n 2 tests
 
+# The golden and determinism tests (marker `determinism`) once more with numpy's highest SIMD
+# dispatch level on this machine switched off (NPY_DISABLE_CPU_FEATURES): numpy's kernels then
+# take other code paths, whose last bits differ, as they do on a machine with other SIMD features.
+test-simd: setup
+	@level=$$($(BIN)/python tests/simd_level.py); \
+	if [ -z "$$level" ]; then \
+	  echo "test-simd: numpy dispatches no level above its baseline here; nothing to lower"; \
+	else \
+	  echo "test-simd: NPY_DISABLE_CPU_FEATURES=$$level"; \
+	  NPY_DISABLE_CPU_FEATURES=$$level $(BIN)/python -m pytest -n 2 -m determinism tests; \
+	fi
+
 test-fast: setup
 	$(BIN)/python -m pytest -n 2 -m "not slow" tests
 
@@ -67,6 +79,11 @@ docs: setup linktree
 
 bench: setup
 	$(BIN)/python benchmarks/run.py --quick
+
+# Every number the README quotes, from the commands it names (docs/readme_numbers.py; about
+# 30 min on 2 cores, most of it the full-size benchmarks). GROUPS=demo,paper for some of them.
+readme-numbers: setup
+	$(BIN)/python docs/readme_numbers.py $(if $(GROUPS),--only $(GROUPS))
 
 data: setup
 	$(BIN)/python data/make_campaign.py --out data/campaign

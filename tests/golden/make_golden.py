@@ -16,14 +16,22 @@ model. Nothing here imports the package under test, so the same script measures 
 and after a restructuring: the executable is ``--rigtwin``, else ``rigtwin`` on ``PATH``, else the
 one beside this Python.
 
-What is compared is the data, read back: every Parquet table's schema, schema metadata and each
-column's values (bit for bit), every CSV's cells, every JSON's and TOML's values (floats exactly,
-by ``repr``). Figures, HTML pages and printed summaries are only listed, not compared. Normalised,
-because they vary legitimately: the software version (``software_version``), wall times
-(``seconds``), timestamps (ISO 8601 text), the scratch folder's absolute path, the library
-versions pandas stamps into its Parquet metadata, and the sweep's code fingerprint (a hash of the
-source files, so any edit changes it) together with the chunk keys and file names derived from
-it. Numbers are never normalised.
+What is compared is the data, read back, as values: every Parquet table's schema, row count and
+schema metadata, every column (integers, booleans and text exactly; floating-point columns by
+their finite count, NaN count, minimum, maximum, mean and an evenly spaced sample of their
+values), every CSV's cells, every JSON's and TOML's values. Floating-point values are compared
+within a tolerance, never bit for bit: numpy's kernels (transcendental functions, sums) and BLAS
+take other code paths on other SIMD levels and libraries, and those paths differ in the last
+bits. Each command's tolerance (``TOLERANCES``) is relative to the quantity's own scale (a
+column's largest magnitude; a JSON or TOML number's own magnitude) and is set well above what
+last-bit differences grow to in that command, measured between two SIMD levels
+(``NPY_DISABLE_CPU_FEATURES``), and far below what any change of behaviour moves (a change in a
+model, a metric or the fit moves its outputs by 1e-4 relative or more). Figures, HTML pages and
+printed summaries are only listed, not compared. Normalised, because they vary legitimately: the
+software version (``software_version``), wall times (``seconds``), timestamps (ISO 8601 text),
+the scratch folder's absolute path, the library versions pandas stamps into its Parquet metadata,
+and the sweep's code fingerprint (a hash of the source files, so any edit changes it) together
+with the chunk keys and file names derived from it. Numbers are never normalised.
 
 Flags that were renamed (old spellings kept as deprecated aliases) are spelled as the command's
 ``--help`` offers them, the new name first, so one script drives both versions.
@@ -35,6 +43,7 @@ import argparse
 import csv
 import hashlib
 import json
+import math
 import os
 import re
 import shutil
@@ -55,8 +64,8 @@ import pyarrow.parquet as pq
 REPOSITORY = Path(__file__).resolve().parents[2]
 CAMPAIGN = REPOSITORY / "data" / "campaign"
 GOLDEN = Path(__file__).resolve().with_name("outputs.json")
-FORMAT = 1
-"""Version of this file's layout (bumped when the digests are computed differently)."""
+FORMAT = 2
+"""Version of this file's layout (bumped when the outputs are summarised differently)."""
 
 # Keys whose values vary from run to run or from build to build, not with the behaviour.
 VOLATILE_KEYS: Mapping[str, str] = {
@@ -134,24 +143,81 @@ class Normaliser:
         return value
 
 
-def _column_digest(column: pa.ChunkedArray) -> str:
-    """The values of one column, bit for bit (numbers as their bytes, nulls apart from NaN; the
-    two zeros of floating point count as one)."""
+SAMPLES = 48
+"""Values of a floating-point column kept beside its statistics (evenly spaced rows)."""
+
+TOLERANCES: Mapping[str, float] = {
+    # conversions and resampling of the logs: exact arithmetic but for the damping profile's
+    # transcendental functions (last-bit differences, 1e-16 relative)
+    "ingest": 1e-10,
+    # bootstrap statistics and their quantiles: sums in other orders (1e-15 relative)
+    "report": 1e-9,
+    "plan": 1e-9,
+    # PyBullet replays of logged windows: the logs' last-bit differences through 1 ms steps
+    "replay": 1e-7,
+    # four evaluations of a bounded trust-region fit: a finite-difference Jacobian and the
+    # solver's linear algebra amplify last bits by 1e4-1e6
+    "identify": 1e-5,
+    # fixed-step integrators (RK4, PyBullet) over a few seconds of damped motion
+    "simulate-paper": 1e-8,
+    "simulate-twin": 1e-8,
+    "sweep-paper": 1e-8,
+}
+"""Relative tolerance of each command's floating-point outputs (see the module's docstring)."""
+DEFAULT_TOLERANCE = 1e-9
+ABSOLUTE_FLOOR = 1e-12
+"""Below this magnitude two numbers count as equal (sums that cancel to a few ulps of zero)."""
+
+
+def _float(value: float) -> float | str:
+    """A float for the golden file: JSON has no NaN nor infinities, so those are spelled."""
+    if math.isnan(value):
+        return "nan"
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value + 0.0  # −0.0 and +0.0 are the same number
+
+
+def column_summary(column: pa.ChunkedArray) -> object:
+    """One column: integers, booleans and text exactly (a digest of the values, nulls apart);
+    floating point as statistics and an evenly spaced sample, compared within a tolerance."""
     array = column.combine_chunks() if column.num_chunks != 1 else column.chunk(0)
     nulls = np.asarray(array.is_null().to_numpy(zero_copy_only=False), dtype=np.bool_)
     kind = str(array.type)
-    if pa.types.is_floating(array.type) or pa.types.is_integer(array.type) \
-            or pa.types.is_boolean(array.type):
+    if pa.types.is_floating(array.type):
+        values = np.asarray(array.to_numpy(zero_copy_only=False), dtype=np.float64)
+        finite = values[np.isfinite(values)]
+        picks = np.unique(np.linspace(0, len(values) - 1, min(SAMPLES, len(values)))
+                          .round().astype(int)) if len(values) else np.array([], dtype=int)
+        return {
+            "type": kind, "nulls": int(nulls.sum()),
+            "nan": int(np.isnan(values).sum()), "finite": int(finite.size),
+            "absmax": float(np.abs(finite).max()) if finite.size else 0.0,
+            "min": float(finite.min()) if finite.size else None,
+            "max": float(finite.max()) if finite.size else None,
+            "mean": float(finite.mean()) if finite.size else None,
+            "sample": [_float(float(v)) for v in values[picks]],
+        }
+    if pa.types.is_integer(array.type) or pa.types.is_boolean(array.type):
         values = np.ascontiguousarray(array.to_numpy(zero_copy_only=False))
-        if pa.types.is_floating(array.type):
-            values = values + 0.0  # −0.0 and +0.0 are the same number (x + 0.0 is +0.0 for both)
         return _bytes_digest([kind.encode(), nulls.tobytes(), values.tobytes()])
     return _bytes_digest([kind.encode(), nulls.tobytes(),
                           json.dumps(array.to_pylist(), default=str).encode()])
 
 
-def parquet_digest(path: Path, normaliser: Normaliser) -> dict[str, Any]:
-    """Schema, schema metadata (JSON values normalised) and per-column digests of a table."""
+def _plain(value: object) -> object:
+    """A parsed document with its non-finite floats spelled (JSON has none)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    if isinstance(value, float):
+        return _float(value)
+    return value
+
+
+def parquet_summary(path: Path, normaliser: Normaliser) -> dict[str, Any]:
+    """Schema (exact), schema metadata (JSON values normalised) and each column's summary."""
     table = pq.read_table(path)
     schema = [[f.name, str(f.type), f.nullable,
                {k.decode(): v.decode() for k, v in (f.metadata or {}).items()}]
@@ -170,64 +236,74 @@ def parquet_digest(path: Path, normaliser: Normaliser) -> dict[str, Any]:
             parsed = {k: v for k, v in parsed.items() if k not in VOLATILE_PANDAS_KEYS}
         # the sweep's result files carry the sweep fingerprint itself as metadata
         root = ("fingerprint",) if key == "rigtwin.sweep" else ()
-        metadata[key] = normaliser.value(parsed, root)
+        metadata[key] = _plain(normaliser.value(parsed, root))
     return {
         "rows": table.num_rows,
         "schema": digest(schema),
-        "metadata": {key: digest(value) for key, value in sorted(metadata.items())},
-        "columns": {name: _column_digest(table.column(name)) for name in table.column_names},
+        "metadata": dict(sorted(metadata.items())),
+        "columns": {name: column_summary(table.column(name)) for name in table.column_names},
     }
 
 
-def csv_digest(path: Path, normaliser: Normaliser) -> dict[str, Any]:
-    """Header, row count and per-column digests of a CSV's cells (text as written)."""
+def _cell(text: str) -> object:
+    """A CSV cell: a number where it reads as one with a fraction or exponent, else its text."""
+    if re.fullmatch(r"[-+]?(\d+\.\d*|\.\d+|\d+(\.\d*)?[eE][-+]?\d+)|[-+]?(nan|inf)", text):
+        return _float(float(text))
+    return text
+
+
+def csv_summary(path: Path, normaliser: Normaliser) -> dict[str, Any]:
+    """Header, row count and each column's cells (numbers as numbers)."""
     with open(path, newline="", encoding="utf-8") as handle:
         rows = list(csv.reader(handle))
     header, body = (rows[0], rows[1:]) if rows else ([], [])
-    columns = {name: digest([normaliser.text(r[i]) if i < len(r) else None for r in body])
+    columns = {name: [_cell(normaliser.text(r[i])) if i < len(r) else None for r in body]
                for i, name in enumerate(header)}
-    return {"rows": len(body), "header": digest(header), "columns": columns}
+    return {"rows": len(body), "header": header, "columns": columns}
 
 
-def document_digest(document: object, normaliser: Normaliser) -> dict[str, Any]:
-    """Digest of a parsed JSON/TOML document, and of each top-level value for a readable diff."""
-    value = normaliser.value(document)
-    parts = ({str(k): digest(v) for k, v in value.items()} if isinstance(value, dict) else {})
-    return {"all": digest(value), "keys": parts}
-
-
-def file_digest(path: Path, normaliser: Normaliser) -> dict[str, Any] | None:
-    """The digest of one data file, or None for a file that is only listed (figures, pages)."""
+def file_summary(path: Path, normaliser: Normaliser) -> object:
+    """The summary of one data file, or None for a file that is only listed (figures, pages)."""
     suffix = path.suffix
     if suffix == ".parquet":
-        return parquet_digest(path, normaliser)
+        return parquet_summary(path, normaliser)
     if suffix == ".csv":
-        return csv_digest(path, normaliser)
+        return csv_summary(path, normaliser)
     if suffix == ".json":
-        return document_digest(json.loads(path.read_text(encoding="utf-8")), normaliser)
+        return _plain(normaliser.value(json.loads(path.read_text(encoding="utf-8"))))
     if suffix == ".toml":
-        return document_digest(tomllib.loads(path.read_text(encoding="utf-8")), normaliser)
+        return _plain(normaliser.value(tomllib.loads(path.read_text(encoding="utf-8"))))
     return None
 
 
-def output_digests(output: Path, normaliser: Normaliser) -> dict[str, Any]:
-    """Every file below ``output`` (or ``output`` itself): listed, and digested if data."""
+def output_summaries(output: Path, normaliser: Normaliser) -> dict[str, Any]:
+    """Every file below ``output`` (or ``output`` itself): listed, and summarised if data."""
     files = (sorted(p for p in output.rglob("*") if p.is_file() and p.name != ".rigtwin.lock")
              if output.is_dir() else [output])  # a dataset's lock file is no output
     base = output if output.is_dir() else output.parent
-    digests: dict[str, Any] = {}
-    chunks: list[dict[str, Any]] = []
+    summaries: dict[str, Any] = {}
+    chunks: list[object] = []
     for path in files:
         name = path.relative_to(base).as_posix()
-        entry = file_digest(path, normaliser)
+        entry = file_summary(path, normaliser)
         if CHUNK_NAME.search(name):
             # a sweep chunk is named by a hash of the code fingerprint: name it by its content
+            # (its designs' parameters, which are inputs and exact)
             chunks.append(entry or {})
             continue
-        digests[name] = entry
-    for i, entry in enumerate(sorted(chunks, key=digest)):
-        digests[f"results/chunk-<content {i + 1} of {len(chunks)}>.parquet"] = entry
-    return digests
+        summaries[name] = entry
+    for i, entry in enumerate(sorted(chunks, key=_chunk_order)):
+        summaries[f"results/chunk-<content {i + 1} of {len(chunks)}>.parquet"] = entry
+    return summaries
+
+
+def _chunk_order(entry: object) -> str:
+    """Sweep chunks in an order that does not depend on their floating-point results."""
+    if isinstance(entry, dict):
+        columns = entry.get("columns", {})
+        exact = {k: v for k, v in columns.items() if isinstance(v, str)}
+        return digest([entry.get("rows"), entry.get("schema"), exact])
+    return digest(entry)
 
 
 def _help(rigtwin: str, command: str, env: Mapping[str, str]) -> str:
@@ -296,15 +372,17 @@ def find_rigtwin() -> str:
                      "or pass --rigtwin PATH")
 
 
-def collect(rigtwin: str, work: Path, *, campaign: Path = CAMPAIGN,
-            lanes: int = 2) -> dict[str, Any]:
-    """Run every command in ``work`` (a fresh folder) and return the golden document."""
-    work.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(campaign, work / "campaign")  # the raw logs are only read, even so
+def environment() -> dict[str, str]:
+    """The commands' environment: this one's, less rigtwin's own settings, one thread."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("RIGTWIN_")}
     env.update(THREAD_LIMITS, MPLBACKEND="Agg", PYTHONHASHSEED="0")
-    sequences = steps(rigtwin, env)
+    return env
 
+
+def run_steps(rigtwin: str, work: Path, sequences: Sequence[Sequence[Step]],
+              env: Mapping[str, str], *, lanes: int = 2) -> dict[str, Any]:
+    """Run each sequence of steps in ``work`` (sequences side by side, each in its order) and
+    return the summaries of their outputs by step name."""
     def run_all(sequence: Sequence[Step]) -> None:
         for step in sequence:
             _run(rigtwin, work, step, env)
@@ -313,41 +391,91 @@ def collect(rigtwin: str, work: Path, *, campaign: Path = CAMPAIGN,
         for future in [pool.submit(run_all, sequence) for sequence in sequences]:
             future.result()
     normaliser = Normaliser(work)
-    outputs = {}
-    for step in (*sequences[0], *sequences[1]):
-        outputs[step.name] = {"argv": list(step.argv),
-                              "files": output_digests(work / step.output, normaliser)}
+    return {step.name: {"argv": list(step.argv),
+                        "files": output_summaries(work / step.output, normaliser)}
+            for sequence in sequences for step in sequence}
+
+
+def collect(rigtwin: str, work: Path, *, campaign: Path = CAMPAIGN,
+            lanes: int = 2) -> dict[str, Any]:
+    """Run every command in ``work`` (a fresh folder) and return the golden document."""
+    work.mkdir(parents=True, exist_ok=True)
+    shutil.copytree(campaign, work / "campaign")  # the raw logs are only read, even so
+    env = environment()
+    outputs = run_steps(rigtwin, work, steps(rigtwin, env), env, lanes=lanes)
     return {"format": FORMAT, "outputs": outputs}
 
 
-def comparable(document: Mapping[str, Any]) -> dict[str, Any]:
-    """The part of a golden document that must match: the files and their digests.
+def _number(value: object) -> float | None:
+    """``value`` as a float if it is one (spelled non-finite values included), else None."""
+    if isinstance(value, bool) or not isinstance(value, float | str):
+        return None
+    if isinstance(value, str):
+        return float(value) if value in ("nan", "inf", "-inf") else None
+    return value
 
-    Command lines are left out: a renamed flag (``--cycles`` → ``--collisions``) is the same run.
-    """
-    return {"format": document.get("format"),
-            "outputs": {name: entry["files"] for name, entry in document["outputs"].items()}}
+
+def _close(want: float, got: float, rtol: float, scale: float) -> bool:
+    """Equal within ``rtol`` of ``scale`` (the quantity's own magnitude, or its column's)."""
+    if math.isnan(want) or math.isnan(got):
+        return math.isnan(want) and math.isnan(got)
+    if math.isinf(want) or math.isinf(got):
+        return want == got
+    return abs(want - got) <= rtol * max(scale, abs(want), abs(got)) + ABSOLUTE_FLOOR
+
+
+def compare(want: object, got: object, path: str, rtol: float, scale: float = 0.0,
+            ) -> list[str]:
+    """The leaves where ``got`` differs from ``want``: floats beyond ``rtol`` of their scale
+    (a float column's largest magnitude, a list of numbers' largest one, else each number's
+    own), everything else exactly (integers, text, booleans, digests, structure)."""
+    w, g = _number(want), _number(got)
+    if w is not None and g is not None:
+        return [] if _close(w, g, rtol, scale) else [f"{path}: {want!r} -> {got!r}"]
+    if isinstance(want, Mapping) and isinstance(got, Mapping):
+        if isinstance(want.get("absmax"), float):  # a float column's summary
+            scale = max(scale, want["absmax"])
+        lines = []
+        for key in sorted(want.keys() | got.keys(), key=str):
+            sub = f"{path}/{key}" if path else str(key)
+            if key not in got:
+                lines.append(f"{sub}: missing now (was {_short(want[key])})")
+            elif key not in want:
+                lines.append(f"{sub}: new (now {_short(got[key])})")
+            else:
+                lines.extend(compare(want[key], got[key], sub, rtol, scale))
+        return lines
+    if isinstance(want, list) and isinstance(got, list):
+        if len(want) != len(got):
+            return [f"{path}: {len(want)} values -> {len(got)}"]
+        numbers = [abs(v) for v in map(_number, want) if v is not None and math.isfinite(v)]
+        inner = max([scale, *numbers])
+        lines = []
+        for i, (a, b) in enumerate(zip(want, got, strict=True)):
+            lines.extend(compare(a, b, f"{path}[{i}]", rtol, inner))
+        return lines
+    return [] if want == got else [f"{path}: {_short(want)} -> {_short(got)}"]
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def differences(expected: Mapping[str, Any], actual: Mapping[str, Any]) -> list[str]:
-    """Each leaf (command / file / column or key) where two golden documents differ."""
-    def flat(value: object, prefix: str) -> dict[str, object]:
-        if isinstance(value, Mapping) and value:
-            out: dict[str, object] = {}
-            for key, item in value.items():
-                out.update(flat(item, f"{prefix}/{key}" if prefix else str(key)))
-            return out
-        return {prefix: value}
-
-    want, got = flat(comparable(expected), ""), flat(comparable(actual), "")
+    """Each leaf (command / file / column or key) where two golden documents differ beyond the
+    command's tolerance (``TOLERANCES``); command lines are not compared (a renamed flag,
+    ``--cycles`` → ``--collisions``, is the same run)."""
     lines = []
-    for key in sorted(want.keys() | got.keys()):
-        if key not in got:
-            lines.append(f"{key}: missing now (was {want[key]!r})")
-        elif key not in want:
-            lines.append(f"{key}: new (now {got[key]!r})")
-        elif want[key] != got[key]:
-            lines.append(f"{key}: {want[key]!r} -> {got[key]!r}")
+    if expected.get("format") != actual.get("format"):
+        lines.append(f"format: {expected.get('format')!r} -> {actual.get('format')!r}")
+    want, got = expected["outputs"], actual["outputs"]
+    for name in sorted(want.keys() | got.keys()):
+        if name not in got or name not in want:
+            lines.append(f"outputs/{name}: {'missing now' if name not in got else 'new'}")
+            continue
+        lines.extend(compare(want[name]["files"], got[name]["files"], f"outputs/{name}",
+                             TOLERANCES.get(name, DEFAULT_TOLERANCE)))
     return lines
 
 

@@ -39,6 +39,7 @@ def test_terms_given_as_off_are_todays_parameters() -> None:
     assert explicit.as_flat_dict() == RigParams().as_flat_dict()
 
 
+@pytest.mark.determinism
 @pytest.mark.parametrize("sim", SIMULATORS)
 def test_runs_with_terms_given_as_off_are_bitwise_todays(sim: PhysicalModel) -> None:
     prof = Hyperbolic(eta=1.0)
@@ -91,6 +92,7 @@ SIGNAL_COLUMNS = ("theta_r_rad", "omega_r_rad_s", "theta_e_rad", "omega_e_rad_s"
                   "tau_r_nm", "damping_nms_per_rad")
 
 
+@pytest.mark.determinism
 def test_default_runs_reproduce_the_signals_from_before_the_terms() -> None:
     """With every actuator term at its default (off), the twin and the ODE run as they did
     before the terms existed: what this protects is the default model itself."""

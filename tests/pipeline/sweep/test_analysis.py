@@ -175,6 +175,7 @@ def test_no_feasible_design_gives_null_and_a_note(tmp_path: Path) -> None:
     assert "0 of 2 designs are feasible" in page
 
 
+@pytest.mark.determinism
 def test_the_bootstrap_is_deterministic_under_a_seed() -> None:
     table = _table(_design(0, seed=1, force_n=30.0), _design(1, seed=2, force_n=32.0))
     first = bootstrap_rows(table, n_boot=400, seed=7)
@@ -351,6 +352,7 @@ def _perturbed(table: pd.DataFrame, seed: int, rel: float = 1e-12) -> pd.DataFra
     return out
 
 
+@pytest.mark.determinism
 def test_verdicts_on_a_knife_edge_do_not_flip_under_last_bit_perturbations() -> None:
     """Ties that another machine's last bits could break either way: two designs of the same
     strikes (their Cvr equal: the optimum a tie, each indistinguishable from the other, neither
