@@ -14,6 +14,9 @@ import pytest
 
 from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.demo import find_campaign, write_pairs
+from tests.readme import REPOSITORY, readme_numbers
+
+pytestmark = pytest.mark.determinism
 
 REL_TOL = {"kr_nm_per_rad": 0.03, "cir_nms_per_rad": 0.10, "cie_nms_per_rad": 0.10,
            "robot_coulomb_nm": 0.20}
@@ -57,7 +60,7 @@ def test_demo_end_to_end_recovers_the_emulated_plant(
     assert "twin" in page
     assert "hardware" in page
     assert any(out.glob("dataset-twin/source=twin/**/*.parquet"))
-    _readme_table_matches(doc)
+    _readme_table_matches(out, printed)
 
 
 @pytest.mark.slow
@@ -77,19 +80,14 @@ def test_demo_intervals_cover_the_truth(demo: tuple[Path, str, dict[str, Any]],
     assert doc["selected"] in entry["ci95_structures"]
 
 
-def _readme_table_matches(doc: dict[str, Any]) -> None:
-    """The README's table of identified values is what the demo computes (4 significant digits):
-    every parameter of the selected structure, nuisance ones included."""
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
-    row = r"^\| `(\w+)`(?: \(nuisance\))? \| [\d.]+ \| ([\d.]+) \| \[([\d.]+), ([\d.]+)\]"
-    rows = re.findall(row, readme, re.M)
-    entries = {**doc["parameters"], **doc.get("nuisance", {})}
-    assert sorted(key for key, *_ in rows) == sorted(entries), rows
-    for key, value, lo, hi in rows:
-        entry = entries[key]
-        for quoted, computed in ((value, entry["value"]), (lo, entry["ci95"][0]),
-                                 (hi, entry["ci95"][1])):
-            assert float(f"{float(computed):.4g}") == float(quoted), (key, quoted, computed)
+def _readme_table_matches(out: Path, printed: str) -> None:
+    """The README's numbers from the demo (its table of identified values, every parameter of
+    the selected structure, nuisance ones included, and the figures quoted beside it) are what
+    this demo computed, to the digits the README quotes (docs/readme_numbers.py)."""
+    numbers = readme_numbers()
+    values = {**numbers.load(), "demo": numbers.demo_values(out, printed, 0.0)}
+    readme = (REPOSITORY / "README.md").read_text(encoding="utf-8")
+    assert numbers.differing(readme, values, timings=False, groups=("demo",)) == []
 
 
 def test_write_pairs_replaces_the_file_atomically(tmp_path: Path) -> None:
