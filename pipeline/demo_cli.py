@@ -8,7 +8,7 @@ from pathlib import Path
 
 from rigtwin.pipeline.errors import DemoError
 from rigtwin.pipeline.fit.parameters import DEFAULT_PARAMS
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import WORKERS_MAX, add_quiet, count
 
 __all__ = ["configure", "run"]
 
@@ -20,7 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"parameters to identify (default {','.join(DEFAULT_PARAMS)}; the "
                              "contact's kc, dc are fitted too, as rigtwin identify's nuisance "
                              "parameters)")
-    parser.add_argument("--workers", type=int, default=2,
+    parser.add_argument("--workers", type=count(1, WORKERS_MAX), default=2,
                         help="processes for identification and twin runs (default 2)")
     add_quiet(parser)
 

@@ -1,5 +1,9 @@
 """Command-line spellings shared by the commands: ``--quiet``, and the old names of renamed flags.
 
+Every count and number a command takes has a range, checked when the command line is read
+(:func:`count`, :func:`number`): a value outside it is an exit-2 error naming the flag and the
+range, before any work starts.
+
 Every command spells a concept the same way: ``--workers`` (processes), ``--collisions`` (strikes
 per condition or design), ``--quiet`` (no progress display; progress shows only on a terminal
 anyway) and ``--independent`` (each condition or design draws its own strikes). The spellings
@@ -10,11 +14,17 @@ they replace (``--jobs``, ``--cycles``, ``--strikes``, ``--no-progress``,
 from __future__ import annotations
 
 import argparse
+import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["add_deprecated_alias", "add_quiet"]
+__all__ = ["SEED_MAX", "WORKERS_MAX", "add_deprecated_alias", "add_quiet", "count", "number"]
+
+WORKERS_MAX = 1024
+"""The most processes ``--workers`` may ask for."""
+SEED_MAX = 2**32 - 1
+"""The largest ``--seed`` (seeds are 0 … 2³² − 1, what every random generator used accepts)."""
 
 QUIET_HELP = "no progress display (it shows only on a terminal anyway)"
 
@@ -54,3 +64,40 @@ def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str) ->
         value["type"] = action.type
     parser.add_argument(old, action=_DeprecatedAlias, new=new, dest=action.dest,
                         help=argparse.SUPPRESS, **value)
+
+
+def count(low: int, high: int) -> Callable[[str], int]:
+    """An argparse ``type``: a whole number from ``low`` to ``high`` (a value outside it is an
+    error naming the range)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a whole number (allowed: {low} to {high})") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(
+                f"{value} is outside the allowed range, {low} to {high}")
+        return value
+
+    parse.__name__ = "count"
+    return parse
+
+
+def number(low: float, high: float, unit: str = "") -> Callable[[str], float]:
+    """An argparse ``type``: a finite number from ``low`` to ``high`` (in ``unit``)."""
+    span = f"{low:g} to {high:g}" + (f" {unit}" if unit else "")
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a number (allowed: {span})") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"{value:g} is outside the allowed range, {span}")
+        return value
+
+    parse.__name__ = "number"
+    return parse

@@ -4,7 +4,8 @@ The same definitions apply to a hardware log, a twin run and a run of the paper'
 
 - :func:`log_trials` / :func:`trials_table` — one row per collision (``trials.csv``,
   :data:`TRIAL_COLUMNS`); a collision the ingest found holding implausible readings (masked,
-  ``quality["collisions"]``) is ``complete = False``, so the statistics leave it out;
+  ``quality["collisions"]``) or a NaN force reading between onset and release (its peak
+  unknown) is ``complete = False``, so the statistics leave it out;
 - :func:`summary_table` — one row per ``source, profile, eta`` (``summary.csv``,
   :data:`SUMMARY_COLUMNS`; paper eqs. 7–8 for ``cvr``);
 - :func:`comparison_table` — α and β per ``source, eta, quantity, statistic``
@@ -292,6 +293,9 @@ def log_trials(
     cir = _param(meta.params, "cir_nms_per_rad")
     dt = _sample_period(t)
     damping = math.nan if meta.damping_nms_per_rad is None else float(meta.damping_nms_per_rad)
+    # a collision holding a masked implausible reading (an inf, say) or a NaN reading between
+    # onset and release is left out of the statistics as an incomplete one is: its metrics
+    # would rest on interpolated samples, its peak force is unknown
     implausible = _implausible_onsets(meta.quality)
     rows = []
     for c in collisions:
@@ -304,8 +308,6 @@ def log_trials(
             "eta": float(meta.eta),
             "damping_nms_per_rad": damping,
             "onset_s": c.t_on_s,
-            # a collision holding a masked implausible reading is left out of the statistics
-            # as an incomplete one is (its metrics would rest on interpolated samples)
             "complete": c.complete and not any(abs(c.t_on_s - t) <= dt for t in implausible),
         }
         row.update(
@@ -320,10 +322,11 @@ def log_trials(
 
 def _implausible_onsets(quality: Mapping[str, Any]) -> list[float]:
     """Onsets [s] of the collisions the ingest found holding implausible readings (masked;
-    ``quality["collisions"][*]["implausible"]``)."""
+    ``quality["collisions"][*]["implausible"]``) or a NaN force reading between onset and
+    release (``nan_at_peak``)."""
     items = quality.get("collisions", []) if isinstance(quality, Mapping) else []
     return [float(item["t_on_s"]) for item in items
-            if isinstance(item, Mapping) and item.get("implausible")]
+            if isinstance(item, Mapping) and (item.get("implausible") or item.get("nan_at_peak"))]
 
 
 def _typed_trials(frame: pd.DataFrame) -> pd.DataFrame:

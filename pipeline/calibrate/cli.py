@@ -31,7 +31,7 @@ from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_STRIKES,
 )
 from rigtwin.pipeline.errors import CalibrationError
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import SEED_MAX, WORKERS_MAX, add_quiet, count, number
 from rigtwin.pipeline.sweep.cli import cluster_executor
 from rigtwin.twin import SIMULATORS
 
@@ -53,33 +53,34 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "dc, l0, amplitude, frequency, variation or a [rig] field (default: "
                              "the targets file's [parameters], else gain_scale,kc,dc,l0,"
                              "amplitude,variation)")
-    parser.add_argument("--budget", type=int, default=DEFAULT_BUDGET, metavar="N",
+    parser.add_argument("--budget", type=count(1, 100_000), default=DEFAULT_BUDGET, metavar="N",
                         help=f"CMA-ES evaluations over all restarts (default {DEFAULT_BUDGET}); "
                              "the polish and the analysis add at most restarts·polish·(P + 2) + "
                              "1 + P + 2·groups + bootstrap (P: free parameters)")
-    parser.add_argument("--restarts", type=int, default=DEFAULT_RESTARTS, metavar="K",
+    parser.add_argument("--restarts", type=count(1, 1000), default=DEFAULT_RESTARTS, metavar="K",
                         help=f"CMA-ES runs sharing the budget (default {DEFAULT_RESTARTS}); the "
                              "first starts at the start, the others at seeded random points")
-    parser.add_argument("--polish", type=int, default=DEFAULT_POLISH, metavar="K",
+    parser.add_argument("--polish", type=count(0, 1000), default=DEFAULT_POLISH, metavar="K",
                         help="Levenberg–Marquardt iterations after each CMA-ES run (default "
                              f"{DEFAULT_POLISH}; each at most 2 + (free parameters) evaluations)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
+    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=2, metavar="N",
                        help="local worker processes (default 2; 1 = in this process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
-    parser.add_argument("--seed", type=int, default=0, metavar="S",
+    parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="seed of the strikes every candidate meets and of CMA-ES (default 0)")
-    parser.add_argument("--collisions", type=int, default=DEFAULT_STRIKES, metavar="N",
+    parser.add_argument("--collisions", type=count(2, 10_000), default=DEFAULT_STRIKES, metavar="N",
                         help=f"collisions (strikes) per condition (default {DEFAULT_STRIKES}, the "
                              "paper's trials per condition)")
-    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="B",
+    parser.add_argument("--bootstrap", type=count(0, 100_000), default=DEFAULT_BOOTSTRAP,
+                        metavar="B",
                         help="fresh sets of strikes at the optimum for the intervals (default "
                              f"{DEFAULT_BOOTSTRAP})")
     parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
                         help="campaign.toml whose [rig] and [segmentation] the calibration starts "
                              "from (default: docs/rig.md's parameters)")
-    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="S",
+    parser.add_argument("--paper-dt", type=number(1e-5, 1e-2, "s"), default=1e-3, metavar="S",
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE, DEFAULT_PARAMS, PARAMETERS
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import SEED_MAX, WORKERS_MAX, add_quiet, count, number
 from rigtwin.twin import REPLAYING
 
 if TYPE_CHECKING:
@@ -38,13 +38,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "coulomb, stribeck, loop, full; the simplest within noise of the "
                              "best on the held-out collisions is selected) or NAME[,NAME...] "
                              "(default: auto)")
-    parser.add_argument("--holdout", type=float, default=0.2,
+    parser.add_argument("--holdout", type=number(0.0, 0.9), default=0.2,
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")
     parser.add_argument("--logs", nargs="+", default=[], metavar="LOG",
                         help="only these logs (manifest path or content key)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
+    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=2, metavar="N",
                        help="local worker processes (default 2; 1 = in this process). Work is "
                             "split by collision windows, not by logs: each evaluation's windows "
                             "are cut into N shards of equal samples, so one long log uses every "
@@ -53,10 +53,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                        help="Dask scheduler to run the shards on, e.g. tcp://10.0.0.5:8786, as "
                             "many as its workers have threads (every worker needs rigtwin "
                             "installed)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
+    parser.add_argument("--seed", type=count(0, SEED_MAX), default=0,
+                        help="seed of the held-out split")
     parser.add_argument("--model", default="twin", choices=list(REPLAYING),
                         help="the model fitted on the robot side (default: the PyBullet twin)")
-    parser.add_argument("--max-nfev", type=int, default=None,
+    parser.add_argument("--max-nfev", type=count(1, 1_000_000), default=None,
                         help="stop after this many evaluations (reported as not converged)")
     add_quiet(parser)
 

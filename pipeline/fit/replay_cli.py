@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from rigtwin.pipeline.errors import ReplayError
+from rigtwin.pipeline.flags import count
 from rigtwin.twin import REPLAYING
 
 __all__ = ["configure", "run"]
@@ -16,7 +17,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", type=Path, help="Parquet dataset holding the hardware log")
     parser.add_argument("--log", required=True,
                         help="the hardware log: its manifest path (as ingested) or content key")
-    parser.add_argument("--collision", type=int, default=None, metavar="K",
+    parser.add_argument("--collision", type=count(1, 1_000_000), default=None, metavar="K",
                         help="replay only collision K (1-based); default: the whole log")
     parser.add_argument("--params", type=Path, default=None, metavar="TOML",
                         help="identified.toml from rigtwin identify (default: the log's nominal "

@@ -114,7 +114,12 @@ def typestore_for(ros1: bool, definitions: tuple[Path, ...]) -> Typestore:
     """The default typestore (``ROS2_HUMBLE`` / ``ROS1_NOETIC``) plus ``[types]`` definitions."""
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     for path in definitions:
-        store.register(get_types_from_msg(path.read_text(encoding="utf-8"), type_name(path)))
+        try:
+            store.register(get_types_from_msg(path.read_text(encoding="utf-8"), type_name(path)))
+        except Exception as err:  # the parser's message quotes the file: never shown
+            msg = (f"{path} ({type(err).__name__}): not a message definition rosbags can "
+                   "parse")
+            raise ValueError(msg) from err
     return store
 
 
@@ -134,8 +139,7 @@ def _read(path: Path, ctx: ReadContext, form: str, files: tuple[Path, ...]) -> R
     try:
         default = typestore_for(ros1, ctx.types)
     except Exception as err:
-        raise LogRefusedError(where, [f"[types] definitions cannot be read ({type(err).__name__}"
-                                      f": {err}); fix the .msg file"]) from err
+        raise LogRefusedError(where, [f"[types] definitions: {err}; fix the .msg file"]) from err
     with _replayed(path) if form.startswith("rosbag2") else _plain(path) as (target, journals):
         if journals:
             notes["sqlite_journal_replayed"] = journals

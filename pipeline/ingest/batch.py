@@ -22,13 +22,14 @@ from __future__ import annotations
 import sys
 import traceback
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
+from rigtwin.pipeline.errors import IngestError
 from rigtwin.pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
 from rigtwin.pipeline.ingest.base import (
     CHUNK_MESSAGES,
@@ -40,6 +41,13 @@ from rigtwin.pipeline.ingest.base import (
 from rigtwin.pipeline.ingest.channels import describe
 from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
 from rigtwin.pipeline.ingest.files import FilesReader
+from rigtwin.pipeline.ingest.integrity import (
+    format_checksum,
+    outside_files,
+    pin_digest,
+    storage_named_by_metadata,
+)
+from rigtwin.pipeline.ingest.limits import RATE_MAX_HZ, RATE_MIN_HZ
 from rigtwin.pipeline.ingest.process import CHUNK_SAMPLES, process
 from rigtwin.pipeline.storage.atomic import scratch_in
 from rigtwin.pipeline.storage.dataset import (
@@ -119,6 +127,52 @@ def _channel_files(path: Path, channels: Mapping[str, Channel]) -> list[Path]:
             if c.is_file and (folder / str(c.get("file"))).is_file()]
 
 
+def _outside(manifest: Manifest, path: Path, reader: LogReader,
+             channels: Mapping[str, Channel]) -> list[str]:
+    """A refusal for every file the log would be read from that resolves outside the
+    manifest's folder (docs/logs.md "Confinement"); empty when none does."""
+    folder = path if path.is_dir() else path.parent
+    named: list[tuple[Path, str]] = [(f, "a file of the log") for f in reader.files(path)]
+    if reader.form == "rosbag2":
+        named += [(f, "a storage file its metadata.yaml names")
+                  for f in storage_named_by_metadata(path)]
+    named += [(folder / str(c.get("file")), f"{c.origin} file = {c.get('file')!r}")
+              for c in channels.values() if c.is_file]
+    first: dict[Path, str] = {}
+    for f, what in named:
+        first.setdefault(f, what)
+    bad = set(outside_files(manifest.root, first))
+    return [f"{f}: {what} resolves outside the manifest's folder {manifest.root} (symlinks "
+            "followed); move or copy it into that folder, or set [campaign] allow_outside = "
+            "true" for f, what in first.items() if f in bad]
+
+
+def _pin_problem(entry: LogEntry, path: Path, known: Mapping[Path, str]) -> str | None:
+    """Why the log does not match its ``[[log]] sha256`` (``None``: it does, or none is given);
+    ``known``: digests of files already read."""
+    if entry.sha256 is None:
+        return None
+    actual = pin_digest(path, known)
+    if actual == entry.sha256:
+        return None
+    what = "the digest of its files (docs/logs.md)" if path.is_dir() else "its SHA-256"
+    return (f"{what} is {actual}, but [[log]] sha256 (manifest line {entry.line}) pins "
+            f"{entry.sha256}: the raw log changed since it was pinned, or the pin is wrong; "
+            "re-copy the log from the rig PC, or correct sha256")
+
+
+def _integrity_note(entry: LogEntry, form: str, files: Sequence[Path]) -> dict[str, Any]:
+    """What protects the log's bytes (docs/logs.md "Pinning a log"), for its notes."""
+    checksum = format_checksum(form, files)
+    note: dict[str, Any] = {"format_checksum": checksum or "none",
+                            "sha256": "verified" if entry.sha256 else "not given"}
+    if checksum is None and entry.sha256 is None:
+        note["unprotected"] = (f"the {form} format carries no checksum and the manifest pins "
+                               "no sha256: a changed byte would land as a changed sample; add "
+                               "[[log]] sha256 to pin it")
+    return note
+
+
 def _present(entry: LogEntry, form: str, key: str, existing: Path) -> LogResult:
     """The result for a log already in the dataset, with the counts stored in its file's
     metadata (so a re-run reports what the dataset holds rather than zeros)."""
@@ -145,10 +199,18 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
     channels = manifest.channels_for(entry)
     try:
         reader = detect_reader(path, channels)
+        outside = [] if manifest.allow_outside else _outside(manifest, path, reader, channels)
+        if outside:
+            return LogResult(entry=entry, status="refused",
+                             problems=[f"{where}: {p}" for p in outside])
         files = tuple(dict.fromkeys([*reader.files(path), *_channel_files(path, channels),
                                      *manifest.types]))
+        digests = {f: sha256_file(f) for f in files}
+        pinned = _pin_problem(entry, path, digests)
+        if pinned:
+            return LogResult(entry=entry, status="refused", problems=[f"{where}: {pinned}"])
         hashes = {str(f.relative_to(manifest.root)) if f.is_relative_to(manifest.root)
-                  else str(f): sha256_file(f) for f in files}
+                  else str(f): digest for f, digest in digests.items()}
         key = _key(manifest, entry, hashes, rate_hz)
         existing = find_key(dataset, key)
         if existing is not None:
@@ -158,6 +220,9 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
                           onset_force_n=manifest.thresholds.onset_force_n,
                           chunk_messages=chunk_messages)
         raw = reader.read(path, ctx)
+        raw = replace(raw, notes={**raw.notes,
+                                  "integrity": _integrity_note(entry, raw.form,
+                                                               reader.files(path))})
         form = raw.form
         done = process(raw, rig=manifest.rig, profile=entry.profile, eta=entry.eta,
                        damping_nms_per_rad=entry.damping_nms_per_rad,
@@ -202,6 +267,9 @@ def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode
     :func:`~rigtwin.pipeline.storage.dataset.write_log_chunks`).
     Working copies of bags are made in that folder too.
     """
+    if not RATE_MIN_HZ <= rate_hz <= RATE_MAX_HZ:
+        raise IngestError(f"rate_hz = {rate_hz!r} (--rate-hz) is outside the allowed range, "
+                          f"{RATE_MIN_HZ:g} to {RATE_MAX_HZ:g} Hz")
     dataset = Path(dataset)
     dataset.mkdir(parents=True, exist_ok=True)
     remove_stale_partials(dataset)

@@ -8,8 +8,8 @@ import ctypes
 import sys
 from pathlib import Path
 
-from rigtwin.pipeline.errors import IngestError
-from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
+from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet, number
+from rigtwin.pipeline.ingest.limits import RATE_MAX_HZ, RATE_MIN_HZ
 
 __all__ = ["configure", "run"]
 
@@ -17,7 +17,7 @@ __all__ = ["configure", "run"]
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("manifest", type=Path, help="the campaign.toml (docs/logs.md)")
     parser.add_argument("--dataset", type=Path, required=True, help="the Parquet dataset folder")
-    parser.add_argument("--rate-hz", type=float, default=1000.0,
+    parser.add_argument("--rate-hz", type=number(RATE_MIN_HZ, RATE_MAX_HZ, "Hz"), default=1000.0,
                         help="uniform output sample rate [Hz] (default 1000)")
     parser.add_argument("--decode", choices=("bulk", "rosbags"), default="bulk",
                         help="decode bag messages in bulk (default) or one by one with rosbags")
@@ -58,8 +58,6 @@ def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.ingest.batch import ingest, summary
     from rigtwin.pipeline.storage.manifest import load_manifest
 
-    if not args.rate_hz > 0:
-        raise IngestError(f"--rate-hz {args.rate_hz} must be > 0")
     manifest = load_manifest(args.manifest, require_paths=False)
     _arrays_mapped()
     _arrow_from_malloc()

@@ -35,7 +35,7 @@ from rigtwin.pipeline.ingest.base import (
 from rigtwin.pipeline.ingest.convert import INT32_MAX, INT32_MIN, unwrap_int32, wrap_difference
 from rigtwin.twin.params import MotorParams
 
-__all__ = ["CsvTrioReader", "locate_bad_row", "without_comments"]
+__all__ = ["CsvTrioReader", "locate_bad_row", "nul_problem", "shown_value", "without_comments"]
 
 FILES = ("robot.csv", "environment.csv", "load_cell.csv")
 _JOINT_COLUMNS = {"time_s": pa.float64(), "position_qc": pa.int64(),
@@ -147,13 +147,35 @@ def locate_bad_row(data: bytes, numbers: Sequence[int] | npt.NDArray[np.int64],
                 else:
                     float(text)
             except ValueError:
-                return (f"{name}: line {line}, column {column!r}: {text!r} is not "
+                return (f"{name}: line {line}, column {column!r}: {shown_value(text)} is not "
                         f"{'an integer' if columns[column] == pa.int64() else 'a number'}; "
                         "fix or remove that row")
     return f"{name}: unreadable CSV; re-export it from the logger"
 
 
 _COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_ .()\[\]/-]{0,63}")
+_NUMBER_LIKE = re.compile(r"[0-9A-Za-z+\-.,_ ]{0,24}")
+
+
+def shown_value(text: str) -> str:
+    """A field for an error message: itself when it looks like a mistyped number (``1,5``,
+    ``12a``), else only its length (an error must not echo a file's content)."""
+    if _NUMBER_LIKE.fullmatch(text):
+        return repr(text)
+    return f"a field of {len(text)} characters"
+
+
+def nul_problem(data: bytes, numbers: Sequence[int] | npt.NDArray[np.int64],
+                name: str) -> str | None:
+    """The refusal of a CSV holding NUL bytes (binary data: a damaged copy, or not a CSV log),
+    naming the first line that holds one; ``None`` when there is none."""
+    at = data.find(b"\0")
+    if at < 0:
+        return None
+    k = data.count(b"\n", 0, at)
+    line = int(numbers[k]) if k < len(numbers) else int(numbers[-1]) if len(numbers) else 1
+    return (f"{name}: line {line} holds a NUL byte: binary data, not CSV text (a damaged copy, "
+            "or not a CSV log); re-copy the file from the logger PC or re-export it")
 
 
 def shown_columns(header: list[str]) -> str:
@@ -174,6 +196,10 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str],
     data, numbers = kept_text(path)
     if not len(numbers):
         problems.append(f"{name}: empty file (no header row); re-export it from the logger")
+        return None
+    nul = nul_problem(data, numbers, name)
+    if nul is not None:
+        problems.append(nul)
         return None
     data, numbers, cut = without_truncated_tail(data, numbers)
     if cut is not None:

@@ -30,7 +30,12 @@ from nptdms import TdmsFile
 
 from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
-from rigtwin.pipeline.ingest.csvtrio import locate_bad_row, shown_columns, without_comments
+from rigtwin.pipeline.ingest.csvtrio import (
+    locate_bad_row,
+    nul_problem,
+    shown_columns,
+    without_comments,
+)
 from rigtwin.pipeline.storage.manifest import Channel
 
 __all__ = ["NS_PER_TIME_UNIT", "FilesReader", "file_roles", "read_file_signal", "tdms_start_ns"]
@@ -78,8 +83,9 @@ def _read_tdms(path: Path, channel: Channel) -> tuple[SignalData | None, list[st
     try:
         tdms = TdmsFile.open(path)
     except Exception as err:  # npTDMS raises plain ValueErrors and the like on damage
-        return None, [f"{path}: not a readable TDMS file ({type(err).__name__}: {err}); "
-                      "re-export it from the DAQ software"]
+        # npTDMS's message quotes the file's first bytes: its kind only is shown
+        return None, [f"{path}: not a readable TDMS file ({type(err).__name__}); re-export it "
+                      "from the DAQ software"]
     with tdms:
         groups = [g.name for g in tdms.groups()]
         group_name = channel.get("group")
@@ -163,6 +169,9 @@ def _read_csv(path: Path, channel: Channel) -> tuple[SignalData | None, list[str
     data, numbers = without_comments(path)
     if not numbers:
         return None, [f"{path}: empty file (no header row); re-export it from the logger"]
+    nul = nul_problem(data, numbers, str(path))
+    if nul is not None:
+        return None, [nul]
     first_line = data.split(b"\n", 1)[0].decode("utf-8", "replace").rstrip("\r")
     header = [h.strip() for h in next(csv.reader([first_line], delimiter=delimiter))]
     roles = file_roles(channel)

@@ -38,6 +38,7 @@ from __future__ import annotations
 import bisect
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -159,6 +160,29 @@ def _jump_problem(name: str, s: JointSamples | WrenchSamples, gap: dict[str, Any
             f"resampled at {rate_hz:g} Hz the log would hold {n} samples for {len(s.t_s)} "
             "recorded: the recorder's clock stepped: fix or cut the log there and ingest it "
             "again")
+
+
+def _uneven_ends(streams: dict[str, JointSamples | WrenchSamples], t_force: FloatArray,
+                 gaps: dict[str, dict[str, Any]], residual_s: float) -> dict[str, Any] | None:
+    """How the files of a log of separate files end, when one ends early: an encoder file
+    before the other, or the load cell before both encoders (what a file cut at a line end
+    looks like; the other files' tail is then lost without a trace). ``None`` when they end
+    within one and a half sample periods of each other (plus the clock fit's largest residual
+    for the load cell). Times on the encoders' axis [s]."""
+    tolerance = GAP_FACTOR * max(float(g["nominal_period_s"]) for g in gaps.values())
+    ends = {"robot": float(streams["robot"].t_s[-1]),
+            "environment": float(streams["environment"].t_s[-1]),
+            "load_cell": float(t_force[-1])}
+    last = max(ends["robot"], ends["environment"])
+    short = {name: last - ends[name] for name in ("robot", "environment")
+             if last - ends[name] > tolerance}
+    grid_end = min(ends["robot"], ends["environment"])
+    if grid_end - ends["load_cell"] > tolerance + residual_s:
+        short["load_cell"] = last - ends["load_cell"]
+    if not short:
+        return None
+    return {"ends_s": ends, "short_by_s": short, "tolerance_s": tolerance,
+            "files": {name: Path(streams[name].source).name for name in short}}
 
 
 def _bin_max(grid: FloatArray, t: FloatArray, f: FloatArray, missing: npt.NDArray[np.bool_],
@@ -298,6 +322,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     t_force = lc.t_s
     force_shift_s = 0.0
     offset: float | None = None
+    offset_residual_s = 0.0
     if raw.force_clock == "own":
         fit = estimate_offset(contact_times(robot.t_s, robot.theta_rad, env.t_s, env.theta_rad),
                               force_onsets(lc.t_s, lc.force_n, 0.5 * thresholds.onset_force_n))
@@ -308,6 +333,7 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                 "three files are from the same recording"])
         t_force = lc.t_s + fit.offset_s
         force_shift_s = fit.offset_s
+        offset_residual_s = fit.residual_max_s
         lc_gaps = gaps["load_cell"]
         gap_spans["load_cell"] = gap_spans["load_cell"] + fit.offset_s
         lc_gaps["spans_s"] = gap_spans["load_cell"][:GAP_SPANS_LISTED].tolist()
@@ -326,6 +352,12 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
         if channels is not None:
             channels["load_cell"]["clock_offset_s"] = offset
 
+    if raw.form in ("csv", "files"):
+        uneven = _uneven_ends(streams, t_force, gaps, offset_residual_s)
+        if uneven:
+            quality["uneven_ends"] = uneven
+            if "truncated" not in flags:
+                flags.append("truncated")
     t0 = max(robot.t_s[0], env.t_s[0])
     t1 = min(robot.t_s[-1], env.t_s[-1])
     n = int(np.floor((t1 - t0) * rate_hz + 1e-6)) + 1
@@ -371,6 +403,10 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
                 "missing_readings": int(lc.missing[lo:hi].sum()),
                 "null_samples": int(null[c.i_on:c.i_end].sum())}
         item["saturated"] = item["saturated_readings"] > 0
+        # a NaN reading between onset and release may be the peak: the peak is unknown, and
+        # the analysis leaves the collision out of the statistics as it does a masked one
+        contact = slice(c.i_on, c.i_off + 1)
+        item["nan_at_peak"] = bool((np.isnan(force[contact]) & ~null[contact]).any())
         implausible = {name: _count_in(at, c.t_on_s, c.t_end_s)
                        for name, at in masked_at.items()}
         item["implausible_readings"] = implausible

@@ -8,10 +8,15 @@ import shlex
 import sys
 from pathlib import Path
 
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import SEED_MAX, add_quiet, count
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 
 __all__ = ["configure", "run"]
+
+
+BOOTSTRAP_MAX = 100_000
+"""The most bootstrap resamples ``--bootstrap`` may ask for (the CIs' Monte Carlo error is far
+below their width long before)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -20,10 +25,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "them go into the same tables, side by side")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="report folder (created; existing report files are replaced)")
-    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
+    parser.add_argument("--bootstrap", type=count(0, BOOTSTRAP_MAX), default=DEFAULT_BOOTSTRAP,
+                        metavar="N",
                         help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
                              f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
+    parser.add_argument("--seed", type=count(0, SEED_MAX), default=DEFAULT_SEED,
                         help=f"seed of the bootstrap (default {DEFAULT_SEED})")
     parser.add_argument("--no-figures", action="store_true",
                         help="tables and page only, no figures (faster)")

@@ -26,20 +26,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
+from rigtwin.pipeline.flags import SEED_MAX, WORKERS_MAX, add_deprecated_alias, add_quiet, count
 from rigtwin.twin import SIMULATORS
 
 __all__ = ["configure", "run"]
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
-    return value
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -47,15 +37,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="twin (PyBullet, default), physical (Model 2 ODE) or paper (Model 1)")
     parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
                         help="run this campaign.toml's conditions (default: the paper's protocol)")
-    parser.add_argument("--collisions", type=_positive_int, default=10, metavar="N",
+    parser.add_argument("--collisions", type=count(1, 10_000), default=10, metavar="N",
                         help="collisions per condition (default 10)")
-    parser.add_argument("--seed", type=int, default=0, metavar="S",
+    parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="seed of the strike-to-strike variation (default 0)")
     parser.add_argument("--independent", action="store_true",
                         help="draw each condition's strike-to-strike variation on its own "
                              "(default: every profile at one η meets the same strikes, common "
                              "random numbers, so the profiles' differences are not the draws')")
-    parser.add_argument("--workers", type=_positive_int, default=1, metavar="N",
+    parser.add_argument("--workers", type=count(1, WORKERS_MAX), default=1, metavar="N",
                         help="conditions simulated in parallel processes (default 1)")
     parser.add_argument("--constants", choices=("published", "derived"), default=None,
                         help="the protocol's constant dampings: Table I's (published; default "

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import re
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
@@ -40,6 +41,7 @@ __all__ = [
     "MAX_NAME_CHARS",
     "MAX_STRING_CHARS",
     "POSITION_UNITS",
+    "RANGES",
     "SIGNALS",
     "TIME_UNITS",
     "VELOCITY_UNITS",
@@ -65,10 +67,88 @@ _CAMPAIGN_KEYS = {"name": True, "description": False}  # key -> required
 _TOPIC_KEYS = ("environment", "load_cell", "robot")
 _SEGMENTATION_KEYS = ("onset_force_n", "release_force_n", "window_s")
 _LOG_KEYS = {"path": str, "profile": str, "eta": float, "damping_nms_per_rad": float,
-             "channels": dict}
+             "channels": dict, "sha256": str}
+_SHA256 = re.compile(r"[0-9a-fA-F]{64}")
 _NESTED_RIG = {"trajectory": Trajectory, "robot_motor": MotorParams,
                "environment_motor": MotorParams}
 _INT_KEYS = frozenset({"counts_per_turn", "environment_contact_qc"})
+
+_INF = math.inf
+RANGES: Mapping[str, tuple[float, float, str]] = {
+    # [rig] (docs/logs.md): wide enough for any bench-top rig, narrow enough that no product of
+    # two of them overflows and no divisor is zero; lower bound > 0 where the value divides
+    "pinion_radius_m": (1e-4, 1.0, "m"),
+    "kr_nm_per_rad": (0.0, 1e4, "N*m/rad"),
+    "cir_nms_per_rad": (0.0, 1e3, "N*m*s/rad"),
+    "cie_nms_per_rad": (0.0, 1e3, "N*m*s/rad"),
+    "ke_nm_per_rad": (0.0, 1e5, "N*m/rad"),
+    "ce_nms_per_rad": (0.0, 1e4, "N*m*s/rad"),
+    "c0_nms_per_rad": (0.0, 1e3, "N*m*s/rad"),
+    "cmax_nms_per_rad": (0.0, 1e3, "N*m*s/rad"),
+    "contact_stiffness_n_per_m": (0.0, 1e9, "N/m"),
+    "contact_damping_ns_per_m": (0.0, 1e6, "N*s/m"),
+    "robot_inertia_kgm2": (1e-9, 100.0, "kg*m^2"),
+    "robot_rotor_inertia_kgm2": (0.0, 1.0, "kg*m^2"),
+    "pinion_inertia_kgm2": (0.0, 10.0, "kg*m^2"),
+    "robot_mass_kg": (0.0, 1e3, "kg"),
+    "environment_inertia_kgm2": (1e-9, 100.0, "kg*m^2"),
+    "load_cell_range_n": (1e-3, 1e6, "N"),
+    "robot_coulomb_nm": (0.0, 1e3, "N*m"),
+    "robot_stribeck_nm": (0.0, 1e3, "N*m"),
+    "robot_stribeck_velocity_rad_s": (1e-6, 1e3, "rad/s"),
+    "environment_coulomb_nm": (0.0, 1e3, "N*m"),
+    "environment_stribeck_nm": (0.0, 1e3, "N*m"),
+    "environment_stribeck_velocity_rad_s": (1e-6, 1e3, "rad/s"),
+    "controller_period_s": (1e-5, 1.0, "s"),
+    "controller_delay_periods": (0, 1000, "periods"),
+    "velocity_average_samples": (1, 1000, "samples"),
+    "robot_torque_limit_nm": (1e-6, 1e4, "N*m"),
+    "trajectory.l0_rad": (-1e3, 1e3, "rad"),
+    "trajectory.amplitude_rad": (0.0, 1e3, "rad"),
+    "trajectory.frequency_hz": (1e-3, 100.0, "Hz"),
+    "motor.counts_per_turn": (1, 1 << 24, "counts"),
+    "motor.gear_ratio": (1e-3, 1e4, ""),
+    "motor.torque_constant_nm_per_a": (0.0, 100.0, "N*m/A"),
+    "motor.environment_contact_qc": (-(1 << 31), (1 << 31) - 1, "counts (int32)"),
+    # [segmentation]
+    "onset_force_n": (1e-6, 1e5, "N"),
+    "release_force_n": (1e-6, 1e5, "N"),
+    "window_s": (1e-3, 60.0, "s"),
+    # [[log]]
+    "eta": (0.0, 100.0, ""),
+    "damping_nms_per_rad": (0.0, 1e3, "N*m*s/rad"),
+    # [channels.*] (their magnitude; a scale may be negative, to flip a sign)
+    "rated_torque_nm": (1e-6, 1e4, "N*m"),
+    "position_scale": (1e-12, 1e12, ""),
+    "velocity_scale": (1e-12, 1e12, ""),
+    "effort_scale": (1e-12, 1e12, ""),
+    "scale": (1e-12, 1e12, ""),
+    "position_offset_rad": (0.0, 1e4, "rad"),
+    "offset_n": (0.0, 1e6, "N"),
+}
+"""The allowed range ``(low, high, unit)`` of every number a manifest may hold, checked when it
+is read (docs/logs.md lists them). ``trajectory.*`` and ``motor.*`` are the keys of
+``[rig.trajectory]`` and of both motor tables; for the channel keys the range bounds the
+magnitude (a scale may be negative)."""
+_SIGNED = frozenset({"position_scale", "velocity_scale", "effort_scale", "scale",
+                     "position_offset_rad", "offset_n"})
+
+
+def _range_text(name: str) -> str:
+    low, high, unit = RANGES[name]
+    inner = f"{low:g} to {high:g}" + (f" {unit}" if unit else "")
+    return f"|value| from {inner}" if name in _SIGNED else f"from {inner}"
+
+
+def _outside_range(name: str, value: float) -> bool:
+    """Whether ``value`` lies outside the range of ``name`` (:data:`RANGES`)."""
+    low, high, _ = RANGES[name]
+    if not math.isfinite(value):
+        return True
+    size = abs(value) if name in _SIGNED else value
+    if name in _SIGNED and value == 0:
+        return False  # an offset of 0; a zero scale has its own message
+    return not low <= size <= high
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -154,6 +234,9 @@ class LogEntry:
     problems: tuple[str, ...] = ()
     """What is wrong with its own ``[log.channels.*]`` tables (file:line: message); ingest
     refuses the log with them while the others land."""
+    sha256: str | None = None
+    """The SHA-256 the manifest pins the raw log to (lower-case hex; docs/logs.md "Pinning a
+    log"), verified at ingest; ``None``: not pinned."""
 
     def as_dict(self) -> dict[str, Any]:
         """The entry as the manifest states it (for the log's metadata and content key)."""
@@ -182,6 +265,8 @@ class Manifest:
     channels holding only a topic)."""
     types: tuple[Path, ...] = ()
     """``[types] definitions``: message definition files (absolute paths)."""
+    allow_outside: bool = False
+    """``[campaign] allow_outside``: files read may resolve outside :attr:`root`."""
 
     def channels_for(self, entry: LogEntry) -> dict[str, Channel]:
         """The channel of each signal for ``entry``: its own table, else the campaign's; a
@@ -389,6 +474,19 @@ def _campaign(p: _Problems, doc: Mapping[str, Any]) -> tuple[str, str]:
     return out[0], out[1]
 
 
+def _range_key(table: str, key: str) -> str:
+    return f"{'trajectory' if table == 'trajectory' else 'motor'}.{key}"
+
+
+def _check_range(p: _Problems, where: tuple[str | int, ...], name: str, value: float) -> bool:
+    """Add a problem when ``value`` is outside the range of ``name``; whether it is inside."""
+    if name not in RANGES or not _outside_range(name, float(value)):
+        return True
+    p.add(where, f"{_name(where)} = {value!r} is outside its allowed range, "
+          f"{_range_text(name)} (docs/logs.md lists every key's range); fix the value")
+    return False
+
+
 def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
     table = doc.get("rig", {})
     if not isinstance(table, Mapping):
@@ -423,9 +521,17 @@ def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
     if len(p.items) > before:
         return RigParams()
     try:
-        return RigParams.from_manifest(table, strict=True)
+        rig = RigParams.from_manifest(table, strict=True)
     except ParameterError as err:
         first = err
+    else:  # the physics' own rules hold: now the ranges of docs/logs.md
+        for key, value in table.items():
+            if key in _NESTED_RIG:
+                for sub, subvalue in value.items():
+                    _check_range(p, ("rig", key, sub), _range_key(key, sub), subvalue)
+            else:
+                _check_range(p, ("rig", key), key, value)
+        return rig if len(p.items) == before else RigParams()
     # RigParams stops at its first bad value: try each value alone to name every one, on a
     # base where the rules across keys (c0 <= cmax; a loop delay or average needs a period, a
     # Stribeck hump its velocity: docs/actuator.md) cannot fire
@@ -503,6 +609,10 @@ def _channel(p: _Problems, table: Any, key: tuple[str | int, ...], signal: str,
             if name == "rated_torque_nm" and value <= 0:
                 p.add(where, f"{origin} key 'rated_torque_nm' must be > 0 (the motor's rated "
                       "torque at the motor shaft, N*m)")
+                continue
+            if _outside_range(name, float(value)):
+                p.add(where, f"{origin} key {name!r} = {value!r} is outside its allowed range, "
+                      f"{_range_text(name)} (docs/logs.md); fix the value")
                 continue
             settings[name] = float(value)
             continue
@@ -585,7 +695,8 @@ def _channels(p: _Problems, doc: Mapping[str, Any], topics: Topics) -> dict[str,
     return out
 
 
-def _types(p: _Problems, doc: Mapping[str, Any], root: Path) -> tuple[Path, ...]:
+def _types(p: _Problems, doc: Mapping[str, Any], root: Path,
+           allow_outside: bool = False) -> tuple[Path, ...]:
     table = doc.get("types", {})
     if not isinstance(table, Mapping):
         p.add(("types",), "[types] must be a table: definitions = [\"path/to/Type.msg\", ...]")
@@ -603,6 +714,10 @@ def _types(p: _Problems, doc: Mapping[str, Any], root: Path) -> tuple[Path, ...]
             p.add(("types", "definitions"), f"[types] definitions: {value!r} must be a .msg "
                   "file inside a <package>/msg/ folder (its path gives the type's name, e.g. "
                   "msgs/maxon_epos_msgs/msg/MotorState.msg)")
+        elif not allow_outside and not _inside(root, value):
+            p.add(("types", "definitions"), f"[types] definitions: {value!r} resolves outside "
+                  f"the manifest's folder {root} (symlinks followed); copy the .msg file into "
+                  "that folder, or set [campaign] allow_outside = true")
         elif not path.is_file():
             p.add(("types", "definitions"), f"[types] definitions: {path} does not exist "
                   "(paths are relative to the manifest's folder)")
@@ -625,7 +740,7 @@ def _thresholds(p: _Problems, doc: Mapping[str, Any]) -> SegmentThresholds:
         where = ("segmentation", key)
         if not _is_number(value) or not math.isfinite(value) or value <= 0:
             p.add(where, f"{_name(where)} must be a positive number, got {value!r}")
-        else:
+        elif _check_range(p, where, key, value):
             values[key] = float(value)
     if values.get("release_force_n", 0.5) > values.get("onset_force_n", 1.0):
         p.add(("segmentation", "release_force_n"), "[segmentation] release_force_n must not "
@@ -697,6 +812,8 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
         if not (math.isfinite(eta) and eta >= 0):
             p.add((*key, "eta"), f"{_name((*key, 'eta'))} = {eta!r} must be finite and >= 0")
             ok = False
+        elif not _check_range(p, (*key, "eta"), "eta", eta):
+            ok = False
         if profile == "hyperbolic" and damping is not None:
             p.add((*key, "damping_nms_per_rad"), f"{_name((*key, 'damping_nms_per_rad'))} is "
                   "not allowed for the hyperbolic profile (its damping follows eq. 1); remove it")
@@ -710,6 +827,14 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
                 p.add((*key, "damping_nms_per_rad"), f"{_name((*key, 'damping_nms_per_rad'))}"
                       f" = {damping!r} must be finite and >= 0")
                 ok = False
+            elif not _check_range(p, (*key, "damping_nms_per_rad"), "damping_nms_per_rad",
+                                  damping):
+                ok = False
+        pin = table.get("sha256")
+        if pin is not None and not _SHA256.fullmatch(pin):
+            p.add((*key, "sha256"), f"{_name((*key, 'sha256'))} must be 64 hexadecimal digits "
+                  "(what sha256sum prints for the file; docs/logs.md says what a folder's is)")
+            ok = False
         if not path:
             p.add((*key, "path"), f"{_name((*key, 'path'))} is empty")
             ok = False
@@ -731,8 +856,45 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
             entries.append(LogEntry(path=path, profile=profile, eta=eta, line=line,
                                     damping_nms_per_rad=None if damping is None
                                     else float(damping), channels=own,
-                                    problems=mine.texts()))
+                                    problems=mine.texts(),
+                                    sha256=None if pin is None else pin.lower()))
     return tuple(entries)
+
+
+def _read_text(path: Path) -> str:
+    """The manifest's text: a regular file (a device or a FIFO is refused before it is opened,
+    so nothing blocks or fills memory) of at most :data:`MAX_MANIFEST_BYTES`, UTF-8 with or
+    without a byte-order mark."""
+    try:
+        info = path.stat()
+    except OSError as err:
+        raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
+                            "path of a campaign.toml") from err
+    if not stat.S_ISREG(info.st_mode):
+        kind = ("a folder" if stat.S_ISDIR(info.st_mode) else "a FIFO (named pipe)"
+                if stat.S_ISFIFO(info.st_mode) else "a device" if stat.S_ISCHR(info.st_mode)
+                or stat.S_ISBLK(info.st_mode) else "a socket" if stat.S_ISSOCK(info.st_mode)
+                else "not a regular file")
+        raise ManifestError(f"{path}: {kind}, not a manifest file; give the path of a "
+                            "campaign.toml (a regular file)")
+    if info.st_size > MAX_MANIFEST_BYTES:
+        raise ManifestError(f"{path}: {info.st_size} bytes, over the limit of "
+                            f"{MAX_MANIFEST_BYTES} for a manifest; is this the campaign.toml?")
+    try:
+        with open(path, "rb") as handle:  # at most the limit, even if it grew since stat
+            data = handle.read(MAX_MANIFEST_BYTES + 1)
+    except OSError as err:
+        raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
+                            "path of a campaign.toml") from err
+    if len(data) > MAX_MANIFEST_BYTES:
+        raise ManifestError(f"{path}: over the limit of {MAX_MANIFEST_BYTES} bytes for a "
+                            "manifest; is this the campaign.toml?")
+    try:
+        # a byte-order mark (some Windows editors write one) is not part of the text
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise ManifestError(f"{path}: not UTF-8 text (byte {err.start} cannot be decoded); "
+                            "save the manifest as UTF-8") from err
 
 
 def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
@@ -743,21 +905,7 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
     refuses such a log on its own instead, so the others still land).
     """
     path = Path(path)
-    try:
-        size = path.stat().st_size
-    except OSError as err:
-        raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
-                            "path of a campaign.toml") from err
-    if size > MAX_MANIFEST_BYTES:
-        raise ManifestError(f"{path}: {size} bytes, over the limit of {MAX_MANIFEST_BYTES} for a "
-                            "manifest; is this the campaign.toml?")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
-                            "path of a campaign.toml") from err
-    except UnicodeDecodeError as err:
-        raise ManifestError(f"{path}: not UTF-8 text ({err}); save the manifest as UTF-8") from err
+    text = _read_text(path)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -774,9 +922,10 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
     channels = _channels(p, doc, topics)
     thresholds = _thresholds(p, doc)
     root = path.resolve().parent
-    types = _types(p, doc, root)
-    logs = _logs(p, doc, root, require_paths, _allow_outside(p, doc))
+    allow_outside = _allow_outside(p, doc)
+    types = _types(p, doc, root, allow_outside)
+    logs = _logs(p, doc, root, require_paths, allow_outside)
     p.raise_if_any()
     return Manifest(path=path, root=root, name=name, description=description, rig=rig,
                     topics=topics, thresholds=thresholds, logs=logs, channels=channels,
-                    types=types)
+                    types=types, allow_outside=allow_outside)

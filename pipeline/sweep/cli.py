@@ -27,7 +27,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import ClusterError
-from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
+from rigtwin.pipeline.flags import (
+    SEED_MAX,
+    WORKERS_MAX,
+    add_deprecated_alias,
+    add_quiet,
+    count,
+    number,
+)
 from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE, DEFAULT_MODEL
 from rigtwin.twin import SIMULATORS
 
@@ -45,7 +52,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grid", required=True, metavar="SPEC",
                         help="NAME=VALUE or NAME=start:stop:count, comma-separated; names: eta, "
                              "c0, cmax, amplitude, frequency (e.g. eta=0:2:21,cmax=2:8:7)")
-    parser.add_argument("--collisions", type=int, default=20, metavar="N",
+    parser.add_argument("--collisions", type=count(2, 10_000), default=20, metavar="N",
                         help="collisions (strikes) per candidate and profile (default 20)")
     parser.add_argument("--model", choices=sorted(SIMULATORS), default=DEFAULT_MODEL,
                         help=f"simulator (default {DEFAULT_MODEL}: the PyBullet twin; paper = "
@@ -53,11 +60,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="results folder (results/*.parquet, index.html, figures/)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
+    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=2, metavar="N",
                        help="local worker processes (default 2; 1 = in this process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
-    parser.add_argument("--seed", type=int, default=0, metavar="S",
+    parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="sweep seed; each candidate's strikes derive from it and the "
                              "candidate's parameters (default 0)")
     parser.add_argument("--independent", action="store_true",
@@ -65,13 +72,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "default: every candidate sees the same strikes (common random "
                              "numbers: at 20 strikes the sampling noise of Cvr is larger than "
                              "the differences between designs)")
-    parser.add_argument("--chunk-size", type=int, default=None, metavar="N",
+    parser.add_argument("--chunk-size", type=count(1, 1_000_000), default=None, metavar="N",
                         help="candidates per result file (default: "
                              + ", ".join(f"{m} {n}" for m, n in DEFAULT_CHUNK_SIZE.items()) + ")")
     parser.add_argument("--variation", default="", metavar="SPEC",
                         help="strike-to-strike standard deviations, e.g. "
                              "stiffness=0.05,drag=0.1,offset=0.02 (the defaults)")
-    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="S",
+    parser.add_argument("--paper-dt", type=number(1e-5, 1e-2, "s"), default=1e-3, metavar="S",
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
                              "is faster and coarser)")
