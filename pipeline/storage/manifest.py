@@ -136,7 +136,11 @@ _SIGNED = frozenset({"position_scale", "velocity_scale", "effort_scale", "scale"
 
 def _range_text(name: str) -> str:
     low, high, unit = RANGES[name]
-    inner = f"{low:g} to {high:g}" + (f" {unit}" if unit else "")
+
+    def shown(v: float) -> str:
+        return str(v) if isinstance(v, int) else f"{v:g}"
+
+    inner = f"{shown(low)} to {shown(high)}" + (f" {unit}" if unit else "")
     return f"|value| from {inner}" if name in _SIGNED else f"from {inner}"
 
 

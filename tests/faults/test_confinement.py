@@ -10,46 +10,21 @@ from pathlib import Path
 
 import pytest
 
-from rigtwin.pipeline import cli
-from rigtwin.pipeline.emulation.logwriters import (
-    Recording,
-    recording_from_signals,
-    write_csv_trio,
-    write_rosbag2,
-)
+from rigtwin.pipeline.emulation.logwriters import Recording, write_csv_trio, write_rosbag2
 from rigtwin.pipeline.errors import ManifestError
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
-from rigtwin.twin.damping import Hyperbolic
-from rigtwin.twin.params import RigParams
-from rigtwin.twin.physical import simulate_physical
+from tests.faults.campaigns import RIG, two_strikes
+from tests.faults.campaigns import ingest as _ingest
+from tests.faults.campaigns import one_log_manifest as _manifest
 
-RIG = RigParams()
 SECRET = "root:x:0:0:root:/root:/bin/bash"  # the first line of a system file
 FRAGMENTS = ("root:x", "/bin/bash", "daemon:x", "nologin")
 
 
 @pytest.fixture(scope="module")
 def recording() -> Recording:
-    signals = simulate_physical(RIG, Hyperbolic(eta=1.0),
-                                duration_s=RIG.trajectory.duration_for(2))
-    return recording_from_signals(signals, t0_s=1000.0)
-
-
-def _manifest(campaign: Path, path: str, *, campaign_extra: str = "", log_extra: str = "",
-              extra: str = "") -> Path:
-    manifest = campaign / "campaign.toml"
-    manifest.write_text(f'[campaign]\nname = "confined"\n{campaign_extra}\n{extra}\n'
-                        f'[[log]]\npath = "{path}"\nprofile = "hyperbolic"\neta = 1.0\n'
-                        f"{log_extra}")
-    return manifest
-
-
-def _ingest(manifest: Path, dataset: Path,
-            capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    code = cli.main(["ingest", str(manifest), "--dataset", str(dataset), "--quiet"])
-    said = capsys.readouterr()
-    return code, said.out + said.err
+    return two_strikes()
 
 
 def _no_content(text: str) -> None:
