@@ -66,38 +66,34 @@ def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str) ->
                         help=argparse.SUPPRESS, **value)
 
 
+def _ranged(convert: Callable[[str], Any], what: str, low: float, high: float,
+            span: str) -> Callable[[str], Any]:
+    """An argparse ``type`` converting with ``convert`` and refusing a value outside
+    ``[low, high]`` (``span`` says the range in words)."""
+
+    def parse(text: str) -> Any:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {what} (allowed: {span})") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"{text} is outside the allowed range, {span}")
+        return value
+
+    parse.__name__ = what.split()[-1]
+    return parse
+
+
 def count(low: int, high: int) -> Callable[[str], int]:
     """An argparse ``type``: a whole number from ``low`` to ``high`` (a value outside it is an
     error naming the range)."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{text!r} is not a whole number (allowed: {low} to {high})") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(
-                f"{value} is outside the allowed range, {low} to {high}")
-        return value
-
-    parse.__name__ = "count"
+    parse: Callable[[str], int] = _ranged(int, "a whole number", low, high, f"{low} to {high}")
     return parse
 
 
 def number(low: float, high: float, unit: str = "") -> Callable[[str], float]:
     """An argparse ``type``: a finite number from ``low`` to ``high`` (in ``unit``)."""
     span = f"{low:g} to {high:g}" + (f" {unit}" if unit else "")
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{text!r} is not a number (allowed: {span})") from None
-        if not (math.isfinite(value) and low <= value <= high):
-            raise argparse.ArgumentTypeError(f"{value:g} is outside the allowed range, {span}")
-        return value
-
-    parse.__name__ = "number"
+    parse: Callable[[str], float] = _ranged(float, "a number", low, high, span)
     return parse

@@ -152,8 +152,10 @@ def _read(path: Path, ctx: ReadContext, form: str, files: tuple[Path, ...]) -> R
             reader = AnyReader(targets, default_typestore=default)
             reader.open()
         except Exception as err:
-            raise LogRefusedError(where, [f"cannot open the bag ({type(err).__name__}: {err}); it "
-                                      f"is truncated or corrupt: {_remedy(form)}"]) from err
+            # the first line only: a YAML parser's next lines quote metadata.yaml
+            said = str(err).split("\n", 1)[0]
+            raise LogRefusedError(where, [f"cannot open the bag ({type(err).__name__}: {said}); "
+                                      f"it is truncated or corrupt: {_remedy(form)}"]) from err
         try:
             signals, labels = _collect(reader, ctx, path, problems, notes, form)
         finally:

@@ -93,7 +93,7 @@ def test_every_range_holds_the_defaults_and_the_shipped_campaign() -> None:
 
 @pytest.mark.parametrize(("argv", "flag", "shown"), [
     (["ingest", "M.toml", "--dataset", "D", "--rate-hz", "1e-3"], "--rate-hz",
-     "0.001 is outside the allowed range, 50 to 100000 Hz"),
+     "1e-3 is outside the allowed range, 50 to 100000 Hz"),
     (["report", "D", "--out", "R", "--bootstrap", "1000000000"], "--bootstrap",
      "1000000000 is outside the allowed range, 0 to 100000"),
     (["sweep", "--grid", "bogus", "--out", "S", "--collisions", "1000000000"], "--collisions",

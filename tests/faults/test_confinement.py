@@ -39,16 +39,19 @@ def _secret_file(folder: Path) -> Path:
     return path
 
 
+def _moved_out(file: Path, outside: Path) -> Path:
+    """Move ``file`` to the folder ``outside`` (made); its new path."""
+    outside.mkdir(parents=True)
+    return Path(shutil.move(file, outside / file.name))
+
+
 def test_a_symlinked_csv_in_a_log_folder_is_refused(
     tmp_path: Path, recording: Recording, capsys: pytest.CaptureFixture[str]
 ) -> None:
     campaign = tmp_path / "campaign"
     trio = write_csv_trio(campaign / "trio", recording, RIG)
     # a good copy of the same file outside the campaign: only confinement can refuse it
-    outside = tmp_path / "elsewhere" / "robot.csv"
-    outside.parent.mkdir()
-    shutil.move(trio / "robot.csv", outside)
-    (trio / "robot.csv").symlink_to(outside)
+    (trio / "robot.csv").symlink_to(_moved_out(trio / "robot.csv", tmp_path / "elsewhere"))
     manifest = _manifest(campaign, "trio")
     code, said = _ingest(manifest, tmp_path / "ds", capsys)
     assert code == 1, said
@@ -69,10 +72,7 @@ def test_a_symlinked_bag_storage_file_is_refused(
     campaign = tmp_path / "campaign"
     bag = write_rosbag2(campaign / "bag", recording, storage=storage)
     (stored,) = (p for p in bag.iterdir() if p.name != "metadata.yaml")
-    outside = tmp_path / "elsewhere" / stored.name
-    outside.parent.mkdir()
-    shutil.move(stored, outside)
-    stored.symlink_to(outside)
+    stored.symlink_to(_moved_out(stored, tmp_path / "elsewhere"))
     code, said = _ingest(_manifest(campaign, "bag"), tmp_path / "ds", capsys)
     assert code == 1, said
     assert f"{stored}: a file of the log resolves outside the manifest's folder" in said
@@ -84,9 +84,7 @@ def test_a_storage_file_named_outside_by_metadata_yaml_is_refused(
     campaign = tmp_path / "campaign"
     bag = write_rosbag2(campaign / "bag", recording)
     (stored,) = bag.glob("*.db3")
-    outside = tmp_path / "elsewhere" / stored.name
-    outside.parent.mkdir()
-    shutil.move(stored, outside)
+    _moved_out(stored, tmp_path / "elsewhere")
     meta = bag / "metadata.yaml"
     meta.write_text(meta.read_text().replace(f"- {stored.name}",
                                              f"- ../../elsewhere/{stored.name}"))
@@ -103,10 +101,8 @@ def test_a_channel_file_outside_the_campaign_is_refused(
 ) -> None:
     campaign = tmp_path / "campaign"
     trio = write_csv_trio(campaign / "trio", recording, RIG)
-    outside = tmp_path / "elsewhere" / "cell.csv"
-    outside.parent.mkdir()
-    shutil.move(trio / "load_cell.csv", outside)
-    name = {"parent": "../../elsewhere/cell.csv", "absolute": str(outside)}[how]
+    outside = _moved_out(trio / "load_cell.csv", tmp_path / "elsewhere")
+    name = {"parent": "../../elsewhere/load_cell.csv", "absolute": str(outside)}[how]
     channel = (f'[log.channels.load_cell]\nfile = "{name}"\ntime_column = "time_s"\n'
                'column = "force_n"\n')
     code, said = _ingest(_manifest(campaign, "trio", log_extra=channel), tmp_path / "ds", capsys)
@@ -184,3 +180,15 @@ def test_a_bad_csv_field_is_not_echoed(
     assert "column 'force_n': a field of" in said
     assert "root;x" not in said
     assert "/bin/bash" not in said
+
+
+def test_a_damaged_metadata_yaml_is_refused_without_its_content(
+    tmp_path: Path, recording: Recording, capsys: pytest.CaptureFixture[str]
+) -> None:
+    campaign = tmp_path / "campaign"
+    bag = write_rosbag2(campaign / "bag", recording)
+    (bag / "metadata.yaml").write_text(f"{SECRET}\n  daemon:x: [nologin\n")
+    code, said = _ingest(_manifest(campaign, "bag"), tmp_path / "ds", capsys)
+    assert code == 1, said
+    assert f"Could not load YAML from {bag / 'metadata.yaml'}" in said
+    _no_content(said)
