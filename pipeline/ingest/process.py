@@ -9,7 +9,10 @@ are masked, flagged ``implausible:<stream>`` and counted per collision as
 instead of filling memory with an empty grid). Flags (the log lands, the flag is recorded): gaps
 longer than 1.5× a stream's nominal (median) period, with their count and the longest; NaN and
 saturated load-cell readings (``|F| ≥ 98 %`` of ``load_cell_range_n``), per collision; missing
-readings; a CSV row cut off at the end of a file (``truncated``).
+readings; a CSV row cut off at the end of a file, or the files of a log of separate files
+ending at different times (``truncated``, with ``uneven_ends``). Per collision, a NaN reading
+between onset and release is ``nan_at_peak`` (its peak is unknown: the analysis leaves it out of
+the statistics, as it does a collision holding a masked implausible reading such as an inf).
 
 Resampling onto a uniform grid (default 1 kHz) from the first instant both encoders have a
 sample (``t_s = 0`` there) to the last:

@@ -19,6 +19,7 @@ exists is the ingest's question (it has the log).
 from __future__ import annotations
 
 import math
+import os
 import re
 import stat
 import tomllib
@@ -866,39 +867,40 @@ def _logs(p: _Problems, doc: Mapping[str, Any], root: Path,
 
 
 def _read_text(path: Path) -> str:
-    """The manifest's text: a regular file (a device or a FIFO is refused before it is opened,
-    so nothing blocks or fills memory) of at most :data:`MAX_MANIFEST_BYTES`, UTF-8 with or
-    without a byte-order mark."""
+    """The manifest's text: a regular file (a device or a FIFO is refused, and opened without
+    blocking, so nothing waits or fills memory) of at most :data:`MAX_MANIFEST_BYTES`, UTF-8
+    with or without a byte-order mark."""
     try:
-        info = path.stat()
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except OSError as err:
         raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
                             "path of a campaign.toml") from err
-    if not stat.S_ISREG(info.st_mode):
-        kind = ("a folder" if stat.S_ISDIR(info.st_mode) else "a FIFO (named pipe)"
-                if stat.S_ISFIFO(info.st_mode) else "a device" if stat.S_ISCHR(info.st_mode)
-                or stat.S_ISBLK(info.st_mode) else "a socket" if stat.S_ISSOCK(info.st_mode)
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = ("a folder" if stat.S_ISDIR(mode) else "a FIFO (named pipe)"
+                if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode)
+                or stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode)
                 else "not a regular file")
         raise ManifestError(f"{path}: {kind}, not a manifest file; give the path of a "
                             "campaign.toml (a regular file)")
-    if info.st_size > MAX_MANIFEST_BYTES:
-        raise ManifestError(f"{path}: {info.st_size} bytes, over the limit of "
+    with os.fdopen(fd, "rb") as handle:
+        try:
+            data = handle.read(MAX_MANIFEST_BYTES + 1)
+        except OSError as err:
+            raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
+                                "path of a campaign.toml") from err
+    if len(data) > MAX_MANIFEST_BYTES:
+        raise ManifestError(f"{path}: {path.stat().st_size} bytes, over the limit of "
                             f"{MAX_MANIFEST_BYTES} for a manifest; is this the campaign.toml?")
     try:
-        with open(path, "rb") as handle:  # at most the limit, even if it grew since stat
-            data = handle.read(MAX_MANIFEST_BYTES + 1)
-    except OSError as err:
-        raise ManifestError(f"{path}: cannot read the manifest ({err.strerror}); give the "
-                            "path of a campaign.toml") from err
-    if len(data) > MAX_MANIFEST_BYTES:
-        raise ManifestError(f"{path}: over the limit of {MAX_MANIFEST_BYTES} bytes for a "
-                            "manifest; is this the campaign.toml?")
-    try:
-        # a byte-order mark (some Windows editors write one) is not part of the text
-        return data.decode("utf-8-sig")
+        # a byte-order mark (some Windows editors write one) is not part of the text; line
+        # ends read as text files read them (universal newlines)
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
         raise ManifestError(f"{path}: not UTF-8 text (byte {err.start} cannot be decoded); "
                             "save the manifest as UTF-8") from err
+    return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
 def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:

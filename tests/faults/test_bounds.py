@@ -261,3 +261,18 @@ def test_nul_bytes_in_a_csv_are_a_clear_refusal(
     code, said = ingest(one_log_manifest(tmp_path, "trio"), tmp_path / "ds", capsys)
     assert code == 1, said
     assert f"{trio / where}: line {line + 1} holds a NUL byte: binary data, not CSV text" in said
+
+
+def test_a_manifest_over_the_size_limit_is_refused_unread(tmp_path: Path) -> None:
+    manifest = tmp_path / "campaign.toml"
+    manifest.write_text('[campaign]\nname = "big"\n' + "# padding\n" * 500_000)
+    with pytest.raises(ManifestError, match=r"\d+ bytes, over the limit of 4194304"):
+        load_manifest(manifest)
+
+
+def test_windows_line_ends_read_as_line_ends(tmp_path: Path) -> None:
+    (tmp_path / "log").mkdir()
+    manifest = one_log_manifest(tmp_path, "log")
+    manifest.write_bytes(b"\xef\xbb\xbf" + manifest.read_bytes().replace(b"\n", b"\r\n"))
+    loaded = load_manifest(manifest)
+    assert loaded.logs[0].line == 5
