@@ -5,7 +5,8 @@ A grid spec is a comma-separated list of ``NAME=VALUES`` tokens::
     eta=0:2:21,cmax=2:8:7,c0=0.2,amplitude=4.97
 
 ``VALUES`` is either one number or ``start:stop:count`` (``count`` evenly spaced values from
-``start`` to ``stop`` inclusive, as ``numpy.linspace``). The names, with the unit each takes:
+``start`` to ``stop`` inclusive, as ``numpy.linspace``; at most :data:`MAX_AXIS_VALUES` per
+parameter and :data:`MAX_DESIGNS` in all). The names, with the unit each takes:
 
 ==============  ======================================  ==========================  ==========
 name            what                                    result column               unit
@@ -44,6 +45,8 @@ from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "AXES",
+    "MAX_AXIS_VALUES",
+    "MAX_DESIGNS",
     "Axis",
     "Candidate",
     "GridSpec",
@@ -51,6 +54,11 @@ __all__ = [
     "parse_grid",
     "parse_variation",
 ]
+
+MAX_AXIS_VALUES = 10_000
+"""The most values one parameter of a grid may take (``start:stop:count``)."""
+MAX_DESIGNS = 1_000_000
+"""The most designs a grid may hold (the product of its parameters' counts)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -193,6 +201,9 @@ def _values(token: str, text: str) -> tuple[float, ...]:
         ) from None
     if count < 1:
         raise GridError(f"--grid token {token!r}: count {count} must be >= 1")
+    if count > MAX_AXIS_VALUES:
+        raise GridError(f"--grid token {token!r}: count {count} is over the limit of "
+                        f"{MAX_AXIS_VALUES} values per parameter; use fewer values")
     if count == 1 and start != stop:
         raise GridError(
             f"--grid token {token!r}: count 1 needs start == stop; write {token.split('=')[0]}="
@@ -258,6 +269,9 @@ def parse_grid(text: str, *, base: RigParams | None = None) -> GridSpec:
         _check_range(axis)
         axes.append(axis)
     spec = GridSpec(text=text, axes=tuple(axes))
+    if spec.size > MAX_DESIGNS:
+        raise GridError(f"--grid {text!r}: {spec.size} designs, over the limit of {MAX_DESIGNS}; "
+                        "use fewer values per parameter (or sweep in parts)")
     c0, cmax = spec.axis("c0"), spec.axis("cmax")
     if min(cmax.values) < max(c0.values):
         bad = sum(1 for a in c0.values for b in cmax.values if a > b)

@@ -276,3 +276,17 @@ def test_windows_line_ends_read_as_line_ends(tmp_path: Path) -> None:
     manifest.write_bytes(b"\xef\xbb\xbf" + manifest.read_bytes().replace(b"\n", b"\r\n"))
     loaded = load_manifest(manifest)
     assert loaded.logs[0].line == 5
+
+
+@pytest.mark.parametrize(("grid", "said"), [
+    ("eta=0:2:1000000000", "count 1000000000 is over the limit of 10000 values per parameter"),
+    ("eta=0:2:1000,cmax=5:8:1000,c0=0:0.1:10", "10000000 designs, over the limit of 1000000"),
+])
+def test_a_sweep_grid_too_large_is_refused_before_any_work(
+    tmp_path: Path, grid: str, said: str, capsys: pytest.CaptureFixture[str],
+) -> None:
+    code = cli.main(["sweep", "--grid", grid, "--model", "paper", "--collisions", "2",
+                     "--out", str(tmp_path / "sweep"), "--quiet"])
+    assert code == 2
+    assert said in capsys.readouterr().err
+    assert not (tmp_path / "sweep").exists()
