@@ -91,6 +91,9 @@ class LogResult:
     problems: list[str] = field(default_factory=list)
     channels: dict[str, Any] = field(default_factory=dict)
     """The mapping applied to each signal (docs/channels.md), for the ingest report."""
+    unprotected: bool = False
+    """Whether nothing protects the log's bytes: its format carries no checksum and the
+    manifest pins no sha256 (docs/logs.md "Pinning a log")."""
 
 
 def detect_reader(path: Path, channels: Mapping[str, Channel] | None = None) -> LogReader:
@@ -178,10 +181,12 @@ def _present(entry: LogEntry, form: str, key: str, existing: Path) -> LogResult:
     metadata (so a re-run reports what the dataset holds rather than zeros)."""
     meta = read_log(existing).meta
     per = meta.quality.get("collisions", [])
+    integrity = meta.quality.get("notes", {}).get("integrity", {})
     return LogResult(entry=entry, status="present", form=form, key=key, path=str(existing),
                      collisions=len(per), complete=sum(bool(c.get("complete")) for c in per),
                      flags=list(meta.quality.get("flags", [])),
-                     clock_offset_s=meta.clock_offset_s)
+                     clock_offset_s=meta.clock_offset_s,
+                     unprotected="unprotected" in integrity and entry.sha256 is None)
 
 
 def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: float = 1000.0,
@@ -254,7 +259,8 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
                      key=key, path=str(out), collisions=len(done.collisions),
                      complete=sum(c.complete for c in done.collisions), flags=done.flags,
                      clock_offset_s=done.clock_offset_s,
-                     channels=dict(done.quality.get("channels", {})))
+                     channels=dict(done.quality.get("channels", {})),
+                     unprotected="unprotected" in done.quality["notes"]["integrity"])
 
 
 def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode: str = "bulk",
@@ -297,4 +303,10 @@ def summary(results: Sequence[LogResult]) -> str:
                  f"dataset, {n['refused']} refused); collisions: "
                  f"{sum(r.collisions for r in results)}; flagged logs: "
                  f"{sum(bool(r.flags) for r in results)}")
+    bare = sum(r.unprotected for r in results)
+    if bare:
+        lines.append(f"unprotected: {bare} log{'s' if bare > 1 else ''} in a format without a "
+                     "checksum (sqlite3, ROS 1, CSV, TDMS, MCAP with CRC 0) and no [[log]] "
+                     "sha256: a changed byte would land unnoticed (docs/logs.md, \"Pinning a "
+                     "log\")")
     return "\n".join(lines)

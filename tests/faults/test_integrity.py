@@ -154,6 +154,7 @@ def test_the_notes_say_when_nothing_protects_the_bytes(
             _zero_mcap_crcs(path)
     code, said = ingest(one_log_manifest(campaign, path.name), tmp_path / "ds", capsys)
     assert code == 0, said
+    assert ("unprotected: 1 log in a format without a checksum" in said) is not protected
     (record,) = read_logs(tmp_path / "ds")
     integrity = record.meta.quality["notes"]["integrity"]
     assert integrity["sha256"] == "not given"
@@ -167,5 +168,6 @@ def test_the_notes_say_when_nothing_protects_the_bytes(
     digest = _folder_digest(path) if path.is_dir() else _sha256(path)
     code, said = ingest(_pinned(campaign, path.name, digest), tmp_path / "ds2", capsys)
     assert code == 0, said
+    assert "unprotected:" not in said
     (record,) = read_logs(tmp_path / "ds2")
     assert "unprotected" not in record.meta.quality["notes"]["integrity"]
