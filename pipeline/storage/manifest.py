@@ -8,6 +8,13 @@ line, the key and what to do. All problems of a manifest are collected and repor
 rigtwin's one extension to docs/logs.md is an optional ``[segmentation]`` table with the collision
 thresholds of docs/metrics.md (``onset_force_n``, ``release_force_n``, ``window_s``).
 
+Every number has a range (:data:`RANGES`, docs/logs.md), checked here, so a value no rig can have
+(a window of 1e300 s, a gear ratio of 0) is a manifest error, not a crash of a later command. The
+manifest must be a regular file (a device or a FIFO is refused before anything is read from it);
+a UTF-8 byte-order mark is accepted. Log paths and ``[types]`` definitions must resolve inside the
+manifest's folder unless ``[campaign] allow_outside = true`` (the ingest confines the files a log
+is read from the same way); ``[[log]] sha256`` pins a raw log (verified at ingest).
+
 The channel mapping (docs/logs.md Form 4, explained in docs/channels.md) is read here too: the
 ``[channels.robot|environment|load_cell]`` tables, each ``[[log]]``'s own ``[log.channels.*]``
 tables (replacing the campaign's table for that signal, whole) and ``[types] definitions``.
