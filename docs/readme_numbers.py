@@ -295,7 +295,7 @@ def _sweep(work: Path, argv: Sequence[str]) -> dict[str, Any]:
     designs = _csv(out / "designs.csv")
     lowest = min(designs, key=lambda row: row["cvr"])
     infeasible = [row for row in designs if row["status"] == "infeasible"]
-    return {"optimum": optimum, "designs": designs, "seconds": seconds,
+    return {"optimum": optimum, "seconds": seconds,
             "counts": {key: len(value) for key, value in optimum.items()
                        if isinstance(value, list)},
             "n_distinguished": optimum["n_feasible"] - len(optimum["indistinguishable_candidates"]),
