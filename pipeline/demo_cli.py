@@ -8,20 +8,23 @@ from pathlib import Path
 
 from rigtwin.pipeline.errors import DemoError
 from rigtwin.pipeline.fit.parameters import DEFAULT_PARAMS
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import DEFAULT_WORKERS, add_quiet
 
 __all__ = ["configure", "run"]
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="output folder (dataset-hardware/, identify/, dataset-twin/, "
+                             "report/)")
     parser.add_argument("--campaign", type=Path, default=None, metavar="MANIFEST",
                         help="another campaign.toml (default: the shipped data/campaign)")
-    parser.add_argument("--params", default=",".join(DEFAULT_PARAMS),
+    parser.add_argument("--params", default=",".join(DEFAULT_PARAMS), metavar="NAME,...",
                         help=f"parameters to identify (default {','.join(DEFAULT_PARAMS)}; the "
                              "contact's kc, dc are fitted too, as rigtwin identify's nuisance "
                              "parameters)")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="processes for identification and twin runs (default 2)")
+    parser.add_argument("--workers", type=int, default=DEFAULT_WORKERS, metavar="N",
+                        help="processes for identification and twin runs (default "
+                             f"{DEFAULT_WORKERS}; 1 = in this process)")
     add_quiet(parser)
 
 

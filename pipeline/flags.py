@@ -14,7 +14,11 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-__all__ = ["add_deprecated_alias", "add_quiet"]
+__all__ = ["DEFAULT_WORKERS", "add_deprecated_alias", "add_quiet"]
+
+DEFAULT_WORKERS = 2
+"""``--workers``' default in every command that has it: the machine's two cores are the
+setting the benchmarks and the README's timings assume."""
 
 QUIET_HELP = "no progress display (it shows only on a terminal anyway)"
 

@@ -73,18 +73,20 @@ samples at the logs' 1 kHz.
 from __future__ import annotations
 
 import atexit
+import importlib
 import math
 import os
+import sys
 import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from tempfile import TemporaryDirectory
+from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
-import pybullet
 
 from rigtwin.twin.actuator import (
     ControllerLoop,
@@ -100,6 +102,30 @@ from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.urdf import ENV_PINION, ENV_RACK, LINKS, ROBOT_PINION, ROBOT_RACK, rig_urdf
 from rigtwin.twin.variation import StrikeVariation
+
+
+def _import_quietly(name: str) -> ModuleType:
+    """Import ``name`` with file descriptor 2 sent to the null device: pybullet's C code prints
+    a "pybullet build time" banner on stderr when it loads, once per process, which would
+    otherwise reach every command's output once for each of its worker processes."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable stderr: nothing to silence
+        return importlib.import_module(name)
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 2)
+            return importlib.import_module(name)
+        finally:
+            os.dup2(saved, 2)
+            os.close(null)
+    finally:
+        os.close(saved)
+
+
+pybullet = _import_quietly("pybullet")
 
 __all__ = [
     "DEFAULT_DT_S",

@@ -31,7 +31,7 @@ from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_STRIKES,
 )
 from rigtwin.pipeline.errors import CalibrationError
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import DEFAULT_WORKERS, add_quiet
 from rigtwin.pipeline.sweep.cli import cluster_executor
 from rigtwin.twin import SIMULATORS
 
@@ -64,8 +64,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="Levenberg–Marquardt iterations after each CMA-ES run (default "
                              f"{DEFAULT_POLISH}; each at most 2 + (free parameters) evaluations)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
-                       help="local worker processes (default 2; 1 = in this process)")
+    where.add_argument("--workers", type=int, default=DEFAULT_WORKERS, metavar="N",
+                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
+                            "process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
@@ -73,13 +74,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--collisions", type=int, default=DEFAULT_STRIKES, metavar="N",
                         help=f"collisions (strikes) per condition (default {DEFAULT_STRIKES}, the "
                              "paper's trials per condition)")
-    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="B",
+    parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
                         help="fresh sets of strikes at the optimum for the intervals (default "
                              f"{DEFAULT_BOOTSTRAP})")
     parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
                         help="campaign.toml whose [rig] and [segmentation] the calibration starts "
                              "from (default: docs/rig.md's parameters)")
-    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="S",
+    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="DT",
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",

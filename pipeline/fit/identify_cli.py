@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE, DEFAULT_PARAMS, PARAMETERS
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import DEFAULT_WORKERS, add_quiet
 from rigtwin.twin import REPLAYING
 
 if TYPE_CHECKING:
@@ -23,29 +23,34 @@ __all__ = ["configure", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", type=Path, help="Parquet dataset holding hardware logs")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--params", default=",".join(DEFAULT_PARAMS),
+    parser.add_argument("dataset", type=Path, metavar="DATASET",
+                        help="Parquet dataset holding hardware logs")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="output folder (identification.json, identified.toml, the fit "
+                             "page)")
+    parser.add_argument("--params", default=",".join(DEFAULT_PARAMS), metavar="NAME,...",
                         help="parameters to fit, comma-separated: "
                              + ", ".join(PARAMETERS) + " (default: kr,cir,cie)")
     parser.add_argument("--nuisance", default=",".join(DEFAULT_NUISANCE),
+                        metavar="NAME,...|none",
                         help="parameters fitted too but reported apart (identification.json's "
                              "\"nuisance\"), comma-separated, or none to hold them at the "
                              "nominal values (default: kc,dc, the contact law's stiffness and "
                              "damping)")
-    parser.add_argument("--structure", default="auto",
+    parser.add_argument("--structure", default="auto", metavar="auto|NAME,...",
                         help="actuator structures to fit and compare: auto (all of viscous, "
                              "coulomb, stribeck, loop, full; the simplest within noise of the "
                              "best on the held-out collisions is selected) or NAME[,NAME...] "
                              "(default: auto)")
-    parser.add_argument("--holdout", type=float, default=0.2,
+    parser.add_argument("--holdout", type=float, default=0.2, metavar="F",
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")
     parser.add_argument("--logs", nargs="+", default=[], metavar="LOG",
                         help="only these logs (manifest path or content key)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
-                       help="local worker processes (default 2; 1 = in this process). Work is "
+    where.add_argument("--workers", type=int, default=DEFAULT_WORKERS, metavar="N",
+                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
+                            "process). Work is "
                             "split by collision windows, not by logs: each evaluation's windows "
                             "are cut into N shards of equal samples, so one long log uses every "
                             "worker (docs/rig.md, \"Where the work runs\")")
@@ -53,10 +58,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                        help="Dask scheduler to run the shards on, e.g. tcp://10.0.0.5:8786, as "
                             "many as its workers have threads (every worker needs rigtwin "
                             "installed)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the held-out split")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="seed of the held-out split (default 0)")
     parser.add_argument("--model", default="twin", choices=list(REPLAYING),
                         help="the model fitted on the robot side (default: the PyBullet twin)")
-    parser.add_argument("--max-nfev", type=int, default=None,
+    parser.add_argument("--max-nfev", type=int, default=None, metavar="N",
                         help="stop after this many evaluations (reported as not converged)")
     add_quiet(parser)
 

@@ -13,15 +13,17 @@ __all__ = ["configure", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", type=Path, help="Parquet dataset holding the hardware log")
-    parser.add_argument("--log", required=True,
+    parser.add_argument("dataset", type=Path, metavar="DATASET",
+                        help="Parquet dataset holding the hardware log")
+    parser.add_argument("--log", required=True, metavar="PATH",
                         help="the hardware log: its manifest path (as ingested) or content key")
     parser.add_argument("--collision", type=int, default=None, metavar="K",
                         help="replay only collision K (1-based); default: the whole log")
     parser.add_argument("--params", type=Path, default=None, metavar="TOML",
                         help="identified.toml from rigtwin identify (default: the log's nominal "
                              "parameters)")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="output folder (replay.json, the figures, the video)")
     parser.add_argument("--video", action="store_true",
                         help="also render the twin beside the force trace (MP4 with "
                              "imageio-ffmpeg, else GIF)")

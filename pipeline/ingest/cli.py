@@ -15,9 +15,11 @@ __all__ = ["configure", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("manifest", type=Path, help="the campaign.toml (docs/logs.md)")
-    parser.add_argument("--dataset", type=Path, required=True, help="the Parquet dataset folder")
-    parser.add_argument("--rate-hz", type=float, default=1000.0,
+    parser.add_argument("manifest", type=Path, metavar="MANIFEST",
+                        help="the campaign.toml (docs/logs.md)")
+    parser.add_argument("--dataset", type=Path, required=True, metavar="DIR",
+                        help="the Parquet dataset folder")
+    parser.add_argument("--rate-hz", type=float, default=1000.0, metavar="HZ",
                         help="uniform output sample rate [Hz] (default 1000)")
     parser.add_argument("--decode", choices=("bulk", "rosbags"), default="bulk",
                         help="decode bag messages in bulk (default) or one by one with rosbags")

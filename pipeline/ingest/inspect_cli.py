@@ -10,10 +10,11 @@ __all__ = ["configure", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("path", type=Path, help="a rosbag2 folder, .mcap, .bag, .tdms or .csv")
+    parser.add_argument("path", type=Path, metavar="PATH",
+                        help="a rosbag2 folder, .mcap, .bag, .tdms or .csv")
     parser.add_argument("--toml", action="store_true",
                         help="print only the proposed [channels] tables (valid TOML)")
-    parser.add_argument("--types", type=Path, nargs="*", default=[],
+    parser.add_argument("--types", type=Path, nargs="*", default=[], metavar="FILE",
                         help=".msg files for a bag that carries no message definitions")
 
 

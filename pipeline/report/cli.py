@@ -23,7 +23,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
                         help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
                              f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED,
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, metavar="S",
                         help=f"seed of the bootstrap (default {DEFAULT_SEED})")
     parser.add_argument("--no-figures", action="store_true",
                         help="tables and page only, no figures (faster)")

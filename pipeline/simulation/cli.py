@@ -26,7 +26,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
+from rigtwin.pipeline.flags import DEFAULT_WORKERS, add_deprecated_alias, add_quiet
 from rigtwin.twin import SIMULATORS
 
 __all__ = ["configure", "run"]
@@ -55,8 +55,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="draw each condition's strike-to-strike variation on its own "
                              "(default: every profile at one η meets the same strikes, common "
                              "random numbers, so the profiles' differences are not the draws')")
-    parser.add_argument("--workers", type=_positive_int, default=1, metavar="N",
-                        help="conditions simulated in parallel processes (default 1)")
+    parser.add_argument("--workers", type=_positive_int, default=DEFAULT_WORKERS, metavar="N",
+                        help="conditions simulated in parallel processes (default "
+                             f"{DEFAULT_WORKERS}; 1 = in this process)")
     parser.add_argument("--constants", choices=("published", "derived"), default=None,
                         help="the protocol's constant dampings: Table I's (published; default "
                              "for --model paper, as the paper's Table II) or derived from this "

@@ -446,6 +446,18 @@ def format_summary(results: list[RunResult]) -> str:
         damping = "" if pd.isna(row.damping_nms_per_rad) else f"{row.damping_nms_per_rad:.3f}"
         lines.append(
             f"  {row.profile:<16} {row.eta:4.1f}   {damping:>7}  {row.n:2d}   "
-            f"{row.peak_force_mean:6.2f} ± {row.peak_force_std:5.2f}   {row.cvr:6.3f}"
+            f"{_force_and_cvr(row.n, row.peak_force_mean, row.peak_force_std, row.cvr)}"
         )
     return "\n".join(lines)
+
+
+def _force_and_cvr(n: int, mean: float, std: float, cvr: float) -> str:
+    """``mean ± std   Cvr``, or in words where a spread cannot be measured: one strike has no
+    spread, and no strike no force (never ``nan`` in the printed summary)."""
+    if n < 1 or not math.isfinite(mean):
+        return "no complete strike"
+    if n == 1:
+        return f"{mean:6.2f}   one strike: no spread"
+    if not (math.isfinite(std) and math.isfinite(cvr)):
+        return f"{mean:6.2f}   no spread measured"
+    return f"{mean:6.2f} ± {std:5.2f}   {cvr:6.3f}"

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import ClusterError
-from rigtwin.pipeline.flags import add_deprecated_alias, add_quiet
+from rigtwin.pipeline.flags import DEFAULT_WORKERS, add_deprecated_alias, add_quiet
 from rigtwin.pipeline.sweep.settings import DEFAULT_CHUNK_SIZE, DEFAULT_MODEL
 from rigtwin.twin import SIMULATORS
 
@@ -53,8 +53,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="results folder (results/*.parquet, index.html, figures/)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
-                       help="local worker processes (default 2; 1 = in this process)")
+    where.add_argument("--workers", type=int, default=DEFAULT_WORKERS, metavar="N",
+                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
+                            "process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
@@ -71,7 +72,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variation", default="", metavar="SPEC",
                         help="strike-to-strike standard deviations, e.g. "
                              "stiffness=0.05,drag=0.1,offset=0.02 (the defaults)")
-    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="S",
+    parser.add_argument("--paper-dt", type=float, default=1e-3, metavar="DT",
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
                              "is faster and coarser)")

@@ -56,3 +56,61 @@ def test_the_old_spelling_keeps_the_new_flags_checks() -> None:
     configure_simulate(parser)
     with pytest.raises(SystemExit):
         parser.parse_args(["--cycles", "0", "--dataset", "d"])  # --collisions must be >= 1
+
+
+def _options() -> dict[str, dict[str, argparse.Action]]:
+    """Every command's arguments: command → option string (or positional dest) → action."""
+    from rigtwin.pipeline.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    out: dict[str, dict[str, argparse.Action]] = {}
+    for name, command in sub.choices.items():
+        mine: dict[str, argparse.Action] = {}
+        for action in command._actions:
+            if action.help == argparse.SUPPRESS:
+                continue
+            for key in action.option_strings or [action.dest]:
+                mine[key] = action
+        out[name] = mine
+    return out
+
+
+FOLDERS = {"--out": "DIR", "--dataset": "DIR"}
+"""Flags whose value is a folder in every command that has them (plan's --out is a file)."""
+
+
+def test_every_flag_has_one_metavariable_across_commands() -> None:
+    """A flag taking the same kind of value is spelt the same in every command; --params takes
+    names in identify and demo, a spec in calibrate and a file in replay, so it is left out."""
+    seen: dict[str, dict[str, list[str]]] = {}
+    for name, actions in _options().items():
+        for key, action in actions.items():
+            if not key.startswith("--") or action.nargs == 0 or action.choices is not None:
+                continue
+            if key in ("--params", "--help") or (name == "plan" and key == "--out"):
+                continue
+            metavar = str(action.metavar)
+            seen.setdefault(key, {}).setdefault(metavar, []).append(name)
+    mixed = {key: spellings for key, spellings in seen.items() if len(spellings) > 1}
+    assert mixed == {}
+    for key, metavar in FOLDERS.items():
+        assert set(seen[key]) == {metavar}, (key, seen[key])
+    assert set(seen["--campaign"]) == {"MANIFEST"}
+
+
+def test_positional_datasets_and_manifests_are_spelt_alike() -> None:
+    options = _options()
+    for name in ("identify", "plan", "replay"):
+        assert options[name]["dataset"].metavar == "DATASET", name
+    assert options["report"]["datasets"].metavar == "DATASET"
+    assert options["ingest"]["manifest"].metavar == "MANIFEST"
+
+
+def test_workers_has_one_default_across_commands() -> None:
+    from rigtwin.pipeline.flags import DEFAULT_WORKERS
+
+    defaults = {name: actions["--workers"].default for name, actions in _options().items()
+                if "--workers" in actions}
+    assert set(defaults) >= {"calibrate", "demo", "identify", "simulate", "sweep"}
+    assert set(defaults.values()) == {DEFAULT_WORKERS}

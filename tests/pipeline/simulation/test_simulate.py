@@ -228,3 +228,22 @@ def test_cli_bad_input(tmp_path, capsys):
         simulate_cli(["--collisions", "0", "--dataset", str(tmp_path / "D")])
     with pytest.raises(SystemExit):
         simulate_cli(["--model", "bogus", "--dataset", str(tmp_path / "D")])
+
+
+@pytest.mark.slow
+def test_one_strike_summary_says_so_and_pybullet_is_silent(tmp_path):
+    """``--collisions 1`` prints its force without a spread (never ``nan``), and PyBullet's
+    banner, which its C code prints on stderr when it loads, reaches neither stream."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "rigtwin.pipeline.cli", "simulate", "--collisions", "1",
+         "--workers", "2", "--quiet", "--dataset", str(tmp_path / "ds")],
+        capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = [line for line in done.stdout.splitlines() if "hyperbolic" in line]
+    assert len(rows) == 4, done.stdout
+    assert all("one strike: no spread" in line for line in rows), done.stdout
+    assert "nan" not in done.stdout.lower()
+    assert "pybullet build time" not in done.stdout + done.stderr
