@@ -553,14 +553,16 @@ def make_report(
     """Tables, figures and ``index.html`` of ``datasets`` into ``out`` (see module doc).
 
     ``identified``: an ``identification.json`` (``rigtwin identify``) whose parameters the page
-    shows first; by default the first one found beside or inside a dataset's parent folder
-    (:func:`find_identification`).
+    shows first; by default one found inside a dataset, in its parent folder or in any sibling
+    folder of it (:func:`find_identification`; when there are several, ``notes`` says which).
     """
     if n_boot < 0:
         raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
     # read first, so that a bad --identified file fails before anything is written
     identification = _identification_content(identified, datasets, out) if html else {}
     input_notes: list[str] = []
+    if "found_note" in identification:
+        input_notes.append(identification.pop("found_note"))
     loaded = load_datasets(datasets, progress=progress, notes=input_notes)
     tables = build_tables(loaded, n_boot=n_boot, seed=seed)
     out = Path(out)
@@ -612,23 +614,74 @@ def _write_report(
     return table_paths, drawn, index_html
 
 
+IDENTIFICATION = "identification.json"
+
+
+def find_identifications(datasets: Sequence[Path]) -> list[Path]:
+    """Every ``identification.json`` beside the ``datasets``, each once, in the order a report
+    prefers them: inside a dataset folder, in its parent folder, in the parent's ``identify/``
+    (where ``rigtwin demo`` writes it), then in any other sibling folder of the dataset (by
+    name)."""
+    found: list[Path] = []
+
+    def add(path: Path) -> None:
+        if path.is_file() and all(not path.samefile(p) for p in found):
+            found.append(path)
+
+    for d in (Path(d) for d in datasets):
+        add(d / IDENTIFICATION)
+        add(d.parent / IDENTIFICATION)
+        add(d.parent / "identify" / IDENTIFICATION)
+        try:
+            siblings = sorted(p for p in d.parent.iterdir() if p.is_dir())
+        except OSError:
+            siblings = []
+        for sibling in siblings:
+            add(sibling / IDENTIFICATION)
+    return found
+
+
 def find_identification(datasets: Sequence[Path]) -> Path | None:
-    """The ``identification.json`` beside a dataset (``D/../identification.json``), in its
-    parent's ``identify/`` folder (where ``rigtwin demo`` writes it) or inside it; ``None``
-    when there is none."""
-    for d in datasets:
-        d = Path(d)
-        for candidate in (d / "identification.json", d.parent / "identification.json",
-                          d.parent / "identify" / "identification.json"):
-            if candidate.is_file():
-                return candidate
-    return None
+    """The identification a report shows when none is given: of
+    :func:`find_identifications`, the first whose ``dataset`` is one of ``datasets``, else the
+    first; ``None`` when there is none."""
+    found = find_identifications(datasets)
+    for path in found:
+        if _names_dataset(path, datasets):
+            return path
+    return found[0] if found else None
+
+
+def _names_dataset(path: Path, datasets: Sequence[Path]) -> bool:
+    """Whether the identification at ``path`` was fitted to one of ``datasets`` (its
+    ``dataset`` entry, as given to rigtwin identify: resolved from the working folder, or from
+    the identification's parent folder)."""
+    try:
+        named = json.loads(path.read_text(encoding="utf-8")).get("dataset")
+    except (OSError, ValueError, AttributeError):
+        return False
+    if not isinstance(named, str) or not named:
+        return False
+    wanted = {Path(d).resolve() for d in datasets}
+    return any(candidate.resolve() in wanted
+               for candidate in (Path(named), path.parent.parent / Path(named).name))
 
 
 def _identification_content(identified: Path | None, datasets: Sequence[Path],
                             out: Path) -> dict[str, Any]:
-    """The page's ``identification`` and ``fit_page`` (relative to ``out``) fields."""
-    path = Path(identified) if identified is not None else find_identification(datasets)
+    """The page's ``identification`` and ``fit_page`` (relative to ``out``) fields, and
+    ``found_note``: which identification was shown when several were found beside the
+    datasets."""
+    note = None
+    if identified is not None:
+        path: Path | None = Path(identified)
+    else:
+        path = find_identification(datasets)
+        others = [p for p in find_identifications(datasets) if p != path]
+        if path is not None and others:
+            note = (f"{len(others) + 1} identifications found beside the dataset(s): showing "
+                    f"{path}; not shown: {', '.join(str(p) for p in others)} (choose one with "
+                    "--identified)")
     if path is None:
         return {}
     try:
@@ -642,7 +695,10 @@ def _identification_content(identified: Path | None, datasets: Sequence[Path],
                           "rigtwin identify (--identified)")
     page = path.parent / "index.html"
     fit_page = os.path.relpath(page.resolve(), Path(out).resolve()) if page.is_file() else None
-    return {"identification": doc, "fit_page": fit_page}
+    content: dict[str, Any] = {"identification": doc, "fit_page": fit_page}
+    if note is not None:
+        content["found_note"] = note
+    return content
 
 
 def pooling_notes(trials: pd.DataFrame) -> list[str]:

@@ -30,7 +30,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-html", action="store_true", help="do not write index.html")
     parser.add_argument("--identified", type=Path, default=None, metavar="FILE",
                         help="DIR/identification.json of rigtwin identify, shown first (default: "
-                             "one beside or inside a dataset's parent folder, if any)")
+                             "one inside a dataset, beside it or in any sibling folder of it; of "
+                             "several, the one fitted to the dataset, and a note names the "
+                             "others)")
     add_quiet(parser, also="no summary line")
 
 

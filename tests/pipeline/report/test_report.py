@@ -285,6 +285,43 @@ def test_first_screen_identified_parameters_found_beside_the_dataset(tmp_path: P
     assert "hardware / known: nominal (manifest)" in page
 
 
+def test_an_identification_in_any_sibling_folder_is_found(tmp_path: Path) -> None:
+    """``ds/`` beside ``id/identification.json``: the page shows it without --identified."""
+    dataset = write_dataset(tmp_path / "ds")
+    write_identification(tmp_path / "id")
+    result = make_report([dataset], tmp_path / "report", n_boot=20, figures=False)
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    assert "id='identified'" in page
+    assert "<b>7.912</b>" in page
+    assert "No identification given" not in page
+    assert result.notes == ()
+
+
+def test_of_several_identifications_the_one_of_the_dataset_is_shown_and_named(
+        tmp_path: Path) -> None:
+    """Two sibling identifications: the one fitted to this dataset is shown (though the other
+    comes first by name), and a note names both."""
+    dataset = write_dataset(tmp_path / "ds")
+    other = write_identification(tmp_path / "a-other")
+    doc = json.loads(other.read_text(encoding="utf-8"))
+    doc["dataset"] = str(tmp_path / "elsewhere")
+    doc["parameters"]["kr_nm_per_rad"] = {**doc["parameters"]["kr_nm_per_rad"], "value": 1.234}
+    other.write_text(json.dumps(doc), encoding="utf-8")
+    mine = write_identification(tmp_path / "b-mine")
+    doc = json.loads(mine.read_text(encoding="utf-8"))
+    doc["dataset"] = str(dataset)
+    mine.write_text(json.dumps(doc), encoding="utf-8")
+    assert report.find_identifications([dataset]) == [other, mine]
+    result = make_report([dataset], tmp_path / "report", n_boot=20, figures=False)
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    assert "<b>7.912</b>" in page
+    assert "<b>1.234</b>" not in page
+    (note,) = result.notes
+    assert f"showing {mine}" in note
+    assert f"not shown: {other}" in note
+    assert html.escape(note, quote=True) in page
+
+
 def test_first_screen_labels_intervals_widened_across_structures(tmp_path: Path) -> None:
     """An identification that compared structures: the table says its interval spans the
     structures within noise, shows the selected structure's own beside it, and the rule."""
