@@ -85,30 +85,61 @@ def _origin(row: Any, runs: Mapping[str, float]) -> str:
     return "derived" if is_derived else "other"
 
 
+_KIND_WORDS: Mapping[str, str] = {
+    "published": "Table I's published constants",
+    "derived": "the constants derived from its own hyperbolic runs",
+    "both": "constants that are both Table I's and its own derived ones",
+    "other": "constants that are neither Table I's nor derived from its own hyperbolic runs",
+    "mixed": "several dampings per constant profile",
+}
+"""How :func:`describe` names each kind of constants, for a group of η."""
+
+
 def describe(constants: pd.DataFrame, source: str) -> str | None:
-    """One sentence on which constants ``source``'s constant-damping runs used (``None`` when
-    ``constants`` has no :data:`USED_COLUMNS` or no row of ``source``)."""
+    """One sentence on which constants ``source``'s constant-damping runs used, the η grouped
+    by kind (``None`` when ``constants`` has no :data:`USED_COLUMNS` or no row of ``source``)."""
     if "constants_used" not in constants.columns:
         return None
     mine = constants[constants["source"] == source].sort_values("eta")
     if mine.empty:
         return None
-    labels = {str(v) for v in mine["constants_used"]} - {"none"}
-    if not labels:
+    rows = [r for r in mine.itertuples(index=False) if str(r.constants_used) != "none"]
+    if not rows:
         return f"{source}: {CONSTANTS_USED['none']}."
-    values = "; ".join(
-        f"η = {float(r.eta):g}: cp {_value(r.cp_run_nms_per_rad)}, "
-        f"cm {_value(r.cm_run_nms_per_rad)}"
-        for r in mine.itertuples(index=False) if str(r.constants_used) != "none")
-    for label in ("published", "derived"):
-        if labels <= {label, "both"} and label in labels:
-            return f"{source}: the constant-damping runs used {CONSTANTS_USED[label]} ({values})."
-    if labels == {"both"}:
-        return f"{source}: the constant-damping runs used {CONSTANTS_USED['both']} ({values})."
-    per_eta = "; ".join(f"η = {float(r.eta):g}: {r.constants_used}"
-                        for r in mine.itertuples(index=False))
-    return (f"{source}: the constant-damping runs used different kinds of constants "
-            f"({per_eta}; {values}).")
+    kinds = {str(r.constants_used) for r in rows}
+    if kinds <= {"published", "both"} or kinds <= {"derived", "both"}:
+        # one kind, or one kind and η where it coincides with the other (η = 0: both are c0)
+        label = next(iter(kinds - {"both"}), "both")
+        return (f"{source}: the constant-damping runs used {CONSTANTS_USED[label]} "
+                f"({_values(rows)}).")
+    groups: dict[str, list[Any]] = {}
+    for r in rows:
+        zero = str(r.constants_used) == "both" and math.isclose(float(r.eta), 0.0, abs_tol=1e-12)
+        groups.setdefault("c0" if zero else str(r.constants_used), []).append(r)
+    parts = []
+    for kind, group in sorted(groups.items(), key=lambda item: item[0] == "c0"):
+        etas = _etas(group)
+        if kind == "c0":  # at η = 0 every profile is c0: Table I's and derived alike
+            parts.append(f"at η = 0, c0 = {_value(group[0].cp_run_nms_per_rad)} (Table I's and "
+                         "its own alike)")
+        elif kind == "mixed":
+            parts.append(f"at η = {etas}, {_KIND_WORDS[kind]}")
+        else:
+            parts.append(f"at η = {etas}, {_KIND_WORDS.get(kind, kind)} (cp "
+                         f"{', '.join(_value(r.cp_run_nms_per_rad) for r in group)}; cm "
+                         f"{', '.join(_value(r.cm_run_nms_per_rad) for r in group)})")
+    return f"{source}: the constant-damping runs used, {'; and '.join(parts)}."
+
+
+def _etas(rows: Any) -> str:
+    values = [f"{float(r.eta):g}" for r in rows]
+    return values[0] if len(values) == 1 else ", ".join(values[:-1]) + " and " + values[-1]
+
+
+def _values(rows: Any) -> str:
+    """``η = 0.5: cp 1, cm 0.6; η = 1: cp 1.6, cm 0.9``."""
+    return "; ".join(f"η = {float(r.eta):g}: cp {_value(r.cp_run_nms_per_rad)}, "
+                     f"cm {_value(r.cm_run_nms_per_rad)}" for r in rows)
 
 
 def _value(x: Any) -> str:

@@ -29,6 +29,7 @@ import pandas as pd
 from rigtwin.pipeline.analysis.metrics import PAPER_TABLE_I
 from rigtwin.pipeline.report import constants_used as used
 from rigtwin.pipeline.report import figures as fig
+from rigtwin.pipeline.report import verdict as verdicts
 from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
 from rigtwin.pipeline.report.paper_tables import (
     PAPER_TABLE_II,
@@ -371,11 +372,79 @@ def _headline(content: PageContent) -> str:
     return "\n".join(parts)
 
 
+def _verdict(content: PageContent) -> str:
+    """The answer to the paper's question in a few sentences (:mod:`.verdict`), its caveat,
+    and per η which of the three numbers the hyperbolic profile lowered."""
+    sources = _sources(content.comparison)
+    found = verdicts.verdict(content.comparison, sources)
+    parts = ["<div id='verdict'>", f"<p class='verdict'><b>{esc(found.lead)}</b></p>"]
+    if found.sentences:
+        parts.append("<ul class='verdict'>" + "".join(f"<li>{esc(s)}</li>"
+                                                    for s in found.sentences) + "</ul>")
+    if found.caveat:
+        parts.append(f"<p class='note'>{esc(found.caveat)}</p>")
+    parts.append("</div>")
+    return "".join(parts)
+
+
+def _verdict_cell(found: Sequence[verdicts.Finding]) -> str:
+    """What the hyperbolic profile did to one number at one η, against cm and against cp."""
+    known = [f for f in found if f.direction != "unknown"]
+    if not known:
+        return "—"
+    words = []
+    for f in known:
+        if f.direction == "lowered":
+            words.append(f"<span class='sig down'>▼ lower</span> than {f.against} "
+                         f"({_pct(f.value_pct)} %)")
+        elif f.direction == "raised":
+            words.append(f"<span class='sig up'>▲ higher</span> than {f.against} "
+                         f"({_pct(f.value_pct)} %)")
+    same = [f.against for f in known if f.direction == "unchanged"]
+    if same and not words:
+        return "no significant change"
+    if same:
+        words.append(f"no significant change against {' or '.join(same)}")
+    return "<br>".join(words)
+
+
+def _verdict_by_eta(content: PageContent) -> str:
+    """Per η and source: did the hyperbolic profile lower the peak force, its variability and
+    Cvr against each constant (the page's significance rule), beside the paper's numbers."""
+    sources = _sources(content.comparison)
+    found = verdicts.verdict(content.comparison, sources)
+    if not found.by_source:
+        return ""
+    etas = sorted({f.eta for fs in found.by_source.values() for f in fs})
+    header = ["η"]
+    for source in found.by_source:
+        header += [f"{esc(source)}: {esc(words)}" for _, _, words in verdicts.METRICS]
+    header += [f"paper (Tables III/IV): {esc(words)}" for _, _, words in verdicts.METRICS]
+    rows = []
+    for eta in etas:
+        row = [f"{eta:g}"]
+        for fs in found.by_source.values():
+            for quantity, statistic, _ in verdicts.METRICS:
+                row.append(_verdict_cell([f for f in fs if math.isclose(f.eta, eta)
+                                          and f.quantity == quantity
+                                          and f.statistic == statistic]))
+        for quantity, statistic, _ in verdicts.METRICS:
+            ref = _paper_lookup({**PAPER_TABLE_III, **PAPER_TABLE_IV}, eta, quantity, statistic)
+            row.append("—" if ref is None else
+                       f"α {_pct(ref[0])} %, β {_pct(ref[1])} %")
+        rows.append(row)
+    return ("<h3>The verdict per η</h3><p>What the hyperbolic profile did to each number "
+            "against the medium constant cm (α) and the peak constant cp (β): lower or higher "
+            "where the bootstrap 95 % interval excludes 0, no significant change where it spans "
+            "0.</p><div class='scroll'>" + table(header, rows, cls="small verdict") + "</div>")
+
+
 def _first_screen(content: PageContent) -> str:
-    """What a lab asks first: the identified values, the answer of Tables III/IV, the notes."""
+    """What a lab asks first: the verdict on the damping, the identified values, the answer of
+    Tables III/IV per η, the notes."""
     notes = "".join(f"<p class='note'>{esc(n)}</p>" for n in content.notes)
-    return ("<h2 id='summary'>At a glance</h2>" + notes + _identified(content)
-            + _headline(content))
+    return ("<h2 id='summary'>At a glance</h2>" + _verdict(content) + notes
+            + _identified(content) + _verdict_by_eta(content) + _headline(content))
 
 
 def _table_i(content: PageContent) -> str:
@@ -436,9 +505,10 @@ def _ab_cell(row: pd.Series | None, ratio: str) -> str:
     text = _pct(value)
     ci = f"<span class='ci'>[{_pct(low)}, {_pct(high)}]</span>" if math.isfinite(
         low) else ""
-    if significant and value < 0:
+    found = verdicts.direction(value, low, high, significant)
+    if found == "lowered":
         return f"<span class='sig down' title='95 % CI excludes 0: a reduction'>▼ {text}</span>{ci}"
-    if significant and value > 0:
+    if found == "raised":
         return f"<span class='sig up' title='95 % CI excludes 0: an increase'>▲ {text}</span>{ci}"
     return f"<span>{text}</span>{ci}"
 
@@ -505,12 +575,13 @@ def _tables_ii_iii(content: PageContent) -> str:
         "Grey rows: the paper's numbers (Table II, simulation, for simulated sources; Table III, "
         "experiment, for hardware).</p>",
         f"<p class='note'>{_chance_note(content.comparison)}</p>",
+        "<p>Which constants each source's constant-damping runs used: under "
+        "<a href='#table1'>Table I</a>.</p>",
     ]
     for source in _sources(content.comparison):
         paper, name = ((PAPER_TABLE_II, "Table II") if source in SIMULATED_SOURCES
                        else (PAPER_TABLE_III, "Table III"))
         parts.append(f"<h3>{esc(source)}</h3>")
-        parts.append(_constants_used(content.constants, [source]))
         parts.append(_ratio_table(content, source, columns, paper, name))
     return "\n".join(parts)
 

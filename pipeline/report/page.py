@@ -96,5 +96,9 @@ figcaption{font-size:.85em;color:#444;margin-top:4px;max-width:900px}
 table.cond td:first-child{text-align:left}
 table.ab{font-size:.8em}table.ab th,table.ab td{padding:3px 5px}
 details summary{cursor:pointer;color:#1f3a5f;margin:6px 0}
+p.verdict{font-size:1.08em;background:#eef2f7;border-left:4px solid #1f3a5f;padding:8px 12px;
+margin:10px 0 6px;max-width:1100px}
+table.verdict td{min-width:9em}ul.verdict{margin:4px 0 8px;max-width:1100px}
+ul.verdict li{margin:2px 0}
 """
 """The one stylesheet of every page."""

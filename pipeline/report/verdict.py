@@ -80,9 +80,13 @@ class Finding:
     def against(self) -> str:
         return dict(RATIOS)[self.ratio]
 
+    def short(self) -> str:
+        """``η = 1 against cp: −5.1 %``."""
+        return f"η = {self.eta:g} against {self.against}: {_signed(self.value_pct)} %"
+
     def words(self) -> str:
-        """``η = 1 against cp, −5.1 %``."""
-        return f"η = {self.eta:g} against {self.against}, {_signed(self.value_pct)} %"
+        """``at η = 1 against cp (−5.1 %)``."""
+        return f"at η = {self.eta:g} against {self.against} ({_signed(self.value_pct)} %)"
 
 
 def _signed(value: float) -> str:
@@ -135,13 +139,15 @@ def _list(items: Sequence[str]) -> str:
 
 
 def _etas(values: Sequence[float]) -> str:
-    return ", ".join(f"{e:g}" for e in sorted(set(values)))
+    return _list([f"{e:g}" for e in sorted(set(values))])
 
 
 @dataclass(frozen=True, kw_only=True)
 class Verdict:
     """The verdict of a report: sentences to quote, and the findings behind them."""
 
+    lead: str
+    """The answer in one sentence: per source, and the paper's."""
     sentences: tuple[str, ...]
     """The answer, per source and against the paper."""
     caveat: str
@@ -159,19 +165,28 @@ def _source_sentence(source: str, found: Sequence[Finding]) -> str:
     if not known:
         return (f"{_where(source)} (η = {etas}) there are no bootstrap intervals, so no "
                 "difference can be called significant (--bootstrap 0, or too few collisions).")
-    counts = []
+    counts, sizes = [], []
     for quantity, statistic, words in METRICS:
         mine = [f for f in known if f.quantity == quantity and f.statistic == statistic]
         lowered = [f for f in mine if f.direction == "lowered"]
-        detail = f" ({'; '.join(f.words() for f in lowered)})" if 0 < len(lowered) <= 2 else ""
-        counts.append(f"{words} in {len(lowered)} of {len(mine)}{detail}")
-    text = (f"{_where(source)}, the hyperbolic profile significantly lowered "
-            f"{_list(counts)} comparisons (η = {etas}, against cm and against cp)")
+        detail = (f" ({'; '.join(f.short() for f in lowered)})" if 0 < len(lowered) <= 2
+                  else "")
+        counts.append((words, len(lowered), len(mine), detail))
+        sizes.append(len(mine))
+    if len(set(sizes)) == 1:
+        lowered_text = _list([f"{words} in {k}{detail}" for words, k, _, detail in counts])
+        text = (f"{_where(source)}, of {sizes[0]} comparisons each (η = {etas}; against cm and "
+                f"against cp), the hyperbolic profile significantly lowered {lowered_text}")
+    else:
+        lowered_text = _list([f"{words} in {k} of {n}{detail}" for words, k, n, detail in counts])
+        text = (f"{_where(source)} (η = {etas}; against cm and against cp), the hyperbolic "
+                f"profile significantly lowered {lowered_text} comparisons")
     raised = [f for f in known if f.direction == "raised"]
     if raised:
-        shown = "; ".join(f"{_metric_words(f)}, {f.words()}" for f in raised[:4])
-        more = f" and {len(raised) - 4} more" if len(raised) > 4 else ""
-        text += (f", and significantly raised {_count_words(len(raised))} ({shown}{more})")
+        shown = [f"{_metric_words(f)} {f.words()}" for f in raised[:4]]
+        if len(raised) > 4:
+            shown.append(f"{len(raised) - 4} more")
+        text += f", and significantly raised {_list(shown)}"
     unchanged = sum(f.direction == "unchanged" for f in known)
     if unchanged == len(known):
         text += "; every interval spans 0"
@@ -183,12 +198,8 @@ def _source_sentence(source: str, found: Sequence[Finding]) -> str:
 def _metric_words(f: Finding) -> str:
     for q, s, words in METRICS:
         if f.quantity == q and f.statistic == s:
-            return "its peak-force variability" if words == "its variability" else words
+            return "the peak force's variability" if words == "its variability" else words
     return f.quantity
-
-
-def _count_words(n: int) -> str:
-    return {1: "one", 2: "two", 3: "three"}.get(n, str(n))
 
 
 def _paper_sentence(by_source: Mapping[str, Sequence[Finding]]) -> str:
@@ -211,15 +222,21 @@ def _paper_sentence(by_source: Mapping[str, Sequence[Finding]]) -> str:
         mine = [f for f in found if f.paper_pct is not None and f.paper_pct < 0]
         hits = sum(f.direction == "lowered" for f in mine)
         if mine:
-            reproduced.append(f"{source} {hits} of {len(mine)}")
+            reproduced.append((_the(source), hits, len(mine)))
     reductions = ("a reduction in all" if n_reduced == n_paper
                   else f"a reduction in {n_reduced} of")
     text = (f"The paper's experiment (Tables III and IV, η = {etas}) reports {reductions} "
-            f"{n_paper} of these comparisons: {_list(ranges)}")
+            f"{n_paper} of these comparisons, {_list(ranges)}")
     if reproduced:
-        text += (f"; significant reductions found here where the paper reports one: "
-                 f"{'; '.join(reproduced)}")
+        first, hits, n = reproduced[0]
+        shown = [f"{first} shows {hits} of its {n} as significant reductions",
+                 *(f"{who} {k} of {m}" for who, k, m in reproduced[1:])]
+        text += "; here " + _list(shown)
     return text + "."
+
+
+def _the(source: str) -> str:
+    return {"hardware": "the hardware", "twin": "the twin"}.get(source, source)
 
 
 def _pct_range(values: Sequence[float]) -> str:
@@ -248,6 +265,41 @@ def _caveat(by_source: Mapping[str, Sequence[Finding]],
     return text
 
 
+def _tally(found: Sequence[Finding]) -> str:
+    """``no consistent reduction (2 significant reductions and 2 increases in 18
+    comparisons)`` and the like, for one source's findings."""
+    known = [f for f in found if f.direction != "unknown"]
+    n = len(known)
+    low = sum(f.direction == "lowered" for f in known)
+    up = sum(f.direction == "raised" for f in known)
+    if n == 0:
+        return "no bootstrap intervals to judge by"
+    if low == n:
+        return f"a significant reduction in all {n} comparisons"
+    if low == 0 and up == 0:
+        return f"no significant reduction in any of {n} comparisons"
+    if up == 0 and 2 * low >= n:
+        return f"significant reductions in {low} of {n} comparisons, no increase"
+    increases = f" and {up} significant increase{'s' if up != 1 else ''}" if up else ""
+    return (f"no consistent reduction ({low} significant reduction{'s' if low != 1 else ''}"
+            f"{increases} in {n} comparisons)")
+
+
+def _lead(by_source: Mapping[str, Sequence[Finding]]) -> str:
+    parts = [f"{_where(source).lower() if i else _where(source)}: {_tally(found)}"
+             for i, (source, found) in enumerate(by_source.items())]
+    paper = {(f.eta, f.quantity, f.statistic, f.ratio): f.paper_pct
+             for found in by_source.values() for f in found if f.paper_pct is not None}
+    if paper:
+        reduced = sum(v < 0 for v in paper.values() if v is not None)
+        parts.append("the paper's experiment: " + (
+            f"a reduction in all {len(paper)}" if reduced == len(paper)
+            else f"a reduction in {reduced} of {len(paper)}"))
+    names = _list([words for _, _, words in METRICS])
+    return (f"Did the hyperbolic profile lower {names} against the constant profiles? "
+            + "; ".join(parts) + ".")
+
+
 def verdict(comparison: pd.DataFrame, sources: Sequence[str]) -> Verdict:
     """The verdict of ``comparison`` (with the report's CI columns) for ``sources``, in order."""
     by_source: dict[str, tuple[Finding, ...]] = {}
@@ -261,12 +313,12 @@ def verdict(comparison: pd.DataFrame, sources: Sequence[str]) -> Verdict:
             by_source[source] = active
     sentences = [_source_sentence(s, f) for s, f in by_source.items()]
     if not sentences:
-        sentences = ["No comparison at η > 0 (the profiles differ only there): the runs hold no "
-                     "hyperbolic and constant conditions at the same η > 0, so there is no "
-                     "verdict on the damping."]
+        lead = ("No verdict on the damping: the runs hold no hyperbolic and constant conditions "
+                "at the same η > 0, where the profiles differ.")
     else:
+        lead = _lead(by_source)
         paper = _paper_sentence(by_source)
         if paper:
             sentences.append(paper)
-    return Verdict(sentences=tuple(sentences), caveat=_caveat(by_source, noise),
+    return Verdict(lead=lead, sentences=tuple(sentences), caveat=_caveat(by_source, noise),
                    by_source=by_source, noise=noise)

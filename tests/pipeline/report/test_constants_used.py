@@ -37,7 +37,7 @@ def test_table_i_dampings_are_read_as_published(tmp_path: Path) -> None:
     page = html.unescape(Path(result.index_html).read_text(encoding="utf-8"))
     sentence = ("hardware: the constant-damping runs used Table I's published constants "
                 "(η = 0.5: cp 1, cm 0.6; η = 1: cp 1.6, cm 0.9).")
-    assert page.count(sentence) == 2  # under Table I and under Tables II/III
+    assert page.count(sentence) == 1  # under Table I, which Tables II/III refer to
 
 
 def test_other_and_mixed_dampings_are_named(tmp_path: Path) -> None:
@@ -58,7 +58,10 @@ def test_other_and_mixed_dampings_are_named(tmp_path: Path) -> None:
     assert pd.isna(mixed["cp_run_nms_per_rad"])
     text = describe(constants, "hardware")
     assert text is not None
-    assert "different kinds of constants (η = 0.5: other; η = 1: mixed" in text
+    assert text == ("hardware: the constant-damping runs used, at η = 0.5, constants that are "
+                    "neither Table I's nor derived from its own hyperbolic runs (cp 1.1; cm "
+                    "0.7); and at η = 1, several dampings per constant profile.")
+    assert "different kinds" not in text
 
 
 def _table_i(rows: list[tuple[float, float, float]]) -> pd.DataFrame:
