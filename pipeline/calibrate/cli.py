@@ -91,6 +91,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.calibrate.objective import Settings
+    from rigtwin.pipeline.calibrate.page import outcome_document
     from rigtwin.pipeline.calibrate.runner import run_calibration
     from rigtwin.pipeline.calibrate.space import parse_params, space_from_table
     from rigtwin.pipeline.calibrate.targets import load_targets
@@ -146,5 +147,7 @@ def run(args: argparse.Namespace) -> int:
         for t, v, ok in mine if len(mine) <= _LISTED else ():
             print(f"  {t.name}: paper {t.value:g} ± {t.band:g}, twin {v:.4g} "
                   f"{t.unit}{'' if ok else '  (not met)'}")
+    for caveat in outcome_document(outcome)["caveats"]:
+        print(f"caution: {caveat}.")
     print(f"page: {outcome.page}")
     return 0

@@ -7,7 +7,9 @@ document, so the two never disagree. The page is built on rigtwin's one HTML bas
 target the paper's value beside the twin's before and after calibration, the bootstrap interval
 and whether it is met; the parameters with their spread across restarts and identifiability; which
 groups of targets pull against each other, and what moves when each is left out; for ``cp``
-targets, the travel Table I implies (paper eq. 1 inverted) beside the twin's.
+targets, the travel Table I implies (paper eq. 1 inverted) beside the twin's. Above all of it,
+what the calibration did not achieve (``calibration.json``'s ``caveats``), which
+``calibrated.toml``'s header repeats.
 ``calibrated.toml`` holds the calibrated parameters as a manifest's ``[rig]`` table (docs/logs.md).
 """
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -24,6 +27,7 @@ import numpy as np
 import tomli_w
 
 from rigtwin.pipeline.calibrate import figures
+from rigtwin.pipeline.calibrate.caveats import band_text, caveats, holds_zero
 from rigtwin.pipeline.calibrate.objective import Evaluation
 from rigtwin.pipeline.calibrate.outcome import CalibrationOutcome
 from rigtwin.pipeline.report.page import embedded_figure, render_page, table
@@ -69,7 +73,9 @@ def _travel(outcome: CalibrationOutcome, e: Evaluation, eta: float, cp: float) -
 
 
 def outcome_document(outcome: CalibrationOutcome) -> dict[str, Any]:
-    """``calibration.json``: settings, targets, parameters, restarts, groups, evaluations."""
+    """``calibration.json``: settings, targets, parameters, restarts, groups, evaluations, and
+    ``caveats``: what the calibration did not achieve
+    (:func:`~rigtwin.pipeline.calibrate.caveats.caveats`)."""
     best, start, boot, ident = outcome.best, outcome.start, outcome.bootstrap, \
         outcome.identifiability
     targets = []
@@ -121,7 +127,7 @@ def outcome_document(outcome: CalibrationOutcome) -> dict[str, Any]:
     cp_rows = [t for t in outcome.targets.targets if t.statistic == "cp" and len(t.etas) == 1]
     real = outcome.space.realise(best.values)
     s = outcome.settings
-    return {
+    doc = {
         "title": outcome.targets.title, "targets_file": str(outcome.targets.path),
         "model": s.model, "strikes": s.strikes, "seed": s.seed, "etas": list(
             outcome.targets.etas),
@@ -149,6 +155,8 @@ def outcome_document(outcome: CalibrationOutcome) -> dict[str, Any]:
                       "contact_offset_std_rad": real.variation.contact_offset_std_rad},
         "rig": real.rig.to_manifest(),
     }
+    doc["caveats"] = caveats(doc)
+    return doc
 
 
 # ---------------------------------------------------------------- HTML
@@ -277,17 +285,40 @@ def _travel_html(doc: dict[str, Any]) -> str:
                      "num"))
 
 
+def _group_line(doc: dict[str, Any], group: dict[str, Any]) -> str:
+    """``Table IV: 6 of 6 met (bands ±40 pp; all 6 wider than the paper's values)``."""
+    mine = [t for t in doc["targets"] if t["group"] == group["name"]]
+    wide = [t for t in mine if t["met"] and holds_zero(t)]
+    bands = band_text(mine)
+    extra = ""
+    if wide:
+        extra = ("; all met only within bands wider than the paper's values"
+                 if len(wide) == group["met"] else
+                 f"; {len(wide)} of the met only within bands wider than the paper's values")
+    return (f"<li><b>{_esc(group['name'])}</b>: {group['met']} of {group['targets']} met "
+            f"<span class='band'>(bands {_esc(bands)}{_esc(extra)})</span></li>")
+
+
+def _caveats_html(doc: dict[str, Any]) -> str:
+    """What the calibration did not achieve: before anything offers its result for reuse."""
+    items = doc.get("caveats") or []
+    if not items:
+        return ""
+    return ("<div id='caveats' class='note'><b>What this calibration did not achieve</b> (read "
+            "before reusing <code>calibrated.toml</code>):<ul>"
+            + "".join(f"<li>{_esc(c)}.</li>" for c in items) + "</ul></div>")
+
+
 def render_index(doc: dict[str, Any], figs: Sequence[tuple[Path, str]], out: Path) -> str:
     """The page (module docstring) of ``doc`` with the figures ``(path, caption)``."""
     met = sum(t["met"] for t in doc["targets"])
-    verdicts = "".join(
-        f"<li><b>{_esc(g['name'])}</b>: {g['met']} of {g['targets']} met</li>"
-        for g in doc["groups"])
+    verdicts = "".join(_group_line(doc, g) for g in doc["groups"])
     settings = _table(["setting", "value"], [[_esc(k), _esc(v)] for k, v in
                                              doc["settings"].items()], "kv")
     body = f"""<p class='optimum'>{met} of {len(doc['targets'])} targets met; objective (mean
 squared residual, in bands) {_num(doc['objective']['start'], 3)} at the start →
 <b>{_num(doc['objective']['calibrated'], 3)}</b> calibrated.</p><ul>{verdicts}</ul>
+{_caveats_html(doc)}
 <h2 id='targets'>Targets</h2><p>The twin's statistic at the calibrated parameters (the strikes
 of seed {doc['seed']}), its parametric-bootstrap 95 % interval (the calibrated twin again with
 {doc['settings'].get('bootstrap')} fresh sets of strikes) and how often such a replicate meets the
@@ -338,6 +369,8 @@ def _calibrated_toml(doc: dict[str, Any]) -> str:
               f"# Strike-to-strike variation (not a [rig] key): contact stiffness "
               f"{v['contact_stiffness_rel_std']:.4g} relative, drag {v['friction_rel_std']:.4g} "
               f"relative, contact offset {v['contact_offset_std_rad']:.4g} rad (std).\n")
+    for caveat in doc.get("caveats") or []:
+        header += "# Caution: " + "\n#   ".join(textwrap.wrap(caveat + ".", 88)) + "\n"
     return header + tomli_w.dumps({"rig": doc["rig"]})
 
 

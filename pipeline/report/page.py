@@ -99,6 +99,7 @@ details summary{cursor:pointer;color:#1f3a5f;margin:6px 0}
 p.verdict{font-size:1.08em;background:#eef2f7;border-left:4px solid #1f3a5f;padding:8px 12px;
 margin:10px 0 6px;max-width:1100px}
 table.verdict td{min-width:9em}ul.verdict{margin:4px 0 8px;max-width:1100px}
-ul.verdict li{margin:2px 0}
+ul.verdict li{margin:2px 0}.band{color:#555;font-size:.9em}
+#caveats ul{margin:4px 0 2px}
 """
 """The one stylesheet of every page."""
