@@ -234,6 +234,7 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
             + table(["structure", "terms", "parameters", "held-out NRMSE(θr)", "NRMSE(F)",
                      "|peak-force error| [%]", "AIC", "BIC", "within noise of the best"],
                     rows, cls="num"))
+    text += _criteria_note(result)
     if figure is not None:
         text += _img(figure, out, "held-out errors and BIC per structure")
     notes = [f"<li><b>{esc(name)}</b>: {esc(note)}</li>"
@@ -245,6 +246,65 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
                                                                    "found.</p>"))
     text += _img(out / "figures" / "fit_phases.png", out, "residuals by phase per structure")
     return text
+
+
+# ---------------------------------------------------------------- why held-out scores choose
+
+
+def _gap(value: float) -> str:
+    """A difference of AIC or BIC: whole units with thin grouping from 100 on."""
+    return f"{value:,.0f}".replace(",", " ") if abs(value) >= 100 else f"{value:.3g}"
+
+
+def _criteria_note(result: FitResult) -> str:
+    """Where AIC or BIC prefers another structure than the selected one, why the held-out
+    scores decide: one paragraph (``id='criteria'``), empty where they agree."""
+    structures = result.structures
+    if not structures or result.selected not in structures:
+        return ""
+    lowest = {name: min(structures, key=lambda s: structures[s]["criterion"][name])
+              for name in ("aic", "bic")}
+    others = {name: best for name, best in lowest.items() if best != result.selected}
+    if not others:
+        return ""
+    selected = structures[result.selected]["criterion"]
+    gaps = {name: selected[name] - structures[best]["criterion"][name]
+            for name, best in others.items()}
+    if len(set(others.values())) == 1:
+        best = next(iter(others.values()))
+        names = " and ".join(name.upper() for name in others)
+        verb = "favour" if len(others) > 1 else "favours"
+        by = " and ".join(_gap(gap) for gap in gaps.values())
+        which = [f"{names} {verb} <b>{esc(best)}</b> (by {by})"]
+    else:
+        which = [f"{name.upper()} favours <b>{esc(best)}</b> (by {_gap(gaps[name])})"
+                 for name, best in others.items()]
+    n = int(selected.get("n_residuals", 0))
+    samples = f"{n:,}".replace(",", " ") + " samples" if n else "samples"
+    n_held_out = result.selection.get("n_held_out")
+    if n_held_out == 0:
+        return (
+            "<p class='note' id='criteria'><b>Why AIC/BIC do not choose the structure.</b> "
+            f"{' and '.join(which)} over the selected <b>{esc(result.selected)}</b>, but they "
+            f"are computed on the training residuals ({samples}, correlated within each "
+            "collision, while both criteria count every sample as independent evidence), so "
+            "they favour the richest structure almost whatever the data. With no held-out "
+            "collision (<code>--holdout 0</code>) nothing can show that a richer structure "
+            "predicts better, and the simplest candidate is kept.</p>")
+    held = (f"the {n_held_out} held-out collisions" if n_held_out else "the held-out collisions")
+    return (
+        "<p class='note' id='criteria'><b>Why the held-out scores, not AIC/BIC, choose the "
+        f"structure.</b> {' and '.join(which)} over the selected <b>{esc(result.selected)}</b>. "
+        f"AIC and BIC are computed on the training residuals, {samples} that are "
+        "correlated within each collision (the same strike sampled at 1 kHz), whereas both "
+        "criteria count every sample as independent evidence: their penalty per parameter (2, or "
+        "ln n) is then tiny beside the drop in the residual sum that any extra term buys by "
+        "fitting the noise and the unmodelled details of these very strikes, so they favour the "
+        "richest structure almost whatever the data. The held-out score measures what a "
+        "structure is for, predicting strikes it was not fitted to, on "
+        f"{held}, with a paired bootstrap that says whether a richer structure is better by "
+        "more than the noise; where it is not, the simpler one is kept (and the reported "
+        "intervals span the candidates that cannot be told apart).</p>")
 
 
 def _examples(result: FitResult, n: int = 4) -> list[tuple[LogData, int]]:

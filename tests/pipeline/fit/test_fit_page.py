@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import pytest
 
 import rigtwin
 from rigtwin.pipeline.fit.evaluator import start_pool
-from rigtwin.pipeline.fit.page import _plain, write_fit_page
+from rigtwin.pipeline.fit.page import _criteria_note, _plain, write_fit_page
 
 CAMPAIGN = Path(__file__).resolve().parents[3] / "data" / "campaign" / "campaign.toml"
 
@@ -68,3 +70,34 @@ def test_figures_drawn_by_pool_workers_are_the_ones_drawn_here(tmp_path: Path) -
         assert (tmp_path / "here" / "figures" / name).read_bytes() == (
             tmp_path / "pool" / "figures" / name).read_bytes(), name
     assert here.read_text(encoding="utf-8") == there.read_text(encoding="utf-8")
+
+
+def _structures(aic: dict[str, float], bic: dict[str, float], selected: str,
+                n_held_out: int) -> Any:
+    """What :func:`_criteria_note` reads of a fit that compared structures."""
+    return SimpleNamespace(
+        selected=selected, selection={"n_held_out": n_held_out},
+        structures={name: {"criterion": {"aic": aic[name], "bic": bic[name],
+                                          "n_residuals": 228456.0}} for name in aic})
+
+
+def test_where_bic_disagrees_the_page_says_why_held_out_scores_choose() -> None:
+    fit = _structures({"viscous": 3.0e6, "coulomb": 1.657e6, "full": 1.619e6},
+                      {"viscous": 3.0e6, "coulomb": 1657283.0, "full": 1619468.0},
+                      selected="coulomb", n_held_out=24)
+    text = re.sub(r"<[^>]+>", "", _criteria_note(fit))
+    assert text.startswith("Why the held-out scores, not AIC/BIC, choose the structure. AIC "
+                           "and BIC favour full (by 38 000 and 37 815) over the selected coulomb.")
+    assert "228 456 samples" in text
+    assert "the 24 held-out collisions" in text
+    agree = _structures({"viscous": 3.0, "coulomb": 1.0}, {"viscous": 3.0, "coulomb": 1.0},
+                        selected="coulomb", n_held_out=24)
+    assert _criteria_note(agree) == ""
+
+
+def test_without_held_out_collisions_the_note_says_the_simplest_is_kept() -> None:
+    fit = _structures({"viscous": 3.0, "coulomb": 1.0}, {"viscous": 3.0, "coulomb": 2.0},
+                      selected="viscous", n_held_out=0)
+    text = re.sub(r"<[^>]+>", "", _criteria_note(fit))
+    assert "AIC and BIC favour coulomb (by 2 and 1)" in text
+    assert "With no held-out collision (--holdout 0)" in text
