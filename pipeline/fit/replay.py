@@ -8,9 +8,11 @@ impact. The twin run is :func:`rigtwin.pipeline.fit.driver.replay_run` (the eval
 ``F_log(t) = gain·F(t − delay) + offset``.
 
 Outputs in ``--out``: ``replay.json`` (NRMSE of θr, θ̇r and F, peak errors per collision, the
-alignment applied, the parameters used), ``replay_overlay.png`` (the span) and
-``replay_collision_K.png`` (one collision, from its onset), and with ``--video`` an animation of
-the twin (PyBullet's TinyRenderer, headless) beside the force trace: MP4 when ``imageio-ffmpeg``
+alignment applied, the parameters used), ``replay_overlay.png`` (the span),
+``replay_collision_K.png`` (one collision, from its onset), ``index.html`` (the replay in one
+sentence, its collisions, figures and video), and with ``--video`` an animation of the twin
+(PyBullet's TinyRenderer, headless) beside the traces of the force and the robot's angle
+(:data:`VIDEO_SIZE`): MP4 when ``imageio-ffmpeg``
 is installed, otherwise GIF (needs no ffmpeg), labelled with what it shows and its speed (a whole
 log plays in real time, one collision in slow motion: :data:`VIDEO_FRAME_RATE_HZ`).
 """
@@ -43,6 +45,13 @@ from rigtwin.pipeline.analysis.segment import SegmentThresholds
 from rigtwin.pipeline.errors import ReplayError
 from rigtwin.pipeline.fit.driver import replay_run
 from rigtwin.pipeline.fit.outputs import load_identified
+from rigtwin.pipeline.fit.replay_settings import (
+    VIDEO_FPS,
+    VIDEO_FRAME_RATE_HZ,
+    VIDEO_RENDER_SIZE,
+    VIDEO_SIZE,
+    VIDEO_STRIP_PX,
+)
 from rigtwin.pipeline.report.figures import figure_text
 from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
@@ -50,16 +59,11 @@ from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
 
-__all__ = ["VIDEO_FPS", "VIDEO_FRAME_RATE_HZ", "ReplayResult", "playback_speed", "replay"]
+__all__ = ["VIDEO_FPS", "VIDEO_FRAME_RATE_HZ", "VIDEO_SIZE", "ReplayResult", "playback_speed",
+           "replay", "verdict", "write_replay_page"]
 
 FloatArray = npt.NDArray[np.float64]
 
-VIDEO_FPS = 15.0
-"""Frames per second the video plays at."""
-VIDEO_FRAME_RATE_HZ = {"log": 15.0, "collision": 150.0}
-"""Frames rendered per second of log time: a whole log in real time, one collision (a few
-hundred ms, the impact itself a few ms) at 10× slow motion. The ratio to :data:`VIDEO_FPS` is
-the slow-motion factor the video and the command line state."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -150,7 +154,7 @@ def replay(
     frame_rate_hz = VIDEO_FRAME_RATE_HZ["collision" if collision is not None else "log"]
     if video:
         extra = {"on_frame": lambda tt, rgb: frames.append((tt, rgb)),
-                 "frame_rate_hz": frame_rate_hz, "frame_size": (320, 180)}
+                 "frame_rate_hz": frame_rate_hz, "frame_size": VIDEO_RENDER_SIZE}
     run, offsets = replay_run(sig, windows, params, profile, delay_s=delay, offset_n=offset,
                               start=start, stop=stop, model=model, sample_rate_hz=fs, **extra)
     if collision is not None:
@@ -170,13 +174,16 @@ def replay(
     if video:
         slow_motion = frame_rate_hz / VIDEO_FPS
         paths["video"] = _video(out, frames, t[start:stop] - t[start], sig.force_n[start:stop],
-                                f_pred, slow_motion=slow_motion,
+                                f_pred, sig.theta_r_rad[start:stop], run.theta_r_rad[:n],
+                                slow_motion=slow_motion,
                                 what=f"{record.meta.log} ({record.meta.profile}, η = "
                                      f"{record.meta.eta:g})")
         summary["video"] = paths["video"].name
         summary["video_slow_motion"] = slow_motion
         summary["video_speed"] = playback_speed(slow_motion)
+        summary["video_size_px"] = list(VIDEO_SIZE)
         write_json(out / "replay.json", summary)
+    paths["page"] = write_replay_page(out, summary, paths)
     return ReplayResult(record=record, params=params, run=run, start=start, stop=stop,
                         windows=tuple(chosen), offsets=tuple(offsets), force_pred_n=f_pred,
                         summary=summary, paths=paths)
@@ -282,6 +289,68 @@ def _write(out: Path, record: LogRecord, sig: Signals, run: Signals,
     return paths
 
 
+def verdict(summary: dict[str, Any]) -> str:
+    """The replay in one sentence: what was replayed, with which parameters, and how close the
+    twin came (peak force, NRMSE)."""
+    c = summary["condition"]
+    what = (f"collision {summary['collision']} of {summary['log']}"
+            if summary.get("collision") is not None
+            else f"{len(summary['collisions'])} collisions of {summary['log']}")
+    n = summary["nrmse"]
+    if len(summary["collisions"]) == 1:
+        row = summary["collisions"][0]
+        peak = (f"peak force {row['peak_force_twin_n']:.2f} N in the twin against "
+                f"{row['peak_force_log_n']:.2f} N logged ({row['peak_force_error_pct']:+.1f} %)")
+    else:
+        pk = summary["peak_force_error_pct"]
+        peak = (f"peak-force error {pk['mean']:+.1f} % on average, at most "
+                f"{pk['max_abs']:.1f} % in magnitude")
+    return (f"The {summary['model']} model replayed {what} ({c['profile']}, η = {c['eta']:g}) "
+            f"with {summary['params_source']}: {peak}; NRMSE of F {n['force']:.3f}, of θr "
+            f"{n['theta_r']:.3f}, of θ̇r {n['omega_r']:.3f} (RMSE over the recorded range).")
+
+
+def write_replay_page(out: Path, summary: dict[str, Any], paths: dict[str, Path]) -> Path:
+    """``out/index.html``: the replay's verdict, its collisions, its figures and the video, on
+    the page base all rigtwin's pages share (figures embedded, the video linked)."""
+    from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
+
+    rows = [[str(r["collision"]), f"{r['peak_force_log_n']:.2f}", f"{r['peak_force_twin_n']:.2f}",
+             f"{r['peak_force_error_pct']:+.1f}", f"{r['peak_displacement_error_pct']:+.1f}",
+             f"{r['peak_velocity_error_pct']:+.1f}", f"{r['nrmse_force']:.3f}",
+             f"{r['nrmse_theta_r']:.3f}"] for r in summary["collisions"]]
+    parts = [f"<p class='verdict' id='verdict'>{esc(verdict(summary))}</p>",
+             table(["collision", "peak force, log [N]", "twin [N]", "error [%]",
+                    "peak displacement error [%]", "peak velocity error [%]", "NRMSE(F)",
+                    "NRMSE(θr)"], rows, cls="num")]
+    if "video" in paths:
+        name = esc(paths["video"].name)
+        speed = esc(summary.get("video_speed", ""))
+        width, height = VIDEO_SIZE
+        media = (f"<video src='{name}' controls loop width='{width}'></video>"
+                 if paths["video"].suffix == ".mp4"
+                 else f"<img src='{name}' alt='replay video' width='{width}' height='{height}'>")
+        parts.append(f"<h2>Video</h2><figure>{media}<figcaption>The PyBullet twin driven by the "
+                     f"recorded plate motion, beside the force and the robot's angle (log "
+                     f"black, twin red dashed; cursor: now); plays at {speed}; "
+                     f"{width}×{height} px (<a href='{name}'>{name}</a>).</figcaption></figure>")
+    parts.append("<h2>Figures</h2>")
+    for key, caption in (("collision", "One collision from its onset: log (black) and twin "
+                                       "(red dashed)"),
+                         ("overlay", "The replayed span: log (black) and twin (red dashed)")):
+        if key in paths:
+            parts.append(embedded_figure(paths[key], out, alt=caption, caption_html=esc(caption)))
+    parts.append("<p>Files: <a href='replay.json'>replay.json</a> (every number on this page, "
+                 "the alignment applied and the parameters used).</p>")
+    page = render_page(title=f"rigtwin replay — {summary['log']}",
+                       subtitle=f"model {summary['model']} · parameters: "
+                                f"{summary['params_source']}", body="\n".join(parts))
+    path = out / "index.html"
+    with atomic_output(path) as tmp:
+        tmp.write_text(page, encoding="utf-8")
+    return path
+
+
 def playback_speed(slow_motion: float) -> str:
     """``real time`` or ``10× slow motion``: how the video plays against the log's clock."""
     if math.isclose(slow_motion, 1.0, rel_tol=1e-6):
@@ -291,7 +360,7 @@ def playback_speed(slow_motion: float) -> str:
 
 def _title_strip(width: int, text: str) -> npt.NDArray[np.uint8]:
     """A white band ``width`` px wide with ``text`` (the video's labels), RGB."""
-    fig = Figure(figsize=(width / 100, 0.36), dpi=100)
+    fig = Figure(figsize=(width / 100, VIDEO_STRIP_PX / 100), dpi=100)
     canvas = FigureCanvasAgg(fig)
     fig.text(0.01, 0.5, text, fontsize=7, va="center")
     canvas.draw()  # type: ignore[no-untyped-call]
@@ -299,31 +368,41 @@ def _title_strip(width: int, text: str) -> npt.NDArray[np.uint8]:
 
 
 def _video(out: Path, frames: Sequence[tuple[float, npt.NDArray[np.uint8]]], t: FloatArray,
-           force_log: FloatArray, force_twin: FloatArray, *, slow_motion: float,
-           what: str) -> Path:
-    """The twin's frames beside the force trace with a moving cursor, under a band saying
-    what is shown and at what speed it plays: MP4 with imageio-ffmpeg, else GIF."""
+           force_log: FloatArray, force_twin: FloatArray, theta_log: FloatArray,
+           theta_twin: FloatArray, *, slow_motion: float, what: str) -> Path:
+    """The twin's frames beside the traces of the force and of the robot's angle from its
+    first value (log black solid, twin red dashed, as in the figures) with a moving cursor,
+    under a band saying what is shown and at what speed it plays (:data:`VIDEO_SIZE`): MP4 with
+    imageio-ffmpeg, else GIF."""
     if not frames:
         raise ReplayError("the twin rendered no frame; cannot write a video")
     h, w = frames[0][1].shape[:2]
     strip = _title_strip(2 * w, f"Replay of {what}, plays at {playback_speed(slow_motion)}\n"
                                 "left: the PyBullet twin, plate driven by the recorded motion"
-                                " · right: force, log and twin; cursor: now")
+                                " · right: force and robot angle, log and twin; cursor: now")
     fig = Figure(figsize=(w / 100, h / 100), dpi=100)
     canvas = FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.14, 0.2, 0.82, 0.7))
-    ax.plot(t, force_log, color="#222222", lw=0.8, label="log")
-    ax.plot(t, force_twin, color="#d62728", lw=0.8, ls="--", label="twin")
-    ax.set_xlabel("t [s]", fontsize=7)
-    ax.set_ylabel("F [N]", fontsize=7)
-    ax.tick_params(labelsize=6)
-    ax.legend(fontsize=6, loc="upper right")
+    top = fig.add_axes((0.16, 0.56, 0.8, 0.4))
+    bottom = fig.add_axes((0.16, 0.14, 0.8, 0.4), sharex=top)
+    top.plot(t, force_log, color="#222222", lw=0.9, label="log")
+    top.plot(t, force_twin, color="#d62728", lw=0.9, ls="--", label="twin")
+    bottom.plot(t, 1e3 * (theta_log - theta_log[0]), color="#222222", lw=0.9)
+    bottom.plot(t, 1e3 * (theta_twin - theta_twin[0]), color="#d62728", lw=0.9, ls="--")
+    top.set_ylabel("F [N]", fontsize=7)
+    bottom.set_ylabel("θr − θr(0) [mrad]", fontsize=7)
+    bottom.set_xlabel("t [s]", fontsize=7)
+    top.tick_params(labelsize=6, labelbottom=False)
+    bottom.tick_params(labelsize=6)
+    top.legend(fontsize=6, loc="upper right")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
     canvas.draw()  # type: ignore[no-untyped-call]
     panel = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()  # type: ignore[no-untyped-call]
-    y0, y1 = (h - np.array(ax.transAxes.transform([(0, 1), (0, 0)]))[:, 1]).astype(int)
+    y0 = int(h - top.transAxes.transform((0, 1))[1])
+    y1 = int(h - bottom.transAxes.transform((0, 0))[1])
     images = []
     for tt, rgb in frames:
-        x = round(ax.transData.transform((tt, 0.0))[0])
+        x = round(top.transData.transform((tt, 0.0))[0])
         side = panel.copy()
         if 0 <= x < w:
             side[max(y0, 0):min(y1, h), max(x - 1, 0):x + 1] = (31, 119, 180)

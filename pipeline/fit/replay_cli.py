@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from rigtwin.pipeline.errors import ReplayError
+from rigtwin.pipeline.fit.replay_settings import VIDEO_FPS, VIDEO_FRAME_RATE_HZ, VIDEO_SIZE
 from rigtwin.twin import REPLAYING
 
 __all__ = ["configure", "run"]
@@ -25,8 +26,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="output folder (replay.json, the figures, the video)")
     parser.add_argument("--video", action="store_true",
-                        help="also render the twin beside the force trace (MP4 with "
-                             "imageio-ffmpeg, else GIF)")
+                        help="also render the twin beside the traces of the force and the "
+                             f"robot's angle, {VIDEO_SIZE[0]}×{VIDEO_SIZE[1]} px (MP4 with "
+                             "imageio-ffmpeg, else GIF); a whole log plays in real time, one "
+                             f"collision in {VIDEO_FRAME_RATE_HZ['collision'] / VIDEO_FPS:g}× "
+                             "slow motion")
     parser.add_argument("--model", default="twin", choices=list(REPLAYING),
                         help="the model replayed (default: the PyBullet twin)")
 

@@ -168,11 +168,27 @@ def _profile_source_handles(profiles: Sequence[str], sources: Sequence[str]) -> 
 
 
 def _figure_legend(fig: Figure, profiles: Sequence[str], sources: Sequence[str]) -> None:
-    """The profiles-and-sources legend below the panels, where it covers no data."""
+    """The profiles-and-sources legend below the panels, where it covers no data: one row of
+    profiles (the colours), one of sources (the line styles), so that it is as narrow as the
+    longer of the two and stays whole on the narrowest figure."""
     handles = _profile_source_handles(profiles, sources)
-    fig.legend(handles=handles, fontsize=8, loc="outside lower center",
-               ncols=min(len(handles), 7), frameon=False)
+    colours, styles = handles[:len(profiles)], handles[len(profiles):]
+    if not styles:
+        fig.legend(handles=colours, fontsize=8, loc="outside lower center",
+                   ncols=len(colours), frameon=False)
+        return
+    ncols = max(len(colours), len(styles))
+    blank = Line2D([], [], ls="none", label=" ")
+    # the legend fills column by column: interleave so that each row is one kind
+    ordered = [h for c in range(ncols) for h in (
+        colours[c] if c < len(colours) else blank, styles[c] if c < len(styles) else blank)]
+    fig.legend(handles=ordered, fontsize=8, loc="outside lower center", ncols=ncols,
+               frameon=False)
 
+
+LOGGED_POINTS = 16
+"""Dots of logged damping per η in Fig. 3: enough to show where the controller's damping lies,
+few enough that the curve under them stays visible."""
 
 SCALE_RATIO = 10.0
 """Sources whose typical values of one quantity differ by more than this factor (e.g. the paper's
@@ -331,10 +347,12 @@ def damping_profiles_figure(
     ``constants`` has columns ``eta, cp_nms_per_rad, cm_nms_per_rad`` (one source);
     ``theta_max_rad`` maps η to the mean peak displacement of its hyperbolic collisions;
     ``samples`` optionally maps η to logged ``(|θr − θ0|, damping)`` of one collision, drawn as
-    thin lines (the damping the controller actually applied).
+    open dots over the curve (the damping the controller actually applied; on the curve where
+    it applied eq. 1), at most :data:`LOGGED_POINTS` per η.
     """
     fig, (ax,) = _new_figure(1, 1, width_in=9.0, height_in=4.2)
     cmap = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+    logged = False
     etas = sorted({float(e) for e in theta_max_rad} | {float(e) for e in constants["eta"]})
     top = max([*theta_max_rad.values(), 0.05])
     for i, eta in enumerate(etas):
@@ -347,7 +365,10 @@ def damping_profiles_figure(
         ax.plot(theta, ch, color=colour, lw=1.6, label=f"ch, η = {eta:g}{values}")
         if samples and eta in samples:
             x, c = samples[eta]
-            ax.plot(x, c, color=colour, lw=0.8, alpha=0.5)
+            every = max(1, len(x) // LOGGED_POINTS)
+            ax.plot(x[::every], c[::every], ls="none", marker="o", ms=3.5, mfc="white",
+                    mec=colour, mew=1.0, zorder=3)
+            logged = True
         if row.empty:
             continue
         cp = float(row["cp_nms_per_rad"].iloc[0])
@@ -362,6 +383,9 @@ def damping_profiles_figure(
         ax.plot([theta_m], [cm], marker="P", ms=8, color=colour, ls="none", mec="white")
     ax.plot([], [], marker="x", ls="none", color="#444444", label="cp (damping at peak angle)")
     ax.plot([], [], marker="P", ls="none", color="#444444", label="cm = (cp + c0)/2")
+    if logged:
+        ax.plot([], [], ls="none", marker="o", ms=3.5, mfc="white", mec="#444444",
+                label="damping the controller logged\n(one collision per η)")
     ax.set_xlabel("|θr − θ0| (robot angle from collision onset) [rad]")
     ax.set_ylabel("damping ch [N·m·s/rad]")
     ax.grid(True, alpha=0.3)

@@ -598,14 +598,17 @@ def _table_iv(content: PageContent) -> str:
 
 
 _FIGURE_CAPTIONS: tuple[tuple[str, str], ...] = (
-    ("damping_profiles", "Fig. 3 — hyperbolic damping profiles ch(θ) per η with the derived "
-                         "cp (×) and cm (+); thin lines: the damping the controller logged in "
-                         "one collision."),
+    ("damping_profiles", "Fig. 3 — hyperbolic damping profiles ch(θ) per η (eq. 1, lines) "
+                         "with the derived cp (×) and cm (+); open dots: the damping the "
+                         "controller logged in one collision per η, from onset to the peak "
+                         "angle (on the line where the controller applied eq. 1)."),
     ("means", "Figs. 4 and 6 — means against η, error bars ±1 standard deviation; colour = "
               "profile, line style = source."),
     ("force_trace", "Fig. 5 — a raw force reading and the relative angular velocity θ̇r − θ̇e."),
-    ("std", "Fig. 7 — standard deviations (variability) against η."),
-    ("cvr", "Fig. 8 — coefficient of variation of the joint Cvr against η."),
+    ("std", "Fig. 7 — standard deviations (variability) against η; colour = profile, line "
+            "style = source."),
+    ("cvr", "Fig. 8 — coefficient of variation of the joint Cvr against η; colour = profile, "
+            "line style = source."),
     ("distributions", "Per-collision values of every metric per condition (box: quartiles; "
                       "points: collisions)."),
 )

@@ -86,6 +86,9 @@ _MAX_ROWS = 500  # rows of one table on the page; designs.csv holds every design
 _DPI = 90
 _INFEASIBLE = "#bbbbbb"
 _LIMIT = "#c0392b"
+"""The force limit: red dashed, in every figure."""
+_MARKED = "#555555"
+"""The marked design (the optimum, or the smallest Cvr): grey dotted, never like the limit."""
 
 CSS = """
 .scroll{max-width:100%}.tall{max-height:32em;overflow-y:auto}.scroll table{margin:0}
@@ -339,7 +342,8 @@ def _curves(analysis: SweepAnalysis, spec: GridSpec) -> list[Drawn]:
                 if q == "cvr":
                     ax.fill_between(mine[axis.column], mine["cvr_ci95_low"],
                                     mine["cvr_ci95_high"], color=colour, alpha=0.15, lw=0)
-            ax.axvline(float(anchor[axis.column]), color="red", lw=0.8, ls="--")
+            ax.axvline(float(anchor[axis.column]), color=_MARKED, lw=1.0, ls=":",
+                       label="the marked design")
             _grid_ticks(ax, axis.values)
             ax.set_xlabel(COLUMN_LABELS[axis.column])
             ax.set_ylabel(COLUMN_LABELS[q] + (" (band: 95 % CI)" if q == "cvr" else ""))
@@ -349,7 +353,8 @@ def _curves(analysis: SweepAnalysis, spec: GridSpec) -> list[Drawn]:
         fig.legend(handles, labels, loc="outside lower center", ncols=4, fontsize=8,
                    frameon=False)
         fig.suptitle(f"the three profiles along {axis.name}, others at the marked design "
-                     f"(dashed); grey bands: infeasible designs. {mark}", fontsize=10)
+                     f"(dotted line); red dashed: the force limit; grey bands: infeasible "
+                     f"designs. {mark}", fontsize=10)
         name = f"profiles_{axis.name}.png"
         out.append((name, fig, f"Hyperbolic vs its derived constants along {axis.name}"))
     return out
