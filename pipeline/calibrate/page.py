@@ -315,8 +315,8 @@ def render_index(doc: dict[str, Any], figs: Sequence[tuple[Path, str]], out: Pat
     verdicts = "".join(_group_line(doc, g) for g in doc["groups"])
     settings = _table(["setting", "value"], [[_esc(k), _esc(v)] for k, v in
                                              doc["settings"].items()], "kv")
-    body = f"""<p class='optimum'>{met} of {len(doc['targets'])} targets met; objective (mean
-squared residual, in bands) {_num(doc['objective']['start'], 3)} at the start →
+    body = f"""<p class='optimum' id='verdict'>{met} of {len(doc['targets'])} targets met;
+objective (mean squared residual, in bands) {_num(doc['objective']['start'], 3)} at the start →
 <b>{_num(doc['objective']['calibrated'], 3)}</b> calibrated.</p><ul>{verdicts}</ul>
 {_caveats_html(doc)}
 <h2 id='targets'>Targets</h2><p>The twin's statistic at the calibrated parameters (the strikes

@@ -251,6 +251,22 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
 # ---------------------------------------------------------------- why held-out scores choose
 
 
+def _held_out_words(result: FitResult) -> str:
+    """`` Selected structure: coulomb; held-out peak-force error 10.9 % → 3.2 %.``, from what
+    the fit holds (empty where it holds neither)."""
+    words = []
+    if result.selected:
+        words.append(f"Selected structure: <b>{esc(result.selected)}</b>")
+    error = (result.validation or {}).get("peak_force_error_pct") or {}
+    before = (error.get("before") or {}).get("mean_abs")
+    after = (error.get("after") or {}).get("mean_abs")
+    if isinstance(before, float | int) and isinstance(after, float | int) and math.isfinite(
+            float(before)) and math.isfinite(float(after)):
+        words.append(f"mean held-out |peak-force error| {_num(before, 3)} % with the initial "
+                     f"parameters → {_num(after, 3)} % fitted")
+    return (" " + "; ".join(words) + ".") if words else ""
+
+
 def _gap(value: float) -> str:
     """A difference of AIC or BIC: whole units with thin grouping from 100 on."""
     return f"{value:,.0f}".replace(",", " ") if abs(value) >= 100 else f"{value:.3g}"
@@ -561,11 +577,13 @@ def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = 
     status = ('<span class="ok">converged</span>' if result.converged else
               '<span class="bad">NOT converged</span>')
     parts.append(
-        f"<p>{status} ({esc(_plain(result.message))}) after {result.nfev} evaluations and "
+        f"<p id='verdict'>{status} ({esc(_plain(result.message))}) after {result.nfev} "
+        "evaluations and "
         f"{result.iterations} Jacobians, {result.seconds:.1f} s on {result.workers} worker(s); "
         f"cost {_num(result.initial_cost)} → {_num(result.cost)} over {result.n_residuals} "
         f"residuals from {p.n_train} collisions of {len(p.logs)} logs "
-        f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}.</p>")
+        f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}."
+        f"{_held_out_words(result)}</p>")
     for warning in result.warnings:
         parts.append(f'<p class="bad"><b>Note:</b> {esc(warning)}</p>')
     parts.append(_structures_html(result, structures, out))

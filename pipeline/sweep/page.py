@@ -374,7 +374,7 @@ def _headline(analysis: SweepAnalysis) -> str:
         counts += (f"; {a.n_unmeasured} {'has' if a.n_unmeasured == 1 else 'have'} a profile "
                    "without a complete strike and so no measured peak force: left out too")
     if best is None:
-        return (f'<p class="optimum warning"><b>No recommendation.</b> '
+        return (f'<p class="optimum warning" id="verdict"><b>No recommendation.</b> '
                 f"{esc(a.note or '')}</p><p>{counts}.</p>")
     params = ", ".join(f"{x.name} = {float(best[x.column]):.4g}" for x in AXES)
     close, overlap = len(a.indistinguishable), len(a.overlapping)
@@ -387,7 +387,8 @@ def _headline(analysis: SweepAnalysis) -> str:
         ranked = ("no other feasible design is statistically indistinguishable from it "
                   f"at {strikes} strikes")
     return (
-        f'<p class="optimum">argmin Cvr (paper eq. 9) over the {a.n_feasible} feasible designs: '
+        f'<p class="optimum" id="verdict">argmin Cvr (paper eq. 9) over the {a.n_feasible} '
+        f"feasible designs: "
         f"<b>{esc(params)}</b>, Cvr = <b>{float(best['cvr']):.4g}</b> "
         f"(95 % CI {_interval(best, 'cvr_ci95')}; mean peak force "
         f"{float(best['peak_force_mean']):.4g} N, at most "
