@@ -2,10 +2,11 @@
 ``tests/setup_browser.sh``), where an element of a page sits on its first screen, and which text
 of a figure its canvas cuts off.
 
-The first screen is a 1400 × 900 window. A figure's text is clipped when any part of a text
-artist (titles, labels, tick labels, legend entries) or of a legend's box lies outside the
-figure's own bounding box, measured with matplotlib's Agg renderer on the figure as it is saved
-(:func:`record_figures` collects every figure saved while it is active).
+The first screen is the view of a 1400 × 900 window (its height as the browser reports it). A
+figure's text is clipped when any part of a text artist that is drawn (titles, labels, tick
+labels, legend entries) or of a legend's box lies outside the figure's own bounding box,
+measured with matplotlib's Agg renderer on the figure as it is saved (:func:`record_figures`
+collects every figure saved while it is active).
 """
 
 from __future__ import annotations
@@ -95,41 +96,50 @@ def placed(page: Path, profile: Path) -> dict[str, dict[str, Any]]:
     match = re.search(r'<pre id="placed">(.*?)</pre>', done.stdout, re.S)
     assert match, "the page's load handler never ran: " + done.stderr[-1500:]
     found = json.loads(html.unescape(match.group(1)))
-    assert found["viewport"][1] == FIRST_SCREEN[1], found["viewport"]
+    height = int(found["viewport"][1])
+    assert 0 < height <= FIRST_SCREEN[1], found["viewport"]
     elements: dict[str, dict[str, Any]] = found["elements"]
-    return elements
+    return {**elements, "": {"top": 0, "bottom": height, "text": ""}}
 
 
 def assert_on_first_screen(page: Path, element: str, profile: Path) -> str:
-    """Assert that the element ``element`` (an id) of ``page`` ends within the first screen;
-    return its text, whitespace collapsed."""
+    """Assert that the element ``element`` (an id) of ``page`` ends within the first screen
+    (the height of the page's view in a :data:`FIRST_SCREEN` window, the browser's own frame
+    taken off); return its text, whitespace collapsed."""
     elements = placed(page, profile)
     assert element in elements, f"{page}: no element with id {element!r}"
-    box = elements[element]
-    assert box["bottom"] <= FIRST_SCREEN[1], (element, box["top"], box["bottom"])
+    box, screen = elements[element], elements[""]["bottom"]
+    assert box["bottom"] <= screen, (element, box["top"], box["bottom"], screen)
     return " ".join(box["text"].split())
 
 
 def clipped(fig: Figure) -> list[str]:
     """The texts and legends of ``fig`` that its canvas cuts off (any part outside the
-    figure's bounding box, by more than half a pixel), as drawn by Agg."""
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()  # type: ignore[no-untyped-call]  # also runs the layout engine
-    renderer = canvas.get_renderer()  # type: ignore[no-untyped-call]
+    figure's bounding box, by more than half a pixel), of those Agg actually draws (tick labels
+    outside the view limits are not drawn, so not counted)."""
+    drawn: list[tuple[str, Any]] = []
+    text_draw, legend_draw = Text.draw, Legend.draw
+
+    def draw_text(self: Text, renderer: Any) -> None:
+        text_draw(self, renderer)
+        if self.get_visible() and self.get_text().strip():
+            drawn.append((self.get_text(), self.get_window_extent(renderer)))
+
+    def draw_legend(self: Legend, renderer: Any) -> None:
+        legend_draw(self, renderer)
+        if self.get_visible():
+            drawn.append(("legend: " + ", ".join(t.get_text() for t in self.get_texts()),
+                          self.get_window_extent(renderer)))
+
+    Text.draw, Legend.draw = draw_text, draw_legend  # type: ignore[method-assign]
+    try:
+        FigureCanvasAgg(fig).draw()  # type: ignore[no-untyped-call]  # runs the layout too
+    finally:
+        Text.draw, Legend.draw = text_draw, legend_draw  # type: ignore[method-assign]
     frame = fig.bbox
-    out = []
-    for artist in fig.findobj(lambda a: isinstance(a, Text | Legend)):
-        if not artist.get_visible():
-            continue
-        if isinstance(artist, Text) and not artist.get_text().strip():
-            continue
-        box = artist.get_window_extent(renderer)
-        if (box.x0 < frame.x0 - 0.5 or box.y0 < frame.y0 - 0.5 or box.x1 > frame.x1 + 0.5
-                or box.y1 > frame.y1 + 0.5):
-            name = artist.get_text() if isinstance(artist, Text) else "legend: " + ", ".join(
-                t.get_text() for t in artist.get_texts())
-            out.append(name)
-    return out
+    return [name for name, box in drawn
+            if box.x0 < frame.x0 - 0.5 or box.y0 < frame.y0 - 0.5 or box.x1 > frame.x1 + 0.5
+            or box.y1 > frame.y1 + 0.5]
 
 
 @contextmanager
@@ -141,7 +151,7 @@ def record_figures(monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, list[s
 
     def savefig(self: Figure, fname: Any, *args: Any, **kwargs: Any) -> Any:
         name = Path(str(fname)).name if isinstance(fname, str | os.PathLike) else repr(fname)
-        seen[re.sub(r"^\.|\.tmp.*$|-[0-9a-z_]{6,}$", "", name)] = clipped(self)
+        seen[name.split(".png")[0] + ".png" if ".png" in name else name] = clipped(self)
         return original(self, fname, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", savefig)

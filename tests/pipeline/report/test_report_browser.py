@@ -20,8 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from matplotlib.figure import Figure
 
 from rigtwin.pipeline.report.build import make_report
+from tests.pages import assert_on_first_screen, clipped, record_figures
 from tests.pipeline.report.report_data import CONDITIONS, write_dataset, write_identification
 
 pytestmark = pytest.mark.slow
@@ -193,3 +195,32 @@ def test_first_screen_shows_the_identified_values_with_intervals(report_dir: Pat
     assert "nominal (manifest)" in text
     assert "the fit page" in text
     assert "not identifiable" in text  # the nuisance entry without an interval
+
+
+def test_the_verdict_is_on_the_first_screen(report_dir: Path, tmp_path: Path) -> None:
+    """Above the fold of a 1400 × 900 window: the verdict on the damping, whole."""
+    text = assert_on_first_screen(report_dir / "index.html", "verdict", tmp_path / "profile")
+    assert text.startswith("Did the hyperbolic profile lower the peak force, its variability "
+                           "and Cvr against the constant profiles? On the hardware:")
+    assert "the paper's experiment: a reduction in all" in text
+    assert "Read the counts with care" in text
+
+
+def test_no_figure_of_the_report_clips_a_label_or_legend(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    hardware = write_dataset(tmp_path / "hardware")
+    twin = write_dataset(tmp_path / "twin", source="twin", scale=1.05)
+    with record_figures(monkeypatch) as seen:
+        make_report([hardware, twin], tmp_path / "report", n_boot=20, seed=1)
+    assert len(seen) == 6 + len(CONDITIONS)
+    assert {name: texts for name, texts in seen.items() if texts} == {}
+
+
+def test_the_clipping_check_catches_a_legend_off_the_canvas() -> None:
+    """Negative control: a legend anchored beside the axes, off a fixed canvas, is caught."""
+    fig = Figure(figsize=(4, 3))
+    ax = fig.add_subplot()
+    ax.plot([0, 1], [0, 1], label="a label long enough to leave the canvas")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    assert any(text.startswith("legend:") for text in clipped(fig))
+    assert "a label long enough to leave the canvas" in clipped(fig)
