@@ -24,6 +24,7 @@ from rigtwin.pipeline.sweep.grid import parse_grid
 from rigtwin.pipeline.sweep.page import draw_figures
 from rigtwin.pipeline.sweep.runner import SweepOutcome, run_sweep
 from rigtwin.twin.params import RigParams
+from tests.pages import assert_on_first_screen, record_figures
 
 # three swept parameters: the widest tables; a 400 N cell: Model 1's constants exceed it at
 # large η and cmax, its hyperbolic profile (≈ 270 N) does not
@@ -35,13 +36,31 @@ CONFIG = SweepConfig(model="paper", strikes=4, seed=5, paper_dt_s=2e-3, common_s
 pytestmark = pytest.mark.slow
 
 
+SAVED: dict[str, list[str]] = {}
+"""Every figure the sweep below saved → the texts its canvas cut off."""
+
+
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory: pytest.TempPathFactory) -> SweepOutcome:
     out = tmp_path_factory.mktemp("sweep-page")
-    outcome = run_sweep(parse_grid(GRID), CONFIG, out, executor=InProcess(), progress=False,
-                        n_boot=300)
+    with pytest.MonkeyPatch.context() as patch, record_figures(patch) as seen:
+        outcome = run_sweep(parse_grid(GRID), CONFIG, out, executor=InProcess(),
+                            progress=False, n_boot=300)
+        SAVED.update(seen)
     assert outcome.page is not None
     return outcome
+
+
+def test_the_verdict_is_on_the_first_screen(sweep: SweepOutcome, tmp_path: Path) -> None:
+    assert sweep.page is not None
+    text = assert_on_first_screen(sweep.page, "verdict", tmp_path / "profile")
+    assert text.startswith("argmin Cvr (paper eq. 9) over the ")
+    assert "95 % CI" in text
+
+
+def test_no_figure_clips_a_label_or_legend(sweep: SweepOutcome) -> None:
+    assert len(SAVED) == 7
+    assert {name: texts for name, texts in SAVED.items() if texts} == {}
 
 
 def test_the_sweep_has_feasible_and_infeasible_designs(sweep: SweepOutcome) -> None:
