@@ -344,8 +344,8 @@ def _signals_caption(log: LogData, collision: int) -> str:
     constant = "" if damping is None else f", c = {damping:g} N·m·s/rad"
     return (f"{log.name}, collision {collision} ({profile}, η = {eta:g}{constant}): the robot "
             "angle θr, the contact force F and the plate's angle error θe − θe,log of the "
-            "hardware log (black) beside the twin with the initial (grey, dashed) and the "
-            "identified parameters (red), from 30 ms before the onset")
+            "hardware log (black, solid) beside the twin with the initial (grey, dotted) and the "
+            "identified parameters (red, dashed), from 30 ms before the onset")
 
 
 def _signals_drawing(result: FitResult, log: LogData, position: int,
@@ -379,8 +379,9 @@ def _signals_figure(t_ms: FloatArray, rows: list[tuple[str, FloatArray, FloatArr
     axes = fig.subplots(3, 1, sharex=True)
     for ax, (label, meas, b, a) in zip(axes, rows, strict=True):
         ax.plot(t_ms, meas, color=_LOG_C, lw=1.2, label="hardware log")
-        ax.plot(t_ms, b, color=_BEFORE_C, lw=1.2, ls="--", label="twin, initial parameters")
-        ax.plot(t_ms, a, color=_AFTER_C, lw=1.2, label="twin, identified parameters")
+        # the twin dashed, as in every figure of rigtwin's pages; its initial run dotted grey
+        ax.plot(t_ms, b, color=_BEFORE_C, lw=1.2, ls=":", label="twin, initial parameters")
+        ax.plot(t_ms, a, color=_AFTER_C, lw=1.2, ls="--", label="twin, identified parameters")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
