@@ -90,6 +90,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.calibrate.caveats import band_text
     from rigtwin.pipeline.calibrate.objective import Settings
     from rigtwin.pipeline.calibrate.page import outcome_document
     from rigtwin.pipeline.calibrate.runner import run_calibration
@@ -142,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
     for group in targets.groups:
         mine = [(t, v, ok) for t, v, ok in zip(targets.targets, best.statistics, met,
                                                strict=True) if t.group == group]
-        print(f"{group}: {sum(ok for *_, ok in mine)} of {len(mine)} met"
+        bands = band_text([{"band": t.band, "unit": t.unit} for t, _, _ in mine])
+        print(f"{group}: {sum(ok for *_, ok in mine)} of {len(mine)} met (bands {bands})"
               + (" (each on the page)" if len(mine) > _LISTED else ""))
         for t, v, ok in mine if len(mine) <= _LISTED else ():
             print(f"  {t.name}: paper {t.value:g} ± {t.band:g}, twin {v:.4g} "
