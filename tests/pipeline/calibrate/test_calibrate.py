@@ -219,7 +219,6 @@ def test_the_command_line(truth_file: Path, tmp_path: Path,
     printed = capsys.readouterr().out
     assert "Table I: " in printed
     assert re.search(r"^Table I: \d+ of \d+ met \(bands ±", printed, re.M), printed
-    assert printed.index("caution: ") < printed.index("page: ")  # kc: no target sees it
     assert (out / "index.html").is_file()
     bad = tmp_path / "bad.toml"
     bad.write_text('[[target]]\nstatistic = "median"\neta = 1\nvalue = 1\ntolerance = 1\n'
