@@ -236,7 +236,9 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
                     rows, cls="num"))
     text += _criteria_note(result)
     if figure is not None:
-        text += _img(figure, out, "held-out errors and BIC per structure")
+        text += _img(figure, out, "held-out errors per structure (left: what selects) and BIC "
+                                  "(right: on the training residuals, which favour the richer "
+                                  "structures)")
     notes = [f"<li><b>{esc(name)}</b>: {esc(note)}</li>"
              for name, e in result.structures.items()
              for note in e.get("diagnostics", {}).get("notes", [])]
