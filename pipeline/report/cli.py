@@ -51,6 +51,7 @@ def _command_line(args: argparse.Namespace) -> str:
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.report.build import make_report, pooling_notes
     from rigtwin.pipeline.report.figures import sorted_sources
+    from rigtwin.pipeline.report.verdict import verdict
 
     command = _command_line(args)
     result = make_report(
@@ -68,4 +69,6 @@ def run(args: argparse.Namespace) -> int:
               f"{len(trials)} from {len(args.datasets)} dataset(s) [{sources}] -> {result.out}"
               f" ({len(result.table_paths)} table files, {n_figures} figures"
               f"{', index.html' if result.index_html else ''})")
+        found = verdict(result.tables.comparison, sorted_sources(trials["source"]))
+        print(f"rigtwin report: {found.lead}")
     return 0

@@ -194,6 +194,8 @@ def test_cli_batch_report_with_figures_and_page(
     assert code == 0
     captured = capsys.readouterr()
     assert "2 dataset(s) [hardware, twin]" in captured.out
+    assert ("rigtwin report: Did the hyperbolic profile lower the peak force, its variability "
+            "and Cvr against the constant profiles? On the hardware: ") in captured.out
     assert "figures:" in captured.err  # the progress bar
     names = {p.name for p in (out / "figures").glob("*.png")}
     assert {"fig3_damping_profiles.png", "fig4_6_means.png", "fig5_force_trace.png",
