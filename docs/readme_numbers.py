@@ -190,9 +190,10 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _run(argv: Sequence[str], cwd: Path, *, timeout: float = 3600) -> str:
-    done = subprocess.run(list(argv), cwd=cwd, capture_output=True, text=True, env=_env(),
-                          timeout=timeout, check=False)
+def _run(argv: Sequence[str], cwd: Path, *, timeout: float = 3600,
+         env: Mapping[str, str] | None = None) -> str:
+    done = subprocess.run(list(argv), cwd=cwd, capture_output=True, text=True,
+                          env={**_env(), **(env or {})}, timeout=timeout, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)} exited {done.returncode}:\n{done.stdout}\n"
                            f"{done.stderr}")
@@ -237,12 +238,17 @@ def example(work: Path) -> dict[str, Any]:
 
 
 def api(work: Path) -> dict[str, Any]:
+    """The "Python API" example run from a folder beside a link to the shipped campaign, its
+    temporary folder inside ``work/scratch``; ``listing``: what it left where it ran."""
     (work / "data").symlink_to(REPOSITORY / "data", target_is_directory=True)
     script = work / "api_example.py"
     script.write_text(_code_block("Python API"), encoding="utf-8")
-    stdout = _run([sys.executable, str(script)], work)
+    scratch = work / "scratch"
+    scratch.mkdir()
+    stdout = _run([sys.executable, str(script)], work, env={"TMPDIR": str(scratch)})
     kr = re.search(r"^kr (\S+) 95 % CI \[(\S+), (\S+)\] nominal (\S+)$", stdout, re.M)
-    out: dict[str, Any] = {"stdout": stdout}
+    out: dict[str, Any] = {"stdout": stdout,
+                           "listing": sorted(p.name for p in work.iterdir())}
     if kr:
         out["kr"] = {"value": float(kr[1]), "ci95": [float(kr[2]), float(kr[3])],
                      "nominal": float(kr[4])}

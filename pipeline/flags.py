@@ -19,8 +19,12 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["SEED_MAX", "WORKERS_MAX", "add_deprecated_alias", "add_quiet", "count", "number"]
+__all__ = ["DEFAULT_WORKERS", "SEED_MAX", "WORKERS_MAX", "add_deprecated_alias", "add_quiet",
+           "count", "number"]
 
+DEFAULT_WORKERS = 2
+"""``--workers``' default in every command that has it: the machine's two cores are the
+setting the benchmarks and the README's timings assume."""
 WORKERS_MAX = 1024
 """The most processes ``--workers`` may ask for."""
 SEED_MAX = 2**32 - 1

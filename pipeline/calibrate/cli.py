@@ -31,7 +31,7 @@ from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_STRIKES,
 )
 from rigtwin.pipeline.errors import CalibrationError
-from rigtwin.pipeline.flags import SEED_MAX, WORKERS_MAX, add_quiet, count, number
+from rigtwin.pipeline.flags import DEFAULT_WORKERS, SEED_MAX, WORKERS_MAX, add_quiet, count, number
 from rigtwin.pipeline.sweep.cli import cluster_executor
 from rigtwin.twin import SIMULATORS
 
@@ -64,8 +64,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="Levenberg–Marquardt iterations after each CMA-ES run (default "
                              f"{DEFAULT_POLISH}; each at most 2 + (free parameters) evaluations)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=2, metavar="N",
-                       help="local worker processes (default 2; 1 = in this process)")
+    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=DEFAULT_WORKERS,
+                       metavar="N",
+                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
+                            "process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
@@ -74,13 +76,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"collisions (strikes) per condition (default {DEFAULT_STRIKES}, the "
                              "paper's trials per condition)")
     parser.add_argument("--bootstrap", type=count(0, 100_000), default=DEFAULT_BOOTSTRAP,
-                        metavar="B",
+                        metavar="N",
                         help="fresh sets of strikes at the optimum for the intervals (default "
                              f"{DEFAULT_BOOTSTRAP})")
     parser.add_argument("--campaign", type=Path, metavar="MANIFEST",
                         help="campaign.toml whose [rig] and [segmentation] the calibration starts "
                              "from (default: docs/rig.md's parameters)")
-    parser.add_argument("--paper-dt", type=number(1e-5, 1e-2, "s"), default=1e-3, metavar="S",
+    parser.add_argument("--paper-dt", type=number(1e-5, 1e-2, "s"), default=1e-3, metavar="DT",
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
@@ -90,7 +92,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.calibrate.caveats import band_text
     from rigtwin.pipeline.calibrate.objective import Settings
+    from rigtwin.pipeline.calibrate.page import outcome_document
     from rigtwin.pipeline.calibrate.runner import run_calibration
     from rigtwin.pipeline.calibrate.space import parse_params, space_from_table
     from rigtwin.pipeline.calibrate.targets import load_targets
@@ -141,10 +145,13 @@ def run(args: argparse.Namespace) -> int:
     for group in targets.groups:
         mine = [(t, v, ok) for t, v, ok in zip(targets.targets, best.statistics, met,
                                                strict=True) if t.group == group]
-        print(f"{group}: {sum(ok for *_, ok in mine)} of {len(mine)} met"
+        bands = band_text([{"band": t.band, "unit": t.unit} for t, _, _ in mine])
+        print(f"{group}: {sum(ok for *_, ok in mine)} of {len(mine)} met (bands {bands})"
               + (" (each on the page)" if len(mine) > _LISTED else ""))
         for t, v, ok in mine if len(mine) <= _LISTED else ():
             print(f"  {t.name}: paper {t.value:g} ± {t.band:g}, twin {v:.4g} "
                   f"{t.unit}{'' if ok else '  (not met)'}")
+    for caveat in outcome_document(outcome)["caveats"]:
+        print(f"caution: {caveat}.")
     print(f"page: {outcome.page}")
     return 0

@@ -234,8 +234,11 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
             + table(["structure", "terms", "parameters", "held-out NRMSE(θr)", "NRMSE(F)",
                      "|peak-force error| [%]", "AIC", "BIC", "within noise of the best"],
                     rows, cls="num"))
+    text += _criteria_note(result)
     if figure is not None:
-        text += _img(figure, out, "held-out errors and BIC per structure")
+        text += _img(figure, out, "held-out errors per structure (left: what selects) and BIC "
+                                  "(right: on the training residuals, which favour the richer "
+                                  "structures)")
     notes = [f"<li><b>{esc(name)}</b>: {esc(note)}</li>"
              for name, e in result.structures.items()
              for note in e.get("diagnostics", {}).get("notes", [])]
@@ -245,6 +248,81 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
                                                                    "found.</p>"))
     text += _img(out / "figures" / "fit_phases.png", out, "residuals by phase per structure")
     return text
+
+
+# ---------------------------------------------------------------- why held-out scores choose
+
+
+def _held_out_words(result: FitResult) -> str:
+    """`` Selected structure: coulomb; held-out peak-force error 10.9 % → 3.2 %.``, from what
+    the fit holds (empty where it holds neither)."""
+    words = []
+    if result.selected:
+        words.append(f"Selected structure: <b>{esc(result.selected)}</b>")
+    error = (result.validation or {}).get("peak_force_error_pct") or {}
+    before = (error.get("before") or {}).get("mean_abs")
+    after = (error.get("after") or {}).get("mean_abs")
+    if isinstance(before, float | int) and isinstance(after, float | int) and math.isfinite(
+            float(before)) and math.isfinite(float(after)):
+        words.append(f"mean held-out |peak-force error| {_num(before, 3)} % with the initial "
+                     f"parameters → {_num(after, 3)} % fitted")
+    return (" " + "; ".join(words) + ".") if words else ""
+
+
+def _gap(value: float) -> str:
+    """A difference of AIC or BIC: whole units with thin grouping from 100 on."""
+    return f"{value:,.0f}".replace(",", " ") if abs(value) >= 100 else f"{value:.3g}"
+
+
+def _criteria_note(result: FitResult) -> str:
+    """Where AIC or BIC prefers another structure than the selected one, why the held-out
+    scores decide: one paragraph (``id='criteria'``), empty where they agree."""
+    structures = result.structures
+    if not structures or result.selected not in structures:
+        return ""
+    lowest = {name: min(structures, key=lambda s: structures[s]["criterion"][name])
+              for name in ("aic", "bic")}
+    others = {name: best for name, best in lowest.items() if best != result.selected}
+    if not others:
+        return ""
+    selected = structures[result.selected]["criterion"]
+    gaps = {name: selected[name] - structures[best]["criterion"][name]
+            for name, best in others.items()}
+    if len(set(others.values())) == 1:
+        best = next(iter(others.values()))
+        names = " and ".join(name.upper() for name in others)
+        verb = "favour" if len(others) > 1 else "favours"
+        by = " and ".join(_gap(gap) for gap in gaps.values())
+        which = [f"{names} {verb} <b>{esc(best)}</b> (by {by})"]
+    else:
+        which = [f"{name.upper()} favours <b>{esc(best)}</b> (by {_gap(gaps[name])})"
+                 for name, best in others.items()]
+    n = int(selected.get("n_residuals", 0))
+    samples = f"{n:,}".replace(",", " ") + " samples" if n else "samples"
+    n_held_out = result.selection.get("n_held_out")
+    if n_held_out == 0:
+        return (
+            "<p class='note' id='criteria'><b>Why AIC/BIC do not choose the structure.</b> "
+            f"{' and '.join(which)} over the selected <b>{esc(result.selected)}</b>, but they "
+            f"are computed on the training residuals ({samples}, correlated within each "
+            "collision, while both criteria count every sample as independent evidence), so "
+            "they favour the richest structure almost whatever the data. With no held-out "
+            "collision (<code>--holdout 0</code>) nothing can show that a richer structure "
+            "predicts better, and the simplest candidate is kept.</p>")
+    held = (f"the {n_held_out} held-out collisions" if n_held_out else "the held-out collisions")
+    return (
+        "<p class='note' id='criteria'><b>Why the held-out scores, not AIC/BIC, choose the "
+        f"structure.</b> {' and '.join(which)} over the selected <b>{esc(result.selected)}</b>. "
+        f"AIC and BIC are computed on the training residuals, {samples} that are "
+        "correlated within each collision (the same strike sampled at 1 kHz), whereas both "
+        "criteria count every sample as independent evidence: their penalty per parameter (2, or "
+        "ln n) is then tiny beside the drop in the residual sum that any extra term buys by "
+        "fitting the noise and the unmodelled details of these very strikes, so they favour the "
+        "richest structure almost whatever the data. The held-out score measures what a "
+        "structure is for, predicting strikes it was not fitted to, on "
+        f"{held}, with a paired bootstrap that says whether a richer structure is better by "
+        "more than the noise; where it is not, the simpler one is kept (and the reported "
+        "intervals span the candidates that cannot be told apart).</p>")
 
 
 def _examples(result: FitResult, n: int = 4) -> list[tuple[LogData, int]]:
@@ -268,8 +346,8 @@ def _signals_caption(log: LogData, collision: int) -> str:
     constant = "" if damping is None else f", c = {damping:g} N·m·s/rad"
     return (f"{log.name}, collision {collision} ({profile}, η = {eta:g}{constant}): the robot "
             "angle θr, the contact force F and the plate's angle error θe − θe,log of the "
-            "hardware log (black) beside the twin with the initial (grey, dashed) and the "
-            "identified parameters (red), from 30 ms before the onset")
+            "hardware log (black, solid) beside the twin with the initial (grey, dotted) and the "
+            "identified parameters (red, dashed), from 30 ms before the onset")
 
 
 def _signals_drawing(result: FitResult, log: LogData, position: int,
@@ -303,8 +381,9 @@ def _signals_figure(t_ms: FloatArray, rows: list[tuple[str, FloatArray, FloatArr
     axes = fig.subplots(3, 1, sharex=True)
     for ax, (label, meas, b, a) in zip(axes, rows, strict=True):
         ax.plot(t_ms, meas, color=_LOG_C, lw=1.2, label="hardware log")
-        ax.plot(t_ms, b, color=_BEFORE_C, lw=1.2, ls="--", label="twin, initial parameters")
-        ax.plot(t_ms, a, color=_AFTER_C, lw=1.2, label="twin, identified parameters")
+        # the twin dashed, as in every figure of rigtwin's pages; its initial run dotted grey
+        ax.plot(t_ms, b, color=_BEFORE_C, lw=1.2, ls=":", label="twin, initial parameters")
+        ax.plot(t_ms, a, color=_AFTER_C, lw=1.2, ls="--", label="twin, identified parameters")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -501,11 +580,13 @@ def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = 
     status = ('<span class="ok">converged</span>' if result.converged else
               '<span class="bad">NOT converged</span>')
     parts.append(
-        f"<p>{status} ({esc(_plain(result.message))}) after {result.nfev} evaluations and "
+        f"<p id='verdict'>{status} ({esc(_plain(result.message))}) after {result.nfev} "
+        "evaluations and "
         f"{result.iterations} Jacobians, {result.seconds:.1f} s on {result.workers} worker(s); "
         f"cost {_num(result.initial_cost)} → {_num(result.cost)} over {result.n_residuals} "
         f"residuals from {p.n_train} collisions of {len(p.logs)} logs "
-        f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}.</p>")
+        f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}."
+        f"{_held_out_words(result)}</p>")
     for warning in result.warnings:
         parts.append(f'<p class="bad"><b>Note:</b> {esc(warning)}</p>')
     parts.append(_structures_html(result, structures, out))

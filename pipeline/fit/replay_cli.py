@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from rigtwin.pipeline.errors import ReplayError
+from rigtwin.pipeline.fit.replay_settings import VIDEO_FPS, VIDEO_FRAME_RATE_HZ, VIDEO_SIZE
 from rigtwin.pipeline.flags import count
 from rigtwin.twin import REPLAYING
 
@@ -14,18 +15,23 @@ __all__ = ["configure", "run"]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("dataset", type=Path, help="Parquet dataset holding the hardware log")
-    parser.add_argument("--log", required=True,
+    parser.add_argument("dataset", type=Path, metavar="DATASET",
+                        help="Parquet dataset holding the hardware log")
+    parser.add_argument("--log", required=True, metavar="PATH",
                         help="the hardware log: its manifest path (as ingested) or content key")
     parser.add_argument("--collision", type=count(1, 1_000_000), default=None, metavar="K",
                         help="replay only collision K (1-based); default: the whole log")
     parser.add_argument("--params", type=Path, default=None, metavar="TOML",
                         help="identified.toml from rigtwin identify (default: the log's nominal "
                              "parameters)")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="output folder (replay.json, the figures, the video)")
     parser.add_argument("--video", action="store_true",
-                        help="also render the twin beside the force trace (MP4 with "
-                             "imageio-ffmpeg, else GIF)")
+                        help="also render the twin beside the traces of the force and the "
+                             f"robot's angle, {VIDEO_SIZE[0]}×{VIDEO_SIZE[1]} px (MP4 with "
+                             "imageio-ffmpeg, else GIF); a whole log plays in real time, one "
+                             f"collision in {VIDEO_FRAME_RATE_HZ['collision'] / VIDEO_FPS:g}× "
+                             "slow motion")
     parser.add_argument("--model", default="twin", choices=list(REPLAYING),
                         help="the model replayed (default: the PyBullet twin)")
 

@@ -29,14 +29,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         metavar="N",
                         help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
                              f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")
-    parser.add_argument("--seed", type=count(0, SEED_MAX), default=DEFAULT_SEED,
+    parser.add_argument("--seed", type=count(0, SEED_MAX), default=DEFAULT_SEED, metavar="S",
                         help=f"seed of the bootstrap (default {DEFAULT_SEED})")
     parser.add_argument("--no-figures", action="store_true",
                         help="tables and page only, no figures (faster)")
     parser.add_argument("--no-html", action="store_true", help="do not write index.html")
     parser.add_argument("--identified", type=Path, default=None, metavar="FILE",
                         help="DIR/identification.json of rigtwin identify, shown first (default: "
-                             "one beside or inside a dataset's parent folder, if any)")
+                             "one inside a dataset, beside it or in any sibling folder of it; of "
+                             "several, the one fitted to the dataset, and a note names the "
+                             "others)")
     add_quiet(parser, also="no summary line")
 
 
@@ -55,6 +57,7 @@ def _command_line(args: argparse.Namespace) -> str:
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.report.build import make_report, pooling_notes
     from rigtwin.pipeline.report.figures import sorted_sources
+    from rigtwin.pipeline.report.verdict import verdict
 
     command = _command_line(args)
     result = make_report(
@@ -72,4 +75,6 @@ def run(args: argparse.Namespace) -> int:
               f"{len(trials)} from {len(args.datasets)} dataset(s) [{sources}] -> {result.out}"
               f" ({len(result.table_paths)} table files, {n_figures} figures"
               f"{', index.html' if result.index_html else ''})")
+        found = verdict(result.tables.comparison, sorted_sources(trials["source"]))
+        print(f"rigtwin report: {found.lead}")
     return 0

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import ClusterError
 from rigtwin.pipeline.flags import (
+    DEFAULT_WORKERS,
     SEED_MAX,
     WORKERS_MAX,
     add_deprecated_alias,
@@ -60,8 +61,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="results folder (results/*.parquet, index.html, figures/)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=2, metavar="N",
-                       help="local worker processes (default 2; 1 = in this process)")
+    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=DEFAULT_WORKERS,
+                       metavar="N",
+                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
+                            "process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
     parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
@@ -78,7 +81,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variation", default="", metavar="SPEC",
                         help="strike-to-strike standard deviations, e.g. "
                              "stiffness=0.05,drag=0.1,offset=0.02 (the defaults)")
-    parser.add_argument("--paper-dt", type=number(1e-5, 1e-2, "s"), default=1e-3, metavar="S",
+    parser.add_argument("--paper-dt", type=number(1e-5, 1e-2, "s"), default=1e-3, metavar="DT",
                         help="fixed step of the paper model's batched integrator [s] "
                              "(default 1e-3: peak force within 0.005 %% of solve_ivp; larger "
                              "is faster and coarser)")
