@@ -625,7 +625,7 @@ def analyse(
     for position, row in designs.iterrows():
         force = float(row["design_peak_force_max"])
         if _within(force, limit.limit_n, limit.limit_n):
-            edges[int(position)].append("feasibility")  # type: ignore[call-overload]
+            edges[int(position)].append("feasibility")
     if optimum is not None:
         ties = _cvr_ties(candidates)
         if len(ties) > 1:
