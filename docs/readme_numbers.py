@@ -26,7 +26,8 @@ beyond those digits must be quoted less precisely). The groups:
 - ``paper``: ``rigtwin simulate --model paper`` and its report (Table II's α and β);
 - ``sweep-twin``, ``sweep-paper``: the README's two ``rigtwin sweep`` commands;
 - ``calibrate``: ``rigtwin calibrate`` on the paper's targets;
-- ``bench``: ``benchmarks/run.py --json`` at full sizes (timings);
+- ``bench``: ``benchmarks/run.py --json`` at full sizes (timings; ``RIGTWIN_README_BENCH=a,b``
+  reruns only those benchmarks);
 - ``versions``: the versions of the libraries the numbers come from (``requirements.lock``).
 """
 
@@ -333,11 +334,18 @@ def calibrate(work: Path) -> dict[str, Any]:
     return {**doc, "seconds": time.perf_counter() - started}
 
 
+BENCH_ONLY = "RIGTWIN_README_BENCH"
+"""Environment variable: comma-separated benchmark names to rerun (the others keep their stored
+rows), for rerunning the benchmarks a change affects."""
+
+
 def bench(work: Path) -> dict[str, Any]:
-    stdout = _run([sys.executable, str(REPOSITORY / "benchmarks" / "run.py"), "--json"], work,
-                  timeout=5400)
+    only = os.environ.get(BENCH_ONLY, "")
+    stdout = _run([sys.executable, str(REPOSITORY / "benchmarks" / "run.py"), "--json",
+                   *(["--only", only] if only else [])], work, timeout=5400)
     rows = [json.loads(line) for line in stdout.splitlines() if line.startswith("{")]
-    return {row["name"]: row for row in rows}
+    kept = load().get("bench", {}) if only else {}
+    return {**kept, **{row["name"]: row for row in rows}}
 
 
 def versions(work: Path) -> dict[str, Any]:
