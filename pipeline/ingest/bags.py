@@ -6,9 +6,12 @@ message type whose definition is known (the bag's, else the default typestore pl
 definitions), the joint by name, a dotted field path, read in bulk by ``decode.py``; or a file
 beside the bag (``files.py``). Units, scales, zeros and the tare are applied by ``channels.py``.
 
-Bags are opened with rosbags' ``AnyReader`` (storage plugins, indices, compression) and the
-typestore of the bag's own message definitions (``Stores.ROS2_HUMBLE`` / ``ROS1_NOETIC`` where a
-bag has none). ``header.stamp`` is the sample time; the receive time stands in only where a
+Bags are opened on their storage by ``bagsource.py`` (rosbags' storage readers for sqlite3 and
+ROS 1, the ``mcap`` package for MCAP; ``metadata.yaml``'s QoS never decides what is read), with
+the bag's own message definitions over the default typestore (``Stores.ROS2_HUMBLE`` /
+``ROS1_NOETIC``). Topics whose definitions cannot be parsed are named in the notes and matter
+only if the rig needs one. An MCAP cut off before its footer is read up to its last intact
+record and flagged ``recovered``. ``header.stamp`` is the sample time; the receive time stands in only where a
 stamp is zero (counted in the log's notes). Messages are put in stamp order where a stamp lags
 the ones received before it by at most ``STAMP_TOLERANCE_NS`` (a message delivered late; counted
 in the notes as ``reordered_by_stamp``) before the ingest checks that times increase.
@@ -34,10 +37,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from rigtwin.pipeline.ingest.bagsource import BagSource, BagSourceError, open_source
 from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext, index_take
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
 from rigtwin.pipeline.ingest.decode import decode_fields, has_stamp, numeric_fields
@@ -98,9 +101,89 @@ def _replayed(folder: Path) -> Iterator[tuple[Path, list[str]]]:
 
 
 def _remedy(form: str) -> str:
+    """What repairs a damaged bag of ``form``."""
     if form == "ros1":
         return "re-copy the bag from the rig PC, or run `rosbag reindex` on a copy"
-    return "re-copy the bag from the rig PC, or run `ros2 bag reindex` on a copy of the folder"
+    if form in ("mcap", "rosbag2-mcap"):
+        return ("re-copy the file from the rig PC, or run `mcap recover` on a copy (it keeps "
+                "every intact chunk)")
+    return ("re-copy the bag from the rig PC (with any -wal file beside the .db3: rigtwin "
+            "replays it), or run `ros2 bag reindex` on a copy of the folder")
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Metadata:
+    """What a rosbag2 folder's ``metadata.yaml`` says that the storage cannot."""
+
+    files: list[Path] | None
+    declared: dict[str, int] | None
+    compression: str
+    note: str | None
+
+
+def _metadata(folder: Path) -> _Metadata:
+    meta = folder / "metadata.yaml"
+    if not meta.is_file():
+        return _Metadata(files=None, declared=None, compression="",
+                         note="absent: storage files read as they are")
+    from ruamel.yaml import YAML
+
+    try:
+        info = dict(YAML(typ="safe").load(meta.read_text(encoding="utf-8"))[
+            "rosbag2_bagfile_information"])
+        names = [Path(str(p)).name for p in info.get("relative_file_paths") or []]
+        files = [folder / n for n in names if (folder / n).is_file()] or None
+        declared: dict[str, int] | None = {}
+        for item in info.get("topics_with_message_count") or []:
+            declared[str(item["topic_metadata"]["name"])] = int(item["message_count"])
+        mode = str(info.get("compression_mode") or "").lower()
+    except Exception as err:  # a hand-edited or foreign metadata.yaml: the storage decides
+        return _Metadata(files=None, declared=None, compression="",
+                         note=f"unreadable ({type(err).__name__}): storage files read as "
+                              "they are")
+    return _Metadata(files=files, declared=declared or None,
+                     compression="" if mode == "none" else mode, note=None)
+
+
+def _storage_form(folder: Path) -> str:
+    """``rosbag2-mcap`` or ``rosbag2-sqlite3``, by the storage files' names (``.mcap``,
+    ``.mcap.zstd``; ``.db3``, ``.db3.zstd``)."""
+    names = [p.name for p in _storage_files(folder)]
+    return "rosbag2-mcap" if any(n.endswith((".mcap", ".mcap.zstd")) for n in names) else \
+        "rosbag2-sqlite3"
+
+
+def open_bag(path: Path, form: str, default: Typestore,
+             notes: dict[str, Any]) -> BagSource:
+    """The bag at ``path`` (``form`` as the readers name it) opened for reading; what was read
+    how goes to ``notes``. Raises :class:`BagSourceError`."""
+    if form.startswith("rosbag2"):
+        meta = _metadata(path)
+        files = meta.files or _storage_files(path)
+        if meta.note:
+            notes["metadata_yaml"] = meta.note
+        if len(files) > 1 or path.is_dir():
+            notes["storage_files"] = [f.name for f in files]
+        if not files:
+            raise BagSourceError("the folder holds no storage file (.db3, .mcap)")
+        source = open_source(files, default, declared=meta.declared,
+                             compression=meta.compression)
+    else:
+        source = open_source([path], default, ros1=form == "ros1")
+    notes["reader"] = source.reader
+    if source.unreadable:
+        notes["unreadable_topics"] = dict(sorted(source.unreadable.items()))
+    if source.empty:
+        notes["empty_topics"] = sorted(t.topic for t in source.empty)
+    if source.recovered is not None:
+        notes["recovered"] = source.recovered
+    return source
+
+
+def _open_problem(form: str, err: BagSourceError) -> str:
+    if err.kind == "unsupported":
+        return f"cannot read the bag: {err.cause}"
+    return f"cannot open the bag: {err.cause}: {_remedy(form)}"
 
 
 def type_name(path: Path) -> str:
@@ -118,14 +201,6 @@ def typestore_for(ros1: bool, definitions: tuple[Path, ...]) -> Typestore:
     return store
 
 
-def _targets(target: Path) -> list[Path]:
-    """What AnyReader opens: the folder (with ``metadata.yaml``), else its storage files (a split
-    recording whose metadata was lost), else the file itself."""
-    if target.is_dir() and not (target / "metadata.yaml").is_file():
-        return _storage_files(target)
-    return [target]
-
-
 def _read(path: Path, ctx: ReadContext, form: str, files: tuple[Path, ...]) -> RawLog:
     where = str(path)
     problems: list[str] = []
@@ -139,21 +214,12 @@ def _read(path: Path, ctx: ReadContext, form: str, files: tuple[Path, ...]) -> R
     with _replayed(path) if form.startswith("rosbag2") else _plain(path) as (target, journals):
         if journals:
             notes["sqlite_journal_replayed"] = journals
-        targets = _targets(target)
-        if len(targets) > 1 or target.is_dir():
-            notes["storage_files"] = [t.name for t in _storage_files(target)]
-            if not (target / "metadata.yaml").is_file():
-                notes["metadata_yaml"] = "absent: storage files read as they are"
         try:
-            reader = AnyReader(targets, default_typestore=default)
-            reader.open()
-        except Exception as err:
-            raise LogRefusedError(where, [f"cannot open the bag ({type(err).__name__}: {err}); it "
-                                      f"is truncated or corrupt: {_remedy(form)}"]) from err
-        try:
-            signals, labels = _collect(reader, ctx, path, problems, notes, form)
-        finally:
-            reader.close()
+            source = open_bag(target, form, default, notes)
+        except BagSourceError as err:
+            raise LogRefusedError(where, [_open_problem(form, err)]) from err
+        with source:
+            signals, labels = _collect(source, ctx, path, problems, notes, form)
     if problems:
         raise LogRefusedError(where, problems)
     return assemble(signals, ctx.channels, ctx.rig, form=form, files=files, notes=notes,
@@ -203,7 +269,7 @@ def _is_text(msgtype: str, fielddefs: dict[str, Any], path: str) -> bool:
     return bool(leaf[0] == 1 and leaf[1][0] in ("string", "wstring"))
 
 
-def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str],
+def _collect(reader: BagSource, ctx: ReadContext, path: Path, problems: list[str],
              notes: dict[str, Any], form: str) -> tuple[dict[str, SignalData], dict[str, str]]:
     by_topic: dict[str, list[Any]] = {}
     for conn in reader.connections:
@@ -223,6 +289,13 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
         topic = (channel.get("topic") if channel is not None else None) or ctx.topics.get(
             stream) or DEFAULT_TOPICS[stream]
         conns = by_topic.get(topic)
+        if not conns and topic in reader.unreadable:
+            problems.append(f"topic {topic!r} ({stream}) cannot be read: "
+                            f"{reader.unreadable[topic]}")
+            continue
+        if not conns and topic in {t.topic for t in reader.empty}:
+            problems.append(f"topic {topic!r} ({stream}) has no messages; re-record")
+            continue
         if not conns:
             listed = ", ".join(f"{t} ({c[0].msgtype})" for t, c in sorted(by_topic.items()))
             key = f"[channels.{stream}] topic" if channel is not None and "topic" in \
@@ -233,10 +306,6 @@ def _collect(reader: AnyReader, ctx: ReadContext, path: Path, problems: list[str
             continue
         msgtype = conns[0].msgtype
         fielddefs = reader.typestore.fielddefs
-        if msgtype not in fielddefs:
-            problems.append(f"topic {topic!r} ({stream}): the bag carries no definition of "
-                            f"{msgtype}; add its .msg file to [types] definitions")
-            continue
         numeric = numeric_fields(msgtype, fielddefs)
         paths, joint, ok = _plan(stream, topic, msgtype, channel, numeric, fielddefs, problems)
         if not ok:
@@ -404,12 +473,12 @@ class _Decoded:
     ranges: dict[str, tuple[bool, float, float, float]]
 
 
-def _chunks(reader: AnyReader, conns: list[Any],
+def _chunks(reader: BagSource, conns: list[Any],
             size: int) -> Iterator[tuple[npt.NDArray[np.int64], list[bytes]]]:
     """The topic's messages, ``size`` at a time: receive times [ns] and raw bytes."""
     times: list[int] = []
     raws: list[bytes] = []
-    for _, ts, raw in reader.messages(connections=conns):
+    for _, ts, raw in reader.messages(conns):
         times.append(ts)
         raws.append(raw)
         if len(raws) >= size:
@@ -436,7 +505,7 @@ def _ranges(values: dict[str, npt.NDArray[np.float64]],
         into[path] = finite, lo, hi, top
 
 
-def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
+def _decode_topic(reader: BagSource, conns: list[Any], topic: str, form: str,
                   problems: list[str], *, msgtype: str, paths: dict[str, str],
                   joint: str | None, stream: str, ros1: bool, bulk: bool, receive_times: bool,
                   chunk: int, pick: bool = True) -> _Decoded | None:
@@ -515,7 +584,7 @@ def _decode_topic(reader: AnyReader, conns: list[Any], topic: str, form: str,
         values = {path: v[order] for path, v in values.items()}
         missing = missing[order]
         if pick_joint and order[0] != 0:  # the first received decides the default joint
-            raw = next(r for k, (_, _, r) in enumerate(reader.messages(connections=conns))
+            raw = next(r for k, (_, _, r) in enumerate(reader.messages(conns))
                        if k == int(order[0]))
             right = _default_joint(stream, deserialize(raw))
             if right != joint:
@@ -595,14 +664,13 @@ class Rosbag2Reader:
 
     def detect(self, path: Path) -> bool:
         return path.is_dir() and ((path / "metadata.yaml").is_file() or any(
-            p.suffix in (".db3", ".mcap") for p in path.iterdir()))
+            p.suffix in _STORAGE_SUFFIXES for p in path.iterdir()))
 
     def files(self, path: Path) -> tuple[Path, ...]:
         return tuple(sorted(p for p in path.iterdir() if p.is_file()))
 
     def read(self, path: Path, ctx: ReadContext) -> RawLog:
-        storage = "mcap" if any(p.suffix == ".mcap" for p in path.iterdir()) else "sqlite3"
-        return _read(path, ctx, f"rosbag2-{storage}", self.files(path))
+        return _read(path, ctx, _storage_form(path), self.files(path))
 
 
 class McapFileReader:

@@ -293,6 +293,8 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             flags.append(f"gaps:{name}")
     if notes.get("truncated_last_row"):
         flags.append("truncated")
+    if notes.get("recovered"):
+        flags.append("recovered")
 
     robot, env, lc = robot_ok, env_ok, lc_ok
     t_force = lc.t_s

@@ -75,9 +75,11 @@ CORRUPTIONS = {
     "mcap-dir-truncated": ("bad", _mc, _truncate, r"logs/bad.*(cannot open the bag|reading "
                                                   "messages failed)"),
     "mcap-truncated": ("bad.mcap", lambda t, r: write_mcap(t / "logs" / "bad.mcap", r),
-                       _truncate, r"logs/bad.mcap.*cannot open the bag.*truncated or corrupt"),
+                       _truncate, r"logs/bad.mcap.*cannot open the bag.*ends before its footer.*"
+                                 r"nothing to recover"),
     "mcap-scribbled": ("bad.mcap", lambda t, r: write_mcap(t / "logs" / "bad.mcap", r),
-                       _scribble, r"logs/bad.mcap.*(truncated or corrupt|cannot be decoded)"),
+                       _scribble, r"logs/bad.mcap.*(is damaged.*corrupt.*mcap recover|cannot be "
+                                 r"decoded)"),
     "ros1-truncated": ("bad.bag", lambda t, r: write_ros1(t / "logs" / "bad.bag", r),
                        _truncate, r"logs/bad.bag.*cannot open the bag.*rosbag reindex"),
     "ros1-scribbled": ("bad.bag", lambda t, r: write_ros1(t / "logs" / "bad.bag", r),
