@@ -11,7 +11,9 @@ ROS 1, the ``mcap`` package for MCAP; ``metadata.yaml``'s QoS never decides what
 the bag's own message definitions over the default typestore (``Stores.ROS2_HUMBLE`` /
 ``ROS1_NOETIC``). Topics whose definitions cannot be parsed are named in the notes and matter
 only if the rig needs one. An MCAP cut off before its footer is read up to its last intact
-record and flagged ``recovered``. ``header.stamp`` is the sample time; the receive time stands in only where a
+record and flagged ``recovered``.
+
+``header.stamp`` is the sample time; the receive time stands in only where a
 stamp is zero (counted in the log's notes). Messages are put in stamp order where a stamp lags
 the ones received before it by at most ``STAMP_TOLERANCE_NS`` (a message delivered late; counted
 in the notes as ``reordered_by_stamp``) before the ingest checks that times increase.
@@ -133,7 +135,7 @@ def _metadata(folder: Path) -> _Metadata:
             "rosbag2_bagfile_information"])
         names = [Path(str(p)).name for p in info.get("relative_file_paths") or []]
         files = [folder / n for n in names if (folder / n).is_file()] or None
-        declared: dict[str, int] | None = {}
+        declared: dict[str, int] = {}
         for item in info.get("topics_with_message_count") or []:
             declared[str(item["topic_metadata"]["name"])] = int(item["message_count"])
         mode = str(info.get("compression_mode") or "").lower()

@@ -166,7 +166,7 @@ def _build_typestore(default: Typestore, topics: list[tuple[Topic, str, str]],
         defs.update(typs)
     store = get_typestore(Stores.EMPTY)
     readable = []
-    ok_defs = {}
+    ok_defs: dict[str, Any] = {}
     for topic, _fmt, _text in topics:
         if topic.topic in unreadable:
             continue
@@ -281,14 +281,11 @@ class _McapFile:
 _OPCODE_CHUNK = 0x06
 
 
-def _records(handle: BinaryIO, *, stop: int | None = None) -> Iterator[Any]:
+def _records(handle: BinaryIO) -> Iterator[Any]:
     from mcap.stream_reader import StreamReader
 
     reader = StreamReader(handle, skip_magic=False, emit_chunks=False, validate_crcs=True)
-    for record in reader.records:
-        yield record
-        if stop is not None and handle.tell() >= stop:
-            return
+    yield from reader.records
 
 
 def _scan_mcap(path: Path) -> _McapFile:
@@ -392,11 +389,18 @@ def _mcap_source(paths: list[Path], default: Typestore) -> BagSource:
             if not mine:
                 continue
             with open(info.path, "rb") as handle:
-                for record in _records(handle, stop=info.end):
+                records = _records(handle)
+                while True:
+                    try:
+                        record = next(records)
+                    except StopIteration:
+                        break
+                    except Exception:
+                        if info.footer:
+                            raise
+                        break  # the cut-off end the scan found: what was before is all
                     if isinstance(record, Message) and record.channel_id in mine:
                         yield mine[record.channel_id], record.log_time, record.data
-                    if handle.tell() >= info.end:
-                        break
 
     lost = [(info, info.path.stat().st_size - info.end) for info in files if not info.footer]
     recovered = None
@@ -420,11 +424,12 @@ def _mcap_source(paths: list[Path], default: Typestore) -> BagSource:
 # --------------------------------------------------------------------------- dispatch
 
 def _zstd_decompressor() -> Any:
+    import importlib
+
     try:
-        from compression import zstd  # type: ignore[import-not-found]
+        return importlib.import_module("compression.zstd")
     except ImportError:
-        from backports import zstd  # type: ignore[import-not-found,no-redef]
-    return zstd
+        return importlib.import_module("backports.zstd")
 
 
 def open_source(paths: list[Path], default: Typestore, *, ros1: bool = False,
@@ -435,8 +440,9 @@ def open_source(paths: list[Path], default: Typestore, *, ros1: bool = False,
     its ``compression_mode`` (``"file"``: each storage file is zstd-compressed whole, and is
     decompressed into a scratch folder first; ``"message"``: each message is)."""
     stack = ExitStack()
-    zstd = _zstd_decompressor() if compression in ("file", "message") else None
-    if compression == "file" or any(p.suffix == ".zstd" for p in paths):
+    zstd = _zstd_decompressor() if compression in ("file", "message") or any(
+        p.suffix == ".zstd" for p in paths) else None
+    if zstd is not None and (compression == "file" or any(p.suffix == ".zstd" for p in paths)):
         tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix=scratch_prefix("zstd"),
                                                               dir=scratch_dir()))
         plain = []

@@ -1,0 +1,374 @@
+"""Bags as other recorders write them: QoS spelled differently in metadata.yaml and the storage,
+MCAP in every layout its specification allows (written with the mcap package and
+mcap-ros2-support), unrelated topics whose definitions cannot be parsed, a file cut off before its
+footer. Each reads to the metrics of the same recording written the usual way, or is refused
+naming its real cause."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+from mcap.writer import CompressionType, IndexType
+from mcap.writer import Writer as McapWriter
+from rosbags.typesys import Stores, get_typestore
+
+from rigtwin.pipeline.api import load
+from rigtwin.pipeline.cli import main
+from rigtwin.pipeline.emulation.logwriters import (
+    DEFAULT_TOPICS,
+    JOINT_STATE,
+    WRENCH_STAMPED,
+    Recording,
+    write_rosbag2,
+)
+from rigtwin.pipeline.ingest.batch import ingest
+from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.manifest import load_manifest
+
+TS = get_typestore(Stores.ROS2_HUMBLE)
+METRICS = ["peak_force_n", "peak_displacement_rad", "peak_velocity_rad_s", "rms_power_w"]
+
+
+def _ingest(tmp_path: Path, campaign: Callable[..., Path], log: str,
+            name: str = "ds") -> Any:
+    (result,) = ingest(load_manifest(campaign([log])), tmp_path / name, progress=False)
+    return result
+
+
+def _metrics(dataset: Path) -> pd.DataFrame:
+    trials = load(dataset, trials=True)
+    return trials[METRICS].reset_index(drop=True)
+
+
+def _same_metrics(a: Path, b: Path) -> None:
+    ours, theirs = _metrics(a), _metrics(b)
+    assert len(ours) == len(theirs) == 3
+    for column in METRICS:
+        scale = float(np.abs(theirs[column]).max())
+        np.testing.assert_allclose(ours[column], theirs[column], rtol=0, atol=1e-9 * scale)
+
+
+@pytest.fixture
+def reference(tmp_path: Path, campaign: Callable[..., Path], recording: Recording) -> Path:
+    """The recording written the usual way (rosbags' rosbag2 writer) and ingested."""
+    write_rosbag2(tmp_path / "logs" / "ref", recording)
+    result = _ingest(tmp_path, campaign, "logs/ref", "ref_ds")
+    assert result.status == "written", result.problems
+    return tmp_path / "ref_ds"
+
+
+def _notes(dataset: Path) -> dict[str, Any]:
+    (record,) = read_logs(dataset)
+    return dict(record.meta.quality["notes"])
+
+
+# ------------------------------------------------------------------ metadata.yaml's QoS
+
+FOXY_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:\n"
+            "    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n"
+            "    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n"
+            "    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false")
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+@pytest.mark.parametrize("spelling", ["string", "list"])
+def test_qos_spelled_differently_in_metadata(storage: str, spelling: str, tmp_path: Path,
+                                             campaign: Callable[..., Path],
+                                             recording: Recording, reference: Path) -> None:
+    """A folder re-indexed on another distribution: metadata.yaml's QoS (a YAML string as Foxy
+    writes it, or a list as Jazzy does) differs from the storage's; every message is read."""
+    from ruamel.yaml import YAML
+
+    bag = write_rosbag2(tmp_path / "logs" / "bag", recording, storage=storage)
+    meta = bag / "metadata.yaml"
+    data = YAML(typ="safe").load(meta.read_text())
+    for item in data["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        topic = item["topic_metadata"]
+        topic["offered_qos_profiles"] = FOXY_QOS if spelling == "string" else \
+            YAML(typ="safe").load(FOXY_QOS)
+        topic["type_description_hash"] = "RIHS01_" + "0" * 64
+    data["rosbag2_bagfile_information"]["version"] = 10
+    with meta.open("w") as handle:
+        YAML(typ="safe").dump(data, handle)
+    result = _ingest(tmp_path, campaign, "logs/bag")
+    assert result.status == "written", result.problems
+    _same_metrics(tmp_path / "ds", reference)
+    assert "storage read directly" in _notes(tmp_path / "ds")["reader"] or storage == "mcap"
+
+
+# ------------------------------------------------------------------------ MCAP layouts
+
+def _definition(msgtype: str) -> bytes:
+    return TS.generate_msgdef(msgtype, ros_version=2)[0].encode()
+
+
+def _rows(recording: Recording) -> list[tuple[int, str, str, bytes]]:
+    """(receive ns, topic, type, CDR bytes) in receive order, as a recorder writes them."""
+    rows = []
+    js, header, stamp = TS.types[JOINT_STATE], TS.types["std_msgs/msg/Header"], \
+        TS.types["builtin_interfaces/msg/Time"]
+    vec, wrench, stamped = (TS.types["geometry_msgs/msg/Vector3"],
+                            TS.types["geometry_msgs/msg/Wrench"], TS.types[WRENCH_STAMPED])
+
+    def hdr(t: float, frame: str) -> Any:
+        ns = round(t * 1e9)
+        return header(stamp=stamp(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=frame)
+
+    names = {"robot": "robot_joint", "environment": "environment_joint"}
+    for name in ("robot", "environment"):
+        s = getattr(recording, name)
+        for i in range(len(s.t_s)):
+            effort = np.zeros(0) if s.effort_nm is None else np.array([s.effort_nm[i]])
+            msg = js(header=hdr(float(s.t_s[i]), ""), name=[names[name]],
+                     position=np.array([s.theta_rad[i]]), velocity=np.array([s.omega_rad_s[i]]),
+                     effort=effort)
+            rows.append((round(float(s.t_s[i]) * 1e9), DEFAULT_TOPICS[name], JOINT_STATE,
+                         bytes(TS.serialize_cdr(msg, JOINT_STATE))))
+    lc = recording.load_cell
+    assert lc is not None
+    zero = vec(x=0.0, y=0.0, z=0.0)
+    for i in range(len(lc.t_s)):
+        msg = stamped(header=hdr(float(lc.t_s[i]), "load_cell"),
+                      wrench=wrench(force=vec(x=float(lc.force_n[i]), y=0.0, z=0.0),
+                                    torque=zero))
+        rows.append((round(float(lc.t_s[i]) * 1e9), DEFAULT_TOPICS["load_cell"], WRENCH_STAMPED,
+                     bytes(TS.serialize_cdr(msg, WRENCH_STAMPED))))
+    rows.sort(key=lambda r: r[0])
+    return rows
+
+
+def write_with_mcap(path: Path, recording: Recording, *, extra: tuple[tuple[str, str, str, bytes,
+                                                                            bytes], ...] = (),
+                    schema_encodings: dict[str, str] | None = None,
+                    **options: Any) -> Path:
+    """The recording as an MCAP written by the mcap package's writer with ``options`` (the
+    layouts rosbag2's storage options give); ``extra``: (topic, type, schema encoding, schema
+    text, one message) topics of other nodes, one message each."""
+    schema_encodings = schema_encodings or {}
+    with path.open("wb") as handle:
+        writer = McapWriter(handle, **options)
+        writer.start(profile="ros2", library="test")
+        channels = {}
+        for topic, msgtype in ((DEFAULT_TOPICS["robot"], JOINT_STATE),
+                               (DEFAULT_TOPICS["environment"], JOINT_STATE),
+                               (DEFAULT_TOPICS["load_cell"], WRENCH_STAMPED)):
+            sid = writer.register_schema(msgtype, schema_encodings.get(topic, "ros2msg"),
+                                         _definition(msgtype))
+            channels[topic] = writer.register_channel(topic, "cdr", sid)
+        rows = _rows(recording)
+        for topic, msgtype, encoding, text, _raw in extra:
+            sid = writer.register_schema(msgtype, encoding, text)
+            channels[topic] = writer.register_channel(topic, "cdr", sid)
+        for topic, _msgtype, _encoding, _text, raw in extra:
+            rows.insert(len(rows) // 2, (rows[len(rows) // 2][0], topic, "", raw))
+        for seq, (t, topic, _msgtype, raw) in enumerate(rows):
+            writer.add_message(channels[topic], log_time=t, data=raw, publish_time=t,
+                               sequence=seq)
+        writer.finish()
+    return path
+
+
+LAYOUTS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "no_message_index": {"index_types": IndexType.ALL & ~IndexType.MESSAGE},
+    "chunk_index_only": {"index_types": IndexType.CHUNK},
+    "no_index": {"index_types": IndexType.NONE},
+    "no_repeated_channels": {"repeat_channels": False},
+    "no_repeated_schemas": {"repeat_schemas": False},
+    "no_summary_records": {"repeat_channels": False, "repeat_schemas": False,
+                           "use_statistics": False, "use_summary_offsets": False,
+                           "index_types": IndexType.NONE},
+    "unchunked": {"use_chunking": False},
+    "lz4_small_chunks": {"compression": CompressionType.LZ4, "chunk_size": 4096},
+    "uncompressed": {"compression": CompressionType.NONE},
+}
+
+
+@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+def test_mcap_layouts(layout: str, tmp_path: Path, campaign: Callable[..., Path],
+                      recording: Recording, reference: Path) -> None:
+    write_with_mcap(tmp_path / "logs" / "x.mcap", recording, **LAYOUTS[layout])
+    result = _ingest(tmp_path, campaign, "logs/x.mcap")
+    assert result.status == "written", result.problems
+    assert result.flags == []
+    _same_metrics(tmp_path / "ds", reference)
+    assert _notes(tmp_path / "ds")["reader"].startswith("mcap (the official MCAP package")
+
+
+def test_mcap_ros2_support_writer(tmp_path: Path, campaign: Callable[..., Path],
+                                  recording: Recording, reference: Path) -> None:
+    """mcap-ros2-support's own writer (its own CDR serializer, from plain dicts)."""
+    from mcap_ros2.writer import Writer as Ros2McapWriter
+
+    path = tmp_path / "logs" / "x.mcap"
+    with path.open("wb") as handle:
+        writer = Ros2McapWriter(handle)
+        schemas = {t: writer.register_msgdef(t, _definition(t).decode())
+                   for t in (JOINT_STATE, WRENCH_STAMPED)}
+        for t, topic, msgtype, raw in _rows(recording):
+            msg = TS.deserialize_cdr(raw, msgtype)
+            stamp = {"sec": msg.header.stamp.sec, "nanosec": msg.header.stamp.nanosec}
+            header = {"stamp": stamp, "frame_id": msg.header.frame_id}
+            if msgtype == JOINT_STATE:
+                body: dict[str, Any] = {"header": header, "name": list(msg.name),
+                                        "position": msg.position.tolist(),
+                                        "velocity": msg.velocity.tolist(),
+                                        "effort": msg.effort.tolist()}
+            else:
+                f = msg.wrench.force
+                body = {"header": header, "wrench": {
+                    "force": {"x": f.x, "y": f.y, "z": f.z},
+                    "torque": {"x": 0.0, "y": 0.0, "z": 0.0}}}
+            writer.write_message(topic, schemas[msgtype], body, log_time=t, publish_time=t)
+        writer.finish()
+    result = _ingest(tmp_path, campaign, "logs/x.mcap")
+    assert result.status == "written", result.problems
+    _same_metrics(tmp_path / "ds", reference)
+
+
+# ----------------------------------------------------------- topics that cannot be parsed
+
+SERVICE_EVENT = ("rcl_interfaces/srv/GetParameters_Event", "ros2msg",
+                 b"string[] names\n---\nParameterValue[] values\n")
+UNKNOWN = ("vendor/msg/Blob", "unknown", b"\x00\x01binary schema")
+
+
+def test_unparseable_unrelated_topics_are_skipped_and_named(
+        tmp_path: Path, campaign: Callable[..., Path], recording: Recording,
+        reference: Path) -> None:
+    raw = b"\x00\x01\x00\x00" + b"\x00" * 8
+    extra = (("/node/get_parameters/_service_event", *SERVICE_EVENT, raw),
+             ("/vendor/blob", *UNKNOWN, raw))
+    write_with_mcap(tmp_path / "logs" / "x.mcap", recording, extra=extra)
+    result = _ingest(tmp_path, campaign, "logs/x.mcap")
+    assert result.status == "written", result.problems
+    _same_metrics(tmp_path / "ds", reference)
+    unreadable = _notes(tmp_path / "ds")["unreadable_topics"]
+    assert "service definition" in unreadable["/node/get_parameters/_service_event"]
+    assert "schema encoding 'unknown'" in unreadable["/vendor/blob"]
+
+
+def test_unparseable_rig_topic_is_refused_naming_it(
+        tmp_path: Path, campaign: Callable[..., Path], recording: Recording) -> None:
+    write_with_mcap(tmp_path / "logs" / "x.mcap", recording,
+                    schema_encodings={DEFAULT_TOPICS["load_cell"]: "unknown"})
+    result = _ingest(tmp_path, campaign, "logs/x.mcap")
+    assert result.status == "refused"
+    (problem,) = result.problems
+    assert "topic '/load_cell/wrench' (load_cell) cannot be read: its schema encoding " \
+           "'unknown' is not a ROS message definition" in problem
+    assert "corrupt" not in problem
+
+
+# ----------------------------------------------------------------------- crash-left MCAP
+
+def _cut_before_footer(path: Path) -> int:
+    """Cut the file where a killed recorder leaves it: after its last chunk (every chunk
+    intact, no message index, summary or footer). Return the file's new length."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    end = 0
+    with path.open("rb") as handle:
+        for record in StreamReader(handle, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                end = handle.tell()
+    data = path.read_bytes()
+    path.write_bytes(data[:end])
+    return end
+
+
+def test_crash_left_mcap_is_recovered(tmp_path: Path, campaign: Callable[..., Path],
+                                      recording: Recording, reference: Path) -> None:
+    path = write_with_mcap(tmp_path / "logs" / "x.mcap", recording, chunk_size=65536,
+                           index_types=IndexType.CHUNK)
+    _cut_before_footer(path)
+    result = _ingest(tmp_path, campaign, "logs/x.mcap")
+    assert result.status == "written", result.problems
+    assert "recovered" in result.flags
+    recovered = _notes(tmp_path / "ds")["recovered"]
+    assert recovered["bytes_lost"] == 0
+    assert recovered["messages_read"] == 3 * 3301
+    _same_metrics(tmp_path / "ds", reference)
+
+
+def test_mcap_cut_inside_a_chunk_keeps_the_intact_ones(
+        tmp_path: Path, campaign: Callable[..., Path], recording: Recording) -> None:
+    path = write_with_mcap(tmp_path / "logs" / "x.mcap", recording, chunk_size=32768)
+    end = _cut_before_footer(path)
+    path.write_bytes(path.read_bytes()[:end - 5000])  # the last chunk half written
+    result = _ingest(tmp_path, campaign, "logs/x.mcap")
+    assert result.status == "written", result.problems
+    assert "recovered" in result.flags
+    recovered = _notes(tmp_path / "ds")["recovered"]
+    assert recovered["bytes_lost"] > 0
+    assert 0 < recovered["messages_read"] < 3 * 3301
+
+
+# ------------------------------------------------------------------ forms and refusals
+
+def test_mcap_zstd_file_is_labelled_mcap(tmp_path: Path, campaign: Callable[..., Path],
+                                         recording: Recording, reference: Path) -> None:
+    """A rosbag2 MCAP folder compressed whole-file (``compression_mode: file``)."""
+    import importlib
+
+    try:
+        zstd = importlib.import_module("compression.zstd")
+    except ImportError:
+        zstd = importlib.import_module("backports.zstd")
+
+    bag = write_rosbag2(tmp_path / "src", recording, storage="mcap")
+    folder = tmp_path / "logs" / "bag"
+    folder.mkdir()
+    (storage,) = bag.glob("*.mcap")
+    (folder / f"{storage.name}.zstd").write_bytes(zstd.compress(storage.read_bytes()))
+    meta = (bag / "metadata.yaml").read_text()
+    meta = re.sub(r"compression_mode: .*", "compression_mode: FILE", meta)
+    meta = re.sub(r"compression_format: .*", "compression_format: zstd", meta)
+    meta = meta.replace(f"- {storage.name}", f"- {storage.name}.zstd")
+    (folder / "metadata.yaml").write_text(meta)
+    result = _ingest(tmp_path, campaign, "logs/bag")
+    assert result.status == "written", result.problems
+    assert result.form == "rosbag2-mcap"
+    _same_metrics(tmp_path / "ds", reference)
+
+
+def test_unsupported_mcap_profile_says_so(tmp_path: Path, campaign: Callable[..., Path],
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "logs" / "x.mcap"
+    with path.open("wb") as handle:
+        writer = McapWriter(handle)
+        writer.start(profile="protobuf", library="test")
+        writer.finish()
+    code = main(["ingest", str(campaign(["logs/x.mcap"])), "--dataset", str(tmp_path / "ds"),
+                 "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "its MCAP profile is 'protobuf'; rigtwin reads the ros2 (and ros1) profile" in err
+    assert "corrupt" not in err
+
+
+def test_empty_topics_are_named_when_needed(tmp_path: Path, campaign: Callable[..., Path],
+                                            recording: Recording) -> None:
+    from dataclasses import replace
+
+    write_rosbag2(tmp_path / "logs" / "bag", replace(recording, load_cell=None))
+    # a declared, empty load-cell topic: the recorder subscribed, nothing was published
+    shutil.rmtree(tmp_path / "logs" / "bag")
+    from rosbags.rosbag2 import Writer
+
+    with Writer(tmp_path / "logs" / "bag", version=9) as writer:
+        for name, msgtype in (("robot", JOINT_STATE), ("environment", JOINT_STATE),
+                              ("load_cell", WRENCH_STAMPED)):
+            writer.add_connection(DEFAULT_TOPICS[name], msgtype, typestore=TS)
+    result = _ingest(tmp_path, campaign, "logs/bag")
+    assert result.status == "refused"
+    assert any("'/load_cell/wrench' (load_cell) has no messages; re-record" in p
+               for p in result.problems)
