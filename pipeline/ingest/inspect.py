@@ -16,6 +16,7 @@ the message type (JointState: radians; integer counters: quadrature counts, rpm,
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,11 +24,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from nptdms import TdmsFile
-from rosbags.highlevel import AnyReader
 
 from rigtwin.pipeline.errors import LogFormatError
-from rigtwin.pipeline.ingest.bags import _targets, typestore_for
+from rigtwin.pipeline.ingest.bags import Rosbag2Reader, _plain, _replayed, open_bag, typestore_for
+from rigtwin.pipeline.ingest.bagsource import BagSource, BagSourceError, Topic
 from rigtwin.pipeline.ingest.decode import decode_fields, numeric_fields
+from rigtwin.pipeline.storage.atomic import scratch_dir, scratch_prefix
 
 __all__ = ["Candidate", "Inspection", "inspect_path"]
 
@@ -55,11 +57,14 @@ class Inspection:
     proposal: dict[str, dict[str, tuple[Any, str]]] = field(default_factory=dict)
     comments: list[str] = field(default_factory=list)
     """Proposals that cannot be tables (a CSV's columns: which signal it is is the lab's call)."""
+    warnings: list[str] = field(default_factory=list)
+    """What makes the proposal doubtful (it was ingested and refused, or read implausibly)."""
 
     def toml(self) -> str:
         """The proposed ``[channels.*]`` tables as TOML, each guess in a comment."""
         out = ["# rigtwin inspect: proposed channel mapping (docs/channels.md); check every "
                "line marked guessed"]
+        out += [f"# WARNING: {' '.join(w.split())}" for w in self.warnings]
         for signal in ("robot", "environment", "load_cell"):
             keys = self.proposal.get(signal)
             if not keys:
@@ -74,8 +79,12 @@ class Inspection:
         return "\n".join(out).rstrip("\n") + "\n"
 
 
-def inspect_path(path: Path, *, definitions: tuple[Path, ...] = ()) -> Inspection:
-    """Inspect ``path`` (module docstring); raise :class:`LogFormatError` if it is no form."""
+def inspect_path(path: Path, *, definitions: tuple[Path, ...] = (),
+                 check: bool = True) -> Inspection:
+    """Inspect ``path`` (module docstring); raise :class:`LogFormatError` if it is no form.
+
+    ``check``: ingest the proposal on the log before it is offered, and warn where it is refused
+    or reads implausible numbers."""
     path = Path(path)
     if not path.exists():
         raise LogFormatError(f"{path}: no such file or folder")
@@ -83,10 +92,37 @@ def inspect_path(path: Path, *, definitions: tuple[Path, ...] = ()) -> Inspectio
         return _inspect_tdms(path)
     if path.suffix.lower() in (".csv", ".txt"):
         return _inspect_csv(path)
+    if path.is_dir() and not Rosbag2Reader().detect(path):
+        return _inspect_folder(path)
     if path.suffix in (".mcap", ".bag") or path.is_dir():
-        return _inspect_bag(path, definitions)
+        report = _inspect_bag(path, definitions)
+        if check:
+            _check_proposal(report, path, definitions)
+        return report
     raise LogFormatError(f"{path}: not a bag, TDMS or CSV file; give a rosbag2 folder, a .mcap "
                          "or .bag, a .tdms or a .csv")
+
+
+def _inspect_folder(path: Path) -> Inspection:
+    """A folder of files (a CSV trio, an EPOS CSV beside a DAQ's TDMS): each file in turn."""
+    report = Inspection()
+    found = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in
+                   (".csv", ".txt", ".tdms"))
+    if not found:
+        raise LogFormatError(f"{path}: a folder with no bag storage (.db3, .mcap, "
+                             "metadata.yaml), CSV or TDMS file")
+    report.lines.append(f"folder {path.name}: {len(found)} files, read one by one")
+    for item in found:
+        try:
+            part = _inspect_tdms(item) if item.suffix.lower() == ".tdms" else _inspect_csv(item)
+        except LogFormatError as err:
+            report.lines.append(f"  {err}")
+            continue
+        report.lines += part.lines
+        report.comments += part.comments
+        for signal, keys in part.proposal.items():
+            report.proposal.setdefault(signal, keys)
+    return report
 
 
 def _rate(receive: npt.NDArray[np.int64]) -> float:
@@ -94,66 +130,223 @@ def _rate(receive: npt.NDArray[np.int64]) -> float:
     return float(1e9 / np.median(d)) if len(d) and np.median(d) > 0 else float("nan")
 
 
+_INSPECT_CHUNK = 2000
+_LARGE_MESSAGE_BYTES = 65536
+"""A topic whose messages are larger than this (a camera) is listed, not decoded."""
+
+
+@dataclass(kw_only=True, eq=False)
+class _TopicScan:
+    """What one pass over the bag keeps of a topic: receive times, the first message's bytes,
+    the decoded numbers of interest, and a buffer of at most ``_INSPECT_CHUNK`` raw messages."""
+
+    conn: Topic
+    paths: list[str]
+    joints: list[str | None]
+    receive: list[int] = field(default_factory=list)
+    first: bytes | None = None
+    size: int = 0
+    buffer: list[bytes] = field(default_factory=list)
+    values: dict[tuple[str | None, str], list[FloatArray]] = field(default_factory=dict)
+    error: str | None = None
+
+
+def _name_list(msgtype: str, fielddefs: dict[str, Any]) -> bool:
+    """Whether ``msgtype`` has a ``name`` sequence (a joint list), not a scalar string."""
+    node = dict(fielddefs[msgtype][1]).get("name")
+    return node is not None and node[0] in (3, 4)
+
+
 def _inspect_bag(path: Path, definitions: tuple[Path, ...]) -> Inspection:
     ros1 = path.suffix == ".bag"
     report = Inspection()
+    form = "ros1" if ros1 else "mcap" if path.is_file() else "rosbag2"
+    notes: dict[str, Any] = {}
     try:
-        reader = AnyReader(_targets(path), default_typestore=typestore_for(ros1, definitions))
-        reader.open()
+        default = typestore_for(ros1, definitions)
     except Exception as err:
-        raise LogFormatError(f"{path}: cannot open it as a bag ({type(err).__name__}: {err})"
-                             ) from err
+        raise LogFormatError(f"{path}: the --types definitions cannot be read "
+                             f"({type(err).__name__}: {err})") from err
+    with _replayed(path) if path.is_dir() else _plain(path) as (target, journals):
+        if journals:
+            report.lines.append(f"sqlite journal replayed (as ingest does): {', '.join(journals)}")
+        try:
+            source = open_bag(target, form, default, notes)
+        except BagSourceError as err:
+            raise LogFormatError(f"{path}: cannot open it as a bag: {err.cause}") from err
+        with source:
+            scans = _scan_topics(source, ros1)
+    report.lines.append(f"read by {notes['reader']}")
+    if "recovered" in notes:
+        rec = notes["recovered"]
+        report.lines.append(f"the file ends before its footer (a recorder killed): "
+                            f"{rec['messages_read']} messages read, {rec['bytes_lost']} bytes "
+                            "after the last intact record lost")
     joints: list[Candidate] = []
     numbers: list[Candidate] = []
-    try:
-        for conn in sorted(reader.connections, key=lambda c: c.topic):
-            items = [(t, raw) for _, t, raw in reader.messages(connections=[conn])]
-            if not items:
-                continue
-            receive = np.array([t for t, _ in items], dtype=np.int64)
-            raws = [raw for _, raw in items]
-            fielddefs = reader.typestore.fielddefs
-            numeric = numeric_fields(conn.msgtype, fielddefs)
-
-            def deserialize(raw: bytes, msgtype: str = conn.msgtype) -> Any:
-                return reader.deserialize(raw, msgtype)
-
-            first = deserialize(raws[0])
-            report.lines.append(f"topic {conn.topic}  [{conn.msgtype}]  {len(raws)} messages, "
-                                f"{_rate(receive):.1f} Hz")
-            stamp = getattr(getattr(first, "header", None), "stamp", None)
-            if stamp is not None and int(stamp.sec) == 0 and int(stamp.nanosec) == 0:
-                report.lines.append("  header.stamp is not set: ingest uses the receive time")
-            names = [str(n) for n in getattr(first, "name", [])] if "name" in dict(
-                fielddefs[conn.msgtype][1]) else []
-            if names:
-                report.lines.append(f"  joints: {', '.join(names)}")
-            shown = {k: v for k, v in numeric.items() if not k.startswith("header.")}
-            for key, kind in shown.items():
-                report.lines.append(f"  {key} ({kind}) first: {_first(first, key)}")
-            roles = [r for r in ("position", "velocity", "effort") if r in numeric]
-            if "position" in roles:
-                choices: list[str | None] = [*names] if names else [None]
-                for joint in choices:
-                    got = decode_fields(raws, msgtype=conn.msgtype, fielddefs=fielddefs,
-                                        ros1=ros1, paths=roles, deserialize=deserialize,
-                                        joint=joint)
-                    joints.append(Candidate(topic=conn.topic, msgtype=conn.msgtype, joint=joint,
-                                            fields={r: r for r in roles},
-                                            values=got.values["position"],
-                                            integer=not numeric["position"].startswith("float")))
-            elif shown:
-                scalars = [k for k, v in shown.items() if not v.endswith("]")][:12]
-                got = decode_fields(raws, msgtype=conn.msgtype, fielddefs=fielddefs, ros1=ros1,
-                                    paths=scalars, deserialize=deserialize)
-                numbers += [Candidate(topic=conn.topic, msgtype=conn.msgtype, joint=None,
-                                      fields={"field": k}, values=got.values[k])
-                            for k in scalars]
-    finally:
-        reader.close()
+    fielddefs = source.typestore.fielddefs
+    for topic, why in sorted(source.unreadable.items()):
+        report.lines.append(f"topic {topic}  cannot be read: {why}")
+    for conn in sorted(source.empty, key=lambda c: c.topic):
+        report.lines.append(f"topic {conn.topic}  [{conn.msgtype}]  0 messages")
+    for scan in sorted(scans, key=lambda s: s.conn.topic):
+        _describe(report, scan, source, fielddefs, joints, numbers)
     _propose_joints(report, joints)
     _propose_cell(report, numbers)
     return report
+
+
+def _scan_topics(source: BagSource, ros1: bool) -> list[_TopicScan]:
+    """One pass over every readable topic, decoding chunk by chunk (memory bounded by the
+    chunk, whatever the bag's other topics hold)."""
+    fielddefs = source.typestore.fielddefs
+    scans: dict[int, _TopicScan] = {}
+    for conn in source.connections:
+        numeric = numeric_fields(conn.msgtype, fielddefs)
+        roles = [r for r in ("position", "velocity", "effort") if r in numeric]
+        if "position" in roles:
+            paths = roles
+        else:
+            paths = [k for k, v in numeric.items() if not v.endswith("]")][:24]
+        scans[id(conn)] = _TopicScan(conn=conn, paths=paths, joints=[None])
+
+    def flush(scan: _TopicScan) -> None:
+        raws, scan.buffer = scan.buffer, []
+        if not raws or scan.error is not None or not scan.paths:
+            return
+        if scan.size > _LARGE_MESSAGE_BYTES * len(scan.receive):
+            return
+        msgtype = scan.conn.msgtype
+        for joint in scan.joints:
+            try:
+                got = decode_fields(raws, msgtype=msgtype, fielddefs=fielddefs, ros1=ros1,
+                                    paths=scan.paths, joint=joint,
+                                    deserialize=lambda raw: source.deserialize(raw, msgtype))
+            except Exception as err:
+                scan.error = f"{type(err).__name__}: {err}"
+                return
+            for p in scan.paths:
+                scan.values.setdefault((joint, p), []).append(got.values[p])
+
+    for conn, t, raw in source.messages(source.connections):
+        scan = scans[id(conn)]
+        scan.receive.append(t)
+        scan.size += len(raw)
+        if scan.first is None:
+            scan.first = raw
+            if "position" in scan.paths and _name_list(conn.msgtype, fielddefs):
+                try:
+                    first = source.deserialize(raw, conn.msgtype)
+                    names = [str(n) for n in first.name]
+                except Exception as err:
+                    scan.error = f"{type(err).__name__}: {err}"
+                    names = []
+                scan.joints = [*names] if names else [None]
+        scan.buffer.append(raw)
+        if len(scan.buffer) >= _INSPECT_CHUNK:
+            flush(scan)
+    for scan in scans.values():
+        flush(scan)
+    return list(scans.values())
+
+
+def _describe(report: Inspection, scan: _TopicScan, source: BagSource,
+              fielddefs: dict[str, Any], joints: list[Candidate],
+              numbers: list[Candidate]) -> None:
+    conn = scan.conn
+    receive = np.asarray(scan.receive, dtype=np.int64)
+    report.lines.append(f"topic {conn.topic}  [{conn.msgtype}]  {len(receive)} messages, "
+                        f"{_rate(receive):.1f} Hz")
+    if not len(receive) or scan.first is None:
+        return
+    try:
+        first = source.deserialize(scan.first, conn.msgtype)
+    except Exception as err:
+        report.lines.append(f"  its first message cannot be decoded ({type(err).__name__}: "
+                            f"{err})")
+        return
+    if scan.error is not None:
+        report.lines.append(f"  its messages cannot be decoded ({scan.error})")
+        return
+    stamp = getattr(getattr(first, "header", None), "stamp", None)
+    if stamp is not None and int(stamp.sec) == 0 and int(stamp.nanosec) == 0:
+        report.lines.append("  header.stamp is not set: ingest uses the receive time")
+    if _name_list(conn.msgtype, fielddefs):
+        names = [str(n) for n in getattr(first, "name", [])]
+        if names:
+            report.lines.append(f"  joints: {', '.join(names)}")
+    elif isinstance(getattr(first, "name", None), str):
+        report.lines.append(f"  name: {first.name!r}")
+    if scan.size > _LARGE_MESSAGE_BYTES * len(receive):
+        report.lines.append(f"  messages of {scan.size // len(receive)} bytes on average "
+                            "(images or clouds): not decoded")
+        return
+    numeric = numeric_fields(conn.msgtype, fielddefs)
+    for key, kind in numeric.items():
+        if not key.startswith("header."):
+            report.lines.append(f"  {key} ({kind}) first: {_first(first, key)}")
+
+    def column(joint: str | None, p: str) -> FloatArray:
+        parts = scan.values.get((joint, p), [])
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    if "position" in scan.paths:
+        for joint in scan.joints:
+            joints.append(Candidate(topic=conn.topic, msgtype=conn.msgtype, joint=joint,
+                                    fields={r: r for r in scan.paths},
+                                    values=column(joint, "position"),
+                                    integer=not numeric["position"].startswith("float")))
+    else:
+        numbers += [Candidate(topic=conn.topic, msgtype=conn.msgtype, joint=None,
+                              fields={"field": k}, values=column(None, k)) for k in scan.paths]
+
+
+def _check_proposal(report: Inspection, path: Path, definitions: tuple[Path, ...]) -> None:
+    """Ingest the proposal on the log itself (into a scratch dataset) and say what came of it:
+    a proposal that is refused or reads implausible numbers is offered only with a warning."""
+    import tomllib
+
+    from rigtwin.pipeline.ingest.batch import ingest_log
+    from rigtwin.pipeline.storage.manifest import load_manifest
+
+    if set(report.proposal) != {"robot", "environment", "load_cell"}:
+        missing = sorted({"robot", "environment", "load_cell"} - set(report.proposal))
+        report.warnings.append(f"not checked by ingesting it: nothing proposed for "
+                               f"{', '.join(missing)}")
+        return
+    types = "".join(f'"{d.resolve()}", ' for d in definitions)
+    header = '[campaign]\nname = "inspect"\nallow_outside = true\n\n'
+    if definitions:
+        header += f"[types]\ndefinitions = [{types}]\n\n"
+    text = (header + report.toml() + f'\n[[log]]\npath = "{path.resolve()}"\nprofile = "hyperbolic"\n'
+            "eta = 1.0\n")
+    try:
+        tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        report.warnings.append(f"the proposal is not valid TOML ({err}); not checked")
+        return
+    with tempfile.TemporaryDirectory(prefix=scratch_prefix("inspect"), dir=scratch_dir()) as tmp:
+        manifest_path = Path(tmp) / "campaign.toml"
+        manifest_path.write_text(text, encoding="utf-8")
+        try:
+            manifest = load_manifest(manifest_path, require_paths=False)
+        except Exception as err:
+            report.warnings.append(f"the proposal is not a valid manifest ({err}); fix the "
+                                   "lines marked guessed")
+            return
+        result = ingest_log(manifest, manifest.logs[0], Path(tmp) / "ds")
+    if result.status == "refused":
+        report.warnings.append("the proposal, ingested on this log, is refused: "
+                               + "; ".join(p.split(": ", 1)[-1] for p in result.problems))
+        return
+    implausible = [f for f in result.flags if f.startswith("implausible")]
+    if implausible or not result.collisions:
+        report.warnings.append(f"the proposal ingests with {result.collisions} collisions and "
+                               f"flags {', '.join(result.flags) or 'none'}: check the units")
+        return
+    report.lines.append(f"checked: the proposal ingests this log: {result.collisions} "
+                        f"collisions ({result.complete} complete)"
+                        + (f", flags {', '.join(result.flags)}" if result.flags else ""))
 
 
 def _first(msg: Any, key: str) -> str:
@@ -188,6 +381,9 @@ def _propose_joints(report: Inspection, joints: list[Candidate]) -> None:
     env = max(moving, key=lambda m: m[2])
     rest = [m for m in moving if m[0] is not env[0]]
     robot = min(rest, key=lambda m: m[2]) if rest else None
+    if robot is None:
+        report.lines.append("could not decide the robot joint: only one joint moves; set "
+                            "[channels.robot] by hand")
     for signal, chosen, why in (
             ("environment", env, "moves through most of the recording (the plate's sinusoid)"),
             ("robot", robot, "moves only around the strikes (rests at its set-point)")):
@@ -200,9 +396,12 @@ def _propose_joints(report: Inspection, joints: list[Candidate]) -> None:
         elif signal == "environment" or len(joints) > 1:
             keys["topic"] = (c.topic, f"guessed: {why}")
         counter = _counter_scale(c.values)
-        if c.msgtype in _JOINT_TYPES and not c.integer and counter is None:
-            keys["position_unit"] = ("rad", "guessed: JointState in SI units (ros2_control); "
-                                            "ros2_canopen's default is qc with scale 1000")
+        if counter is None and (c.integer or _whole(c.values)):
+            counter = 1.0
+        if counter is None:
+            why = ("JointState in SI units (ros2_control)" if c.msgtype in _JOINT_TYPES else
+                   "fractional values: an angle, not a counter")
+            keys["position_unit"] = ("rad", f"guessed: {why}")
         elif counter == 1000.0:
             keys["position_unit"] = ("qc", "guessed: multiples of 1/1000, ros2_canopen's "
                                            "increments/1000")
@@ -210,7 +409,7 @@ def _propose_joints(report: Inspection, joints: list[Candidate]) -> None:
             keys["velocity_unit"] = ("rpm", "guessed: the EPOS's velocity unit, /1000")
             keys["velocity_scale"] = (1000.0, "guessed: ros2_canopen's default scale")
         else:
-            keys["position_unit"] = ("qc", "guessed: an integer counter")
+            keys["position_unit"] = ("qc", "guessed: whole numbers, an encoder counter")
             keys["velocity_unit"] = ("rpm", "guessed: the EPOS's velocity unit")
             keys["effort_unit"] = ("mA", "guessed: the EPOS's current unit")
             if "effort" not in c.fields and c.msgtype not in _JOINT_TYPES:
@@ -229,17 +428,43 @@ def _counter_scale(values: FloatArray) -> float | None:
     return None
 
 
+def _whole(values: FloatArray) -> bool:
+    """Whether every finite value is a whole number (and some are not zero)."""
+    v = values[np.isfinite(values)]
+    return bool(len(v) and np.any(v != 0) and np.all(v == np.round(v)))
+
+
+_SCALAR_FORCE_TYPES = ("std_msgs/msg/Float64", "std_msgs/msg/Float32")
+
+
+def _force_like(c: Candidate) -> bool:
+    """A number that can be a load cell: a wrench's force axis, a single-number message's
+    ``data``, a field named for a force; never a time stamp, a sequence number or a count."""
+    field_path = c.fields["field"]
+    leaf = field_path.rsplit(".", 1)[-1]
+    if any(part in ("stamp", "header") for part in field_path.split(".")) or leaf in (
+            "sec", "nanosec", "nsec", "seq"):
+        return False
+    if ".force." in f".{field_path}" or (c.msgtype in _SCALAR_FORCE_TYPES and leaf == "data"):
+        return True
+    return any(w in leaf.lower() for w in ("force", "load", "fz", "fx", "fy"))
+
+
 def _propose_cell(report: Inspection, numbers: list[Candidate]) -> None:
-    spans = [(c, *_spread(c.values)) for c in numbers]
+    forces = [c for c in numbers if _force_like(c)]
+    spans = [(c, *_spread(c.values)) for c in forces]
     spans = [s for s in spans if s[1] > 0]
     if not spans:
-        report.lines.append("no number outside the joints varies: nothing to propose for the "
-                            "load cell")
+        others = sorted({c.topic for c in numbers})
+        report.lines.append("could not decide the load cell: no force-like number varies (a "
+                            "wrench's force axis, a Float64 data, a field named for a force)"
+                            + (f"; other topics: {', '.join(others)}" if others else "")
+                            + "; set [channels.load_cell] topic and field by hand")
         return
     c, span, _ = max(spans, key=lambda s: s[1])
     keys: dict[str, tuple[Any, str]] = {"topic": (c.topic, ""),
-                                        "field": (c.fields["field"], "guessed: the number with "
-                                                  "the widest range")}
+                                        "field": (c.fields["field"], "guessed: the force-like "
+                                                  "number with the widest range")}
     keys.update(_cell_sign_and_tare(c.values, span))
     report.proposal["load_cell"] = keys
 

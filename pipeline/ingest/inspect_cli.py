@@ -23,6 +23,8 @@ def run(args: argparse.Namespace) -> int:
     report = inspect_path(args.path, definitions=tuple(args.types))
     if not args.toml:
         print("\n".join(report.lines))
+        for warning in report.warnings:
+            print(f"WARNING: {warning}")
         print()
     print(report.toml(), end="")
     return 0
