@@ -318,8 +318,8 @@ def _check_proposal(report: Inspection, path: Path, definitions: tuple[Path, ...
     header = '[campaign]\nname = "inspect"\nallow_outside = true\n\n'
     if definitions:
         header += f"[types]\ndefinitions = [{types}]\n\n"
-    text = (header + report.toml() + f'\n[[log]]\npath = "{path.resolve()}"\nprofile = "hyperbolic"\n'
-            "eta = 1.0\n")
+    text = (header + report.toml() + f'\n[[log]]\npath = "{path.resolve()}"\n'
+            'profile = "hyperbolic"\neta = 1.0\n')
     try:
         tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -512,13 +512,13 @@ def _inspect_csv(path: Path) -> Inspection:
     if not lines:
         raise LogFormatError(f"{path}: empty CSV")
     delimiter = max(",;\t", key=lines[0].count)
-    header = [h.strip() for h in lines[0].split(delimiter)]
+    header = [h.strip().strip('"').strip() for h in lines[0].split(delimiter)]
     first = lines[1].split(delimiter) if len(lines) > 1 else []
     report.lines.append(f"CSV {path.name}: delimiter {delimiter!r}, {len(lines) - 1} rows")
     for k, name in enumerate(header):
         value = first[k].strip() if k < len(first) else "-"
         report.lines.append(f"  column {name!r} first: {value}")
-    report.comments = _csv_template(path.name, header, delimiter)
+    report.comments = _csv_template(path.name, header, delimiter, first)
     return report
 
 
@@ -528,8 +528,32 @@ _CSV_ROLES = (("time_column", ("time", "t_", "stamp")), ("position_column", ("po
               ("column", ("force", "load", "cell", "volt")))
 
 
-def _csv_template(name: str, header: list[str], delimiter: str) -> list[str]:
-    """Commented keys of a file channel for this CSV (which signal it is, rigtwin cannot tell)."""
+_HEADER_UNITS = {"qc": ("position_unit", "qc"), "inc": ("position_unit", "qc"),
+                 "rad": ("position_unit", "rad"), "deg": ("position_unit", "deg"),
+                 "rpm": ("velocity_unit", "rpm"), "rad/s": ("velocity_unit", "rad/s"),
+                 "ma": ("effort_unit", "mA"), "a": ("effort_unit", "A"),
+                 "nm": ("effort_unit", "N*m"), "n*m": ("effort_unit", "N*m"),
+                 "n": ("unit", "N"), "v": ("unit", "V"), "kgf": ("unit", "kgf"),
+                 "lbf": ("unit", "lbf")}
+_HEADER_TIME_UNITS = {"s": "s", "ms": "ms", "us": "us", "µs": "us", "ns": "ns"}
+
+
+def _header_unit(column: str) -> str | None:
+    """The unit a column's name states: ``Position [qc]``, ``force_n`` → ``qc``, ``n``."""
+    text = column.strip().strip('"').strip()
+    if "[" in text and text.endswith("]"):
+        return text.rsplit("[", 1)[1][:-1].strip().lower()
+    if "(" in text and text.endswith(")"):
+        return text.rsplit("(", 1)[1][:-1].strip().lower()
+    if "_" in text:
+        return text.rsplit("_", 1)[1].lower()
+    return None
+
+
+def _csv_template(name: str, header: list[str], delimiter: str,
+                  first: list[str] | None = None) -> list[str]:
+    """Commented keys of a file channel for this CSV (which signal it is, rigtwin cannot tell),
+    with the units its column names state (``[qc]``, ``[rpm]``, ``[mA]``, ``[N]``, ``[V]``)."""
     found: dict[str, str] = {}
     for key, words in _CSV_ROLES:
         for column in header:
@@ -541,8 +565,37 @@ def _csv_template(name: str, header: list[str], delimiter: str) -> list[str]:
     lines = [f"# {name}: as [channels.robot], [channels.environment] or (with column) "
              "[channels.load_cell], guessed from its column names:",
              f'# file = "{name}"', f'# delimiter = "{delimiter}"']
-    time_name = found["time_column"].lower()
-    unit = "ms" if "ms" in time_name else "us" if "us" in time_name else "s"
-    lines += [f'# {key} = "{column}"' for key, column in found.items()]
+    time_name = found["time_column"]
+    unit = _HEADER_TIME_UNITS.get(_header_unit(time_name) or "", None)
+    if unit is None:
+        low = time_name.lower()
+        unit = "ms" if "ms" in low else "us" if "us" in low else "s"
+    lines += [f'# {key} = "{column.strip().strip(chr(34))}"' for key, column in found.items()]
     lines.append(f'# time_unit = "{unit}"')
+    undecided = []
+    for key, column in found.items():
+        if key == "time_column":
+            continue
+        stated = _HEADER_UNITS.get(_header_unit(column) or "")
+        expected = {"position_column": "position_unit", "velocity_column": "velocity_unit",
+                    "effort_column": "effort_unit", "column": "unit"}[key]
+        if stated is not None and stated[0] == expected:
+            lines.append(f'# {expected} = "{stated[1]}"  # its column name says so')
+        elif key == "position_column" and first is not None and \
+                header.index(column) < len(first) and _is_integer_text(
+                    first[header.index(column)]):
+            lines.append(f'# {expected} = "qc"  # guessed: whole numbers, an encoder counter')
+        else:
+            undecided.append(f"{column.strip()} ({expected})")
+    if undecided:
+        lines.append(f"# could not decide the unit of: {', '.join(undecided)}; set it by hand "
+                     "(docs/channels.md)")
     return lines
+
+
+def _is_integer_text(text: str) -> bool:
+    try:
+        int(text.strip().strip('"'))
+    except ValueError:
+        return False
+    return True
