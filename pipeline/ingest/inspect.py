@@ -566,7 +566,7 @@ def _csv_template(name: str, header: list[str], delimiter: str,
              "[channels.load_cell], guessed from its column names:",
              f'# file = "{name}"', f'# delimiter = "{delimiter}"']
     time_name = found["time_column"]
-    unit = _HEADER_TIME_UNITS.get(_header_unit(time_name) or "", None)
+    unit = _HEADER_TIME_UNITS.get(_header_unit(time_name) or "")
     if unit is None:
         low = time_name.lower()
         unit = "ms" if "ms" in low else "us" if "us" in low else "s"

@@ -1,0 +1,137 @@
+"""``rigtwin inspect`` on recordings as they come: unrelated topics (``/rosout``, a type with no
+definition), folder logs, a camera-sized topic; its proposals pasted into a manifest ingest to
+the metrics of the original recording."""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.typesys import get_types_from_msg
+
+from rigtwin.pipeline.api import load
+from rigtwin.pipeline.cli import main
+from rigtwin.pipeline.emulation.logwriters import (
+    Recording,
+    TopicMessages,
+    driver_typestore,
+    ros2_control_topics,
+    write_bag,
+    write_rosbag2,
+)
+from rigtwin.pipeline.ingest.batch import ingest
+from rigtwin.pipeline.storage.manifest import load_manifest
+
+METRICS = ["peak_force_n", "peak_displacement_rad", "peak_velocity_rad_s", "rms_power_w"]
+DYNAMIC = "control_msgs/msg/DynamicJointState"
+DYNAMIC_MSG = "std_msgs/Header header\nstring[] joint_names\n"
+DATA = Path(__file__).resolve().parents[3] / "data"
+
+
+def _extra_topics(ts: object, n: int) -> list[TopicMessages]:
+    """``/rosout`` (a time stamp and a scalar ``string name``) and ros2_control's
+    ``/dynamic_joint_states``, whose type the reader has no definition of."""
+    types = ts.types  # type: ignore[attr-defined]
+    log, stamp = types["rcl_interfaces/msg/Log"], types["builtin_interfaces/msg/Time"]
+    header, dyn = types["std_msgs/msg/Header"], types[DYNAMIC]
+    t = 1000_000_000_000 + np.arange(n, dtype=np.int64) * 7_000_000
+    rosout = [log(stamp=stamp(sec=int(k // 10**9), nanosec=int(k % 10**9)), level=20,
+                  name="robot", msg="tick", file="x.cpp", function="f", line=1) for k in t]
+    dynamic = [dyn(header=header(stamp=stamp(sec=int(k // 10**9), nanosec=int(k % 10**9)),
+                                 frame_id=""), joint_names=["a", "b"]) for k in t]
+    return [TopicMessages(topic="/rosout", msgtype="rcl_interfaces/msg/Log", receive_ns=t,
+                          messages=rosout),
+            TopicMessages(topic="/dynamic_joint_states", msgtype=DYNAMIC, receive_ns=t,
+                          messages=dynamic)]
+
+
+@pytest.fixture
+def busy_bag(tmp_path: Path, recording: Recording) -> Path:
+    """ros2_control's topics beside /rosout and /dynamic_joint_states, in a sqlite3 bag whose
+    definitions (storage before version 4) are absent: the reader's defaults know every type
+    but DynamicJointState."""
+    ts = driver_typestore(False)
+    ts.register(get_types_from_msg(DYNAMIC_MSG, DYNAMIC))
+    topics = [*ros2_control_topics(ts, recording), *_extra_topics(ts, 400)]
+    return write_bag(tmp_path / "logs" / "busy", topics, form="rosbag2-sqlite3", ts=ts,
+                     definitions=False)
+
+
+def _metrics(dataset: Path) -> dict[str, np.ndarray]:
+    trials = load(dataset, trials=True)
+    return {m: trials[m].to_numpy() for m in METRICS}
+
+
+def test_inspect_busy_bag_proposes_the_rig_and_ingests_to_the_original(
+        busy_bag: Path, tmp_path: Path, campaign: Callable[..., Path], recording: Recording,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", str(busy_bag)]) == 0
+    out = capsys.readouterr().out
+    assert "topic /dynamic_joint_states  cannot be read: the bag carries no definition of " \
+           f"{DYNAMIC}" in out
+    assert "name: 'robot'" in out            # a scalar string: a name, not joints r, o, b, ...
+    assert "joints: r, o" not in out
+    assert "checked: the proposal ingests this log: 3 collisions" in out
+    assert main(["inspect", str(busy_bag), "--toml"]) == 0
+    proposed = capsys.readouterr().out
+    tables = tomllib.loads(proposed)["channels"]
+    assert tables["load_cell"]["topic"] == "/force_torque_sensor_broadcaster/wrench"
+    assert tables["load_cell"]["field"] == "wrench.force.z"   # never /rosout's stamp.nanosec
+    assert tables["robot"]["position_unit"] == "rad"          # float radians are not counts
+    (tmp_path / "pasted.toml").write_text('[campaign]\nname = "pasted"\n\n' + proposed
+                                          + '\n[[log]]\npath = "logs/busy"\nprofile = '
+                                          '"hyperbolic"\neta = 1.0\n')
+    (result,) = ingest(load_manifest(tmp_path / "pasted.toml"), tmp_path / "ds", progress=False)
+    assert result.status == "written", result.problems
+    assert result.flags == []
+    write_rosbag2(tmp_path / "logs" / "ref", recording)
+    (ref,) = ingest(load_manifest(campaign(["logs/ref"])), tmp_path / "ref_ds", progress=False)
+    assert ref.status == "written"
+    ours, theirs = _metrics(tmp_path / "ds"), _metrics(tmp_path / "ref_ds")
+    for m in METRICS:
+        scale = float(np.abs(theirs[m]).max())
+        # the ros2_control topic samples the plate at the robot's times: same recording
+        np.testing.assert_allclose(ours[m], theirs[m], rtol=0, atol=1e-6 * scale)
+
+
+def test_inspect_a_folder_log_reads_file_by_file(capsys: pytest.CaptureFixture[str]) -> None:
+    folder = DATA / "ros2_control_campaign" / "logs" / "cp_eta1"
+    assert main(["inspect", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert "folder cp_eta1: 3 files, read one by one" in out
+    assert '# position_unit = "qc"  # its column name says so' in out
+    assert '# velocity_unit = "rpm"  # its column name says so' in out
+    assert '# effort_unit = "mA"  # its column name says so' in out
+    assert 'unit = "V"' in out
+
+
+def test_inspect_a_csv_trio_folder(tmp_path: Path, recording: Recording,
+                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from rigtwin.pipeline.emulation.logwriters import write_csv_trio
+    from rigtwin.twin.params import RigParams
+
+    write_csv_trio(tmp_path / "trio", recording, RigParams())
+    assert main(["inspect", str(tmp_path / "trio")]) == 0
+    out = capsys.readouterr().out
+    assert "CSV robot.csv" in out
+    assert "CSV load_cell.csv" in out
+    assert '# position_unit = "qc"  # its column name says so' in out
+
+
+def test_inspect_quoted_csv_headers(tmp_path: Path, recording: Recording,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    import pandas as pd
+
+    robot = recording.robot
+    assert robot is not None
+    frame = pd.DataFrame({"Time [ms]": robot.t_s * 1e3, "Position [qc]": np.round(
+        robot.theta_rad * 1000).astype(int), "Velocity [rpm]": robot.omega_rad_s,
+        "Current [mA]": np.zeros(len(robot.t_s))})
+    frame.to_csv(tmp_path / "epos.csv", index=False, quoting=1)  # QUOTE_ALL
+    assert main(["inspect", str(tmp_path / "epos.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "column 'Position [qc]'" in out
+    assert '# position_column = "Position [qc]"' in out
