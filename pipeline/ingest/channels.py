@@ -219,6 +219,14 @@ def convert_joint(data: SignalData, channel: Channel | None, motor: MotorParams,
     units = {"position": str(get("position_unit", "rad")),
              "velocity": str(get("velocity_unit", "rad/s")),
              "effort": str(get("effort_unit", "N*m"))}
+    if recorded["effort"] and get("effort_unit") is None:
+        name = str(fields.get("effort") or "")
+        stated = _stated_current(name)
+        if stated is not None:
+            return out, [f"{label}{name}: its name says it is a current ({stated}), but "
+                         "effort_unit is not given, so it would be read as a torque in N*m; "
+                         f"set effort_unit = \"{stated}\" in the channel's table "
+                         "(docs/channels.md)"]
     scales = {"position": float(get("position_scale", 1.0)),
               "velocity": float(get("velocity_scale", 1.0)),
               "effort": float(get("effort_scale", 1.0))}
@@ -247,6 +255,19 @@ def convert_joint(data: SignalData, channel: Channel | None, motor: MotorParams,
         "effort": "recorded" if recorded["effort"] else "not recorded",
     })
     return out, problems
+
+
+def _stated_current(name: str) -> str | None:
+    """``"mA"`` or ``"A"`` where a column or field name states a current (``Current [mA]``,
+    ``current_ma``), else ``None``."""
+    low = name.lower().replace(" ", "")
+    if low.endswith(("[ma]", "(ma)", "_ma")):
+        return "mA"
+    if low.endswith(("[a]", "(a)")):
+        return "A"
+    if "current" in low:
+        return "mA" if "ma" in low.replace("current", "") else "A"
+    return None
 
 
 def convert_force(data: SignalData, channel: Channel | None, *, onset_force_n: float,

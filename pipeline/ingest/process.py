@@ -36,7 +36,7 @@ profile, ``θ0`` latched at each collision's onset, 0 before the first one; docs
 from __future__ import annotations
 
 import bisect
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -244,6 +244,41 @@ def _overlaps(spans: FloatArray, lo: float, hi: float) -> bool:
     return k < len(spans) and bool(spans[k, 0] < hi)
 
 
+MOTION_FACTOR = 20.0
+"""How far a joint's recorded span may exceed (or, for the plate, fall short of) what the
+manifest's trajectory moves the plate peak to peak, before the conversion is called wrong."""
+
+
+def _motion_problem(name: str, s: JointSamples, rig: RigParams,
+                    notes: Mapping[str, Any]) -> str | None:
+    """A span of motion the trajectory cannot produce: radians read as counts (a span a
+    million times too small) or as degrees, counts read as radians (far too large)."""
+    theta = s.theta_rad[np.isfinite(s.theta_rad)]
+    if len(theta) < 2 or len(s.t_s) < 2:
+        return None
+    lo, hi = np.percentile(theta, [1.0, 99.0])  # a spike is masked later, not a unit
+    span = float(hi - lo)
+    expected = 2.0 * rig.trajectory.amplitude_rad
+    covers = float(s.t_s[-1] - s.t_s[0]) * rig.trajectory.frequency_hz >= 1.0
+    too_big = span > MOTION_FACTOR * expected
+    too_small = name == "environment" and covers and span < expected / MOTION_FACTOR
+    if not (too_big or too_small):
+        return None
+    channels = notes.get("channels") or {}
+    mapping = channels.get(name, {}) if isinstance(channels, Mapping) else {}
+    unit = (mapping.get("units") or {}).get("position", "rad") if isinstance(
+        mapping, Mapping) else "rad"
+    scale = (mapping.get("scales") or {}).get("position", 1.0) if isinstance(
+        mapping, Mapping) else 1.0
+    what = "far more" if too_big else "far less"
+    return (f"{s.source} ({name}): the joint's angle spans {span:.3g} rad (1st to 99th "
+            f"percentile), {what} than the "
+            f"manifest's trajectory allows (the plate moves {expected:.3g} rad peak to peak, "
+            f"[rig] trajectory and gear ratio); the position is read in {unit!r} with scale "
+            f"{scale:g}: check [channels.{name}] position_unit (rad, deg, qc, ...) and "
+            "position_scale")
+
+
 def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
             damping_nms_per_rad: float | None, thresholds: SegmentThresholds,
             rate_hz: float = 1000.0, where: str = "",
@@ -254,6 +289,10 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     streams: dict[str, JointSamples | WrenchSamples] = {
         "robot": raw.robot, "environment": raw.environment, "load_cell": raw.load_cell}
     problems = [p for name, s in streams.items() if (p := times_problem(name, s)) is not None]
+    if problems:
+        raise LogRefusedError(where, problems)
+    problems = [p for name, s in (("robot", raw.robot), ("environment", raw.environment))
+                if (p := _motion_problem(name, s, rig, raw.notes)) is not None]
     if problems:
         raise LogRefusedError(where, problems)
     robot_ok, robot_masked, robot_refusal = check_joint("robot", raw.robot, rig.robot_motor,

@@ -33,6 +33,7 @@ from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
+DATA_CAMPAIGN = Path(__file__).resolve().parents[3] / "data" / "ros2_control_campaign"
 METRICS = ["peak_force_n", "peak_displacement_rad", "peak_velocity_rad_s", "rms_power_w"]
 
 
@@ -372,3 +373,39 @@ def test_empty_topics_are_named_when_needed(tmp_path: Path, campaign: Callable[.
     assert result.status == "refused"
     assert any("'/load_cell/wrench' (load_cell) has no messages; re-record" in p
                for p in result.problems)
+
+
+# ------------------------------------------------------------- implausible conversions
+
+@pytest.mark.parametrize("unit", ["qc", "deg"])
+def test_radians_read_in_another_unit_are_refused_naming_the_key(
+        unit: str, tmp_path: Path, campaign: Callable[..., Path], recording: Recording) -> None:
+    """Radians read as counts (a span far too small) or as degrees (too large for qc, too
+    small for deg: the plate's span is checked both ways)."""
+    write_rosbag2(tmp_path / "logs" / "bag", recording)
+    extra = "".join(f'[channels.{s}]\nposition_unit = "{unit}"\n\n'
+                    for s in ("robot", "environment"))
+    (result,) = ingest(load_manifest(campaign(["logs/bag"], extra=extra)), tmp_path / "ds",
+                       progress=False)
+    assert result.status == "refused"
+    text = " ".join(result.problems)
+    assert "(environment): the joint's angle spans" in text
+    assert "far less than the manifest's trajectory allows" in text
+    assert f"the position is read in {unit!r}" in text
+    assert "check [channels.environment] position_unit" in text
+
+
+def test_a_current_without_effort_unit_is_refused(tmp_path: Path,
+                                                  campaign: Callable[..., Path]) -> None:
+    """An EPOS CSV's ``Current [mA]`` given as the effort with no effort_unit."""
+    src = DATA_CAMPAIGN / "logs" / "cp_eta1"
+    shutil.copytree(src, tmp_path / "logs" / "cp")
+    text = (DATA_CAMPAIGN / "campaign.toml").read_text()
+    block = text[text.index("[log.channels.robot]"):text.index("[log.channels.load_cell]")]
+    block += text[text.index("[log.channels.load_cell]"):].split("\n\n")[0] + "\n"
+    extra = block.replace("[log.channels.", "[channels.").replace('effort_unit = "mA"\n', "")
+    manifest = load_manifest(campaign(["logs/cp"], extra=extra))
+    (result,) = ingest(manifest, tmp_path / "ds", progress=False)
+    assert result.status == "refused"
+    assert any("Current [mA]: its name says it is a current (mA), but effort_unit is not "
+               "given" in p and 'set effort_unit = "mA"' in p for p in result.problems)
