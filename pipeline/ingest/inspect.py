@@ -203,7 +203,7 @@ def _scan_topics(source: BagSource, ros1: bool) -> list[_TopicScan]:
     scans: dict[int, _TopicScan] = {}
     for conn in source.connections:
         numeric = numeric_fields(conn.msgtype, fielddefs)
-        roles = [r for r in ("position", "velocity", "effort") if r in numeric]
+        roles: list[str] = [r for r in ("position", "velocity", "effort") if r in numeric]
         if "position" in roles:
             paths = roles
         else:
