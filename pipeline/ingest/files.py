@@ -113,10 +113,14 @@ def _read_tdms(path: Path, channel: Channel) -> tuple[SignalData | None, list[st
             return None, [f"{path}: the channels {sorted(roles.values())} of group "
                           f"{group_name!r} differ in length; export them together"]
         absolute = True
-        if time_name:
+        stamps = np.asarray(group[str(time_name)][:]) if time_name else None
+        if stamps is not None and np.issubdtype(stamps.dtype, np.datetime64):
+            # a channel of time stamps (TDMS TimeStamp): absolute times, whatever time_unit
+            t_ns = (stamps.astype("datetime64[ns]") - _UNIX_EPOCH).astype(np.int64)
+            timing = f"time channel {time_name!r} (TDMS time stamps)"
+        elif time_name:
             scale = NS_PER_TIME_UNIT[str(channel.get("time_unit", "s"))]
-            t_ns = np.round(np.asarray(group[str(time_name)][:], dtype=np.float64)
-                            * scale).astype(np.int64)
+            t_ns = np.round(np.asarray(stamps, dtype=np.float64) * scale).astype(np.int64)
             timing = f"time channel {time_name!r} [{channel.get('time_unit', 's')}]"
         else:
             props = first.properties

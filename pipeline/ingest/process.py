@@ -340,8 +340,18 @@ def process(raw: RawLog, *, rig: RigParams, profile: str, eta: float,
     force_shift_s = 0.0
     offset: float | None = None
     if raw.force_clock == "own":
-        fit = estimate_offset(contact_times(robot.t_s, robot.theta_rad, env.t_s, env.theta_rad),
-                              force_onsets(lc.t_s, lc.force_n, 0.5 * thresholds.onset_force_n))
+        contacts = contact_times(robot.t_s, robot.theta_rad, env.t_s, env.theta_rad)
+        onsets_daq = force_onsets(lc.t_s, lc.force_n, 0.5 * thresholds.onset_force_n)
+        fit = estimate_offset(contacts, onsets_daq)
+        if fit is None and not len(contacts) and len(onsets_daq):
+            gap = float(np.nanmin(np.interp(robot.t_s, env.t_s, env.theta_rad) - robot.theta_rad))
+            raise LogRefusedError(where, [
+                f"{env.source} (environment): the encoders never meet (θr − θe never turns "
+                f"positive; closest {gap:.4g} rad apart) while the load cell records "
+                f"{len(onsets_daq)} strikes: the environment's zero is wrong. Set "
+                "[rig.environment_motor] environment_contact_qc to the plate counter's reading "
+                f"at contact (now {rig.environment_motor.environment_contact_qc}; docs/logs.md "
+                "Form 3)"])
         if fit is None:
             raise LogRefusedError(where, [
                 f"{lc.source}: the DAQ clock's offset cannot be estimated: no force onset "

@@ -409,3 +409,79 @@ def test_a_current_without_effort_unit_is_refused(tmp_path: Path,
     assert result.status == "refused"
     assert any("Current [mA]: its name says it is a current (mA), but effort_unit is not "
                "given" in p and 'set effort_unit = "mA"' in p for p in result.problems)
+
+
+def _shipped_daq_manifest(tmp_path: Path, log: str, *, load_cell: str | None = None,
+                          drop: str = "") -> Path:
+    """The shipped EPOS CSV + TDMS log's channel tables, as a manifest for ``log``."""
+    text = (DATA_CAMPAIGN / "campaign.toml").read_text()
+    start = text.index("[log.channels.robot]")
+    block = text[start:].split("\n\n[[log]]")[0].split("\n[[log]]")[0]
+    block = block.replace("[log.channels.", "[channels.")
+    if load_cell is not None:
+        block = block[:block.index("[channels.load_cell]")] + load_cell
+    if drop:
+        block = block.replace(drop, "")
+    path = tmp_path / f"{log.replace('/', '_')}.toml"
+    rig = text[text.index("[rig.environment_motor]"):].split("\n\n")[0]
+    path.write_text(f'[campaign]\nname = "daq"\n\n{rig}\n\n{block}\n\n[[log]]\npath = "{log}"\n'
+                    'profile = "peak_constant"\neta = 1.0\ndamping_nms_per_rad = 0.5\n')
+    return path
+
+
+def test_tdms_time_channel_of_time_stamps(tmp_path: Path) -> None:
+    """A DAQ that writes its sample times as TDMS time stamps (absolute), not seconds."""
+    import warnings
+
+    from nptdms import ChannelObject, GroupObject, TdmsFile, TdmsWriter
+
+    src = DATA_CAMPAIGN / "logs" / "cp_eta1"
+    shutil.copytree(src, tmp_path / "logs" / "ref")
+    shutil.copytree(src, tmp_path / "logs" / "stamped")
+    with TdmsFile.open(src / "daq.tdms") as tdms:
+        force = tdms["Load cell"]["Force"]
+        volts = np.asarray(force[:], dtype=np.float64)
+        step_us = round(float(force.properties["wf_increment"]) * 1e6)
+    stamps = np.datetime64("2026-03-01T09:00:00", "us") + (
+        np.arange(len(volts)) * step_us).astype("timedelta64[us]")
+    with TdmsWriter(tmp_path / "logs" / "stamped" / "daq.tdms") as writer:
+        writer.write_segment([GroupObject("Load cell"),
+                              ChannelObject("Load cell", "Time", stamps),
+                              ChannelObject("Load cell", "Force", volts,
+                                            properties={"unit_string": "V"})])
+    ref = _shipped_daq_manifest(tmp_path, "logs/ref")
+    scale = re.search(r"scale = ([0-9.]+)", ref.read_text().split("[channels.load_cell]")[1])
+    assert scale is not None
+    stamped = _shipped_daq_manifest(
+        tmp_path, "logs/stamped", load_cell='[channels.load_cell]\nfile = "daq.tdms"\n'
+        f'group = "Load cell"\nchannel = "Force"\ntime_column = "Time"\nunit = "V"\n'
+        f"scale = {scale.group(1)}\n")
+    (a,) = ingest(load_manifest(ref), tmp_path / "ds_ref", progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        (b,) = ingest(load_manifest(stamped), tmp_path / "ds", progress=False)
+    assert a.status == b.status == "written", (a.problems, b.problems)
+    ours, theirs = _metrics(tmp_path / "ds"), _metrics(tmp_path / "ds_ref")
+    assert len(ours) == len(theirs) == 4
+    for column in METRICS:
+        scale_m = float(np.abs(theirs[column]).max())
+        np.testing.assert_allclose(ours[column], theirs[column], rtol=0, atol=1e-6 * scale_m)
+
+
+def test_missing_contact_count_is_named_not_blamed_on_the_daq_clock(
+        tmp_path: Path, campaign: Callable[..., Path], recording: Recording) -> None:
+    from dataclasses import replace as dc_replace
+
+    from rigtwin.pipeline.emulation.logwriters import write_csv_trio
+    from rigtwin.twin.params import RigParams
+
+    rig = RigParams()
+    shifted = dc_replace(rig, environment_motor=dc_replace(rig.environment_motor,
+                                                           environment_contact_qc=-250_000))
+    write_csv_trio(tmp_path / "logs" / "trio", recording, shifted, daq_offset_s=990.0)
+    (result,) = ingest(load_manifest(campaign(["logs/trio"])), tmp_path / "ds", progress=False)
+    assert result.status == "refused"
+    text = " ".join(result.problems)
+    assert "the encoders never meet" in text
+    assert "[rig.environment_motor] environment_contact_qc" in text
+    assert "DAQ clock" not in text
