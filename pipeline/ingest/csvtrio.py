@@ -178,7 +178,12 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str],
     data, numbers, cut = without_truncated_tail(data, numbers)
     if cut is not None:
         truncated[path.name] = cut
-    header = [h.strip() for h in data.split(b"\n", 1)[0].decode("utf-8", "replace").split(",")]
+    first_line = data.split(b"\n", 1)[0].decode("utf-8", "replace")
+    # Form 3 is comma-separated; a logger set to ';' or tabs (and no commas) is read as it is
+    delimiter = next((d for d in (";", "\t") if d in first_line and "," not in first_line),
+                     ",")
+    # quoted names (R's write.csv, pandas QUOTE_ALL) are the same names
+    header = [h.strip() for h in next(csv.reader([first_line], delimiter=delimiter))]
     bad = False
     for column in columns:
         if column in header:
@@ -201,11 +206,12 @@ def _read_table(path: Path, columns: dict[str, Any], problems: list[str],
             io.BytesIO(data),
             # the stripped names the check above accepted, not the raw header text
             read_options=pacsv.ReadOptions(column_names=header, skip_rows=1),
+            parse_options=pacsv.ParseOptions(delimiter=delimiter),
             convert_options=pacsv.ConvertOptions(column_types=columns,
                                                  include_columns=list(columns),
                                                  null_values=[""], strings_can_be_null=False))
     except (pa.ArrowInvalid, pa.ArrowException):
-        problems.append(locate_bad_row(data, numbers, columns, name))
+        problems.append(locate_bad_row(data, numbers, columns, name, delimiter))
         return None
     if table.num_rows == 0:
         problems.append(f"{name}: no data rows; re-export it from the logger")

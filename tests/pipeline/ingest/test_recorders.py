@@ -485,3 +485,33 @@ def test_missing_contact_count_is_named_not_blamed_on_the_daq_clock(
     assert "the encoders never meet" in text
     assert "[rig.environment_motor] environment_contact_qc" in text
     assert "DAQ clock" not in text
+
+
+# --------------------------------------------------------------- CSV trio by pandas
+
+@pytest.mark.parametrize("style", ["quote_all", "r_write_csv", "semicolon"])
+def test_csv_trio_rewritten_by_pandas(style: str, tmp_path: Path,
+                                      campaign: Callable[..., Path],
+                                      recording: Recording) -> None:
+    """The same trio re-saved by pandas: every field quoted (QUOTE_ALL; R's write.csv quotes
+    the names), or ';'-separated: read to the same metrics."""
+    import csv
+
+    from rigtwin.pipeline.emulation.logwriters import write_csv_trio
+    from rigtwin.twin.params import RigParams
+
+    write_csv_trio(tmp_path / "logs" / "ref", recording, RigParams(), daq_offset_s=990.0)
+    (tmp_path / "logs" / "trio").mkdir()
+    for name in ("robot.csv", "environment.csv", "load_cell.csv"):
+        frame = pd.read_csv(tmp_path / "logs" / "ref" / name, dtype=str, keep_default_na=False)
+        out = tmp_path / "logs" / "trio" / name
+        if style == "quote_all":
+            frame.to_csv(out, index=False, quoting=csv.QUOTE_ALL)
+        elif style == "r_write_csv":
+            frame.to_csv(out, index=False, quoting=csv.QUOTE_NONNUMERIC)
+        else:
+            frame.to_csv(out, index=False, sep=";")
+    (ref,) = ingest(load_manifest(campaign(["logs/ref"])), tmp_path / "ds_ref", progress=False)
+    (got,) = ingest(load_manifest(campaign(["logs/trio"])), tmp_path / "ds", progress=False)
+    assert ref.status == got.status == "written", (ref.problems, got.problems)
+    _same_metrics(tmp_path / "ds", tmp_path / "ds_ref")
