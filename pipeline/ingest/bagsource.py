@@ -232,6 +232,13 @@ def _rosbags_source(paths: list[Path], default: Typestore, *, ros1: bool,
             if topic.topic in declared:
                 topic.msgcount = declared[topic.topic]
     unreadable: dict[str, str] = {}
+    for key, topic in list(by_topic.items()):
+        fmt = getattr(topic.handles[0][1].ext, "serialization_format", "cdr") if not ros1 \
+            else "ros1"
+        if fmt not in ("cdr", "ros1"):
+            unreadable[topic.topic] = (f"its serialization format is {fmt!r}; rigtwin reads "
+                                       "CDR (ROS 2's default)")
+            del by_topic[key]
     listed = [(t, *texts.get(key, ("", ""))) for key, t in by_topic.items()]
     store, readable = _build_typestore(default, listed, unreadable)
     empty = [t for t in readable if t.msgcount == 0 and not stored[(t.topic, t.msgtype)]]

@@ -515,3 +515,34 @@ def test_csv_trio_rewritten_by_pandas(style: str, tmp_path: Path,
     (got,) = ingest(load_manifest(campaign(["logs/trio"])), tmp_path / "ds", progress=False)
     assert ref.status == got.status == "written", (ref.problems, got.problems)
     _same_metrics(tmp_path / "ds", tmp_path / "ds_ref")
+
+
+def test_another_serialization_format_is_named(tmp_path: Path, campaign: Callable[..., Path],
+                                               recording: Recording, reference: Path) -> None:
+    """A topic recorded in another serialization (e.g. a JSON bridge): skipped and named where
+    the rig's topics are CDR; refused naming the format where it is a rig topic."""
+    import sqlite3
+
+    bag = write_rosbag2(tmp_path / "logs" / "bag", recording)
+    db = next(bag.glob("*.db3"))
+    conn = sqlite3.connect(db)
+    conn.execute("INSERT INTO topics (id, name, type, serialization_format, "
+                 "offered_qos_profiles, type_description_hash) VALUES (99, '/bridge', "
+                 "'std_msgs/msg/String', 'json', '', '')")
+    conn.execute("INSERT INTO messages (topic_id, timestamp, data) VALUES (99, 1, '{}')")
+    conn.commit()
+    conn.close()
+    result = _ingest(tmp_path, campaign, "logs/bag")
+    assert result.status == "written", result.problems
+    _same_metrics(tmp_path / "ds", reference)
+    assert "serialization format is 'json'" in _notes(tmp_path / "ds")["unreadable_topics"][
+        "/bridge"]
+    conn = sqlite3.connect(db)
+    conn.execute("UPDATE topics SET serialization_format = 'json' WHERE name = "
+                 "'/load_cell/wrench'")
+    conn.commit()
+    conn.close()
+    result = _ingest(tmp_path, campaign, "logs/bag", "ds2")
+    assert result.status == "refused"
+    assert any("'/load_cell/wrench' (load_cell) cannot be read: its serialization format is "
+               "'json'" in p for p in result.problems)
