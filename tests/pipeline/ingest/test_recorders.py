@@ -546,3 +546,66 @@ def test_another_serialization_format_is_named(tmp_path: Path, campaign: Callabl
     assert result.status == "refused"
     assert any("'/load_cell/wrench' (load_cell) cannot be read: its serialization format is "
                "'json'" in p for p in result.problems)
+
+
+# ------------------------------------------------------------------- inspect on each
+
+def _wal_bag(tmp_path: Path, recording: Recording) -> Path:
+    """A sqlite3 bag whose last messages are still in its ``-wal`` (a recorder killed)."""
+    import sqlite3
+
+    src = write_rosbag2(tmp_path / "src", recording)
+    bag = tmp_path / "logs" / "wal"
+    bag.mkdir(parents=True)
+    shutil.copy(src / "metadata.yaml", bag / "metadata.yaml")
+    db = next(src.glob("*.db3"))
+    conn = sqlite3.connect(db)
+    conn.execute("PRAGMA journal_mode=WAL")
+    rows = conn.execute("SELECT id, topic_id, timestamp, data FROM messages WHERE id > 6000"
+                        ).fetchall()
+    conn.execute("DELETE FROM messages WHERE id > 6000")
+    conn.commit()
+    conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    conn.execute("PRAGMA wal_autocheckpoint=0")
+    conn.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", rows)
+    conn.commit()
+    for item in src.iterdir():  # copied while the recorder still holds the database open
+        if item.name != "metadata.yaml":
+            shutil.copy(item, bag / item.name)
+    conn.close()
+    assert Path(f"{bag / db.name}-wal").stat().st_size > 0
+    return bag
+
+
+INSPECTED: dict[str, Callable[[Path, Recording], Path]] = {
+    "mcap_no_index": lambda t, r: write_with_mcap(t / "logs" / "x.mcap", r,
+                                                  **LAYOUTS["no_summary_records"]),
+    "mcap_crash_left": lambda t, r: (lambda p: (_cut_before_footer(p), p)[1])(
+        write_with_mcap(t / "logs" / "x.mcap", r, chunk_size=65536)),
+    "mcap_service_event": lambda t, r: write_with_mcap(
+        t / "logs" / "x.mcap", r, extra=(("/srv/_service_event", *SERVICE_EVENT,
+                                          b"\x00\x01\x00\x00" + b"\x00" * 8),)),
+    "sqlite_wal": _wal_bag,
+}
+
+
+@pytest.mark.parametrize("case", sorted(INSPECTED))
+def test_inspect_reads_what_ingest_reads(case: str, tmp_path: Path, recording: Recording,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import tomllib
+
+    (tmp_path / "logs").mkdir(exist_ok=True)
+    path = INSPECTED[case](tmp_path, recording)
+    assert main(["inspect", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "topic /robot/joint_states  [sensor_msgs/msg/JointState]  3301 messages" in out
+    assert "checked: the proposal ingests this log: 3 collisions" in out
+    assert "WARNING" not in out
+    tables = tomllib.loads(out[out.index("# rigtwin inspect"):])["channels"]
+    assert tables["load_cell"]["field"] == "wrench.force.x"
+    if case == "sqlite_wal":
+        assert "sqlite journal replayed (as ingest does)" in out
+    if case == "mcap_crash_left":
+        assert "the file ends before its footer" in out
+    if case == "mcap_service_event":
+        assert "topic /srv/_service_event  cannot be read: its definition" in out
