@@ -285,20 +285,120 @@ class _McapFile:
     chunks: int = 0
 
 
-_OPCODE_CHUNK = 0x06
+_U16 = struct.Struct("<H")
+_U64 = struct.Struct("<Q")
+_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
 
 
-def _records(handle: BinaryIO) -> Iterator[Any]:
-    from mcap.stream_reader import StreamReader
+def _chunk_data(chunk: Any) -> bytes:
+    """A chunk's records, decompressed and checked against its CRC (where one is written)."""
+    import zlib
 
-    reader = StreamReader(handle, skip_magic=False, emit_chunks=False, validate_crcs=True)
-    yield from reader.records
+    if chunk.compression == "zstd":
+        import zstandard
+
+        data: bytes = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise BagSourceError(f"a chunk is compressed with {chunk.compression!r}, which the MCAP "
+                             "specification does not name", kind="unsupported")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise ValueError(f"chunk CRC mismatch (written {chunk.uncompressed_crc}, read "
+                         f"{zlib.crc32(data)})")
+    return data
+
+
+_OP_HEADER, _OP_FOOTER, _OP_CHUNK = 0x01, 0x02, 0x06
+_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _parsed(opcode: int, body: bytes) -> Any:
+    """A record the reader needs in full (header, schema, channel, chunk), by the mcap
+    package's own parsers."""
+    from io import BytesIO
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Chunk, Header, Schema
+
+    kind = {_OP_HEADER: Header, _OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_CHUNK: Chunk}
+    return kind[opcode].read(ReadDataStream(BytesIO(body)))
+
+
+def _messages_in(data: bytes, wanted: set[int] | None,
+                 ) -> Iterator[tuple[str, Any, int, bytes | None]]:
+    """The records of a run of bytes (a chunk's, or a file's between chunks): a message's
+    header alone is parsed, its bytes copied only where its channel is ``wanted``."""
+    pos, n = 0, len(data)
+    while pos + 9 <= n:
+        opcode = data[pos]
+        (length,) = _U64.unpack_from(data, pos + 1)
+        body, end = pos + 9, pos + 9 + length
+        if end > n:
+            raise ValueError("a record overruns its chunk")
+        if opcode == _OP_MESSAGE:
+            (cid,) = _U16.unpack_from(data, body)
+            if wanted is None:
+                yield "message", cid, 0, None
+            elif cid in wanted:
+                (log_time,) = _U64.unpack_from(data, body + 6)
+                yield "message", cid, log_time, data[body + 22:end]
+        elif opcode in (_OP_SCHEMA, _OP_CHANNEL):
+            yield ("schema" if opcode == _OP_SCHEMA else "channel"), _parsed(
+                opcode, data[body:end]), 0, None
+        pos = end
+
+
+def _events(handle: BinaryIO, wanted: set[int] | None,
+            positions: list[int]) -> Iterator[tuple[str, Any, int, bytes | None]]:
+    """The file's records as ``(kind, record or channel id, log time, message bytes)``, read
+    in order from the magic to the footer; indexes, statistics and attachments are skipped
+    unread (nothing is looked up in them). A chunk is read, decompressed and checked whole
+    before its messages are given. ``positions[0]`` is kept at the end of the last record read
+    whole; a record cut off by the end of the file raises :class:`EOFError`."""
+    if handle.read(8) != _MAGIC:
+        raise ValueError("no MCAP magic at the start")
+    positions[0] = 8
+    while True:
+        head = handle.read(9)
+        if len(head) < 9:
+            if not head:
+                raise EOFError("the file ends before its footer")
+            raise EOFError("the file ends inside a record")
+        opcode = head[0]
+        (length,) = _U64.unpack_from(head, 1)
+        if opcode in (_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK):
+            body = handle.read(length)
+            if len(body) < length:
+                raise EOFError("the file ends inside a record")
+            if opcode == _OP_CHUNK:
+                chunk = _parsed(opcode, body)
+                yield from _messages_in(_chunk_data(chunk), wanted)
+                yield "chunk", chunk, 0, None
+            elif opcode == _OP_MESSAGE:
+                yield from _messages_in(head + body, wanted)
+            elif opcode == _OP_FOOTER:
+                positions[0] = handle.tell()
+                yield "footer", None, 0, None
+                return
+            else:
+                yield ("header" if opcode == _OP_HEADER else "schema" if opcode == _OP_SCHEMA
+                       else "channel"), _parsed(opcode, body), 0, None
+        else:
+            here = handle.tell()
+            if here + length > os.fstat(handle.fileno()).st_size:
+                raise EOFError("the file ends inside a record")
+            handle.seek(length, os.SEEK_CUR)
+        positions[0] = handle.tell()
 
 
 def _scan_mcap(path: Path) -> _McapFile:
     """Every schema, channel and message count of one MCAP, read record by record."""
-    from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
-
     info = _McapFile(path=path)
     size = path.stat().st_size
     with open(path, "rb") as handle:
@@ -307,28 +407,36 @@ def _scan_mcap(path: Path) -> _McapFile:
             raise BagSourceError("it does not start with the MCAP magic bytes (not an MCAP "
                                  "file, or damaged at its start)")
         handle.seek(0)
-        records = _records(handle)
+        positions = [0]
+        counts: dict[int, int] = {}
+        events = _events(handle, None, positions)
         while True:
             try:
-                record = next(records)
+                kind, item, _, _ = next(events)
             except StopIteration:
                 break
+            except BagSourceError:
+                raise
             except Exception as err:
+                info.end = positions[0]
                 _damage(info, path, size, err)
-                break
-            if isinstance(record, Header):
-                info.profile = record.profile
-            elif isinstance(record, Schema):
-                info.schemas[record.id] = record
-            elif isinstance(record, Channel):
-                info.channels[record.id] = record
-            elif isinstance(record, Message):
-                info.counts[record.channel_id] = info.counts.get(record.channel_id, 0) + 1
-            elif isinstance(record, Chunk):
+                info.counts = counts
+                return info
+            if kind == "message":
+                counts[item] = counts.get(item, 0) + 1
+                continue
+            if kind == "header":
+                info.profile = item.profile
+            elif kind == "schema":
+                info.schemas[item.id] = item
+            elif kind == "channel":
+                info.channels[item.id] = item
+            elif kind == "chunk":
                 info.chunks += 1
-            elif isinstance(record, Footer):
+            elif kind == "footer":
                 info.footer = True
-            info.end = handle.tell()
+        info.counts = counts
+        info.end = info.end or positions[0]
     return info
 
 
@@ -389,25 +497,25 @@ def _mcap_source(paths: list[Path], default: Typestore) -> BagSource:
     readable = [t for t in readable if t.msgcount > 0]
 
     def iterate(conns: Sequence[Topic]) -> Iterator[tuple[Topic, int, bytes]]:
-        from mcap.records import Message
-
         for k, info in enumerate(files):
             mine = {cid: t for t in conns for (j, cid) in t.handles if j == k}
             if not mine:
                 continue
             with open(info.path, "rb") as handle:
-                records = _records(handle)
+                positions = [0]
+                events = _events(handle, set(mine), positions)
                 while True:
                     try:
-                        record = next(records)
+                        _kind, cid, log_time, data = next(events)
                     except StopIteration:
                         break
                     except Exception:
                         if info.footer:
                             raise
                         break  # the cut-off end the scan found: what was before is all
-                    if isinstance(record, Message) and record.channel_id in mine:
-                        yield mine[record.channel_id], record.log_time, record.data
+                    if data is not None:
+                        # a chunk is read and checked whole before its messages are given
+                        yield mine[cid], log_time, data
 
     lost = [(info, info.path.stat().st_size - info.end) for info in files if not info.footer]
     recovered = None
