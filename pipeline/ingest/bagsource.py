@@ -326,7 +326,8 @@ def _parsed(opcode: int, body: bytes) -> Any:
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Chunk, Header, Schema
 
-    kind = {_OP_HEADER: Header, _OP_SCHEMA: Schema, _OP_CHANNEL: Channel, _OP_CHUNK: Chunk}
+    kind: dict[int, Any] = {_OP_HEADER: Header, _OP_SCHEMA: Schema, _OP_CHANNEL: Channel,
+                            _OP_CHUNK: Chunk}
     return kind[opcode].read(ReadDataStream(BytesIO(body)))
 
 
