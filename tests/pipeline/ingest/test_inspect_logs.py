@@ -135,3 +135,70 @@ def test_inspect_quoted_csv_headers(tmp_path: Path, recording: Recording,
     out = capsys.readouterr().out
     assert "column 'Position [qc]'" in out
     assert '# position_column = "Position [qc]"' in out
+
+
+def test_a_proposal_that_ingests_implausibly_carries_a_warning(
+        tmp_path: Path, recording: Recording, capsys: pytest.CaptureFixture[str]) -> None:
+    """JointStates in degrees look like SI radians to any guess; the check by ingesting the
+    proposal finds a motion the trajectory cannot produce and says so above the tables."""
+    from dataclasses import replace
+
+    deg = {name: replace(s, theta_rad=np.degrees(s.theta_rad),
+                         omega_rad_s=np.degrees(s.omega_rad_s))
+           for name, s in (("robot", recording.robot), ("environment", recording.environment))}
+    write_rosbag2(tmp_path / "deg", replace(recording, **deg))
+    assert main(["inspect", str(tmp_path / "deg"), "--toml"]) == 0
+    proposed = capsys.readouterr().out
+    warning = next(line for line in proposed.splitlines() if line.startswith("# WARNING"))
+    assert "the proposal, ingested on this log, is refused" in warning
+    assert "far more than the manifest's trajectory allows" in warning
+    assert "position_unit" in warning
+    tomllib.loads(proposed)  # still valid TOML: the warning is a comment
+
+
+def test_folder_proposals_pasted_ingest_to_the_shipped_metrics(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The EPOS CSV + TDMS folder: inspect's commented file-channel keys, uncommented under the
+    signal each file is, and its TDMS table (with the cell's calibration, which no file
+    states) ingest to the metrics of the shipped manifest's mapping."""
+    import re
+    import shutil
+
+    campaign_dir = DATA / "ros2_control_campaign"
+    folder = campaign_dir / "logs" / "cp_eta1"
+    assert main(["inspect", str(folder), "--toml"]) == 0
+    proposed = capsys.readouterr().out
+    blocks: dict[str, list[str]] = {}
+    current = None
+    for line in proposed.splitlines():
+        found = re.match(r"# (\S+\.csv): as \[channels", line)
+        if found:
+            current = found.group(1)
+            blocks[current] = []
+        elif current and line.startswith("# ") and " = " in line:
+            blocks[current].append(line[2:])
+    tables = proposed[:proposed.index("# epos_")]
+    shipped = (campaign_dir / "campaign.toml").read_text()
+    scale = re.search(r"\[log\.channels\.load_cell\][^\[]*?scale = ([0-9.]+)", shipped)
+    assert scale is not None
+    tables = tables.replace("scale = 1.0  # REQUIRED", f"scale = {scale.group(1)}  # REQUIRED")
+    rig = shipped[shipped.index("[rig.environment_motor]"):].split("\n\n")[0]
+    text = (f'[campaign]\nname = "pasted"\n\n{rig}\n\n{tables}\n[channels.robot]\n'
+            + "\n".join(blocks["epos_robot.csv"]) + "\n\n[channels.environment]\n"
+            + "\n".join(blocks["epos_plate.csv"]) + "\n\n[[log]]\npath = \"logs/cp_eta1\"\n"
+            'profile = "peak_constant"\neta = 1.0\ndamping_nms_per_rad = 0.5\n')
+    shutil.copytree(folder, tmp_path / "logs" / "cp_eta1")
+    (tmp_path / "pasted.toml").write_text(text)
+    (ours,) = ingest(load_manifest(tmp_path / "pasted.toml"), tmp_path / "ds", progress=False)
+    assert ours.status == "written", ours.problems
+    results = ingest(load_manifest(campaign_dir / "campaign.toml"), tmp_path / "ref",
+                     progress=False)
+    assert all(r.status == "written" for r in results)
+    theirs_all = load(tmp_path / "ref", trials=True)
+    theirs = theirs_all[theirs_all["log"] == "logs/cp_eta1"]
+    got = load(tmp_path / "ds", trials=True)
+    assert len(got) == len(theirs) == 4
+    for m in METRICS:
+        scale_m = float(np.abs(theirs[m]).max())
+        np.testing.assert_allclose(got[m].to_numpy(), theirs[m].to_numpy(), rtol=0,
+                                   atol=1e-9 * scale_m)
