@@ -309,8 +309,8 @@ def _chunk_data(chunk: Any) -> bytes:
         raise BagSourceError(f"a chunk is compressed with {chunk.compression!r}, which the MCAP "
                              "specification does not name", kind="unsupported")
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise ValueError(f"chunk CRC mismatch (written {chunk.uncompressed_crc}, read "
-                         f"{zlib.crc32(data)})")
+        raise ValueError(f"the chunk's checksum (CRC-32) does not match: written "
+                         f"{chunk.uncompressed_crc}, computed {zlib.crc32(data)}")
     return data
 
 
