@@ -481,14 +481,33 @@ def _cell_sign_and_tare(values: FloatArray, span: float) -> dict[str, tuple[Any,
 
 
 def _inspect_tdms(path: Path) -> Inspection:
+    try:
+        return _read_tdms_report(path)
+    except Exception as err:  # npTDMS raises plain ValueErrors and the like on damage
+        raise LogFormatError(f"{path}: not a readable TDMS file ({type(err).__name__}: {err}); "
+                             "re-export it from the DAQ software") from err
+
+
+def _read_tdms_report(path: Path) -> Inspection:
     report = Inspection()
     with TdmsFile.open(path) as tdms:
         best: tuple[float, str, str, str] | None = None
         for group in tdms.groups():
             report.lines.append(f"group {group.name!r}  properties {dict(group.properties)}")
             for ch in group.channels():
-                data = np.asarray(ch[:], dtype=np.float64)
+                raw = np.asarray(ch[:])
                 props = {k: str(v) for k, v in ch.properties.items()}
+                if np.issubdtype(raw.dtype, np.datetime64):
+                    shown = [str(v) for v in raw[:2]]
+                    report.lines.append(f"  channel {ch.name!r}: {len(raw)} time stamps, first "
+                                        f"{shown} (a time channel: time_column = "
+                                        f"\"{ch.name}\")")
+                    continue
+                if not np.issubdtype(raw.dtype, np.number):
+                    report.lines.append(f"  channel {ch.name!r}: {len(raw)} values of type "
+                                        f"{raw.dtype} (not numbers)")
+                    continue
+                data = raw.astype(np.float64)
                 report.lines.append(f"  channel {ch.name!r}: {len(data)} samples, first "
                                     f"{data[:3].tolist()}, properties {props}")
                 span = float(np.ptp(data)) if len(data) else 0.0

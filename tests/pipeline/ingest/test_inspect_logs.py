@@ -202,3 +202,22 @@ def test_folder_proposals_pasted_ingest_to_the_shipped_metrics(
         scale_m = float(np.abs(theirs[m]).max())
         np.testing.assert_allclose(got[m].to_numpy(), theirs[m].to_numpy(), rtol=0,
                                    atol=1e-9 * scale_m)
+
+
+def test_inspect_tdms_with_time_stamps_and_a_damaged_tdms(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from nptdms import ChannelObject, GroupObject, TdmsWriter
+
+    stamps = np.datetime64("2026-03-01T09:00:00", "us") + np.arange(50).astype(
+        "timedelta64[ms]")
+    with TdmsWriter(tmp_path / "daq.tdms") as writer:
+        writer.write_segment([GroupObject("Load cell"),
+                              ChannelObject("Load cell", "Time", stamps),
+                              ChannelObject("Load cell", "Force", np.sin(np.arange(50.0)))])
+    assert main(["inspect", str(tmp_path / "daq.tdms")]) == 0
+    out = capsys.readouterr().out
+    assert "channel 'Time': 50 time stamps" in out
+    good = (tmp_path / "daq.tdms").read_bytes()
+    (tmp_path / "bad.tdms").write_bytes(good[:20] + b"\xff" * (len(good) - 20))
+    assert main(["inspect", str(tmp_path / "bad.tdms")]) == 2
+    assert "bad.tdms: not a readable TDMS file" in capsys.readouterr().err
