@@ -609,3 +609,24 @@ def test_inspect_reads_what_ingest_reads(case: str, tmp_path: Path, recording: R
         assert "the file ends before its footer" in out
     if case == "mcap_service_event":
         assert "topic /srv/_service_event  cannot be read: its definition" in out
+
+
+def test_sqlite_compressed_per_message(tmp_path: Path, campaign: Callable[..., Path],
+                                       recording: Recording, reference: Path) -> None:
+    """``compression_mode: message`` (each message zstd-compressed in the storage)."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
+
+    rows = _rows(recording)
+    writer = Writer(tmp_path / "logs" / "bag", version=9)
+    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+    with writer:
+        conns = {}
+        for name, msgtype in (("robot", JOINT_STATE), ("environment", JOINT_STATE),
+                              ("load_cell", WRENCH_STAMPED)):
+            conns[DEFAULT_TOPICS[name]] = writer.add_connection(DEFAULT_TOPICS[name], msgtype,
+                                                                typestore=TS)
+        for t, topic, _msgtype, raw in rows:
+            writer.write(conns[topic], t, raw)
+    result = _ingest(tmp_path, campaign, "logs/bag")
+    assert result.status == "written", result.problems
+    _same_metrics(tmp_path / "ds", reference)
