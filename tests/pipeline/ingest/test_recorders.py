@@ -26,11 +26,14 @@ from rigtwin.pipeline.emulation.logwriters import (
     JOINT_STATE,
     WRENCH_STAMPED,
     Recording,
+    recording_from_signals,
     write_rosbag2,
 )
 from rigtwin.pipeline.ingest.batch import ingest
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.twin.signals import Signals
+from tests.pipeline.ingest.conftest import manifest_text
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
 DATA_CAMPAIGN = Path(__file__).resolve().parents[3] / "data" / "ros2_control_campaign"
@@ -56,13 +59,15 @@ def _same_metrics(a: Path, b: Path) -> None:
         np.testing.assert_allclose(ours[column], theirs[column], rtol=0, atol=1e-9 * scale)
 
 
-@pytest.fixture
-def reference(tmp_path: Path, campaign: Callable[..., Path], recording: Recording) -> Path:
-    """The recording written the usual way (rosbags' rosbag2 writer) and ingested."""
-    write_rosbag2(tmp_path / "logs" / "ref", recording)
-    result = _ingest(tmp_path, campaign, "logs/ref", "ref_ds")
+@pytest.fixture(scope="session")
+def reference(tmp_path_factory: pytest.TempPathFactory, signals: Signals) -> Path:
+    """The recording written the usual way (rosbags' rosbag2 writer) and ingested, once."""
+    root = tmp_path_factory.mktemp("reference")
+    write_rosbag2(root / "logs" / "ref", recording_from_signals(signals, t0_s=1000.0))
+    (root / "campaign.toml").write_text(manifest_text(["logs/ref"]))
+    (result,) = ingest(load_manifest(root / "campaign.toml"), root / "ds", progress=False)
     assert result.status == "written", result.problems
-    return tmp_path / "ref_ds"
+    return root / "ds"
 
 
 def _notes(dataset: Path) -> dict[str, Any]:
