@@ -121,6 +121,8 @@ class _Metadata:
     declared: dict[str, int] | None
     compression: str
     note: str | None
+    missing: tuple[str, ...] = ()
+    """Storage files it lists that are not in the folder."""
 
 
 def _metadata(folder: Path) -> _Metadata:
@@ -135,6 +137,7 @@ def _metadata(folder: Path) -> _Metadata:
             "rosbag2_bagfile_information"])
         names = [Path(str(p)).name for p in info.get("relative_file_paths") or []]
         files = [folder / n for n in names if (folder / n).is_file()] or None
+        missing = tuple(n for n in names if not (folder / n).is_file())
         declared: dict[str, int] = {}
         for item in info.get("topics_with_message_count") or []:
             declared[str(item["topic_metadata"]["name"])] = int(item["message_count"])
@@ -144,7 +147,7 @@ def _metadata(folder: Path) -> _Metadata:
                          note=f"unreadable ({type(err).__name__}): storage files read as "
                               "they are")
     return _Metadata(files=files, declared=declared or None,
-                     compression="" if mode == "none" else mode, note=None)
+                     compression="" if mode == "none" else mode, note=None, missing=missing)
 
 
 def _storage_form(folder: Path) -> str:
@@ -161,6 +164,11 @@ def open_bag(path: Path, form: str, default: Typestore,
     how goes to ``notes``. Raises :class:`BagSourceError`."""
     if form.startswith("rosbag2"):
         meta = _metadata(path)
+        if meta.missing and meta.files:
+            raise BagSourceError(f"metadata.yaml lists storage files the folder does not hold: "
+                                 f"{', '.join(meta.missing)} (a split recording copied in "
+                                 "part); copy the whole folder from the rig PC, or delete "
+                                 "metadata.yaml to read the files that are there")
         files = meta.files or _storage_files(path)
         if meta.note:
             notes["metadata_yaml"] = meta.note

@@ -635,3 +635,18 @@ def test_sqlite_compressed_per_message(tmp_path: Path, campaign: Callable[..., P
     result = _ingest(tmp_path, campaign, "logs/bag")
     assert result.status == "written", result.problems
     _same_metrics(tmp_path / "ds", reference)
+
+
+def test_a_split_recording_copied_in_part_is_named(
+        tmp_path: Path, campaign: Callable[..., Path], recording: Recording) -> None:
+    from rigtwin.pipeline.emulation.logwriters import driver_typestore, ros2_control_topics
+    from rigtwin.pipeline.emulation.logwriters import write_bag as write_any_bag
+
+    ts = driver_typestore(False)
+    bag = write_any_bag(tmp_path / "logs" / "split", ros2_control_topics(ts, recording),
+                        form="rosbag2-sqlite3", ts=ts, parts=3)
+    sorted(bag.glob("*.db3"))[1].unlink()
+    result = _ingest(tmp_path, campaign, "logs/split")
+    assert result.status == "refused"
+    assert any("metadata.yaml lists storage files the folder does not hold: split_1.db3" in p
+               for p in result.problems)
