@@ -26,7 +26,15 @@ import numpy.typing as npt
 from nptdms import TdmsFile
 
 from rigtwin.pipeline.errors import LogFormatError
-from rigtwin.pipeline.ingest.bags import Rosbag2Reader, _plain, _replayed, open_bag, typestore_for
+from rigtwin.pipeline.ingest.bags import (
+    Rosbag2Reader,
+    _plain,
+    _remedy,
+    _replayed,
+    _storage_form,
+    open_bag,
+    typestore_for,
+)
 from rigtwin.pipeline.ingest.bagsource import BagSource, BagSourceError, Topic
 from rigtwin.pipeline.ingest.decode import decode_fields, numeric_fields
 from rigtwin.pipeline.storage.atomic import scratch_dir, scratch_prefix
@@ -175,7 +183,13 @@ def _inspect_bag(path: Path, definitions: tuple[Path, ...]) -> Inspection:
         except BagSourceError as err:
             raise LogFormatError(f"{path}: cannot open it as a bag: {err.cause}") from err
         with source:
-            scans = _scan_topics(source, ros1)
+            try:
+                scans = _scan_topics(source, ros1)
+            except Exception as err:  # a storage damaged past what opening it checks
+                remedy = _remedy(_storage_form(target) if form == "rosbag2" else form)
+                raise LogFormatError(f"{path}: reading its messages failed "
+                                     f"({type(err).__name__}: {err}); the bag is damaged: "
+                                     f"{remedy}") from err
     report.lines.append(f"read by {notes['reader']}")
     if "recovered" in notes:
         rec = notes["recovered"]

@@ -221,3 +221,33 @@ def test_inspect_tdms_with_time_stamps_and_a_damaged_tdms(
     (tmp_path / "bad.tdms").write_bytes(good[:20] + b"\xff" * (len(good) - 20))
     assert main(["inspect", str(tmp_path / "bad.tdms")]) == 2
     assert "bad.tdms: not a readable TDMS file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("form", ["sqlite3", "mcap", "ros1"])
+@pytest.mark.parametrize("damage", ["truncated", "scribbled"])
+def test_inspect_a_damaged_bag_never_raises(form: str, damage: str, tmp_path: Path,
+                                            recording: Recording,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    from rigtwin.pipeline.emulation.logwriters import write_mcap, write_ros1
+
+    if form == "sqlite3":
+        target = write_rosbag2(tmp_path / "bag", recording)
+        storage = next(target.glob("*.db3"))
+    elif form == "mcap":
+        target = storage = write_mcap(tmp_path / "x.mcap", recording)
+    else:
+        target = storage = write_ros1(tmp_path / "x.bag", recording)
+    data = bytearray(storage.read_bytes())
+    if damage == "truncated":
+        data = data[: len(data) // 2]
+    else:
+        mid = len(data) // 2
+        data[mid:mid + 4096] = b"\xa5" * 4096
+    storage.write_bytes(bytes(data))
+    code = main(["inspect", str(target)])
+    out, err = capsys.readouterr()
+    assert code in (0, 2)
+    if code == 2:
+        assert err.startswith("rigtwin: error: ") and str(target) in err
+    else:
+        assert "WARNING" in out or "checked: the proposal ingests" in out
