@@ -248,6 +248,7 @@ def test_inspect_a_damaged_bag_never_raises(form: str, damage: str, tmp_path: Pa
     out, err = capsys.readouterr()
     assert code in (0, 2)
     if code == 2:
-        assert err.startswith("rigtwin: error: ") and str(target) in err
+        assert err.startswith("rigtwin: error: ")
+        assert str(target) in err
     else:
         assert "WARNING" in out or "checked: the proposal ingests" in out
