@@ -1,17 +1,24 @@
-"""What a bag, TDMS or CSV file holds, and a proposed ``[channels]`` block (``rigtwin inspect``).
+"""What a bag, TDMS or CSV file (or a folder of them) holds, and a proposed ``[channels]`` block
+(``rigtwin inspect``; docs/channels.md, "From a bag to a manifest").
 
-For a bag (rosbag2 folder, split or not, bare ``.mcap``, ROS 1 ``.bag``): every topic with its
-type, message count, rate (from the receive times), joint names, the numbers it holds by dotted
-path and their first values. For a TDMS file: groups, channels, their lengths and properties. For
-a CSV: its columns and first values.
+For a bag (rosbag2 folder, split or not, bare ``.mcap``, ROS 1 ``.bag``), opened as ingest
+opens it (``bags.open_bag``: a sqlite3 journal replayed, an MCAP cut off before its footer read
+to its last intact record): every topic with its type, message count, rate (from the receive
+times), joint names, the numbers it holds by dotted path and their first values; the topics
+with no message and those whose definition cannot be used, with the reason. The bag is read in
+one pass, a few thousand messages of a topic at a time, so memory does not grow with a camera
+topic beside the rig's. For a TDMS file: groups, channels, their lengths and properties. For a
+CSV: its columns and first values. A folder that is not a bag is read file by file.
 
-The proposal (docs/channels.md) guesses what a message definition does not say, and marks every
-guess: which joint is the plate (the one that moves through most of the recording: it follows
-its sinusoid) and which the robot (the other joint that moves: it rests between strikes), the
-load cell's axis (the number with the widest range on a non-joint topic) and its sign (mostly
-negative excursions: the cell reads tension positive, so ``scale = -1``), and ``tare = "auto"``
-where the quiet level is off zero. Units cannot be read from a message: they are proposed from
-the message type (JointState: radians; integer counters: quadrature counts, rpm, mA) and marked.
+The proposal guesses what a message definition does not say, and marks every guess: which joint
+is the plate (the one that moves through most of the recording: it follows its sinusoid) and
+which the robot (the other joint that moves: it rests between strikes); the load cell among the
+force-like numbers (a wrench's ``force.*``, a ``Float64`` ``data``, a field named for a force;
+never a stamp) with the widest range, its sign (mostly negative excursions: the cell reads
+tension positive, so ``scale = -1``), and ``tare = "auto"`` where the quiet level is off zero;
+units from the values (fractional: radians; whole numbers: a counter) and, for a CSV, from the
+column names. What it cannot decide it says. A bag's proposal is then ingested on the bag
+itself, and printed under a warning if that is refused or reads implausible numbers.
 """
 
 from __future__ import annotations
