@@ -286,7 +286,7 @@ def _collect(reader: BagSource, ctx: ReadContext, path: Path, problems: list[str
         by_topic.setdefault(conn.topic, []).append(conn)
     out: dict[str, SignalData] = {}
     labels: dict[str, str] = {}
-    ros1 = form == "ros1"
+    ros1 = form == "ros1" or reader.ros1
     folder = path if path.is_dir() else path.parent
     for stream in ("robot", "environment", "load_cell"):
         channel = ctx.channels.get(stream)

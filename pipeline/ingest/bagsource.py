@@ -91,6 +91,11 @@ class BagSource:
     _ros1: bool = False
     _decompress: Any = None
 
+    @property
+    def ros1(self) -> bool:
+        """Whether the messages are in the ROS 1 wire format (else CDR)."""
+        return self._ros1
+
     def messages(self, connections: Sequence[Topic]) -> Iterator[tuple[Topic, int, bytes]]:
         """``(topic, receive time [ns], raw bytes)`` of ``connections``, in storage order."""
         yield from self._iter(connections)
@@ -477,6 +482,8 @@ def _mcap_source(paths: list[Path], default: Typestore) -> BagSource:
                 unreadable[channel.topic] = ("it has no schema (schemaless channel): the "
                                              "message type is unknown")
                 continue
+            if channel.message_encoding == "ros1" and msgtype.count("/") == 1:
+                msgtype = msgtype.replace("/", "/msg/")  # ROS 1's pkg/Name, as rosbags names it
             key = (channel.topic, msgtype)
             topic = by_topic.setdefault(key, Topic(topic=channel.topic, msgtype=msgtype,
                                                    msgcount=0,
@@ -492,6 +499,11 @@ def _mcap_source(paths: list[Path], default: Typestore) -> BagSource:
         raise BagSourceError("its channels mix the CDR and ROS 1 encodings",
                              kind="unsupported")
     ros1 = encodings == {"ros1"}
+    if ros1:  # ROS 1's standard types, and the [types] definitions given
+        humble = get_typestore(Stores.ROS2_HUMBLE).fielddefs
+        extra = {k: v for k, v in default.fielddefs.items() if k not in humble}
+        default = get_typestore(Stores.ROS1_NOETIC)
+        default.register(extra)
     store, readable = _build_typestore(default, [(t, *listed[k]) for k, t in by_topic.items()],
                                        unreadable)
     empty = [t for t in readable if t.msgcount == 0]

@@ -191,7 +191,7 @@ def _inspect_bag(path: Path, definitions: tuple[Path, ...]) -> Inspection:
             raise LogFormatError(f"{path}: cannot open it as a bag: {err.cause}") from err
         with source:
             try:
-                scans = _scan_topics(source, ros1)
+                scans = _scan_topics(source, ros1 or source.ros1)
             except Exception as err:  # a storage damaged past what opening it checks
                 remedy = _remedy(_storage_form(target) if form == "rosbag2" else form)
                 raise LogFormatError(f"{path}: reading its messages failed "

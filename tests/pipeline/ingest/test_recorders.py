@@ -650,3 +650,51 @@ def test_a_split_recording_copied_in_part_is_named(
     assert result.status == "refused"
     assert any("metadata.yaml lists storage files the folder does not hold: split_1.db3" in p
                for p in result.problems)
+
+
+def test_mcap_in_the_ros1_profile(tmp_path: Path, campaign: Callable[..., Path],
+                                  recording: Recording, reference: Path) -> None:
+    """An MCAP of ROS 1 messages (``ros1`` profile, ``ros1msg`` schemas named ``pkg/Name``),
+    as a ROS 1 recorder writing MCAP leaves it."""
+    ts1 = get_typestore(Stores.ROS1_NOETIC)
+    header, stamp = ts1.types["std_msgs/msg/Header"], ts1.types["builtin_interfaces/msg/Time"]
+    vec, wrench = ts1.types["geometry_msgs/msg/Vector3"], ts1.types["geometry_msgs/msg/Wrench"]
+
+    def hdr(t: float, i: int) -> Any:
+        ns = round(t * 1e9)
+        return header(seq=i, stamp=stamp(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="")
+
+    rows = []
+    for name, joint in (("robot", "robot_joint"), ("environment", "environment_joint")):
+        s = getattr(recording, name)
+        for i in range(len(s.t_s)):
+            effort = np.zeros(0) if s.effort_nm is None else np.array([s.effort_nm[i]])
+            msg = ts1.types[JOINT_STATE](header=hdr(float(s.t_s[i]), i), name=[joint],
+                                         position=np.array([s.theta_rad[i]]),
+                                         velocity=np.array([s.omega_rad_s[i]]), effort=effort)
+            rows.append((round(float(s.t_s[i]) * 1e9), name,
+                         bytes(ts1.serialize_ros1(msg, JOINT_STATE))))
+    lc = recording.load_cell
+    assert lc is not None
+    zero = vec(x=0.0, y=0.0, z=0.0)
+    for i in range(len(lc.t_s)):
+        msg = ts1.types[WRENCH_STAMPED](header=hdr(float(lc.t_s[i]), i), wrench=wrench(
+            force=vec(x=float(lc.force_n[i]), y=0.0, z=0.0), torque=zero))
+        rows.append((round(float(lc.t_s[i]) * 1e9), "load_cell",
+                     bytes(ts1.serialize_ros1(msg, WRENCH_STAMPED))))
+    rows.sort(key=lambda r: r[0])
+    with (tmp_path / "logs" / "x.mcap").open("wb") as handle:
+        writer = McapWriter(handle)
+        writer.start(profile="ros1", library="test")
+        channels = {}
+        for name, msgtype in (("robot", JOINT_STATE), ("environment", JOINT_STATE),
+                              ("load_cell", WRENCH_STAMPED)):
+            text = ts1.generate_msgdef(msgtype, ros_version=1)[0].encode()
+            sid = writer.register_schema(msgtype.replace("/msg/", "/"), "ros1msg", text)
+            channels[name] = writer.register_channel(DEFAULT_TOPICS[name], "ros1", sid)
+        for t, name, raw in rows:
+            writer.add_message(channels[name], log_time=t, data=raw, publish_time=t)
+        writer.finish()
+    result = _ingest(tmp_path, campaign, "logs/x.mcap")
+    assert result.status == "written", result.problems
+    _same_metrics(tmp_path / "ds", reference)
