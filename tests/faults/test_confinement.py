@@ -182,13 +182,15 @@ def test_a_bad_csv_field_is_not_echoed(
     assert "/bin/bash" not in said
 
 
-def test_a_damaged_metadata_yaml_is_refused_without_its_content(
+def test_a_damaged_metadata_yaml_is_never_echoed(
     tmp_path: Path, recording: Recording, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """The bag is read from its storage file (its messages are intact), and nothing of the
+    unreadable metadata.yaml appears in what ingest prints."""
     campaign = tmp_path / "campaign"
     bag = write_rosbag2(campaign / "bag", recording)
     (bag / "metadata.yaml").write_text(f"{SECRET}\n  daemon:x: [nologin\n")
     code, said = _ingest(_manifest(campaign, "bag"), tmp_path / "ds", capsys)
-    assert code == 1, said
-    assert f"Could not load YAML from {bag / 'metadata.yaml'}" in said
+    assert code == 0, said
+    assert "written" in said
     _no_content(said)
