@@ -87,6 +87,14 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from rigtwin.pipeline.cluster import dask_executor
+from rigtwin.pipeline.fit.adequacy import (
+    SUBSET_NFEV,
+    WIDEN_RULE,
+    subset_disagreement,
+    verdict,
+    widen,
+)
+from rigtwin.pipeline.fit.decisions import KnifeEdges, lowest
 from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool, warm_pool
 from rigtwin.pipeline.fit.intervals import intervals
@@ -103,10 +111,12 @@ from rigtwin.pipeline.fit.problem import Problem, build_problem, with_specs
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.fit.structures import (
     INTERVAL_RULE,
+    UNDECIDED_RULE,
     Structure,
     across_structures,
     compare,
     criterion,
+    disagreement,
     grid_search,
     loop_problem,
     parse_structures,
@@ -371,7 +381,8 @@ def fit_structures(
 def _fit_structures(problem: Problem, structures: Sequence[Structure], *, workers: int,
                     executor: Executor | None, max_nfev: int | None, progress: bool,
                     on_selected: Callable[[FitResult], None] | None = None) -> FitResult:
-    started = time.perf_counter()
+    started_at = time.perf_counter()
+    grid_edges: KnifeEdges = []
     results: dict[str, FitResult] = {}
     grids: dict[str, dict[str, Any]] = {}
     continuous: dict[tuple[str, ...], FitResult] = {}
@@ -401,7 +412,10 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         timed = with_load_cell_delay(base.problem)
         held = [k for k, e in base.entries().items() if not e["identifiable"]]
         costs, profiled = grid_search(timed, {**timed.initial, **base.values}, held=held)
-        delay, average = min(costs, key=lambda k: costs[k])
+        delay, average = lowest(list(costs), costs.__getitem__, what=f"{st.name}: the loop "
+                                "grid point of lowest training cost",
+                                name=lambda k: f"delay {k[0]}, average {k[1]}",
+                                edges=grid_edges)
         looped = loop_problem(timed, delay, average)
         results[st.name] = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
                                progress=progress, confirm=False,
@@ -411,6 +425,8 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
                           "controller_period_s": looped.logs[0].params.controller_period_s,
                           "grid_cost": {f"{d},{n}": c for (d, n), c in costs.items()}}
     comparison = compare(results, seed=problem.seed)
+    edges: KnifeEdges = list(comparison.pop("knife_edges"))
+    edges.extend(grid_edges)
     entries: dict[str, dict[str, Any]] = {}
     bic: dict[str, float] = {}
     for st in structures:
@@ -421,21 +437,108 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
                                            comparison["versus_best"].get(st.name),
                                            comparison["mean_score"][st.name])
         entries[st.name]["diagnostics"] = phase_diagnostics(res)
-    selected = select(structures, comparison, bic)
+    selected = select(structures, comparison, bic, edges)
+    requested = [s.key for s in problem.specs]
+    undecided = disagreement({n: r.entries() for n, r in results.items()},
+                             comparison["candidates"], requested, edges)
+    if undecided and comparison["n_held_out"]:
+        selected = comparison["best"]
     if on_selected is not None:
         on_selected(replace(results[selected], structures=entries, selected=selected))
-    chosen = confirm(results[selected], workers=workers, executor=executor, progress=progress,
-                     started=_early(early))
+    started = _early(early)
+    res = results[selected]
+    if (started is None and executor is not None and workers > 1 and res.evaluator.batched):
+        # the confirmation's replays run in the workers while this process refits the subsets
+        started = _twin(replace(res.evaluator, executor=executor, workers=workers), None)
+        started.start([res.values])
+    refits = subset_refits(res)
+    chosen = confirm(res, workers=workers, executor=executor, progress=progress,
+                     started=started)
     widened = across_structures(selected, {**{n: r.entries() for n, r in results.items()},
                                           selected: chosen.entries()},
                                 comparison["candidates"],
-                                {s.key: s for s in chosen.problem.fitted})
+                                {s.key: s for s in chosen.problem.fitted}, edges=edges)
+    subsets = {split: {"sides": list(sides), "logs": {side: logs for side, (logs, _e) in
+                                                      sides.items()},
+                       "parameters": subset_disagreement(
+                           split, {side: e for side, (_l, e) in sides.items()}, requested,
+                           edges)}
+               for split, sides in refits.items()}
+    ev = chosen.evaluator
+    before = (collision_scores(ev, ev.problem.initial, held_out=True)
+              if ev.problem.n_holdout else [])
+    judged = verdict(validation=chosen.validation, confirmation=chosen.confirmation,
+                     diagnostics=entries[selected]["diagnostics"], subsets=subsets,
+                     keys=requested, before=before, undecided=undecided, seed=problem.seed)
+    edges.extend(judged["knife_edges"])
+    if not judged["adequate"]:
+        every = {n: r.entries() for n, r in results.items()}
+        flat = {f"{split}: {side}": e for split, sides in refits.items()
+                for side, (_l, e) in sides.items()}
+        widened = widen(widened, every, flat,
+                        {s.key: s.lower for s in chosen.problem.fitted})
+    judged["interval_rule"] = WIDEN_RULE
+    selection = {**{k: v for k, v in comparison.items() if k != "versus_best"},
+                 "interval_rule": INTERVAL_RULE, "undecided": undecided or None,
+                 "undecided_rule": UNDECIDED_RULE}
+    if undecided:
+        names = sorted({n for row in undecided.values() for n in row["values"]})
+        selection["undecided_note"] = (
+            "the data cannot choose between " + ", ".join(names) + ": they are within noise "
+            "of each other on the held-out collisions and disagree on "
+            + ", ".join(undecided) + " beyond their intervals; " + selected
+            + " (the best-scoring) is reported, with the interval over them all")
     return replace(chosen, structures=entries, selected=selected,
                    parameters={k: widened[k] for k in chosen.parameters},
                    nuisance={k: widened[k] for k in chosen.nuisance},
-                   selection={**{k: v for k, v in comparison.items() if k != "versus_best"},
-                              "interval_rule": INTERVAL_RULE},
-                   seconds=time.perf_counter() - started)
+                   selection=selection, adequacy=judged, knife_edges=edges,
+                   seconds=time.perf_counter() - started_at)
+
+
+SPLITS = ("profile", "eta")
+"""How :func:`subset_refits` cuts a campaign in two: hyperbolic against constant-damping logs,
+and the lower against the higher η (the logs at or below the median η against those above)."""
+
+
+def campaign_halves(logs: Sequence[Any]) -> dict[str, dict[str, list[Any]]]:
+    """Per split of :data:`SPLITS` that has logs on both sides, the two sides' logs."""
+    out: dict[str, dict[str, list[Any]]] = {}
+    hyper = [log for log in logs if log.condition[0] == "hyperbolic"]
+    const = [log for log in logs if log.condition[0] != "hyperbolic"]
+    if hyper and const:
+        out["hyperbolic against constant damping"] = {"hyperbolic": hyper, "constant": const}
+    etas = sorted({float(log.condition[1]) for log in logs})
+    if len(etas) > 1:
+        cut = etas[(len(etas) - 1) // 2]
+        low = [log for log in logs if float(log.condition[1]) <= cut]
+        high = [log for log in logs if float(log.condition[1]) > cut]
+        out["lower against higher η"] = {f"η ≤ {cut:g}": low, f"η > {cut:g}": high}
+    return out
+
+
+def subset_refits(result: FitResult, *, max_nfev: int = SUBSET_NFEV
+                  ) -> dict[str, dict[str, tuple[list[str], dict[str, dict[str, Any]]]]]:
+    """``result``'s structure refitted on each side of each split of the campaign
+    (:func:`campaign_halves`): from its optimum, ``max_nfev`` evaluations of the batched fit in
+    this process, parameters it could not identify held as it held them. Per split and side:
+    the side's log names and its parameter entries (values, intervals)."""
+    base = result.evaluator.problem
+    out: dict[str, dict[str, tuple[list[str], dict[str, dict[str, Any]]]]] = {}
+    for split, sides in campaign_halves(base.logs).items():
+        out[split] = {}
+        for side, logs in sides.items():
+            # held parameters stay where the fit held them (the evaluator fills what it does
+            # not fit from ``initial``)
+            sub = replace(base, logs=tuple(logs), initial={**base.initial, **result.values})
+            ev = Evaluator(problem=sub, executor=None, workers=1)
+            try:
+                _sol, _vals, parameters, _r = _solve(ev, result.values, max_nfev, 1e-4, 1e-4)
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+            out[split][side] = ([log.name for log in logs], parameters)
+        if len(out[split]) < 2:
+            del out[split]
+    return out
 
 
 def identify(

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.parameters import DEFAULT_NUISANCE, DEFAULT_PARAMS, PARAMETERS
@@ -85,6 +85,19 @@ def structure_table(result: FitResult) -> list[str]:
     return lines
 
 
+def adequacy_lines(adequacy: dict[str, Any]) -> list[str]:
+    """The verdict in plain words when the twin does not explain the logs (none when it
+    does)."""
+    if not adequacy or adequacy.get("adequate", True):
+        return []
+    affected = ", ".join(adequacy.get("affected", [])) or "the fitted parameters"
+    lines = [f"identify: WARNING: the twin does not explain these logs; {affected} may be "
+             "biased, and their 95 % intervals are widened by the spread the evidence shows "
+             "(identification.json \"adequacy\"):"]
+    lines += [f"identify:   - {reason}" for reason in adequacy.get("reasons", [])]
+    return lines
+
+
 def _print_summary(result: FitResult, out: Path) -> None:
     if result.selected:
         print(f"identify: structure {result.selected} selected")
@@ -114,6 +127,11 @@ def _print_summary(result: FitResult, out: Path) -> None:
               f"{held['peak_force_error_pct']['mean_abs']:.1f} %")
     for warning in result.warnings:
         print(f"identify: note: {warning}", file=sys.stderr)
+    note = result.selection.get("undecided_note")
+    if note:
+        print(f"identify: note: {note}", file=sys.stderr)
+    for line in adequacy_lines(result.adequacy):
+        print(line, file=sys.stderr)
     print(f"identify: wrote {out / 'identification.json'}, {out / 'identified.toml'}, "
           f"{out / 'index.html'}")
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rigtwin.pipeline.fit.decisions import KnifeEdges, at_most
 from rigtwin.pipeline.fit.evaluator import EPS_SHIFT, Evaluator
 from rigtwin.pipeline.fit.parameters import RIG_KEYS, ParamSpec, Side
 
@@ -83,12 +84,16 @@ REL_LIMIT = 0.5
 scale, for a parameter that is not a rig value) from the value is not identifiable."""
 
 
-def too_wide(spec: ParamSpec, value: float, half: float, *, rel_limit: float = REL_LIMIT
-             ) -> str | None:
+def too_wide(spec: ParamSpec, value: float, half: float, *, rel_limit: float = REL_LIMIT,
+             edges: KnifeEdges | None = None) -> str | None:
     """Why an interval reaching ``half`` from ``value`` is too wide to identify ``spec``
-    (``None``: it is not)."""
+    (``None``: it is not). A half-width within a relative 1e-9 of the limit counts as on it
+    (identifiable), one within 1e-6 is reported in ``edges``
+    (:mod:`rigtwin.pipeline.fit.decisions`)."""
     ref = abs(value) if spec.rig or spec.short == "gain" else spec.scale
-    if half <= rel_limit * max(ref, 1e-300):
+    if at_most(half, rel_limit * max(ref, 1e-300),
+               what=f"{spec.key}: 95 % interval within ±{rel_limit:.0%} of "
+                    f"{'its value' if spec.rig else 'its scale'}", edges=edges):
         return None
     return (f"±{half:.3g} {spec.unit} is wider than ±{rel_limit:.0%} of "
             f"{'its value' if spec.rig else 'its scale'}")
@@ -105,16 +110,21 @@ def intervals(
     m, n = J.shape
     norms = np.linalg.norm(J, axis=0)
     reasons: dict[int, str] = {}
+    edges: dict[int, KnifeEdges] = {i: [] for i in range(n)}
     top = float(np.max(norms)) if n else 0.0
     for i in range(n):
-        if not norms[i] > 1e-9 * max(top, 1e-300):
+        if at_most(float(norms[i]), 1e-9 * max(top, 1e-300),
+                   what=f"{specs[i].key}: Jacobian column negligible (<= 1e-9 of the largest)",
+                   edges=edges[i]):
             reasons[i] = "the residuals do not depend on it (zero Jacobian column)"
     keep = [i for i in range(n) if i not in reasons]
     if keep:
         Jk = J[:, keep] / norms[keep]
         _, sv, vt = np.linalg.svd(Jk, full_matrices=False)
         for j, s in enumerate(sv):
-            if s < 1e-6 * sv[0]:
+            weak = at_most(float(s), float(1e-6 * sv[0]), what="a singular value of J "
+                           "<= 1e-6 of the largest (rank-deficient)", scale=float(1e-6 * sv[0]))
+            if weak:
                 for i_local in np.flatnonzero(np.abs(vt[j]) > 0.3):
                     reasons.setdefault(keep[int(i_local)],
                                        f"rank-deficient: singular value {s / sv[0]:.2e} of the "
@@ -157,7 +167,7 @@ def intervals(
             align = 0.0 if math.isnan(se_align[i]) else float(se_align[i])
             se = math.hypot(stat, align) * scale
         if i in keep:
-            wide = too_wide(spec, value, 1.959964 * se, rel_limit=rel_limit)
+            wide = too_wide(spec, value, 1.959964 * se, rel_limit=rel_limit, edges=edges[i])
             if wide:
                 reasons[i] = f"95 % interval {wide}"
         if i in reasons:
@@ -165,6 +175,8 @@ def intervals(
         else:
             entry.update({"ci95": [float(value - 1.959964 * se), float(value + 1.959964 * se)],
                           "identifiable": True})
+        if edges[i]:
+            entry["knife_edges"] = edges[i]
         entry["std_error"] = None if math.isnan(se) else se
         entry["std_error_classic"] = (None if math.isnan(se_classic[i])
                                       else float(se_classic[i] * scale))

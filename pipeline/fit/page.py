@@ -247,6 +247,31 @@ def _structures_html(result: FitResult, figure: Path | None, out: Path) -> str:
     return text
 
 
+def _adequacy_html(result: FitResult) -> str:
+    """The verdict first, in plain words: whether the twin explains the logs, which evidence
+    says it does not and which parameters that touches; and, when the structures the data
+    cannot tell apart disagree, that the data cannot choose between them."""
+    a, parts = result.adequacy, []
+    if a and not a.get("adequate", True):
+        reasons = "".join(f"<li>{esc(r)}</li>" for r in a.get("reasons", []))
+        parts.append(
+            '<div class="bad"><h2>The twin does not explain these logs</h2><p>None of the '
+            "fitted structures reproduces what the rig did, so the parameters have taken up a "
+            "law the twin lacks: <b>" + esc(", ".join(a.get("affected", [])) or "all of them")
+            + "</b> may be biased. Their 95 % intervals below are widened by the spread the "
+            "evidence shows (" + esc(a.get("interval_rule", "")) + "). The evidence:</p><ul>"
+            + reasons + "</ul></div>")
+    elif a:
+        parts.append('<p class="ok">The twin explains these logs: no evidence of a missing '
+                     "term (held-out errors, refits on disjoint parts of the campaign, residuals "
+                     "by phase, the PyBullet confirmation).</p>")
+    note = result.selection.get("undecided_note")
+    if note:
+        parts.append(f'<p class="bad"><b>The data cannot choose between structures:</b> '
+                     f"{esc(note)}.</p>")
+    return "".join(parts)
+
+
 def _examples(result: FitResult, n: int = 4) -> list[tuple[LogData, int]]:
     """(log, window position) pairs, the first training window of distinct logs: one of every
     profile first (so the page shows each damping profile), then distinct conditions, then any;
@@ -506,6 +531,7 @@ def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = 
         f"cost {_num(result.initial_cost)} → {_num(result.cost)} over {result.n_residuals} "
         f"residuals from {p.n_train} collisions of {len(p.logs)} logs "
         f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}.</p>")
+    parts.append(_adequacy_html(result))
     for warning in result.warnings:
         parts.append(f'<p class="bad"><b>Note:</b> {esc(warning)}</p>')
     parts.append(_structures_html(result, structures, out))

@@ -49,6 +49,11 @@ class FitResult:
     """The structure this result is the fit of (``--structure``)."""
     selection: dict[str, Any] = field(default_factory=dict)
     """How it was selected: the rule, the best, the candidates within noise."""
+    adequacy: dict[str, Any] = field(default_factory=dict)
+    """Whether the twin explains the logs (:mod:`rigtwin.pipeline.fit.adequacy`)."""
+    knife_edges: list[dict[str, Any]] = field(default_factory=list)
+    """Decisions taken within a hair of their threshold (:mod:`rigtwin.pipeline.fit.decisions`),
+    the parameters' own besides."""
 
     def entries(self) -> dict[str, dict[str, Any]]:
         """``parameters`` then ``nuisance``: every fitted parameter's entry."""
@@ -117,5 +122,9 @@ class FitResult:
             "structures": self.structures,
             "selected": self.selected,
             "selection": self.selection,
+            "adequacy": self.adequacy,
+            "knife_edges": [*self.knife_edges, *(
+                {**edge, "parameter": key} for key, e in self.entries().items()
+                for edge in e.get("knife_edges", []))],
             "software_version": __version__,
         }

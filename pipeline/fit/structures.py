@@ -58,6 +58,7 @@ import numpy as np
 
 from rigtwin.pipeline.errors import IdentifyError
 from rigtwin.pipeline.fit.batch import batch_outputs
+from rigtwin.pipeline.fit.decisions import KnifeEdges, at_most, lowest
 from rigtwin.pipeline.fit.evaluator import Evaluator
 from rigtwin.pipeline.fit.intervals import too_wide
 from rigtwin.pipeline.fit.parameters import PARAMETERS, ParamSpec, Side
@@ -70,10 +71,13 @@ __all__ = [
     "DELAY_GRID",
     "INTERVAL_RULE",
     "STRUCTURES",
+    "UNDECIDED_RULE",
     "Structure",
     "across_structures",
     "compare",
+    "compare_scores",
     "criterion",
+    "disagreement",
     "grid_search",
     "loop_problem",
     "parse_structures",
@@ -286,18 +290,36 @@ def criterion(result: FitResult, n_extra_integers: int) -> dict[str, float]:
 
 def compare(results: Mapping[str, FitResult], *, seed: int = 0) -> dict[str, Any]:
     """The held-out comparison and the selection (module docstring)."""
-    scores = {name: held_out_scores(r) for name, r in results.items()}
-    names = list(results)
+    return compare_scores({name: held_out_scores(r) for name, r in results.items()},
+                          costs={name: r.cost for name, r in results.items()}, seed=seed)
+
+
+def compare_scores(scores: Mapping[str, Mapping[tuple[str, int], float]], *,
+                   costs: Mapping[str, float] | None = None, seed: int = 0) -> dict[str, Any]:
+    """:func:`compare` of per-candidate held-out scores (``{(log, collision): score}``), the
+    candidates in the order of :data:`STRUCTURES` (simplest first: ties go to the first).
+
+    Decisions at a threshold snap (:mod:`rigtwin.pipeline.fit.decisions`): the best is the
+    lowest mean score, means within a relative 1e-9 of it tying to the simplest; a candidate is
+    within noise when the 2.5 % quantile of its bootstrapped mean difference is ≤ 0, a quantile
+    within 1e-9 of the mean score above 0 counting as 0. Decisions closer than 1e-6 to their
+    threshold are listed in ``"knife_edges"``."""
+    names = list(scores)
     common = sorted(set.intersection(*(set(s) for s in scores.values()))) if names else []
     means = {name: float(np.mean([scores[name][c] for c in common])) if common else math.nan
              for name in names}
+    edges: KnifeEdges = []
     rule = ("per held-out collision the score NRMSE(θr) + NRMSE(F) + |peak-force error|/100; "
             "the best is the lowest mean; another is within noise of it when the 2.5 % "
             f"quantile of the paired mean difference over {BOOTSTRAP_RESAMPLES} bootstrap "
-            "resamples of the held-out collisions is <= 0; the simplest within noise is selected")
+            "resamples of the held-out collisions is <= 0; the simplest within noise is "
+            "selected, unless the candidates within noise disagree on a requested parameter "
+            "beyond their intervals: then the best is selected")
     within: dict[str, dict[str, float | bool]] = {}
     if common:
-        best = min(names, key=lambda n: means[n])
+        scale = max(float(np.mean([abs(m) for m in means.values()])), 1e-300)
+        best = lowest(names, lambda n: means[n], what="the best mean held-out score",
+                      scale=scale, edges=edges)
         rng = np.random.default_rng(seed)
         idx = rng.integers(0, len(common), size=(BOOTSTRAP_RESAMPLES, len(common)))
         ref = np.array([scores[best][c] for c in common])
@@ -305,26 +327,68 @@ def compare(results: Mapping[str, FitResult], *, seed: int = 0) -> dict[str, Any
             diff = np.array([scores[name][c] for c in common]) - ref
             boot = diff[idx].mean(axis=1)
             lo, hi = np.quantile(boot, [0.025, 0.975])
+            inside = name == best or at_most(
+                float(lo), 0.0, what=f"{name} within noise of {best} (2.5 % quantile of the "
+                "mean score difference <= 0)", scale=scale, edges=edges)
             within[name] = {"mean_difference": float(diff.mean()), "ci95_low": float(lo),
-                            "ci95_high": float(hi), "within_noise": bool(lo <= 0.0)}
+                            "ci95_high": float(hi), "within_noise": bool(inside)}
         candidates = [n for n in names if within[n]["within_noise"]]
     else:
-        best = min(names, key=lambda n: results[n].cost)
+        costs = costs or {}
+        best = lowest(names, lambda n: costs.get(n, math.nan), what="the lowest training cost",
+                      edges=edges)
         rule = ("no held-out collisions (--holdout 0): nothing to validate a richer structure "
                 "on, so the simplest candidate is selected")
         candidates = names
     return {"best": best, "mean_score": means, "versus_best": within, "rule": rule,
-            "candidates": candidates, "n_held_out": len(common)}
+            "candidates": candidates, "n_held_out": len(common), "knife_edges": edges}
 
 
 def select(structures: Sequence[Structure], comparison: Mapping[str, Any],
-           bic: Mapping[str, float]) -> str:
-    """The simplest candidate within noise of the best (ties: the lower BIC)."""
+           bic: Mapping[str, float], edges: KnifeEdges | None = None) -> str:
+    """The simplest candidate within noise of the best (ties: the lower BIC, BICs within a
+    relative 1e-9 tying to the first)."""
     allowed = [s for s in structures if s.name in comparison["candidates"]]
     if comparison["n_held_out"] == 0:
         return min(allowed, key=lambda s: s.n_extra).name
     fewest = min(s.n_extra for s in allowed)
-    return min((s for s in allowed if s.n_extra == fewest), key=lambda s: bic[s.name]).name
+    return lowest([s for s in allowed if s.n_extra == fewest], lambda s: bic[s.name],
+                  what="the lower BIC among the simplest within noise", name=lambda s: s.name,
+                  edges=edges).name
+
+
+UNDECIDED_RULE = ("when candidates within noise of the best disagree on a requested parameter "
+                  "(their within-structure 95 % intervals do not overlap), the held-out "
+                  "collisions cannot choose between them: the best-scoring candidate is "
+                  "selected (its value is reported) and the interval is the hull over them")
+"""identification.json's ``selection.undecided_rule`` (module docstring)."""
+
+
+def disagreement(parameters: Mapping[str, Mapping[str, Mapping[str, Any]]],
+                 within: Sequence[str], keys: Sequence[str],
+                 edges: KnifeEdges | None = None) -> dict[str, dict[str, Any]]:
+    """The requested ``keys`` on which candidates in ``within`` (that identify them) disagree:
+    two of them whose within-structure 95 % intervals do not overlap (a gap within a relative
+    1e-9 of the values counting as overlap). Per key: each such candidate's value and interval,
+    and the pairs that disagree."""
+    out: dict[str, dict[str, Any]] = {}
+    for key in keys:
+        have = [n for n in within if parameters.get(n, {}).get(key, {}).get("identifiable")
+                and parameters[n][key].get("ci95")]
+        pairs = []
+        for i, a in enumerate(have):
+            for b in have[i + 1:]:
+                (alo, ahi), (blo, bhi) = parameters[a][key]["ci95"], parameters[b][key]["ci95"]
+                gap = max(blo - ahi, alo - bhi)
+                scale = max(abs(parameters[a][key]["value"]), abs(parameters[b][key]["value"]))
+                if not at_most(gap, 0.0, what=f"{key}: intervals of {a} and {b} overlap",
+                               scale=scale, edges=edges):
+                    pairs.append([a, b])
+        if pairs:
+            out[key] = {"pairs": pairs, "values": {
+                n: {"value": parameters[n][key]["value"], "ci95": parameters[n][key]["ci95"]}
+                for n in have}}
+    return out
 
 
 INTERVAL_RULE = ("ci95: the hull of the within-structure 95 % intervals of every candidate within "
@@ -334,8 +398,8 @@ INTERVAL_RULE = ("ci95: the hull of the within-structure 95 % intervals of every
 
 
 def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mapping[str, Any]]],
-                      within: Collection[str], specs: Mapping[str, ParamSpec] | None = None
-                      ) -> dict[str, dict[str, Any]]:
+                      within: Collection[str], specs: Mapping[str, ParamSpec] | None = None,
+                      *, edges: KnifeEdges | None = None) -> dict[str, dict[str, Any]]:
     """The ``selected`` structure's parameter entries with ``ci95`` across the structures.
 
     ``parameters``: per candidate, its entries (``value``, ``ci95``, ``identifiable``);
@@ -363,7 +427,7 @@ def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mappi
             spec = (specs or {}).get(key)
             value = float(entry["value"])
             wide = spec and too_wide(spec, value, max(value - new["ci95"][0],
-                                                      new["ci95"][1] - value))
+                                                      new["ci95"][1] - value), edges=edges)
             if wide:
                 new.update({"ci95": None, "identifiable": False, "reason": (
                     f"95 % interval across the structures within noise of the best "

@@ -331,6 +331,18 @@ def _identified(content: PageContent) -> str:
         rows.append([*row, _num(entry.get("initial")), esc(str(entry.get("unit", "")))])
     structure = doc.get("selected", doc.get("model_structure"))
     parts = ["<h3>Identified parameters</h3>"]
+    adequacy = dict(doc.get("adequacy") or {})
+    if adequacy and not adequacy.get("adequate", True):
+        affected = ", ".join(adequacy.get("affected") or []) or "every parameter"
+        reasons = "".join(f"<li>{esc(r)}</li>" for r in adequacy.get("reasons") or [])
+        parts.append("<div class='bad'><p><b>The twin does not explain these logs.</b> No "
+                     "fitted structure reproduces what the rig did, so " + esc(affected)
+                     + " may be biased; the intervals below are widened by the spread the "
+                     "evidence shows. The evidence:</p><ul>" + reasons + "</ul></div>")
+    undecided = dict(doc.get("selection") or {}).get("undecided_note")
+    if undecided:
+        parts.append(f"<p class='note'><b>The data cannot choose between structures:</b> "
+                     f"{esc(undecided)}.</p>")
     if structure is not None:
         name = structure.get("selected", structure) if isinstance(structure, Mapping) \
             else structure
