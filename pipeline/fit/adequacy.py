@@ -35,7 +35,9 @@ The verdict judges, from evidence the fit has or gets cheaply, whether that happ
    :data:`CONFIRMATION_REL` of NRMSE(F)).
 
 ``adequate`` is true when no evidence says otherwise; ``reasons`` says, in words, which evidence
-says so and which parameters it touches; ``affected`` names them. Each threshold is a decision
+says so and names the parameters it caught; ``affected`` lists every requested parameter when
+the verdict is inadequate: a twin that lacks the plant's law biases each parameter fitted with
+it, whichever one the evidence happened to catch. Each threshold is a decision
 that snaps (:mod:`rigtwin.pipeline.fit.decisions`), so the verdict does not hinge on the last
 bit, and one on a knife edge is listed.
 
@@ -195,7 +197,7 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
         reasons.append("structures the held-out collisions cannot tell apart disagree beyond "
                        f"their intervals ({text}): a structure that were the plant's would be "
                        "agreed with by every richer one, so none of them is")
-        affected.update(_short(k) for k in undecided)
+        affected.update(every)
 
     figures["subsets"] = {}
     for split, info in subsets.items():
@@ -211,7 +213,7 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
                 for k in bad)
             reasons.append(f"refitted on disjoint parts of the campaign ({split}), the "
                            f"parameters disagree beyond their intervals: {text}")
-            affected.update(_short(k) for k in bad)
+            affected.update(every)
 
     phases = diagnostics.get("phases", {})
     residuals: dict[str, Any] = {}

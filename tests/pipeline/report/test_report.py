@@ -332,3 +332,30 @@ def test_overlap_notes_are_on_the_page(hardware: Path, tmp_path: Path) -> None:
     page = Path(result.index_html).read_text(encoding="utf-8")
     for note in result.notes:
         assert f"<p class='note'>{html.escape(note, quote=True)}</p>" in page
+
+
+def test_first_screen_says_when_the_twin_does_not_explain_the_logs(tmp_path: Path) -> None:
+    """An identification whose verdict is inadequate: the first screen says so in plain words,
+    with the evidence and the parameters it affects; and that the data cannot choose between
+    the structures that disagree. An adequate one shows no such warning."""
+    dataset = write_dataset(tmp_path / "out" / "dataset-hardware")
+    path = write_identification(tmp_path / "out" / "identify")
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    doc["adequacy"] = {"adequate": False, "affected": ["kr", "cir"],
+                       "reasons": ["refitted on disjoint parts of the campaign, kr disagrees"]}
+    doc["selection"] = {"undecided_note": "the data cannot choose between coulomb, full"}
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    result = make_report([dataset], tmp_path / "out" / "report", n_boot=50, figures=False)
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    first = page[page.index("id='identified'"):page.index("id='provenance'")]
+    assert "The twin does not explain these logs." in first
+    assert "kr, cir may be biased" in first
+    assert "<li>refitted on disjoint parts of the campaign, kr disagrees</li>" in first
+    assert "The data cannot choose between structures:" in first
+    assert "coulomb, full" in first
+    doc["adequacy"] = {"adequate": True, "affected": [], "reasons": []}
+    del doc["selection"]
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    result = make_report([dataset], tmp_path / "out" / "report2", n_boot=50, figures=False)
+    page = Path(result.index_html).read_text(encoding="utf-8")
+    assert "does not explain" not in page
