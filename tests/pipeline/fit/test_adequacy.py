@@ -74,7 +74,7 @@ def test_every_plant_is_recovered_or_reported_inadequate_with_covering_intervals
 @pytest.mark.slow
 def test_the_verdict_has_its_keys_and_its_evidence(
         fitted: tuple[str, UnseenPlant, dict[str, Any]]) -> None:
-    name, plant, doc = fitted
+    name, _plant, doc = fitted
     a = doc["adequacy"]
     assert isinstance(a["adequate"], bool)
     assert isinstance(a["reasons"], list)

@@ -3,10 +3,15 @@ and a knife edge reported rather than flipped (structure selection, the identifi
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from rigtwin.pipeline.emulation.plants import UnseenPlant
 from rigtwin.pipeline.fit.decisions import EDGE, SNAP, at_most, lowest
+from rigtwin.pipeline.fit.identify import identify
 from rigtwin.pipeline.fit.intervals import too_wide
 from rigtwin.pipeline.fit.parameters import PARAMETERS
 from rigtwin.pipeline.fit.structures import (
@@ -16,6 +21,8 @@ from rigtwin.pipeline.fit.structures import (
     disagreement,
     select,
 )
+from tests.pipeline.emulated_logs import PLANT
+from tests.pipeline.fit.unseen_plants import unseen_dataset
 
 PERTURBATIONS = (0.0, 1e-12, -1e-12, 3e-13, -7e-13)
 
@@ -150,3 +157,37 @@ def test_touching_intervals_are_an_overlap_whatever_the_last_bits(rel: float) ->
     edges: list = []
     assert disagreement(parameters, ["coulomb", "full"], ["kr_nm_per_rad"], edges) == {}
     assert len(edges) == 1
+
+
+def _decisions(doc: dict) -> dict:
+    """What identification.json decided (every answer taken at a threshold)."""
+    return {
+        "selected": doc["selected"],
+        "best": doc["selection"]["best"],
+        "candidates": doc["selection"]["candidates"],
+        "undecided": sorted(doc["selection"]["undecided"] or {}),
+        "identifiable": {name: {k: e["identifiable"] for k, e in s["parameters"].items()}
+                         for name, s in doc["structures"].items()},
+        "adequate": doc["adequacy"]["adequate"],
+        "subsets": {split: {k: row["disagree"] for k, row in info["parameters"].items()}
+                    for split, info in doc["adequacy"]["subsets"].items()},
+    }
+
+
+@pytest.mark.slow
+def test_identify_decides_the_same_on_logs_perturbed_by_1e_12(tmp_path: Path) -> None:
+    """Model 2 fitted as viscous, coulomb and stribeck: the plant has no friction, so the
+    friction fits end at (nearly) none and their scores come close to viscous's. The logs
+    perturbed by 1e-12 relative give the same decisions, and the same knife edges if any."""
+    docs = []
+    for k, rel in enumerate((0.0, 1e-12)):
+        root = tmp_path / f"run{k}"
+        unseen_dataset(root / "dataset", UnseenPlant(params=PLANT), n_collisions=3, seed=7,
+                       perturb=rel)
+        identify(root / "dataset", root / "out", structure="viscous,coulomb,stribeck",
+                 workers=1, page=False)
+        docs.append(json.loads((root / "out" / "identification.json").read_text()))
+    assert _decisions(docs[0]) == _decisions(docs[1])
+    assert docs[0]["selected"] == "viscous"
+    assert [e["decision"] for e in docs[0]["knife_edges"]] == [
+        e["decision"] for e in docs[1]["knife_edges"]]

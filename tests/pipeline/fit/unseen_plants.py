@@ -11,6 +11,7 @@ variation. The fit must either recover the plant (``kr`` within 5 %, ``cir`` and
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +34,12 @@ TOLERANCE = {"kr_nm_per_rad": 0.05, "cir_nms_per_rad": 0.10, "cie_nms_per_rad": 
 
 
 def unseen_dataset(dataset: Path, plant: UnseenPlant, *, n_collisions: int, seed: int,
-                   conditions: Sequence[tuple[str, float, float | None]] = CONDITIONS) -> None:
+                   conditions: Sequence[tuple[str, float, float | None]] = CONDITIONS,
+                   perturb: float = 0.0) -> None:
     """One log of ``plant`` per condition in ``dataset`` (``source = hardware``, the nominal
-    parameters recorded), ``n_collisions`` strikes each, noise and variation from ``seed``."""
+    parameters recorded), ``n_collisions`` strikes each, noise and variation from ``seed``;
+    ``perturb``: every recorded sample of θr, θe and F multiplied by ``1 + perturb·u``, ``u``
+    uniform in [−1, 1] (what another host's last bits might do, far below any noise)."""
     rng = np.random.default_rng(seed)
     p = plant.params
     for k, (kind, eta, damping) in enumerate(conditions):
@@ -47,7 +51,13 @@ def unseen_dataset(dataset: Path, plant: UnseenPlant, *, n_collisions: int, seed
         meta = LogMeta(source="hardware", campaign="unseen", log=name, profile=kind, eta=eta,
                        damping_nms_per_rad=damping, params=NOMINAL.as_flat_dict(),
                        key=content_key("unseen", name, seed, "unseen"))
-        write_log(dataset, meta, table_from_signals(noisy(sig, rng), meta))
+        sig = noisy(sig, rng)
+        if perturb:
+            moved = np.random.default_rng(seed + 1000 + k)
+            sig = replace(sig, **{name: getattr(sig, name) * (
+                1.0 + perturb * moved.uniform(-1.0, 1.0, len(sig)))
+                for name in ("theta_r_rad", "theta_e_rad", "force_n")})
+        write_log(dataset, meta, table_from_signals(sig, meta))
 
 
 def verdict_holds(doc: dict[str, Any], plant: UnseenPlant) -> list[str]:
