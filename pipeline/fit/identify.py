@@ -68,6 +68,13 @@ confirmation (a replay of every window, in the workers' shards, each worker on o
 ``PyBulletTwin(reuse=True)``). ``--structure auto`` fits five structures and profiles two loop
 grids (:func:`rigtwin.pipeline.fit.structures.grid_search`), about 45 s, and confirms only the
 selected one.
+
+After the selection, the selected structure is refitted on each side of two splits of the
+campaign (hyperbolic against constant logs, lower against higher η: :func:`subset_refits`, a few
+warm-started evaluations of the batch in this process while the workers run the PyBullet
+confirmation), and the adequacy verdict (:mod:`rigtwin.pipeline.fit.adequacy`) judges from them,
+the held-out errors, the residuals by phase and the confirmation whether the twin explains the
+logs; when it does not, the intervals are widened by the spread that evidence shows.
 """
 
 from __future__ import annotations
@@ -521,9 +528,14 @@ def subset_refits(result: FitResult, *, max_nfev: int = SUBSET_NFEV
     """``result``'s structure refitted on each side of each split of the campaign
     (:func:`campaign_halves`): from its optimum, ``max_nfev`` evaluations of the batched fit in
     this process, parameters it could not identify held as it held them. Per split and side:
-    the side's log names and its parameter entries (values, intervals)."""
+    the side's log names and its parameter entries (values, intervals). None for a fit on
+    replays (``--model physical``)."""
     base = result.evaluator.problem
     out: dict[str, dict[str, tuple[list[str], dict[str, dict[str, Any]]]]] = {}
+    if not result.evaluator.batched:
+        # a fit on replays (--model physical) would refit on ODE runs of every window: not
+        # cheap evidence any more
+        return out
     for split, sides in campaign_halves(base.logs).items():
         out[split] = {}
         for side, logs in sides.items():

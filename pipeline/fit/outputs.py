@@ -41,6 +41,9 @@ def _toml(result: FitResult) -> str:
              f"# {result.problem.dataset or 'the dataset'} ({result.problem.n_train} collisions,"
              f" converged = {str(result.converged).lower()}).",
              "# A [rig] table to reuse as a manifest override (docs/logs.md keys).", "#"]
+    if result.adequacy and not result.adequacy.get("adequate", True):
+        lines[-1:-1] = ["# WARNING: the twin does not explain these logs (identification.json's",
+                        "# \"adequacy\": its reasons); the values below may be biased."]
     for key, entry in result.entries().items():
         ci = entry["ci95"]
         interval = (f"95 % CI [{ci[0]:.6g}, {ci[1]:.6g}]" if ci else
