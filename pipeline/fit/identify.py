@@ -446,9 +446,12 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         entries[st.name]["diagnostics"] = phase_diagnostics(res)
     selected = select(structures, comparison, bic, edges)
     requested = [s.key for s in problem.specs]
+    # without held-out collisions every candidate counts as within noise, and they always
+    # disagree somewhere: nothing to undecide between
     undecided = disagreement({n: r.entries() for n, r in results.items()},
-                             comparison["candidates"], requested, edges)
-    if undecided and comparison["n_held_out"]:
+                             comparison["candidates"], requested, edges
+                             ) if comparison["n_held_out"] else {}
+    if undecided:
         selected = comparison["best"]
     if on_selected is not None:
         on_selected(replace(results[selected], structures=entries, selected=selected))
@@ -502,13 +505,10 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
                    seconds=time.perf_counter() - started_at)
 
 
-SPLITS = ("profile", "eta")
-"""How :func:`subset_refits` cuts a campaign in two: hyperbolic against constant-damping logs,
-and the lower against the higher η (the logs at or below the median η against those above)."""
-
-
 def campaign_halves(logs: Sequence[Any]) -> dict[str, dict[str, list[Any]]]:
-    """Per split of :data:`SPLITS` that has logs on both sides, the two sides' logs."""
+    """How :func:`subset_refits` cuts a campaign in two, per split that has logs on both sides:
+    hyperbolic against constant-damping logs, and the lower against the higher η (the logs at
+    or below the median η against those above)."""
     out: dict[str, dict[str, list[Any]]] = {}
     hyper = [log for log in logs if log.condition[0] == "hyperbolic"]
     const = [log for log in logs if log.condition[0] != "hyperbolic"]
