@@ -447,11 +447,20 @@ def _parameter_rows(result: FitResult, entries: dict[str, Any] | None = None) ->
         rows.append([
             f"<code>{esc(key)}</code>", esc(e["unit"]), _num(e["initial"]), _num(e["value"]),
             _num(change, 3) + (" %" if math.isfinite(change) else ""), _ci(e["ci95"], e),
-            *([_ci(e.get("ci95_within_structure"), e),
-               esc(", ".join(e.get("ci95_structures", [])))] if across else []),
+            *([_ci(e.get("ci95_within_structure"), e), _spanned(e)] if across else []),
             _num(e.get("std_error_classic"), 3), _num(e.get("std_error_cluster"), 3),
         ])
     return rows
+
+
+def _spanned(e: dict[str, Any]) -> str:
+    """What an interval spans: the structures within noise, or, widened because the twin does
+    not explain the logs, every fit of the evidence."""
+    text = esc(", ".join(e.get("ci95_structures", [])))
+    if e.get("ci95_evidence"):
+        text += ('; <span class="bad">widened (the twin does not explain these logs) over '
+                 + esc(", ".join(e["ci95_evidence"])) + "</span>")
+    return text
 
 
 def _validation_html(v: dict[str, Any]) -> str:

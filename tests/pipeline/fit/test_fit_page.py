@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
 import rigtwin
 from rigtwin.pipeline.fit.evaluator import start_pool
-from rigtwin.pipeline.fit.page import _plain, write_fit_page
+from rigtwin.pipeline.fit.page import _adequacy_html, _plain, _spanned, write_fit_page
 
 CAMPAIGN = Path(__file__).resolve().parents[3] / "data" / "campaign" / "campaign.toml"
 
@@ -68,3 +69,25 @@ def test_figures_drawn_by_pool_workers_are_the_ones_drawn_here(tmp_path: Path) -
         assert (tmp_path / "here" / "figures" / name).read_bytes() == (
             tmp_path / "pool" / "figures" / name).read_bytes(), name
     assert here.read_text(encoding="utf-8") == there.read_text(encoding="utf-8")
+
+
+def test_the_page_says_when_the_twin_does_not_explain_the_logs() -> None:
+    """The verdict first, in plain words, with its evidence and the parameters it affects; the
+    parameter table says which intervals were widened and over what; and the structures the
+    data cannot choose between."""
+    inadequate = SimpleNamespace(
+        adequacy={"adequate": False, "affected": ["kr", "cir", "cie"],
+                  "reasons": ["the robot at rest is held off the logs"],
+                  "interval_rule": "the hull widened by half its width"},
+        selection={"undecided_note": "the data cannot choose between coulomb, full"})
+    html = _adequacy_html(inadequate)  # type: ignore[arg-type]
+    assert "The twin does not explain these logs" in html
+    assert "<b>kr, cir, cie</b> may be biased" in html
+    assert "<li>the robot at rest is held off the logs</li>" in html
+    assert "The data cannot choose between structures:" in html
+    adequate = SimpleNamespace(adequacy={"adequate": True, "reasons": [], "affected": []},
+                               selection={})
+    assert "The twin explains these logs" in _adequacy_html(adequate)  # type: ignore[arg-type]
+    widened = _spanned({"ci95_structures": ["coulomb"], "ci95_evidence": ["selected", "loop"]})
+    assert "widened (the twin does not explain these logs) over selected, loop" in widened
+    assert "widened" not in _spanned({"ci95_structures": ["coulomb", "full"]})
