@@ -163,7 +163,6 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
     (:func:`rigtwin.pipeline.fit.structures.disagreement`)."""
     local: KnifeEdges = []
     reasons: list[str] = []
-    affected: set[str] = set()
     every = [_short(k) for k in keys]
     figures: dict[str, Any] = {}
 
@@ -187,7 +186,6 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
                     f"{k} {v['nominal']:.3g} → {v['fitted']:.3g}" for k, v in held.items()
                     if k != "score") + "), so its parameters (" + ", ".join(every)
                 + ") have taken up a term the model lacks")
-            affected.update(every)
 
     if undecided:
         figures["undecided"] = {k: row["values"] for k, row in undecided.items()}
@@ -195,9 +193,8 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
             _short(k) + " " + ", ".join(f"{n} {v['value']:.4g}" for n, v in row["values"].items())
             for k, row in undecided.items())
         reasons.append("structures the held-out collisions cannot tell apart disagree beyond "
-                       f"their intervals ({text}): a structure that were the plant's would be "
-                       "agreed with by every richer one, so none of them is")
-        affected.update(every)
+                       f"their intervals ({text}): were one of them the plant's, every richer "
+                       "one would contain it and agree with it, so none of them is")
 
     figures["subsets"] = {}
     for split, info in subsets.items():
@@ -212,8 +209,8 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
                 f"[{rows[k][b]['ci95'][0]:.4g}, {rows[k][b]['ci95'][1]:.4g}] on the {b} ones"
                 for k in bad)
             reasons.append(f"refitted on disjoint parts of the campaign ({split}), the "
-                           f"parameters disagree beyond their intervals: {text}")
-            affected.update(every)
+                           "parameters disagree beyond their intervals and by more than "
+                           f"{SUBSET_RELEVANT:.0%}: {text}")
 
     phases = diagnostics.get("phases", {})
     residuals: dict[str, Any] = {}
@@ -233,7 +230,6 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
             f"variation acts, the twin holds it {resting['mean']:+.1f} encoder noise levels off "
             "where the logs have it (mean θr residual of the approach phase): its robot at "
             "rest lacks a term (friction, compliance, the loop)")
-        affected.update(every)
 
     fit_held = confirmation.get("held_out") or {}
     if fit_held and validation.get("n_collisions"):
@@ -256,12 +252,11 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
         if off:
             reasons.append("the PyBullet twin does not confirm the batched fit at its optimum: "
                            + "; ".join(off))
-            affected.update(every)
 
     if edges is not None:
         edges.extend(local)
     return {"adequate": not reasons, "reasons": reasons,
-            "affected": [k for k in every if k in affected], **figures,
+            "affected": every if reasons else [], **figures,
             "knife_edges": local,
             "rule": ("inadequate when the fitted twin predicts held-out collisions significantly "
                      "worse than the nominal one, when the structures within noise of the best "
