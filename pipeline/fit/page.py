@@ -325,6 +325,31 @@ def _criteria_note(result: FitResult) -> str:
         "intervals span the candidates that cannot be told apart).</p>")
 
 
+def _adequacy_html(result: FitResult) -> str:
+    """The verdict first, in plain words: whether the twin explains the logs, which evidence
+    says it does not and which parameters that touches; and, when the structures the data
+    cannot tell apart disagree, that the data cannot choose between them."""
+    a, parts = result.adequacy, []
+    if a and not a.get("adequate", True):
+        reasons = "".join(f"<li>{esc(r)}</li>" for r in a.get("reasons", []))
+        parts.append(
+            '<div class="bad"><h2>The twin does not explain these logs</h2><p>None of the '
+            "fitted structures reproduces what the rig did, so the parameters have taken up a "
+            "law the twin lacks: <b>" + esc(", ".join(a.get("affected", [])) or "all of them")
+            + "</b> may be biased. Their 95 % intervals below are widened by the spread the "
+            "evidence shows (" + esc(a.get("interval_rule", "")) + "). The evidence:</p><ul>"
+            + reasons + "</ul></div>")
+    elif a:
+        parts.append('<p class="ok">The twin explains these logs: no evidence of a missing '
+                     "term (held-out errors, refits on disjoint parts of the campaign, residuals "
+                     "by phase, the PyBullet confirmation).</p>")
+    note = result.selection.get("undecided_note")
+    if note:
+        parts.append(f'<p class="bad"><b>The data cannot choose between structures:</b> '
+                     f"{esc(note)}.</p>")
+    return "".join(parts)
+
+
 def _examples(result: FitResult, n: int = 4) -> list[tuple[LogData, int]]:
     """(log, window position) pairs, the first training window of distinct logs: one of every
     profile first (so the page shows each damping profile), then distinct conditions, then any;
@@ -501,11 +526,20 @@ def _parameter_rows(result: FitResult, entries: dict[str, Any] | None = None) ->
         rows.append([
             f"<code>{esc(key)}</code>", esc(e["unit"]), _num(e["initial"]), _num(e["value"]),
             _num(change, 3) + (" %" if math.isfinite(change) else ""), _ci(e["ci95"], e),
-            *([_ci(e.get("ci95_within_structure"), e),
-               esc(", ".join(e.get("ci95_structures", [])))] if across else []),
+            *([_ci(e.get("ci95_within_structure"), e), _spanned(e)] if across else []),
             _num(e.get("std_error_classic"), 3), _num(e.get("std_error_cluster"), 3),
         ])
     return rows
+
+
+def _spanned(e: dict[str, Any]) -> str:
+    """What an interval spans: the structures within noise, or, widened because the twin does
+    not explain the logs, every fit of the evidence."""
+    text = esc(", ".join(e.get("ci95_structures", [])))
+    if e.get("ci95_evidence"):
+        text += ('; <span class="bad">widened (the twin does not explain these logs) over '
+                 + esc(", ".join(e["ci95_evidence"])) + "</span>")
+    return text
 
 
 def _validation_html(v: dict[str, Any]) -> str:
@@ -587,6 +621,7 @@ def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = 
         f"residuals from {p.n_train} collisions of {len(p.logs)} logs "
         f"({p.n_holdout} held out). Model: {esc(p.model)}. rigtwin {esc(__version__)}."
         f"{_held_out_words(result)}</p>")
+    parts.append(_adequacy_html(result))
     for warning in result.warnings:
         parts.append(f'<p class="bad"><b>Note:</b> {esc(warning)}</p>')
     parts.append(_structures_html(result, structures, out))
