@@ -31,6 +31,7 @@ from rigtwin.pipeline.storage.thresholds import SegmentThresholds
 from rigtwin.twin.damping import PROFILE_KINDS
 from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.params import MANIFEST_RIG_KEYS, MotorParams, RigParams, Trajectory
+from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
     "EFFORT_UNITS",
@@ -182,6 +183,9 @@ class Manifest:
     channels holding only a topic)."""
     types: tuple[Path, ...] = ()
     """``[types] definitions``: message definition files (absolute paths)."""
+    variation: StrikeVariation | None = None
+    """``[rig.variation]``: the rig's strike-to-strike variation (``rigtwin identify`` writes it
+    in ``identified.toml``); ``None`` when the manifest has none."""
 
     def channels_for(self, entry: LogEntry) -> dict[str, Channel]:
         """The channel of each signal for ``entry``: its own table, else the campaign's; a
@@ -389,11 +393,40 @@ def _campaign(p: _Problems, doc: Mapping[str, Any]) -> tuple[str, str]:
     return out[0], out[1]
 
 
+VARIATION_KEYS = ("contact_stiffness_rel_std", "contact_offset_std_rad", "friction_rel_std")
+"""The keys of ``[rig.variation]`` (:class:`StrikeVariation`'s fields)."""
+
+
+def _variation(p: _Problems, doc: Mapping[str, Any]) -> StrikeVariation | None:
+    rig = doc.get("rig", {})
+    table = rig.get("variation") if isinstance(rig, Mapping) else None
+    if table is None:
+        return None
+    if not isinstance(table, Mapping):
+        p.add(("rig", "variation"), "[rig] key 'variation' must be a table ([rig.variation]), "
+              f"got {_type_name(table)}")
+        return None
+    _check_unknown(p, table, ("rig", "variation"), VARIATION_KEYS)
+    values: dict[str, float] = {}
+    for key in VARIATION_KEYS:
+        if key not in table:
+            continue
+        value = table[key]
+        if not _is_number(value) or not (math.isfinite(float(value)) and float(value) >= 0):
+            p.add(("rig", "variation", key), f"{_name(('rig', 'variation', key))} must be a "
+                  f"finite number >= 0 (a standard deviation), got {value!r}")
+            continue
+        values[key] = float(value)
+    return StrikeVariation(**values) if len(values) == len(table) else None
+
+
 def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
     table = doc.get("rig", {})
     if not isinstance(table, Mapping):
         p.add(("rig",), "[rig] must be a table")
         return RigParams()
+    # [rig.variation] is the strikes' spread, not a parameter of the rig (_variation)
+    table = {k: v for k, v in table.items() if k != "variation"}
     before = len(p.items)
     _check_unknown(p, table, ("rig",), MANIFEST_RIG_KEYS)
     for key, value in table.items():
@@ -770,6 +803,7 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
     _check_unknown(p, doc, (), _TOP_KEYS)
     name, description = _campaign(p, doc)
     rig = _rig(p, doc)
+    variation = _variation(p, doc)
     topics = _topics(p, doc)
     channels = _channels(p, doc, topics)
     thresholds = _thresholds(p, doc)
@@ -779,4 +813,4 @@ def load_manifest(path: str | Path, *, require_paths: bool = True) -> Manifest:
     p.raise_if_any()
     return Manifest(path=path, root=root, name=name, description=description, rig=rig,
                     topics=topics, thresholds=thresholds, logs=logs, channels=channels,
-                    types=types)
+                    types=types, variation=variation)

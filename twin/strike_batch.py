@@ -1,0 +1,252 @@
+"""Model 2 over many free strikes at once: the batched robot side coupled to the plate's exact
+linear response.
+
+A prediction of what the rig will measure under a condition asks for many strikes, each with
+its own parameters (drawn from a fit's uncertainty) and its own strike-to-strike draws (contact
+stiffness, plate drag, contact offset: :mod:`rigtwin.twin.variation`). Each strike here is one
+cycle of the commanded trajectory, run on its own:
+
+- the plate (docs/rig.md, Model 2's environment) from docs/rig.md's start through one whole
+  cycle to the end of the second cycle's collision window, by its exact linear response
+  (:class:`rigtwin.twin.environment.PlateInput`) to the contact force, with the strike's drag
+  ``cie``; the controller's feed-forward ``ĉie`` stays nominal;
+- the robot from rest at 0 over the collision window (``pre_s`` before the plate, shifted by the
+  strike's offset ε, first reaches it, to ``post_s`` after), every strike in one numpy batch
+  (:func:`rigtwin.twin.model2_batch.simulate_robot_windows`: the twin's own step scheme, with the
+  gearhead friction and the EPOS loop of the parameters);
+- the two are coupled by waveform relaxation: the robot is driven by the plate's last motion,
+  the plate by the robot's last contact force, until the force changes by less than
+  ``tol_n`` (the plate is stiffly held by its controller, so a few sweeps suffice; the number of
+  sweeps and the last change are returned).
+
+Starting each strike's plate at docs/rig.md's start and its robot at rest leaves out what one
+strike hands the next (the robot's ring-down is over long before the next strike on the rig's
+1 Hz trajectory; the plate's state at the strike's cycle start is its steady free motion up to
+the decay of one cycle). The plate's Coulomb friction is not modelled (the environment side is
+linear, as identification fits it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import linalg
+
+from rigtwin.twin.damping import Constant, Hyperbolic
+from rigtwin.twin.errors import ParameterError
+from rigtwin.twin.model2_batch import RobotWindow, simulate_robot_windows
+from rigtwin.twin.params import RigParams
+
+__all__ = ["Strike", "StrikeRuns", "simulate_strikes"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Strike:
+    """One strike: the rig's parameters in force, the profile, and the strike's draws."""
+
+    params: RigParams
+    profile: Hyperbolic | Constant
+    contact_stiffness_factor: float = 1.0
+    """``kc`` and ``dc`` × this."""
+    friction_factor: float = 1.0
+    """The plate's drag ``cie`` × this."""
+    contact_offset_rad: float = 0.0
+    """ε of ``δ = r·(θr − θe + ε)``."""
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class StrikeRuns:
+    """Per strike its collision window ``(n_strikes, n_samples)`` on a common grid of times from
+    the window's start (NaN past a window's length, all NaN for a strike whose plate never
+    reached the robot): robot angle, velocity, contact force, the plate's angle (ε applied)."""
+
+    t_s: FloatArray
+    theta_r_rad: FloatArray
+    omega_r_rad_s: FloatArray
+    force_n: FloatArray
+    theta_e_rad: FloatArray
+    reached: npt.NDArray[np.bool_]
+    sweeps: int
+    change_n: float
+    """The largest change of any strike's force in the last sweep [N]."""
+
+    def __len__(self) -> int:
+        return len(self.reached)
+
+
+def _plate_matrices(strikes: Sequence[Strike], dt: float) -> tuple[FloatArray, FloatArray]:
+    """Per strike ``(Ad, Bd)``: Model 2's environment ``Je·θ̈ + (ce + cie)·θ̇ + ke·θ = u``
+    discretised exactly for an input held over each period at its mid-period value (as
+    :class:`rigtwin.twin.environment.PlateInput` does), every strike in one matrix exponential."""
+    n = len(strikes)
+    M = np.zeros((n, 3, 3))
+    for i, s in enumerate(strikes):
+        p = s.params
+        Je = p.Je_kgm2
+        M[i, 0, 1] = 1.0
+        M[i, 1, 0] = -p.ke_nm_per_rad / Je
+        M[i, 1, 1] = -(p.ce_nms_per_rad + p.cie_nms_per_rad * s.friction_factor) / Je
+        M[i, 1, 2] = 1.0 / Je
+    E = linalg.expm(M * dt)
+    return np.ascontiguousarray(E[:, :2, :2]), np.ascontiguousarray(E[:, :2, 2])
+
+
+class _Plates:
+    """The plates of a batch of strikes, stepped together (:func:`_plate_matrices`)."""
+
+    def __init__(self, strikes: Sequence[Strike], dt: float) -> None:
+        self.dt = dt
+        self.Ad, self.Bd = _plate_matrices(strikes, dt)
+        ps = [s.params for s in strikes]
+        self.l0 = np.array([p.trajectory.l0_rad for p in ps])
+        self.amp = np.array([p.trajectory.amplitude_rad for p in ps])
+        self.w = np.array([2.0 * math.pi * p.trajectory.frequency_hz for p in ps])
+        self.ke = np.array([p.ke_nm_per_rad for p in ps])
+        self.cff = np.array([p.ce_nms_per_rad + p.cie_ff_nms_per_rad for p in ps])
+        self.r = np.array([p.pinion_radius_m for p in ps])
+
+    def input(self, k: npt.NDArray[np.intp] | int, rows: npt.NDArray[np.intp]) -> FloatArray:
+        """The controller's part of ``u`` over sample period ``k`` (per row) of ``rows``:
+        ``ke·θe* + (ce + ĉie)·θ̇e*`` at the period's middle."""
+        tm = (np.asarray(k, dtype=float) + 0.5) * self.dt
+        w = self.w[rows]
+        return np.asarray(self.ke[rows] * (self.l0[rows] + self.amp[rows] * np.sin(w * tm))
+                          + self.cff[rows] * self.amp[rows] * w * np.cos(w * tm))
+
+    def step(self, x: FloatArray, u: FloatArray, rows: npt.NDArray[np.intp]) -> FloatArray:
+        """The states ``(len(rows), 2)`` of ``rows`` one period on under inputs ``u``."""
+        A, B = self.Ad[rows], self.Bd[rows]
+        return np.asarray(np.einsum("nij,nj->ni", A, x) + B * u[:, None])
+
+
+def simulate_strikes(
+    strikes: Sequence[Strike],
+    *,
+    sample_rate_hz: float = 1000.0,
+    pre_s: float = 0.15,
+    post_s: float = 0.6,
+    tol_n: float = 1e-3,
+    max_sweeps: int = 12,
+    follows: Sequence[bool] | None = None,
+) -> StrikeRuns:
+    """Run every strike (module docstring); the windows are ``pre_s`` + ``post_s`` long.
+
+    ``follows[i]``: strike ``i`` comes after strike ``i − 1`` in one series (a log), so its robot
+    starts where the one before left it (at rest: the robot's gearhead friction holds it a few
+    milliradians off 0, which moves the next strike's peak velocity by several per cent); the
+    strikes are then run twice, the second time from the first run's end states. By default
+    every strike starts from rest at 0, as a log's first strike does.
+    """
+    if not strikes:
+        raise ParameterError("simulate_strikes: no strikes")
+    if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
+        raise ParameterError(f"sample_rate_hz = {sample_rate_hz!r} must be finite and > 0")
+    n = len(strikes)
+    if follows is not None and len(follows) != n:
+        raise ParameterError(f"simulate_strikes: follows has {len(follows)} entries for {n} "
+                             "strikes")
+    dt = 1.0 / sample_rate_hz
+    n_pre, n_post = round(pre_s * sample_rate_hz), round(post_s * sample_rate_hz)
+    width = n_pre + n_post
+    plates = _Plates(strikes, dt)
+    every = np.arange(n)
+    # the free plates (no contact) from docs/rig.md's start to the first contact in the second
+    # cycle (from a maximum of θe*: the plate farthest from the robot)
+    period_k = np.array([round(sample_rate_hz / s.params.trajectory.frequency_hz)
+                         for s in strikes])
+    first = np.round(1.25 * period_k).astype(np.intp)
+    last = first + period_k
+    eps = np.array([s.contact_offset_rad for s in strikes])
+    x = np.column_stack([[s.params.trajectory.theta(0.0) for s in strikes],
+                         [s.params.trajectory.omega(0.0) for s in strikes]])
+    hit = np.full(n, -1, dtype=np.intp)
+    ring = n_pre + 1
+    history = np.zeros((n, ring, 2))
+    start_state = np.full((n, 2), np.nan)
+    for k in range(int(last.max())):
+        live = (hit < 0) & (k < last)
+        if not live.any():
+            break
+        history[:, k % ring] = x
+        touch = live & (k >= first) & (x[:, 0] - eps <= 0.0)
+        if touch.any():
+            hit[touch] = k
+            start_state[touch] = history[touch, (k - n_pre) % ring]
+        x = plates.step(x, plates.input(k, every), every)
+    reached = (hit >= n_pre) & (hit >= first)
+    rows = np.flatnonzero(reached)
+    out_th = np.full((n, width), np.nan)
+    out_om = np.full((n, width), np.nan)
+    out_f = np.full((n, width), np.nan)
+    out_te = np.full((n, width), np.nan)
+    sweeps, change = 0, 0.0
+    chained = follows is not None and any(follows)
+    start = np.zeros(len(rows))
+    forces = np.zeros((len(rows), width))
+    for run in range(2 if chained else 1):
+        if run == 1:
+            assert follows is not None
+            ends = out_th[:, -1]
+            start = np.array([ends[i - 1] if i > 0 and follows[i] and reached[i - 1]
+                              and math.isfinite(ends[i - 1]) else 0.0 for i in rows])
+        sweeps_run, change = _sweeps(strikes, plates, rows, hit[rows] - n_pre,
+                                     start_state[rows], forces, start, width, sample_rate_hz,
+                                     tol_n, max_sweeps, (out_th, out_om, out_f, out_te))
+        sweeps += sweeps_run
+    return StrikeRuns(t_s=np.arange(width) * dt, theta_r_rad=out_th, omega_r_rad_s=out_om,
+                      force_n=out_f, theta_e_rad=out_te, reached=reached, sweeps=sweeps,
+                      change_n=change)
+
+
+def _sweeps(strikes: Sequence[Strike], plates: _Plates, rows: npt.NDArray[np.intp],
+            lo: npt.NDArray[np.intp], x0: FloatArray, forces: FloatArray, start: FloatArray,
+            width: int, sample_rate_hz: float, tol_n: float, max_sweeps: int,
+            out: tuple[FloatArray, FloatArray, FloatArray, FloatArray]) -> tuple[int, float]:
+    """The waveform relaxation of the strikes ``rows`` (windows from samples ``lo``, the plates
+    there in states ``x0``) from the forces ``forces`` (updated in place), the robots started
+    at rest at ``start``; the windows into ``out``."""
+    out_th, out_om, out_f, out_te = out
+    sweeps, change = 0, 0.0
+    if not len(rows):
+        return sweeps, change
+    params = []
+    for i in rows:
+        s = strikes[i]
+        p = s.params
+        if s.contact_stiffness_factor != 1.0:
+            p = p.with_overrides(
+                contact_stiffness_n_per_m=p.contact_stiffness_n_per_m * s.contact_stiffness_factor,
+                contact_damping_ns_per_m=p.contact_damping_ns_per_m * s.contact_stiffness_factor)
+        params.append(p)
+    eps = np.array([strikes[i].contact_offset_rad for i in rows])
+    r = plates.r[rows]
+    for sweep in range(1, max_sweeps + 1):
+        theta = np.empty((len(rows), width))
+        omega = np.empty((len(rows), width))
+        x = x0.copy()
+        for k in range(width):
+            theta[:, k], omega[:, k] = x[:, 0], x[:, 1]
+            f_mid = 0.5 * (forces[:, k] + (forces[:, k + 1] if k + 1 < width else 0.0))
+            x = plates.step(x, plates.input(lo + k, rows) + r * f_mid, rows)
+        windows = [RobotWindow(params=params[j], profile=strikes[i].profile,
+                               theta_e_rad=theta[j] - eps[j], omega_e_rad_s=omega[j],
+                               theta_r0_rad=float(start[j]), omega_r0_rad_s=0.0)
+                   for j, i in enumerate(rows)]
+        robot = simulate_robot_windows(windows, sample_rate_hz=sample_rate_hz)
+        new = np.nan_to_num(robot.force_n)
+        change = float(np.max(np.abs(new - forces)))
+        forces[:] = new
+        sweeps = sweep
+        out_th[rows] = robot.theta_r_rad
+        out_om[rows] = robot.omega_r_rad_s
+        out_f[rows] = robot.force_n
+        out_te[rows] = theta - eps[:, None]
+        if change < tol_n:
+            break
+    return sweeps, change
