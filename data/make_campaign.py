@@ -2,6 +2,7 @@
 
     python data/make_campaign.py [--out data/campaign] [--collisions 11] [--seed 2026]
                                  [--etas 0,0.5,1,1.5] [--plant KEY=VALUE ...]
+                                 [--variation stiffness=S,drag=D,offset=E]
 
 The paper's protocol (η ∈ {0, 0.5, 1, 1.5} × hyperbolic, peak constant, medium constant), one
 log per condition, the forms mixed across conditions, each log made from Model 2 with plant
@@ -11,7 +12,8 @@ The constant dampings come from the emulated hyperbolic runs by the Table I proc
 ``--etas`` picks fewer conditions (a small campaign); ``--plant KEY=VALUE`` makes another plant:
 a key of ``PLANT_FACTORS`` sets its factor against the nominal value, a key of
 ``PLANT_ACTUATOR`` its actuator term, ``none`` turning it off (a continuous controller without
-``controller_period_s``, no torque limit); the defaults make the shipped campaign. TRUTH.toml
+``controller_period_s``, no torque limit); ``--variation`` sets the strike-to-strike variation
+(``rigtwin sweep``'s grammar); the defaults make the shipped campaign. TRUTH.toml
 records the true plant and each log's hidden dressing (clock offsets, counter start, seeds) for
 the tests of identification and ingest; campaign.toml holds only what an operator would know.
 """
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +47,7 @@ from rigtwin.pipeline.emulation.logwriters import (
     write_ros1,
     write_rosbag2,
 )
+from rigtwin.pipeline.sweep.grid import parse_variation
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.params import MotorParams, RigParams
 from rigtwin.twin.variation import StrikeVariation
@@ -97,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--etas", default=",".join(f"{e:g}" for e in ETAS))
     parser.add_argument("--plant", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--variation", default="", metavar="SPEC",
+                        help="stiffness=S,drag=D,offset=E (default: StrikeVariation's)")
     args = parser.parse_args(argv)
     etas = tuple(float(e) for e in args.etas.split(","))
     factors: dict[str, float] = dict(PLANT_FACTORS)
@@ -117,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     (out / "logs").mkdir(parents=True)
     plant = plant_params(NOMINAL, factors=factors,
                          actuator={k: v for k, v in actuator.items() if v is not None})
-    variation = StrikeVariation(seed=args.seed)
+    variation = replace(parse_variation(args.variation), seed=args.seed)
     entries: list[dict[str, Any]] = []
     truth_logs: list[dict[str, Any]] = []
     cp: dict[float, float] = {}

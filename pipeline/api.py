@@ -108,6 +108,7 @@ def identify(
     max_nfev: int | None = None,
     progress: bool = False,
     page: bool = True,
+    holdout_conditions: str | None = None,
 ) -> FitResult:
     """Fit the twin's parameters (``kr`` in N·m/rad, ``cir``, ``cie`` in N·m·s/rad, …) to the
     hardware logs of ``dataset`` by bounded least squares (``rigtwin identify``; docs/rig.md,
@@ -124,6 +125,10 @@ def identify(
     within noise of the best; or names such as ``"viscous"``). The collision windows are shared
     by ``workers`` local processes, or by the workers of the Dask scheduler at ``cluster``
     (``rigtwin identify --cluster``; docs/rig.md, "Where the work runs").
+    ``holdout_conditions`` (``rigtwin identify --holdout-conditions``, e.g. ``"eta=1.5"``) leaves
+    whole conditions out and checks the twin's prediction intervals on them
+    (``fit.predictive["prediction_check"]``); ``fit.predictive["variation"]`` is the identified
+    strike-to-strike variation.
 
     Example::
 
@@ -134,7 +139,8 @@ def identify(
     return fit_identify(Path(dataset), None if out is None else Path(out), params=params,
                         nuisance=nuisance, structure=structure, holdout=holdout, logs=logs,
                         workers=workers, cluster=cluster, seed=seed, model=model,
-                        max_nfev=max_nfev, progress=progress, page=page)
+                        max_nfev=max_nfev, progress=progress, page=page,
+                        holdout_conditions=holdout_conditions)
 
 
 def report(datasets: str | Path | Sequence[str | Path], out: str | Path, *,

@@ -89,6 +89,7 @@ from scipy.optimize import least_squares
 from rigtwin.pipeline.cluster import dask_executor
 from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
 from rigtwin.pipeline.fit.evaluator import Evaluator, start_pool, warm_pool
+from rigtwin.pipeline.fit.holdout import attach, parse_holdout_conditions, split_conditions
 from rigtwin.pipeline.fit.intervals import intervals
 from rigtwin.pipeline.fit.outputs import write_outputs
 from rigtwin.pipeline.fit.page import DRAWING_MODULES, Figures, draw_figures
@@ -117,7 +118,7 @@ from rigtwin.pipeline.fit.structures import (
 from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores, summary, validation
 from rigtwin.pipeline.pool import PendingPool
 from rigtwin.pipeline.progress import progress_bar
-from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
 
 __all__ = ["confirm", "fit", "fit_structures", "identify"]
 
@@ -454,26 +455,40 @@ def identify(
     max_nfev: int | None = None,
     progress: bool = False,
     page: bool = True,
+    holdout_conditions: str | None = None,
 ) -> FitResult:
     """Read ``dataset``, fit every ``structure`` candidate and return the selected one's result;
     its outputs (and the comparison) are written to ``out`` when one is given.
 
     The tasks run in a local pool of ``workers`` processes, or with ``cluster`` (a Dask
-    scheduler's address) on that cluster's workers, as many shards as it has threads."""
+    scheduler's address) on that cluster's workers, as many shards as it has threads.
+    ``holdout_conditions`` leaves whole conditions out of the fit and checks the identified
+    twin's predictions of them (:mod:`rigtwin.pipeline.fit.holdout`); the result carries the
+    identified variation either way (``result.predictive``)."""
     specs = parse_params(params)
     candidates = parse_structures(structure)
     nuisance_specs = parse_nuisance(nuisance, specs)
+    selectors = parse_holdout_conditions(holdout_conditions) if holdout_conditions else ()
+    held: list[LogRecord] = []
 
     def problem_of(dataset: Path) -> Problem:
-        return build_problem(read_logs(dataset), specs=specs, nuisance=nuisance_specs,
+        kept, held[:] = split_conditions(read_logs(dataset), selectors, where=str(dataset))
+        return build_problem(kept, specs=specs, nuisance=nuisance_specs,
                              holdout=holdout, seed=seed, model=model, logs=logs,
                              dataset=str(dataset))
+
+    def predictive(result: FitResult, executor: Executor | None, n: int) -> FitResult:
+        with progress_bar(desc="identify: variation and held-out conditions", unit="series",
+                          show=progress) as bar:
+            return attach(result, held=held, selectors=selectors, executor=executor,
+                          workers=n, seed=seed, tick=bar.update)
 
     if cluster is not None:
         problem = problem_of(Path(dataset))
         with dask_executor(cluster) as (executor, threads):
             result = fit_structures(problem, candidates, workers=threads, executor=executor,
                                     max_nfev=max_nfev, progress=progress)
+            result = predictive(result, executor, threads)
         if out is not None:  # the figures are drawn here: a cluster's workers have other disks
             write_outputs(result, out, page=page)
         return result
@@ -490,6 +505,7 @@ def identify(
 
         result = fit_structures(problem, candidates, workers=workers, executor=pool,
                                 max_nfev=max_nfev, progress=progress, selected=draw)
+        result = predictive(result, pool, workers)
         if out is not None:
             write_outputs(result, out, page=page, executor=pool,
                           figures=figures[0] if figures else None)

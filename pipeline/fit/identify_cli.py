@@ -41,6 +41,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--holdout", type=float, default=0.2,
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")
+    parser.add_argument("--holdout-conditions", metavar="SPEC", default=None,
+                        help="leave whole conditions out of the fit and check the identified "
+                             "twin's 95 %% prediction intervals on them: comma-separated "
+                             "selectors key=value with key eta, profile or damping, parts of one "
+                             "selector joined by + (e.g. eta=1.5; profile=peak_constant+eta=1); "
+                             "identification.json's \"prediction_check\"")
     parser.add_argument("--logs", nargs="+", default=[], metavar="LOG",
                         help="only these logs (manifest path or content key)")
     where = parser.add_mutually_exclusive_group()
@@ -118,6 +124,28 @@ def _print_summary(result: FitResult, out: Path) -> None:
           f"{out / 'index.html'}")
 
 
+def predictive_summary(result: FitResult) -> list[str]:
+    """The identified variation and the held-out conditions' check, for the terminal."""
+    lines = []
+    terms = result.predictive.get("variation", {})
+    if terms:
+        lines.append("  strike-to-strike variation (95 % CI):")
+        for name, t in terms.items():
+            ci = t.get("ci95")
+            text = f"[{ci[0]:.3g}, {ci[1]:.3g}]" if ci else "not identified"
+            lines.append(f"    {name:28s} {t['value']:.3g} {t['unit']} {text}")
+    check = result.predictive.get("prediction_check")
+    if check:
+        for c in check["conditions"]:
+            for stat in ("peak_force_mean_n", "cvr"):
+                s = c["statistics"][stat]
+                lines.append(f"  held out {c['profile']} η={c['eta']:g}: {stat} measured "
+                             f"{s['measured']:.4g}, predicted {s['predicted']:.4g} "
+                             f"[{s['pi95'][0]:.4g}, {s['pi95'][1]:.4g}] "
+                             f"{'inside' if s['inside'] else 'OUTSIDE'}")
+    return lines
+
+
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.fit.identify import identify
 
@@ -126,6 +154,9 @@ def run(args: argparse.Namespace) -> int:
     result = identify(args.dataset, args.out, params=args.params, nuisance=args.nuisance,
                       structure=args.structure, holdout=args.holdout, logs=args.logs,
                       workers=args.workers, cluster=args.cluster, seed=args.seed,
-                      model=args.model, max_nfev=args.max_nfev, progress=not args.quiet)
+                      model=args.model, max_nfev=args.max_nfev, progress=not args.quiet,
+                      holdout_conditions=args.holdout_conditions)
     _print_summary(result, args.out)
+    for line in predictive_summary(result):
+        print(line)
     return 0

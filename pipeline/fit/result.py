@@ -49,6 +49,10 @@ class FitResult:
     """The structure this result is the fit of (``--structure``)."""
     selection: dict[str, Any] = field(default_factory=dict)
     """How it was selected: the rule, the best, the candidates within noise."""
+    predictive: dict[str, Any] = field(default_factory=dict)
+    """What predicts the rig beyond the mean dynamics (``rigtwin.pipeline.fit.holdout.attach``):
+    ``variation``, ``variation_strikes``, ``parameter_covariance`` and, with held-out
+    conditions, ``prediction_check``; each is a key of identification.json."""
 
     def entries(self) -> dict[str, dict[str, Any]]:
         """``parameters`` then ``nuisance``: every fitted parameter's entry."""
@@ -118,4 +122,5 @@ class FitResult:
             "selected": self.selected,
             "selection": self.selection,
             "software_version": __version__,
+            **self.predictive,
         }
