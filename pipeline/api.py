@@ -34,13 +34,15 @@ from rigtwin.pipeline.fit.replay import replay as _replay
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.ingest.batch import LogResult
 from rigtwin.pipeline.ingest.batch import ingest as _ingest
+from rigtwin.pipeline.predict.run import PredictOutcome
+from rigtwin.pipeline.predict.run import predict as _predict
 from rigtwin.pipeline.report.build import ReportResult, make_report
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.simulation.runs import RunResult, run_conditions, run_protocol
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
 from rigtwin.pipeline.storage.manifest import Manifest, load_manifest
 
-__all__ = ["identify", "ingest", "load", "replay", "report", "simulate"]
+__all__ = ["identify", "ingest", "load", "predict", "replay", "report", "simulate"]
 
 
 def _manifest(manifest: str | Path | Manifest) -> Manifest:
@@ -141,6 +143,38 @@ def identify(
                         workers=workers, cluster=cluster, seed=seed, model=model,
                         max_nfev=max_nfev, progress=progress, page=page,
                         holdout_conditions=holdout_conditions)
+
+
+def predict(identified: str | Path, campaign: str | Path, out: str | Path | None = None, *,
+            collisions: int = 20, grid: str | None = None, workers: int = 2,
+            cluster: str | None = None, seed: int = 0, dataset: str | Path | None = None,
+            progress: bool = False) -> PredictOutcome:
+    """What ``collisions`` new strikes of every condition of ``campaign`` (or every design of
+    ``grid``, ``rigtwin sweep``'s grammar) will measure on the rig, predicted on the twin that
+    ``rigtwin identify`` left in ``identified`` (``rigtwin predict``): parameters drawn from the
+    fit's covariance, strikes from the identified variation.
+
+    Returns the :class:`~rigtwin.pipeline.predict.run.PredictOutcome`: ``rows`` (one per
+    condition and statistic: ``predicted``, the 95 % prediction interval ``pi95_low``,
+    ``pi95_high``, and ``measured`` where the identified dataset, or ``dataset``, has the
+    condition). ``out``: ``predictions.csv`` and ``index.html`` there. The work runs in
+    ``workers`` local processes or on the Dask scheduler at ``cluster``.
+
+    Example::
+
+        made = rigtwin.predict("fit", "data/campaign/campaign.toml", "pred", collisions=20)
+        print(made.rows[made.rows["statistic"] == "cvr"])
+    """
+    kwargs = {"collisions": collisions, "out": None if out is None else Path(out),
+              "grid": grid, "seed": seed,
+              "dataset": None if dataset is None else Path(dataset), "progress": progress}
+    if cluster is None:
+        return _predict(Path(identified), Path(campaign), workers=workers, **kwargs)
+    from rigtwin.pipeline.cluster import dask_executor
+
+    with dask_executor(cluster) as (executor, threads):
+        return _predict(Path(identified), Path(campaign), workers=threads, executor=executor,
+                        **kwargs)
 
 
 def report(datasets: str | Path | Sequence[str | Path], out: str | Path, *,

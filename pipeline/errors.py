@@ -121,6 +121,10 @@ class ClusterError(SweepError):
     """The Dask scheduler cannot be reached, or dask.distributed is not installed."""
 
 
+class PredictError(PipelineError):
+    """A prediction cannot run: no identified twin in the folder, no condition to predict."""
+
+
 class CalibrationError(PipelineError):
     """A targets file, a ``--params`` setting or a calibration option is malformed."""
 

@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import linalg
 
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.errors import ParameterError
@@ -83,18 +82,31 @@ class StrikeRuns:
 def _plate_matrices(strikes: Sequence[Strike], dt: float) -> tuple[FloatArray, FloatArray]:
     """Per strike ``(Ad, Bd)``: Model 2's environment ``Je·θ̈ + (ce + cie)·θ̇ + ke·θ = u``
     discretised exactly for an input held over each period at its mid-period value (as
-    :class:`rigtwin.twin.environment.PlateInput` does), every strike in one matrix exponential."""
+    :class:`rigtwin.twin.environment.PlateInput` does). The 2×2 exponential in closed form,
+    ``e^{At} = e^{τt}·(cosh(st)·I + sinh(st)/s·(A − τI))``, ``τ = tr A/2``, ``s² = τ² − det A``,
+    and ``Bd = A⁻¹·(Ad − I)·b``."""
+    Je = np.array([s.params.Je_kgm2 for s in strikes])
+    ke = np.array([s.params.ke_nm_per_rad for s in strikes])
+    c = np.array([s.params.ce_nms_per_rad + s.params.cie_nms_per_rad * s.friction_factor
+                  for s in strikes])
     n = len(strikes)
-    M = np.zeros((n, 3, 3))
-    for i, s in enumerate(strikes):
-        p = s.params
-        Je = p.Je_kgm2
-        M[i, 0, 1] = 1.0
-        M[i, 1, 0] = -p.ke_nm_per_rad / Je
-        M[i, 1, 1] = -(p.ce_nms_per_rad + p.cie_nms_per_rad * s.friction_factor) / Je
-        M[i, 1, 2] = 1.0 / Je
-    E = linalg.expm(M * dt)
-    return np.ascontiguousarray(E[:, :2, :2]), np.ascontiguousarray(E[:, :2, 2])
+    A = np.zeros((n, 2, 2))
+    A[:, 0, 1] = 1.0
+    A[:, 1, 0] = -ke / Je
+    A[:, 1, 1] = -c / Je
+    tau = -0.5 * c / Je
+    root = np.sqrt((tau * tau - ke / Je).astype(complex))
+    small = np.abs(root) * dt < 1e-8
+    safe = np.where(small, 1.0, root)
+    ch = np.cosh(root * dt)
+    sh = np.where(small, dt, np.sinh(safe * dt) / safe)
+    eye = np.eye(2)[None]
+    Ad = (np.exp(tau * dt)[:, None, None]
+          * (ch[:, None, None] * eye + sh[:, None, None] * (A - tau[:, None, None] * eye))).real
+    b = np.zeros((n, 2))
+    b[:, 1] = 1.0 / Je
+    Bd = np.linalg.solve(A, np.einsum("nij,nj->ni", Ad - eye, b)[..., None])[..., 0]
+    return np.ascontiguousarray(Ad), np.ascontiguousarray(Bd)
 
 
 class _Plates:
@@ -110,6 +122,22 @@ class _Plates:
         self.ke = np.array([p.ke_nm_per_rad for p in ps])
         self.cff = np.array([p.ce_nms_per_rad + p.cie_ff_nms_per_rad for p in ps])
         self.r = np.array([p.pinion_radius_m for p in ps])
+        self.Je = np.array([p.Je_kgm2 for p in ps])
+        self.c = np.array([p.ce_nms_per_rad + p.cie_nms_per_rad * s.friction_factor
+                           for p, s in zip(ps, strikes, strict=True)])
+
+    def steady(self, k: npt.NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+        """θe and θ̇e of each row's steady free motion (no contact) at samples ``k`` (a
+        ``(n, m)`` array): ``θe = l0 + A·Im(H·e^{jωt})``, ``H = (ke + jω·(ce + ĉie)) /
+        (ke − Je·ω² + jω·(ce + cie))``."""
+        t = np.asarray(k, dtype=float) * self.dt
+        w = self.w[:, None]
+        H = ((self.ke + 1j * self.w * self.cff)
+             / (self.ke - self.Je * self.w ** 2 + 1j * self.w * self.c))[:, None]
+        z = H * np.exp(1j * w * t)
+        amp = self.amp[:, None]
+        return (np.asarray(self.l0[:, None] + amp * z.imag),
+                np.asarray(amp * (1j * w * z).imag))
 
     def input(self, k: npt.NDArray[np.intp] | int, rows: npt.NDArray[np.intp]) -> FloatArray:
         """The controller's part of ``u`` over sample period ``k`` (per row) of ``rows``:
@@ -119,10 +147,12 @@ class _Plates:
         return np.asarray(self.ke[rows] * (self.l0[rows] + self.amp[rows] * np.sin(w * tm))
                           + self.cff[rows] * self.amp[rows] * w * np.cos(w * tm))
 
-    def step(self, x: FloatArray, u: FloatArray, rows: npt.NDArray[np.intp]) -> FloatArray:
-        """The states ``(len(rows), 2)`` of ``rows`` one period on under inputs ``u``."""
+    def stepper(self, rows: npt.NDArray[np.intp]
+                ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(a00, a01, a10, a11, b0, b1)`` of ``rows``: one period is
+        ``θ⁺ = a00·θ + a01·θ̇ + b0·u``, ``θ̇⁺ = a10·θ + a11·θ̇ + b1·u``."""
         A, B = self.Ad[rows], self.Bd[rows]
-        return np.asarray(np.einsum("nij,nj->ni", A, x) + B * u[:, None])
+        return A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1], B[:, 0], B[:, 1]
 
 
 def simulate_strikes(
@@ -155,31 +185,22 @@ def simulate_strikes(
     n_pre, n_post = round(pre_s * sample_rate_hz), round(post_s * sample_rate_hz)
     width = n_pre + n_post
     plates = _Plates(strikes, dt)
-    every = np.arange(n)
-    # the free plates (no contact) from docs/rig.md's start to the first contact in the second
-    # cycle (from a maximum of θe*: the plate farthest from the robot)
+    # the plate's free motion before the contact: its steady periodic response to θe*, exact
+    # for the linear environment (the start's transient has decayed by the second cycle, its
+    # slowest time constant a tenth of a second on the rig); the second cycle's first contact
+    # (from a maximum of θe*: the plate farthest from the robot) on the sample grid
     period_k = np.array([round(sample_rate_hz / s.params.trajectory.frequency_hz)
                          for s in strikes])
     first = np.round(1.25 * period_k).astype(np.intp)
-    last = first + period_k
     eps = np.array([s.contact_offset_rad for s in strikes])
-    x = np.column_stack([[s.params.trajectory.theta(0.0) for s in strikes],
-                         [s.params.trajectory.omega(0.0) for s in strikes]])
-    hit = np.full(n, -1, dtype=np.intp)
-    ring = n_pre + 1
-    history = np.zeros((n, ring, 2))
-    start_state = np.full((n, 2), np.nan)
-    for k in range(int(last.max())):
-        live = (hit < 0) & (k < last)
-        if not live.any():
-            break
-        history[:, k % ring] = x
-        touch = live & (k >= first) & (x[:, 0] - eps <= 0.0)
-        if touch.any():
-            hit[touch] = k
-            start_state[touch] = history[touch, (k - n_pre) % ring]
-        x = plates.step(x, plates.input(k, every), every)
-    reached = (hit >= n_pre) & (hit >= first)
+    k = first[:, None] + np.arange(int(period_k.max()))[None, :]
+    theta_free, _ = plates.steady(k)
+    inside = np.arange(k.shape[1])[None, :] < period_k[:, None]
+    touch = (theta_free - eps[:, None] <= 0.0) & inside
+    hit = np.where(touch.any(axis=1), first + np.argmax(touch, axis=1), -1)
+    th0, om0 = plates.steady(np.maximum(hit - n_pre, 0)[:, None])
+    start_state = np.column_stack([th0[:, 0], om0[:, 0]])
+    reached = hit >= first
     rows = np.flatnonzero(reached)
     out_th = np.full((n, width), np.nan)
     out_om = np.full((n, width), np.nan)
@@ -195,9 +216,11 @@ def simulate_strikes(
             ends = out_th[:, -1]
             start = np.array([ends[i - 1] if i > 0 and follows[i] and reached[i - 1]
                               and math.isfinite(ends[i - 1]) else 0.0 for i in rows])
+        # the first of two runs gives only where each robot comes to rest: a looser tolerance
+        tol = tol_n if run == 1 or not chained else max(tol_n, 0.05)
         sweeps_run, change = _sweeps(strikes, plates, rows, hit[rows] - n_pre,
                                      start_state[rows], forces, start, width, sample_rate_hz,
-                                     tol_n, max_sweeps, (out_th, out_om, out_f, out_te))
+                                     tol, max_sweeps, (out_th, out_om, out_f, out_te))
         sweeps += sweeps_run
     return StrikeRuns(t_s=np.arange(width) * dt, theta_r_rad=out_th, omega_r_rad_s=out_om,
                       force_n=out_f, theta_e_rad=out_te, reached=reached, sweeps=sweeps,
@@ -226,14 +249,19 @@ def _sweeps(strikes: Sequence[Strike], plates: _Plates, rows: npt.NDArray[np.int
         params.append(p)
     eps = np.array([strikes[i].contact_offset_rad for i in rows])
     r = plates.r[rows]
+    a00, a01, a10, a11, b0, b1 = plates.stepper(rows)
+    u_plate = np.column_stack([plates.input(lo + k, rows) for k in range(width)])
     for sweep in range(1, max_sweeps + 1):
         theta = np.empty((len(rows), width))
         omega = np.empty((len(rows), width))
-        x = x0.copy()
+        th, om = x0[:, 0].copy(), x0[:, 1].copy()
+        f_next = np.zeros((len(rows), width))
+        f_next[:, :-1] = forces[:, 1:]
+        u_all = u_plate + r[:, None] * 0.5 * (forces + f_next)
         for k in range(width):
-            theta[:, k], omega[:, k] = x[:, 0], x[:, 1]
-            f_mid = 0.5 * (forces[:, k] + (forces[:, k + 1] if k + 1 < width else 0.0))
-            x = plates.step(x, plates.input(lo + k, rows) + r * f_mid, rows)
+            theta[:, k], omega[:, k] = th, om
+            u = u_all[:, k]
+            th, om = a00 * th + a01 * om + b0 * u, a10 * th + a11 * om + b1 * u
         windows = [RobotWindow(params=params[j], profile=strikes[i].profile,
                                theta_e_rad=theta[j] - eps[j], omega_e_rad_s=omega[j],
                                theta_r0_rad=float(start[j]), omega_r0_rad_s=0.0)

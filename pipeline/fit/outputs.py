@@ -9,6 +9,7 @@ of the ``identification.json`` beside it.
 from __future__ import annotations
 
 import json
+import math
 import tomllib
 from concurrent.futures import Executor
 from pathlib import Path
@@ -48,8 +49,18 @@ def _toml(result: FitResult) -> str:
         role = " (nuisance)" if key in result.nuisance else ""
         lines.append(f"# {key}{role} = {entry['value']:.6g} {entry['unit']}, initial "
                      f"{entry['initial']:.6g}, {interval}")
-    body = tomli_w.dumps({"rig": identified_params(result).to_manifest()})
+    body = tomli_w.dumps({"rig": {**identified_params(result).to_manifest(),
+                                  **_variation_table(result)}})
     return "\n".join(lines) + "\n\n" + body
+
+
+def _variation_table(result: FitResult) -> dict[str, Any]:
+    """``[rig.variation]``: the identified strike-to-strike variation (docs/logs.md), the terms
+    with a finite value."""
+    terms = result.predictive.get("variation", {})
+    table = {name: float(f"{t['value']:.6g}") for name, t in terms.items()
+             if t.get("value") is not None and math.isfinite(float(t["value"]))}
+    return {"variation": table} if table else {}
 
 
 def write_outputs(result: FitResult, out: Path, *, page: bool = True,
@@ -89,6 +100,7 @@ def load_identified(path: Path) -> tuple[dict[str, Any], dict[str, float]]:
     if not isinstance(rig, dict):
         raise ReplayError(f"{path}: no [rig] table; pass the identified.toml that rigtwin "
                             "identify wrote (or any TOML file with a [rig] table)")
+    rig = {k: v for k, v in rig.items() if k != "variation"}  # the strikes', not the rig's
     sensor: dict[str, float] = {}
     beside = path.parent / "identification.json"
     if beside.is_file():

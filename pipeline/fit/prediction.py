@@ -91,7 +91,7 @@ class Condition:
     profile: str
     eta: float
     damping_nms_per_rad: float | None = None
-    overrides: tuple[tuple[str, float], ...] = ()
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     @property
     def key(self) -> tuple[str, float, float | None]:

@@ -7,7 +7,8 @@ ODE and the PyBullet twin); files, metrics, identification and reports are
 
 The Python API, here at the root (implemented in :mod:`rigtwin.pipeline.api`):
 :func:`ingest` (rig logs → dataset), :func:`load` (a dataset's logs or its per-collision
-table), :func:`identify` (the twin's parameters with 95 % intervals), :func:`report`,
+table), :func:`identify` (the twin's parameters with 95 % intervals), :func:`predict` (what the
+rig will measure under conditions not yet run, with 95 % prediction intervals), :func:`report`,
 :func:`replay`, :func:`simulate`. ``import rigtwin`` alone loads none of them (nor numpy,
 pandas or PyBullet); the first use of a name imports what it needs. Example::
 
@@ -24,13 +25,14 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["__version__", "identify", "ingest", "load", "replay", "report", "simulate"]
+__all__ = ["__version__", "identify", "ingest", "load", "predict", "replay", "report",
+           "simulate"]
 
 __version__ = "0.1.0"
 """The one place the version is written (pyproject.toml reads it from here). Reading it from the
 installed metadata instead would cost every command a third of its start-up (importlib.metadata)."""
 
-_API = frozenset({"identify", "ingest", "load", "replay", "report", "simulate"})
+_API = frozenset({"identify", "ingest", "load", "predict", "replay", "report", "simulate"})
 
 
 def __getattr__(name: str) -> Any:

@@ -1,0 +1,59 @@
+"""``rigtwin predict --identified DIR --campaign MANIFEST --collisions N --out OUT``: the command
+line of :mod:`rigtwin.pipeline.predict.run` (imported when the command runs)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rigtwin.pipeline.errors import PredictError
+from rigtwin.pipeline.flags import add_quiet
+
+__all__ = ["configure", "run"]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--identified", type=Path, required=True, metavar="DIR",
+                        help="the folder rigtwin identify --out wrote (identified.toml, "
+                             "identification.json with the variation and the covariance)")
+    parser.add_argument("--campaign", type=Path, required=True, metavar="MANIFEST",
+                        help="campaign.toml whose [[log]] conditions (profile, eta, "
+                             "damping_nms_per_rad) are predicted; its [rig] gives the test's "
+                             "trajectory, c0, cmax and the nominal kr, cir of the metrics")
+    parser.add_argument("--collisions", type=int, default=20, metavar="N",
+                        help="new strikes per condition the intervals are for (default 20)")
+    parser.add_argument("--out", type=Path, required=True, metavar="OUT",
+                        help="folder for predictions.csv, index.html, predict.json")
+    parser.add_argument("--grid", metavar="SPEC", default=None,
+                        help="predict the designs of a sweep grid instead (rigtwin sweep's "
+                             "grammar, e.g. eta=0:2:5,cmax=5): each design's hyperbolic "
+                             "profile and its two derived constants")
+    parser.add_argument("--dataset", type=Path, default=None, metavar="DIR",
+                        help="the dataset whose measured values are shown beside the "
+                             "predictions (default: the one identify fitted, if it is there)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="seed of the drawn twins and strikes (default 0)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, metavar="N",
+                       help="local worker processes (default 2; 1 = in this process)")
+    where.add_argument("--cluster", metavar="ADDRESS",
+                       help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
+    add_quiet(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.api import predict
+    from rigtwin.pipeline.predict.run import summary_lines
+
+    if args.workers is not None and args.workers < 1:
+        raise PredictError(f"--workers {args.workers}: must be >= 1")
+    outcome = predict(args.identified, args.campaign, args.out, collisions=args.collisions,
+                      grid=args.grid, workers=args.workers, cluster=args.cluster,
+                      seed=args.seed, dataset=args.dataset, progress=not args.quiet)
+    n_cond = len(outcome.prediction.conditions)
+    print(f"predict: {n_cond} conditions x {args.collisions} strikes x "
+          f"{outcome.prediction.n_draws} drawn twins in {outcome.seconds:.1f} s")
+    for line in summary_lines(outcome):
+        print(line)
+    print(f"predict: wrote {outcome.csv}, {outcome.index_html}")
+    return 0
