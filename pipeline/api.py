@@ -165,16 +165,18 @@ def predict(identified: str | Path, campaign: str | Path, out: str | Path | None
         made = rigtwin.predict("fit", "data/campaign/campaign.toml", "pred", collisions=20)
         print(made.rows[made.rows["statistic"] == "cvr"])
     """
-    kwargs = {"collisions": collisions, "out": None if out is None else Path(out),
-              "grid": grid, "seed": seed,
-              "dataset": None if dataset is None else Path(dataset), "progress": progress}
+    out_path = None if out is None else Path(out)
+    source = None if dataset is None else Path(dataset)
     if cluster is None:
-        return _predict(Path(identified), Path(campaign), workers=workers, **kwargs)
+        return _predict(Path(identified), Path(campaign), collisions=collisions, out=out_path,
+                        grid=grid, seed=seed, dataset=source, progress=progress,
+                        workers=workers)
     from rigtwin.pipeline.cluster import dask_executor
 
     with dask_executor(cluster) as (executor, threads):
-        return _predict(Path(identified), Path(campaign), workers=threads, executor=executor,
-                        **kwargs)
+        return _predict(Path(identified), Path(campaign), collisions=collisions, out=out_path,
+                        grid=grid, seed=seed, dataset=source, progress=progress,
+                        workers=threads, executor=executor)
 
 
 def report(datasets: str | Path | Sequence[str | Path], out: str | Path, *,

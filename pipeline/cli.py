@@ -34,7 +34,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("plan", "rigtwin.pipeline.report.plan_cli",
      "derive the next constant-damping runs (Table I) from a dataset"),
     ("predict", "rigtwin.pipeline.predict.cli",
-     "predict conditions not yet run on the identified twin, with 95 % prediction intervals"),
+     "predict conditions not yet run on the identified twin, with prediction intervals"),
     ("replay", "rigtwin.pipeline.fit.replay_cli",
      "drive the twin with a recorded plate motion and compare"),
     ("report", "rigtwin.pipeline.report.cli",

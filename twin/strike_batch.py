@@ -214,7 +214,7 @@ def simulate_strikes(
         if run == 1:
             assert follows is not None
             ends = out_th[:, -1]
-            start = np.array([ends[i - 1] if i > 0 and follows[i] and reached[i - 1]
+            start = np.array([ends[i - 1] if i > 0 and follows[int(i)] and reached[i - 1]
                               and math.isfinite(ends[i - 1]) else 0.0 for i in rows])
         # the first of two runs gives only where each robot comes to rest: a looser tolerance
         tol = tol_n if run == 1 or not chained else max(tol_n, 0.05)
@@ -222,9 +222,9 @@ def simulate_strikes(
                                      start_state[rows], forces, start, width, sample_rate_hz,
                                      tol, max_sweeps, (out_th, out_om, out_f, out_te))
         sweeps += sweeps_run
-    return StrikeRuns(t_s=np.arange(width) * dt, theta_r_rad=out_th, omega_r_rad_s=out_om,
-                      force_n=out_f, theta_e_rad=out_te, reached=reached, sweeps=sweeps,
-                      change_n=change)
+    return StrikeRuns(t_s=np.arange(width, dtype=np.float64) * dt, theta_r_rad=out_th,
+                      omega_r_rad_s=out_om, force_n=out_f, theta_e_rad=out_te, reached=reached,
+                      sweeps=sweeps, change_n=change)
 
 
 def _sweeps(strikes: Sequence[Strike], plates: _Plates, rows: npt.NDArray[np.intp],

@@ -36,6 +36,7 @@ from rigtwin.pipeline.fit.prediction import (
     IdentifiedTwin,
     parameter_covariance,
     predict_conditions,
+    with_nominal_feedforward,
 )
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.fit.variation import estimate_variation
@@ -115,7 +116,8 @@ def split_conditions(records: Sequence[LogRecord], selectors: Sequence[Selector]
     identification ignores them)."""
     if not selectors:
         return list(records), []
-    kept, held = [], []
+    kept: list[LogRecord] = []
+    held: list[LogRecord] = []
     for r in records:
         hardware = r.meta.source == "hardware"
         (held if hardware and any(s.matches(_condition(r)) for s in selectors)
@@ -139,7 +141,8 @@ def twin_of(result: FitResult, predictive: dict[str, Any]) -> IdentifiedTwin:
     first = result.problem.logs[0]
     nominal = first.params
     return IdentifiedTwin(
-        params=identified_params(result), keys=tuple(cov["keys"]),
+        params=with_nominal_feedforward(identified_params(result), nominal),
+        keys=tuple(cov["keys"]),
         covariance=np.asarray(cov["matrix"], dtype=float).reshape(len(cov["keys"]),
                                                                   len(cov["keys"])),
         variation=predictive["variation"],

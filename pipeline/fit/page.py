@@ -23,6 +23,7 @@ import numpy.typing as npt
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline.fit.problem import LogData
 from rigtwin.pipeline.fit.result import FitResult
+from rigtwin.pipeline.fit.variation_page import predictive_html
 from rigtwin.pipeline.report.page import embedded_figure, esc, render_page, table
 from rigtwin.pipeline.storage.atomic import atomic_output
 
@@ -531,6 +532,7 @@ def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = 
                     if "interval_rule" in result.selection else "") + "</p>")
     parts.append("<h2>Held-out validation</h2>" + _validation_html(result.validation))
     parts.append(_confirmation_html(result.confirmation, result.validation))
+    parts.append(predictive_html(result, out))
     parts.append("<h2>Optimisation trace</h2>" + _img(trace, out, "cost and parameters per "
                                                       "evaluation"))
     parts.append("<h2>Signals before and after</h2>")

@@ -58,6 +58,7 @@ __all__ = [
     "Prediction",
     "parameter_covariance",
     "predict_conditions",
+    "with_nominal_feedforward",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -137,6 +138,18 @@ class IdentifiedTwin:
             sd = (float(ci[1]) - float(ci[0])) / (2 * 1.959964) if ci else 0.0
             out[term] = max(float(value) + sd * float(rng.standard_normal()), 0.0)
         return out
+
+
+def with_nominal_feedforward(params: RigParams, nominal: RigParams) -> RigParams:
+    """``params`` with the plate controller's feed-forward ``ĉie`` pinned to ``nominal``'s.
+
+    The controller was programmed with the campaign's ``cie``; identification fits the plant's
+    ``cie`` with that feed-forward held (docs/rig.md, Model 2). A rig table that leaves the
+    feed-forward unset makes it follow ``cie``, which would drive the twin's plate harder by the
+    identified excess (on an emulated rig with ``cie`` 25 % above nominal: +7 % peak force)."""
+    if params.cie_feedforward_nms_per_rad is not None:
+        return params
+    return params.with_overrides(cie_feedforward_nms_per_rad=nominal.cie_ff_nms_per_rad)
 
 
 def parameter_covariance(result: FitResult) -> dict[str, Any]:

@@ -42,14 +42,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rigtwin.pipeline.api import predict
-    from rigtwin.pipeline.predict.run import summary_lines
+    from rigtwin.pipeline.predict.run import predict, summary_lines
 
     if args.workers is not None and args.workers < 1:
         raise PredictError(f"--workers {args.workers}: must be >= 1")
-    outcome = predict(args.identified, args.campaign, args.out, collisions=args.collisions,
-                      grid=args.grid, workers=args.workers, cluster=args.cluster,
-                      seed=args.seed, dataset=args.dataset, progress=not args.quiet)
+    options = {"collisions": args.collisions, "out": args.out, "grid": args.grid,
+               "seed": args.seed, "dataset": args.dataset, "progress": not args.quiet}
+    if args.cluster is None:
+        outcome = predict(args.identified, args.campaign, workers=args.workers,
+                          **options)
+    else:
+        from rigtwin.pipeline.cluster import dask_executor
+
+        with dask_executor(args.cluster) as (executor, threads):
+            outcome = predict(args.identified, args.campaign, workers=threads,
+                              executor=executor, **options)
     n_cond = len(outcome.prediction.conditions)
     print(f"predict: {n_cond} conditions x {args.collisions} strikes x "
           f"{outcome.prediction.n_draws} drawn twins in {outcome.seconds:.1f} s")

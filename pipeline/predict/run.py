@@ -38,6 +38,7 @@ from rigtwin.pipeline.fit.prediction import (
     IdentifiedTwin,
     Prediction,
     predict_conditions,
+    with_nominal_feedforward,
 )
 from rigtwin.pipeline.predict.page import write_page
 from rigtwin.pipeline.progress import progress_bar
@@ -104,8 +105,9 @@ def load_twin(identified: Path, rig: RigParams, thresholds: Any) -> tuple[Identi
         params = RigParams.from_manifest(table, where=f"{toml_path}: [rig]")
     except ParameterError as err:
         raise PredictError(f"{err}; pass the identified.toml rigtwin identify wrote") from err
-    params = replace(params, trajectory=rig.trajectory, c0_nms_per_rad=rig.c0_nms_per_rad,
-                     cmax_nms_per_rad=rig.cmax_nms_per_rad)
+    params = with_nominal_feedforward(
+        replace(params, trajectory=rig.trajectory, c0_nms_per_rad=rig.c0_nms_per_rad,
+                cmax_nms_per_rad=rig.cmax_nms_per_rad), rig)
     cov = doc["parameter_covariance"]
     keys = tuple(cov.get("keys", ()))
     matrix = np.asarray(cov.get("matrix", []), dtype=float).reshape(len(keys), len(keys))

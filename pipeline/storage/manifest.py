@@ -417,7 +417,12 @@ def _variation(p: _Problems, doc: Mapping[str, Any]) -> StrikeVariation | None:
                   f"finite number >= 0 (a standard deviation), got {value!r}")
             continue
         values[key] = float(value)
-    return StrikeVariation(**values) if len(values) == len(table) else None
+    if len(values) != len(table):
+        return None
+    return StrikeVariation(
+        contact_stiffness_rel_std=values.get("contact_stiffness_rel_std", 0.0),
+        friction_rel_std=values.get("friction_rel_std", 0.0),
+        contact_offset_std_rad=values.get("contact_offset_std_rad", 0.0))
 
 
 def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
