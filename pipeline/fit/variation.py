@@ -37,7 +37,7 @@ import numpy.typing as npt
 from scipy.optimize import brentq, minimize_scalar
 
 from rigtwin.pipeline.analysis.align import contact_offset
-from rigtwin.pipeline.fit.evaluator import EPS_SHIFT, Evaluator
+from rigtwin.pipeline.fit.evaluator import Evaluator
 from rigtwin.pipeline.fit.parameters import PARAMETERS, RIG_KEYS
 from rigtwin.pipeline.fit.problem import with_specs
 from rigtwin.pipeline.fit.result import FitResult
@@ -56,7 +56,6 @@ TERMS: dict[str, tuple[str, str]] = {
 
 _CHI2_95 = 3.841458820694124
 _STEP = 1e-3
-_EPS_STEP = 1e-4
 
 
 def deconvolved_std(values: Sequence[float], errors: Sequence[float], groups: Sequence[Any]
@@ -113,21 +112,21 @@ def deconvolved_std(values: Sequence[float], errors: Sequence[float], groups: Se
 
 
 def _factors(ev: Evaluator, vals: dict[str, float]) -> dict[float, tuple[FloatArray, FloatArray]]:
-    """Per strike (group id): the ``(f, g, Δε)`` estimates and their standard errors."""
+    """Per strike (group id): the ``(f, g)`` estimates and their standard errors (a third,
+    unused, column)."""
     kc, dc, cie = (PARAMETERS[s].key for s in ("kc", "dc", "cie"))
     moved_kc = {**vals, kc: vals[kc] * (1 + _STEP), dc: vals[dc] * (1 + _STEP)}
     moved_cie = {**vals, cie: vals[cie] * (1 + _STEP)}
-    moved_eps = {**vals, EPS_SHIFT: _EPS_STEP}
     out: dict[float, tuple[FloatArray, FloatArray]] = {}
     for held_out in (False, True):
         groups: list[FloatArray] = []
-        r0, r_kc, r_cie, r_eps = ev.residuals_of([vals, moved_kc, moved_cie, moved_eps],
-                                                 held_out=held_out, groups=groups)
+        r0, r_kc, r_cie = ev.residuals_of([vals, moved_kc, moved_cie], held_out=held_out,
+                                          groups=groups)
         if not len(r0):
             continue
         gid = np.concatenate(groups)
         J = np.column_stack([(r_kc - r0) / _STEP, (r_cie - r0) / _STEP,
-                             (r_eps - r0) / _EPS_STEP])
+                             np.zeros_like(r0)])
         order = np.argsort(gid, kind="stable")
         bounds = np.flatnonzero(np.diff(gid[order])) + 1
         for chunk in np.split(order, bounds):
@@ -137,10 +136,13 @@ def _factors(ev: Evaluator, vals: dict[str, float]) -> dict[float, tuple[FloatAr
             Jg, rg = J[chunk], r0[chunk]
             est = np.full(3, math.nan)
             se = np.full(3, math.nan)
-            # the robot side (θr, F) for the stiffness and the offset together (both move the
-            # force's rise), the plate's θe for the drag; the residuals are in units of each
-            # signal's noise level, so (JᵀJ)⁻¹ is the error the measurement noise gives
-            for cols, offsets in (((0, 2), (1.0, 0.0)), ((1,), (1.0,))):
+            # the robot side (θr, F) for the stiffness, the plate's θe for the drag; the
+            # residuals are in units of each signal's noise level, so (JᵀJ)⁻¹ is the error the
+            # measurement noise gives. (The offset's own step, fitted with the stiffness, took
+            # up the misfit of a model without the rig's loop: on the shipped campaign's
+            # viscous fit it moved the stiffness to 0.071 and the offset to 0.016 against true
+            # 0.05 and 0.02; it is kept apart, the column ``2`` left unused.)
+            for cols, offsets in (((0,), (1.0,)), ((1,), (1.0,))):
                 A = Jg[:, cols]
                 rows = np.any(np.abs(A) > 0, axis=1)
                 A, b = A[rows], rg[rows]
@@ -186,11 +188,8 @@ def estimate_variation(result: FitResult, *, executor: Executor | None = None,
             strikes.append({
                 "log": log.name, "collision": int(w.collision),
                 "held_out": not log.train[j],
-                "contact_offset_rad": (aligned + float(est[2]) if math.isfinite(est[2])
-                                       else aligned),
-                "contact_offset_aligned_rad": aligned,
-                "contact_offset_se_rad": (math.hypot(float(se[2]), eps_se)
-                                          if math.isfinite(se[2]) else eps_se),
+                "contact_offset_rad": aligned,
+                "contact_offset_se_rad": eps_se,
                 "contact_stiffness_factor": float(est[0]),
                 "contact_stiffness_factor_se": float(se[0]),
                 "friction_factor": float(est[1]), "friction_factor_se": float(se[1]),

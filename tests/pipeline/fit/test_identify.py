@@ -78,6 +78,9 @@ def test_recovers_the_plant_within_tolerance_and_intervals_cover_it(identified: 
 def test_outputs_toml_is_a_manifest_override_and_page_exists(identified: dict) -> None:
     out = identified["out"]
     rig = tomllib.loads((out / "identified.toml").read_text())["rig"]
+    # [rig.variation] is the strikes' spread, read beside the rig by the manifest reader
+    assert set(rig.pop("variation")) == {"contact_stiffness_rel_std", "friction_rel_std",
+                                         "contact_offset_std_rad"}
     params = RigParams.from_manifest(rig)  # strict: only docs/logs.md keys
     assert params.kr_nm_per_rad == pytest.approx(identified["doc"]["parameters"]
                                                  ["kr_nm_per_rad"]["value"])
