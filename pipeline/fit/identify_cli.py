@@ -132,8 +132,11 @@ def predictive_summary(result: FitResult) -> list[str]:
         lines.append("  strike-to-strike variation (95 % CI):")
         for name, t in terms.items():
             ci = t.get("ci95")
-            text = f"[{ci[0]:.3g}, {ci[1]:.3g}]" if ci else "not identified"
-            lines.append(f"    {name:28s} {t['value']:.3g} {t['unit']} {text}")
+            if ci is None or t["value"] is None:
+                lines.append(f"    {name:28s} not identified (too few strikes per log)")
+                continue
+            lines.append(f"    {name:28s} {t['value']:.3g} {t['unit']} "
+                         f"[{ci[0]:.3g}, {ci[1]:.3g}]")
     check = result.predictive.get("prediction_check")
     if check:
         for c in check["conditions"]:

@@ -211,9 +211,12 @@ def estimate_variation(result: FitResult, *, executor: Executor | None = None,
             [s["contact_offset_rad"] for s in strikes],
             [s["contact_offset_se_rad"] for s in strikes], logs),
     }
-    terms = {name: {"value": entry["value"], "ci95": entry["ci95"], "unit": TERMS[name][0],
+    terms = {name: {"value": entry["value"] if math.isfinite(entry["value"]) else None,
+                    "ci95": entry["ci95"], "unit": TERMS[name][0],
                     "meaning": TERMS[name][1], "n_strikes": entry["n"],
-                    "raw_std": entry["raw_std"], "estimation_se": entry["estimation_se"]}
+                    "raw_std": entry["raw_std"] if math.isfinite(entry["raw_std"]) else None,
+                    "estimation_se": (entry["estimation_se"]
+                                      if math.isfinite(entry["estimation_se"]) else None)}
              for name, entry in found.items()}
     return {"terms": terms, "strikes": strikes,
             "method": ("per-strike estimates at the fit's optimum (alignment's contact offset; "

@@ -53,7 +53,7 @@ def _figure(predictive: dict[str, Any], path: Path) -> None:
         if len(d):
             ax.hist(d, bins=max(8, min(30, len(d) // 4)), density=True, color="#9db8d9",
                     label="per-strike estimates")
-            sigma = float(entry.get("value", math.nan)) * scale
+            sigma = float(entry.get("value") or math.nan) * scale
             err = float(entry.get("estimation_se", 0.0) or 0.0) * scale
             span = max(float(np.max(np.abs(d))), 1e-12)
             x = np.linspace(-span, span, 200)
@@ -63,7 +63,7 @@ def _figure(predictive: dict[str, Any], path: Path) -> None:
                     ax.plot(x, np.exp(-0.5 * (x / s) ** 2) / (s * math.sqrt(2 * math.pi)),
                             style, color="#c0392b", label=name)
         ci = entry.get("ci95")
-        ax.set_title(f"{term} = {entry.get('value', math.nan):.3g}"
+        ax.set_title(f"{term} = {float(entry.get('value') or math.nan):.3g}"
                      + (f" [{ci[0]:.3g}, {ci[1]:.3g}]" if ci else ""), fontsize=8)
         ax.set_xlabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
