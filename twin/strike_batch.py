@@ -143,9 +143,12 @@ class _Plates:
         """The controller's part of ``u`` over sample period ``k`` (per row) of ``rows``:
         ``ke·θe* + (ce + ĉie)·θ̇e*`` at the period's middle."""
         tm = (np.asarray(k, dtype=float) + 0.5) * self.dt
-        w = self.w[rows]
-        return np.asarray(self.ke[rows] * (self.l0[rows] + self.amp[rows] * np.sin(w * tm))
-                          + self.cff[rows] * self.amp[rows] * w * np.cos(w * tm))
+        shape = (-1,) + (1,) * (tm.ndim - 1)  # a row's values along k's later axes
+        w = self.w[rows].reshape(shape)
+        amp = self.amp[rows].reshape(shape)
+        return np.asarray(self.ke[rows].reshape(shape) * (self.l0[rows].reshape(shape)
+                                                          + amp * np.sin(w * tm))
+                          + self.cff[rows].reshape(shape) * amp * w * np.cos(w * tm))
 
     def stepper(self, rows: npt.NDArray[np.intp]
                 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -161,7 +164,7 @@ def simulate_strikes(
     sample_rate_hz: float = 1000.0,
     pre_s: float = 0.15,
     post_s: float = 0.6,
-    tol_n: float = 1e-3,
+    tol_n: float = 1e-2,
     max_sweeps: int = 12,
     follows: Sequence[bool] | None = None,
 ) -> StrikeRuns:
@@ -210,34 +213,6 @@ def simulate_strikes(
     chained = follows is not None and any(follows)
     start = np.zeros(len(rows))
     forces = np.zeros((len(rows), width))
-    for run in range(2 if chained else 1):
-        if run == 1:
-            assert follows is not None
-            ends = out_th[:, -1]
-            start = np.array([ends[i - 1] if i > 0 and follows[int(i)] and reached[i - 1]
-                              and math.isfinite(ends[i - 1]) else 0.0 for i in rows])
-        # the first of two runs gives only where each robot comes to rest: a looser tolerance
-        tol = tol_n if run == 1 or not chained else max(tol_n, 0.05)
-        sweeps_run, change = _sweeps(strikes, plates, rows, hit[rows] - n_pre,
-                                     start_state[rows], forces, start, width, sample_rate_hz,
-                                     tol, max_sweeps, (out_th, out_om, out_f, out_te))
-        sweeps += sweeps_run
-    return StrikeRuns(t_s=np.arange(width, dtype=np.float64) * dt, theta_r_rad=out_th,
-                      omega_r_rad_s=out_om, force_n=out_f, theta_e_rad=out_te, reached=reached,
-                      sweeps=sweeps, change_n=change)
-
-
-def _sweeps(strikes: Sequence[Strike], plates: _Plates, rows: npt.NDArray[np.intp],
-            lo: npt.NDArray[np.intp], x0: FloatArray, forces: FloatArray, start: FloatArray,
-            width: int, sample_rate_hz: float, tol_n: float, max_sweeps: int,
-            out: tuple[FloatArray, FloatArray, FloatArray, FloatArray]) -> tuple[int, float]:
-    """The waveform relaxation of the strikes ``rows`` (windows from samples ``lo``, the plates
-    there in states ``x0``) from the forces ``forces`` (updated in place), the robots started
-    at rest at ``start``; the windows into ``out``."""
-    out_th, out_om, out_f, out_te = out
-    sweeps, change = 0, 0.0
-    if not len(rows):
-        return sweeps, change
     params = []
     for i in rows:
         s = strikes[i]
@@ -247,10 +222,40 @@ def _sweeps(strikes: Sequence[Strike], plates: _Plates, rows: npt.NDArray[np.int
                 contact_stiffness_n_per_m=p.contact_stiffness_n_per_m * s.contact_stiffness_factor,
                 contact_damping_ns_per_m=p.contact_damping_ns_per_m * s.contact_stiffness_factor)
         params.append(p)
+    for run in range(2 if chained else 1):
+        if run == 1:
+            assert follows is not None
+            ends = out_th[:, -1]
+            start = np.array([ends[i - 1] if i > 0 and follows[int(i)] and reached[i - 1]
+                              and math.isfinite(ends[i - 1]) else 0.0 for i in rows])
+        # the first of two runs gives only where each robot comes to rest: a looser tolerance
+        tol = tol_n if run == 1 or not chained else max(tol_n, 0.1)
+        sweeps_run, change = _sweeps(strikes, plates, rows, hit[rows] - n_pre,
+                                     start_state[rows], forces, start, width, sample_rate_hz,
+                                     tol, max_sweeps, (out_th, out_om, out_f, out_te), params)
+        sweeps += sweeps_run
+    return StrikeRuns(t_s=np.arange(width, dtype=np.float64) * dt, theta_r_rad=out_th,
+                      omega_r_rad_s=out_om, force_n=out_f, theta_e_rad=out_te, reached=reached,
+                      sweeps=sweeps, change_n=change)
+
+
+def _sweeps(strikes: Sequence[Strike], plates: _Plates, rows: npt.NDArray[np.intp],
+            lo: npt.NDArray[np.intp], x0: FloatArray, forces: FloatArray, start: FloatArray,
+            width: int, sample_rate_hz: float, tol_n: float, max_sweeps: int,
+            out: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+            params: Sequence[RigParams]) -> tuple[int, float]:
+    """The waveform relaxation of the strikes ``rows`` (windows from samples ``lo``, the plates
+    there in states ``x0``) from the forces ``forces`` (updated in place), the robots started
+    at rest at ``start`` (``params``: each row's, its contact scaled); the windows into
+    ``out``."""
+    out_th, out_om, out_f, out_te = out
+    sweeps, change = 0, 0.0
+    if not len(rows):
+        return sweeps, change
     eps = np.array([strikes[i].contact_offset_rad for i in rows])
     r = plates.r[rows]
     a00, a01, a10, a11, b0, b1 = plates.stepper(rows)
-    u_plate = np.column_stack([plates.input(lo + k, rows) for k in range(width)])
+    u_plate = plates.input(lo[:, None] + np.arange(width)[None, :], rows)
     for sweep in range(1, max_sweeps + 1):
         theta = np.empty((len(rows), width))
         omega = np.empty((len(rows), width))
