@@ -78,7 +78,8 @@ _LOG_SCALE = frozenset({"peak_force_std_n", "cv_force", "cv_velocity", "cv_displ
                         "cvr"})
 
 DEFAULT_DRAWS = 20
-"""Twins drawn per prediction (about 1.5 s of one core per condition of 20 strikes)."""
+"""Twins drawn per prediction (the shipped campaign's 12 conditions of 20 strikes: 4 800 strikes,
+about 30 s on 2 busy cores)."""
 
 VARIATION_TERMS = ("contact_stiffness_rel_std", "friction_rel_std", "contact_offset_std_rad")
 
