@@ -213,8 +213,8 @@ def simulate_strikes(
     chained = follows is not None and any(follows)
     start = np.zeros(len(rows))
     forces = np.zeros((len(rows), width))
-    params = []
-    for i in rows:
+    params: list[RigParams] = []
+    for i in rows.tolist():
         s = strikes[i]
         p = s.params
         if s.contact_stiffness_factor != 1.0:
