@@ -41,6 +41,7 @@ __all__ = [
     "LogRefusedError",
     "ManifestError",
     "PipelineError",
+    "PredictError",
     "ReplayError",
     "ReportError",
     "SimulateError",
