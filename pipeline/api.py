@@ -34,13 +34,15 @@ from rigtwin.pipeline.fit.replay import replay as _replay
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.ingest.batch import LogResult
 from rigtwin.pipeline.ingest.batch import ingest as _ingest
+from rigtwin.pipeline.predict.run import PredictOutcome
+from rigtwin.pipeline.predict.run import predict as _predict
 from rigtwin.pipeline.report.build import ReportResult, make_report
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
 from rigtwin.pipeline.simulation.runs import RunResult, run_conditions, run_protocol
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
 from rigtwin.pipeline.storage.manifest import Manifest, load_manifest
 
-__all__ = ["identify", "ingest", "load", "replay", "report", "simulate"]
+__all__ = ["identify", "ingest", "load", "predict", "replay", "report", "simulate"]
 
 
 def _manifest(manifest: str | Path | Manifest) -> Manifest:
@@ -108,6 +110,7 @@ def identify(
     max_nfev: int | None = None,
     progress: bool = False,
     page: bool = True,
+    holdout_conditions: str | None = None,
 ) -> FitResult:
     """Fit the twin's parameters (``kr`` in N·m/rad, ``cir``, ``cie`` in N·m·s/rad, …) to the
     hardware logs of ``dataset`` by bounded least squares (``rigtwin identify``; docs/rig.md,
@@ -124,6 +127,10 @@ def identify(
     within noise of the best; or names such as ``"viscous"``). The collision windows are shared
     by ``workers`` local processes, or by the workers of the Dask scheduler at ``cluster``
     (``rigtwin identify --cluster``; docs/rig.md, "Where the work runs").
+    ``holdout_conditions`` (``rigtwin identify --holdout-conditions``, e.g. ``"eta=1.5"``) leaves
+    whole conditions out and checks the twin's prediction intervals on them
+    (``fit.predictive["prediction_check"]``); ``fit.predictive["variation"]`` is the identified
+    strike-to-strike variation.
 
     Example::
 
@@ -134,7 +141,42 @@ def identify(
     return fit_identify(Path(dataset), None if out is None else Path(out), params=params,
                         nuisance=nuisance, structure=structure, holdout=holdout, logs=logs,
                         workers=workers, cluster=cluster, seed=seed, model=model,
-                        max_nfev=max_nfev, progress=progress, page=page)
+                        max_nfev=max_nfev, progress=progress, page=page,
+                        holdout_conditions=holdout_conditions)
+
+
+def predict(identified: str | Path, campaign: str | Path, out: str | Path | None = None, *,
+            collisions: int = 20, grid: str | None = None, workers: int = 2,
+            cluster: str | None = None, seed: int = 0, dataset: str | Path | None = None,
+            progress: bool = False) -> PredictOutcome:
+    """What ``collisions`` new strikes of every condition of ``campaign`` (or every design of
+    ``grid``, ``rigtwin sweep``'s grammar) will measure on the rig, predicted on the twin that
+    ``rigtwin identify`` left in ``identified`` (``rigtwin predict``): parameters drawn from the
+    fit's covariance, strikes from the identified variation.
+
+    Returns the :class:`~rigtwin.pipeline.predict.run.PredictOutcome`: ``rows`` (one per
+    condition and statistic: ``predicted``, the 95 % prediction interval ``pi95_low``,
+    ``pi95_high``, and ``measured`` where the identified dataset, or ``dataset``, has the
+    condition). ``out``: ``predictions.csv`` and ``index.html`` there. The work runs in
+    ``workers`` local processes or on the Dask scheduler at ``cluster``.
+
+    Example::
+
+        made = rigtwin.predict("fit", "data/campaign/campaign.toml", "pred", collisions=20)
+        print(made.rows[made.rows["statistic"] == "cvr"])
+    """
+    out_path = None if out is None else Path(out)
+    source = None if dataset is None else Path(dataset)
+    if cluster is None:
+        return _predict(Path(identified), Path(campaign), collisions=collisions, out=out_path,
+                        grid=grid, seed=seed, dataset=source, progress=progress,
+                        workers=workers)
+    from rigtwin.pipeline.cluster import dask_executor
+
+    with dask_executor(cluster) as (executor, threads):
+        return _predict(Path(identified), Path(campaign), collisions=collisions, out=out_path,
+                        grid=grid, seed=seed, dataset=source, progress=progress,
+                        workers=threads, executor=executor)
 
 
 def report(datasets: str | Path | Sequence[str | Path], out: str | Path, *,

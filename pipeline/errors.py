@@ -41,6 +41,7 @@ __all__ = [
     "LogRefusedError",
     "ManifestError",
     "PipelineError",
+    "PredictError",
     "ReplayError",
     "ReportError",
     "SimulateError",
@@ -119,6 +120,10 @@ class GridError(SweepError):
 
 class ClusterError(SweepError):
     """The Dask scheduler cannot be reached, or dask.distributed is not installed."""
+
+
+class PredictError(PipelineError):
+    """A prediction cannot run: no identified twin in the folder, no condition to predict."""
 
 
 class CalibrationError(PipelineError):

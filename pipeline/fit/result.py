@@ -54,6 +54,10 @@ class FitResult:
     knife_edges: list[dict[str, Any]] = field(default_factory=list)
     """Decisions taken within a hair of their threshold (:mod:`rigtwin.pipeline.fit.decisions`),
     the parameters' own besides."""
+    predictive: dict[str, Any] = field(default_factory=dict)
+    """What predicts the rig beyond the mean dynamics (``rigtwin.pipeline.fit.holdout.attach``):
+    ``variation``, ``variation_strikes``, ``parameter_covariance`` and, with held-out
+    conditions, ``prediction_check``; each is a key of identification.json."""
 
     def entries(self) -> dict[str, dict[str, Any]]:
         """``parameters`` then ``nuisance``: every fitted parameter's entry."""
@@ -127,4 +131,5 @@ class FitResult:
                 {**edge, "parameter": key} for key, e in self.entries().items()
                 for edge in e.get("knife_edges", []))],
             "software_version": __version__,
+            **self.predictive,
         }
