@@ -128,7 +128,7 @@ def benchmarks(values: Mapping[str, Any]) -> str:
 
     rows = ["| benchmark | value | ratio | goal | met |", "| --- | --- | --- | --- | --- |"]
     for name, row in values["bench"].items():
-        unit = f" {row['unit']}" if row.get("unit") else ""
+        unit = f" {str(row['unit']).split()[0].rstrip(',')}" if row.get("unit") else ""
         met = {True: "yes", False: "**no**", None: "–"}[row.get("met")]
         rows.append(f"| `{name}` | {number(row.get('value'))}{unit} | {number(row.get('ratio'))} "
                     f"| {row.get('goal') or '–'} | {met} |")
