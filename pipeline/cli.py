@@ -5,7 +5,9 @@ Each subcommand's command line is a module of its stage (``fit/identify_cli.py``
 (the exit status); ``run`` imports the stage's implementation when the command runs.
 Bad input raises a :class:`~rigtwin.pipeline.errors.PipelineError` (or, from the physics, a
 :class:`~rigtwin.twin.errors.TwinError`), printed here as ``rigtwin: error: …`` with exit status
-2; nothing else is caught, so a bug still shows its traceback.
+2, and so is an OS error of a write (permission denied, read-only file system, full disk:
+:func:`~rigtwin.pipeline.storage.atomic.write_failure`); nothing else is caught, so a bug still
+shows its traceback.
 """
 
 from __future__ import annotations
@@ -14,10 +16,12 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from rigtwin.pipeline import __version__
 from rigtwin.pipeline._stdout import reserve_stdout
 from rigtwin.pipeline.errors import PipelineError
+from rigtwin.pipeline.storage.atomic import is_write_failure, write_failure
 from rigtwin.twin.errors import TwinError
 
 __all__ = ["COMMANDS", "main"]
@@ -79,6 +83,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args._run(args))
     except (PipelineError, TwinError) as err:
         print(f"rigtwin: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        if not is_write_failure(err):  # anything else is a bug: its traceback shows
+            raise
+        # a write the system refused that no stage turned into its own error yet
+        print(f"rigtwin: error: {write_failure(Path(err.filename or '.'), err)}",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rigtwin: interrupted", file=sys.stderr)

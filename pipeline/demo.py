@@ -39,6 +39,7 @@ from rigtwin.pipeline.simulation.runs import run_conditions
 from rigtwin.pipeline.storage.atomic import write_json
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.pipeline.storage.outputs import claim_work_folder
 
 __all__ = ["DemoResult", "demo", "find_campaign", "write_pairs"]
 
@@ -84,6 +85,9 @@ def demo(
     out = Path(out)
     manifest_path = Path(campaign) if campaign is not None else find_campaign()
     manifest = load_manifest(manifest_path)
+    # a folder not the demo's is refused before anything is written; its stages' folders are
+    # their commands' own (each replaced whole), its datasets grow as ingest's do
+    claim_work_folder(out, "demo", inputs=[manifest_path.parent])
     hardware = out / "dataset-hardware"
     _say(1, f"ingest {manifest_path} ({len(manifest.logs)} logs) → {hardware}")
     results = ingest(manifest, hardware, progress=None if progress else False)  # None: on a tty

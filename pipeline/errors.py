@@ -22,7 +22,8 @@ prints any of them as ``rigtwin: error: …`` and exits with status 2.
     │   ├── GridError        --grid, --variation
     │   └── ClusterError     the Dask cluster
     ├── CalibrationError     calibration: the targets file, --params, its settings
-    └── DemoError            the demo
+    ├── DemoError            the demo
+    └── OutputError          an output folder rigtwin does not own, or a write the system refused
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ __all__ = [
     "LogFormatError",
     "LogRefusedError",
     "ManifestError",
+    "OutputError",
     "PipelineError",
     "ReplayError",
     "ReportError",
@@ -127,3 +129,9 @@ class CalibrationError(PipelineError):
 
 class DemoError(PipelineError):
     """The demo cannot run: no shipped campaign, or a stage refused its input."""
+
+
+class OutputError(PipelineError):
+    """An output cannot be written: ``--out`` is not a folder rigtwin owns (a file, a dataset, a
+    folder of other files or of another command), or the system refused a write (permission,
+    read-only file system, full disk); the message names the path and the remedy."""

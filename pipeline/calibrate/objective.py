@@ -180,7 +180,8 @@ def objective_value(residuals: FloatArray, weights: FloatArray,
 
 
 class Evaluator:
-    """Evaluates candidates through a sweep executor, storing each in ``out/results``.
+    """Evaluates candidates through a sweep executor, storing each in ``out``'s chunk store
+    (``rigtwin.pipeline.sweep.store``).
 
     ``progress(n)`` is called as evaluations finish (cached ones at once). Every evaluation is
     kept in :attr:`history`, in the order asked.
@@ -204,6 +205,8 @@ class Evaluator:
         self.cached = 0
         self._rows: dict[str, pd.DataFrame] = {}
         self._done = store.done_keys(self.out)
+        self.keys: set[str] = set()
+        """The chunks this calibration's evaluations read (computed or from the store)."""
 
     def _task(self, values: Mapping[str, float], seed: int) -> tuple[str, SweepConfig, list[
             Candidate], float]:
@@ -237,6 +240,7 @@ class Evaluator:
                 planned.append((values, "", 1.0, str(err), seed))
                 continue
             planned.append((values, key, scale, "", seed))
+            self.keys.add(key)
             if key not in self._rows and key not in self._done:
                 tasks.setdefault(key, (config, candidates))
         cached = sum(1 for _, key, *_ in planned if key and key not in tasks)

@@ -39,6 +39,7 @@ from rigtwin.pipeline.calibrate.space import ParameterSpace
 from rigtwin.pipeline.calibrate.targets import TargetSet
 from rigtwin.pipeline.errors import CalibrationError
 from rigtwin.pipeline.progress import progress_bar
+from rigtwin.pipeline.storage.outputs import claim_work_folder, owned_output
 from rigtwin.pipeline.sweep import store
 from rigtwin.pipeline.sweep.executors import Executor, InProcess
 
@@ -70,7 +71,7 @@ def run_calibration(
     if bootstrap_replicates < 0:
         raise CalibrationError(f"--bootstrap {bootstrap_replicates}: need 0 or more replicates")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    claim_work_folder(out, "calibrate")  # a folder not ours is refused before any work
     store.remove_partials(out)
     executor = executor or InProcess()
     groups = targets.groups
@@ -109,6 +110,11 @@ def run_calibration(
         history=tuple(evaluator.history), computed=evaluator.computed, cached=evaluator.cached,
         elapsed_s=elapsed, info=details,
     )
+    # one swap: the chunks this calibration read, its documents and page replace the folder
+    with owned_output(out, "calibrate") as stage:
+        store.stage_chunks(out, stage, evaluator.keys)
+        if page:
+            written = write_outputs(outcome, stage)
     if page:
-        outcome = replace(outcome, page=write_outputs(outcome, out))
+        outcome = replace(outcome, page=out / written.relative_to(stage))
     return outcome

@@ -118,6 +118,7 @@ from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores,
 from rigtwin.pipeline.pool import PendingPool
 from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.dataset import read_logs
+from rigtwin.pipeline.storage.outputs import check_output, owned_output
 
 __all__ = ["confirm", "fit", "fit_structures", "identify"]
 
@@ -469,15 +470,20 @@ def identify(
                              holdout=holdout, seed=seed, model=model, logs=logs,
                              dataset=str(dataset))
 
+    if out is not None:  # a folder not ours is refused before the fit, not after it
+        check_output(Path(out), "identify", inputs=[Path(dataset)])
     if cluster is not None:
         problem = problem_of(Path(dataset))
         with dask_executor(cluster) as (executor, threads):
             result = fit_structures(problem, candidates, workers=threads, executor=executor,
                                     max_nfev=max_nfev, progress=progress)
         if out is not None:  # the figures are drawn here: a cluster's workers have other disks
-            write_outputs(result, out, page=page)
+            with owned_output(Path(out), "identify", inputs=[Path(dataset)]) as stage:
+                write_outputs(result, stage, page=page)
         return result
-    with _pool_started_early(workers) as (pool, read):
+    # the outputs go to a new folder swapped in for the old one whole (the pool, which draws
+    # figures into it, is shut down first): never a new identified.toml beside an old page
+    with (_staged(out, dataset) as stage, _pool_started_early(workers) as (pool, read)):
         problem = problem_of(Path(dataset))
         read(problem)
         figures: list[Figures] = []
@@ -485,12 +491,23 @@ def identify(
         def draw(chosen: FitResult) -> None:
             # the page's figures need only the fit: the same workers draw them while they run
             # the PyBullet confirmation
-            if out is not None and page and pool is not None:
-                figures.append(draw_figures(chosen, Path(out), pool))
+            if stage is not None and page and pool is not None:
+                figures.append(draw_figures(chosen, stage, pool))
 
         result = fit_structures(problem, candidates, workers=workers, executor=pool,
                                 max_nfev=max_nfev, progress=progress, selected=draw)
-        if out is not None:
-            write_outputs(result, out, page=page, executor=pool,
+        if stage is not None:
+            write_outputs(result, stage, page=page, executor=pool,
                           figures=figures[0] if figures else None)
     return result
+
+
+@contextlib.contextmanager
+def _staged(out: Path | None, dataset: Path) -> Iterator[Path | None]:
+    """The folder to write identify's outputs into, swapped in for ``out`` at the end
+    (:func:`~rigtwin.pipeline.storage.outputs.owned_output`); ``None`` without ``out``."""
+    if out is None:
+        yield None
+        return
+    with owned_output(Path(out), "identify", inputs=[Path(dataset)], checked=True) as stage:
+        yield stage

@@ -46,6 +46,7 @@ from rigtwin.pipeline.fit.outputs import load_identified
 from rigtwin.pipeline.report.figures import figure_text
 from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
+from rigtwin.pipeline.storage.outputs import check_output, owned_output
 from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.signals import Signals
@@ -119,6 +120,9 @@ def replay(
 ) -> ReplayResult:
     """Replay one hardware log of ``dataset`` (or one collision of it) and write the outputs."""
     dataset = Path(dataset)
+    out = Path(out)
+    inputs = [dataset] + ([Path(params_file)] if params_file is not None else [])
+    check_output(out, "replay", inputs=inputs)  # a folder not ours is refused before the run
     record = _find_log(read_logs(dataset), log, dataset)
     params, sensor, source = _params(record, params_file)
     profile = profile_from_meta(record.meta, params)
@@ -164,19 +168,20 @@ def replay(
                         "force_offset_n": offset, "force_gain": gain,
                         "contact_offset_rad": dict(zip([str(w.collision) for w in chosen],
                                                        offsets, strict=True))}, model)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = _write(out, record, sig, run, chosen, start, stop, f_pred, summary)
-    if video:
-        slow_motion = frame_rate_hz / VIDEO_FPS
-        paths["video"] = _video(out, frames, t[start:stop] - t[start], sig.force_n[start:stop],
-                                f_pred, slow_motion=slow_motion,
-                                what=f"{record.meta.log} ({record.meta.profile}, η = "
-                                     f"{record.meta.eta:g})")
-        summary["video"] = paths["video"].name
-        summary["video_slow_motion"] = slow_motion
-        summary["video_speed"] = playback_speed(slow_motion)
-        write_json(out / "replay.json", summary)
+    # written into a new folder that replaces ``out`` whole (rigtwin.pipeline.storage.outputs)
+    with owned_output(out, "replay", inputs=inputs) as stage:
+        paths = _write(stage, record, sig, run, chosen, start, stop, f_pred, summary)
+        if video:
+            slow_motion = frame_rate_hz / VIDEO_FPS
+            paths["video"] = _video(stage, frames, t[start:stop] - t[start],
+                                    sig.force_n[start:stop], f_pred, slow_motion=slow_motion,
+                                    what=f"{record.meta.log} ({record.meta.profile}, η = "
+                                         f"{record.meta.eta:g})")
+            summary["video"] = paths["video"].name
+            summary["video_slow_motion"] = slow_motion
+            summary["video_speed"] = playback_speed(slow_motion)
+            write_json(stage / "replay.json", summary)
+    paths = {name: out / path.relative_to(stage) for name, path in paths.items()}
     return ReplayResult(record=record, params=params, run=run, start=start, stop=stop,
                         windows=tuple(chosen), offsets=tuple(offsets), force_pred_n=f_pred,
                         summary=summary, paths=paths)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 import shutil
 import sqlite3
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -42,7 +41,7 @@ from rigtwin.pipeline.ingest.base import LogRefusedError, RawLog, ReadContext, i
 from rigtwin.pipeline.ingest.channels import SignalData, assemble
 from rigtwin.pipeline.ingest.decode import decode_fields, has_stamp, numeric_fields
 from rigtwin.pipeline.ingest.files import read_file_signal
-from rigtwin.pipeline.storage.atomic import scratch_dir, scratch_prefix
+from rigtwin.pipeline.storage.atomic import scratch_folder
 from rigtwin.pipeline.storage.manifest import Channel
 
 __all__ = ["DEFAULT_TOPICS", "McapFileReader", "Ros1BagReader", "Rosbag2Reader", "type_name",
@@ -79,8 +78,8 @@ def _replayed(folder: Path) -> Iterator[tuple[Path, list[str]]]:
     if not journals:
         yield folder, []
         return
-    with tempfile.TemporaryDirectory(prefix=scratch_prefix("wal"), dir=scratch_dir()) as tmp:
-        copy = Path(tmp) / folder.name
+    with scratch_folder("wal") as tmp:  # held locked while in use: no clean-up removes it
+        copy = tmp / folder.name
         copy.mkdir()
         for item in folder.iterdir():
             if item.is_file() and not item.name.endswith("-shm"):

@@ -13,7 +13,8 @@ writes::
     DIR/figures/*.png                            paper Figs. 3–8, overlays, distributions
     DIR/index.html                               the page a person opens first
 
-Every file is written atomically (temporary file in the same folder, then rename).
+Every file is written atomically, into a new folder that then replaces ``DIR`` whole; ``DIR``
+must be new, empty or an earlier report (``rigtwin.pipeline.storage.outputs``).
 
 Bootstrap (not in the paper): for each condition ``(source, profile, η)`` the complete
 collisions are resampled with replacement ``N`` times (``--bootstrap``, default 2000), the
@@ -52,8 +53,9 @@ from rigtwin.pipeline.report import figures as fig
 from rigtwin.pipeline.report.constants_used import constants_used
 from rigtwin.pipeline.report.html import DatasetInfo, PageContent, write_index
 from rigtwin.pipeline.report.settings import DEFAULT_BOOTSTRAP, DEFAULT_SEED
-from rigtwin.pipeline.storage.atomic import atomic_output, replaced_folder
+from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import LogRecord, read_datasets
+from rigtwin.pipeline.storage.outputs import check_output, owned_output
 from rigtwin.twin.damping import PROFILE_KINDS, ProfileKind
 from rigtwin.twin.params import RigParams
 
@@ -558,14 +560,16 @@ def make_report(
     """
     if n_boot < 0:
         raise ReportError(f"--bootstrap {n_boot}: the number of resamples must be >= 0")
+    out = Path(out)
+    inputs = [Path(d) for d in datasets] + ([Path(identified)] if identified else [])
+    check_output(out, "report", inputs=inputs)  # before any work: a folder not ours is refused
     # read first, so that a bad --identified file fails before anything is written
     identification = _identification_content(identified, datasets, out) if html else {}
     input_notes: list[str] = []
     loaded = load_datasets(datasets, progress=progress, notes=input_notes)
     tables = build_tables(loaded, n_boot=n_boot, seed=seed)
-    out = Path(out)
     # written beside, then swapped in whole: never an index.html contradicting its tables
-    with replaced_folder(out) as stage:
+    with owned_output(out, "report", inputs=inputs) as stage:
         table_paths, drawn, index_html = _write_report(
             loaded, tables, stage, datasets=datasets, n_boot=n_boot, seed=seed, figures=figures,
             html=html, command=command, progress=progress, notes=tuple(input_notes),

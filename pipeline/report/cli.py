@@ -19,7 +19,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="dataset folder(s) written by rigtwin ingest / simulate; all of "
                              "them go into the same tables, side by side")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
-                        help="report folder (created; existing report files are replaced)")
+                        help="report folder: new, empty, or an earlier report (replaced "
+                             "whole); any other folder is refused")
     parser.add_argument("--bootstrap", type=int, default=DEFAULT_BOOTSTRAP, metavar="N",
                         help=f"bootstrap resamples per condition for the 95%% CIs of α and β "
                              f"(default {DEFAULT_BOOTSTRAP}; 0: no CIs)")

@@ -25,6 +25,7 @@ from rigtwin.pipeline.analysis import metrics
 from rigtwin.pipeline.errors import PipelineError, ReportError
 from rigtwin.pipeline.storage.atomic import atomic_output
 from rigtwin.pipeline.storage.dataset import read_datasets
+from rigtwin.pipeline.storage.outputs import check_output_file
 from rigtwin.twin.params import RigParams
 
 __all__ = ["format_value", "plan_constants", "render_plan", "write_plan"]
@@ -148,6 +149,7 @@ def write_plan(text: str, out: Path) -> Path:
         tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:  # a bug here, never the user's input
         raise AssertionError(f"rigtwin plan produced invalid TOML: {err}") from err
+    check_output_file(Path(out), "plan")
     with atomic_output(Path(out)) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(out)

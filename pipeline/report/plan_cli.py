@@ -23,7 +23,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.report.plan import format_value, plan_constants, render_plan, write_plan
+    from rigtwin.pipeline.storage.outputs import check_output_file
 
+    check_output_file(args.out, "plan")  # a folder is refused before the plan is computed
     constants, source, c0, campaigns = plan_constants(args.dataset, source=args.source)
     text = render_plan(constants, dataset=str(args.dataset), source=source, c0=c0,
                        campaigns=campaigns, prefix=args.prefix)

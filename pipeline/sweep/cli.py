@@ -79,6 +79,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="largest peak force a design may reach [N] (any strike, any "
                              "profile), where lower than the campaign's load_cell_range_n "
                              "(default: that range); designs above it are infeasible")
+    parser.add_argument("--replace", action="store_true",
+                        help="replace the results of an earlier sweep with other settings "
+                             "(grid, model, strikes, seed…) in --out; without it such a folder "
+                             "is refused. A run with the same settings resumes an interrupted "
+                             "one without it")
     add_quiet(parser)
     add_deprecated_alias(parser, "--strikes", "--collisions")
     add_deprecated_alias(parser, "--independent-strikes", "--independent")
@@ -117,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         outcome = run_sweep(spec, config, args.out, executor=executor,
                             chunk_size=args.chunk_size, progress=not args.quiet,
-                            settings=settings, max_force_n=args.max_force_n)
+                            settings=settings, max_force_n=args.max_force_n,
+                            replace=args.replace)
     finally:
         executor.close()
     rate = outcome.strikes_computed / outcome.elapsed_s if outcome.elapsed_s > 0 else 0.0

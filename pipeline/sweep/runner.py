@@ -19,6 +19,8 @@ from rigtwin.pipeline import __version__
 from rigtwin.pipeline.errors import SweepError
 from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.atomic import write_json
+from rigtwin.pipeline.storage.outputs import claim_work_folder, owned_output
+from rigtwin.pipeline.storage.schema import content_key
 from rigtwin.pipeline.sweep.analysis import (
     DEFAULT_BOOTSTRAP,
     SweepAnalysis,
@@ -35,6 +37,7 @@ from rigtwin.pipeline.sweep.store import (
     done_keys,
     read_chunks,
     remove_partials,
+    stage_chunks,
     write_chunk,
     write_csv,
 )
@@ -118,6 +121,7 @@ def run_sweep(
     settings: dict[str, object] | None = None,
     max_force_n: float | None = None,
     n_boot: int = DEFAULT_BOOTSTRAP,
+    replace: bool = False,
 ) -> SweepOutcome:
     """Evaluate every chunk of ``spec`` not yet in ``out``, analyse the rows, write the page.
 
@@ -128,17 +132,25 @@ def run_sweep(
     resamples, seeded by the sweep's seed, give the intervals (``rigtwin.pipeline.sweep.analysis``).
     The force limit and the bootstrap do not enter the chunk keys: changing them re-analyses
     without re-simulating.
+
+    ``out`` must be new, empty or a sweep's folder (``rigtwin.pipeline.storage.outputs``); one
+    holding a sweep of other chunks (another grid, model, strikes, seed…) is replaced only with
+    ``replace`` (``--replace``), else refused before anything is written. The outputs replace
+    the folder's in one swap at the end (``rigtwin.pipeline.sweep.store``).
     """
     limit = force_limit(config.rig.load_cell_range_n, max_force_n)  # bad input fails first
     if n_boot < 1:
         raise SweepError(f"bootstrap resamples {n_boot}: need at least 1")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    remove_partials(out)
-    executor = executor or InProcess()
     size = chunk_size or DEFAULT_CHUNK_SIZE[config.model]
     candidates = spec.candidates()
     chunks = plan_chunks(config, candidates, size)
+    plan = content_key("rigtwin.sweep.plan", [k for k, _ in chunks])
+    claim_work_folder(out, "sweep", plan=plan, replace=replace,
+                      describe=f"grid {spec.text!r}, model {config.model}, "
+                               f"{config.strikes} strikes, seed {config.seed}")
+    remove_partials(out)
+    executor = executor or InProcess()
     done = done_keys(out)
     todo = [(key, config, chunk) for key, chunk in chunks if key not in done]
     per_candidate = config.strikes * PROFILES_PER_CANDIDATE
@@ -157,10 +169,6 @@ def run_sweep(
         "software_version": __version__,
         **(settings or {}),
     }
-    write_json(out / "sweep.json", {**info, "fingerprint": config.fingerprint(),
-                                    "chunk_keys": [k for k, _ in chunks]},
-               sort_keys=True, default=str)
-
     started = time.perf_counter()
     computed: list[str] = []
     total = len(candidates) * per_candidate
@@ -175,13 +183,21 @@ def run_sweep(
 
     results = read_chunks(out, [k for k, _ in chunks])
     analysis = analyse(results, limit=limit, n_boot=n_boot, seed=config.seed)
-    write_json(out / "optimum.json", analysis.document(spec), sort_keys=True, default=str)
-    write_csv(out / "designs.csv", design_table(analysis, spec))
     path = None
-    if page:
-        info["elapsed_s (this run)"] = f"{elapsed:.1f}"
-        info["chunks computed (this run)"] = len(computed)
-        path = write_page(out, analysis, spec=spec, settings=info)
+    # one swap: the run's chunks, sweep.json, the analysis and the page replace the folder whole
+    with owned_output(out, "sweep", marker={"plan": plan, "settings": info["grid"]}) as stage:
+        stage_chunks(out, stage, [k for k, _ in chunks])
+        write_json(stage / "sweep.json", {**info, "fingerprint": config.fingerprint(),
+                                          "chunk_keys": [k for k, _ in chunks]},
+                   sort_keys=True, default=str)
+        write_json(stage / "optimum.json", analysis.document(spec), sort_keys=True,
+                   default=str)
+        write_csv(stage / "designs.csv", design_table(analysis, spec))
+        if page:
+            info["elapsed_s (this run)"] = f"{elapsed:.1f}"
+            info["chunks computed (this run)"] = len(computed)
+            path = out / write_page(stage, analysis, spec=spec,
+                                    settings=info).relative_to(stage)
     return SweepOutcome(
         results=results,
         chunks=tuple(k for k, _ in chunks),

@@ -82,5 +82,5 @@ def test_bad_input_names_the_log_collision_and_file(dataset: Path, tmp_path: Pat
     bad = tmp_path / "bad.toml"
     bad.write_text("[campaign]\nname = 'x'\n")
     assert main(["replay", str(dataset), "--log", "logs/hyperbolic_eta1", "--params", str(bad),
-                 "--out", str(tmp_path)]) == 2
+                 "--out", str(tmp_path / "replay")]) == 2
     assert "no [rig] table" in capsys.readouterr().err
