@@ -29,6 +29,7 @@ from typing import Any
 from tqdm import tqdm
 
 from rigtwin.pipeline import __version__
+from rigtwin.pipeline.errors import OutputError
 from rigtwin.pipeline.ingest.bags import McapFileReader, Ros1BagReader, Rosbag2Reader
 from rigtwin.pipeline.ingest.base import (
     CHUNK_MESSAGES,
@@ -41,10 +42,11 @@ from rigtwin.pipeline.ingest.channels import describe
 from rigtwin.pipeline.ingest.csvtrio import CsvTrioReader
 from rigtwin.pipeline.ingest.files import FilesReader
 from rigtwin.pipeline.ingest.process import CHUNK_SAMPLES, process
-from rigtwin.pipeline.storage.atomic import scratch_in
+from rigtwin.pipeline.storage.atomic import make_folder, scratch_in
 from rigtwin.pipeline.storage.dataset import (
     dataset_temp_dir,
     find_key,
+    keep_one_version,
     read_log,
     remove_stale_partials,
     write_log_chunks,
@@ -83,6 +85,9 @@ class LogResult:
     problems: list[str] = field(default_factory=list)
     channels: dict[str, Any] = field(default_factory=dict)
     """The mapping applied to each signal (docs/channels.md), for the ingest report."""
+    replaced: list[str] = field(default_factory=list)
+    """Keys of the earlier versions of this log the dataset held, replaced by this one
+    (docs/logs.md, "One version of each log")."""
 
 
 def detect_reader(path: Path, channels: Mapping[str, Channel] | None = None) -> LogReader:
@@ -119,12 +124,15 @@ def _channel_files(path: Path, channels: Mapping[str, Channel]) -> list[Path]:
             if c.is_file and (folder / str(c.get("file"))).is_file()]
 
 
-def _present(entry: LogEntry, form: str, key: str, existing: Path) -> LogResult:
+def _present(entry: LogEntry, form: str, key: str, existing: Path, dataset: Path) -> LogResult:
     """The result for a log already in the dataset, with the counts stored in its file's
-    metadata (so a re-run reports what the dataset holds rather than zeros)."""
+    metadata (so a re-run reports what the dataset holds rather than zeros); any other version
+    of the log goes (docs/logs.md, "One version of each log")."""
     meta = read_log(existing).meta
     per = meta.quality.get("collisions", [])
+    replaced = keep_one_version(dataset, meta, existing)
     return LogResult(entry=entry, status="present", form=form, key=key, path=str(existing),
+                     replaced=replaced,
                      collisions=len(per), complete=sum(bool(c.get("complete")) for c in per),
                      flags=list(meta.quality.get("flags", [])),
                      clock_offset_s=meta.clock_offset_s)
@@ -152,7 +160,7 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
         key = _key(manifest, entry, hashes, rate_hz)
         existing = find_key(dataset, key)
         if existing is not None:
-            return _present(entry, reader.form, key, existing)
+            return _present(entry, reader.form, key, existing, dataset)
         ctx = ReadContext(rig=manifest.rig, topics=asdict(manifest.topics), decode=decode,
                           channels=channels, types=manifest.types,
                           onset_force_n=manifest.thresholds.onset_force_n,
@@ -184,8 +192,10 @@ def ingest_log(manifest: Manifest, entry: LogEntry, dataset: Path, *, rate_hz: f
                                        "manifest": str(manifest.path)},
         clock_offset_s=done.clock_offset_s, quality=done.quality,
         thresholds=asdict(manifest.thresholds))
-    out, written = write_log_chunks(dataset, meta, done.batches())
+    replaced: list[str] = []
+    out, written = write_log_chunks(dataset, meta, done.batches(), replaced=replaced)
     return LogResult(entry=entry, status="written" if written else "present", form=form,
+                     replaced=replaced,
                      key=key, path=str(out), collisions=len(done.collisions),
                      complete=sum(c.complete for c in done.collisions), flags=done.flags,
                      clock_offset_s=done.clock_offset_s,
@@ -202,16 +212,33 @@ def ingest(manifest: Manifest, dataset: Path, *, rate_hz: float = 1000.0, decode
     :func:`~rigtwin.pipeline.storage.dataset.write_log_chunks`).
     Working copies of bags are made in that folder too.
     """
-    dataset = Path(dataset)
-    dataset.mkdir(parents=True, exist_ok=True)
+    dataset = make_folder(Path(dataset))
     remove_stale_partials(dataset)
     results = []
     disable = None if progress is None else not progress  # None: only on a terminal
     with scratch_in(dataset_temp_dir(dataset)):
-        for entry in tqdm(manifest.logs, desc="ingest", unit="log", disable=disable,
-                          file=sys.stderr):
-            results.append(ingest_log(manifest, entry, dataset, rate_hz=rate_hz, decode=decode))
+        for i, entry in enumerate(tqdm(manifest.logs, desc="ingest", unit="log",
+                                       disable=disable, file=sys.stderr)):
+            try:
+                results.append(ingest_log(manifest, entry, dataset, rate_hz=rate_hz,
+                                          decode=decode))
+            except OutputError as err:
+                raise _stopped(err, manifest, entry, i, results, dataset) from err
     return results
+
+
+def _stopped(err: OutputError, manifest: Manifest, entry: LogEntry, index: int,
+             results: Sequence[LogResult], dataset: Path) -> OutputError:
+    """The error that ends a batch whose dataset refused a write (docs/logs.md): a full disk, a
+    read-only file system or a permission is the destination's, not the log's, so the batch
+    stops there; what landed before stays, nothing of this log was written."""
+    landed = sum(r.status in ("written", "present") for r in results)
+    rest = len(manifest.logs) - index - 1
+    return OutputError(
+        f"{err}\ningest stopped at log {entry.path!r} ({index + 1} of {len(manifest.logs)}): "
+        f"nothing of it was written; {landed} log(s) before it are in {dataset} and stay, "
+        f"{rest} log(s) after it were not read. Once the remedy above is applied, run the same "
+        "rigtwin ingest again: the logs already in the dataset are not written twice")
 
 
 def summary(results: Sequence[LogResult]) -> str:
@@ -223,6 +250,9 @@ def summary(results: Sequence[LogResult]) -> str:
         detail = "" if r.status == "refused" else (
             f" {r.form} collisions={r.collisions} complete={r.complete}{offset}{flags}")
         lines.append(f"{r.status:8s} {r.entry.path}{detail}")
+        if r.replaced:
+            lines.append(f"         replaced its earlier version {', '.join(r.replaced)} by "
+                         f"{r.key} (its inputs or settings changed; docs/logs.md)")
         lines.extend(f"         {describe(name, m)}" for name, m in r.channels.items())
     n = {s: sum(r.status == s for r in results) for s in ("written", "present", "refused")}
     lines.append(f"logs: {len(results)} ({n['written']} written, {n['present']} already in the "

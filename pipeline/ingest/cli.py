@@ -66,6 +66,11 @@ def run(args: argparse.Namespace) -> int:
     results = ingest(manifest, args.dataset, rate_hz=args.rate_hz, decode=args.decode,
                      progress=False if args.quiet else None)
     print(summary(results))
+    for r in results:
+        if r.replaced:
+            print(f"rigtwin ingest: note: log {r.entry.path!r}: the earlier version "
+                  f"{', '.join(r.replaced)} replaced by {r.key} (its inputs or settings "
+                  "changed; one version of each log is kept, docs/logs.md)", file=sys.stderr)
     refused = [r for r in results if r.status == "refused"]
     if refused:
         print(f"rigtwin: error: {len(refused)} log{'s' if len(refused) > 1 else ''} refused "

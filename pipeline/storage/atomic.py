@@ -54,6 +54,7 @@ __all__ = [
     "STALE_AFTER_S",
     "atomic_output",
     "atomic_write",
+    "fsync_folder",
     "held_by_someone",
     "make_folder",
     "remove_stale_partials",
@@ -82,6 +83,11 @@ old one, not yet swapped in; swapped in, the old one not yet deleted."""
 """The steps of an atomic write, in order: nothing made yet; the caller's write returned (the
 handle still open, so the temporary file may hold only part of it); the temporary file closed;
 fsync'ed; renamed onto the destination (the folder not yet fsync'ed)."""
+
+
+def fsync_folder(path: Path) -> None:
+    """Flush ``path`` (a folder: its entries) to disk."""
+    _fsync_path(path)
 
 
 def _fsync_path(path: Path) -> None:

@@ -17,11 +17,22 @@ each content key lands exactly once (a copy written meanwhile by another run is 
 Temporary files go to the dataset's own temporary folder (``DIR/.rigtwin-tmp``, on the same file
 system so the final rename stays atomic); :func:`remove_stale_partials` clears there what killed
 runs left, and only that.
+
+**One version of each log.** A log is identified by its source, campaign and manifest path
+(``LogMeta.log``). Writing a log whose identity is in the dataset under another content key (a
+re-ingest after a change of the ``[rig]`` table, of η, of the recording, of ``--rate-hz``)
+replaces the old version: under the lock, a journal naming the old files and the new one is
+written to the temporary folder (``replacing-<key>.json``), the new file renamed into place, the
+old ones deleted, and the journal removed. Readers skip what a journal says is superseded, and
+the next writer finishes a replacement a killed run left half done, so a reader never counts one
+log twice. :func:`write_log_chunks` returns the old keys (``replaced``) for the writer's note.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import json
 import math
 import re
 from collections.abc import Iterable, Iterator, Sequence
@@ -57,12 +68,16 @@ __all__ = [
     "dataset_lock",
     "dataset_temp_dir",
     "find_key",
+    "finish_replacements",
     "iter_logs",
+    "keep_one_version",
     "log_path",
     "read_datasets",
     "read_log",
     "read_logs",
     "remove_stale_partials",
+    "same_log",
+    "superseded",
     "write_log",
     "write_log_chunks",
 ]
@@ -74,16 +89,13 @@ TEMP_DIR_NAME = ".rigtwin-tmp"
 
 def dataset_lock(dataset: Path) -> FileLock:
     """The lock every writer of ``dataset`` holds around its existence check and write."""
-    dataset = Path(dataset)
-    dataset.mkdir(parents=True, exist_ok=True)
+    dataset = atomic.make_folder(Path(dataset))
     return FileLock(dataset / LOCK_NAME)
 
 
 def dataset_temp_dir(dataset: Path) -> Path:
     """The dataset's own temporary folder (made if missing), on the dataset's file system."""
-    folder = Path(dataset) / TEMP_DIR_NAME
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder
+    return atomic.make_folder(Path(dataset) / TEMP_DIR_NAME)
 
 
 def remove_stale_partials(dataset: Path) -> int:
@@ -171,15 +183,17 @@ def write_log(dataset: Path, meta: LogMeta, table: pa.Table) -> tuple[Path, bool
     return write_log_chunks(dataset, meta, batches)  # an empty table: one empty row group
 
 
-def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBatch],
-                     ) -> tuple[Path, bool]:
+def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBatch], *,
+                     replaced: list[str] | None = None) -> tuple[Path, bool]:
     """Write one log atomically from its rows in chunks, one Parquet row group each (so the
     whole table is never in memory); return ``(path, written)``, ``written`` False when a file
     with the same key is already in the dataset (nothing is changed then).
 
     Each chunk is validated against the canonical schema, ``t_s`` increasing across chunks
-    too. The batches are consumed only when the key is not yet in the dataset; they are
-    written outside the dataset's lock, which is held for the second check and the rename only.
+    too. Another version of the same log (module docstring) is replaced; its keys are appended
+    to ``replaced`` when given. The batches are consumed only when the key is not yet in the
+    dataset; they are written outside the dataset's lock, which is held for the second check
+    and the rename only.
     """
     schema = with_meta(TRIAL_SCHEMA.empty_table(), meta).schema
     final = log_path(dataset, meta)
@@ -201,7 +215,12 @@ def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBa
                 writer.write_table(table.replace_schema_metadata(schema.metadata))
 
     with dataset_lock(dataset):
+        finish_replacements(dataset)
         existing = find_key(dataset, meta.key)
+        if existing is not None:  # this version is there: any other one goes
+            dropped = _drop_others(dataset, meta, existing)
+            if replaced is not None:
+                replaced.extend(dropped)
     if existing is not None:
         return existing, False
     # The rows are computed and written outside the lock (a long log takes a while, and another
@@ -217,12 +236,112 @@ def write_log_chunks(dataset: Path, meta: LogMeta, batches: Iterable[pa.RecordBa
             existing = find_key(dataset, meta.key)
             if existing is not None:
                 raise _AlreadyWrittenError(existing)
+            olds = [p for p in same_log(dataset, meta) if p != final]
+            journal = _journal(dataset, meta.key, final, olds) if olds else None
+        if journal is not None:  # the new version is in place: the old ones go
+            _finish(dataset, journal)
+            if replaced is not None:
+                replaced.extend(p.stem for p in olds)
     except _AlreadyWrittenError as already:
         return already.path, False
     finally:
         if lock.is_locked:
             lock.release()
     return final, True
+
+
+_JOURNAL_PREFIX = "replacing-"
+
+
+def _drop_others(dataset: Path, meta: LogMeta, keep: Path) -> list[str]:
+    olds = [p for p in same_log(dataset, meta) if p != keep]
+    if olds:
+        _finish(dataset, _journal(dataset, meta.key, keep, olds))
+    return [p.stem for p in olds]
+
+
+def keep_one_version(dataset: Path, meta: LogMeta, keep: Path) -> list[str]:
+    """Delete every other version of the log of ``meta`` than the file ``keep`` (module
+    docstring), under the dataset's lock; return their keys."""
+    with dataset_lock(dataset):
+        finish_replacements(dataset)
+        return _drop_others(dataset, meta, keep) if keep.is_file() else []
+
+
+def same_log(dataset: Path, meta: LogMeta) -> list[Path]:
+    """The files of ``dataset`` holding a version of the log of ``meta`` (same source,
+    campaign and manifest path), whatever their content key."""
+    found = []
+    pattern = (f"source={_part(meta.source)}/campaign={_part(meta.campaign)}/profile=*/eta=*/"
+               "*.parquet")
+    for path in sorted(Path(dataset).glob(pattern)):
+        if path.name.startswith("."):
+            continue
+        try:
+            metadata = pq.read_schema(path).metadata or {}
+            other = json.loads(metadata[META_KEY])
+        except (OSError, pa.ArrowException, KeyError, ValueError):
+            continue  # unreadable: readers name it; it is not this log's version to replace
+        if (other.get("source"), other.get("campaign"), other.get("log")) == (
+                meta.source, meta.campaign, meta.log):
+            found.append(path)
+    return found
+
+
+def _journal(dataset: Path, key: str, new: Path, olds: Sequence[Path]) -> Path:
+    """Write the journal of a replacement (module docstring); return its path."""
+    root = Path(dataset)
+    path = dataset_temp_dir(dataset) / f"{_JOURNAL_PREFIX}{_part(key)}.json"
+    doc = {"new": new.relative_to(root).as_posix(),
+           "old": [p.relative_to(root).as_posix() for p in olds]}
+    atomic.write_json(path, doc)
+    return path
+
+
+def _journals(dataset: Path) -> list[tuple[Path, Path, list[Path]]]:
+    """``(journal, new, olds)`` of every replacement journal of ``dataset``."""
+    folder = Path(dataset) / TEMP_DIR_NAME
+    if not folder.is_dir():
+        return []
+    found = []
+    for path in sorted(folder.glob(f"{_JOURNAL_PREFIX}*.json")):
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            new = Path(dataset) / doc["new"]
+            olds = [Path(dataset) / old for old in doc["old"]]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        found.append((path, new, olds))
+    return found
+
+
+def _finish(dataset: Path, journal: Path) -> None:
+    for path, new, olds in _journals(dataset):
+        if path != journal:
+            continue
+        if new.is_file():
+            for old in olds:
+                with contextlib.suppress(FileNotFoundError):
+                    old.unlink()
+            for folder in {old.parent for old in olds}:
+                atomic.fsync_folder(folder)
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def finish_replacements(dataset: Path) -> int:
+    """Finish the replacements of log versions a killed writer left half done (module
+    docstring): the old files of a journal whose new file is in place are deleted, a journal
+    whose new file never landed is dropped. Call under the dataset's lock; return how many."""
+    journals = _journals(dataset)
+    for path, _, _ in journals:
+        _finish(dataset, path)
+    return len(journals)
+
+
+def superseded(dataset: Path) -> set[Path]:
+    """The files of ``dataset`` a replacement in progress has superseded (module docstring)."""
+    return {old for _, new, olds in _journals(dataset) if new.is_file() for old in olds}
 
 
 class _AlreadyWrittenError(Exception):
@@ -264,15 +383,18 @@ def iter_logs(dataset: Path) -> Iterator[LogRecord]:
     if not dataset.is_dir():
         raise DatasetError(f"{dataset}: no such dataset folder; make one with rigtwin ingest or "
                            "rigtwin simulate")
+    gone = superseded(dataset)
     for path in sorted(dataset.glob("source=*/campaign=*/profile=*/eta=*/*.parquet")):
-        if path.name.startswith("."):
+        if path.name.startswith(".") or path in gone:
             continue
         yield read_log(path)
 
 
 def read_logs(dataset: Path) -> list[LogRecord]:
-    """All logs of ``dataset`` as a list (see :func:`iter_logs`)."""
-    return list(iter_logs(dataset))
+    """All logs of ``dataset`` as a list (see :func:`iter_logs`), each log once: two versions
+    of one log (a dataset older than the one-version rule, or one copied together by hand) are
+    refused as :func:`read_datasets` refuses them, so no command counts a log twice."""
+    return read_datasets([Path(dataset)]).records
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -336,8 +458,10 @@ def read_datasets(datasets: Sequence[Path]) -> DatasetUnion:
     if conflicts:
         raise DatasetConflictError(
             "the datasets disagree about a log:\n  " + "\n  ".join(conflicts)
-            + "\nremedy: keep one version of each log (delete the stale file, or give each "
-            "re-recording its own log path or campaign name in the manifest)"
+            + "\nremedy: keep one version of each log: re-run rigtwin ingest with the "
+            "manifest as it is now (the version it writes replaces the others, docs/logs.md), "
+            "delete the stale file, or give each re-recording its own log path or campaign "
+            "name in the manifest"
         )
     notes = tuple(
         f"{dataset}: {n} log(s) already read from "
