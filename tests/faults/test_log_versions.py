@@ -49,7 +49,7 @@ def test_a_changed_version_replaces_the_old_one(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.rglob("*.parquet")) == [path.name]
     # the old version again (the manifest reverted): it replaces the other in turn
     replaced.clear()
-    again, written = ds.write_log_chunks(
+    _, written = ds.write_log_chunks(
         tmp_path, old_meta, old_table.to_batches(), replaced=replaced)
     assert written
     assert replaced == [new_meta.key]
@@ -120,5 +120,6 @@ def test_the_campaign_re_ingested_after_a_rig_change_holds_each_log_once(
         assert f"log {log!r}: the earlier version {old_keys[log]} replaced by {key}" in (
             again.stderr)
     problem = build_problem(records, specs=parse_params("kr"), nuisance=())
-    assert (problem.n_train, len(problem.logs)) == (108, 12)  # identify: "108 collisions from 12 logs"
+    # what identify prints: "108 collisions from 12 logs"
+    assert (problem.n_train, len(problem.logs)) == (108, 12)
 

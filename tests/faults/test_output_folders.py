@@ -110,9 +110,13 @@ def test_a_failed_command_leaves_its_old_folder_whole(tmp_path: Path) -> None:
     out = tmp_path / "out"
     with owned_output(out, "report") as stage:
         (stage / "a.txt").write_text("old")
-    with pytest.raises(RuntimeError), owned_output(out, "report") as stage:
-        (stage / "b.txt").write_text("new")
-        raise RuntimeError("the command failed half way")
+    def fail_half_way() -> None:
+        with owned_output(out, "report") as stage:
+            (stage / "b.txt").write_text("new")
+            raise RuntimeError("the command failed half way")
+
+    with pytest.raises(RuntimeError, match="half way"):
+        fail_half_way()
     assert sorted(_tree(out)) == [MARKER_NAME, "a.txt"]
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
