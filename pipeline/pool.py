@@ -12,6 +12,12 @@ ended; elsewhere polling) and then exits at once. Watching the parent would not 
 parent is the forkserver, which stays alive as long as any worker holds its pipe. On Linux a
 worker is also given ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, so it dies with the forkserver too.
 Once the workers are gone the forkserver and the resource tracker see their pipes close and exit.
+
+A killed command leaves the forkserver's folder (``pymp-*`` in the temporary folder, holding its
+listening socket) behind: :func:`remove_dead_pool_folders`, run before each pool is made,
+removes those of this user whose sockets no process listens on any more (the kernel's table of
+bound sockets, ``/proc/net/unix``), and nothing else: a live forkserver's folder, a folder with
+anything but sockets in it, and other users' folders stay.
 """
 
 from __future__ import annotations
@@ -21,17 +27,21 @@ import ctypes.util
 import multiprocessing
 import os
 import select
+import shutil
 import signal
+import stat
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from pathlib import Path
 from typing import Any, ParamSpec, TypeVar
 
 from rigtwin.pipeline.testhook import PAUSE_AT_ENV
 
-__all__ = ["START_METHOD", "PendingPool", "die_with", "process_pool"]
+__all__ = ["START_METHOD", "PendingPool", "die_with", "process_pool", "remove_dead_pool_folders"]
 
 START_METHOD = "forkserver"
 _PR_SET_PDEATHSIG = 1
@@ -78,6 +88,46 @@ def _start_worker(command_pid: int, initializer: Callable[..., object] | None,
         initializer(*initargs)
 
 
+def _bound_sockets() -> set[str] | None:
+    """The paths of the Unix sockets bound on this host (its network namespace), or ``None``
+    where the kernel does not say (no ``/proc/net/unix``)."""
+    try:
+        lines = Path("/proc/net/unix").read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return None
+    return {fields[7] for fields in (line.split() for line in lines[1:]) if len(fields) > 7}
+
+
+def remove_dead_pool_folders(folder: Path | None = None) -> int:
+    """Delete the ``pymp-*`` folders of killed pools in ``folder`` (default: the temporary
+    folder) that belong to this user and hold only sockets no process has bound (module
+    docstring); return how many."""
+    bound = _bound_sockets()
+    if bound is None:
+        return 0
+    where = Path(folder if folder is not None else tempfile.gettempdir())
+    count = 0
+    try:
+        candidates = list(where.glob("pymp-*"))
+    except OSError:
+        return 0
+    for path in candidates:
+        try:
+            info = path.lstat()
+            if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid():
+                continue
+            entries = list(path.iterdir())
+            if not entries or not all(stat.S_ISSOCK(e.lstat().st_mode) for e in entries):
+                continue
+        except OSError:
+            continue
+        if any(str(e) in bound for e in entries):
+            continue  # a live forkserver (or anyone) listens there
+        shutil.rmtree(path, ignore_errors=True)
+        count += 1
+    return count
+
+
 def process_pool(
     workers: int,
     *,
@@ -86,6 +136,7 @@ def process_pool(
     initargs: tuple[Any, ...] = (),
 ) -> ProcessPoolExecutor:
     """A pool of ``workers`` processes (module docstring); the caller shuts it down."""
+    remove_dead_pool_folders()
     context = multiprocessing.get_context(START_METHOD)
     if preload:
         context.set_forkserver_preload(list(preload))

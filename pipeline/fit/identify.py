@@ -478,8 +478,8 @@ def identify(
             result = fit_structures(problem, candidates, workers=threads, executor=executor,
                                     max_nfev=max_nfev, progress=progress)
         if out is not None:  # the figures are drawn here: a cluster's workers have other disks
-            with owned_output(Path(out), "identify", inputs=[Path(dataset)]) as stage:
-                write_outputs(result, stage, page=page)
+            with owned_output(Path(out), "identify", inputs=[Path(dataset)]) as folder:
+                write_outputs(result, folder, page=page)
         return result
     # the outputs go to a new folder swapped in for the old one whole (the pool, which draws
     # figures into it, is shut down first): never a new identified.toml beside an old page
