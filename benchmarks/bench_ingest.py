@@ -14,7 +14,8 @@ file alternately; goal ≥ 0.8.
 
 ``ingest_rss_mb_1h_bag``: peak resident memory [MB] of a ``rigtwin ingest`` process on a 1 h,
 1 kHz rosbag2 (sqlite3) log of the three topics (3.6 M messages each), read from the kernel's
-accounting of that child (``os.wait4``); the baseline is the same ingest of a 10 min log, so
+accounting of that process alone (``os.wait4`` in a small launcher, so the benchmark's own
+memory before ``exec`` is not counted); the baseline is the same ingest of a 10 min log, so
 ``value ≈ baseline`` says memory does not grow with the log's length; goal ≤ 500 MB.
 ``ingest_csv_linearity``: time of ``ingest_log`` on a 60 min CSV trio ÷ 6 × its time on a 10 min
 one, in this run; goal ≤ 1.5 (1.0 is linear). ``--quick`` uses 6 and 1 min (RSS: 6 min against
@@ -272,19 +273,37 @@ def _long_log(kind: str, seconds: int) -> Path:
     return root
 
 
+_LAUNCHER = """
+import os, subprocess, sys
+child = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL)
+_, status, usage = os.wait4(child.pid, 0)
+print(os.waitstatus_to_exitcode(status), usage.ru_maxrss, flush=True)
+"""
+"""Runs the ingest and reports its exit status and peak RSS [kB]. The kernel's peak of a process
+counts the memory it had before ``exec``, which for a child of the benchmark is the benchmark's
+own (just after it wrote an hour's bag: gigabytes): a small interpreter started first, whose own
+child the ingest is, keeps that out of the figure."""
+
+
+def peak_rss_mb(command: list[str]) -> float:
+    """Peak RSS [MB] of the process ``command`` alone (the kernel's count for that process,
+    started by a small launcher: :data:`_LAUNCHER`); raises when it fails."""
+    done = subprocess.run([sys.executable, "-c", _LAUNCHER, *command], capture_output=True,
+                          text=True, check=False)
+    try:
+        status, maxrss_kb = (int(word) for word in done.stdout.split())
+    except ValueError:
+        raise RuntimeError(f"the launcher failed ({done.returncode}): {done.stderr[-2000:]}"
+                           ) from None
+    if status != 0:
+        raise RuntimeError(f"{command[2:4]} failed ({status}): {done.stderr[-2000:]}")
+    return maxrss_kb / 1024.0
+
+
 def _ingest_rss_mb(campaign: Path, dataset: Path) -> float:
-    """Peak RSS [MB] of one ``rigtwin ingest`` process (the kernel's count for that child)."""
-    command = [sys.executable, "-m", "rigtwin.pipeline.cli", "ingest",
-               str(campaign / "campaign.toml"), "--dataset", str(dataset), "--quiet"]
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    assert proc.stderr is not None
-    err = proc.stderr.read().decode()
-    proc.stderr.close()
-    if proc.returncode != 0:
-        raise RuntimeError(f"rigtwin ingest failed ({proc.returncode}): {err[-2000:]}")
-    return usage.ru_maxrss / 1024.0
+    """Peak RSS [MB] of one ``rigtwin ingest`` process alone (:func:`peak_rss_mb`)."""
+    return peak_rss_mb([sys.executable, "-m", "rigtwin.pipeline.cli", "ingest",
+                        str(campaign / "campaign.toml"), "--dataset", str(dataset), "--quiet"])
 
 
 def ingest_rss_mb_1h_bag(quick: bool) -> dict[str, Any]:
