@@ -194,7 +194,9 @@ def test_an_interrupted_calibration_resumes_where_it_stopped(truth_file: Path,
     with pytest.raises(KeyboardInterrupt):
         run_calibration(targets, parse_params(SPEC), SETTINGS, out, executor=InterruptAfter(9),
                         page=False, **kwargs)
-    assert len(list((out / "results").glob("chunk-*.parquet"))) == 9
+    # the interrupted run's chunks wait in the hidden work folder; nothing is published yet
+    assert len(list((out / ".rigtwin-work" / "results").glob("chunk-*.parquet"))) == 9
+    assert not (out / "results").exists()
     resumed = run_calibration(targets, parse_params(SPEC), SETTINGS, out, executor=InProcess(),
                               **kwargs)
     assert resumed.cached == 9
