@@ -169,12 +169,14 @@ def test_permission_denied_is_an_error_naming_the_folder(shared_tmp: Path) -> No
     dataset = write_dataset(shared_tmp / "dataset")
     for path in [shared_tmp, *shared_tmp.rglob("*")]:
         path.chmod(path.stat().st_mode | stat.S_IROTH | (stat.S_IXOTH if path.is_dir() else 0))
+    (shared_tmp / "home").mkdir(mode=0o777)
+    (shared_tmp / "home").chmod(0o777)  # the other user's home, for matplotlib's cache
     out = shared_tmp / "report"  # its parent is root's, 0755: nobody may not create it
     done = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
                            *rigtwin_cmd("report", str(dataset), "--out", str(out),
                                         "--bootstrap", "10", "--no-figures", "--quiet")],
-                          cwd=REPOSITORY, env=child_env(HOME=str(shared_tmp),
-                                                        MPLCONFIGDIR=str(shared_tmp / "mpl")),
+                          cwd=REPOSITORY, env=child_env(HOME=str(shared_tmp / "home"),
+                                                        MPLCONFIGDIR=str(shared_tmp / "home")),
                           capture_output=True, text=True, check=False)
     if "rigtwin: error:" not in done.stderr and done.returncode != 0 and (
             "Permission denied" in done.stderr and "Traceback" in done.stderr
