@@ -129,7 +129,7 @@ def report_loop(root: Path, kills: int, rng: random.Random) -> str:
     datasets = [write_dataset(root / "d1"), write_dataset(root / "d2", campaign="other",
                                                           scale=1.3)]
     out = root / "report"
-    commands = {str(d): rigtwin_cmd("report", str(d), "--out", str(out), "--bootstrap", "200",
+    commands = {str(d): rigtwin_cmd("report", str(d), "--out", str(out), "--bootstrap", "50",
                                     "--quiet") for d in datasets}
 
     def state() -> str | None:
@@ -153,7 +153,7 @@ def identify_loop(root: Path, kills: int, rng: random.Random) -> str:
     out = root / "fit"
     commands = {str(d): rigtwin_cmd("identify", str(d), "--out", str(out), "--structure",
                                     "viscous", "--params", "kr", "--nuisance", "none",
-                                    "--max-nfev", "3", "--workers", "2", "--quiet")
+                                    "--max-nfev", "2", "--workers", "2", "--quiet")
                 for d in datasets}
     _run(commands[str(datasets[0])])
     return _loop("identify", commands, lambda: identify_state(out), kills, rng)

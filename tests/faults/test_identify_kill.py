@@ -61,8 +61,8 @@ def test_kill_9_of_identify_leaves_no_worker_and_no_partial_output(
     visible = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
                      if not p.name.startswith(".")) if out.exists() else []
     assert not any(name in visible for name in OUTPUTS), visible
-    if point == "before-rename":
-        assert [p.name for p in out.iterdir() if p.name.endswith(".partial")]  # hidden, left
+    if point == "before-rename":  # in the hidden staging folder beside ``out``, left there
+        assert [p.name for p in tmp_path.glob(".fit.rigtwin-*.staging/.*.partial")]
 
     done = subprocess.run(_identify(dataset, out), cwd=REPOSITORY, env=child_env(),
                           capture_output=True, text=True, check=False)
@@ -70,6 +70,7 @@ def test_kill_9_of_identify_leaves_no_worker_and_no_partial_output(
     assert all((out / name).is_file() for name in OUTPUTS)
     assert json.loads((out / "identification.json").read_text())["parameters"]["kr_nm_per_rad"]
     assert not [p for p in out.rglob(".*") if p.name.endswith(".partial")]
+    assert not list(tmp_path.glob(".fit.rigtwin-*"))  # the killed run's staging folder is gone
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
