@@ -13,6 +13,7 @@ from pathlib import Path
 import pyarrow as pa
 import pytest
 
+from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.errors import DatasetConflictError
 from rigtwin.pipeline.fit.parameters import parse_params
 from rigtwin.pipeline.fit.problem import build_problem
@@ -75,7 +76,8 @@ def test_a_replacement_killed_half_way_counts_the_log_once(tmp_path: Path) -> No
     assert [r.meta.key for r in read_logs(tmp_path)] == [new_meta.key]
 
 
-def test_two_versions_in_a_dataset_are_refused_by_every_reader(tmp_path: Path) -> None:
+def test_two_versions_in_a_dataset_are_refused_by_every_reader(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A dataset that holds two versions (made before this rule, or copied together by hand):
     identify, replay and plan read it as report does, and refuse it naming both files."""
     for kr in (8.0, 9.0):
@@ -86,6 +88,14 @@ def test_two_versions_in_a_dataset_are_refused_by_every_reader(tmp_path: Path) -
     with pytest.raises(DatasetConflictError, match=r"(?s)log 'logs/a' of campaign 'c'.*different "
                                                    r"content.*re-run rigtwin ingest"):
         read_logs(tmp_path / "both")
+    both = str(tmp_path / "both")
+    for argv in (["identify", both, "--out", str(tmp_path / "fit"), "--workers", "1"],
+                 ["replay", both, "--log", "logs/a", "--out", str(tmp_path / "replay")],
+                 ["plan", both, "--out", str(tmp_path / "plan.toml")]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert "the datasets disagree about a log" in err, (argv, err)
+        assert "different content in" in err
 
 
 @pytest.mark.slow
