@@ -12,8 +12,9 @@ Whether a writer is gone is judged by a lock, not by its pid: the writer holds a
 ``flock`` on its temporary file (and on its staging and working folders) for as long as it
 writes, and the kernel drops the lock when the process ends, however it ends. Clean-up removes
 only what no process holds, so a live writer in another PID namespace (another container on the
-same dataset volume), whose pid means nothing here, keeps its files; on NFS the lock is the
-server's, so this holds across hosts too. Where a file system offers no ``flock``, the pid rule
+same dataset volume), whose pid means nothing here, keeps its files; on NFS the lock of a file is
+the server's, so this holds across hosts too (a folder's, where NFS has none, falls back to the
+pid rule). Where a file system offers no ``flock``, the pid rule
 remains: a file whose pid runs here, and younger than :data:`STALE_AFTER_S`, stays. ``.partial``
 files rigtwin did not name are never touched.
 
@@ -168,11 +169,21 @@ def make_folder(path: Path) -> Path:
     return path
 
 
+def _open_for_lock(path: Path) -> int:
+    """``path`` opened for its lock: read-write where it can be (NFS emulates ``flock`` by a
+    write lock, which needs a descriptor open for writing), else read-only (a folder)."""
+    flags = getattr(os, "O_CLOEXEC", 0)
+    try:
+        return os.open(path, os.O_RDWR | flags)
+    except OSError:
+        return os.open(path, os.O_RDONLY | flags)
+
+
 def _hold(path: Path) -> int | None:
     """An open descriptor of ``path`` holding an exclusive ``flock`` on it (module docstring),
     or ``None`` where the file system has no such lock."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
+        fd = _open_for_lock(path)
     except OSError:
         return None
     try:
@@ -193,7 +204,7 @@ def held_by_someone(path: Path) -> bool | None:
     """Whether some process (of any PID namespace or, on NFS, host) holds ``path``'s lock:
     ``True``, ``False``, or ``None`` where it cannot be told (no such file, no ``flock``)."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
+        fd = _open_for_lock(path)
     except OSError:
         return None
     try:
