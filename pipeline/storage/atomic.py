@@ -150,9 +150,7 @@ def write_failure(path: Path, err: OSError) -> OutputError:
     message = f"{where}: cannot write ({what}); {remedy}"
     if number in DISK_FULL_ERRNOS or number == errno.EIO:
         message += "; nothing was replaced: what was there before is kept"
-    failure = OutputError(message)
-    failure.errno = number  # type: ignore[attr-defined]
-    return failure
+    return OutputError(message)
 
 
 def make_folder(path: Path) -> Path:
