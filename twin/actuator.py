@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -64,6 +65,7 @@ from rigtwin.twin.params import RigParams
 
 __all__ = [
     "ControllerLoop",
+    "FrictionArrays",
     "HeldCommand",
     "MotorFriction",
     "actuator_info",
@@ -74,9 +76,23 @@ FloatArray = npt.NDArray[np.float64]
 Side = Literal["robot", "environment"]
 
 
+Law = Literal["stick_slip", "smooth", "lugre"]
+
+
 @dataclass(frozen=True, kw_only=True)
 class MotorFriction:
-    """One motor's Coulomb–Stribeck friction ``τf = sgn(ω)·L(ω)`` (module docstring) [N·m].
+    """One motor's friction (module docstring, docs/actuator.md "Friction laws") [N·m].
+
+    The level ``L(ω) = Fc + (Fs − Fc)·exp(−(ω/vs)²)`` is shared by three laws:
+
+    - ``stick_slip`` (default): ``τf = sgn(ω)·L(ω)``, set-valued at rest (exact stick-slip);
+    - ``smooth`` (``width_rad_s`` = ``w``): ``τf = tanh(ω/w)·L(ω)``, no sticking: a smooth
+      transition of width ``w`` through zero velocity;
+    - ``lugre`` (``bristle_stiffness_nm_per_rad`` = ``σ0``): the LuGre model, a bristle state
+      ``z`` [rad] with ``ż = ω − σ0·|ω|·z / L(ω)`` and ``τf = σ0·z + σ1·ż``
+      (``bristle_damping_nms_per_rad`` = ``σ1``). In steady sliding ``σ0·z = sgn(ω)·L(ω)``,
+      the stick-slip law's value; at rest it is a spring of stiffness ``σ0`` (pre-sliding).
+      With ``Fs = Fc`` and ``σ1 = 0`` it is Dahl's model.
 
     ``static_nm`` is ``Fs`` (``Fs = Fc`` when the manifest gives no ``*_stribeck_nm``);
     ``stribeck_velocity_rad_s`` is used only when ``Fs > Fc``.
@@ -85,6 +101,9 @@ class MotorFriction:
     coulomb_nm: float = 0.0
     static_nm: float = 0.0
     stribeck_velocity_rad_s: float = 1.0
+    width_rad_s: float | None = None
+    bristle_stiffness_nm_per_rad: float | None = None
+    bristle_damping_nms_per_rad: float = 0.0
 
     @classmethod
     def of(cls, params: RigParams, side: Side) -> MotorFriction:
@@ -92,13 +111,33 @@ class MotorFriction:
         fc = float(getattr(params, f"{side}_coulomb_nm"))
         fs = getattr(params, f"{side}_stribeck_nm")
         vs = getattr(params, f"{side}_stribeck_velocity_rad_s")
+        s1 = getattr(params, f"{side}_bristle_damping_nms_per_rad")
         return cls(coulomb_nm=fc, static_nm=fc if fs is None else float(fs),
-                   stribeck_velocity_rad_s=1.0 if vs is None else float(vs))
+                   stribeck_velocity_rad_s=1.0 if vs is None else float(vs),
+                   width_rad_s=getattr(params, f"{side}_friction_width_rad_s"),
+                   bristle_stiffness_nm_per_rad=getattr(
+                       params, f"{side}_bristle_stiffness_nm_per_rad"),
+                   bristle_damping_nms_per_rad=0.0 if s1 is None else float(s1))
 
     @property
     def is_on(self) -> bool:
         """Whether there is any friction (``Fs > 0``; ``Fs ≥ Fc`` always)."""
         return self.static_nm > 0.0
+
+    @property
+    def law(self) -> Law:
+        """``stick_slip``, ``smooth`` or ``lugre`` (class docstring)."""
+        if self.width_rad_s is not None:
+            return "smooth"
+        if self.bristle_stiffness_nm_per_rad is not None:
+            return "lugre"
+        return "stick_slip"
+
+    @property
+    def sticks(self) -> bool:
+        """Whether the motor has the set-valued stick-slip law (on, and neither smooth nor
+        dynamic): the ODE's switching events and the implicit step apply to it alone."""
+        return self.is_on and self.law == "stick_slip"
 
     def level(self, omega_rad_s: float) -> float:
         """``L(ω) = Fc + (Fs − Fc)·exp(−(ω/vs)²)`` [N·m]: the friction's magnitude while slipping
@@ -114,16 +153,67 @@ class MotorFriction:
         x = np.asarray(omega_rad_s, dtype=float) / self.stribeck_velocity_rad_s
         return np.asarray(self.coulomb_nm + (self.static_nm - self.coulomb_nm) * np.exp(-x * x))
 
+    def steady(self, omega_rad_s: float) -> float:
+        """The friction in steady sliding at ``ω`` [N·m]: ``sgn(ω)·L(ω)`` for the stick-slip
+        and LuGre laws (LuGre's bristles at rest relative to ``ω``), ``tanh(ω/w)·L(ω)`` for
+        the smooth one."""
+        if self.width_rad_s is not None:
+            return math.tanh(omega_rad_s / self.width_rad_s) * self.level(omega_rad_s)
+        if omega_rad_s == 0.0:
+            return 0.0
+        return math.copysign(self.level(omega_rad_s), omega_rad_s)
+
+    def smooth(self, omega_rad_s: float) -> tuple[float, float]:
+        """The smooth law's ``(τf(ω), dτf/dω)`` [N·m, N·m·s/rad]."""
+        w = self.width_rad_s
+        assert w is not None
+        t = math.tanh(omega_rad_s / w)
+        hump = self.static_nm - self.coulomb_nm
+        if hump == 0.0:
+            return t * self.coulomb_nm, (1.0 - t * t) / w * self.coulomb_nm
+        x = omega_rad_s / self.stribeck_velocity_rad_s
+        e = hump * math.exp(-x * x)
+        level = self.coulomb_nm + e
+        dlevel = -2.0 * x / self.stribeck_velocity_rad_s * e
+        return t * level, (1.0 - t * t) / w * level + t * dlevel
+
+    def bristle_rate(self, omega_rad_s: float, z_rad: float) -> float:
+        """LuGre's ``ż = ω − σ0·|ω|·z / L(ω)`` [rad/s]."""
+        s0 = self.bristle_stiffness_nm_per_rad
+        assert s0 is not None
+        level = self.level(omega_rad_s)
+        if level <= 0.0:
+            return omega_rad_s
+        return omega_rad_s - s0 * abs(omega_rad_s) * z_rad / level
+
+    def bristle_torque(self, omega_rad_s: float, z_rad: float) -> float:
+        """LuGre's friction ``σ0·z + σ1·ż`` [N·m]."""
+        s0 = self.bristle_stiffness_nm_per_rad
+        assert s0 is not None
+        return s0 * z_rad + self.bristle_damping_nms_per_rad * self.bristle_rate(omega_rad_s,
+                                                                                 z_rad)
+
+    def bristle_start(self, omega_rad_s: float) -> float:
+        """The bristle state at a run's first instant [rad]: relaxed (0) at rest, in steady
+        sliding (``sgn(ω)·L(ω)/σ0``) when moving."""
+        s0 = self.bristle_stiffness_nm_per_rad
+        assert s0 is not None
+        return self.steady(omega_rad_s) / s0
+
+    def start(self, omega_rad_s: float, tau_applied_nm: float) -> float:
+        """The friction torque at a run's first instant (the continuous model's value) [N·m]."""
+        if self.law == "smooth":
+            return self.smooth(omega_rad_s)[0]
+        if self.law == "lugre":
+            return self.steady(omega_rad_s)
+        if omega_rad_s == 0.0:
+            return self.at_rest(tau_applied_nm)
+        return math.copysign(self.level(omega_rad_s), omega_rad_s)
+
     def at_rest(self, tau_applied_nm: float) -> float:
         """Friction at ``ω = 0`` under the net applied torque ``τa``: ``τa`` itself while
         ``|τa| ≤ Fs`` (stuck), else ``sgn(τa)·Fs`` (breaking away) [N·m]."""
         return min(max(tau_applied_nm, -self.static_nm), self.static_nm)
-
-    def start(self, omega_rad_s: float, tau_applied_nm: float) -> float:
-        """The friction torque at a run's first instant (the continuous model's value) [N·m]."""
-        if omega_rad_s == 0.0:
-            return self.at_rest(tau_applied_nm)
-        return math.copysign(self.level(omega_rad_s), omega_rad_s)
 
     @staticmethod
     def step(v_half: float, tau_applied_nm: float, h_over_j: float,
@@ -140,6 +230,49 @@ class MotorFriction:
             return v_star / h_over_j, True
         return (level_nm if v_star > 0.0 else -level_nm), False
 
+    def smooth_step(self, v_half: float, tau_applied_nm: float, h_over_j: float,
+                    omega_rad_s: float) -> float:
+        """The smooth law over one fixed step, linearly implicit (docs/actuator.md): the
+        friction at the step's mid velocity ``u = (v_half + v⁺)/2``, linearised about the
+        velocity ``ω`` at ``t_n``: ``τf = τf(ω) + s·(u − ω)``, ``s = max(dτf/dω, 0)``, solved
+        with the step itself, so a narrow width (a steep law) cannot make the step unstable
+        [N·m]."""
+        tf, slope = self.smooth(omega_rad_s)
+        slope = max(slope, 0.0)
+        k = 0.5 * h_over_j
+        u = (v_half + k * (tau_applied_nm - tf + slope * omega_rad_s)) / (1.0 + k * slope)
+        return tf + slope * (u - omega_rad_s)
+
+    def bristle_step(self, z_rad: float, omega_rad_s: float, dt_s: float) -> tuple[float, float]:
+        """LuGre over one fixed step at the velocity ``ω`` of ``t_n``: the bristle state a step
+        on (``z`` is staggered, as the velocity: ``t_{n−½} → t_{n+½}``), exact for constant
+        ``ω`` (``ż = ω − a·z``, ``a = σ0·|ω|/L``: ``z⁺ = z + (ω − a·z)·h·φ(a·h)``,
+        ``φ(x) = (1 − e^{−x})/x``), and the step's friction ``σ0·(z + z⁺)/2 + σ1·(z⁺ − z)/h``:
+        ``(τf, z⁺)``."""
+        s0 = self.bristle_stiffness_nm_per_rad
+        assert s0 is not None
+        level = self.level(omega_rad_s)
+        a = s0 * abs(omega_rad_s) / level if level > 0.0 else 0.0
+        x = a * dt_s
+        phi = -math.expm1(-x) / x if x > 1e-12 else 1.0
+        z_next = z_rad + (omega_rad_s - a * z_rad) * dt_s * phi
+        tf = s0 * 0.5 * (z_rad + z_next) + self.bristle_damping_nms_per_rad * (
+            z_next - z_rad) / dt_s
+        return tf, z_next
+
+    def soft_step(self, first: bool, z_rad: float, v_half: float, tau_applied_nm: float,
+                  h_over_j: float, omega_rad_s: float, dt_s: float) -> tuple[float, float]:
+        """One fixed step of the smooth or the LuGre law: ``(τf, z⁺)`` (``z`` unchanged for the
+        smooth law). On the ``first`` step the continuous model's friction at ``ω`` (for the
+        staggered start), else :meth:`smooth_step` or :meth:`bristle_step`."""
+        smooth = self.law == "smooth"
+        if first:
+            z_next = z_rad if smooth else self.bristle_step(z_rad, omega_rad_s, dt_s)[1]
+            return self.start(omega_rad_s, tau_applied_nm), z_next
+        if smooth:
+            return self.smooth_step(v_half, tau_applied_nm, h_over_j, omega_rad_s), z_rad
+        return self.bristle_step(z_rad, omega_rad_s, dt_s)
+
 
 def implicit_friction_array(
     v_half: FloatArray, tau_applied_nm: FloatArray, h_over_j: FloatArray, level_nm: FloatArray,
@@ -150,6 +283,65 @@ def implicit_friction_array(
     stuck = np.abs(v_star) <= bound
     tau_f = np.where(stuck, v_star / h_over_j, np.copysign(level_nm, v_star))
     return np.asarray(tau_f), np.asarray(stuck)
+
+
+class FrictionArrays:
+    """Many motors' friction laws (:class:`MotorFriction`) as columns, for a batch: each law's
+    rows, and :meth:`MotorFriction.smooth_step` and :meth:`MotorFriction.bristle_step`
+    vectorised (the same operations, so a row's numbers are the scalar ones)."""
+
+    def __init__(self, frictions: Sequence[MotorFriction]) -> None:
+        laws = [f.law for f in frictions]
+        on = np.array([f.is_on for f in frictions], dtype=bool)
+        self.sticks = on & np.array([law == "stick_slip" for law in laws])
+        self.smooth_rows = on & np.array([law == "smooth" for law in laws])
+        self.lugre_rows = on & np.array([law == "lugre" for law in laws])
+        self.any_smooth = bool(self.smooth_rows.any())
+        self.any_lugre = bool(self.lugre_rows.any())
+        self.fc = np.array([f.coulomb_nm for f in frictions])
+        self.hump = np.array([f.static_nm - f.coulomb_nm for f in frictions])
+        self.inv_vs = np.array([1.0 / f.stribeck_velocity_rad_s for f in frictions])
+        self.inv_w = np.array([0.0 if f.width_rad_s is None else 1.0 / f.width_rad_s
+                               for f in frictions])
+        self.s0 = np.array([f.bristle_stiffness_nm_per_rad or 0.0 for f in frictions])
+        self.s1 = np.array([f.bristle_damping_nms_per_rad for f in frictions])
+
+    def level(self, omega: FloatArray) -> FloatArray:
+        """``L(ω)`` of every row [N·m]."""
+        return np.asarray(self.fc + self.hump * np.exp(-np.square(omega * self.inv_vs)))
+
+    def smooth_step(self, v_half: FloatArray, tau_applied: FloatArray, h_over_j: FloatArray,
+                    omega: FloatArray) -> FloatArray:
+        """:meth:`MotorFriction.smooth_step` of every row (0 where the law is not smooth)."""
+        t = np.tanh(omega * self.inv_w)
+        e = self.hump * np.exp(-np.square(omega * self.inv_vs))
+        level = self.fc + e
+        tf = t * level
+        slope = np.maximum((1.0 - t * t) * self.inv_w * level
+                           - t * 2.0 * omega * np.square(self.inv_vs) * e, 0.0)
+        k = 0.5 * h_over_j
+        u = (v_half + k * (tau_applied - tf + slope * omega)) / (1.0 + k * slope)
+        return np.where(self.smooth_rows, tf + slope * (u - omega), 0.0)
+
+    def bristle_step(self, z: FloatArray, omega: FloatArray, dt_s: float
+                     ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`MotorFriction.bristle_step` of every row: ``(τf, z⁺)`` (0 and ``z`` where the
+        law is not LuGre)."""
+        level = self.level(omega)
+        safe = np.where(level > 0.0, level, 1.0)
+        a = np.where(level > 0.0, self.s0 * np.abs(omega) / safe, 0.0)
+        x = a * dt_s
+        big = x > 1e-12
+        phi = np.where(big, -np.expm1(-x) / np.where(big, x, 1.0), 1.0)
+        z_next = z + (omega - a * z) * dt_s * phi
+        tf = self.s0 * 0.5 * (z + z_next) + self.s1 * (z_next - z) / dt_s
+        return (np.where(self.lugre_rows, tf, 0.0),
+                np.asarray(np.where(self.lugre_rows, z_next, z)))
+
+    def bristle_start(self, omega: FloatArray) -> FloatArray:
+        """:meth:`MotorFriction.bristle_start` of every row (0 where not LuGre)."""
+        steady = np.sign(omega) * self.level(omega)
+        return np.where(self.lugre_rows, steady / np.where(self.s0 > 0, self.s0, 1.0), 0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -242,6 +434,11 @@ def actuator_info(params: RigParams, *, replay: bool) -> dict[str, Any]:
             info[f"{side}_friction"] = {
                 "coulomb_nm": fr.coulomb_nm, "static_nm": fr.static_nm,
                 "stribeck_velocity_rad_s": fr.stribeck_velocity_rad_s if hump else None}
+            if fr.law != "stick_slip":  # the default law's record stays as it was
+                info[f"{side}_friction"].update({
+                    "law": fr.law, "width_rad_s": fr.width_rad_s,
+                    "bristle_stiffness_nm_per_rad": fr.bristle_stiffness_nm_per_rad,
+                    "bristle_damping_nms_per_rad": fr.bristle_damping_nms_per_rad})
     loop = ControllerLoop.of(params)
     if loop.is_on:
         info["controller"] = {"period_s": loop.period_s, "delay_periods": loop.delay_periods,

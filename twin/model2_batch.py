@@ -38,6 +38,7 @@ import numpy.typing as npt
 
 from rigtwin.twin.actuator import (
     ControllerLoop,
+    FrictionArrays,
     MotorFriction,
     implicit_friction_array,
     steps_per_period,
@@ -159,7 +160,9 @@ def simulate_robot_windows(
     any_hyper = any(isinstance(w.profile, Hyperbolic) for w in windows)
 
     friction = [MotorFriction.of(p, "robot") for p in params]
-    fric = np.array([f.is_on for f in friction])
+    laws = FrictionArrays(friction)
+    fric = laws.sticks
+    soft = laws.any_smooth or laws.any_lugre
     any_fric = bool(fric.any())
     fc = np.array([f.coulomb_nm for f in friction])
     hump = np.array([f.static_nm - f.coulomb_nm for f in friction])
@@ -175,6 +178,7 @@ def simulate_robot_windows(
     h_j = h / Jr
     thr = np.array([w.theta_r0_rad for w in windows])
     v_half = np.array([w.omega_r0_rad_s for w in windows])
+    z = laws.bristle_start(v_half) if laws.any_lugre else np.zeros(n)
     latch = np.array([0.0 if w.theta0_rad is None else w.theta0_rad for w in windows])
     touching = np.array([w.theta0_rad is not None for w in windows]) & (thr - theta_e[:, 0] > 0)
     theta0 = latch.copy()
@@ -208,7 +212,19 @@ def simulate_robot_windows(
                 start = np.where(wr == 0.0, np.clip(applied, -fs, fs),
                                  np.copysign(fc + hump * np.exp(-np.square(wr * inv_vs)), wr))
                 start = np.where(fric, start, 0.0)
+            if soft:  # the smooth and LuGre laws start with the continuous model's friction
+                t_soft = np.where(laws.smooth_rows, np.tanh(wr * laws.inv_w) * laws.level(wr),
+                                  np.where(laws.lugre_rows, laws.s0 * z, 0.0))
+                if laws.any_lugre:
+                    z = laws.bristle_step(z, wr, h)[1]
+                net, applied = net - t_soft, applied - t_soft
             v_half = wr - kick * (net - start)
+        elif soft:
+            t_soft = laws.smooth_step(v_half, applied, h_j, wr) if laws.any_smooth else zeros
+            if laws.any_lugre:
+                t_lugre, z = laws.bristle_step(z, wr, h)
+                t_soft = t_soft + t_lugre
+            net, applied = net - t_soft, applied - t_soft
         if any_fric:
             level = fc + hump * np.exp(-np.square(wr * inv_vs))
             tf, stuck = implicit_friction_array(v_half, applied, h_j, level)

@@ -145,12 +145,27 @@ class RigParams:
     """Static (breakaway) friction ``Fs ≥ Fc`` of the robot's gearhead [N·m]; ``None``: ``Fc``."""
     robot_stribeck_velocity_rad_s: float | None = None
     """Stribeck velocity ``vs`` of the robot's friction [rad/s]; needed when ``Fs > Fc``."""
+    robot_friction_width_rad_s: float | None = None
+    """Width ``w`` of the robot friction's smooth transition ``tanh(ω/w)`` [rad/s]; ``None``:
+    the exact stick-slip law (docs/actuator.md, "Friction laws")."""
+    robot_bristle_stiffness_nm_per_rad: float | None = None
+    """Pre-sliding (bristle) stiffness ``σ0`` of the robot's dynamic (LuGre) friction
+    [N·m/rad]; ``None``: a static law."""
+    robot_bristle_damping_nms_per_rad: float | None = None
+    """Bristle damping ``σ1`` of the robot's LuGre friction [N·m·s/rad]; ``None``: 0 (Dahl's
+    model when there is no Stribeck hump either)."""
     environment_coulomb_nm: float = 0.0
     """Coulomb friction ``Fc`` of the plate's drive and rack at the pinion [N·m]."""
     environment_stribeck_nm: float | None = None
     """Static (breakaway) friction ``Fs ≥ Fc`` of the plate's drive [N·m]; ``None``: ``Fc``."""
     environment_stribeck_velocity_rad_s: float | None = None
     """Stribeck velocity ``vs`` of the plate's friction [rad/s]; needed when ``Fs > Fc``."""
+    environment_friction_width_rad_s: float | None = None
+    """Width ``w`` of the plate friction's smooth transition ``tanh(ω/w)`` [rad/s]."""
+    environment_bristle_stiffness_nm_per_rad: float | None = None
+    """Pre-sliding (bristle) stiffness ``σ0`` of the plate's LuGre friction [N·m/rad]."""
+    environment_bristle_damping_nms_per_rad: float | None = None
+    """Bristle damping ``σ1`` of the plate's LuGre friction [N·m·s/rad]; ``None``: 0."""
     controller_period_s: float | None = None
     """The robot's EPOS loop period [s]; ``None``: a continuous controller (no sampling)."""
     controller_delay_periods: int = 0
@@ -288,8 +303,12 @@ _SCALAR_FIELDS = frozenset(f.name for f in fields(RigParams)) - set(_NESTED)
 ACTUATOR_DEFAULTS: dict[str, float | int | None] = {
     # each actuator key at its "off" value (docs/actuator.md)
     "robot_coulomb_nm": 0.0, "robot_stribeck_nm": None, "robot_stribeck_velocity_rad_s": None,
+    "robot_friction_width_rad_s": None, "robot_bristle_stiffness_nm_per_rad": None,
+    "robot_bristle_damping_nms_per_rad": None,
     "environment_coulomb_nm": 0.0, "environment_stribeck_nm": None,
-    "environment_stribeck_velocity_rad_s": None, "controller_period_s": None,
+    "environment_stribeck_velocity_rad_s": None, "environment_friction_width_rad_s": None,
+    "environment_bristle_stiffness_nm_per_rad": None,
+    "environment_bristle_damping_nms_per_rad": None, "controller_period_s": None,
     "controller_delay_periods": 0, "velocity_average_samples": 1, "robot_torque_limit_nm": None,
 }
 _OPTIONAL = frozenset({"robot_inertia_kgm2", "environment_inertia_kgm2",
@@ -366,6 +385,7 @@ def _check_actuator(p: RigParams) -> None:
             raise ParameterError(
                 f"rig parameter {fs_key} = {fs!r} above {fc_key} = {fc!r} needs {vs_key} (the "
                 f"Stribeck velocity vs > 0 rad/s over which friction falls from Fs to Fc)")
+        _check_law(p, side)
     period = p.controller_period_s
     if period is not None and not (math.isfinite(period) and period > 0):
         raise ParameterError(
@@ -390,6 +410,34 @@ def _check_actuator(p: RigParams) -> None:
         raise ParameterError(
             f"rig parameter robot_torque_limit_nm = {limit!r} must be > 0 N·m (current limit × "
             "torque constant × gear ratio); leave it out for no limit")
+
+
+def _check_law(p: RigParams, side: str) -> None:
+    """A motor's friction law keys (docs/actuator.md, "Friction laws"): a smooth width and the
+    bristle terms are each > 0 (the damping >= 0), and a motor has one law, smooth or dynamic."""
+    width_key = f"{side}_friction_width_rad_s"
+    s0_key, s1_key = (f"{side}_bristle_stiffness_nm_per_rad",
+                      f"{side}_bristle_damping_nms_per_rad")
+    width, s0, s1 = getattr(p, width_key), getattr(p, s0_key), getattr(p, s1_key)
+    if width is not None and not (math.isfinite(width) and width > 0):
+        raise ParameterError(
+            f"rig parameter {width_key} = {width!r} must be > 0 rad/s (the width w of the "
+            f"smooth law tanh(ω/w)); leave it out for exact stick-slip")
+    if s0 is not None and not (math.isfinite(s0) and s0 > 0):
+        raise ParameterError(
+            f"rig parameter {s0_key} = {s0!r} must be > 0 N·m/rad (the pre-sliding stiffness "
+            f"σ0 of the LuGre law); leave it out for a static law")
+    if s1 is not None and not (math.isfinite(s1) and s1 >= 0):
+        raise ParameterError(
+            f"rig parameter {s1_key} = {s1!r} must be >= 0 N·m·s/rad (the bristle damping σ1)")
+    if s1 is not None and s0 is None:
+        raise ParameterError(
+            f"rig parameter {s1_key} = {s1!r} needs {s0_key} (the bristles' stiffness σ0): "
+            f"give both, or leave both out")
+    if width is not None and s0 is not None:
+        raise ParameterError(
+            f"rig parameters {width_key} and {s0_key} both given: a motor has one friction "
+            f"law, smooth (tanh) or dynamic (LuGre); leave one out")
 
 
 def _replace_checked(current: Any, cls: type[Any], table: Mapping[str, Any], where: str) -> Any:

@@ -27,7 +27,9 @@ integration is exactly the one above):
   else ``|τa| ≤ Fs``, else slips on in the direction of ``τa``); stuck, ``τa`` reaching ``±Fs``
   (breakaway). The 1e-9 rad/s margin keeps a motor that has just broken away, with ``τa`` at
   ``Fs`` to the event's tolerance, from sticking again at once. After every other switch (contact,
-  cycle, loop instant) a stuck motor whose ``|τa|`` now exceeds ``Fs`` breaks away;
+  cycle, loop instant) a stuck motor whose ``|τa|`` now exceeds ``Fs`` breaks away. The smooth
+  law ``tanh(ω/w)·L(ω)`` and the LuGre law (its bristle state ``z`` integrated with the motion,
+  ``ż = ω − σ0·|ω|·z/L(ω)``, ``τf = σ0·z + σ1·ż``) are smooth and need no switching;
 - the robot's EPOS loop: with ``controller_period_s`` the integration also stops at every loop
   instant, samples the state there and holds the command (``rigtwin.twin.actuator.HeldCommand``)
   until the next; the torque limit clips the command (the continuous one too).
@@ -168,8 +170,16 @@ class _Run:
         self._plate_at = None if prescribed is None else _Linear(prescribed)
         self.fr_r = MotorFriction.of(params, "robot")
         self.fr_e = MotorFriction.of(params, "environment")
-        self.fric_r = self.fr_r.is_on
-        self.fric_e = self.fr_e.is_on and prescribed is None
+        self.fric_r = self.fr_r.sticks
+        self.fric_e = self.fr_e.sticks and prescribed is None
+        # the smooth and LuGre laws (docs/actuator.md, "Friction laws") are smooth right-hand
+        # sides, no switching; LuGre's bristle states follow the motion states in ``y``
+        self.soft_r = self.fr_r.is_on and not self.fr_r.sticks
+        self.soft_e = self.fr_e.is_on and not self.fr_e.sticks and prescribed is None
+        n_motion = 2 if prescribed is not None else 4
+        self.iz_r = n_motion if self.soft_r and self.fr_r.law == "lugre" else None
+        self.iz_e = ((n_motion + (self.iz_r is not None)) if self.soft_e
+                     and self.fr_e.law == "lugre" else None)
         self.loop = ControllerLoop.of(params)
         self.held = HeldCommand(self.loop, params.kr_nm_per_rad, profile)
 
@@ -218,6 +228,8 @@ class _Run:
         fric_r, s_r, level_r = self.fric_r, mode.s_r, self.fr_r.level
         fric_e, s_e, level_e = self.fric_e, mode.s_e, self.fr_e.level
         stuck_r, stuck_e = fric_r and s_r == 0, fric_e and s_e == 0
+        fr_r, fr_e, soft_r, soft_e = self.fr_r, self.fr_e, self.soft_r, self.soft_e
+        iz_r, iz_e = self.iz_r, self.iz_e
 
         def rhs(t: float, y: Any) -> list[float]:
             theta_r, omega_r = float(y[0]), float(y[1])
@@ -226,21 +238,32 @@ class _Run:
             if phase == _CONTACT:
                 force = kc * r * (theta_r - theta_e + eps) + dc * r * (omega_r - omega_e)
             acc_r = 0.0
+            bristles: list[float] = []
             if not stuck_r:
                 net_r = command(theta_r, omega_r) - cir * omega_r - r * force
                 if fric_r:
                     net_r -= s_r * level_r(omega_r)
+                elif iz_r is not None:
+                    net_r -= fr_r.bristle_torque(omega_r, float(y[iz_r]))
+                    bristles.append(fr_r.bristle_rate(omega_r, float(y[iz_r])))
+                elif soft_r:
+                    net_r -= fr_r.smooth(omega_r)[0]
                 acc_r = net_r / Jr
             if replay:
-                return [omega_r, acc_r]
+                return [omega_r, acc_r, *bristles]
             if stuck_e:
-                return [omega_r, acc_r, 0.0, 0.0]
+                return [omega_r, acc_r, 0.0, 0.0, *bristles]
             tau_e = (ke * (traj.theta(t) - theta_e) + ce * (traj.omega(t) - omega_e)
                      + cff * traj.omega(t))
             net_e = tau_e - cie * omega_e + r * force
             if fric_e:
                 net_e -= s_e * level_e(omega_e)
-            return [omega_r, acc_r, omega_e, net_e / Je]
+            elif iz_e is not None:
+                net_e -= fr_e.bristle_torque(omega_e, float(y[iz_e]))
+                bristles.append(fr_e.bristle_rate(omega_e, float(y[iz_e])))
+            elif soft_e:
+                net_e -= fr_e.smooth(omega_e)[0]
+            return [omega_r, acc_r, omega_e, net_e / Je, *bristles]
 
         return rhs
 
@@ -345,6 +368,10 @@ class _Run:
         n = len(self.t)
         out = {k: np.zeros(n) for k in ("tr", "wr", "te", "we", "f", "tau", "c")}
         y = np.array(self.y0 if self.prescribed is None else self.y0[:2], dtype=float)
+        if self.iz_r is not None:
+            y = np.append(y, self.fr_r.bristle_start(float(y[1])))
+        if self.iz_e is not None:
+            y = np.append(y, self.fr_e.bristle_start(float(y[3])))
         starts = (*self.schedule.starts_s[1:], math.inf)
         t0, seg = 0.0, 0
         values = self.schedule.values[0]

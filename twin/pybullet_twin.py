@@ -46,7 +46,10 @@ costing one test of a local flag per step:
   friction on each step (``MotorFriction.step``): the frictionless step's velocity
   ``v* = v_{n−½} + h·τa/J`` is shrunk towards 0 by at most ``h·L/J``, never reversed, so a motor
   whose ``|τa| ≤ Fs`` stays exactly at rest and friction never adds energy; a stuck motor's
-  velocity at ``t_n`` is 0 (no half-step kick);
+  velocity at ``t_n`` is 0 (no half-step kick); the smooth law ``tanh(ω/w)·L(ω)`` linearly
+  implicit at the step's mid velocity (``MotorFriction.smooth_step``), and the LuGre law's
+  bristle state staggered like the velocity and advanced exactly for the step's ``ω``
+  (``MotorFriction.bristle_step``);
 - the robot's EPOS loop on steps ``k·T/dt`` (``controller_period_s`` a whole number of steps):
   the command from the sampled state (``HeldCommand``: velocity averaged, delayed, clipped),
   held until the next instant; on the step where the held command jumps the pinion gets half of
@@ -433,7 +436,15 @@ def _step_loop(
 
     # actuator terms (off: each is one flag test per step)
     fr_r, fr_e = MotorFriction.of(params, "robot"), MotorFriction.of(params, "environment")
-    fric_r, fric_e = fr_r.is_on, fr_e.is_on and not replay
+    fric_r, fric_e = fr_r.sticks, fr_e.sticks and not replay
+    # the smooth and dynamic laws (docs/actuator.md, "Friction laws"): explicit torques
+    soft_r = fr_r.is_on and not fr_r.sticks
+    soft_e = fr_e.is_on and not fr_e.sticks and not replay
+    smooth_r, smooth_e = soft_r and fr_r.law == "smooth", soft_e and fr_e.law == "smooth"
+    z_r = fr_r.bristle_start(start[1]) if (
+        soft_r and not smooth_r) else 0.0
+    z_e = fr_e.bristle_start(start[3]) if (
+        soft_e and not smooth_e) else 0.0
     h_jr, h_je = dt / params.Jr_kgm2, dt / params.Je_kgm2
     vr_half = ve_half = 0.0
     loop = ControllerLoop.of(params)
@@ -454,9 +465,9 @@ def _step_loop(
             th, om = replay_th[i], replay_om[i]
             reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], physicsClientId=client)
         (thr, wr, _, _), (the, we, _, _) = get_states(body, pinions, physicsClientId=client)
-        if fric_r:
+        if fric_r or smooth_r:
             vr_half = wr
-        if fric_e:
+        if fric_e or smooth_e:
             ve_half = we
         wr += kick_r * net_r
         we += kick_e * net_e
@@ -503,6 +514,14 @@ def _step_loop(
                 drive_r -= tf
                 net_r = 0.0 if stuck else net_r - tf
             drive_r += jump
+        if soft_r:
+            tf, z_r = fr_r.soft_step(i == 0, z_r, vr_half, net_r + jump, h_jr, wr, dt)
+            drive_r -= tf
+            net_r -= tf
+        if soft_e:
+            tf, z_e = fr_e.soft_step(i == 0, z_e, ve_half, net_e, h_je, we, dt)
+            drive_e -= tf
+            net_e -= tf
         if fric_e:
             if i == 0:
                 ve_half = we - kick_e * (net_e - fr_e.start(we, net_e))

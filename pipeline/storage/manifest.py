@@ -437,8 +437,11 @@ def _rig(p: _Problems, doc: Mapping[str, Any]) -> RigParams:
         for sub, subvalue in items:
             at: tuple[str, ...] = ("rig", key, sub) if sub else ("rig", key)
             try:
+                # a bristle damping alone is checked beside a stiffness (it needs one)
+                base = lenient if not key.endswith("_bristle_damping_nms_per_rad") else (
+                    lenient.with_overrides(**{key.replace("damping_nms", "stiffness_nm"): 1.0}))
                 RigParams.from_manifest({key: {sub: subvalue}} if sub else {key: value},
-                                        base=lenient, strict=True)
+                                        base=base, strict=True)
             except ParameterError as err:
                 p.add(at, f"{err}; fix the value in [rig]")
     if len(p.items) == before:  # only the rule across keys failed

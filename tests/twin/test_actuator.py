@@ -360,3 +360,97 @@ def test_loop_period_must_be_whole_twin_steps() -> None:
         PyBulletTwin()(params, Constant(c_nms_per_rad=1.0), duration_s=0.1)
     out = PyBulletTwin(dt_s=5e-4)(params, Constant(c_nms_per_rad=1.0), duration_s=0.1)
     assert out.info["controller"]["period_s"] == 1.5e-3
+
+
+# ---------------------------------------------------------------- the smooth and dynamic laws
+
+
+def test_smooth_law_by_hand() -> None:
+    """``tanh(ω/w)·Fc``: ``tanh(1)·Fc`` at ``ω = w``, slope ``Fc/w`` at rest, odd, ``Fc`` fast."""
+    f = MotorFriction(coulomb_nm=0.3, static_nm=0.3, width_rad_s=0.02)
+    assert f.law == "smooth"
+    assert f.smooth(0.02)[0] == pytest.approx(math.tanh(1.0) * 0.3, rel=1e-12)
+    assert f.smooth(0.0) == (0.0, pytest.approx(0.3 / 0.02, rel=1e-12))
+    assert f.smooth(-0.02)[0] == -f.smooth(0.02)[0]
+    assert f.smooth(5.0)[0] == pytest.approx(0.3, rel=1e-12)
+    # with a hump: tanh(ω/w)·L(ω), and the slope is the derivative of that product
+    g = MotorFriction(coulomb_nm=0.3, static_nm=0.5, stribeck_velocity_rad_s=0.1, width_rad_s=0.02)
+    for w in (-0.3, -0.05, 0.01, 0.08, 0.4):
+        assert g.smooth(w)[0] == pytest.approx(math.tanh(w / 0.02) * g.level(w), rel=1e-12)
+        num = (g.smooth(w + 1e-7)[0] - g.smooth(w - 1e-7)[0]) / 2e-7
+        assert g.smooth(w)[1] == pytest.approx(num, rel=1e-5, abs=1e-6 * 0.5 / 0.02)
+
+
+def test_lugre_steady_state_is_coulomb_stribeck() -> None:
+    """At constant ``ω`` the bristle state settles where ``σ0·z = sgn(ω)·L(ω)``, ``ż = 0``: the
+    steady LuGre friction is the stick-slip law's Coulomb–Stribeck value, at any speed."""
+    f = MotorFriction(coulomb_nm=0.3, static_nm=0.45, stribeck_velocity_rad_s=0.05,
+                      bristle_stiffness_nm_per_rad=60.0, bristle_damping_nms_per_rad=0.3)
+    for w in (-2.0, -0.05, 0.01, 0.04, 0.2, 3.0):
+        z = 0.0
+        for _ in range(20000):
+            tf, z = f.bristle_step(z, w, 1e-3)
+        assert tf == pytest.approx(math.copysign(f.level(w), w), rel=1e-9)
+        assert f.bristle_rate(w, z) == pytest.approx(0.0, abs=1e-9 * abs(w))
+        assert f.bristle_start(w) == pytest.approx(z, rel=1e-9)
+
+
+def test_dahl_pre_sliding_stiffness_is_sigma0() -> None:
+    """Dahl (LuGre without hump or bristle damping) from relaxed bristles: the friction grows
+    with the displacement at the rate ``σ0`` (its pre-sliding stiffness) and saturates at
+    ``Fc``, ``τ(x) = Fc·(1 − exp(−σ0·x/Fc))`` for a monotone displacement ``x``."""
+    f = MotorFriction(coulomb_nm=0.3, static_nm=0.3, bristle_stiffness_nm_per_rad=60.0)
+    z, x, h, w = 0.0, 0.0, 1e-4, 0.01
+    for _ in range(200):
+        _, z = f.bristle_step(z, w, h)
+        x += w * h
+        assert f.bristle_torque(w, z) == pytest.approx(0.3 * -math.expm1(-60.0 * x / 0.3),
+                                                       rel=1e-9)
+    assert f.bristle_torque(w, 0.0) == 0.0
+    assert (f.bristle_torque(w, 1e-8) - f.bristle_torque(w, 0.0)) / 1e-8 == pytest.approx(60.0)
+
+
+SOFT = pytest.mark.parametrize("law", [
+    pytest.param({"robot_friction_width_rad_s": 0.02}, id="smooth"),
+    pytest.param({"robot_stribeck_nm": 0.2, "robot_stribeck_velocity_rad_s": 0.05,
+                  "robot_bristle_stiffness_nm_per_rad": 50.0,
+                  "robot_bristle_damping_nms_per_rad": 0.2}, id="lugre"),
+])
+
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+@SOFT
+def test_steady_sliding_at_constant_torque(sim: PhysicalModel, law: dict[str, float]) -> None:
+    """The torque limit makes the controller's command a constant ``−τmax`` (``kr·θ ≫ τmax``);
+    the robot then slides at the speed where ``τmax = cir·|ω| + τf(ω)``: ``(τmax − Fc)/cir``
+    for the smooth and the LuGre law alike (``|ω| ≫ w, vs``)."""
+    fc, limit, cir = 0.1, 0.5, 0.8
+    params = RigParams(trajectory=FAR, cir_nms_per_rad=cir, robot_coulomb_nm=fc,
+                       robot_torque_limit_nm=limit, **law)
+    out = sim(params, Constant(c_nms_per_rad=0.0), duration_s=0.4,
+              initial=(1.0, 0.0, *AT_REST_FAR))
+    steady = out.t_s > 0.25  # some 15 time constants J/cir
+    assert np.all(out.tau_r_nm[steady] == -limit)
+    speed = -(limit - fc) / cir
+    assert np.max(np.abs(out.omega_r_rad_s[steady] - speed)) < 1e-6
+
+
+@pytest.mark.parametrize("sim", SIMULATORS)
+def test_dahl_pre_sliding_oscillation(sim: PhysicalModel) -> None:
+    """Released far below breakaway (``kr·|θ0| ≪ Fc``) with relaxed bristles, the robot does not
+    slide: it oscillates on the bristles, a spring ``σ0`` beside the controller's ``kr``, at
+    ``√((kr + σ0)/J)`` about ``θeq = σ0·θ0/(kr + σ0)`` (where ``kr·θ + σ0·(θ − θ0) = 0``)."""
+    kr, s0, theta0 = 8.0, 40.0, 1e-4
+    params = RigParams(trajectory=FAR, cir_nms_per_rad=0.0, robot_coulomb_nm=0.5,
+                       robot_bristle_stiffness_nm_per_rad=s0)
+    out = sim(params, Constant(c_nms_per_rad=0.0), duration_s=1.0,
+              initial=(theta0, 0.0, *AT_REST_FAR))
+    eq = s0 * theta0 / (kr + s0)
+    x = out.theta_r_rad - eq
+    crossings = out.t_s[1:][np.diff(np.sign(x)) != 0]
+    period = 2.0 * float(np.mean(np.diff(crossings)))
+    assert period == pytest.approx(2.0 * math.pi / math.sqrt((kr + s0) / params.Jr_kgm2),
+                                   rel=0.01)
+    assert 0.5 * (out.theta_r_rad.max() + out.theta_r_rad.min()) == pytest.approx(eq, rel=0.01)
+    # it never slides: the bristles stay far from their saturation Fc/σ0
+    assert np.max(np.abs(out.theta_r_rad - theta0)) < 0.01 * 0.5 / s0

@@ -14,7 +14,7 @@ from rigtwin.twin.params import ParameterError, RigParams
 from rigtwin.twin.physical import simulate_physical
 from rigtwin.twin.pybullet_twin import PyBulletTwin, simulate_twin
 from rigtwin.twin.variation import StrikeVariation
-from tests.twin.actuator_terms import ROBOT_TERMS
+from tests.twin.actuator_terms import LUGRE_TERMS, ROBOT_TERMS, SMOOTH_TERMS
 
 
 def recorded_windows(params: RigParams, profile: Hyperbolic | Constant,
@@ -36,7 +36,14 @@ def peak(x: np.ndarray) -> float:
     return float(np.max(np.abs(x)))
 
 
-@pytest.mark.parametrize("terms", [{}, ROBOT_TERMS], ids=["viscous", "every-robot-term"])
+LAWS = [pytest.param(SMOOTH_TERMS, id="smooth"), pytest.param(LUGRE_TERMS, id="lugre"),
+        pytest.param({**SMOOTH_TERMS, **{k: v for k, v in ROBOT_TERMS.items()
+                                          if k.startswith(("controller", "velocity"))}},
+                     id="smooth-and-loop")]
+
+
+@pytest.mark.parametrize("terms", [{}, ROBOT_TERMS, *LAWS],
+                         ids=["viscous", "every-robot-term", "smooth", "lugre", "smooth-and-loop"])
 def test_batch_is_the_twins_replay_of_each_window(terms: dict[str, float]) -> None:
     """Windows with different parameters, profiles and lengths, at once: each equals the twin's
     replay of that window (``prescribed=``, ``initial=``) to Bullet's round-off."""
@@ -70,7 +77,8 @@ def test_batch_is_the_twins_replay_of_each_window(terms: dict[str, float]) -> No
         assert np.allclose(batch.tau_r_nm[i, :len(theta)], run.tau_r_nm, atol=1e-12)
 
 
-@pytest.mark.parametrize("terms", [{}, ROBOT_TERMS], ids=["viscous", "every-robot-term"])
+@pytest.mark.parametrize("terms", [{}, ROBOT_TERMS, *LAWS[:2]],
+                         ids=["viscous", "every-robot-term", "smooth", "lugre"])
 def test_batch_matches_the_ode_replay_of_each_window(terms: dict[str, float]) -> None:
     """Against the ODE (the exact model): peak force, displacement and velocity within 3 %,
     θr within 1e-3 rad."""

@@ -21,7 +21,7 @@ from rigtwin.twin.physical import simulate_physical
 from rigtwin.twin.pybullet_twin import DEFAULT_DT_S, PyBulletTwin, simulate_twin
 from rigtwin.twin.signals import PrescribedMotion, Signals
 from rigtwin.twin.variation import StrikeVariation
-from tests.twin.actuator_terms import EVERY_TERM
+from tests.twin.actuator_terms import EVERY_TERM, LUGRE_TERMS, SMOOTH_TERMS
 
 PARAMS = RigParams()
 METRICS = ("peak_force_n", "peak_displacement_rad", "peak_velocity_rad_s", "rms_power_w")
@@ -83,6 +83,27 @@ def test_collisions_match_the_ode(profile: Hyperbolic | Constant,
     for row_ode, row_twin in zip(a, b, strict=True):
         for key in METRICS:
             assert row_twin[key] == pytest.approx(row_ode[key], rel=0.03), key
+
+
+@pytest.mark.parametrize("terms", [SMOOTH_TERMS, LUGRE_TERMS], ids=["smooth", "lugre"])
+def test_smooth_and_dynamic_friction_on_both_joints_match_the_ode(
+        terms: dict[str, float]) -> None:
+    """The smooth (tanh) and the dynamic (LuGre, Dahl) laws on the robot and the plate: the
+    twin's per-collision metrics within 0.5 % of the ODE's, the plate's motion within 1e-3 rad."""
+    params = RigParams(**terms)
+    profile = Hyperbolic(eta=1.0)
+    var = StrikeVariation(contact_stiffness_rel_std=0.05, friction_rel_std=0.1,
+                          contact_offset_std_rad=0.02, seed=7)
+    ode = simulate_physical(params, profile, duration_s=2.8, variation=var)
+    tw = simulate_twin(params, profile, duration_s=2.8, variation=var)
+    assert tw.info["robot_friction"] == ode.info["robot_friction"]
+    assert tw.info["environment_friction"]["law"] == ode.info["environment_friction"]["law"]
+    assert np.max(np.abs(tw.theta_e_rad - ode.theta_e_rad)) < 1e-3
+    a, b = collisions(ode, profile), collisions(tw, profile)
+    assert len(a) == len(b) == 2
+    for row_ode, row_twin in zip(a, b, strict=True):
+        for key in METRICS:
+            assert row_twin[key] == pytest.approx(row_ode[key], rel=0.005), key
 
 
 def test_halving_the_default_step_moves_peak_force_below_one_percent() -> None:
