@@ -16,9 +16,10 @@ import numpy as np
 import numpy.typing as npt
 from scipy import linalg, signal
 
+from rigtwin.twin.actuator import MotorFriction
 from rigtwin.twin.params import RigParams
 
-__all__ = ["PlateInput", "environment_response"]
+__all__ = ["PlateInput", "environment_response", "plate_friction"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -71,20 +72,40 @@ class PlateInput:
         self.u = (ke * target + (ce + params.cie_ff_nms_per_rad) * target_w
                   + params.pinion_radius_m * f_mid)
 
-    def response(self, cie_nms_per_rad: float, initial: tuple[float, float]) -> FloatArray:
-        """θe [rad] with the plate's damping ``cie_nms_per_rad``, from ``initial`` (θe, θ̇e)."""
+    def response(self, cie_nms_per_rad: float, initial: tuple[float, float],
+                 friction_nm: FloatArray | None = None) -> FloatArray:
+        """θe [rad] with the plate's damping ``cie_nms_per_rad``, from ``initial`` (θe, θ̇e);
+        ``friction_nm``: the drive's friction torque over each sample period
+        (:func:`plate_friction`), taken from the input."""
         n = self.n
         if n < 2:
             return np.full(n, initial[0])
         p = self.params
         b, a, inv = _discretised(p.Je_kgm2, p.ke_nm_per_rad, p.ce_nms_per_rad + cie_nms_per_rad,
                                  self.dt)
-        forced = signal.lfilter(b, a, self.u)
+        forced = signal.lfilter(b, a, self.u if friction_nm is None else self.u - friction_nm)
         x0 = np.asarray(initial, dtype=float)
         past = [float((inv @ x0)[0]), float((inv @ inv @ x0)[0])]
         zi = signal.lfiltic([1.0], a, past)
         free, _ = signal.lfilter([1.0], a, np.zeros(n), zi=zi)
         return np.asarray(forced + free, dtype=float)
+
+
+def plate_friction(omega_e_rad_s: FloatArray, friction: MotorFriction) -> FloatArray:
+    """The plate drive's friction over each sample period [N·m], for :meth:`PlateInput.response`,
+    evaluated on a recorded plate velocity (the mean of each period's two samples' values):
+    the smooth law ``tanh(ω/w)·L(ω)``, or ``sgn(ω)·L(ω)`` for the stick-slip and the LuGre laws
+    (LuGre's steady sliding; the plate, driven along its trajectory, slides but for its brief
+    reversals). docs/actuator.md, "Identification"."""
+    w = np.nan_to_num(np.asarray(omega_e_rad_s, dtype=float))
+    level = friction.level_array(w)
+    shape = (np.tanh(w / friction.width_rad_s) if friction.width_rad_s is not None
+             else np.sign(w))
+    tf = shape * level
+    out = np.empty(len(tf))
+    out[:-1] = 0.5 * (tf[:-1] + tf[1:])
+    out[-1:] = tf[-1:]
+    return out
 
 
 @functools.lru_cache(maxsize=256)

@@ -22,7 +22,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, Future
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -37,7 +37,8 @@ from rigtwin.pipeline.fit.problem import LogData, Problem, WindowSamples, cycle_
 from rigtwin.pipeline.fit.shards import EPS_SHIFT, Item, Values, shard_of, split
 from rigtwin.pipeline.pool import process_pool
 from rigtwin.pipeline.testhook import pause_point
-from rigtwin.twin.environment import PlateInput
+from rigtwin.twin.actuator import MotorFriction
+from rigtwin.twin.environment import PlateInput, plate_friction
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.pybullet_twin import PyBulletTwin, shared_rig
 
@@ -359,15 +360,16 @@ class Evaluator:
         return self.plate[key]
 
     def _plate_key(self, log: LogData, vals: Mapping[str, float]
-                   ) -> tuple[int, float, float, float, float]:
-        """What the plate's θe depends on: the log, the sensor and ``cie`` (a robot-side column
-        leaves it as it was)."""
+                   ) -> tuple[int, float, float, float, float, float]:
+        """What the plate's θe depends on: the log, the sensor, ``cie`` and the drive's Coulomb
+        level (a robot-side column leaves it as it was)."""
         delay, gain, offset = self.sensor(log, vals)
         return (log.index, delay, gain, offset,
-                vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad))
+                vals.get("cie_nms_per_rad", log.params.cie_nms_per_rad),
+                vals.get("environment_coulomb_nm", log.params.environment_coulomb_nm))
 
     def _environment(self, log: LogData, delay: float, gain: float, offset: float,
-                     cie: float) -> FloatArray:
+                     cie: float, coulomb: float) -> FloatArray:
         """:func:`~rigtwin.twin.environment.environment_response` to the recorded force read
         back through the load-cell model, its input kept for the sensor's values."""
         sig = log.signals
@@ -380,8 +382,14 @@ class Evaluator:
             while len(self.plate_inputs) > 2 * len(self.problem.logs):
                 self.plate_inputs.popitem(last=False)
         self.plate_inputs.move_to_end(key)
+        friction = None
+        drive = MotorFriction.of(log.params, "environment")
+        if coulomb != drive.coulomb_nm:
+            drive = replace(drive, coulomb_nm=coulomb, static_nm=max(drive.static_nm, coulomb))
+        if drive.is_on:  # on the recorded plate velocity (docs/actuator.md, "Identification")
+            friction = plate_friction(sig.omega_e_rad_s, drive)
         return plate_input.response(cie, (float(sig.theta_e_rad[0]),
-                                          float(sig.omega_e_rad_s[0])))
+                                          float(sig.omega_e_rad_s[0])), friction)
 
     def _plate_residuals(self, log: LogData, vals: Mapping[str, float], held_out: bool
                          ) -> FloatArray:
@@ -399,6 +407,12 @@ class Evaluator:
                 self._plate_residual.popitem(last=False)
         self._plate_residual.move_to_end(key)
         return r_e
+
+    def plate_residuals(self, vals: Mapping[str, float]) -> FloatArray:
+        """Every log's θe residuals in the training cycles (:meth:`residuals`' plate part): the
+        environment's parameters and the sensor's alone, no robot-side run."""
+        return np.concatenate([self._plate_residuals(log, vals, False)
+                               for log in self.problem.logs])
 
     # residuals
     def residuals(self, vals: Mapping[str, float], *, held_out: bool = False,

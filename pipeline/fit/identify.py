@@ -96,6 +96,8 @@ from rigtwin.pipeline.fit.parameters import (
     DEFAULT_NUISANCE,
     DEFAULT_PARAMS,
     PARAMETERS,
+    ParamSpec,
+    Side,
     parse_nuisance,
     parse_params,
 )
@@ -208,6 +210,7 @@ def fit(
                                        if k in problem.initial}}
         if confirm:
             solved = _starting_replays(solved)
+        begin = _environment_start(ev, begin)
         sol, vals, parameters, r = _solve(ev, begin, max_nfev, ftol, xtol, solved)
         nfev, njev = int(sol.nfev), int(sol.njev or 0)
         fitted = problem.fitted
@@ -225,9 +228,14 @@ def fit(
                 executor=executor, workers=workers, progress=bar, cache=ev.cache,
                 trace=ev.trace, twin_runs=ev.twin_runs, batch_runs=ev.batch_runs,
                 tasks=ev.tasks)
-            start = {**problem.initial, **held, **{s.key: vals[s.key] for s in rest}}
-            sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol, solved)
-            nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
+            if all(vals[k] == v for k, v in held.items()):
+                # the solver never moved them: its optimum is the refit's, and only the
+                # intervals change (the held columns leave the Jacobian)
+                second = _held_intervals(ev2, vals, sol, fitted, flagged)
+            else:
+                start = {**problem.initial, **held, **{s.key: vals[s.key] for s in rest}}
+                sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol, solved)
+                nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
             where = "its initial value" if held == {k: problem.initial[k] for k in held} else (
                 "the value the fit started from")
             for spec in flagged:
@@ -331,6 +339,58 @@ def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol
     r = ev.residuals(vals, groups=groups)
     J = np.asarray(sol.jac, dtype=float)  # trf's last Jacobian is the one at sol.x
     return sol, vals, intervals(ev, sol.x, J, r, np.concatenate(groups)), r
+
+
+def _environment_start(ev: Evaluator, start: dict[str, float]) -> dict[str, float]:
+    """``start`` with the environment's parameters (``cie``, the plate drive's Coulomb level)
+    fitted first to the plate's θe residuals alone, the rest held: those residuals need no
+    robot-side run, so this costs a few milliseconds an evaluation. A joint solve started from
+    the nominal plate would stop (its tolerance is on the whole cost, which the robot's
+    residuals dominate) before a small plate term such as the Coulomb level has moved."""
+    fitted = ev.problem.fitted
+    env = [i for i, s in enumerate(fitted) if s.side == Side.ENVIRONMENT]
+    if not env:
+        return start
+    lo, hi = ev.bounds()
+    x = np.clip(ev.x_of(start), lo, hi)
+
+    def plate(xe: FloatArray) -> FloatArray:
+        full = x.copy()
+        full[env] = xe
+        return ev.plate_residuals(ev.values(full))
+
+    # the plate's viscous and Coulomb terms trade off along a narrow valley, with a local
+    # optimum on the bound (no Coulomb term) beside the interior one: start the Coulomb level
+    # at several multiples of its scale and keep the best
+    coulomb = [j for j, i in enumerate(env) if fitted[i].key == "environment_coulomb_nm"]
+    starts = [x[env]]
+    for factor in (1.0, 2.0, 4.0, 8.0) if coulomb else ():
+        xe = x[env].copy()
+        xe[coulomb[0]] = max(xe[coulomb[0]], factor * fitted[env[coulomb[0]]].scale
+                             / ev.scales[env[coulomb[0]]])
+        starts.append(np.clip(xe, lo[env], hi[env]))
+    best = None
+    for xe in starts:
+        sol = least_squares(plate, xe, bounds=(lo[env], hi[env]), method="trf", x_scale=1.0,
+                            ftol=1e-8, xtol=1e-8, diff_step=1e-6)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    assert best is not None
+    x[env] = best.x
+    return {**start, **{fitted[i].key: ev.values(x)[fitted[i].key] for i in env}}
+
+
+def _held_intervals(ev: Evaluator, vals: Mapping[str, float], sol: Any,
+                    fitted: Sequence[ParamSpec], flagged: Sequence[ParamSpec]
+                    ) -> dict[str, dict[str, Any]]:
+    """The intervals of ``ev``'s parameters (``fitted`` without the ``flagged`` ones, held)
+    from the solve's last Jacobian at ``vals`` without the held columns (the kept parameters'
+    scaled variables are the same in both evaluators: their initial values are)."""
+    keep = [i for i, s in enumerate(fitted) if s not in flagged]
+    J = np.asarray(sol.jac, dtype=float)[:, keep]
+    groups: list[FloatArray] = []
+    r = ev.residuals(vals, groups=groups)
+    return intervals(ev, np.asarray(sol.x, dtype=float)[keep], J, r, np.concatenate(groups))
 
 
 def confirm(result: FitResult, *, workers: int = 2, executor: Executor | None = None,

@@ -35,9 +35,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "damping)")
     parser.add_argument("--structure", default="auto",
                         help="actuator structures to fit and compare: auto (all of viscous, "
-                             "coulomb, stribeck, loop, full; the simplest within noise of the "
-                             "best on the held-out collisions is selected) or NAME[,NAME...] "
-                             "(default: auto)")
+                             "coulomb, smooth, dahl, stribeck, loop, smooth_loop, full; the "
+                             "simplest within noise of the best on the held-out collisions is "
+                             "selected) or NAME[,NAME...] (default: auto; docs/actuator.md)")
     parser.add_argument("--holdout", type=float, default=0.2,
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")

@@ -69,10 +69,14 @@ PARAMETERS: Mapping[str, ParamSpec] = {
                      lower=0.0, upper=math.inf, scale=0.1),
     "fc": ParamSpec(short="fc", key="robot_coulomb_nm", side=Side.ROBOT, unit="N·m",
                     lower=0.0, upper=math.inf, scale=0.01),
+    "fce": ParamSpec(short="fce", key="environment_coulomb_nm", side=Side.ENVIRONMENT,
+                     unit="N·m", lower=0.0, upper=math.inf, scale=0.05),
     "fs": ParamSpec(short="fs", key="robot_stribeck_excess_nm", side=Side.ROBOT, unit="N·m",
                     lower=0.0, upper=math.inf, scale=0.01, rig=False),
     "vs": ParamSpec(short="vs", key="robot_stribeck_velocity_rad_s", side=Side.ROBOT,
                     unit="rad/s", lower=1e-3, upper=math.inf, scale=0.05),
+    "fw": ParamSpec(short="fw", key="robot_friction_width_rad_s", side=Side.ROBOT,
+                    unit="rad/s", lower=1e-3, upper=math.inf, scale=0.02),
     "dc": ParamSpec(short="dc", key="contact_damping_ns_per_m", side=Side.ROBOT, unit="N·s/m",
                     lower=0.0, upper=math.inf, scale=1.0),
     "delay": ParamSpec(short="delay", key="load_cell_delay_s", side=Side.ROBOT, unit="s",
@@ -85,6 +89,8 @@ PARAMETERS: Mapping[str, ParamSpec] = {
                     lower=0.01, upper=math.inf, scale=1.0),
     "offset": ParamSpec(short="offset", key="force_offset_n", side=Side.SENSOR, unit="N",
                         lower=-10.0, upper=10.0, scale=0.1, rig=False),
+    "s0": ParamSpec(short="s0", key="robot_bristle_stiffness_nm_per_rad", side=Side.ROBOT,
+                    unit="N·m/rad", lower=1.0, upper=1e4, scale=100.0),
 }
 """Every parameter ``--params`` accepts, by short name (the ``key`` is accepted too)."""
 
@@ -133,7 +139,8 @@ RIG_KEYS = frozenset(s.key for s in PARAMETERS.values() if s.rig)
 """The keys of the parameters that are :class:`~rigtwin.twin.params.RigParams` fields."""
 ROBOT_KEYS = ("kr_nm_per_rad", "cir_nms_per_rad", "contact_stiffness_n_per_m",
               "contact_damping_ns_per_m", "load_cell_delay_s", "robot_coulomb_nm",
-              "robot_stribeck_excess_nm", "robot_stribeck_velocity_rad_s")
+              "robot_stribeck_excess_nm", "robot_stribeck_velocity_rad_s",
+              "robot_friction_width_rad_s", "robot_bristle_stiffness_nm_per_rad")
 """The keys whose change needs new twin replays (the robot side and the load cell's delay)."""
 
 STRIBECK_EXCESS = "robot_stribeck_excess_nm"

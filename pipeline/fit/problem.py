@@ -48,7 +48,8 @@ __all__ = ["LogData", "Problem", "WindowDelays", "WindowSamples", "build_problem
 
 FloatArray = npt.NDArray[np.float64]
 
-_UNSET_INITIAL = {"robot_stribeck_velocity_rad_s": 0.1}
+_UNSET_INITIAL = {"robot_stribeck_velocity_rad_s": 0.1, "robot_friction_width_rad_s": 0.02,
+                  "robot_bristle_stiffness_nm_per_rad": 500.0}
 """Where a fit starts a rig parameter the campaign leaves unset (``None``: its term off)."""
 
 

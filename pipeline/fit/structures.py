@@ -113,13 +113,21 @@ class Structure:
 STRUCTURES: Mapping[str, Structure] = {
     "viscous": Structure(name="viscous", friction=(), loop=False,
                          description="viscous cir only (the paper's Model 2)"),
-    "coulomb": Structure(name="coulomb", friction=("fc",), loop=False,
-                         description="+ gearhead Coulomb friction"),
-    "stribeck": Structure(name="stribeck", friction=("fc", "fs", "vs"), loop=False,
+    "coulomb": Structure(name="coulomb", friction=("fc", "fce"), loop=False,
+                         description="+ Coulomb friction of the gearhead and the plate's drive"),
+    "smooth": Structure(name="smooth", friction=("fc", "fw", "fce"), loop=False,
+                        description="+ smooth (tanh) gearhead Coulomb friction of fitted width, "
+                                    "the plate drive's Coulomb friction"),
+    "dahl": Structure(name="dahl", friction=("fc", "s0", "fce"), loop=False,
+                      description="+ dynamic (Dahl, pre-sliding) gearhead friction, the plate "
+                                  "drive's Coulomb friction"),
+    "stribeck": Structure(name="stribeck", friction=("fc", "fs", "vs", "fce"), loop=False,
                           description="+ Coulomb and Stribeck friction"),
     "loop": Structure(name="loop", friction=(), loop=True,
                       description="+ EPOS loop delay and velocity averaging"),
-    "full": Structure(name="full", friction=("fc", "fs", "vs"), loop=True,
+    "smooth_loop": Structure(name="smooth_loop", friction=("fc", "fw", "fce"), loop=True,
+                             description="smooth friction and the EPOS loop"),
+    "full": Structure(name="full", friction=("fc", "fs", "vs", "fce"), loop=True,
                       description="Coulomb–Stribeck friction and the EPOS loop"),
 }
 """Every ``--structure`` candidate, simplest first."""

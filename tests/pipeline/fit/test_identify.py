@@ -306,10 +306,10 @@ def test_auto_compares_every_structure_and_keeps_viscous_on_a_viscous_plant(
 def test_bad_structure_is_refused_by_name(campaign: Path, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["identify", str(campaign), "--out", str(tmp_path / "o"),
-                 "--structure", "viscous,dahl"]) == 2
+                 "--structure", "viscous,karnopp"]) == 2
     err = capsys.readouterr().err
-    assert "rigtwin: error: --structure: unknown structure 'dahl'" in err
-    assert "viscous, coulomb, stribeck, loop, full" in err
+    assert "rigtwin: error: --structure: unknown structure 'karnopp'" in err
+    assert "viscous, coulomb, smooth, dahl, stribeck, loop, smooth_loop, full" in err
     assert not (tmp_path / "o").exists()
 
 
