@@ -72,6 +72,14 @@ class PlateInput:
         self.u = (ke * target + (ce + params.cie_ff_nms_per_rad) * target_w
                   + params.pinion_radius_m * f_mid)
 
+    def forced(self, cie_nms_per_rad: float, torque_nm: FloatArray) -> FloatArray:
+        """θe [rad] forced by ``torque_nm`` alone (held over each sample period, from rest): the
+        part of :meth:`response` that an input term contributes, the model being linear."""
+        p = self.params
+        b, a, _ = _discretised(p.Je_kgm2, p.ke_nm_per_rad, p.ce_nms_per_rad + cie_nms_per_rad,
+                               self.dt)
+        return np.asarray(signal.lfilter(b, a, torque_nm), dtype=float)
+
     def response(self, cie_nms_per_rad: float, initial: tuple[float, float],
                  friction_nm: FloatArray | None = None) -> FloatArray:
         """θe [rad] with the plate's damping ``cie_nms_per_rad``, from ``initial`` (θe, θ̇e);

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -373,15 +373,7 @@ class Evaluator:
         """:func:`~rigtwin.twin.environment.environment_response` to the recorded force read
         back through the load-cell model, its input kept for the sensor's values."""
         sig = log.signals
-        key = (log.index, delay, gain, offset)
-        plate_input = self.plate_inputs.get(key)
-        if plate_input is None:
-            f = np.nan_to_num(sig.force_n - offset) / gain
-            f = np.interp(sig.t_s + delay, sig.t_s, f)
-            plate_input = self.plate_inputs[key] = PlateInput(sig.t_s, f, log.params)
-            while len(self.plate_inputs) > 2 * len(self.problem.logs):
-                self.plate_inputs.popitem(last=False)
-        self.plate_inputs.move_to_end(key)
+        plate_input = self._plate_input(log, delay, gain, offset)
         friction = None
         drive = MotorFriction.of(log.params, "environment")
         if coulomb != drive.coulomb_nm:
@@ -407,6 +399,59 @@ class Evaluator:
                 self._plate_residual.popitem(last=False)
         self._plate_residual.move_to_end(key)
         return r_e
+
+    def plate_profile(self, vals: Mapping[str, float]
+                      ) -> Callable[[float], tuple[float, float]]:
+        """The plate's training cost profiled over its drive's Coulomb level: a function of
+        ``cie`` returning ``(½·Σr², Fc)``, ``Fc ≥ 0`` the level that minimises the θe
+        residuals at that ``cie``, in closed form (θe is linear in the friction's level: its
+        torque is ``Fc·g1 + g0`` on the recorded plate velocity, :func:`plate_friction`).
+        The sensor's values and the campaign's law for the plate are those of ``vals``."""
+        parts = []
+        for log in self.problem.logs:
+            delay, gain, offset = self.sensor(log, vals)
+            sig = log.signals
+            plate_input = self._plate_input(log, delay, gain, offset)
+            drive = MotorFriction.of(log.params, "environment")
+            hump = max(drive.static_nm - drive.coulomb_nm, 0.0)
+            g1 = plate_friction(sig.omega_e_rad_s, replace(drive, coulomb_nm=1.0,
+                                                            static_nm=1.0))
+            g0 = (plate_friction(sig.omega_e_rad_s, replace(drive, coulomb_nm=0.0,
+                                                             static_nm=hump))
+                  if hump > 0 else None)
+            mask = log.cycle_mask(held_out=False)
+            parts.append((log, plate_input, g0, g1, mask))
+
+        def profile(cie: float) -> tuple[float, float]:
+            bases, cols = [], []
+            for log, plate_input, g0, g1, mask in parts:
+                sig = log.signals
+                theta = plate_input.response(cie, (float(sig.theta_e_rad[0]),
+                                                   float(sig.omega_e_rad_s[0])), g0)
+                sigma = log.noise.theta_e_rad
+                bases.append(np.nan_to_num((theta - sig.theta_e_rad) / sigma)[mask])
+                cols.append(np.nan_to_num(-plate_input.forced(cie, g1) / sigma)[mask])
+            base, col = np.concatenate(bases), np.concatenate(cols)
+            level = max(-float(col @ base) / max(float(col @ col), 1e-300), 0.0)
+            r = base + level * col
+            return 0.5 * float(r @ r), level
+
+        return profile
+
+    def _plate_input(self, log: LogData, delay: float, gain: float, offset: float
+                     ) -> PlateInput:
+        """The plate's input torque for the sensor's values (kept for the last few)."""
+        sig = log.signals
+        key = (log.index, delay, gain, offset)
+        plate_input = self.plate_inputs.get(key)
+        if plate_input is None:
+            f = np.nan_to_num(sig.force_n - offset) / gain
+            f = np.interp(sig.t_s + delay, sig.t_s, f)
+            plate_input = self.plate_inputs[key] = PlateInput(sig.t_s, f, log.params)
+            while len(self.plate_inputs) > 2 * len(self.problem.logs):
+                self.plate_inputs.popitem(last=False)
+        self.plate_inputs.move_to_end(key)
+        return plate_input
 
     def plate_residuals(self, vals: Mapping[str, float]) -> FloatArray:
         """Every log's θe residuals in the training cycles (:meth:`residuals`' plate part): the

@@ -77,14 +77,14 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import Executor, Future
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, minimize_scalar
 
 from rigtwin.pipeline.cluster import dask_executor
 from rigtwin.pipeline.fit.diagnostics import phase_diagnostics
@@ -97,7 +97,6 @@ from rigtwin.pipeline.fit.parameters import (
     DEFAULT_PARAMS,
     PARAMETERS,
     ParamSpec,
-    Side,
     parse_nuisance,
     parse_params,
 )
@@ -342,42 +341,23 @@ def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol
 
 
 def _environment_start(ev: Evaluator, start: dict[str, float]) -> dict[str, float]:
-    """``start`` with the environment's parameters (``cie``, the plate drive's Coulomb level)
-    fitted first to the plate's θe residuals alone, the rest held: those residuals need no
-    robot-side run, so this costs a few milliseconds an evaluation. A joint solve started from
-    the nominal plate would stop (its tolerance is on the whole cost, which the robot's
-    residuals dominate) before a small plate term such as the Coulomb level has moved."""
-    fitted = ev.problem.fitted
-    env = [i for i, s in enumerate(fitted) if s.side == Side.ENVIRONMENT]
-    if not env:
+    """``start`` with ``cie`` and the plate drive's Coulomb level fitted first to the plate's
+    θe residuals alone (when both are fitted): the level in closed form at each ``cie``
+    (:meth:`Evaluator.plate_profile`), ``cie`` by a bounded scalar search, no robot-side run.
+    The two trade off along a narrow valley (on a sinusoidal trajectory a constant friction
+    acts much like extra damping) with a local optimum on the bound, no Coulomb term, beside the
+    interior one; a joint solve started from the nominal plate stops there, or before a small
+    plate term has moved (its tolerance is on the whole cost, which the robot's residuals
+    dominate)."""
+    keys = {s.key for s in ev.problem.fitted}
+    if not {"cie_nms_per_rad", "environment_coulomb_nm"} <= keys:
         return start
-    lo, hi = ev.bounds()
-    x = np.clip(ev.x_of(start), lo, hi)
-
-    def plate(xe: FloatArray) -> FloatArray:
-        full = x.copy()
-        full[env] = xe
-        return ev.plate_residuals(ev.values(full))
-
-    # the plate's viscous and Coulomb terms trade off along a narrow valley, with a local
-    # optimum on the bound (no Coulomb term) beside the interior one: start the Coulomb level
-    # at several multiples of its scale and keep the best
-    coulomb = [j for j, i in enumerate(env) if fitted[i].key == "environment_coulomb_nm"]
-    starts = [x[env]]
-    for factor in (1.0, 2.0, 4.0, 8.0) if coulomb else ():
-        xe = x[env].copy()
-        xe[coulomb[0]] = max(xe[coulomb[0]], factor * fitted[env[coulomb[0]]].scale
-                             / ev.scales[env[coulomb[0]]])
-        starts.append(np.clip(xe, lo[env], hi[env]))
-    best = None
-    for xe in starts:
-        sol = least_squares(plate, xe, bounds=(lo[env], hi[env]), method="trf", x_scale=1.0,
-                            ftol=1e-8, xtol=1e-8, diff_step=1e-6)
-        if best is None or sol.cost < best.cost:
-            best = sol
-    assert best is not None
-    x[env] = best.x
-    return {**start, **{fitted[i].key: ev.values(x)[fitted[i].key] for i in env}}
+    profile = ev.plate_profile(start)
+    cie0 = max(float(start["cie_nms_per_rad"]), PARAMETERS["cie"].scale)
+    found = minimize_scalar(lambda c: profile(c)[0], bounds=(0.0, 4.0 * cie0),
+                            method="bounded", options={"xatol": 1e-5 * cie0})
+    cie = float(found.x)
+    return {**start, "cie_nms_per_rad": cie, "environment_coulomb_nm": profile(cie)[1]}
 
 
 def _held_intervals(ev: Evaluator, vals: Mapping[str, float], sol: Any,
@@ -406,6 +386,102 @@ def confirm(result: FitResult, *, workers: int = 2, executor: Executor | None = 
                    twin_runs=result.twin_runs + int(confirmation.get("twin_runs", 0)))
 
 
+def _fit_loop(base: FitResult, max_nfev: int | None, *, workers: int,
+              executor: Executor | None, progress: bool,
+              solved: _StartReplays | None = None) -> tuple[FitResult, dict[str, Any]]:
+    """A loop structure's fit from ``base``, the fit of its friction without the loop: the
+    grid's profile (:func:`grid_search`), then the continuous parameters at its best point."""
+    timed = with_load_cell_delay(base.problem)
+    held = [k for k, e in base.entries().items() if not e["identifiable"]]
+    costs, profiled = grid_search(timed, {**timed.initial, **base.values}, held=held)
+    delay, average = min(costs, key=lambda k: costs[k])
+    looped = loop_problem(timed, delay, average)
+    result = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
+                 progress=progress, confirm=False, start=profiled[(delay, average)],
+                 solved=solved)
+    return result, {"controller_delay_periods": delay, "velocity_average_samples": average,
+                    "controller_period_s": looped.logs[0].params.controller_period_s,
+                    "grid_cost": {f"{d},{n}": c for (d, n), c in costs.items()}}
+
+
+def _candidate_task(problem: Problem, friction: tuple[str, ...], start: Mapping[str, float] | None,
+                    base: FitResult | None, max_nfev: int | None
+                    ) -> tuple[FitResult, dict[str, Any] | None, dict[str, Any]]:
+    """A worker's task: one candidate's fit in this process, with its phase diagnostics. With
+    ``base`` (the loop-free fit of its friction) a loop structure's (:func:`_fit_loop`), else
+    the fit of ``friction`` from ``start``. The evaluator's cached runs are dropped before the
+    result goes back (those the page needs are redone for the selected candidate)."""
+    grid = None
+    if base is not None:
+        result, grid = _fit_loop(base, max_nfev, workers=1, executor=None, progress=False)
+    else:
+        specs = tuple(PARAMETERS[f] for f in friction)
+        result = fit(with_specs(problem, specs), workers=1, executor=None, max_nfev=max_nfev,
+                     confirm=False, start=start)
+    diagnostics = phase_diagnostics(result)
+    _drop_runs(result)
+    return result, grid, diagnostics
+
+
+def _drop_runs(result: FitResult) -> None:
+    for cache in (result.evaluator.cache, result.evaluator.plate,
+                  result.evaluator.plate_inputs):
+        cache.clear()
+
+
+def _fit_side_by_side(problem: Problem, structures: Sequence[Structure], executor: Executor,
+                      max_nfev: int | None
+                      ) -> tuple[dict[str, FitResult], dict[str, dict[str, Any]],
+                                 dict[str, dict[str, Any]]]:
+    """Every candidate's fit as a task of ``executor``, each started as soon as the fit it
+    starts from is done: a friction structure from the richest simpler friction fit among the
+    candidates (Stribeck, smooth, Dahl from Coulomb; Coulomb from the nominal values), a loop
+    structure from the fit of its friction without the loop (fitted too when it is no
+    candidate). Returns the results, the loop grids and the phase diagnostics by name."""
+    frictions = list(dict.fromkeys(st.friction for st in structures))
+
+    def parent(f: tuple[str, ...]) -> tuple[str, ...] | None:
+        simpler = [g for g in frictions if g and set(g) < set(f)]
+        return max(simpler, key=len) if simpler else None
+
+    continuous: dict[tuple[str, ...], FitResult] = {}
+    results: dict[str, FitResult] = {}
+    grids: dict[str, dict[str, Any]] = {}
+    diagnostics: dict[tuple[str, ...] | str, dict[str, Any]] = {}
+    running: dict[Future[Any], tuple[str, Any]] = {}
+    waiting_f = list(frictions)
+    waiting_l = [st for st in structures if st.loop]
+    while waiting_f or waiting_l or running:
+        for f in list(waiting_f):
+            p = parent(f)
+            if p is None or p in continuous:
+                start = continuous[p].values if p is not None else None
+                running[executor.submit(_candidate_task, problem, f, start, None,
+                                        max_nfev)] = ("friction", f)
+                waiting_f.remove(f)
+        for st in list(waiting_l):
+            if st.friction in continuous:
+                running[executor.submit(_candidate_task, problem, st.friction, None,
+                                        continuous[st.friction], max_nfev)] = ("loop", st)
+                waiting_l.remove(st)
+        done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+        for future in done:
+            kind, what = running.pop(future)
+            result, grid, diag = future.result()
+            if kind == "friction":
+                continuous[what] = result
+                diagnostics[what] = diag
+            else:
+                results[what.name] = result
+                grids[what.name] = grid
+                diagnostics[what.name] = diag
+    for st in structures:
+        if not st.loop:
+            results[st.name] = continuous[st.friction]
+    named = {st.name: diagnostics[st.name if st.loop else st.friction] for st in structures}
+    return {st.name: results[st.name] for st in structures}, grids, named
+
+
 def fit_structures(
     problem: Problem,
     structures: Sequence[Structure],
@@ -428,6 +504,11 @@ def fit_structures(
                                max_nfev=max_nfev, progress=progress, on_selected=selected)
 
 
+SIDE_BY_SIDE = True
+"""Whether several candidates on a pool are fitted side by side, one task each
+(:func:`_fit_side_by_side`), rather than one after the other in this process."""
+
+
 def _fit_structures(problem: Problem, structures: Sequence[Structure], *, workers: int,
                     executor: Executor | None, max_nfev: int | None, progress: bool,
                     on_selected: Callable[[FitResult], None] | None = None) -> FitResult:
@@ -438,6 +519,13 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
 
     # one candidate is the one confirmed: its replays start as soon as its solver stops
     early = _StartReplays(None) if len(structures) == 1 else None
+    diagnostics: dict[str, dict[str, Any]] = {}
+    if SIDE_BY_SIDE and early is None and executor is not None and workers > 1:
+        # several candidates on a pool: each candidate's fit is one task, in a worker's own
+        # numpy batch, the candidates side by side (a fit's batch runs in one process)
+        results, grids, diagnostics = _fit_side_by_side(problem, structures, executor,
+                                                        max_nfev)
+        structures = [st for st in structures if st.name in results]
 
     def fit_friction(friction: tuple[str, ...], solved: _StartReplays | None = None
                      ) -> FitResult:
@@ -454,22 +542,15 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         return continuous[friction]
 
     for st in structures:
+        if st.name in results:
+            continue
         if not st.loop:
             results[st.name] = fit_friction(st.friction, early)
             continue
         base = fit_friction(st.friction)
-        timed = with_load_cell_delay(base.problem)
-        held = [k for k, e in base.entries().items() if not e["identifiable"]]
-        costs, profiled = grid_search(timed, {**timed.initial, **base.values}, held=held)
-        delay, average = min(costs, key=lambda k: costs[k])
-        looped = loop_problem(timed, delay, average)
-        results[st.name] = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
-                               progress=progress, confirm=False,
-                               start=profiled[(delay, average)], solved=early)
-        grids[st.name] = {"controller_delay_periods": delay,
-                          "velocity_average_samples": average,
-                          "controller_period_s": looped.logs[0].params.controller_period_s,
-                          "grid_cost": {f"{d},{n}": c for (d, n), c in costs.items()}}
+        results[st.name], grids[st.name] = _fit_loop(base, max_nfev, workers=workers,
+                                                     executor=executor, progress=progress,
+                                                     solved=early)
     comparison = compare(results, seed=problem.seed)
     entries: dict[str, dict[str, Any]] = {}
     bic: dict[str, float] = {}
@@ -480,7 +561,8 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         entries[st.name] = structure_entry(st, res, crit, grids.get(st.name),
                                            comparison["versus_best"].get(st.name),
                                            comparison["mean_score"][st.name])
-        entries[st.name]["diagnostics"] = phase_diagnostics(res)
+        entries[st.name]["diagnostics"] = (diagnostics[st.name] if st.name in diagnostics
+                                           else phase_diagnostics(res))
     selected = select(structures, comparison, bic)
     if on_selected is not None:
         on_selected(replace(results[selected], structures=entries, selected=selected))

@@ -34,10 +34,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "nominal values (default: kc,dc, the contact law's stiffness and "
                              "damping)")
     parser.add_argument("--structure", default="auto",
-                        help="actuator structures to fit and compare: auto (all of viscous, "
-                             "coulomb, smooth, dahl, stribeck, loop, smooth_loop, full; the "
-                             "simplest within noise of the best on the held-out collisions is "
-                             "selected) or NAME[,NAME...] (default: auto; docs/actuator.md)")
+                        help="actuator structures to fit and compare: auto (viscous, "
+                             "coulomb, stribeck, loop, full; the simplest within noise of the "
+                             "best on the held-out collisions is selected), all (those and "
+                             "smooth, dahl, smooth_loop: the smooth and dynamic friction laws) or "
+                             "NAME[,NAME...] (default: auto; docs/actuator.md)")
     parser.add_argument("--holdout", type=float, default=0.2,
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")

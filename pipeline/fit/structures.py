@@ -99,6 +99,8 @@ class Structure:
     friction: tuple[str, ...]
     loop: bool
     description: str
+    auto: bool = True
+    """Whether ``--structure auto`` fits it (every candidate is fitted by ``all`` or by name)."""
 
     @property
     def specs(self) -> tuple[ParamSpec, ...]:
@@ -117,16 +119,16 @@ STRUCTURES: Mapping[str, Structure] = {
                          description="+ Coulomb friction of the gearhead and the plate's drive"),
     "smooth": Structure(name="smooth", friction=("fc", "fw", "fce"), loop=False,
                         description="+ smooth (tanh) gearhead Coulomb friction of fitted width, "
-                                    "the plate drive's Coulomb friction"),
+                                    "the plate drive's Coulomb friction", auto=False),
     "dahl": Structure(name="dahl", friction=("fc", "s0", "fce"), loop=False,
                       description="+ dynamic (Dahl, pre-sliding) gearhead friction, the plate "
-                                  "drive's Coulomb friction"),
+                                  "drive's Coulomb friction", auto=False),
     "stribeck": Structure(name="stribeck", friction=("fc", "fs", "vs", "fce"), loop=False,
                           description="+ Coulomb and Stribeck friction"),
     "loop": Structure(name="loop", friction=(), loop=True,
                       description="+ EPOS loop delay and velocity averaging"),
     "smooth_loop": Structure(name="smooth_loop", friction=("fc", "fw", "fce"), loop=True,
-                             description="smooth friction and the EPOS loop"),
+                             description="smooth friction and the EPOS loop", auto=False),
     "full": Structure(name="full", friction=("fc", "fs", "vs", "fce"), loop=True,
                       description="Coulomb–Stribeck friction and the EPOS loop"),
 }
@@ -134,18 +136,21 @@ STRUCTURES: Mapping[str, Structure] = {
 
 
 def parse_structures(text: str) -> tuple[Structure, ...]:
-    """``--structure``: ``auto`` (every candidate) or ``NAME[,NAME...]``, in the order of
-    :data:`STRUCTURES`."""
+    """``--structure``: ``auto`` (the candidates marked :attr:`Structure.auto`), ``all`` (every
+    candidate) or ``NAME[,NAME...]``, in the order of :data:`STRUCTURES`."""
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise IdentifyError("--structure: no structure given; use auto or a comma-separated "
-                            f"list of {', '.join(STRUCTURES)}")
+        raise IdentifyError("--structure: no structure given; use auto, all or a "
+                            f"comma-separated list of {', '.join(STRUCTURES)}")
     if names == ["auto"]:
+        return tuple(s for s in STRUCTURES.values() if s.auto)
+    if names == ["all"]:
         return tuple(STRUCTURES.values())
     unknown = [n for n in names if n not in STRUCTURES]
     if unknown:
         raise IdentifyError(f"--structure: unknown structure {', '.join(map(repr, unknown))}; "
-                            f"use auto or a comma-separated list of {', '.join(STRUCTURES)}")
+                            f"use auto, all or a comma-separated list of "
+                            f"{', '.join(STRUCTURES)}")
     return tuple(s for s in STRUCTURES.values() if s.name in names)
 
 

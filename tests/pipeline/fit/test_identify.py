@@ -309,7 +309,8 @@ def test_bad_structure_is_refused_by_name(campaign: Path, tmp_path: Path,
                  "--structure", "viscous,karnopp"]) == 2
     err = capsys.readouterr().err
     assert "rigtwin: error: --structure: unknown structure 'karnopp'" in err
-    assert "viscous, coulomb, smooth, dahl, stribeck, loop, smooth_loop, full" in err
+    assert "use auto, all or a comma-separated list of viscous, coulomb, smooth, dahl, " in err
+    assert "stribeck, loop, smooth_loop, full" in err
     assert not (tmp_path / "o").exists()
 
 
