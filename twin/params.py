@@ -9,7 +9,9 @@ The manifest keys of ``[rig]`` are exactly the field names below (see ``MANIFEST
 
 The actuator terms (docs/actuator.md: gearhead friction per motor, the robot's EPOS loop) are off
 by default: ``robot_coulomb_nm``, ``robot_stribeck_nm``, ``robot_stribeck_velocity_rad_s``, the
-same three for the environment, ``controller_period_s``, ``controller_delay_periods``,
+friction law's ``robot_friction_width_rad_s`` (smooth) or ``robot_bristle_stiffness_nm_per_rad``
+and ``robot_bristle_damping_nms_per_rad`` (LuGre), the same six for the environment,
+``controller_period_s``, ``controller_delay_periods``,
 ``velocity_average_samples`` and ``robot_torque_limit_nm``. While a term is off it appears neither
 in ``to_manifest`` nor in ``as_flat_dict``, so a rig without them keeps the manifest and the
 content keys it had before the terms existed.

@@ -525,6 +525,7 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         # numpy batch, the candidates side by side (a fit's batch runs in one process)
         results, grids, diagnostics = _fit_side_by_side(problem, structures, executor,
                                                         max_nfev)
+        results = {name: replace(r, workers=workers) for name, r in results.items()}
         structures = [st for st in structures if st.name in results]
 
     def fit_friction(friction: tuple[str, ...], solved: _StartReplays | None = None

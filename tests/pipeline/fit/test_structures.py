@@ -15,7 +15,7 @@ import pytest
 from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.fit.identify import identify
 from rigtwin.pipeline.fit.parameters import PARAMETERS
-from rigtwin.pipeline.fit.structures import across_structures
+from rigtwin.pipeline.fit.structures import STRUCTURES, across_structures, parse_structures
 from rigtwin.pipeline.storage.dataset import read_logs, write_log
 from rigtwin.pipeline.storage.schema import content_key, table_from_signals
 from tests.pipeline.emulated_logs import PLANT, emulate_dataset
@@ -224,3 +224,80 @@ def test_identify_selects_viscous_on_an_unseen_campaign_without_friction_or_the_
     assert "controller_period_s" not in truth["plant"]
     assert truth["plant"]["robot_coulomb_nm"] == 0
     assert doc["selected"] == "viscous"
+
+
+SMOOTH_PLANT = replace(PLANT, robot_coulomb_nm=0.05, robot_friction_width_rad_s=0.02,
+                       environment_coulomb_nm=0.3, environment_friction_width_rad_s=0.05)
+"""The test plant with smooth friction on both joints: the gearhead's Coulomb level reached
+through ``tanh(ω/0.02 rad/s)``, the plate drive's 0.3 N·m through ``tanh(ω/0.05 rad/s)``."""
+
+
+@pytest.fixture(scope="module")
+def smooth_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("smooth")
+    emulate_dataset(root / "dataset", n_collisions=5, seed=9, plant=SMOOTH_PLANT,
+                    conditions=(("hyperbolic", 0.0, None), ("hyperbolic", 1.0, None),
+                                ("constant", 0.0, 0.3)))
+    return root / "dataset"
+
+
+@pytest.mark.slow
+def test_the_smooth_structure_recovers_smooth_friction_on_both_joints(
+        smooth_dataset: Path, tmp_path: Path) -> None:
+    """``--structure smooth`` fits the gearhead's level and width and the plate drive's level
+    beside ``cie`` (the logs carry the nominal, friction-free parameters), and the PyBullet
+    twin confirms it."""
+    identify(smooth_dataset, tmp_path / "out", holdout=0.25, workers=1, page=False,
+             structure="smooth")
+    doc = json.loads((tmp_path / "out" / "identification.json").read_text())
+    assert doc["selected"] == "smooth"
+    p = doc["parameters"]
+    for key, tol in (("kr_nm_per_rad", 0.05), ("cir_nms_per_rad", 0.10),
+                     ("cie_nms_per_rad", 0.10), ("robot_coulomb_nm", 0.20),
+                     ("environment_coulomb_nm", 0.30), ("robot_friction_width_rad_s", 0.5)):
+        truth = getattr(SMOOTH_PLANT, key)
+        assert p[key]["identifiable"], key
+        assert p[key]["value"] == pytest.approx(truth, rel=tol), key
+    assert doc["confirmed_by"] == "pybullet"
+    fit_peak = doc["validation"]["peak_force_error_pct"]["after"]["mean_abs"]
+    twin_peak = doc["confirmation"]["held_out"]["peak_force_error_pct"]["mean_abs"]
+    assert twin_peak == pytest.approx(fit_peak, abs=0.5)  # percentage points
+    identified = tomllib.loads((tmp_path / "out" / "identified.toml").read_text())["rig"]
+    assert identified["robot_friction_width_rad_s"] == pytest.approx(
+        p["robot_friction_width_rad_s"]["value"])
+    assert identified["environment_coulomb_nm"] == pytest.approx(
+        p["environment_coulomb_nm"]["value"])
+
+
+@pytest.mark.slow
+def test_the_dahl_structure_is_fitted_and_confirmed(smooth_dataset: Path,
+                                                    tmp_path: Path) -> None:
+    """``--structure dahl``: the pre-sliding law's fit runs on the batch, is replayed by the
+    PyBullet twin, and its bristle stiffness is reported (identifiable or held, with a
+    reason)."""
+    identify(smooth_dataset, tmp_path / "out", holdout=0.25, workers=1, page=False,
+             structure="dahl")
+    doc = json.loads((tmp_path / "out" / "identification.json").read_text())
+    assert doc["selected"] == "dahl"
+    s0 = doc["structures"]["dahl"]["parameters"]["robot_bristle_stiffness_nm_per_rad"]
+    assert s0["identifiable"] or "reason" in s0
+    assert 1.0 <= s0["value"] <= 1e4
+    assert doc["parameters"]["kr_nm_per_rad"]["value"] == pytest.approx(
+        SMOOTH_PLANT.kr_nm_per_rad, rel=0.10)
+    assert doc["confirmed_by"] == "pybullet"
+    assert doc["confirmation"]["twin_runs"] > 0
+
+
+def test_auto_all_and_names_choose_from_the_registry() -> None:
+    """``auto`` is the candidates marked for it, ``all`` every one, in the registry's order;
+    every friction parameter a candidate names is a fitted parameter with a key."""
+    assert [s.name for s in parse_structures("auto")] == [
+        "viscous", "coulomb", "stribeck", "loop", "full"]
+    assert [s.name for s in parse_structures("all")] == list(STRUCTURES)
+    assert [s.name for s in parse_structures("smooth_loop,dahl")] == ["dahl", "smooth_loop"]
+    for st in STRUCTURES.values():
+        assert all(spec.key for spec in st.specs), st.name
+    assert [s.key for s in STRUCTURES["smooth"].specs] == [
+        "robot_coulomb_nm", "robot_friction_width_rad_s", "environment_coulomb_nm"]
+    assert [s.key for s in STRUCTURES["dahl"].specs] == [
+        "robot_coulomb_nm", "robot_bristle_stiffness_nm_per_rad", "environment_coulomb_nm"]
