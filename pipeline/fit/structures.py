@@ -3,13 +3,22 @@
 The candidates (docs/actuator.md), from the simplest:
 
 - ``viscous``: Model 2 as the paper has it, the robot's viscous ``cir`` only;
-- ``coulomb``: + the robot gearhead's Coulomb friction ``robot_coulomb_nm``;
+- ``coulomb``: + the Coulomb friction of the robot's gearhead ``robot_coulomb_nm`` and of the
+  plate's drive ``environment_coulomb_nm`` (an environment-side parameter, beside ``cie``);
+- ``smooth``: + the gearhead's smooth law, Coulomb through ``tanh(ω/w)`` with the width
+  ``robot_friction_width_rad_s`` fitted, and the plate drive's Coulomb friction;
+- ``dahl``: + the gearhead's dynamic (pre-sliding) law, Dahl's model with its bristle
+  stiffness ``robot_bristle_stiffness_nm_per_rad`` fitted, and the plate drive's Coulomb;
 - ``stribeck``: + Coulomb and the Stribeck hump (``robot_stribeck_nm`` ≥ ``Fc``, fitted as the
-  excess ``Fs − Fc``, and ``robot_stribeck_velocity_rad_s``);
+  excess ``Fs − Fc``, and ``robot_stribeck_velocity_rad_s``), and the plate drive's Coulomb;
 - ``loop``: the robot's sampled EPOS loop, its integer delay ``controller_delay_periods`` and
   velocity averaging ``velocity_average_samples`` searched on a grid (delay 0–3 periods, 1–8
   samples) at the campaign's ``controller_period_s`` (1 ms when the campaign gives none);
-- ``full``: the union (Coulomb–Stribeck and the loop).
+- ``smooth_loop``: ``smooth`` and the loop;
+- ``full``: ``stribeck`` and the loop.
+
+``auto`` fits the candidates marked :attr:`Structure.auto` (viscous, coulomb, stribeck, loop,
+full), ``all`` every one.
 
 Each is fitted (:func:`rigtwin.pipeline.fit.identify.fit`, the batched inner loop). A loop's
 integers are chosen first, on a profile of the grid (:func:`grid_search`): from the fit of the

@@ -237,7 +237,7 @@ def smooth_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("smooth")
     emulate_dataset(root / "dataset", n_collisions=5, seed=9, plant=SMOOTH_PLANT,
                     conditions=(("hyperbolic", 0.0, None), ("hyperbolic", 1.0, None),
-                                ("constant", 0.0, 0.3)))
+                                ("peak_constant", 0.0, 0.3)))
     return root / "dataset"
 
 
