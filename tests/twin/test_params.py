@@ -182,6 +182,18 @@ def test_a_whole_float_delay_is_accepted() -> None:
         ({"robot_torque_limit_nm": 0.0},
          r"robot_torque_limit_nm = 0\.0 must be > 0 N·m \(current limit × torque constant × "
          r"gear ratio\); leave it out for no limit"),
+        ({"robot_friction_width_rad_s": 0.0},
+         r"robot_friction_width_rad_s = 0\.0 must be > 0 rad/s \(the width w of the smooth law "
+         r"tanh\(ω/w\)\); leave it out for exact stick-slip"),
+        ({"environment_bristle_stiffness_nm_per_rad": -5.0},
+         r"environment_bristle_stiffness_nm_per_rad = -5\.0 must be > 0 N·m/rad"),
+        ({"robot_bristle_stiffness_nm_per_rad": 50.0, "robot_bristle_damping_nms_per_rad": -1.0},
+         r"robot_bristle_damping_nms_per_rad = -1\.0 must be >= 0 N·m·s/rad"),
+        ({"robot_bristle_damping_nms_per_rad": 0.2},
+         r"robot_bristle_damping_nms_per_rad = 0\.2 needs robot_bristle_stiffness_nm_per_rad"),
+        ({"robot_friction_width_rad_s": 0.02, "robot_bristle_stiffness_nm_per_rad": 50.0},
+         r"robot_friction_width_rad_s and robot_bristle_stiffness_nm_per_rad both given: a motor "
+         r"has one friction law"),
     ],
 )
 def test_bad_actuator_keys_name_the_key_and_the_remedy(table: dict[str, object],
