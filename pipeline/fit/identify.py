@@ -435,13 +435,13 @@ def _fit_side_by_side(problem: Problem, structures: Sequence[Structure], executo
                                  dict[str, dict[str, Any]]]:
     """Every candidate's fit as a task of ``executor``, each started as soon as the fit it
     starts from is done: a friction structure from the richest simpler friction fit among the
-    candidates (Stribeck, smooth, Dahl from Coulomb; Coulomb from the nominal values), a loop
+    candidates (Stribeck, smooth, Dahl from Coulomb; Coulomb from the viscous fit), a loop
     structure from the fit of its friction without the loop (fitted too when it is no
     candidate). Returns the results, the loop grids and the phase diagnostics by name."""
     frictions = list(dict.fromkeys(st.friction for st in structures))
 
     def parent(f: tuple[str, ...]) -> tuple[str, ...] | None:
-        simpler = [g for g in frictions if g and set(g) < set(f)]
+        simpler = [g for g in frictions if set(g) < set(f)]
         return max(simpler, key=len) if simpler else None
 
     continuous: dict[tuple[str, ...], FitResult] = {}
