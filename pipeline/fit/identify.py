@@ -84,14 +84,14 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import Executor, Future
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, minimize_scalar
 
 from rigtwin.pipeline.cluster import dask_executor
 from rigtwin.pipeline.fit.adequacy import (
@@ -112,6 +112,7 @@ from rigtwin.pipeline.fit.parameters import (
     DEFAULT_NUISANCE,
     DEFAULT_PARAMS,
     PARAMETERS,
+    ParamSpec,
     parse_nuisance,
     parse_params,
 )
@@ -136,6 +137,7 @@ from rigtwin.pipeline.fit.validation import alignment_summary, collision_scores,
 from rigtwin.pipeline.pool import PendingPool
 from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.dataset import LogRecord, read_logs
+from rigtwin.pipeline.storage.outputs import check_output, owned_output
 
 __all__ = ["confirm", "fit", "fit_structures", "identify"]
 
@@ -226,6 +228,7 @@ def fit(
                                        if k in problem.initial}}
         if confirm:
             solved = _starting_replays(solved)
+        begin = _environment_start(ev, begin)
         sol, vals, parameters, r = _solve(ev, begin, max_nfev, ftol, xtol, solved)
         nfev, njev = int(sol.nfev), int(sol.njev or 0)
         fitted = problem.fitted
@@ -243,9 +246,14 @@ def fit(
                 executor=executor, workers=workers, progress=bar, cache=ev.cache,
                 trace=ev.trace, twin_runs=ev.twin_runs, batch_runs=ev.batch_runs,
                 tasks=ev.tasks)
-            start = {**problem.initial, **held, **{s.key: vals[s.key] for s in rest}}
-            sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol, solved)
-            nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
+            if all(vals[k] == v for k, v in held.items()):
+                # the solver never moved them: its optimum is the refit's, and only the
+                # intervals change (the held columns leave the Jacobian)
+                second = _held_intervals(ev2, vals, sol, fitted, flagged)
+            else:
+                start = {**problem.initial, **held, **{s.key: vals[s.key] for s in rest}}
+                sol, vals, second, r = _solve(ev2, start, max_nfev, ftol, xtol, solved)
+                nfev, njev = nfev + int(sol.nfev), njev + int(sol.njev or 0)
             where = "its initial value" if held == {k: problem.initial[k] for k in held} else (
                 "the value the fit started from")
             for spec in flagged:
@@ -351,6 +359,39 @@ def _solve(ev: Evaluator, start: Mapping[str, float], max_nfev: int | None, ftol
     return sol, vals, intervals(ev, sol.x, J, r, np.concatenate(groups)), r
 
 
+def _environment_start(ev: Evaluator, start: dict[str, float]) -> dict[str, float]:
+    """``start`` with ``cie`` and the plate drive's Coulomb level fitted first to the plate's
+    θe residuals alone (when both are fitted): the level in closed form at each ``cie``
+    (:meth:`Evaluator.plate_profile`), ``cie`` by a bounded scalar search, no robot-side run.
+    The two trade off along a narrow valley (on a sinusoidal trajectory a constant friction
+    acts much like extra damping) with a local optimum on the bound, no Coulomb term, beside the
+    interior one; a joint solve started from the nominal plate stops there, or before a small
+    plate term has moved (its tolerance is on the whole cost, which the robot's residuals
+    dominate)."""
+    keys = {s.key for s in ev.problem.fitted}
+    if not {"cie_nms_per_rad", "environment_coulomb_nm"} <= keys:
+        return start
+    profile = ev.plate_profile(start)
+    cie0 = max(float(start["cie_nms_per_rad"]), PARAMETERS["cie"].scale)
+    found = minimize_scalar(lambda c: profile(c)[0], bounds=(0.0, 4.0 * cie0),
+                            method="bounded", options={"xatol": 1e-5 * cie0})
+    cie = float(found.x)
+    return {**start, "cie_nms_per_rad": cie, "environment_coulomb_nm": profile(cie)[1]}
+
+
+def _held_intervals(ev: Evaluator, vals: Mapping[str, float], sol: Any,
+                    fitted: Sequence[ParamSpec], flagged: Sequence[ParamSpec]
+                    ) -> dict[str, dict[str, Any]]:
+    """The intervals of ``ev``'s parameters (``fitted`` without the ``flagged`` ones, held)
+    from the solve's last Jacobian at ``vals`` without the held columns (the kept parameters'
+    scaled variables are the same in both evaluators: their initial values are)."""
+    keep = [i for i, s in enumerate(fitted) if s not in flagged]
+    J = np.asarray(sol.jac, dtype=float)[:, keep]
+    groups: list[FloatArray] = []
+    r = ev.residuals(vals, groups=groups)
+    return intervals(ev, np.asarray(sol.x, dtype=float)[keep], J, r, np.concatenate(groups))
+
+
 def confirm(result: FitResult, *, workers: int = 2, executor: Executor | None = None,
             progress: bool = False, started: Evaluator | None = None) -> FitResult:
     """``result`` with the PyBullet twin's confirmation at its optimum (:func:`_confirm`), in
@@ -362,6 +403,106 @@ def confirm(result: FitResult, *, workers: int = 2, executor: Executor | None = 
         confirmation = _confirm(ev, result.values, bar, started)
     return replace(result, confirmation=confirmation,
                    twin_runs=result.twin_runs + int(confirmation.get("twin_runs", 0)))
+
+
+def _fit_loop(base: FitResult, max_nfev: int | None, *, workers: int,
+              executor: Executor | None, progress: bool,
+              solved: _StartReplays | None = None) -> tuple[FitResult, dict[str, Any]]:
+    """A loop structure's fit from ``base``, the fit of its friction without the loop: the
+    grid's profile (:func:`grid_search`), then the continuous parameters at its best point."""
+    timed = with_load_cell_delay(base.problem)
+    held = [k for k, e in base.entries().items() if not e["identifiable"]]
+    costs, profiled = grid_search(timed, {**timed.initial, **base.values}, held=held)
+    edges: KnifeEdges = []
+    delay, average = lowest(list(costs), costs.__getitem__, what="the loop grid point of "
+                            "lowest training cost", name=lambda k: f"delay {k[0]}, average {k[1]}",
+                            edges=edges)
+    looped = loop_problem(timed, delay, average)
+    result = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
+                 progress=progress, confirm=False, start=profiled[(delay, average)],
+                 solved=solved)
+    return result, {"controller_delay_periods": delay, "velocity_average_samples": average,
+                    "controller_period_s": looped.logs[0].params.controller_period_s,
+                    "grid_cost": {f"{d},{n}": c for (d, n), c in costs.items()},
+                    "knife_edges": edges}
+
+
+def _candidate_task(problem: Problem, friction: tuple[str, ...], start: Mapping[str, float] | None,
+                    base: FitResult | None, max_nfev: int | None
+                    ) -> tuple[FitResult, dict[str, Any] | None, dict[str, Any]]:
+    """A worker's task: one candidate's fit in this process, with its phase diagnostics. With
+    ``base`` (the loop-free fit of its friction) a loop structure's (:func:`_fit_loop`), else
+    the fit of ``friction`` from ``start``. The evaluator's cached runs are dropped before the
+    result goes back (those the page needs are redone for the selected candidate)."""
+    grid = None
+    if base is not None:
+        result, grid = _fit_loop(base, max_nfev, workers=1, executor=None, progress=False)
+    else:
+        specs = tuple(PARAMETERS[f] for f in friction)
+        result = fit(with_specs(problem, specs), workers=1, executor=None, max_nfev=max_nfev,
+                     confirm=False, start=start)
+    diagnostics = phase_diagnostics(result)
+    _drop_runs(result)
+    return result, grid, diagnostics
+
+
+def _drop_runs(result: FitResult) -> None:
+    for cache in (result.evaluator.cache, result.evaluator.plate,
+                  result.evaluator.plate_inputs):
+        cache.clear()
+
+
+def _fit_side_by_side(problem: Problem, structures: Sequence[Structure], executor: Executor,
+                      max_nfev: int | None
+                      ) -> tuple[dict[str, FitResult], dict[str, dict[str, Any]],
+                                 dict[str, dict[str, Any]]]:
+    """Every candidate's fit as a task of ``executor``, each started as soon as the fit it
+    starts from is done: a friction structure from the richest simpler friction fit among the
+    candidates (Stribeck, smooth, Dahl from Coulomb; Coulomb from the viscous fit), a loop
+    structure from the fit of its friction without the loop (fitted too when it is no
+    candidate). Returns the results, the loop grids and the phase diagnostics by name."""
+    frictions = list(dict.fromkeys(st.friction for st in structures))
+
+    def parent(f: tuple[str, ...]) -> tuple[str, ...] | None:
+        simpler = [g for g in frictions if set(g) < set(f)]
+        return max(simpler, key=len) if simpler else None
+
+    continuous: dict[tuple[str, ...], FitResult] = {}
+    results: dict[str, FitResult] = {}
+    grids: dict[str, dict[str, Any]] = {}
+    diagnostics: dict[tuple[str, ...] | str, dict[str, Any]] = {}
+    running: dict[Future[Any], tuple[str, Any]] = {}
+    waiting_f = list(frictions)
+    waiting_l = [st for st in structures if st.loop]
+    while waiting_f or waiting_l or running:
+        for f in list(waiting_f):
+            p = parent(f)
+            if p is None or p in continuous:
+                start = continuous[p].values if p is not None else None
+                running[executor.submit(_candidate_task, problem, f, start, None,
+                                        max_nfev)] = ("friction", f)
+                waiting_f.remove(f)
+        for st in list(waiting_l):
+            if st.friction in continuous:
+                running[executor.submit(_candidate_task, problem, st.friction, None,
+                                        continuous[st.friction], max_nfev)] = ("loop", st)
+                waiting_l.remove(st)
+        done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+        for future in done:
+            kind, what = running.pop(future)
+            result, grid, diag = future.result()
+            if kind == "friction":
+                continuous[what] = result
+                diagnostics[what] = diag
+            else:
+                results[what.name] = result
+                grids[what.name] = grid
+                diagnostics[what.name] = diag
+    for st in structures:
+        if not st.loop:
+            results[st.name] = continuous[st.friction]
+    named = {st.name: diagnostics[st.name if st.loop else st.friction] for st in structures}
+    return {st.name: results[st.name] for st in structures}, grids, named
 
 
 def fit_structures(
@@ -386,6 +527,11 @@ def fit_structures(
                                max_nfev=max_nfev, progress=progress, on_selected=selected)
 
 
+SIDE_BY_SIDE = True
+"""Whether several candidates on a pool are fitted side by side, one task each
+(:func:`_fit_side_by_side`), rather than one after the other in this process."""
+
+
 def _fit_structures(problem: Problem, structures: Sequence[Structure], *, workers: int,
                     executor: Executor | None, max_nfev: int | None, progress: bool,
                     on_selected: Callable[[FitResult], None] | None = None) -> FitResult:
@@ -397,6 +543,14 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
 
     # one candidate is the one confirmed: its replays start as soon as its solver stops
     early = _StartReplays(None) if len(structures) == 1 else None
+    diagnostics: dict[str, dict[str, Any]] = {}
+    if SIDE_BY_SIDE and early is None and executor is not None and workers > 1:
+        # several candidates on a pool: each candidate's fit is one task, in a worker's own
+        # numpy batch, the candidates side by side (a fit's batch runs in one process)
+        results, grids, diagnostics = _fit_side_by_side(problem, structures, executor,
+                                                        max_nfev)
+        results = {name: replace(r, workers=workers) for name, r in results.items()}
+        structures = [st for st in structures if st.name in results]
 
     def fit_friction(friction: tuple[str, ...], solved: _StartReplays | None = None
                      ) -> FitResult:
@@ -413,25 +567,18 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         return continuous[friction]
 
     for st in structures:
+        if st.name in results:
+            continue
         if not st.loop:
             results[st.name] = fit_friction(st.friction, early)
             continue
         base = fit_friction(st.friction)
-        timed = with_load_cell_delay(base.problem)
-        held = [k for k, e in base.entries().items() if not e["identifiable"]]
-        costs, profiled = grid_search(timed, {**timed.initial, **base.values}, held=held)
-        delay, average = lowest(list(costs), costs.__getitem__, what=f"{st.name}: the loop "
-                                "grid point of lowest training cost",
-                                name=lambda k: f"delay {k[0]}, average {k[1]}",
-                                edges=grid_edges)
-        looped = loop_problem(timed, delay, average)
-        results[st.name] = fit(looped, workers=workers, executor=executor, max_nfev=max_nfev,
-                               progress=progress, confirm=False,
-                               start=profiled[(delay, average)], solved=early)
-        grids[st.name] = {"controller_delay_periods": delay,
-                          "velocity_average_samples": average,
-                          "controller_period_s": looped.logs[0].params.controller_period_s,
-                          "grid_cost": {f"{d},{n}": c for (d, n), c in costs.items()}}
+        results[st.name], grids[st.name] = _fit_loop(base, max_nfev, workers=workers,
+                                                     executor=executor, progress=progress,
+                                                     solved=early)
+    for name, grid in grids.items():  # the loop grid points chosen within a hair of another
+        grid_edges.extend({**edge, "decision": f"{name}: {edge['decision']}"}
+                          for edge in grid.pop("knife_edges", []))
     comparison = compare(results, seed=problem.seed)
     edges: KnifeEdges = list(comparison.pop("knife_edges"))
     edges.extend(grid_edges)
@@ -444,7 +591,8 @@ def _fit_structures(problem: Problem, structures: Sequence[Structure], *, worker
         entries[st.name] = structure_entry(st, res, crit, grids.get(st.name),
                                            comparison["versus_best"].get(st.name),
                                            comparison["mean_score"][st.name])
-        entries[st.name]["diagnostics"] = phase_diagnostics(res)
+        entries[st.name]["diagnostics"] = (diagnostics[st.name] if st.name in diagnostics
+                                           else phase_diagnostics(res))
     selected = select(structures, comparison, bic, edges)
     requested = [s.key for s in problem.specs]
     # without held-out collisions every candidate counts as within noise, and they always
@@ -598,6 +746,9 @@ def identify(
             return attach(result, held=held, selectors=selectors, executor=executor,
                           workers=n, seed=seed, tick=bar.update)
 
+
+    if out is not None:  # a folder not ours is refused before the fit, not after it
+        check_output(Path(out), "identify", inputs=[Path(dataset)])
     if cluster is not None:
         problem = problem_of(Path(dataset))
         with dask_executor(cluster) as (executor, threads):
@@ -605,9 +756,12 @@ def identify(
                                     max_nfev=max_nfev, progress=progress)
             result = predictive(result, executor, threads)
         if out is not None:  # the figures are drawn here: a cluster's workers have other disks
-            write_outputs(result, out, page=page)
+            with owned_output(Path(out), "identify", inputs=[Path(dataset)]) as folder:
+                write_outputs(result, folder, page=page)
         return result
-    with _pool_started_early(workers) as (pool, read):
+    # the outputs go to a new folder swapped in for the old one whole (the pool, which draws
+    # figures into it, is shut down first): never a new identified.toml beside an old page
+    with (_staged(out, dataset) as stage, _pool_started_early(workers) as (pool, read)):
         problem = problem_of(Path(dataset))
         read(problem)
         figures: list[Figures] = []
@@ -615,13 +769,24 @@ def identify(
         def draw(chosen: FitResult) -> None:
             # the page's figures need only the fit: the same workers draw them while they run
             # the PyBullet confirmation
-            if out is not None and page and pool is not None:
-                figures.append(draw_figures(chosen, Path(out), pool))
+            if stage is not None and page and pool is not None:
+                figures.append(draw_figures(chosen, stage, pool))
 
         result = fit_structures(problem, candidates, workers=workers, executor=pool,
                                 max_nfev=max_nfev, progress=progress, selected=draw)
         result = predictive(result, pool, workers)
-        if out is not None:
-            write_outputs(result, out, page=page, executor=pool,
+        if stage is not None:
+            write_outputs(result, stage, page=page, executor=pool,
                           figures=figures[0] if figures else None)
     return result
+
+
+@contextlib.contextmanager
+def _staged(out: Path | None, dataset: Path) -> Iterator[Path | None]:
+    """The folder to write identify's outputs into, swapped in for ``out`` at the end
+    (:func:`~rigtwin.pipeline.storage.outputs.owned_output`); ``None`` without ``out``."""
+    if out is None:
+        yield None
+        return
+    with owned_output(Path(out), "identify", inputs=[Path(dataset)], checked=True) as stage:
+        yield stage

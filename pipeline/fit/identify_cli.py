@@ -37,11 +37,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "\"nuisance\"), comma-separated, or none to hold them at the "
                              "nominal values (default: kc,dc, the contact law's stiffness and "
                              "damping)")
-    parser.add_argument("--structure", default="auto", metavar="auto|NAME,...",
-                        help="actuator structures to fit and compare: auto (all of viscous, "
+    parser.add_argument("--structure", default="auto", metavar="auto|all|NAME,...",
+                        help="actuator structures to fit and compare: auto (viscous, "
                              "coulomb, stribeck, loop, full; the simplest within noise of the "
-                             "best on the held-out collisions is selected) or NAME[,NAME...] "
-                             "(default: auto)")
+                             "best on the held-out collisions is selected), all (those and "
+                             "smooth, dahl, smooth_loop: the smooth and dynamic friction laws) or "
+                             "NAME[,NAME...] (default: auto; docs/actuator.md)")
     parser.add_argument("--holdout", type=number(0.0, 0.9), default=0.2, metavar="F",
                         help="fraction of each log's collisions held out for validation "
                              "(default 0.2)")

@@ -3,13 +3,22 @@
 The candidates (docs/actuator.md), from the simplest:
 
 - ``viscous``: Model 2 as the paper has it, the robot's viscous ``cir`` only;
-- ``coulomb``: + the robot gearhead's Coulomb friction ``robot_coulomb_nm``;
+- ``coulomb``: + the Coulomb friction of the robot's gearhead ``robot_coulomb_nm`` and of the
+  plate's drive ``environment_coulomb_nm`` (an environment-side parameter, beside ``cie``);
+- ``smooth``: + the gearhead's smooth law, Coulomb through ``tanh(ω/w)`` with the width
+  ``robot_friction_width_rad_s`` fitted, and the plate drive's Coulomb friction;
+- ``dahl``: + the gearhead's dynamic (pre-sliding) law, Dahl's model with its bristle
+  stiffness ``robot_bristle_stiffness_nm_per_rad`` fitted, and the plate drive's Coulomb;
 - ``stribeck``: + Coulomb and the Stribeck hump (``robot_stribeck_nm`` ≥ ``Fc``, fitted as the
-  excess ``Fs − Fc``, and ``robot_stribeck_velocity_rad_s``);
+  excess ``Fs − Fc``, and ``robot_stribeck_velocity_rad_s``), and the plate drive's Coulomb;
 - ``loop``: the robot's sampled EPOS loop, its integer delay ``controller_delay_periods`` and
   velocity averaging ``velocity_average_samples`` searched on a grid (delay 0–3 periods, 1–8
   samples) at the campaign's ``controller_period_s`` (1 ms when the campaign gives none);
-- ``full``: the union (Coulomb–Stribeck and the loop).
+- ``smooth_loop``: ``smooth`` and the loop;
+- ``full``: ``stribeck`` and the loop.
+
+``auto`` fits the candidates marked :attr:`Structure.auto` (viscous, coulomb, stribeck, loop,
+full), ``all`` every one.
 
 Each is fitted (:func:`rigtwin.pipeline.fit.identify.fit`, the batched inner loop). A loop's
 integers are chosen first, on a profile of the grid (:func:`grid_search`): from the fit of the
@@ -103,6 +112,8 @@ class Structure:
     friction: tuple[str, ...]
     loop: bool
     description: str
+    auto: bool = True
+    """Whether ``--structure auto`` fits it (every candidate is fitted by ``all`` or by name)."""
 
     @property
     def specs(self) -> tuple[ParamSpec, ...]:
@@ -117,31 +128,42 @@ class Structure:
 STRUCTURES: Mapping[str, Structure] = {
     "viscous": Structure(name="viscous", friction=(), loop=False,
                          description="viscous cir only (the paper's Model 2)"),
-    "coulomb": Structure(name="coulomb", friction=("fc",), loop=False,
-                         description="+ gearhead Coulomb friction"),
-    "stribeck": Structure(name="stribeck", friction=("fc", "fs", "vs"), loop=False,
+    "coulomb": Structure(name="coulomb", friction=("fc", "fce"), loop=False,
+                         description="+ Coulomb friction of the gearhead and the plate's drive"),
+    "smooth": Structure(name="smooth", friction=("fc", "fw", "fce"), loop=False,
+                        description="+ smooth (tanh) gearhead Coulomb friction of fitted width, "
+                                    "the plate drive's Coulomb friction", auto=False),
+    "dahl": Structure(name="dahl", friction=("fc", "s0", "fce"), loop=False,
+                      description="+ dynamic (Dahl, pre-sliding) gearhead friction, the plate "
+                                  "drive's Coulomb friction", auto=False),
+    "stribeck": Structure(name="stribeck", friction=("fc", "fs", "vs", "fce"), loop=False,
                           description="+ Coulomb and Stribeck friction"),
     "loop": Structure(name="loop", friction=(), loop=True,
                       description="+ EPOS loop delay and velocity averaging"),
-    "full": Structure(name="full", friction=("fc", "fs", "vs"), loop=True,
+    "smooth_loop": Structure(name="smooth_loop", friction=("fc", "fw", "fce"), loop=True,
+                             description="smooth friction and the EPOS loop", auto=False),
+    "full": Structure(name="full", friction=("fc", "fs", "vs", "fce"), loop=True,
                       description="Coulomb–Stribeck friction and the EPOS loop"),
 }
 """Every ``--structure`` candidate, simplest first."""
 
 
 def parse_structures(text: str) -> tuple[Structure, ...]:
-    """``--structure``: ``auto`` (every candidate) or ``NAME[,NAME...]``, in the order of
-    :data:`STRUCTURES`."""
+    """``--structure``: ``auto`` (the candidates marked :attr:`Structure.auto`), ``all`` (every
+    candidate) or ``NAME[,NAME...]``, in the order of :data:`STRUCTURES`."""
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise IdentifyError("--structure: no structure given; use auto or a comma-separated "
-                            f"list of {', '.join(STRUCTURES)}")
+        raise IdentifyError("--structure: no structure given; use auto, all or a "
+                            f"comma-separated list of {', '.join(STRUCTURES)}")
     if names == ["auto"]:
+        return tuple(s for s in STRUCTURES.values() if s.auto)
+    if names == ["all"]:
         return tuple(STRUCTURES.values())
     unknown = [n for n in names if n not in STRUCTURES]
     if unknown:
         raise IdentifyError(f"--structure: unknown structure {', '.join(map(repr, unknown))}; "
-                            f"use auto or a comma-separated list of {', '.join(STRUCTURES)}")
+                            f"use auto, all or a comma-separated list of "
+                            f"{', '.join(STRUCTURES)}")
     return tuple(s for s in STRUCTURES.values() if s.name in names)
 
 
