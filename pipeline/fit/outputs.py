@@ -22,6 +22,7 @@ from rigtwin.pipeline.fit.page import Figures, write_fit_page
 from rigtwin.pipeline.fit.parameters import rig_overrides
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.storage.atomic import atomic_output, remove_stale_partials, write_json
+from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.params import RigParams
 
 __all__ = ["identified_params", "load_identified", "write_outputs"]
@@ -29,12 +30,20 @@ __all__ = ["identified_params", "load_identified", "write_outputs"]
 
 def identified_params(result: FitResult) -> RigParams:
     """The campaign's nominal parameters with the identified rig values put in (only those
-    flagged identifiable), the nuisance ones too: they are part of the fitted twin."""
+    flagged identifiable), the nuisance ones too: they are part of the fitted twin.
+
+    A law's parameters go in together when one of them alone would make a rig the twin cannot
+    run (a Stribeck hump identified but not its velocity): then every fitted value of the law's
+    structure goes in, the twin as it was fitted."""
     base = result.problem.logs[0].params
     entries = result.entries()
     changes = rig_overrides({s.key: result.values[s.key] for s in result.problem.fitted
                              if entries[s.key]["identifiable"]})
-    return base.with_overrides(**changes)
+    try:
+        return base.with_overrides(**changes)
+    except ParameterError:
+        fitted = rig_overrides({s.key: result.values[s.key] for s in result.problem.fitted})
+        return base.with_overrides(**fitted)
 
 
 def _toml(result: FitResult) -> str:
