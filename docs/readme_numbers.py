@@ -168,7 +168,35 @@ def markers(readme: str) -> list[re.Match[str]]:
 
 
 def load() -> dict[str, Any]:
-    return json.loads(NUMBERS.read_text(encoding="utf-8")) if NUMBERS.exists() else {}
+    """The stored values, with the figures derived from them (:func:`derived`)."""
+    values = json.loads(NUMBERS.read_text(encoding="utf-8")) if NUMBERS.exists() else {}
+    return derived(values)
+
+
+def derived(values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` with the demo's figures that the README words rather than quotes: the
+    candidates within noise as text, the verdict as a word, how many intervals cover the
+    truth."""
+    out = dict(values)
+    doc = out.get("demo")
+    if isinstance(doc, Mapping) and "parameters" in doc:
+        entries = {**doc["parameters"], **doc.get("nuisance", {})}
+        truth = doc.get("truth", {})
+        judged = [k for k in entries if k in truth and entries[k].get("ci95")]
+        covering = [k for k in judged
+                    if entries[k]["ci95"][0] <= truth[k] <= entries[k]["ci95"][1]]
+        candidates = doc.get("selection", {}).get("candidates", [])
+        out["demo"] = {**doc, "words": {
+            "candidates": ", ".join(f"`{c}`" for c in candidates),
+            "n_candidates": len(candidates),
+            "n_structures": len(doc.get("structures", {})),
+            "verdict": "adequate" if doc.get("adequacy", {}).get("adequate", True)
+                       else "not adequate",
+            "n_covering": len(covering), "n_judged": len(judged),
+            "max_abs_error_requested_pct": max(
+                (abs(e) for k, e in doc.get("error_pct", {}).items()
+                 if k in ("kr_nm_per_rad", "cir_nms_per_rad", "cie_nms_per_rad")), default=0.0)}}
+    return out
 
 
 def _atomic_write(path: Path, text: str) -> None:

@@ -62,7 +62,7 @@ def _fresh(groups: tuple[str, ...], tmp_path: Path, **made: dict[str, object]) -
             work = tmp_path / name
             work.mkdir()
             values[name] = numbers.GROUPS[name](work)
-    return numbers.differing(readme, values, timings=False, groups=groups)
+    return numbers.differing(readme, numbers.derived(values), timings=False, groups=groups)
 
 
 @pytest.mark.determinism

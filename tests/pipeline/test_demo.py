@@ -85,7 +85,7 @@ def _readme_table_matches(out: Path, printed: str) -> None:
     the selected structure, nuisance ones included, and the figures quoted beside it) are what
     this demo computed, to the digits the README quotes (docs/readme_numbers.py)."""
     numbers = readme_numbers()
-    values = {**numbers.load(), "demo": numbers.demo_values(out, printed, 0.0)}
+    values = numbers.derived({**numbers.load(), "demo": numbers.demo_values(out, printed, 0.0)})
     readme = (REPOSITORY / "README.md").read_text(encoding="utf-8")
     assert numbers.differing(readme, values, timings=False, groups=("demo",)) == []
 
