@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 from rigtwin.pipeline.errors import PredictError
-from rigtwin.pipeline.flags import add_quiet
+from rigtwin.pipeline.flags import DEFAULT_WORKERS, SEED_MAX, WORKERS_MAX, add_quiet, count
 
 __all__ = ["configure", "run"]
 
@@ -20,10 +20,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="campaign.toml whose [[log]] conditions (profile, eta, "
                              "damping_nms_per_rad) are predicted; its [rig] gives the test's "
                              "trajectory, c0, cmax and the nominal kr, cir of the metrics")
-    parser.add_argument("--collisions", type=int, default=20, metavar="N",
+    parser.add_argument("--collisions", type=count(2, 10_000), default=20, metavar="N",
                         help="new strikes per condition the intervals are for (default 20)")
-    parser.add_argument("--out", type=Path, required=True, metavar="OUT",
-                        help="folder for predictions.csv, index.html, predict.json")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR",
+                        help="folder for predictions.csv, index.html, predict.json: new, empty, "
+                             "or an earlier prediction (replaced whole); any other folder is "
+                             "refused")
     parser.add_argument("--grid", metavar="SPEC", default=None,
                         help="predict the designs of a sweep grid instead (rigtwin sweep's "
                              "grammar, e.g. eta=0:2:5,cmax=5): each design's hyperbolic "
@@ -31,11 +33,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", type=Path, default=None, metavar="DIR",
                         help="the dataset whose measured values are shown beside the "
                              "predictions (default: the one identify fitted, if it is there)")
-    parser.add_argument("--seed", type=int, default=0, metavar="S",
+    parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="seed of the drawn twins and strikes (default 0)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="N",
-                       help="local worker processes (default 2; 1 = in this process)")
+    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=DEFAULT_WORKERS,
+                       metavar="N",
+                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
+                            "process)")
     where.add_argument("--cluster", metavar="ADDRESS",
                        help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
     add_quiet(parser)

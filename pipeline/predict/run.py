@@ -45,6 +45,7 @@ from rigtwin.pipeline.progress import progress_bar
 from rigtwin.pipeline.storage.atomic import atomic_output, write_json
 from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
+from rigtwin.pipeline.storage.outputs import check_output, owned_output
 from rigtwin.pipeline.sweep.grid import parse_grid
 from rigtwin.twin.errors import ParameterError
 from rigtwin.twin.params import RigParams
@@ -194,6 +195,9 @@ def predict(
                                                   else None)
     from rigtwin.pipeline.pool import process_pool
 
+    inputs = [Path(identified), Path(campaign), *([source] if source is not None else [])]
+    if out is not None:  # a folder not ours is refused before the work, not after it
+        check_output(Path(out), "predict", inputs=inputs)
     pool = process_pool(workers) if executor is None and workers > 1 else None
     total = len(conditions) * draws
     try:
@@ -221,17 +225,18 @@ def predict(
     seconds = time.perf_counter() - started
     if out is not None:
         out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        csv = out / "predictions.csv"
-        with atomic_output(csv) as tmp:
-            rows.loc[:, list(COLUMNS)].to_csv(tmp, index=False)
-        page = write_page(out, rows, prediction, identified=Path(identified),
-                          campaign=Path(campaign), dataset=source, grid=grid)
-        write_json(out / "predict.json", {
-            "identified": str(identified), "campaign": str(campaign), "grid": grid,
-            "collisions": collisions, "draws": draws, "seed": seed, "workers": workers,
-            "dataset": None if source is None else str(source), "seconds": seconds,
-            "rows": rows.to_dict(orient="records")}, default=float)
+        # written into a new folder that replaces ``out`` whole (rigtwin.pipeline.storage.outputs)
+        with owned_output(out, "predict", inputs=inputs, checked=True) as stage:
+            with atomic_output(stage / "predictions.csv") as tmp:
+                rows.loc[:, list(COLUMNS)].to_csv(tmp, index=False)
+            write_page(stage, rows, prediction, identified=Path(identified),
+                       campaign=Path(campaign), dataset=source, grid=grid)
+            write_json(stage / "predict.json", {
+                "identified": str(identified), "campaign": str(campaign), "grid": grid,
+                "collisions": collisions, "draws": draws, "seed": seed, "workers": workers,
+                "dataset": None if source is None else str(source), "seconds": seconds,
+                "rows": rows.to_dict(orient="records")}, default=float)
+        csv, page = out / "predictions.csv", out / "index.html"
     return PredictOutcome(rows=rows, prediction=prediction, out=out, csv=csv, index_html=page,
                           seconds=seconds, dataset=None if source is None else str(source))
 

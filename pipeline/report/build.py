@@ -679,6 +679,8 @@ def _identification_content(identified: Path | None, datasets: Sequence[Path],
     note = None
     if identified is not None:
         path: Path | None = Path(identified)
+        if path is not None and path.is_dir():  # the identify folder: its identification.json
+            path = path / "identification.json"
     else:
         path = find_identification(datasets)
         others = [p for p in find_identifications(datasets) if p != path]

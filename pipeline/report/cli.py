@@ -35,8 +35,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figures", action="store_true",
                         help="tables and page only, no figures (faster)")
     parser.add_argument("--no-html", action="store_true", help="do not write index.html")
-    parser.add_argument("--identified", type=Path, default=None, metavar="FILE",
-                        help="DIR/identification.json of rigtwin identify, shown first (default: "
+    parser.add_argument("--identified", type=Path, default=None, metavar="DIR",
+                        help="the folder rigtwin identify --out wrote (or its "
+                             "identification.json), shown first (default: "
                              "one inside a dataset, beside it or in any sibling folder of it; of "
                              "several, the one fitted to the dataset, and a note names the "
                              "others)")
