@@ -127,7 +127,7 @@ def benchmarks(values: Mapping[str, Any]) -> str:
         return render_value(float(f"{float(value):.3g}"), "g")
 
     rows = ["| benchmark | value | ratio | goal | met |", "| --- | --- | --- | --- | --- |"]
-    for name, row in values["bench"].items():
+    for name, row in sorted(values["bench"].items()):
         unit = f" {str(row['unit']).split()[0].rstrip(',')}" if row.get("unit") else ""
         met = {True: "yes", False: "**no**", None: "–"}[row.get("met")]
         rows.append(f"| `{name}` | {number(row.get('value'))}{unit} | {number(row.get('ratio'))} "
