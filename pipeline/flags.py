@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 __all__ = ["DEFAULT_WORKERS", "SEED_MAX", "WORKERS_MAX", "add_deprecated_alias", "add_quiet",
-           "count", "number"]
+           "add_workers_or_cluster", "count", "number"]
 
 DEFAULT_WORKERS = 2
 """``--workers``' default in every command that has it: the machine's two cores are the
@@ -51,6 +51,18 @@ def add_quiet(parser: argparse.ArgumentParser, *, also: str = "") -> None:
     """``--quiet``: no progress display (``also``: what else it leaves out, e.g. a summary)."""
     parser.add_argument("--quiet", action="store_true",
                         help=QUIET_HELP if not also else f"{QUIET_HELP}; {also}")
+
+
+def add_workers_or_cluster(parser: argparse.ArgumentParser) -> None:
+    """``--workers N`` (local processes, :data:`DEFAULT_WORKERS` by default) or ``--cluster
+    ADDRESS`` (a Dask scheduler), one or the other."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=DEFAULT_WORKERS,
+                       metavar="N",
+                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
+                            "process)")
+    where.add_argument("--cluster", metavar="ADDRESS",
+                       help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
 
 
 def add_deprecated_alias(parser: argparse.ArgumentParser, old: str, new: str) -> None:

@@ -31,7 +31,7 @@ from rigtwin.pipeline.calibrate.defaults import (
     DEFAULT_STRIKES,
 )
 from rigtwin.pipeline.errors import CalibrationError
-from rigtwin.pipeline.flags import DEFAULT_WORKERS, SEED_MAX, WORKERS_MAX, add_quiet, count, number
+from rigtwin.pipeline.flags import SEED_MAX, add_quiet, add_workers_or_cluster, count, number
 from rigtwin.pipeline.sweep.cli import cluster_executor
 from rigtwin.twin import SIMULATORS
 
@@ -63,13 +63,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--polish", type=count(0, 1000), default=DEFAULT_POLISH, metavar="K",
                         help="Levenberg–Marquardt iterations after each CMA-ES run (default "
                              f"{DEFAULT_POLISH}; each at most 2 + (free parameters) evaluations)")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=DEFAULT_WORKERS,
-                       metavar="N",
-                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
-                            "process)")
-    where.add_argument("--cluster", metavar="ADDRESS",
-                       help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
+    add_workers_or_cluster(parser)
     parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="seed of the strikes every candidate meets and of CMA-ES (default 0)")
     parser.add_argument("--collisions", type=count(2, 10_000), default=DEFAULT_STRIKES, metavar="N",

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 from rigtwin.pipeline.errors import PredictError
-from rigtwin.pipeline.flags import DEFAULT_WORKERS, SEED_MAX, WORKERS_MAX, add_quiet, count
+from rigtwin.pipeline.flags import SEED_MAX, add_quiet, add_workers_or_cluster, count
 
 __all__ = ["configure", "run"]
 
@@ -35,13 +35,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "predictions (default: the one identify fitted, if it is there)")
     parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="seed of the drawn twins and strikes (default 0)")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=DEFAULT_WORKERS,
-                       metavar="N",
-                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
-                            "process)")
-    where.add_argument("--cluster", metavar="ADDRESS",
-                       help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
+    add_workers_or_cluster(parser)
     add_quiet(parser)
 
 

@@ -28,11 +28,10 @@ from typing import TYPE_CHECKING
 
 from rigtwin.pipeline.errors import ClusterError
 from rigtwin.pipeline.flags import (
-    DEFAULT_WORKERS,
     SEED_MAX,
-    WORKERS_MAX,
     add_deprecated_alias,
     add_quiet,
+    add_workers_or_cluster,
     count,
     number,
 )
@@ -60,13 +59,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "Model 1 through its batched integrator, physical = Model 2 ODE)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="results folder (results/*.parquet, index.html, figures/)")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=count(1, WORKERS_MAX), default=DEFAULT_WORKERS,
-                       metavar="N",
-                       help=f"local worker processes (default {DEFAULT_WORKERS}; 1 = in this "
-                            "process)")
-    where.add_argument("--cluster", metavar="ADDRESS",
-                       help="Dask scheduler to run on, e.g. tcp://10.0.0.5:8786")
+    add_workers_or_cluster(parser)
     parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="sweep seed; each candidate's strikes derive from it and the "
                              "candidate's parameters (default 0)")
