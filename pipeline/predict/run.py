@@ -17,28 +17,25 @@ beside what the identified dataset measured where it holds the condition.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from rigtwin.pipeline.errors import PredictError
 from rigtwin.pipeline.fit.holdout import measured
+from rigtwin.pipeline.fit.identified import load_twin
 from rigtwin.pipeline.fit.prediction import (
     DEFAULT_DRAWS,
     STATISTICS,
     Condition,
-    IdentifiedTwin,
     Prediction,
     predict_conditions,
-    with_nominal_feedforward,
 )
 from rigtwin.pipeline.predict.page import write_page
 from rigtwin.pipeline.progress import progress_bar
@@ -47,7 +44,7 @@ from rigtwin.pipeline.storage.dataset import read_logs
 from rigtwin.pipeline.storage.manifest import load_manifest
 from rigtwin.pipeline.storage.outputs import check_output, owned_output
 from rigtwin.pipeline.sweep.grid import parse_grid
-from rigtwin.twin.errors import ParameterError
+from rigtwin.pipeline.sweep.identified import design_conditions
 from rigtwin.twin.params import RigParams
 
 __all__ = ["COLUMNS", "PredictOutcome", "load_twin", "predict"]
@@ -71,66 +68,8 @@ class PredictOutcome:
     dataset: str | None
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise PredictError(f"{path}: cannot read it ({err}); pass --identified the folder "
-                           "rigtwin identify --out wrote") from err
-    if not isinstance(doc, dict):
-        raise PredictError(f"{path}: not an identification.json (not a JSON object)")
-    return doc
-
-
-def load_twin(identified: Path, rig: RigParams, thresholds: Any) -> tuple[IdentifiedTwin,
-                                                                          dict[str, Any]]:
-    """The identified twin of the folder ``identified`` (module docstring), for a test run
-    with the manifest's ``rig`` settings (trajectory, ``c0``, ``cmax``; nominal ``kr``, ``cir``
-    for the metrics) and segmentation ``thresholds``; and its identification.json."""
-    import tomllib
-
-    folder = Path(identified)
-    doc = _read_json(folder / "identification.json")
-    for key in ("variation", "parameter_covariance"):
-        if key not in doc:
-            raise PredictError(f"{folder / 'identification.json'}: no {key!r}; it was written "
-                               "by an older rigtwin identify: run rigtwin identify again")
-    toml_path = folder / "identified.toml"
-    try:
-        table = tomllib.loads(toml_path.read_text(encoding="utf-8")).get("rig", {})
-    except (OSError, tomllib.TOMLDecodeError) as err:
-        raise PredictError(f"{toml_path}: cannot read it ({err}); pass --identified the folder "
-                           "rigtwin identify --out wrote") from err
-    table = {k: v for k, v in table.items() if k != "variation"}
-    try:
-        params = RigParams.from_manifest(table, where=f"{toml_path}: [rig]")
-    except ParameterError as err:
-        raise PredictError(f"{err}; pass the identified.toml rigtwin identify wrote") from err
-    params = with_nominal_feedforward(
-        replace(params, trajectory=rig.trajectory, c0_nms_per_rad=rig.c0_nms_per_rad,
-                cmax_nms_per_rad=rig.cmax_nms_per_rad), rig)
-    cov = doc["parameter_covariance"]
-    keys = tuple(cov.get("keys", ()))
-    matrix = np.asarray(cov.get("matrix", []), dtype=float).reshape(len(keys), len(keys))
-    twin = IdentifiedTwin(params=params, keys=keys, covariance=matrix,
-                          variation=doc["variation"],
-                          metric_kr_nm_per_rad=rig.kr_nm_per_rad,
-                          metric_cir_nms_per_rad=rig.cir_nms_per_rad, thresholds=thresholds)
-    return twin, doc
-
-
 def _grid_conditions(spec_text: str, base: RigParams) -> list[Condition]:
-    spec = parse_grid(spec_text, base=base)
-    out: list[Condition] = []
-    for cand in spec.candidates():
-        overrides = (("c0_nms_per_rad", cand.c0_nms_per_rad),
-                     ("cmax_nms_per_rad", cand.cmax_nms_per_rad),
-                     ("trajectory", {"amplitude_rad": cand.amplitude_rad,
-                                     "frequency_hz": cand.frequency_hz}))
-        for profile in ("hyperbolic", "peak_constant", "medium_constant"):
-            out.append(Condition(profile=profile, eta=cand.eta,
-                                 overrides=overrides))
-    return out
+    return design_conditions(parse_grid(spec_text, base=base).candidates())
 
 
 def _measured_rows(dataset: Path | None) -> dict[tuple[str, float, float | None],

@@ -417,6 +417,9 @@ class SweepAnalysis:
     front: pd.DataFrame
     n_boot: int
     seed: int
+    predicted: pd.DataFrame | None = None
+    """A sweep on the identified rig (``rigtwin.pipeline.sweep.identified``): the prediction
+    intervals computed, one row per design and profile; ``None`` otherwise."""
 
     @property
     def n_designs(self) -> int:
@@ -475,6 +478,19 @@ class SweepAnalysis:
         if self.optimum is not None:
             return None
         forces = self.designs["design_peak_force_max"].to_numpy(dtype=float)
+        failed = (self.designs[self.designs["pi_checked"] & ~self.designs["pi_feasible"]
+                               .fillna(True).astype(bool)]
+                  if self.predicted is not None else self.designs.iloc[:0])
+        if self.n_feasible == 0 and len(failed):
+            lowest = failed.iloc[int(np.nanargmin(
+                failed["design_peak_force_pi95_high"].to_numpy(dtype=float)))]
+            return (f"no design is feasible on the identified rig: the {len(failed)} whose "
+                    f"simulated strikes stay within {self.limit.describe()} have a peak-force "
+                    "prediction interval reaching above it; the lowest upper end, candidate "
+                    f"{int(lowest['candidate'])}'s, is "
+                    f"{float(lowest['design_peak_force_pi95_high']):.4g} N. Lower the impact "
+                    "(amplitude, frequency), identify from more strikes (narrower intervals), or "
+                    "sweep a campaign whose load cell covers the force.")
         if self.n_feasible == 0 and np.isfinite(forces).any():
             lowest = self.designs.iloc[int(np.nanargmin(forces))]
             unmeasured = (f"; {self.n_unmeasured} more had a profile without a complete strike"
@@ -497,7 +513,9 @@ class SweepAnalysis:
                                "infeasible)",
                 "optimum": "its Cvr ties the smallest (the lowest candidate index is taken)",
                 "indistinguishable": "its Cvr difference interval ends at 0 (taken as "
-                                     "indistinguishable)"}
+                                     "indistinguishable)",
+                "pi_feasibility": "the upper end of its peak-force prediction interval equals "
+                                  "the force limit (taken as infeasible)"}
         for _, row in self.designs.iterrows():
             for name in filter(None, str(row.get("knife_edges", "")).split(";")):
                 out.append(f"candidate {int(row['candidate'])}: {what[name]}, within "
@@ -537,10 +555,31 @@ class SweepAnalysis:
             "pareto_front_candidates": [int(c) for c in self.front["candidate"]],
             "knife_edges": self.knife_edges,
             "bootstrap": {"resamples": self.n_boot, "seed": self.seed, "level": CI_LEVEL},
+            **self._prediction_document(),
         }
 
+    def _prediction_document(self) -> dict[str, Any]:
+        """``optimum.json``'s ``"prediction"`` on the identified rig (nothing otherwise)."""
+        if self.predicted is None:
+            return {}
+        checked = self.designs[self.designs["pi_checked"]]
+        return {"prediction": {
+            "rule": ("feasible only when the upper end of the 95 % prediction interval of the "
+                     "mean peak force of each of the design's three profiles is below the force "
+                     "limit, besides its simulated strikes"),
+            "level": CI_LEVEL,
+            "designs_per_round": int(self.predicted.attrs.get("per_round", 0)) or None,
+            "checked_candidates": [int(c) for c in checked["candidate"]],
+            "failed_candidates": [int(c) for c in
+                                  checked[~checked["pi_feasible"].astype(bool)]["candidate"]],
+            "unchecked_feasible": int((self.designs["feasible"]
+                                       & ~self.designs["pi_checked"]).sum()),
+        }}
 
-RECORD_SKIP: tuple[str, ...] = (*STRIKE_COLUMNS.values(), "cvr_ci95_low", "cvr_ci95_high")
+
+RECORD_SKIP: tuple[str, ...] = (*STRIKE_COLUMNS.values(), "cvr_ci95_low", "cvr_ci95_high",
+                                 "cvr_pi95_low", "cvr_pi95_high", "peak_force_pi95_low",
+                                 "peak_force_pi95_high")
 """Columns a reported design leaves out of ``optimum.json`` (the strikes are in the results;
 the interval is given as ``cvr_ci95``)."""
 
@@ -550,6 +589,9 @@ def _record(row: pd.Series | None) -> dict[str, Any] | None:
         return None
     out = {str(k): _plain(v) for k, v in row.items() if k not in RECORD_SKIP}
     out["cvr_ci95"] = [_plain(row["cvr_ci95_low"]), _plain(row["cvr_ci95_high"])]
+    for name in ("cvr_pi95", "peak_force_pi95"):  # on the identified rig only
+        if f"{name}_low" in row.index:
+            out[name] = [_plain(row[f"{name}_low"]), _plain(row[f"{name}_high"])]
     out["feasible"] = bool(row["feasible"])
     return out
 
@@ -574,14 +616,19 @@ def on_edge(spec: GridSpec, design: pd.Series) -> list[str]:
     return out
 
 
-def _design_columns(rows: pd.DataFrame, limit: ForceLimit) -> pd.DataFrame:
-    """Per candidate: the largest peak force over its profiles, and its status."""
+def _design_columns(rows: pd.DataFrame, limit: ForceLimit,
+                    failed: pd.Series | None = None) -> pd.DataFrame:
+    """Per candidate: the largest peak force over its profiles, and its status (infeasible
+    too where ``failed``, by candidate, is true: its prediction interval is above the limit)."""
     by = rows.groupby("candidate", sort=True)
     force = by["peak_force_max"].agg(lambda s: float(s.max()) if s.notna().all() else math.nan)
     measured = by["n"].min() > 0
     status = np.where(~measured | ~np.isfinite(force.to_numpy(float)), "unmeasured",
                       np.where(force.to_numpy(float) < limit.limit_n * (1.0 - KNIFE_EDGE),
                                "feasible", "infeasible"))
+    if failed is not None:
+        out = failed.reindex(force.index).fillna(False).astype(bool).to_numpy()
+        status = np.where((status == "feasible") & out, "infeasible", status)
     return pd.DataFrame({"candidate": force.index, "design_peak_force_max": force.to_numpy(float),
                          "status": status}).astype({"candidate": "int64"})
 
@@ -592,11 +639,14 @@ def analyse(
     limit: ForceLimit,
     n_boot: int = DEFAULT_BOOTSTRAP,
     seed: int = 0,
+    predicted: pd.DataFrame | None = None,
 ) -> SweepAnalysis:
     """Constraint, intervals, the indistinguishable set and the front (module docstring).
 
     ``results`` are a sweep's rows (``rigtwin.pipeline.sweep.store.read_chunks``); ``seed``
-    seeds the bootstrap (the sweep's ``--seed``).
+    seeds the bootstrap (the sweep's ``--seed``). ``predicted``: the prediction intervals of a
+    sweep on the identified rig (``rigtwin.pipeline.sweep.identified.predict_designs``), merged
+    into the rows; a design whose ``pi_feasible`` is false is infeasible.
     """
     rows = results.reset_index(drop=True)
     boot = bootstrap_rows(rows, n_boot=n_boot, seed=seed)
@@ -607,7 +657,15 @@ def analyse(
         **{f"{name}_se": np.asarray([_se(b) for b in boot[name]], dtype=float)
            for name in PARETO_OBJECTIVES},
     )
-    rows = rows.merge(_design_columns(rows, limit), on="candidate", how="left",
+    failed = None
+    if predicted is not None:
+        by_design = predicted.drop_duplicates("candidate").set_index("candidate")
+        failed = ~by_design["pi_feasible"].astype(bool)
+        rows = rows.merge(predicted, on=["candidate", "profile"], how="left",
+                          validate="one_to_one")
+        rows["pi_checked"] = rows["pi_checked"].astype("boolean").fillna(False).astype(bool)
+        rows["pi_feasible"] = rows["pi_feasible"].astype("boolean")
+    rows = rows.merge(_design_columns(rows, limit, failed), on="candidate", how="left",
                       validate="many_to_one")
     rows["feasible"] = rows["status"] == "feasible"
 
@@ -626,6 +684,9 @@ def analyse(
         force = float(row["design_peak_force_max"])
         if _within(force, limit.limit_n, limit.limit_n):
             edges[int(position)].append("feasibility")
+        if predicted is not None and _within(float(row["design_peak_force_pi95_high"]),
+                                             limit.limit_n, limit.limit_n):
+            edges[int(position)].append("pi_feasibility")
     if optimum is not None:
         ties = _cvr_ties(candidates)
         if len(ties) > 1:
@@ -661,6 +722,7 @@ def analyse(
         front=front,
         n_boot=n_boot,
         seed=seed,
+        predicted=predicted,
     )
 
 

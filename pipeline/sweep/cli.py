@@ -4,7 +4,7 @@
                   [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
                   [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
                   [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent]
-                  [--max-force-n N] [--quiet]
+                  [--max-force-n N] [--identified DIR [--pi-designs N]] [--quiet]
 
 Every candidate of the grid (``rigtwin.pipeline.sweep.grid``) is evaluated over ``--collisions``
 strikes with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
@@ -15,8 +15,10 @@ strikes with seeded strike-to-strike variation, for the hyperbolic profile and i
 Cvr``, the Pareto front of peak force, ``Cvr`` and RMS power, and heat maps over the grid.
 Designs whose peak force exceeds the load cell's range (or ``--max-force-n``) are infeasible;
 ``Cvr`` carries a bootstrap interval and the designs indistinguishable from the best are listed
-(``rigtwin.pipeline.sweep.analysis``; ``optimum.json`` and ``designs.csv`` for scripts). The
-command prints what it found (:func:`summary`).
+(``rigtwin.pipeline.sweep.analysis``; ``optimum.json`` and ``designs.csv`` for scripts). With
+``--identified`` the sweep runs on the rig ``rigtwin identify`` identified, and the designs that
+could be the recommendation carry 95 % prediction intervals that decide their feasibility too
+(``rigtwin.pipeline.sweep.identified``). The command prints what it found (:func:`summary`).
 """
 
 from __future__ import annotations
@@ -82,6 +84,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="largest peak force a design may reach [N] (any strike, any "
                              "profile), where lower than the campaign's load_cell_range_n "
                              "(default: that range); designs above it are infeasible")
+    parser.add_argument("--identified", type=Path, default=None, metavar="DIR",
+                        help="run on the rig rigtwin identify --out identified in DIR (its "
+                             "identified.toml parameters and identification.json variation, "
+                             "not the manifest's and --variation's), with --campaign giving the "
+                             "test settings; the designs that could be the recommendation get "
+                             "95 %% prediction intervals of Cvr and peak force for "
+                             "--collisions new strikes, and one is feasible only when the upper "
+                             "end of its peak-force interval is within the force limit")
+    parser.add_argument("--pi-designs", type=count(1, 10_000), default=None, metavar="N",
+                        help="with --identified: designs whose prediction intervals are "
+                             "computed at once, by Cvr, until one is feasible (default "
+                             "4; each costs about 20 times its simulated strikes)")
     parser.add_argument("--replace", action="store_true",
                         help="replace the results of an earlier sweep with other settings "
                              "(grid, model, strikes, seed…) in --out; without it such a folder "
@@ -104,6 +118,7 @@ def cluster_executor(address: str) -> Executor:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rigtwin.pipeline.errors import SweepError
     from rigtwin.pipeline.storage.manifest import load_manifest
     from rigtwin.pipeline.sweep.evaluate import SweepConfig
     from rigtwin.pipeline.sweep.executors import make_executor
@@ -111,6 +126,16 @@ def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.sweep.runner import run_sweep
 
     settings: dict[str, object] = {}
+    if args.identified is None and args.pi_designs is not None:
+        raise SweepError("--pi-designs: only with --identified DIR (the prediction intervals "
+                         "are of the identified rig); drop it or add --identified")
+    if args.identified is not None and args.variation:
+        raise SweepError(f"--variation {args.variation!r} with --identified: the sweep runs on "
+                         "the variation identified in "
+                         f"{args.identified / 'identification.json'}; drop --variation")
+    if args.identified is not None and args.model == "paper":
+        raise SweepError("--model paper with --identified: Model 1 has no identified "
+                         "parameters (identify fits Model 2); use --model twin or physical")
     config = SweepConfig(model=args.model, strikes=args.collisions, seed=args.seed,
                          paper_dt_s=args.paper_dt, variation=parse_variation(args.variation),
                          common_strikes=not args.independent)
@@ -119,6 +144,16 @@ def run(args: argparse.Namespace) -> int:
         config = replace(config, rig=manifest.rig, thresholds=manifest.thresholds,
                          campaign=manifest.name)
         settings["campaign"] = str(args.campaign)
+    identified = None
+    if args.identified is not None:  # a bad folder is refused before any work
+        from rigtwin.pipeline.sweep.identified import load_identified
+
+        identified = load_identified(args.identified, manifest if args.campaign else None)
+        config = replace(config, rig=identified.rig, variation=identified.variation)
+        settings["identified"] = str(args.identified)
+        settings["variation (identified)"] = ", ".join(
+            f"{k} {getattr(identified.variation, k):.4g}" for k in
+            ("contact_stiffness_rel_std", "friction_rel_std", "contact_offset_std_rad"))
     spec = parse_grid(args.grid, base=config.rig)
     executor = (cluster_executor(args.cluster) if args.cluster
                 else make_executor(workers=args.workers))
@@ -126,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
         outcome = run_sweep(spec, config, args.out, executor=executor,
                             chunk_size=args.chunk_size, progress=not args.quiet,
                             settings=settings, max_force_n=args.max_force_n,
-                            replace=args.replace)
+                            replace=args.replace, identified=identified,
+                            pi_designs=args.pi_designs)
     finally:
         executor.close()
     rate = outcome.strikes_computed / outcome.elapsed_s if outcome.elapsed_s > 0 else 0.0
@@ -160,6 +196,15 @@ def summary(outcome: SweepOutcome) -> list[str]:
             f"peak force {float(best['peak_force_mean']):.4g} N (max "
             f"{float(best['design_peak_force_max']):.4g} N), RMS power "
             f"{float(best['rms_power_mean']):.4g} W")
+        if a.predicted is not None and bool(best.get("pi_checked")):
+            lines.append(
+                f"predicted for {int(best['strikes'])} new strikes on the identified rig: Cvr "
+                f"{float(best['cvr_predicted']):.4g} (95 % PI {float(best['cvr_pi95_low']):.4g}"
+                f" to {float(best['cvr_pi95_high']):.4g}), mean peak force "
+                f"{float(best['peak_force_predicted']):.4g} N (95 % PI "
+                f"{float(best['peak_force_pi95_low']):.4g} to "
+                f"{float(best['peak_force_pi95_high']):.4g} N; upper end over its profiles "
+                f"{float(best['design_peak_force_pi95_high']):.4g} N, within the limit)")
         lines.append(f"indistinguishable from it: {len(a.indistinguishable)} of "
                      f"{a.n_feasible} feasible designs, the best included (paired bootstrap "
                      f"of the Cvr difference, 95 %); {len(a.overlapping)} have a Cvr "
@@ -170,6 +215,16 @@ def summary(outcome: SweepOutcome) -> list[str]:
         if edges:
             lines.append(f"note: the optimum is on the grid's edge ({', '.join(edges)}); "
                          "widen that range")
+    if a.predicted is not None:
+        checked = a.designs[a.designs["pi_checked"]]
+        failed = int((~checked["pi_feasible"].astype(bool)).sum())
+        lines.append(f"prediction intervals: {len(checked)} designs computed, {failed} "
+                     "infeasible by the upper end of their peak-force interval")
+        from rigtwin.pipeline.sweep.identified import test_condition_notes
+        from rigtwin.twin.params import RigParams
+
+        base = outcome.base or RigParams()
+        lines.extend(f"note: {n}" for n in test_condition_notes(a, outcome.spec, base))
     dropped = ", ".join(o.objective for o in a.dropped_objectives)
     over = ", ".join(a.kept_objectives) or "no objective"
     front = (f"Pareto front: {len(a.front)} designs over {over}"

@@ -49,5 +49,11 @@ class DaskCluster:
         finally:
             self._client.cancel([f for _, f in futures.values()])
 
+    @property
+    def pool(self) -> Any:
+        """The cluster as a ``concurrent.futures`` executor, for work other than chunks (the
+        prediction intervals)."""
+        return self._client.get_executor(pure=False)
+
     def close(self) -> None:
         self._client.close()

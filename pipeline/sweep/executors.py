@@ -16,7 +16,7 @@ the rows do not depend on the back-end, the number of workers or the order of co
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Protocol
 
 import pyarrow as pa
@@ -49,6 +49,8 @@ class InProcess:
 
     name = "in-process"
     workers = 1
+    pool = None
+    """No pool of futures: other work (the prediction intervals) runs here too."""
 
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[str, pa.Table]]:
         for key, config, candidates in tasks:
@@ -87,6 +89,11 @@ class LocalPool:
         finally:
             for future in pending:
                 future.cancel()
+
+    @property
+    def pool(self) -> ProcessPoolExecutor:
+        """The pool itself, for work other than chunks (the prediction intervals)."""
+        return self._pool
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)

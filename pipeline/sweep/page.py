@@ -40,6 +40,7 @@ from rigtwin.pipeline.sweep.analysis import (
     on_edge,
 )
 from rigtwin.pipeline.sweep.grid import AXES, GridSpec
+from rigtwin.twin.params import RigParams
 
 __all__ = ["COLUMN_LABELS", "CSS", "Drawn", "draw_figures", "on_edge", "write_page"]
 
@@ -67,6 +68,10 @@ COLUMN_LABELS: dict[str, str] = {
     "cvr": "Cvr [1]",
     "cvr_ci95": "Cvr, 95 % CI [1]",
     "cvr_diff_ci95": "Cvr − best's, 95 % CI [1]",
+    "cvr_pi95": "Cvr, 95 % prediction interval [1]",
+    "peak_force_pi95": "peak force, mean, 95 % prediction interval [N]",
+    "design_peak_force_pi95_high": "upper end of the peak-force prediction intervals, max of "
+                                   "all profiles [N]",
     "spread": "spread over feasible designs",
     "noise_se": "noise (median bootstrap SE)",
 }
@@ -121,8 +126,10 @@ def _interval(row: Mapping[str, Any], prefix: str) -> str:
 def _cell(row: Mapping[str, Any], column: str) -> str:
     if column == "cvr_diff_ci95" and row.get("is_best"):
         return "(the best)"
-    if column in ("cvr_ci95", "cvr_diff_ci95"):
+    if column in ("cvr_ci95", "cvr_diff_ci95", "cvr_pi95", "peak_force_pi95"):
         return _interval(row, column)
+    if column == "status" and row.get("pi_checked") and not row.get("pi_feasible"):
+        return "no: force prediction interval"
     if column == "status":
         return {"feasible": "yes", "infeasible": "no: force", "unmeasured": "unmeasured"}.get(
             str(row[column]), _fmt(row[column]))
@@ -393,11 +400,64 @@ def _headline(analysis: SweepAnalysis) -> str:
         f"(95 % CI {_interval(best, 'cvr_ci95')}; mean peak force "
         f"{float(best['peak_force_mean']):.4g} N, at most "
         f"{float(best['design_peak_force_max']):.4g} N; mean RMS power "
-        f"{float(best['rms_power_mean']):.4g} W; n = {strikes} strikes).<br>{ranked}.</p>"
+        f"{float(best['rms_power_mean']):.4g} W; n = {strikes} strikes).{_predicted(best)}"
+        f"<br>{ranked}.</p>"
         f"<p>{counts}. {esc(_pairing(a))} The Cvr intervals of {overlap} feasible "
         f"designs overlap the best's: separate tests of {strikes} strikes each on the rig could "
         "not rank those.</p>"
     )
+
+
+def _predicted(best: pd.Series) -> str:
+    """The recommendation's prediction intervals, on the identified rig (else nothing)."""
+    if "cvr_pi95_low" not in best.index or not bool(best.get("pi_checked")):
+        return ""
+    strikes = int(best["strikes"])
+    return (f"<br>On the identified rig, {strikes} new strikes of it will measure "
+            f"<b>Cvr {float(best['cvr_predicted']):.4g}</b> (95 % prediction interval "
+            f"{_interval(best, 'cvr_pi95')}) and a <b>mean peak force "
+            f"{float(best['peak_force_predicted']):.4g} N</b> ({_interval(best, 'peak_force_pi95')}"
+            f" N); the intervals' upper end over its three profiles, "
+            f"{float(best['design_peak_force_pi95_high']):.4g} N, is within the force limit.")
+
+
+def _prediction_section(analysis: SweepAnalysis, spec: GridSpec, base: RigParams | None) -> str:
+    """The prediction intervals on the identified rig and where a design rests on a test
+    condition rather than on damping (``rigtwin.pipeline.sweep.identified``)."""
+    from rigtwin.pipeline.sweep.identified import PI_DESIGNS, test_condition_notes
+
+    per_round = int(analysis.predicted.attrs.get("per_round", PI_DESIGNS)
+                    if analysis.predicted is not None else PI_DESIGNS)
+
+    designs = analysis.designs
+    checked = designs[designs["pi_checked"]]
+    failed = checked[~checked["pi_feasible"].astype(bool)]
+    unreached = int((designs["feasible"] & ~designs["pi_checked"]).sum())
+    swept = tuple(a.column for a in spec.swept)
+    text = (f"<h2>Prediction intervals on the identified rig</h2><p>The sweep ran on the "
+            "identified parameters and strike-to-strike variation. A design is feasible only "
+            "when, besides its simulated strikes, the upper end of the 95 % prediction interval "
+            "of the mean peak force of each of its three profiles (what that many new strikes "
+            "on the rig will measure: the parameters' uncertainty, the variation, the sampling "
+            f"of the strikes) is below {esc(analysis.limit.describe())}. The intervals were "
+            f"computed for {len(checked)} designs, those of smallest Cvr, {per_round} at a "
+            "time until one passed; "
+            f"{_are(len(failed))} infeasible by their interval although their simulated strikes "
+            "stay below the limit.")
+    if unreached:
+        text += (f" {unreached} feasible designs of larger Cvr were not reached: their "
+                 "feasibility rests on their simulated strikes alone.")
+    text += "</p>"
+    if len(checked):
+        text += _table(checked.sort_values(["cvr", "candidate"], kind="stable"),
+                       ("candidate", *swept, "status", "design_peak_force_max",
+                        "peak_force_pi95", "design_peak_force_pi95_high", "cvr", "cvr_pi95"),
+                       best=analysis.optimum)
+    notes = test_condition_notes(analysis, spec, base or RigParams())
+    if notes:
+        text += ('<h2>Test condition or damping?</h2><p id="test-condition">'
+                 + "</p><p>".join(esc(n) for n in notes) + "</p>")
+    return text
 
 
 def _pairing(analysis: SweepAnalysis) -> str:
@@ -450,8 +510,12 @@ def write_page(
     *,
     spec: GridSpec,
     settings: Mapping[str, Any],
+    base: RigParams | None = None,
 ) -> Path:
-    """Write ``out/index.html`` and ``out/figures/*.png`` (module docstring); return the page."""
+    """Write ``out/index.html`` and ``out/figures/*.png`` (module docstring); return the page.
+
+    ``base``: the rig whose test condition (trajectory) a sweep on the identified rig compares
+    the designs' with."""
     out = Path(out)
     folder = out / "figures"
     folder.mkdir(parents=True, exist_ok=True)
@@ -495,7 +559,10 @@ def write_page(
                         f"(95 % CI {_interval(other, 'cvr_ci95')}).</p>")
     designs = analysis.designs.sort_values(["feasible", "cvr", "candidate"],
                                            ascending=[False, True, True], kind="stable")
+    predicted = ("" if analysis.predicted is None
+                 else _prediction_section(analysis, spec, base))
     body = f"""{_headline(analysis)}
+{predicted}
 {_unconstrained_note(analysis)}
 {edge_note}
 {optimum_section}

@@ -12,6 +12,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
@@ -23,6 +24,7 @@ from rigtwin.pipeline.storage.outputs import claim_work_folder, owned_output
 from rigtwin.pipeline.storage.schema import content_key
 from rigtwin.pipeline.sweep.analysis import (
     DEFAULT_BOOTSTRAP,
+    ForceLimit,
     SweepAnalysis,
     analyse,
     force_limit,
@@ -41,6 +43,10 @@ from rigtwin.pipeline.sweep.store import (
     write_chunk,
     write_csv,
 )
+from rigtwin.twin.params import RigParams
+
+if TYPE_CHECKING:
+    from rigtwin.pipeline.sweep.identified import IdentifiedRig
 
 __all__ = ["DESIGN_COLUMNS", "SweepOutcome", "design_table", "plan_chunks", "run_sweep"]
 
@@ -63,6 +69,8 @@ class SweepOutcome:
     (``rigtwin.pipeline.sweep.analysis``)."""
     spec: GridSpec
     page: Path | None
+    base: RigParams | None = None
+    """The rig the designs were set on (their test condition is compared with its)."""
 
     @property
     def optimum(self) -> pd.Series | None:
@@ -91,8 +99,14 @@ DESIGN_COLUMNS: tuple[str, ...] = (
 
 
 def design_table(analysis: SweepAnalysis, spec: GridSpec) -> pd.DataFrame:
-    """``designs.csv``: the swept parameters, then :data:`DESIGN_COLUMNS`, by candidate."""
-    return analysis.designs[[*(a.column for a in spec.swept), *DESIGN_COLUMNS]]
+    """``designs.csv``: the swept parameters, then :data:`DESIGN_COLUMNS`, by candidate (on the
+    identified rig, then ``rigtwin.pipeline.sweep.identified.PREDICTED_COLUMNS``)."""
+    extra: tuple[str, ...] = ()
+    if analysis.predicted is not None:
+        from rigtwin.pipeline.sweep.identified import PREDICTED_COLUMNS
+
+        extra = PREDICTED_COLUMNS
+    return analysis.designs[[*(a.column for a in spec.swept), *DESIGN_COLUMNS, *extra]]
 
 
 def plan_chunks(
@@ -122,6 +136,8 @@ def run_sweep(
     max_force_n: float | None = None,
     n_boot: int = DEFAULT_BOOTSTRAP,
     replace: bool = False,
+    identified: IdentifiedRig | None = None,
+    pi_designs: int | None = None,
 ) -> SweepOutcome:
     """Evaluate every chunk of ``spec`` not yet in ``out``, analyse the rows, write the page.
 
@@ -137,6 +153,10 @@ def run_sweep(
     holding a sweep of other chunks (another grid, model, strikes, seed…) is replaced only with
     ``replace`` (``--replace``), else refused before anything is written. The outputs replace
     the folder's in one swap at the end (``rigtwin.pipeline.sweep.store``).
+
+    ``identified`` (``--identified``; ``config`` then runs its rig and variation): the designs
+    that could be the recommendation get prediction intervals, ``pi_designs`` at a time, and
+    decide feasibility too (``rigtwin.pipeline.sweep.identified``).
     """
     limit = force_limit(config.rig.load_cell_range_n, max_force_n)  # bad input fails first
     if n_boot < 1:
@@ -182,7 +202,16 @@ def run_sweep(
     elapsed = time.perf_counter() - started
 
     results = read_chunks(out, [k for k, _ in chunks])
-    analysis = analyse(results, limit=limit, n_boot=n_boot, seed=config.seed)
+    if identified is None:
+        analysis = analyse(results, limit=limit, n_boot=n_boot, seed=config.seed)
+    else:
+        analysis = _predicted_analysis(results, spec, config, identified, executor,
+                                       limit=limit, n_boot=n_boot, pi_designs=pi_designs,
+                                       progress=progress)
+        checked = int(analysis.designs["pi_checked"].sum())
+        info["prediction intervals"] = (
+            f"95 %, {identified.draws} twins drawn per design from {identified.folder}, "
+            f"{config.strikes} strikes each; {checked} designs computed")
     path = None
     # one swap: the run's chunks, sweep.json, the analysis and the page replace the folder whole
     with owned_output(out, "sweep", marker={"plan": plan, "settings": info["grid"]}) as stage:
@@ -196,8 +225,8 @@ def run_sweep(
         if page:
             info["elapsed_s (this run)"] = f"{elapsed:.1f}"
             info["chunks computed (this run)"] = len(computed)
-            path = out / write_page(stage, analysis, spec=spec,
-                                    settings=info).relative_to(stage)
+            path = out / write_page(stage, analysis, spec=spec, settings=info,
+                                    base=config.rig).relative_to(stage)
     return SweepOutcome(
         results=results,
         chunks=tuple(k for k, _ in chunks),
@@ -207,4 +236,22 @@ def run_sweep(
         analysis=analysis,
         spec=spec,
         page=path,
+        base=config.rig,
     )
+
+
+def _predicted_analysis(results: pd.DataFrame, spec: GridSpec, config: SweepConfig,
+                        identified: IdentifiedRig, executor: Executor, *, limit: ForceLimit,
+                        n_boot: int, pi_designs: int | None, progress: bool) -> SweepAnalysis:
+    """The analysis with the prediction intervals (``rigtwin.pipeline.sweep.identified``), on
+    the sweep's own back-end where it offers a pool of futures (else here)."""
+    from rigtwin.pipeline.sweep.identified import PI_DESIGNS, check_designs
+
+    pool = getattr(executor, "pool", None)
+    with progress_bar(unit="series", show=progress,
+                      desc="sweep: prediction intervals (designs x profiles x twins)") as bar:
+        return check_designs(results, spec, identified, strikes=config.strikes,
+                             seed=config.seed, limit=limit, n_boot=n_boot,
+                             per_round=pi_designs or PI_DESIGNS, executor=pool,
+                             workers=executor.workers if pool is not None else 1,
+                             tick=bar.update)
