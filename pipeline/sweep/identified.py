@@ -322,14 +322,20 @@ def test_condition_notes(analysis: SweepAnalysis, spec: GridSpec, base: RigParam
         else:
             out.append("The recommendation runs at the campaign's test condition (amplitude "
                        "and frequency): its Cvr and feasibility rest on damping.")
-    if feasible_there == 0 and analysis.n_feasible:
+    changed = " or ".join(varied)
+    if not at_campaign.any():
+        own = ", ".join(f"{'amplitude A' if n == 'amplitude' else 'frequency f'} = "
+                        f"{_campaign_value(base, n):.4g} {'rad' if n == 'amplitude' else 'Hz'}"
+                        for n in TEST_CONDITIONS)
+        out.append(f"The grid holds no design at the campaign's test condition ({own}): every "
+                   f"design's Cvr and feasibility rest on the changed {changed} as much as on "
+                   "its damping.")
+    elif feasible_there == 0 and analysis.n_feasible:
         out.append(f"No design is feasible at the campaign's test condition: all "
-                   f"{analysis.n_feasible} feasible designs rely on a changed "
-                   f"{' or '.join(varied)} rather than on damping.")
-    elif analysis.n_feasible:
-        others = analysis.n_feasible - feasible_there
-        if others:
-            out.append(f"{others} of the {analysis.n_feasible} feasible designs run at a test "
-                       f"condition other than the campaign's ({' or '.join(varied)} changed); "
-                       f"{feasible_there} are feasible at the campaign's own.")
+                   f"{analysis.n_feasible} feasible designs rely on a changed {changed} rather "
+                   "than on damping.")
+    elif analysis.n_feasible and analysis.n_feasible > feasible_there:
+        out.append(f"{analysis.n_feasible - feasible_there} of the {analysis.n_feasible} "
+                   f"feasible designs run at a test condition other than the campaign's "
+                   f"({changed} changed); {feasible_there} are feasible at the campaign's own.")
     return out
