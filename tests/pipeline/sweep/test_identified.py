@@ -21,15 +21,7 @@ from rigtwin.pipeline.sweep.identified import PREDICTED_COLUMNS
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 from tests.pipeline.emulated_logs import NOMINAL, emulate_dataset
-
-CAMPAIGN = """[campaign]
-name = "c"
-
-[[log]]
-path = "logs/h"
-profile = "hyperbolic"
-eta = 1.0
-"""
+from tests.pipeline.predict.test_run import CAMPAIGN  # a campaign's settings, no logs needed
 
 VARIATION = {
     "contact_stiffness_rel_std": {"value": 0.05, "ci95": [0.04, 0.06], "unit": "1"},
