@@ -568,7 +568,7 @@ class SweepAnalysis:
                      "mean peak force of each of the design's three profiles is below the force "
                      "limit, besides its simulated strikes"),
             "level": CI_LEVEL,
-            "designs_per_round": int(self.predicted.attrs.get("per_round", 0)) or None,
+            "budget": self.predicted.attrs.get("budget"),
             "checked_candidates": [int(c) for c in checked["candidate"]],
             "failed_candidates": [int(c) for c in
                                   checked[~checked["pi_feasible"].astype(bool)]["candidate"]],

@@ -92,10 +92,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "95 %% prediction intervals of Cvr and peak force for "
                              "--collisions new strikes, and one is feasible only when the upper "
                              "end of its peak-force interval is within the force limit")
-    parser.add_argument("--pi-designs", type=count(1, 10_000), default=None, metavar="N",
-                        help="with --identified: designs whose prediction intervals are "
-                             "computed at once, by Cvr, until one is feasible (default "
-                             "4; each costs about 20 times its simulated strikes)")
+    parser.add_argument("--pi-designs", type=count(0, 1_000_000), default=None, metavar="N",
+                        help="with --identified: the most designs, besides the recommendation, "
+                             "that get prediction intervals: those indistinguishable from it, "
+                             "then those on the Pareto front, by Cvr (default 24; each costs "
+                             "about 20 times its simulated strikes)")
     parser.add_argument("--replace", action="store_true",
                         help="replace the results of an earlier sweep with other settings "
                              "(grid, model, strikes, seed…) in --out; without it such a folder "

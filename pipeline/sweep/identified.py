@@ -8,7 +8,7 @@ parameters and :class:`~rigtwin.twin.variation.StrikeVariation`'s defaults, and 
 first judged, as without ``--identified``, on its simulated strikes
 (:mod:`rigtwin.pipeline.sweep.analysis`).
 
-Then the designs that could be the recommendation get **prediction intervals**: what
+Then the designs the sweep's verdicts name get **prediction intervals**: what
 ``--collisions`` new strikes of the design on the rig will measure (the parameters' uncertainty
 from the fit's covariance, the identified variation and its uncertainty, the sampling of N
 strikes), by the machinery of ``rigtwin predict``
@@ -16,12 +16,19 @@ strikes), by the machinery of ``rigtwin predict``
 and its two constants derived per drawn twin by the Table I procedure). A design is feasible
 only when, besides its simulated strikes, the upper end of the 95 % prediction interval of the
 mean peak force of each of its three profiles is below the force limit (testing it means running
-its constants too). The intervals cost about twenty times the sweep's own strikes per design,
-so they are computed for the feasible designs in the order of their ``Cvr``
-(:func:`ranked`: smallest first, ties within the analysis' ``KNIFE_EDGE`` to the lowest
-candidate index), :data:`PI_DESIGNS` at a time, until one passes: that design is the
-recommendation, every design of smaller ``Cvr`` having failed on its interval. Designs after it
-keep the verdict of their simulated strikes (``pi_checked`` false in ``designs.csv``).
+its constants too).
+
+An interval costs about twenty times the sweep's own strikes of the design, so not every design
+gets one (:func:`check_designs`). The recommendation always does: the feasible design of smallest
+``Cvr`` is checked, and where its interval fails it turns infeasible and the next takes its place,
+until one passes or none is left, so the recommendation is the design of smallest ``Cvr`` whose
+interval is within the limit. Then the designs the sweep cannot tell from it (the paired
+bootstrap) and those on the Pareto front are checked too, by ``Cvr``, up to
+:data:`PI_DESIGNS` of them (``--pi-designs``); each round re-analyses, since a design that fails
+changes the sets. The other designs, with larger ``Cvr`` and on no verdict, keep the verdict of
+their simulated strikes (``pi_checked`` false in ``designs.csv``; the page counts them). Which
+designs are checked follows the analysis' own verdicts, which are taken off knife edges
+(``rigtwin.pipeline.sweep.analysis``, point 5).
 
 An interval's end within ``KNIFE_EDGE`` (relative) of the limit is taken as infeasible and
 reported as a knife edge, as the nominal force verdict is.
@@ -62,21 +69,25 @@ from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 
 __all__ = [
+    "PI_BATCH",
     "PI_DESIGNS",
     "PREDICTED_COLUMNS",
     "TEST_CONDITIONS",
     "IdentifiedRig",
+    "by_cvr",
     "check_designs",
     "design_conditions",
     "load_identified",
     "predict_designs",
-    "ranked",
     "test_condition_notes",
 ]
 
-PI_DESIGNS = 4
-"""Designs whose prediction intervals are computed at once (module docstring): about 3 s for
-four designs of 20 strikes on two cores."""
+PI_DESIGNS = 24
+"""The most designs checked for the indistinguishable set and the front, beyond the search for the
+recommendation (module docstring): at 20 strikes about 0.8 s each on two cores."""
+
+PI_BATCH = 4
+"""Designs predicted together in one round (the work spreads over the workers)."""
 
 TEST_CONDITIONS: tuple[str, ...] = ("amplitude", "frequency")
 """The grid's axes that set the test (the plate's motion) rather than the damper."""
@@ -160,19 +171,6 @@ def design_conditions(candidates: Sequence[Candidate]) -> list[Condition]:
     return out
 
 
-def ranked(designs: pd.DataFrame, count: int, *, skip: int = 0) -> list[int]:
-    """Candidates ``skip`` to ``skip + count`` of the feasible designs (one hyperbolic row each)
-    by ``Cvr``, as :func:`~rigtwin.pipeline.sweep.analysis.argmin_cvr` picks: the smallest
-    first, ties within ``KNIFE_EDGE`` to the lowest candidate index."""
-    rows = designs[designs["feasible"] & np.isfinite(designs["cvr"].to_numpy(float))]
-    out: list[int] = []
-    while len(rows) and len(out) < skip + count:
-        best = argmin_cvr(rows)
-        out.append(int(best["candidate"]))
-        rows = rows[rows["candidate"] != best["candidate"]]
-    return out[skip:]
-
-
 def predict_designs(
     identified: IdentifiedRig,
     candidates: Sequence[Candidate],
@@ -188,7 +186,10 @@ def predict_designs(
     ``candidate``, ``profile`` and :data:`PREDICTED_COLUMNS` (the design-level ones repeated on
     each of its rows)."""
     if not candidates:
-        return pd.DataFrame(columns=["candidate", "profile", *PREDICTED_COLUMNS])
+        frame = pd.DataFrame({"candidate": pd.Series(dtype="int64"),
+                              "profile": pd.Series(dtype=object),
+                              **{c: pd.Series(dtype=float) for c in PREDICTED_COLUMNS}})
+        return frame.astype({"pi_checked": bool, "pi_feasible": bool})
     conditions = design_conditions(candidates)
     prediction = predict_conditions(identified.twin, conditions, n_strikes=strikes,
                                     draws=identified.draws, seed=seed, executor=executor,
@@ -219,6 +220,34 @@ def predict_designs(
     return frame[["candidate", "profile", *PREDICTED_COLUMNS]]
 
 
+def by_cvr(designs: pd.DataFrame) -> list[int]:
+    """The candidates of ``designs`` (hyperbolic rows with a finite ``Cvr``) by ``Cvr`` as
+    :func:`~rigtwin.pipeline.sweep.analysis.argmin_cvr` picks: smallest first, values within
+    ``KNIFE_EDGE`` of each other by candidate index."""
+    rows = designs[np.isfinite(designs["cvr"].to_numpy(float))]
+    out: list[int] = []
+    while len(rows):
+        best = int(argmin_cvr(rows)["candidate"])
+        out.append(best)
+        rows = rows[rows["candidate"] != best]
+    return out
+
+
+def _next_optima(analysis: SweepAnalysis, checked: set[int]) -> list[int]:
+    """The optimum and the feasible designs that take its place should it fail, by ``Cvr``:
+    :data:`PI_BATCH` not yet checked."""
+    d = analysis.designs
+    return [c for c in by_cvr(d[d["feasible"]]) if c not in checked][:PI_BATCH]
+
+
+def _verdict_designs(analysis: SweepAnalysis) -> list[int]:
+    """The feasible designs the verdicts name besides the optimum: those indistinguishable from
+    it by ``Cvr``, then those on the front by ``Cvr``."""
+    d = analysis.designs[analysis.designs["feasible"]]
+    return [*by_cvr(d[d["indistinguishable"]]),
+            *by_cvr(d[d["on_front"] & ~d["indistinguishable"]])]
+
+
 def check_designs(
     results: pd.DataFrame,
     spec: GridSpec,
@@ -228,36 +257,45 @@ def check_designs(
     seed: int,
     limit: ForceLimit,
     n_boot: int,
-    per_round: int = PI_DESIGNS,
+    budget: int = PI_DESIGNS,
     executor: Executor | None = None,
     workers: int = 1,
     tick: Callable[[int], None] | None = None,
 ) -> SweepAnalysis:
-    """The sweep's analysis with the prediction intervals of the designs that could be the
-    recommendation (module docstring): ``per_round`` designs at a time by ``Cvr`` until one's
-    peak-force intervals are all below the limit, then the analysis again with the designs that
-    failed on them infeasible."""
-    if per_round < 1:
-        raise SweepError(f"--pi-designs {per_round}: need at least 1")
-    nominal = analyse(results, limit=limit, n_boot=n_boot, seed=seed)
+    """The sweep's analysis with the prediction intervals of the designs its verdicts name
+    (module docstring): the optimum (with the designs next to it by ``Cvr``, :data:`PI_BATCH`
+    a round) until one passes, then up to ``budget`` designs indistinguishable from it or on the
+    front, re-analysing after each round with the designs that failed on their interval
+    infeasible."""
+    if budget < 0:
+        raise SweepError(f"--pi-designs {budget}: need at least 0")
     by_index = {c.index: c for c in spec.candidates()}
     frames: list[pd.DataFrame] = []
-    done = 0
+    checked: set[int] = set()
+    extra = 0
+    analysis = analyse(results, limit=limit, n_boot=n_boot, seed=seed)
     while True:
-        batch = ranked(nominal.designs, per_round, skip=done)
-        if not batch:
+        best = analysis.optimum
+        if best is not None and int(best["candidate"]) not in checked:
+            todo = _next_optima(analysis, checked)  # the recommendation: not charged to budget
+        else:
+            room = min(PI_BATCH, budget - extra)
+            todo = [c for c in _verdict_designs(analysis) if c not in checked][:max(room, 0)]
+            extra += len(todo)
+        if not todo:
             break
-        found = predict_designs(identified, [by_index[c] for c in batch], strikes=strikes,
-                                seed=seed, limit=limit, executor=executor, workers=workers,
-                                tick=tick)
-        frames.append(found)
-        done += len(batch)
-        if bool(found["pi_feasible"].any()):
-            break
-    predicted = (pd.concat(frames, ignore_index=True) if frames
-                 else predict_designs(identified, [], strikes=strikes, seed=seed, limit=limit))
-    predicted.attrs["per_round"] = per_round
-    return analyse(results, limit=limit, n_boot=n_boot, seed=seed, predicted=predicted)
+        frames.append(predict_designs(identified, [by_index[c] for c in todo],
+                                      strikes=strikes, seed=seed, limit=limit,
+                                      executor=executor, workers=workers, tick=tick))
+        checked.update(todo)
+        analysis = analyse(results, limit=limit, n_boot=n_boot, seed=seed,
+                           predicted=pd.concat(frames, ignore_index=True))
+    if not frames:  # no design is feasible on its simulated strikes: nothing to predict
+        empty = predict_designs(identified, [], strikes=strikes, seed=seed, limit=limit)
+        analysis = analyse(results, limit=limit, n_boot=n_boot, seed=seed, predicted=empty)
+    if analysis.predicted is not None:
+        analysis.predicted.attrs["budget"] = budget
+    return analysis
 
 
 def _campaign_value(base: RigParams, name: str) -> float:

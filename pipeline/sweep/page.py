@@ -426,13 +426,13 @@ def _prediction_section(analysis: SweepAnalysis, spec: GridSpec, base: RigParams
     condition rather than on damping (``rigtwin.pipeline.sweep.identified``)."""
     from rigtwin.pipeline.sweep.identified import PI_DESIGNS, test_condition_notes
 
-    per_round = int(analysis.predicted.attrs.get("per_round", PI_DESIGNS)
-                    if analysis.predicted is not None else PI_DESIGNS)
-
+    budget = (analysis.predicted.attrs.get("budget", PI_DESIGNS)
+              if analysis.predicted is not None else PI_DESIGNS)
     designs = analysis.designs
     checked = designs[designs["pi_checked"]]
     failed = checked[~checked["pi_feasible"].astype(bool)]
-    unreached = int((designs["feasible"] & ~designs["pi_checked"]).sum())
+    unchecked = designs["feasible"] & ~designs["pi_checked"]
+    named = int((unchecked & (designs["indistinguishable"] | designs["on_front"])).sum())
     swept = tuple(a.column for a in spec.swept)
     text = (f"<h2>Prediction intervals on the identified rig</h2><p>The sweep ran on the "
             "identified parameters and strike-to-strike variation. A design is feasible only "
@@ -440,13 +440,18 @@ def _prediction_section(analysis: SweepAnalysis, spec: GridSpec, base: RigParams
             "of the mean peak force of each of its three profiles (what that many new strikes "
             "on the rig will measure: the parameters' uncertainty, the variation, the sampling "
             f"of the strikes) is below {esc(analysis.limit.describe())}. The intervals were "
-            f"computed for {len(checked)} designs, those of smallest Cvr, {per_round} at a "
-            "time until one passed; "
-            f"{_are(len(failed))} infeasible by their interval although their simulated strikes "
-            "stay below the limit.")
-    if unreached:
-        text += (f" {unreached} feasible designs of larger Cvr were not reached: their "
+            f"computed for {len(checked)} designs: the recommendation (the feasible designs "
+            "checked in the order of their Cvr until one passed), then the designs "
+            "indistinguishable from it and those on the Pareto front, by Cvr (at most "
+            f"{budget} of those, --pi-designs). {_are(len(failed))} infeasible by their "
+            "interval although their simulated strikes stay below the limit.")
+    if named:
+        text += (f" <b>{named} of the designs indistinguishable from the recommendation or on "
+                 f"the front were not checked</b> (over the {budget} of --pi-designs): their "
                  "feasibility rests on their simulated strikes alone.")
+    if int(unchecked.sum()) - named:
+        text += (f" {int(unchecked.sum()) - named} other feasible designs, of larger Cvr and "
+                 "on no verdict, were not checked either.")
     text += "</p>"
     if len(checked):
         text += _table(checked.sort_values(["cvr", "candidate"], kind="stable"),

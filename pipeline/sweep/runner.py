@@ -154,9 +154,9 @@ def run_sweep(
     ``replace`` (``--replace``), else refused before anything is written. The outputs replace
     the folder's in one swap at the end (``rigtwin.pipeline.sweep.store``).
 
-    ``identified`` (``--identified``; ``config`` then runs its rig and variation): the designs
-    that could be the recommendation get prediction intervals, ``pi_designs`` at a time, and
-    decide feasibility too (``rigtwin.pipeline.sweep.identified``).
+    ``identified`` (``--identified``; ``config`` then runs its rig and variation): the
+    recommendation and up to ``pi_designs`` more designs its verdicts name get prediction
+    intervals, which decide feasibility too (``rigtwin.pipeline.sweep.identified``).
     """
     limit = force_limit(config.rig.load_cell_range_n, max_force_n)  # bad input fails first
     if n_boot < 1:
@@ -252,6 +252,7 @@ def _predicted_analysis(results: pd.DataFrame, spec: GridSpec, config: SweepConf
                       desc="sweep: prediction intervals (designs x profiles x twins)") as bar:
         return check_designs(results, spec, identified, strikes=config.strikes,
                              seed=config.seed, limit=limit, n_boot=n_boot,
-                             per_round=pi_designs or PI_DESIGNS, executor=pool,
+                             budget=PI_DESIGNS if pi_designs is None else pi_designs,
+                             executor=pool,
                              workers=executor.workers if pool is not None else 1,
                              tick=bar.update)

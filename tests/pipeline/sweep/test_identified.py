@@ -211,3 +211,35 @@ def test_the_chain_from_emulated_logs_to_the_recommendation(
     assert math.isfinite(low)
     assert low < best["peak_force_predicted"] < high < doc["force_limit_n"]
     assert "predicted for 4 new strikes on the identified rig" in text
+
+
+@pytest.mark.slow
+def test_the_recommendation_is_checked_first_and_the_rest_within_the_budget(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fit = _identified(tmp_path)
+    grid = ("--grid", "eta=0:2:6", "--collisions", "3")
+    assert _sweep(tmp_path, fit, *grid, "--pi-designs", "0") == 0
+    designs = pd.read_csv(tmp_path / "out" / "designs.csv")
+    doc = json.loads((tmp_path / "out" / "optimum.json").read_text())
+    best = doc["argmin_cvr"]
+    assert best is not None
+    assert best["pi_checked"]
+    # one round: the optimum and the three next to it by Cvr, should it have failed
+    checked = designs[designs["pi_checked"]]
+    assert len(checked) == 4
+    by_cvr = designs.sort_values(["cvr", "candidate"])["candidate"].tolist()
+    assert sorted(checked["candidate"]) == sorted(by_cvr[:4])
+    assert designs[~designs["pi_checked"]]["pi_feasible"].isna().all()
+    assert doc["prediction"]["budget"] == 0
+    assert doc["prediction"]["unchecked_feasible"] == 2
+    page = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+    assert "(at most 0 of those, --pi-designs)" in page
+
+    # a limit no simulated strike meets: nothing to predict, nothing recommended
+    capsys.readouterr()
+    assert _sweep(tmp_path, fit, *grid, "--max-force-n", "5") == 0
+    doc = json.loads((tmp_path / "out" / "optimum.json").read_text())
+    assert doc["argmin_cvr"] is None
+    assert doc["prediction"]["checked_candidates"] == []
+    assert "argmin Cvr: none: no design is feasible: each of the 6 measured" in \
+        capsys.readouterr().out
