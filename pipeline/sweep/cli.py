@@ -185,7 +185,9 @@ def summary(outcome: SweepOutcome) -> list[str]:
     a = outcome.analysis
     lines = [f"feasible: {a.n_feasible} of {a.n_designs} designs, {a.n_infeasible} "
              "infeasible" + (f", {a.n_unmeasured} unmeasured" if a.n_unmeasured else "")
-             + f" (peak force of any strike and profile above {a.limit.describe()})"]
+             + f" (peak force of any strike and profile above {a.limit.describe()}"
+             + ("; or, checked on the identified rig, the upper end of a profile's peak-force "
+                "prediction interval" if a.predicted is not None else "") + ")"]
     best = a.optimum
     if best is None:
         lines.append(f"argmin Cvr: none: {a.note}")

@@ -373,8 +373,10 @@ def _curves(analysis: SweepAnalysis, spec: GridSpec) -> list[Drawn]:
 def _headline(analysis: SweepAnalysis) -> str:
     a = analysis
     best = a.optimum
+    rule = ("" if a.predicted is None else "; on the identified rig, for a checked design, the "
+            "upper end of each profile's peak-force prediction interval too")
     counts = (f"{a.n_feasible} of {a.n_designs} designs are feasible (the peak force of every "
-              f"strike of every profile within {esc(a.limit.describe())}). "
+              f"strike of every profile within {esc(a.limit.describe())}{rule}). "
               f"{_are(a.n_infeasible)} not (greyed below: left out of the optimum, the "
               "indistinguishable set and the Pareto front)")
     if a.n_unmeasured:
