@@ -243,3 +243,25 @@ def test_the_recommendation_is_checked_first_and_the_rest_within_the_budget(
     assert doc["prediction"]["checked_candidates"] == []
     assert "argmin Cvr: none: no design is feasible: each of the 6 measured" in \
         capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_the_intervals_on_a_dask_cluster_are_those_of_this_process(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    distributed = pytest.importorskip("distributed")
+    fit = _identified(tmp_path)
+    grid = ("--grid", "eta=0:2:2", "--collisions", "3")
+    assert _sweep(tmp_path, fit, *grid) == 0
+    here = pd.read_csv(tmp_path / "out" / "designs.csv")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert main(["sweep", "--campaign", str(tmp_path / "campaign.toml"), "--identified",
+                     str(fit), *grid, "--cluster", cluster.scheduler_address, "--quiet",
+                     "--out", str(tmp_path / "dask")]) == 0
+    there = pd.read_csv(tmp_path / "dask" / "designs.csv")
+    assert there["pi_checked"].tolist() == here["pi_checked"].tolist()
+    for column in ("cvr_pi95_low", "cvr_pi95_high", "peak_force_pi95_low",
+                   "peak_force_pi95_high"):
+        scale = float(here[column].abs().max())
+        assert there[column].to_numpy() == pytest.approx(here[column].to_numpy(),
+                                                          abs=1e-9 * scale)
