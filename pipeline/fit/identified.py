@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from rigtwin.pipeline.errors import PredictError
 from rigtwin.pipeline.fit.prediction import IdentifiedTwin, with_nominal_feedforward
@@ -51,10 +52,14 @@ def load_twin(identified: Path, rig: RigParams, thresholds: Any) -> tuple[Identi
                                "by an older rigtwin identify: run rigtwin identify again")
     toml_path = folder / "identified.toml"
     try:
-        table = tomllib.loads(toml_path.read_text(encoding="utf-8")).get("rig", {})
+        table = tomllib.loads(toml_path.read_text(encoding="utf-8")).get("rig")
     except (OSError, tomllib.TOMLDecodeError) as err:
         raise PredictError(f"{toml_path}: cannot read it ({err}); pass --identified the folder "
                            "rigtwin identify --out wrote") from err
+    if not isinstance(table, dict):
+        raise PredictError(f"{toml_path}: no [rig] table, so not the identified.toml rigtwin "
+                           "identify writes; pass --identified the folder rigtwin identify "
+                           "--out wrote")
     table = {k: v for k, v in table.items() if k != "variation"}
     try:
         params = RigParams.from_manifest(table, where=f"{toml_path}: [rig]")
@@ -63,12 +68,36 @@ def load_twin(identified: Path, rig: RigParams, thresholds: Any) -> tuple[Identi
     params = with_nominal_feedforward(
         replace(params, trajectory=rig.trajectory, c0_nms_per_rad=rig.c0_nms_per_rad,
                 cmax_nms_per_rad=rig.cmax_nms_per_rad), rig)
-    cov = doc["parameter_covariance"]
-    keys = tuple(cov.get("keys", ()))
-    matrix = np.asarray(cov.get("matrix", []), dtype=float).reshape(len(keys), len(keys))
+    keys, matrix = _covariance(doc, folder / "identification.json", params)
+    if not isinstance(doc["variation"], dict):
+        raise PredictError(f"{folder / 'identification.json'}: \"variation\" is not an object "
+                           "of terms; run rigtwin identify again")
     twin = IdentifiedTwin(params=params, keys=keys, covariance=matrix,
                           variation=doc["variation"],
                           metric_kr_nm_per_rad=rig.kr_nm_per_rad,
                           metric_cir_nms_per_rad=rig.cir_nms_per_rad, thresholds=thresholds)
     return twin, doc
 
+
+
+def _covariance(doc: dict[str, Any], path: Path,
+                params: RigParams) -> tuple[tuple[str, ...], npt.NDArray[np.float64]]:
+    """``parameter_covariance``'s keys (rig parameters) and its square, finite matrix."""
+    cov = doc["parameter_covariance"]
+    remedy = "run rigtwin identify again"
+    if not isinstance(cov, dict):
+        raise PredictError(f"{path}: \"parameter_covariance\" is not an object; {remedy}")
+    keys = tuple(cov.get("keys", ()))
+    unknown = [k for k in keys if not isinstance(k, str) or not hasattr(params, k)]
+    if unknown:
+        raise PredictError(f"{path}: \"parameter_covariance\" names {unknown!r}, not rig "
+                           f"parameters; {remedy}")
+    try:
+        matrix = np.asarray(cov.get("matrix", []), dtype=float).reshape(len(keys), len(keys))
+    except (TypeError, ValueError) as err:
+        raise PredictError(f"{path}: \"parameter_covariance\" matrix is not {len(keys)} x "
+                           f"{len(keys)} numbers ({err}); {remedy}") from err
+    if not np.isfinite(matrix).all():
+        raise PredictError(f"{path}: \"parameter_covariance\" matrix holds a value that is not "
+                           f"finite; {remedy}")
+    return keys, matrix

@@ -143,10 +143,18 @@ def load_identified(folder: Path, manifest: Manifest | None) -> IdentifiedRig:
     except PredictError as err:
         raise SweepError(str(err)) from err
     terms = doc["variation"]
-    found = [t for t in _TERMS if isinstance(terms, Mapping) and isinstance(terms.get(t), Mapping)
-             and terms[t].get("value") is not None
-             and math.isfinite(float(terms[t]["value"]))]
-    if not found:
+
+    def identified_term(name: str) -> bool:
+        entry = terms.get(name)
+        if not isinstance(entry, Mapping) or entry.get("value") is None:
+            return False
+        value = entry["value"]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise SweepError(f"{folder / 'identification.json'}: \"variation\" {name} value "
+                             f"{value!r} is not a number; run rigtwin identify again")
+        return math.isfinite(float(value))
+
+    if not [t for t in _TERMS if identified_term(t)]:
         raise SweepError(f"{folder / 'identification.json'}: its \"variation\" identifies no "
                          f"term ({', '.join(_TERMS)}: each null or missing), so the sweep would "
                          "run strikes without variation; identify logs with more complete "

@@ -265,3 +265,24 @@ def test_the_intervals_on_a_dask_cluster_are_those_of_this_process(
         scale = float(here[column].abs().max())
         assert there[column].to_numpy() == pytest.approx(here[column].to_numpy(),
                                                           abs=1e-9 * scale)
+
+
+def test_a_damaged_identification_is_refused_naming_what_is_wrong(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fit = _identified(tmp_path)
+    good = json.loads((fit / "identification.json").read_text())
+    for damage, said in (
+            ({"parameter_covariance": {"keys": ["kr_nm_per_rad"], "matrix": [[1.0, 2.0]]}},
+             "\"parameter_covariance\" matrix is not 1 x 1 numbers"),
+            ({"parameter_covariance": {"keys": ["no_such"], "matrix": [[1.0]]}},
+             "\"parameter_covariance\" names ['no_such'], not rig parameters"),
+            ({"variation": {"friction_rel_std": {"value": "big"}}},
+             "\"variation\" friction_rel_std value 'big' is not a number")):
+        (fit / "identification.json").write_text(json.dumps({**good, **damage}))
+        err = _error(capsys, _sweep(tmp_path, fit, "--grid", "eta=1"))
+        assert f"rigtwin: error: {fit / 'identification.json'}: {said}" in err
+    (fit / "identification.json").write_text(json.dumps(good))
+    (fit / "identified.toml").write_text("[other]\nx = 1\n")
+    err = _error(capsys, _sweep(tmp_path, fit, "--grid", "eta=1"))
+    assert f"{fit / 'identified.toml'}: no [rig] table" in err
+    assert not (tmp_path / "out").exists()
