@@ -568,6 +568,7 @@ class SweepAnalysis:
                      "mean peak force of each of the design's three profiles is below the force "
                      "limit, besides its simulated strikes"),
             "level": CI_LEVEL,
+            **{k: v for k, v in self.predicted.attrs.items() if k != "budget"},
             "budget": self.predicted.attrs.get("budget"),
             "checked_candidates": [int(c) for c in checked["candidate"]],
             "failed_candidates": [int(c) for c in

@@ -223,6 +223,10 @@ def summary(outcome: SweepOutcome) -> list[str]:
         failed = int((~checked["pi_feasible"].astype(bool)).sum())
         lines.append(f"prediction intervals: {len(checked)} designs computed, {failed} "
                      "infeasible by the upper end of their peak-force interval")
+        if a.predicted.attrs.get("adequacy_reasons"):
+            lines.append("warning: rigtwin identify found that the twin does not explain the "
+                         "logs (identification.json's \"adequacy\"): the intervals may miss "
+                         "what the rig measures")
         from rigtwin.pipeline.sweep.identified import test_condition_notes
         from rigtwin.twin.params import RigParams
 

@@ -117,7 +117,16 @@ class IdentifiedRig:
     rig: RigParams
     variation: StrikeVariation
     terms: Mapping[str, Mapping[str, Any]]
+    adequacy_reasons: tuple[str, ...] | None = None
+    """Why identify found that the twin does not explain the logs (``identification.json``'s
+    ``"adequacy"``); ``None`` where it does, or where the file does not say."""
     draws: int = DEFAULT_DRAWS
+
+    def describe(self) -> dict[str, Any]:
+        """What ``optimum.json``'s ``"prediction"`` says of the identified rig."""
+        return {"identified": str(self.folder), "draws": self.draws,
+                "twin_explains_the_logs": self.adequacy_reasons is None,
+                "adequacy_reasons": list(self.adequacy_reasons or ())}
 
 
 def load_identified(folder: Path, manifest: Manifest | None) -> IdentifiedRig:
@@ -160,8 +169,12 @@ def load_identified(folder: Path, manifest: Manifest | None) -> IdentifiedRig:
                          "run strikes without variation; identify logs with more complete "
                          "collisions (at least two per log), or sweep without --identified")
     rig = replace(twin.params, load_cell_range_n=manifest.rig.load_cell_range_n)
+    adequacy = doc.get("adequacy")
+    reasons = None
+    if isinstance(adequacy, Mapping) and adequacy.get("adequate") is False:
+        reasons = tuple(str(r) for r in adequacy.get("reasons", ())) or ("(no reason given)",)
     return IdentifiedRig(folder=folder, twin=twin, rig=rig, variation=strike_variation(terms),
-                         terms=terms)
+                         terms=terms, adequacy_reasons=reasons)
 
 
 def design_conditions(candidates: Sequence[Candidate]) -> list[Condition]:
@@ -302,7 +315,7 @@ def check_designs(
         empty = predict_designs(identified, [], strikes=strikes, seed=seed, limit=limit)
         analysis = analyse(results, limit=limit, n_boot=n_boot, seed=seed, predicted=empty)
     if analysis.predicted is not None:
-        analysis.predicted.attrs["budget"] = budget
+        analysis.predicted.attrs.update(budget=budget, **identified.describe())
     return analysis
 
 

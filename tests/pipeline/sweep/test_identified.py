@@ -85,6 +85,8 @@ def test_the_recommendation_carries_its_prediction_intervals(
     low, high = best["cvr_pi95"]
     assert (f"Cvr {best['cvr_predicted']:.4g} (95 % PI {low:.4g} to {high:.4g})" in text)
     assert "prediction intervals: " in text
+    assert "does not explain" not in text
+    assert doc["prediction"]["twin_explains_the_logs"] is True
     assert "note: The recommendation relies on a test condition, not on damping" in text
     page = (out / "index.html").read_text(encoding="utf-8")
     assert "Prediction intervals on the identified rig" in page
@@ -217,8 +219,13 @@ def test_the_chain_from_emulated_logs_to_the_recommendation(
 def test_the_recommendation_is_checked_first_and_the_rest_within_the_budget(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     fit = _identified(tmp_path)
+    doc = json.loads((fit / "identification.json").read_text())
+    doc["adequacy"] = {"adequate": False, "reasons": ["its robot at rest lacks a term"]}
+    (fit / "identification.json").write_text(json.dumps(doc))
     grid = ("--grid", "eta=0:2:6", "--collisions", "3")
     assert _sweep(tmp_path, fit, *grid, "--pi-designs", "0") == 0
+    assert "warning: rigtwin identify found that the twin does not explain the logs" in \
+        capsys.readouterr().out
     designs = pd.read_csv(tmp_path / "out" / "designs.csv")
     doc = json.loads((tmp_path / "out" / "optimum.json").read_text())
     best = doc["argmin_cvr"]
@@ -234,6 +241,9 @@ def test_the_recommendation_is_checked_first_and_the_rest_within_the_budget(
     assert doc["prediction"]["unchecked_feasible"] == 2
     page = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
     assert "(at most 0 of those, --pi-designs)" in page
+    assert "found that the twin does not explain the logs it was fitted to" in page
+    assert "its robot at rest lacks a term" in page
+    assert doc["prediction"]["twin_explains_the_logs"] is False
 
     # a limit no simulated strike meets: nothing to predict, nothing recommended
     capsys.readouterr()
