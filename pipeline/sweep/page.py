@@ -447,13 +447,6 @@ def _prediction_section(analysis: SweepAnalysis, spec: GridSpec, base: RigParams
             "indistinguishable from it and those on the Pareto front, by Cvr (at most "
             f"{budget} of those, --pi-designs). {_are(len(failed))} infeasible by their "
             "interval although their simulated strikes stay below the limit.")
-    reasons = (analysis.predicted.attrs.get("adequacy_reasons", [])
-               if analysis.predicted is not None else [])
-    if reasons:
-        text += ('</p><p class="optimum warning"><b>rigtwin identify found that the twin does '
-                 "not explain the logs it was fitted to</b>, so these intervals hold the "
-                 "identified uncertainty of a model that is wrong in part, and may miss what "
-                 "the rig measures: " + esc("; ".join(reasons)) + ".")
     if named:
         text += (f" <b>{named} of the designs indistinguishable from the recommendation or on "
                  f"the front were not checked</b> (over the {budget} of --pi-designs): their "
@@ -462,6 +455,13 @@ def _prediction_section(analysis: SweepAnalysis, spec: GridSpec, base: RigParams
         text += (f" {int(unchecked.sum()) - named} other feasible designs, of larger Cvr and "
                  "on no verdict, were not checked either.")
     text += "</p>"
+    reasons = (analysis.predicted.attrs.get("adequacy_reasons", [])
+               if analysis.predicted is not None else [])
+    if reasons:
+        text += ('<p class="optimum warning"><b>rigtwin identify found that the twin does '
+                 "not explain the logs it was fitted to</b>, so these intervals hold the "
+                 "identified uncertainty of a model that is wrong in part, and may miss what "
+                 "the rig measures: " + esc("; ".join(reasons)) + ".</p>")
     if len(checked):
         text += _table(checked.sort_values(["cvr", "candidate"], kind="stable"),
                        ("candidate", *swept, "status", "design_peak_force_max",
@@ -576,8 +576,7 @@ def write_page(
     predicted = ("" if analysis.predicted is None
                  else _prediction_section(analysis, spec, base))
     body = f"""{_headline(analysis)}
-{predicted}
-{_unconstrained_note(analysis)}
+{predicted}{_unconstrained_note(analysis)}
 {edge_note}
 {optimum_section}
 {best_all}
