@@ -80,6 +80,7 @@ __all__ = [
     "load_identified",
     "predict_designs",
     "test_condition_notes",
+    "within_limit",
 ]
 
 PI_DESIGNS = 24
@@ -192,6 +193,13 @@ def design_conditions(candidates: Sequence[Candidate]) -> list[Condition]:
     return out
 
 
+def within_limit(upper_n: float, limit: ForceLimit) -> bool:
+    """Whether a peak-force interval's upper end keeps a design feasible: below the limit by
+    more than ``KNIFE_EDGE`` of it (an end on the limit may be a saturated reading; one that
+    could not be computed counts as on it)."""
+    return bool(math.isfinite(upper_n) and upper_n < limit.limit_n * (1.0 - KNIFE_EDGE))
+
+
 def predict_designs(
     identified: IdentifiedRig,
     candidates: Sequence[Candidate],
@@ -234,9 +242,8 @@ def predict_designs(
     upper = frame.groupby("candidate")["peak_force_pi95_high"].agg(
         lambda s: float(s.max()) if s.notna().all() else math.nan)
     frame["design_peak_force_pi95_high"] = frame["candidate"].map(upper).astype(float)
-    top = frame["design_peak_force_pi95_high"].to_numpy(float)
-    # an end on the limit (within KNIFE_EDGE) counts as above it: a reading there may saturate
-    frame["pi_feasible"] = np.isfinite(top) & (top < limit.limit_n * (1.0 - KNIFE_EDGE))
+    frame["pi_feasible"] = [within_limit(u, limit)
+                            for u in frame["design_peak_force_pi95_high"].to_numpy(float)]
     frame["pi_checked"] = True
     return frame[["candidate", "profile", *PREDICTED_COLUMNS]]
 

@@ -17,11 +17,13 @@ import pytest
 import tomli_w
 
 from rigtwin.pipeline.cli import main
-from rigtwin.pipeline.sweep.identified import PREDICTED_COLUMNS
+from rigtwin.pipeline.sweep.analysis import analyse, force_limit
+from rigtwin.pipeline.sweep.identified import PREDICTED_COLUMNS, within_limit
 from rigtwin.twin.params import RigParams
 from rigtwin.twin.variation import StrikeVariation
 from tests.pipeline.emulated_logs import NOMINAL, emulate_dataset
 from tests.pipeline.predict.test_run import CAMPAIGN  # a campaign's settings, no logs needed
+from tests.pipeline.sweep.test_analysis import _design  # three result rows of a design
 
 VARIATION = {
     "contact_stiffness_rel_std": {"value": 0.05, "ci95": [0.04, 0.06], "unit": "1"},
@@ -296,3 +298,29 @@ def test_a_damaged_identification_is_refused_naming_what_is_wrong(
     err = _error(capsys, _sweep(tmp_path, fit, "--grid", "eta=1"))
     assert f"{fit / 'identified.toml'}: no [rig] table" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_intervals_upper_end_decides_off_the_knife_edge() -> None:
+    limit = force_limit(50.0)
+    assert within_limit(50.0 * (1 - 1e-6), limit)
+    for upper in (50.0, 50.0 * (1 - 1e-12), 50.0 * (1 + 1e-12), 60.0, math.nan):
+        assert not within_limit(upper, limit)
+    # two designs far below the limit on their strikes; the better one's interval ends on it
+    results = pd.DataFrame([*_design(0, seed=1, force_n=30.0, scatter=0.05),
+                            *_design(1, seed=1, force_n=30.0, scatter=0.02)])
+    predicted = pd.DataFrame([
+        {"candidate": c, "profile": p, "pi_checked": True, "pi_feasible": within_limit(u, limit),
+         "cvr_predicted": 0.1, "cvr_pi95_low": 0.05, "cvr_pi95_high": 0.2,
+         "peak_force_predicted": 30.0, "peak_force_pi95_low": 20.0,
+         "peak_force_pi95_high": u, "design_peak_force_pi95_high": u}
+        for c, u in ((0, 40.0), (1, 50.0 * (1 - 1e-12)))
+        for p in ("hyperbolic", "peak_constant", "medium_constant")])
+    analysis = analyse(results, limit=limit, n_boot=50, predicted=predicted)
+    designs = analysis.designs.set_index("candidate")
+    assert designs.loc[1, "status"] == "infeasible"
+    assert designs.loc[1, "knife_edges"] == "pi_feasibility"
+    assert designs.loc[0, "status"] == "feasible"
+    assert analysis.optimum is not None
+    assert int(analysis.optimum["candidate"]) == 0
+    assert any("candidate 1: the upper end of its peak-force prediction interval equals the "
+               "force limit" in e for e in analysis.knife_edges)
