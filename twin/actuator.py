@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -65,6 +65,7 @@ from rigtwin.twin.params import RigParams
 
 __all__ = [
     "ControllerLoop",
+    "FixedStepFriction",
     "FrictionArrays",
     "HeldCommand",
     "MotorFriction",
@@ -260,18 +261,62 @@ class MotorFriction:
             z_next - z_rad) / dt_s
         return tf, z_next
 
-    def soft_step(self, first: bool, z_rad: float, v_half: float, tau_applied_nm: float,
-                  h_over_j: float, omega_rad_s: float, dt_s: float) -> tuple[float, float]:
-        """One fixed step of the smooth or the LuGre law: ``(τf, z⁺)`` (``z`` unchanged for the
-        smooth law). On the ``first`` step the continuous model's friction at ``ω`` (for the
-        staggered start), else :meth:`smooth_step` or :meth:`bristle_step`."""
-        smooth = self.law == "smooth"
-        if first:
-            z_next = z_rad if smooth else self.bristle_step(z_rad, omega_rad_s, dt_s)[1]
-            return self.start(omega_rad_s, tau_applied_nm), z_next
-        if smooth:
-            return self.smooth_step(v_half, tau_applied_nm, h_over_j, omega_rad_s), z_rad
-        return self.bristle_step(z_rad, omega_rad_s, dt_s)
+
+class FixedStepFriction:
+    """One motor's friction over one run of fixed steps (the PyBullet twin's loop), its law chosen
+    once, so that a step costs one call and no test of the law.
+
+    :attr:`step` is the law's step, ``(v_half, τa, ω) → (τf, stuck)``: ``v_half`` the velocity
+    the step starts from (half a step behind ``t_n``), ``τa`` the net torque of everything else
+    on the motor, ``ω`` the velocity at ``t_n``. The stick-slip law is :meth:`MotorFriction.step`
+    at ``L(ω)`` (``stuck`` when it holds the motor), the smooth law
+    :meth:`MotorFriction.smooth_step`, the LuGre law :meth:`MotorFriction.bristle_step` with the
+    bristle state kept here, staggered like the velocity, from
+    :meth:`MotorFriction.bristle_start` of the run's start velocity. The run's first step is
+    :meth:`first`.
+    """
+
+    def __init__(self, friction: MotorFriction, *, h_over_j: float, dt_s: float,
+                 omega0_rad_s: float) -> None:
+        self.friction = friction
+        self.h_over_j = h_over_j
+        self.dt_s = dt_s
+        self.z_rad = friction.bristle_start(omega0_rad_s) if friction.law == "lugre" else 0.0
+        steps: dict[Law, Callable[[float, float, float], tuple[float, bool]]] = {
+            "stick_slip": self._stick_slip, "smooth": self._smooth, "lugre": self._lugre}
+        self.step = steps[friction.law]
+
+    def first(self, omega_rad_s: float, tau_applied_nm: float,
+              kick: float) -> tuple[float, bool, float]:
+        """The run's first step: ``(τf, stuck, v_half)``, ``v_half = ω − kick·(τa − τf0)`` the
+        velocity the staggered integration starts from (``kick = h/(2·J)``) with ``τf0`` the
+        continuous model's friction at ``ω`` (:meth:`MotorFriction.start`). The stick-slip law
+        then steps from ``v_half``; the smooth and LuGre laws apply ``τf0`` (the bristles
+        advance over the step)."""
+        f = self.friction
+        tf = f.start(omega_rad_s, tau_applied_nm)
+        v_half = omega_rad_s - kick * (tau_applied_nm - tf)
+        if f.law == "stick_slip":
+            tf, stuck = self._stick_slip(v_half, tau_applied_nm, omega_rad_s)
+            return tf, stuck, v_half
+        if f.law == "lugre":
+            self.z_rad = f.bristle_step(self.z_rad, omega_rad_s, self.dt_s)[1]
+        return tf, False, v_half
+
+    def _stick_slip(self, v_half: float, tau_applied_nm: float,
+                    omega_rad_s: float) -> tuple[float, bool]:
+        return MotorFriction.step(v_half, tau_applied_nm, self.h_over_j,
+                                  self.friction.level(omega_rad_s))
+
+    def _smooth(self, v_half: float, tau_applied_nm: float,
+                omega_rad_s: float) -> tuple[float, bool]:
+        return self.friction.smooth_step(v_half, tau_applied_nm, self.h_over_j,
+                                         omega_rad_s), False
+
+    def _lugre(self, v_half: float, tau_applied_nm: float,
+               omega_rad_s: float) -> tuple[float, bool]:
+        tf, self.z_rad = self.friction.bristle_step(self.z_rad, omega_rad_s, self.dt_s)
+        return tf, False
 
 
 def implicit_friction_array(

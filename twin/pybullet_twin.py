@@ -93,6 +93,7 @@ import numpy.typing as npt
 
 from rigtwin.twin.actuator import (
     ControllerLoop,
+    FixedStepFriction,
     HeldCommand,
     MotorFriction,
     actuator_info,
@@ -154,6 +155,9 @@ FrameCallback = Callable[[float, npt.NDArray[np.uint8]], None]
 
 _CONTROLLED = (ROBOT_PINION, ROBOT_RACK, ENV_PINION, ENV_RACK)
 _PINIONS = (ROBOT_PINION, ENV_PINION)
+_UNUSED = (0.0,) * len(_CONTROLLED)
+"""The target positions, velocities and gains ``setJointMotorControlArray`` reads before it
+knows that ``TORQUE_CONTROL`` ignores them (the step loop passes its arguments positionally)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -411,16 +415,18 @@ def _step_loop(
 ) -> list[npt.NDArray[np.float64]]:
     """The lean step loop: plain floats and ``math``, one read and one command per step.
 
-    The actuator terms ("Actuator terms" in the module docstring) each cost one test of a local
-    flag per step while off.
+    Everything that does not change during the run is decided before it: which actuator terms
+    are on (each off term costs one test of a local flag per step; a friction law, whichever it
+    is, one call of its :class:`FixedStepFriction` step), the constants, the pybullet functions.
+    Those get every argument positionally: pybullet looks each keyword it accepts up by name in
+    the call's keywords, which for ``setJointMotorControlArray`` cost more than the rest of the
+    step's Python (the target and gain sequences it then reads are ignored under
+    ``TORQUE_CONTROL``; :data:`_UNUSED` fills them).
     """
     client, body, dt = rig.client, rig.body, rig.dt_s
-    r = r_force = params.pinion_radius_m
+    r = params.pinion_radius_m
     kr, cir = params.kr_nm_per_rad, params.cir_nms_per_rad
     ke, ce, cff = params.ke_nm_per_rad, params.ce_nms_per_rad, params.cie_ff_nms_per_rad
-    traj = params.trajectory
-    l0, amp, w = traj.l0_rad, traj.amplitude_rad, 2.0 * math.pi * traj.frequency_hz
-    w_dt = w * dt
     if isinstance(profile, Hyperbolic):
         c0, span, eta = profile.c0_nms_per_rad, (
             profile.cmax_nms_per_rad - profile.c0_nms_per_rad), profile.eta
@@ -436,6 +442,13 @@ def _step_loop(
     next_switch = switch_steps.pop(0)
 
     n_steps = (n_samples - 1) * stride + 1
+    # the plate's target θe* and θ̇e* (and the feed-forward ĉie·θ̇e*) on every step, at once
+    traj = params.trajectory
+    amp, w = traj.amplitude_rad, 2.0 * math.pi * traj.frequency_hz
+    phase = (w * dt) * np.arange(n_steps)
+    rate = amp * w * np.cos(phase)
+    targets = (traj.l0_rad + amp * np.sin(phase)).tolist()
+    rates, feeds = rate.tolist(), (cff * rate).tolist()
     replay_th: list[float] = []
     replay_om: list[float] = []
     if prescribed is not None:
@@ -445,12 +458,16 @@ def _step_loop(
     reset = pybullet.resetJointStatesMultiDof
     env_joints = [ENV_PINION, ENV_RACK]
 
-    rows: list[tuple[float, ...]] = [()] * n_samples  # one row per sample, filled in place
+    # the samples' seven values, one after the other: a list extended by a tuple that is freed at
+    # once (a list of kept tuples costs the garbage collector and numpy twice as much)
+    rows: list[float] = []
+    record = rows.extend
 
     get_states, command, step = (pybullet.getJointStates, pybullet.setJointMotorControlArray,
                                  pybullet.stepSimulation)
     torque, pinions, controlled = pybullet.TORQUE_CONTROL, list(_PINIONS), list(_CONTROLLED)
-    sin, cos, exp = math.sin, math.cos, math.exp
+    unused = _UNUSED
+    exp = math.exp
     theta0 = 0.0
     touching = False
     sample = 0
@@ -462,16 +479,12 @@ def _step_loop(
 
     # actuator terms (off: each is one flag test per step)
     fr_r, fr_e = MotorFriction.of(params, "robot"), MotorFriction.of(params, "environment")
-    fric_r, fric_e = fr_r.sticks, fr_e.sticks and not replay
-    # the smooth and dynamic laws (docs/actuator.md, "Friction laws"): explicit torques
-    soft_r = fr_r.is_on and not fr_r.sticks
-    soft_e = fr_e.is_on and not fr_e.sticks and not replay
-    smooth_r, smooth_e = soft_r and fr_r.law == "smooth", soft_e and fr_e.law == "smooth"
-    z_r = fr_r.bristle_start(start[1]) if (
-        soft_r and not smooth_r) else 0.0
-    z_e = fr_e.bristle_start(start[3]) if (
-        soft_e and not smooth_e) else 0.0
-    h_jr, h_je = dt / params.Jr_kgm2, dt / params.Je_kgm2
+    fric_r, fric_e = fr_r.is_on, fr_e.is_on and not replay
+    friction_r = FixedStepFriction(fr_r, h_over_j=dt / params.Jr_kgm2, dt_s=dt,
+                                   omega0_rad_s=start[1])
+    friction_e = FixedStepFriction(fr_e, h_over_j=dt / params.Je_kgm2, dt_s=dt,
+                                   omega0_rad_s=start[3])
+    step_r, step_e = friction_r.step, friction_e.step
     vr_half = ve_half = 0.0
     loop = ControllerLoop.of(params)
     sampled, limit = loop.sampled, loop.torque_limit_nm
@@ -489,12 +502,9 @@ def _step_loop(
             next_switch = switch_steps.pop(0)
         if replay:
             th, om = replay_th[i], replay_om[i]
-            reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], physicsClientId=client)
-        (thr, wr, _, _), (the, we, _, _) = get_states(body, pinions, physicsClientId=client)
-        if fric_r or smooth_r:
-            vr_half = wr
-        if fric_e or smooth_e:
-            ve_half = we
+            reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], client)
+        (thr, wr, _, _), (the, we, _, _) = get_states(body, pinions, client)
+        vr_half, ve_half = wr, we  # where the friction's implicit step starts from
         wr += kick_r * net_r
         we += kick_e * net_e
         gap = thr - the + eps
@@ -525,37 +535,29 @@ def _step_loop(
             tau_r = -kr * thr - c * wr
             if limited:
                 tau_r = loop.clip(tau_r)
-        phase = w_dt * i
-        target_w = amp * w * cos(phase)
-        tau_e = ke * (l0 + amp * sin(phase) - the) + ce * (target_w - we) + cff * target_w
+        tau_e = ke * (targets[i] - the) + ce * (rates[i] - we) + feeds[i]
         drive_r = tau_r - cir * wr
         drive_e = tau_e - cie * we
-        net_r = drive_r - r_force * force
-        net_e = drive_e + r_force * force
+        net_r = drive_r - r * force
+        net_e = drive_e + r * force
         if actuated_r:
             if fric_r:
-                if i == 0:  # the staggered start with the friction of the continuous model
-                    vr_half = wr - kick_r * (net_r - fr_r.start(wr, net_r))
-                tf, stuck = fr_r.step(vr_half, net_r + jump, h_jr, fr_r.level(wr))
+                if i == 0:  # the staggered start, with the continuous model's friction
+                    tf, stuck, vr_half = friction_r.first(wr, net_r, kick_r)
+                else:
+                    tf, stuck = step_r(vr_half, net_r + jump, wr)
                 drive_r -= tf
                 net_r = 0.0 if stuck else net_r - tf
             drive_r += jump
-        if soft_r:
-            tf, z_r = fr_r.soft_step(i == 0, z_r, vr_half, net_r + jump, h_jr, wr, dt)
-            drive_r -= tf
-            net_r -= tf
-        if soft_e:
-            tf, z_e = fr_e.soft_step(i == 0, z_e, ve_half, net_e, h_je, we, dt)
-            drive_e -= tf
-            net_e -= tf
         if fric_e:
             if i == 0:
-                ve_half = we - kick_e * (net_e - fr_e.start(we, net_e))
-            tf, stuck = fr_e.step(ve_half, net_e, h_je, fr_e.level(we))
+                tf, stuck, ve_half = friction_e.first(we, net_e, kick_e)
+            else:
+                tf, stuck = step_e(ve_half, net_e, we)
             drive_e -= tf
             net_e = 0.0 if stuck else net_e - tf
         if countdown == 0:
-            rows[sample] = (thr, wr, the, we, force, tau_r, c)
+            record((thr, wr, the, we, force, tau_r, c))
             if i == 0:  # start Bullet's staggered velocity half a step early
                 set_state(rig, r, thr, vr_half if fric_r else wr - kick_r * net_r,
                           the, ve_half if fric_e else we - kick_e * net_e)
@@ -564,10 +566,10 @@ def _step_loop(
             sample += 1
             countdown = stride
         countdown -= 1
-        command(body, controlled, torque, forces=[drive_r, -force, drive_e, force],
-                physicsClientId=client)
-        step(physicsClientId=client)
-    table = np.asarray(rows, dtype=float).reshape(n_samples, 7)
+        command(body, controlled, torque, unused, unused, [drive_r, -force, drive_e, force],
+                unused, unused, client)
+        step(client)
+    table = np.fromiter(rows, dtype=float, count=7 * n_samples).reshape(n_samples, 7)
     return [np.ascontiguousarray(table[:, k]) for k in range(7)]
 
 
