@@ -466,7 +466,7 @@ def _step_loop(
     get_states, command, step = (pybullet.getJointStates, pybullet.setJointMotorControlArray,
                                  pybullet.stepSimulation)
     torque, pinions, controlled = pybullet.TORQUE_CONTROL, list(_PINIONS), list(_CONTROLLED)
-    unused = _UNUSED
+    unused, unused2 = _UNUSED, _UNUSED[:2]
     exp = math.exp
     theta0 = 0.0
     touching = False
@@ -485,7 +485,6 @@ def _step_loop(
     friction_e = FixedStepFriction(fr_e, h_over_j=dt / params.Je_kgm2, dt_s=dt,
                                    omega0_rad_s=start[3])
     step_r, step_e = friction_r.step, friction_e.step
-    vr_half = ve_half = 0.0
     loop = ControllerLoop.of(params)
     sampled, limit = loop.sampled, loop.torque_limit_nm
     limited = limit is not None and not sampled  # a sampled loop clips its own commands
@@ -503,10 +502,9 @@ def _step_loop(
         if replay:
             th, om = replay_th[i], replay_om[i]
             reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], client)
-        (thr, wr, _, _), (the, we, _, _) = get_states(body, pinions, client)
-        vr_half, ve_half = wr, we  # where the friction's implicit step starts from
-        wr += kick_r * net_r
-        we += kick_e * net_e
+        (thr, vr_half, _, _), (the, ve_half, _, _) = get_states(body, pinions, client)
+        wr = vr_half + kick_r * net_r
+        we = ve_half + kick_e * net_e
         gap = thr - the + eps
         force = 0.0
         if gap > 0.0:
@@ -566,8 +564,12 @@ def _step_loop(
             sample += 1
             countdown = stride
         countdown -= 1
-        command(body, controlled, torque, unused, unused, [drive_r, -force, drive_e, force],
-                unused, unused, client)
+        if force:  # else the racks get no force: Bullet clears every joint's torque each step
+            command(body, controlled, torque, unused, unused, [drive_r, -force, drive_e, force],
+                    unused, unused, client)
+        else:
+            command(body, pinions, torque, unused2, unused2, [drive_r, drive_e], unused2, unused2,
+                    client)
         step(client)
     table = np.fromiter(rows, dtype=float, count=7 * n_samples).reshape(n_samples, 7)
     return [np.ascontiguousarray(table[:, k]) for k in range(7)]
