@@ -10,7 +10,9 @@ Per step (fixed ``dt_s``, semi-implicit Euler as Bullet's Featherstone integrato
 4. one ``setJointMotorControlArray(TORQUE_CONTROL)``: pinion torques ``τr,cmd − cir·θ̇r`` and
    ``τe,cmd − cie·θ̇e`` (controller plus the motor's viscous friction), and the contact force as
    equal and opposite forces on the carriages' prismatic joints (−F on the robot's, +F on the
-   plate's); the gear constraints carry them to the pinions (``r·F``);
+   plate's); the gear constraints carry them to the pinions (``r·F``). Out of contact the
+   carriages are left out of the command: Bullet clears every applied torque after a step, so
+   they get none either way;
 5. ``stepSimulation``.
 
 docs/rig.md's pitfalls, handled in :func:`connect_rig`: DIRECT client of its own per run
@@ -28,7 +30,8 @@ collision shapes in the URDF (the contact is ours); each pinion and its rack cou
 
 Replay (``prescribed``): the environment's two joints are reset every step to the recorded
 ``(θe, θ̇e)`` (and ``(r·θe, r·θ̇e)`` for the carriage) — the plate moves kinematically, as an
-infinitely stiff position servo would, and the robot feels ``F`` through its carriage.
+infinitely stiff position servo would, and the robot feels ``F`` through its carriage. The
+step then reads the robot's pinion alone: the plate's state is the one just set.
 
 Integration. Bullet's multibody step is semi-implicit Euler, ``v⁺ = v + h·a(x, v, t)``,
 ``x⁺ = x + h·v⁺``: read as leapfrog, the velocity it stores lives half a step behind the position
@@ -427,6 +430,9 @@ def _step_loop(
     r = params.pinion_radius_m
     kr, cir = params.kr_nm_per_rad, params.cir_nms_per_rad
     ke, ce, cff = params.ke_nm_per_rad, params.ce_nms_per_rad, params.cie_ff_nms_per_rad
+    traj = params.trajectory
+    l0, amp, w = traj.l0_rad, traj.amplitude_rad, 2.0 * math.pi * traj.frequency_hz
+    w_dt = w * dt
     if isinstance(profile, Hyperbolic):
         c0, span, eta = profile.c0_nms_per_rad, (
             profile.cmax_nms_per_rad - profile.c0_nms_per_rad), profile.eta
@@ -442,13 +448,6 @@ def _step_loop(
     next_switch = switch_steps.pop(0)
 
     n_steps = (n_samples - 1) * stride + 1
-    # the plate's target θe* and θ̇e* (and the feed-forward ĉie·θ̇e*) on every step, at once
-    traj = params.trajectory
-    amp, w = traj.amplitude_rad, 2.0 * math.pi * traj.frequency_hz
-    phase = (w * dt) * np.arange(n_steps)
-    rate = amp * w * np.cos(phase)
-    targets = (traj.l0_rad + amp * np.sin(phase)).tolist()
-    rates, feeds = rate.tolist(), (cff * rate).tolist()
     replay_th: list[float] = []
     replay_om: list[float] = []
     if prescribed is not None:
@@ -463,11 +462,11 @@ def _step_loop(
     rows: list[float] = []
     record = rows.extend
 
-    get_states, command, step = (pybullet.getJointStates, pybullet.setJointMotorControlArray,
-                                 pybullet.stepSimulation)
+    get_state, get_states = pybullet.getJointState, pybullet.getJointStates
+    command, step = pybullet.setJointMotorControlArray, pybullet.stepSimulation
     torque, pinions, controlled = pybullet.TORQUE_CONTROL, list(_PINIONS), list(_CONTROLLED)
     unused, unused2 = _UNUSED, _UNUSED[:2]
-    exp = math.exp
+    sin, cos, exp = math.sin, math.cos, math.exp
     theta0 = 0.0
     touching = False
     sample = 0
@@ -499,10 +498,12 @@ def _step_loop(
             kc, dc, cie, eps = (v.kc_n_per_m * r, v.dc_ns_per_m * r, v.cie_nms_per_rad,
                                 v.offset_rad)
             next_switch = switch_steps.pop(0)
-        if replay:
-            th, om = replay_th[i], replay_om[i]
-            reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], client)
-        (thr, vr_half, _, _), (the, ve_half, _, _) = get_states(body, pinions, client)
+        if replay:  # the plate is where it was just put: only the robot is read
+            the, ve_half = replay_th[i], replay_om[i]
+            reset(body, env_joints, [[the], [r * the]], [[ve_half], [r * ve_half]], client)
+            thr, vr_half, _, _ = get_state(body, ROBOT_PINION, client)
+        else:
+            (thr, vr_half, _, _), (the, ve_half, _, _) = get_states(body, pinions, client)
         wr = vr_half + kick_r * net_r
         we = ve_half + kick_e * net_e
         gap = thr - the + eps
@@ -533,7 +534,9 @@ def _step_loop(
             tau_r = -kr * thr - c * wr
             if limited:
                 tau_r = loop.clip(tau_r)
-        tau_e = ke * (targets[i] - the) + ce * (rates[i] - we) + feeds[i]
+        phase = w_dt * i
+        target_w = amp * w * cos(phase)
+        tau_e = ke * (l0 + amp * sin(phase) - the) + ce * (target_w - we) + cff * target_w
         drive_r = tau_r - cir * wr
         drive_e = tau_e - cie * we
         net_r = drive_r - r * force
