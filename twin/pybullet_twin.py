@@ -84,6 +84,7 @@ import math
 import os
 import sys
 import time
+from array import array
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -457,10 +458,11 @@ def _step_loop(
     reset = pybullet.resetJointStatesMultiDof
     env_joints = [ENV_PINION, ENV_RACK]
 
-    # the samples' seven values, one after the other: a list extended by a tuple that is freed at
-    # once (a list of kept tuples costs the garbage collector and numpy twice as much)
-    rows: list[float] = []
-    record = rows.extend
+    # the seven signals, one float64 column each, filled in place: the step's float objects are
+    # freed at once instead of kept (a list of them costs four times the memory, and its growth
+    # costs every step)
+    columns = [array("d", [0.0]) * n_samples for _ in range(7)]
+    c_thr, c_wr, c_the, c_we, c_force, c_tau, c_damping = columns
 
     get_state, get_states = pybullet.getJointState, pybullet.getJointStates
     command, step = pybullet.setJointMotorControlArray, pybullet.stepSimulation
@@ -558,7 +560,8 @@ def _step_loop(
             drive_e -= tf
             net_e = 0.0 if stuck else net_e - tf
         if countdown == 0:
-            record((thr, wr, the, we, force, tau_r, c))
+            c_thr[sample], c_wr[sample], c_the[sample], c_we[sample] = thr, wr, the, we
+            c_force[sample], c_tau[sample], c_damping[sample] = force, tau_r, c
             if i == 0:  # start Bullet's staggered velocity half a step early
                 set_state(rig, r, thr, vr_half if fric_r else wr - kick_r * net_r,
                           the, ve_half if fric_e else we - kick_e * net_e)
@@ -574,8 +577,7 @@ def _step_loop(
             command(body, pinions, torque, unused2, unused2, [drive_r, drive_e], unused2, unused2,
                     client)
         step(client)
-    table = np.fromiter(rows, dtype=float, count=7 * n_samples).reshape(n_samples, 7)
-    return [np.ascontiguousarray(table[:, k]) for k in range(7)]
+    return [np.frombuffer(column, dtype=np.float64) for column in columns]
 
 
 simulate_twin = PyBulletTwin()
