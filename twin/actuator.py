@@ -264,7 +264,7 @@ class MotorFriction:
 
 class FixedStepFriction:
     """One motor's friction over one run of fixed steps (the PyBullet twin's loop), its law chosen
-    once, so that a step costs one call and no test of the law.
+    once: the loop makes one call a step, whichever the law, and never tests which it is.
 
     :attr:`step` is the law's step, ``(v_half, τa, ω) → (τf, stuck)``: ``v_half`` the velocity
     the step starts from (half a step behind ``t_n``), ``τa`` the net torque of everything else

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rigtwin.twin.actuator import ControllerLoop, HeldCommand, MotorFriction
+from rigtwin.twin.actuator import ControllerLoop, FixedStepFriction, HeldCommand, MotorFriction
 from rigtwin.twin.damping import Constant, Hyperbolic
 from rigtwin.twin.params import ParameterError, RigParams, Trajectory
 from rigtwin.twin.physical import PhysicalModel, simulate_physical
@@ -404,6 +404,41 @@ def test_smooth_law_by_hand() -> None:
         assert g.smooth(w)[0] == pytest.approx(math.tanh(w / 0.02) * g.level(w), rel=1e-12)
         num = (g.smooth(w + 1e-7)[0] - g.smooth(w - 1e-7)[0]) / 2e-7
         assert g.smooth(w)[1] == pytest.approx(num, rel=1e-5, abs=1e-6 * 0.5 / 0.02)
+
+
+def test_the_twins_per_run_friction_steps_each_law_as_its_own_step() -> None:
+    """The twin's friction with its law chosen once per run steps each law exactly as the law's
+    own step does (one process, the same inputs: bit for bit); its first step starts from the
+    continuous model's friction, and it keeps LuGre's bristle state from one step to the next."""
+    h_j, dt, kick = 0.5, 1e-3, 0.25
+    cases = [(0.3, -1.0, 0.31), (-0.01, 0.05, 0.0), (2.0, 0.4, 1.9), (0.0, 0.2, 0.0)]
+    stick = MotorFriction(coulomb_nm=0.3, static_nm=0.45, stribeck_velocity_rad_s=0.05)
+    run = FixedStepFriction(stick, h_over_j=h_j, dt_s=dt, omega0_rad_s=0.0)
+    tf, stuck, v_half = run.first(0.0, 0.2, kick)  # at rest under |τa| < Fs: held
+    assert (tf, stuck, v_half) == (pytest.approx(0.2), True, 0.0)
+    for v, tau, w in cases:
+        assert run.step(v, tau, w) == MotorFriction.step(v, tau, h_j, stick.level(w))
+
+    smooth = MotorFriction(coulomb_nm=0.3, static_nm=0.5, stribeck_velocity_rad_s=0.1,
+                           width_rad_s=0.02)
+    run = FixedStepFriction(smooth, h_over_j=h_j, dt_s=dt, omega0_rad_s=0.1)
+    tf, stuck, v_half = run.first(0.1, 0.7, kick)
+    assert (tf, stuck) == (smooth.smooth(0.1)[0], False)
+    assert v_half == 0.1 - kick * (0.7 - tf)
+    for v, tau, w in cases:
+        assert run.step(v, tau, w) == (smooth.smooth_step(v, tau, h_j, w), False)
+
+    lugre = MotorFriction(coulomb_nm=0.3, static_nm=0.45, stribeck_velocity_rad_s=0.05,
+                          bristle_stiffness_nm_per_rad=60.0, bristle_damping_nms_per_rad=0.3)
+    run = FixedStepFriction(lugre, h_over_j=h_j, dt_s=dt, omega0_rad_s=0.2)
+    z = lugre.bristle_start(0.2)
+    assert run.z_rad == z
+    assert run.first(0.2, 0.1, kick)[:2] == (lugre.steady(0.2), False)
+    z = lugre.bristle_step(z, 0.2, dt)[1]
+    for v, tau, w in cases:
+        tf, z = lugre.bristle_step(z, w, dt)
+        assert run.step(v, tau, w) == (tf, False)
+    assert run.z_rad == z
 
 
 def test_lugre_steady_state_is_coulomb_stribeck() -> None:
