@@ -10,7 +10,9 @@ Per step (fixed ``dt_s``, semi-implicit Euler as Bullet's Featherstone integrato
 4. one ``setJointMotorControlArray(TORQUE_CONTROL)``: pinion torques ``τr,cmd − cir·θ̇r`` and
    ``τe,cmd − cie·θ̇e`` (controller plus the motor's viscous friction), and the contact force as
    equal and opposite forces on the carriages' prismatic joints (−F on the robot's, +F on the
-   plate's); the gear constraints carry them to the pinions (``r·F``);
+   plate's); the gear constraints carry them to the pinions (``r·F``). Out of contact the
+   carriages are left out of the command: Bullet clears every applied torque after a step, so
+   they get none either way;
 5. ``stepSimulation``.
 
 docs/rig.md's pitfalls, handled in :func:`connect_rig`: DIRECT client of its own per run
@@ -28,7 +30,8 @@ collision shapes in the URDF (the contact is ours); each pinion and its rack cou
 
 Replay (``prescribed``): the environment's two joints are reset every step to the recorded
 ``(θe, θ̇e)`` (and ``(r·θe, r·θ̇e)`` for the carriage) — the plate moves kinematically, as an
-infinitely stiff position servo would, and the robot feels ``F`` through its carriage.
+infinitely stiff position servo would, and the robot feels ``F`` through its carriage. The
+step then reads the robot's pinion alone: the plate's state is the one just set.
 
 Integration. Bullet's multibody step is semi-implicit Euler, ``v⁺ = v + h·a(x, v, t)``,
 ``x⁺ = x + h·v⁺``: read as leapfrog, the velocity it stores lives half a step behind the position
@@ -81,6 +84,7 @@ import math
 import os
 import sys
 import time
+from array import array
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -93,6 +97,7 @@ import numpy.typing as npt
 
 from rigtwin.twin.actuator import (
     ControllerLoop,
+    FixedStepFriction,
     HeldCommand,
     MotorFriction,
     actuator_info,
@@ -154,6 +159,9 @@ FrameCallback = Callable[[float, npt.NDArray[np.uint8]], None]
 
 _CONTROLLED = (ROBOT_PINION, ROBOT_RACK, ENV_PINION, ENV_RACK)
 _PINIONS = (ROBOT_PINION, ENV_PINION)
+_UNUSED = (0.0,) * len(_CONTROLLED)
+"""The target positions, velocities and gains ``setJointMotorControlArray`` reads before it
+knows that ``TORQUE_CONTROL`` ignores them (the step loop passes its arguments positionally)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -411,11 +419,16 @@ def _step_loop(
 ) -> list[npt.NDArray[np.float64]]:
     """The lean step loop: plain floats and ``math``, one read and one command per step.
 
-    The actuator terms ("Actuator terms" in the module docstring) each cost one test of a local
-    flag per step while off.
+    Everything that does not change during the run is decided before it: which actuator terms
+    are on (each off term costs one test of a local flag per step; a friction law, whichever it
+    is, one call of its :class:`FixedStepFriction` step), the constants, the pybullet functions.
+    Those get every argument positionally: pybullet looks each keyword it accepts up by name in
+    the call's keywords, which for ``setJointMotorControlArray`` cost more than the rest of the
+    step's Python (the target and gain sequences it then reads are ignored under
+    ``TORQUE_CONTROL``; :data:`_UNUSED` fills them).
     """
     client, body, dt = rig.client, rig.body, rig.dt_s
-    r = r_force = params.pinion_radius_m
+    r = params.pinion_radius_m
     kr, cir = params.kr_nm_per_rad, params.cir_nms_per_rad
     ke, ce, cff = params.ke_nm_per_rad, params.ce_nms_per_rad, params.cie_ff_nms_per_rad
     traj = params.trajectory
@@ -445,11 +458,16 @@ def _step_loop(
     reset = pybullet.resetJointStatesMultiDof
     env_joints = [ENV_PINION, ENV_RACK]
 
-    rows: list[tuple[float, ...]] = [()] * n_samples  # one row per sample, filled in place
+    # the seven signals, one float64 column each, filled in place: the step's float objects are
+    # freed at once instead of kept (a list of them costs four times the memory, and its growth
+    # costs every step)
+    columns = [array("d", [0.0]) * n_samples for _ in range(7)]
+    c_thr, c_wr, c_the, c_we, c_force, c_tau, c_damping = columns
 
-    get_states, command, step = (pybullet.getJointStates, pybullet.setJointMotorControlArray,
-                                 pybullet.stepSimulation)
+    get_state, get_states = pybullet.getJointState, pybullet.getJointStates
+    command, step = pybullet.setJointMotorControlArray, pybullet.stepSimulation
     torque, pinions, controlled = pybullet.TORQUE_CONTROL, list(_PINIONS), list(_CONTROLLED)
+    unused, unused2 = _UNUSED, _UNUSED[:2]
     sin, cos, exp = math.sin, math.cos, math.exp
     theta0 = 0.0
     touching = False
@@ -462,17 +480,12 @@ def _step_loop(
 
     # actuator terms (off: each is one flag test per step)
     fr_r, fr_e = MotorFriction.of(params, "robot"), MotorFriction.of(params, "environment")
-    fric_r, fric_e = fr_r.sticks, fr_e.sticks and not replay
-    # the smooth and dynamic laws (docs/actuator.md, "Friction laws"): explicit torques
-    soft_r = fr_r.is_on and not fr_r.sticks
-    soft_e = fr_e.is_on and not fr_e.sticks and not replay
-    smooth_r, smooth_e = soft_r and fr_r.law == "smooth", soft_e and fr_e.law == "smooth"
-    z_r = fr_r.bristle_start(start[1]) if (
-        soft_r and not smooth_r) else 0.0
-    z_e = fr_e.bristle_start(start[3]) if (
-        soft_e and not smooth_e) else 0.0
-    h_jr, h_je = dt / params.Jr_kgm2, dt / params.Je_kgm2
-    vr_half = ve_half = 0.0
+    fric_r, fric_e = fr_r.is_on, fr_e.is_on and not replay
+    friction_r = FixedStepFriction(fr_r, h_over_j=dt / params.Jr_kgm2, dt_s=dt,
+                                   omega0_rad_s=start[1])
+    friction_e = FixedStepFriction(fr_e, h_over_j=dt / params.Je_kgm2, dt_s=dt,
+                                   omega0_rad_s=start[3])
+    step_r, step_e = friction_r.step, friction_e.step
     loop = ControllerLoop.of(params)
     sampled, limit = loop.sampled, loop.torque_limit_nm
     limited = limit is not None and not sampled  # a sampled loop clips its own commands
@@ -487,16 +500,14 @@ def _step_loop(
             kc, dc, cie, eps = (v.kc_n_per_m * r, v.dc_ns_per_m * r, v.cie_nms_per_rad,
                                 v.offset_rad)
             next_switch = switch_steps.pop(0)
-        if replay:
-            th, om = replay_th[i], replay_om[i]
-            reset(body, env_joints, [[th], [r * th]], [[om], [r * om]], physicsClientId=client)
-        (thr, wr, _, _), (the, we, _, _) = get_states(body, pinions, physicsClientId=client)
-        if fric_r or smooth_r:
-            vr_half = wr
-        if fric_e or smooth_e:
-            ve_half = we
-        wr += kick_r * net_r
-        we += kick_e * net_e
+        if replay:  # the plate is where it was just put: only the robot is read
+            the, ve_half = replay_th[i], replay_om[i]
+            reset(body, env_joints, [[the], [r * the]], [[ve_half], [r * ve_half]], client)
+            thr, vr_half, _, _ = get_state(body, ROBOT_PINION, client)
+        else:
+            (thr, vr_half, _, _), (the, ve_half, _, _) = get_states(body, pinions, client)
+        wr = vr_half + kick_r * net_r
+        we = ve_half + kick_e * net_e
         gap = thr - the + eps
         force = 0.0
         if gap > 0.0:
@@ -530,32 +541,27 @@ def _step_loop(
         tau_e = ke * (l0 + amp * sin(phase) - the) + ce * (target_w - we) + cff * target_w
         drive_r = tau_r - cir * wr
         drive_e = tau_e - cie * we
-        net_r = drive_r - r_force * force
-        net_e = drive_e + r_force * force
+        net_r = drive_r - r * force
+        net_e = drive_e + r * force
         if actuated_r:
             if fric_r:
-                if i == 0:  # the staggered start with the friction of the continuous model
-                    vr_half = wr - kick_r * (net_r - fr_r.start(wr, net_r))
-                tf, stuck = fr_r.step(vr_half, net_r + jump, h_jr, fr_r.level(wr))
+                if i == 0:  # the staggered start, with the continuous model's friction
+                    tf, stuck, vr_half = friction_r.first(wr, net_r, kick_r)
+                else:
+                    tf, stuck = step_r(vr_half, net_r + jump, wr)
                 drive_r -= tf
                 net_r = 0.0 if stuck else net_r - tf
             drive_r += jump
-        if soft_r:
-            tf, z_r = fr_r.soft_step(i == 0, z_r, vr_half, net_r + jump, h_jr, wr, dt)
-            drive_r -= tf
-            net_r -= tf
-        if soft_e:
-            tf, z_e = fr_e.soft_step(i == 0, z_e, ve_half, net_e, h_je, we, dt)
-            drive_e -= tf
-            net_e -= tf
         if fric_e:
             if i == 0:
-                ve_half = we - kick_e * (net_e - fr_e.start(we, net_e))
-            tf, stuck = fr_e.step(ve_half, net_e, h_je, fr_e.level(we))
+                tf, stuck, ve_half = friction_e.first(we, net_e, kick_e)
+            else:
+                tf, stuck = step_e(ve_half, net_e, we)
             drive_e -= tf
             net_e = 0.0 if stuck else net_e - tf
         if countdown == 0:
-            rows[sample] = (thr, wr, the, we, force, tau_r, c)
+            c_thr[sample], c_wr[sample], c_the[sample], c_we[sample] = thr, wr, the, we
+            c_force[sample], c_tau[sample], c_damping[sample] = force, tau_r, c
             if i == 0:  # start Bullet's staggered velocity half a step early
                 set_state(rig, r, thr, vr_half if fric_r else wr - kick_r * net_r,
                           the, ve_half if fric_e else we - kick_e * net_e)
@@ -564,11 +570,14 @@ def _step_loop(
             sample += 1
             countdown = stride
         countdown -= 1
-        command(body, controlled, torque, forces=[drive_r, -force, drive_e, force],
-                physicsClientId=client)
-        step(physicsClientId=client)
-    table = np.asarray(rows, dtype=float).reshape(n_samples, 7)
-    return [np.ascontiguousarray(table[:, k]) for k in range(7)]
+        if force:  # else the racks get no force: Bullet clears every joint's torque each step
+            command(body, controlled, torque, unused, unused, [drive_r, -force, drive_e, force],
+                    unused, unused, client)
+        else:
+            command(body, pinions, torque, unused2, unused2, [drive_r, drive_e], unused2, unused2,
+                    client)
+        step(client)
+    return [np.frombuffer(column, dtype=np.float64) for column in columns]
 
 
 simulate_twin = PyBulletTwin()
