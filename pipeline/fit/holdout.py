@@ -29,13 +29,16 @@ import pandas as pd
 
 from rigtwin.pipeline.analysis.metrics import log_trials, summary_table
 from rigtwin.pipeline.errors import IdentifyError
+from rigtwin.pipeline.fit.discrepancy import LOG_SCALE, discrepancy_term, misfit
 from rigtwin.pipeline.fit.outputs import identified_params
 from rigtwin.pipeline.fit.prediction import (
+    DEFAULT_DRAWS,
     STATISTICS,
     Condition,
     IdentifiedTwin,
     parameter_covariance,
     predict_conditions,
+    predictive_moments,
     with_nominal_feedforward,
 )
 from rigtwin.pipeline.fit.result import FitResult
@@ -46,6 +49,11 @@ from rigtwin.pipeline.storage.thresholds import SegmentThresholds
 __all__ = ["Selector", "attach", "parse_holdout_conditions", "split_conditions"]
 
 _KEYS = ("damping", "eta", "profile")
+
+_TRAINING_STRIKES = 4000
+"""The strikes the training conditions' predictions may take (all their draws): 20 draws up to
+200 training strikes, fewer beyond (at least :data:`_MIN_DRAWS`)."""
+_MIN_DRAWS = 5
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -146,6 +154,7 @@ def twin_of(result: FitResult, predictive: dict[str, Any]) -> IdentifiedTwin:
         covariance=np.asarray(cov["matrix"], dtype=float).reshape(len(cov["keys"]),
                                                                   len(cov["keys"])),
         variation=predictive["variation"],
+        discrepancy=predictive.get("discrepancy", {}).get("statistics", {}),
         metric_kr_nm_per_rad=float(result.initial.get("kr_nm_per_rad", nominal.kr_nm_per_rad)),
         metric_cir_nms_per_rad=float(result.initial.get("cir_nms_per_rad",
                                                         nominal.cir_nms_per_rad)),
@@ -191,6 +200,8 @@ def prediction_check(result: FitResult, predictive: dict[str, Any],
             value = values[stat]
             lo, hi = float(row["pi95_low"]), float(row["pi95_high"])
             stats[stat] = {"predicted": float(row["predicted"]), "pi95": [lo, hi],
+                           "twin_pi95": [float(row["twin_pi95_low"]),
+                                         float(row["twin_pi95_high"])],
                            "measured": value,
                            "inside": bool(math.isfinite(value) and lo <= value <= hi)}
         entries.append({"profile": cond.profile, "eta": cond.eta,
@@ -206,16 +217,78 @@ def prediction_check(result: FitResult, predictive: dict[str, Any],
                                                     else None),
             "note": ("per held-out condition, what the identified twin predicts for as many "
                      "new strikes as its logs hold (parameters drawn from the fit's covariance, "
-                     "strikes from the identified variation) with the 95 % prediction interval, "
-                     "beside what the logs measured (docs/metrics.md)")}
+                     "strikes from the identified variation) with the 95 % prediction interval "
+                     "(pi95: with the twin's structural misfit on the training conditions, "
+                     "\"discrepancy\"; twin_pi95: the twin's own uncertainty only), beside "
+                     "what the logs measured (docs/metrics.md)")}
+
+
+def training_discrepancy(twin: IdentifiedTwin, trained: Sequence[LogRecord], *,
+                         executor: Executor | None, workers: int, seed: int,
+                         tick: Callable[[int], None] | None = None) -> dict[str, Any]:
+    """identification.json's ``"discrepancy"``: each training condition of ``trained`` (the
+    hardware logs the fit saw) predicted on the identified ``twin`` for as many strikes as its
+    logs hold, its misfit per statistic against what they measured, and per statistic the
+    discrepancy term (:mod:`rigtwin.pipeline.fit.discrepancy`)."""
+    found = measured(trained)
+    by_n: dict[int, list[tuple[Condition, dict[str, Any]]]] = {}
+    for key, values in sorted(found.items(), key=lambda kv: (kv[0][0], kv[0][1],
+                                                             kv[0][2] or 0.0)):
+        if values["n"] >= 2:
+            by_n.setdefault(int(values["n"]), []).append(
+                (Condition(profile=key[0], eta=key[1], damping_nms_per_rad=key[2]), values))
+    entries: list[dict[str, Any]] = []
+    misfits: dict[str, tuple[list[float], list[float]]] = {s: ([], []) for s in STATISTICS}
+    strikes = sum(n * len(group) for n, group in by_n.items())
+    # as many draws as a prediction's, fewer for a long log's thousands of strikes
+    draws = max(_MIN_DRAWS, min(DEFAULT_DRAWS, math.ceil(_TRAINING_STRIKES / max(strikes, 1))))
+    for n, group in sorted(by_n.items()):
+        pred = predict_conditions(twin, [c for c, _ in group], n_strikes=n, seed=seed,
+                                  draws=draws, executor=executor, workers=workers, tick=tick,
+                                  discrepancy=False)
+        for ci, (cond, values) in enumerate(group):
+            sel = pred.draws[pred.draws["condition"] == ci] if len(pred.draws) else pred.draws
+            per_stat: dict[str, Any] = {}
+            for stat, column in STATISTICS.items():
+                log = stat in LOG_SCALE
+                drawn = (sel[column].to_numpy(dtype=float) if len(sel)
+                         else np.zeros(0))
+                centre, variance, _ = predictive_moments(drawn, log)
+                predicted = math.exp(centre) if log and math.isfinite(centre) else centre
+                d = misfit(stat, predicted, values[stat])
+                rel_var = (variance if log else
+                           variance / predicted ** 2 if math.isfinite(predicted) and predicted
+                           else math.nan)
+                misfits[stat][0].append(d)
+                misfits[stat][1].append(rel_var)
+                per_stat[stat] = {"predicted": predicted, "measured": values[stat],
+                                  "misfit": d if math.isfinite(d) else None,
+                                  "twin_rel_std": (math.sqrt(rel_var) if math.isfinite(rel_var)
+                                                   else None)}
+            entries.append({"profile": cond.profile, "eta": cond.eta,
+                            "damping_nms_per_rad": cond.damping_nms_per_rad, "n_strikes": n,
+                            "draws": pred.n_draws, "statistics": per_stat})
+    terms = {stat: {**discrepancy_term(*misfits[stat]),
+                    "scale": "log" if stat in LOG_SCALE else "relative"}
+             for stat in STATISTICS}
+    return {"statistics": terms, "conditions": entries,
+            "method": ("each training condition predicted on the identified twin for as many "
+                       "strikes as its logs hold (its own uncertainty only); per statistic the "
+                       "misfit (measured/predicted - 1 for the means, ln(measured/predicted) "
+                       "for the spreads) and rel_std = sqrt(max(0, mean(misfit^2) - "
+                       "mean(twin_rel_std^2))) over the df conditions, the structural misfit "
+                       "the twin's own uncertainty does not explain; added in quadrature to "
+                       "every prediction interval, with its t factor (docs/rig.md)")}
 
 
 def attach(result: FitResult, *, held: Sequence[LogRecord] = (),
            selectors: Sequence[Selector] = (), executor: Executor | None = None,
-           workers: int = 1, seed: int = 0, tick: Callable[[int], None] | None = None
-           ) -> FitResult:
-    """``result`` with its predictive model (module docstring) and, when conditions were held
-    out, their ``"prediction_check"``."""
+           workers: int = 1, seed: int = 0, tick: Callable[[int], None] | None = None,
+           trained: Sequence[LogRecord] = ()) -> FitResult:
+    """``result`` with its predictive model (module docstring), the structural misfit on the
+    ``trained`` logs' conditions (``"discrepancy"``, :func:`training_discrepancy`; the fit's own
+    hardware logs among them) and, when conditions were held out, their
+    ``"prediction_check"``."""
     variation = estimate_variation(result, executor=executor, workers=workers)
     predictive: dict[str, Any] = {
         "variation": variation["terms"],
@@ -223,6 +296,13 @@ def attach(result: FitResult, *, held: Sequence[LogRecord] = (),
         "variation_method": variation["method"],
         "parameter_covariance": parameter_covariance(result),
     }
+    keys = {log.key for log in result.problem.logs}
+    fitted = [r for r in trained if r.meta.source == "hardware" and r.meta.key in keys]
+    if fitted:
+        twin = replace(twin_of(result, predictive),
+                       thresholds=SegmentThresholds.from_mapping(fitted[0].meta.thresholds))
+        predictive["discrepancy"] = training_discrepancy(
+            twin, fitted, executor=executor, workers=workers, seed=seed, tick=tick)
     if held:
         predictive["prediction_check"] = prediction_check(
             result, predictive, held, selectors, executor=executor, workers=workers, seed=seed,

@@ -727,15 +727,18 @@ def identify(
     scheduler's address) on that cluster's workers, as many shards as it has threads.
     ``holdout_conditions`` leaves whole conditions out of the fit and checks the identified
     twin's predictions of them (:mod:`rigtwin.pipeline.fit.holdout`); the result carries the
-    identified variation either way (``result.predictive``)."""
+    identified variation and the twin's structural misfit on the conditions it was fitted to
+    either way (``result.predictive``)."""
     specs = parse_params(params)
     candidates = parse_structures(structure)
     nuisance_specs = parse_nuisance(nuisance, specs)
     selectors = parse_holdout_conditions(holdout_conditions) if holdout_conditions else ()
     held: list[LogRecord] = []
+    trained: list[LogRecord] = []
 
     def problem_of(dataset: Path) -> Problem:
         kept, held[:] = split_conditions(read_logs(dataset), selectors, where=str(dataset))
+        trained[:] = kept
         return build_problem(kept, specs=specs, nuisance=nuisance_specs,
                              holdout=holdout, seed=seed, model=model, logs=logs,
                              dataset=str(dataset))
@@ -744,7 +747,7 @@ def identify(
         with progress_bar(desc="identify: variation and held-out conditions", unit="series",
                           show=progress) as bar:
             return attach(result, held=held, selectors=selectors, executor=executor,
-                          workers=n, seed=seed, tick=bar.update)
+                          workers=n, seed=seed, tick=bar.update, trained=trained)
 
 
     if out is not None:  # a folder not ours is refused before the fit, not after it

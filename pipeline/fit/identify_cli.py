@@ -162,6 +162,13 @@ def predictive_summary(result: FitResult) -> list[str]:
                 continue
             lines.append(f"    {name:28s} {t['value']:.3g} {t['unit']} "
                          f"[{ci[0]:.3g}, {ci[1]:.3g}]")
+    terms = result.predictive.get("discrepancy", {}).get("statistics", {})
+    for stat in ("peak_force_mean_n", "cvr"):
+        t = terms.get(stat)
+        if t and t.get("n_conditions"):
+            lines.append(f"  the twin's misfit on {t['n_conditions']} training conditions, "
+                         f"{stat}: common {t['bias']:+.3g} (± {t['bias_se']:.2g}), scatter "
+                         f"{t['rel_std']:.3g} ({t['scale']}; in the prediction intervals)")
     check = result.predictive.get("prediction_check")
     if check:
         for c in check["conditions"]:

@@ -16,10 +16,19 @@ and ``cir`` for the RMS power, as a hardware log is) and each draw's N strikes a
 
 The draws' statistics are the predictive distribution of what N new strikes will measure: it
 holds the parameters' uncertainty, the variation's (and its uncertainty) and the sampling of N
-strikes. The prediction is their centre and the 95 % prediction interval
+strikes. The prediction is their centre; the twin's own 95 % interval is
 ``centre ± t(0.975, M−1)·s·√(1 + 1/M)`` over the ``M`` draws, on the log scale for the spreads
 (standard deviation, coefficients of variation, ``Cvr``: positive and skewed), on the natural
 scale for the means.
+
+That distribution is the twin's: it does not hold the bias of its structure, which models the rig
+only approximately. The prediction and its 95 % **prediction** interval take in the twin's
+structural misfit measured on the conditions it was fitted to (``IdentifiedTwin.discrepancy``,
+:mod:`rigtwin.pipeline.fit.discrepancy`): the centre corrected by the misfit common to them
+(``b``: × ``1 + b`` for a mean, × ``e^b`` on the log scale) and the interval
+``centre ± t(0.975, ν)·√(s²·(1 + 1/M) + τ² + se(b)²)`` (``τ`` and ``se(b)`` × the centre for a
+mean), ``τ`` the misfit's scatter between conditions beyond the twin's own, ``ν`` the
+Welch–Satterthwaite degrees of freedom of the sum.
 """
 
 from __future__ import annotations
@@ -33,7 +42,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
-from scipy import stats
 
 from rigtwin.pipeline.analysis.metrics import (
     CONSTANT_DECIMALS,
@@ -42,6 +50,7 @@ from rigtwin.pipeline.analysis.metrics import (
     summary_table,
 )
 from rigtwin.pipeline.analysis.segment import SegmentThresholds, split_collisions
+from rigtwin.pipeline.fit.discrepancy import LOG_SCALE, combined_interval
 from rigtwin.pipeline.fit.parameters import RIG_KEYS
 from rigtwin.pipeline.fit.result import FitResult
 from rigtwin.pipeline.storage.schema import derive_seed
@@ -58,6 +67,7 @@ __all__ = [
     "Prediction",
     "parameter_covariance",
     "predict_conditions",
+    "predictive_moments",
     "with_nominal_feedforward",
 ]
 
@@ -74,8 +84,7 @@ STATISTICS: dict[str, str] = {
 }
 """The predicted statistics (docs/metrics.md) → their column of the summary table."""
 
-_LOG_SCALE = frozenset({"peak_force_std_n", "cv_force", "cv_velocity", "cv_displacement",
-                        "cvr"})
+_LOG_SCALE = LOG_SCALE
 
 DEFAULT_DRAWS = 20
 """Twins drawn per prediction (the shipped campaign's 12 conditions of 20 strikes: 4 800 strikes,
@@ -115,6 +124,10 @@ class IdentifiedTwin:
     metric_kr_nm_per_rad: float
     metric_cir_nms_per_rad: float
     thresholds: SegmentThresholds = field(default_factory=SegmentThresholds)
+    discrepancy: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Per statistic (:data:`STATISTICS`) the structural misfit measured on the training
+    conditions (:func:`rigtwin.pipeline.fit.discrepancy.discrepancy_term`: ``rel_std``, ``df``),
+    added to the prediction intervals; empty: the twin's own uncertainty only."""
 
     def draw_params(self, rng: np.random.Generator) -> RigParams:
         """One draw of the rig's parameters (kept positive)."""
@@ -251,20 +264,27 @@ def run_series(series: Sequence[_Series], thresholds: SegmentThresholds, kr: flo
     return rows
 
 
-def _interval(values: FloatArray, log: bool) -> tuple[float, float, float]:
+def predictive_moments(values: FloatArray, log: bool) -> tuple[float, float, int]:
+    """``(centre, variance, df)`` of the draws' ``values`` of one statistic on its scale (the
+    log's for ``log``): their mean, the predictive variance ``s²·(1 + 1/M)`` of a new value and
+    ``M − 1`` (NaN, NaN, 0 with fewer than two usable draws)."""
     v = values[np.isfinite(values)]
     if log:
         v = v[v > 0]
     m = len(v)
     if m < 2:
-        return math.nan, math.nan, math.nan
+        return math.nan, math.nan, 0
     x = np.log(v) if log else v
-    centre, sd = float(np.mean(x)), float(np.std(x, ddof=1))
-    half = float(stats.t.ppf(0.975, m - 1)) * sd * math.sqrt(1.0 + 1.0 / m)
-    lo, hi = centre - half, centre + half
-    if log:
-        return math.exp(centre), math.exp(lo), math.exp(hi)
-    return centre, lo, hi
+    sd = float(np.std(x, ddof=1))
+    return float(np.mean(x)), sd * sd * (1.0 + 1.0 / m), m - 1
+
+
+def _interval(values: FloatArray, log: bool, term: Mapping[str, Any] | None = None
+              ) -> tuple[float, float, float]:
+    centre, variance, df = predictive_moments(values, log)
+    if df < 1:
+        return math.nan, math.nan, math.nan
+    return combined_interval(centre, variance, df, term, log=log)
 
 
 def _series_of(twin: IdentifiedTwin, conditions: Sequence[Condition], n_strikes: int,
@@ -330,8 +350,14 @@ def predict_conditions(
     workers: int = 1,
     tick: Callable[[int], None] | None = None,
     derive_constants: bool = False,
+    discrepancy: bool = True,
 ) -> Prediction:
     """Predict ``conditions`` (module docstring), ``n_strikes`` strikes each, ``draws`` twins.
+
+    ``discrepancy``: the predictions are corrected by the twin's structural misfit on the
+    training conditions (``twin.discrepancy``) and their intervals hold its scatter as well as
+    the twin's own uncertainty; ``False``, the twin's own only (the rows' ``twin_predicted``,
+    ``twin_pi95_low``, ``twin_pi95_high`` are those either way).
 
     ``derive_constants``: ``peak_constant`` / ``medium_constant`` conditions get their damping
     from each draw's hyperbolic strikes of the same η and overrides by the Table I procedure
@@ -383,12 +409,16 @@ def predict_conditions(
         for stat, column in STATISTICS.items():
             values = (sel[column].to_numpy(dtype=float) if len(sel)
                       else np.zeros(0))
-            centre, lo, hi = _interval(values, stat in _LOG_SCALE)
+            log = stat in _LOG_SCALE
+            own, twin_lo, twin_hi = _interval(values, log)
+            term = twin.discrepancy.get(stat) if discrepancy else None
+            centre, lo, hi = _interval(values, log, term) if term else (own, twin_lo, twin_hi)
             rows.append({"profile": cond.profile, "eta": float(cond.eta),
                          "damping_nms_per_rad": (math.nan if cond.damping_nms_per_rad is None
                                                  else float(cond.damping_nms_per_rad)),
                          "statistic": stat, "predicted": centre, "pi95_low": lo,
-                         "pi95_high": hi})
+                         "pi95_high": hi, "twin_predicted": own, "twin_pi95_low": twin_lo,
+                         "twin_pi95_high": twin_hi})
     draws_frame = summary.drop(columns=["source", "campaign", "profile", "eta"],
                                errors="ignore") if len(summary) else summary
     return Prediction(rows=pd.DataFrame(rows), draws=draws_frame, n_strikes=n_strikes,

@@ -1,6 +1,6 @@
 """The fit page's section on what predicts the rig: the per-strike estimates with the fitted
-distribution of each variation term (``figures/variation.png``), the variation's table and the
-held-out conditions' check."""
+distribution of each variation term (``figures/variation.png``), the variation's table, the
+twin's structural misfit on its training conditions and the held-out conditions' check."""
 
 from __future__ import annotations
 
@@ -82,13 +82,27 @@ def _check_html(check: dict[str, Any]) -> str:
         cond = f"{c['profile']} η={c['eta']:g}" + (
             "" if c["damping_nms_per_rad"] is None else f" c={c['damping_nms_per_rad']:g}")
         for stat, s in c["statistics"].items():
+            own = s.get("twin_pi95")
             rows.append([esc(cond), str(c["n_strikes"]), esc(stat), _num(s["predicted"]),
-                         f"[{_num(s['pi95'][0])}, {_num(s['pi95'][1])}]", _num(s["measured"]),
-                         "yes" if s["inside"] else "<b>no</b>"])
+                         f"[{_num(s['pi95'][0])}, {_num(s['pi95'][1])}]",
+                         "" if not own else f"[{_num(own[0])}, {_num(own[1])}]",
+                         _num(s["measured"]), "yes" if s["inside"] else "<b>no</b>"])
     return (f"<h3>Held-out conditions ({esc(', '.join(check['held_out']))})</h3>"
             f"<p>{esc(check['note'])}.</p>"
-            + table(["condition", "strikes", "statistic", "predicted", "95 % PI", "measured",
-                     "inside"], rows, cls="num"))
+            + table(["condition", "strikes", "statistic", "predicted", "95 % PI",
+                     "the twin's own 95 % interval", "measured", "inside"], rows, cls="num"))
+
+
+def _discrepancy_html(discrepancy: dict[str, Any]) -> str:
+    terms = discrepancy.get("statistics", {})
+    rows = [[esc(stat), esc(t.get("scale", "")), _num(t.get("bias")), _num(t.get("bias_se")),
+             _num(t.get("rel_std")), _num(t.get("rms_twin_std")), str(t.get("n_conditions", ""))]
+            for stat, t in terms.items()]
+    return ("<h3>The twin's structural misfit on the conditions it was fitted to</h3>"
+            f"<p>{esc(discrepancy.get('method', ''))}.</p>"
+            + table(["statistic", "scale", "common misfit b", "its standard error",
+                     "scatter between conditions τ", "the twin's own (RMS)", "conditions"],
+                    rows, cls="num"))
 
 
 def predictive_html(result: FitResult, out: Path) -> str:
@@ -115,6 +129,9 @@ def predictive_html(result: FitResult, out: Path) -> str:
                  "Per term: every strike's estimate less its log's mean (histogram), the "
                  "distribution fitted to them (dashed: the variation and the estimates' own "
                  "error) and the variation identified once that error is taken out (solid)."))]
+    discrepancy = predictive.get("discrepancy")
+    if discrepancy:
+        parts.append(_discrepancy_html(discrepancy))
     check = predictive.get("prediction_check")
     if check:
         parts.append(_check_html(check))

@@ -1,14 +1,16 @@
 """``rigtwin predict``: the conditions of a manifest (or the designs of a grid) predicted on the
 identified twin, with 95 % prediction intervals for what N new strikes will measure.
 
-The identified twin is read from a ``rigtwin identify`` folder: ``identified.toml``'s ``[rig]``
-(the campaign's parameters with the identified ones put in) and ``identification.json``'s
-``"parameter_covariance"`` and ``"variation"``. The manifest gives the conditions
-(``profile``, η, the constant damping of each ``[[log]]``), the test's settings that are not the
-rig's own (the trajectory, ``c0``, ``cmax``), the segmentation thresholds and the nominal
-``kr``, ``cir`` that docs/metrics.md's RMS power takes (as the hardware logs' metrics do).
-``--grid`` predicts a sweep's designs instead (``rigtwin sweep``'s grammar): each design's
-hyperbolic profile and its two constants derived by the Table I procedure from each drawn
+The identified twin is read from a ``rigtwin identify`` folder: ``identified.toml``'s ``[rig]`` (the
+campaign's parameters with the identified ones put in) and ``identification.json``'s
+``"parameter_covariance"``, ``"variation"`` and ``"discrepancy"`` (the twin's structural misfit on
+the conditions it was fitted to, which corrects every prediction and widens its interval; a folder
+without it, from an older rigtwin identify, predicts with the twin's own uncertainty only). The
+manifest gives the conditions (``profile``, η, the constant damping of each ``[[log]]``), the test's
+settings that are not the rig's own (the trajectory, ``c0``, ``cmax``), the segmentation thresholds
+and the nominal ``kr``, ``cir`` that docs/metrics.md's RMS power takes (as the hardware logs'
+metrics do). ``--grid`` predicts a sweep's designs instead (``rigtwin sweep``'s grammar): each
+design's hyperbolic profile and its two constants derived by the Table I procedure from each drawn
 twin's own hyperbolic strikes. How one prediction is made: :mod:`rigtwin.pipeline.fit.prediction`.
 
 ``OUT/predictions.csv`` has one row per condition and statistic; ``OUT/index.html`` shows them
@@ -112,8 +114,14 @@ def load_twin(identified: Path, rig: RigParams, thresholds: Any) -> tuple[Identi
     cov = doc["parameter_covariance"]
     keys = tuple(cov.get("keys", ()))
     matrix = np.asarray(cov.get("matrix", []), dtype=float).reshape(len(keys), len(keys))
+    discrepancy = doc.get("discrepancy") or {}
+    if not isinstance(discrepancy, dict) or not isinstance(discrepancy.get("statistics", {}),
+                                                           dict):
+        raise PredictError(f"{folder / 'identification.json'}: \"discrepancy\" is not the "
+                           "object rigtwin identify writes; run rigtwin identify again")
     twin = IdentifiedTwin(params=params, keys=keys, covariance=matrix,
                           variation=doc["variation"],
+                          discrepancy=discrepancy.get("statistics", {}),
                           metric_kr_nm_per_rad=rig.kr_nm_per_rad,
                           metric_cir_nms_per_rad=rig.cir_nms_per_rad, thresholds=thresholds)
     return twin, doc
