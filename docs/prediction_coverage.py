@@ -2,7 +2,7 @@
 
     python docs/prediction_coverage.py --seeds 505,606,707,808 [--work DIR] [--collisions 20]
         [--etas 0,0.75,1.5] [--holdout eta=0.75] [--variation stiffness=0.08,drag=0.05,offset=0.03]
-        [--plant environment_coulomb_nm=none] [--workers 2] [--json FILE]
+        [--plant environment_coulomb_nm=none] [--workers 2] [--json FILE] [--reuse-fits]
 
 Per seed: an emulated campaign (``data/make_campaign.py``: the plant, the variation, η × the three
 profiles, N strikes a log), ``rigtwin ingest``, ``rigtwin identify --holdout-conditions``; then
@@ -13,8 +13,9 @@ only) and the intervals' half-widths relative to the prediction (for ``Cvr`` the
 intervals being on the log scale), and whether the identified variation's 95 % intervals hold the
 truth. Prints the counted rates and the median and largest half-widths (docs/rig.md, "Predictions
 and their check", quotes them). A campaign already made in ``WORK`` with the same settings is
-reused (making one takes about 3 min, identifying it about 2 min on 2 cores); ``identify`` always
-runs again.
+reused (making one takes about 3 min, identifying it about 2 min on 2 cores); ``identify`` runs
+again unless ``--reuse-fits`` (then the fits this script made there with the same
+``--holdout`` and ``--structure`` are counted again).
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ def campaign(work: Path, seed: int, settings: dict[str, Any]) -> Path:
 
 def _half(stat: dict[str, Any], key: str, log: bool) -> float:
     lo, hi = stat[key]
-    p = stat["predicted"]
+    p = stat["twin_predicted" if key == "twin_pi95" else "predicted"]
     return (max(hi - p, p - lo) if log else (hi - lo) / 2) / p
 
 
@@ -132,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--structure", default="auto")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--reuse-fits", action="store_true",
+                        help="take the fits this script already made in WORK (same holdout "
+                             "and structure) instead of identifying again")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     plant = args.plant if args.plant is not None else ["environment_coulomb_nm=none"]
@@ -139,12 +143,18 @@ def main(argv: list[str] | None = None) -> int:
                 "plant": plant}
     truth = {k: float(v) for k, v in (p.split("=") for p in args.variation.split(","))}
     per_seed: dict[int, dict[str, Any]] = {}
+    fitting = {"holdout": args.holdout, "structure": args.structure}
     for seed in seeds:
         dataset = campaign(args.work, seed, settings)
         fit = args.work / f"c{seed}" / "fit"
-        _run([_rigtwin(), "identify", str(dataset), "--out", str(fit), "--quiet",
-              "--holdout-conditions", args.holdout, "--structure", args.structure,
-              "--workers", str(args.workers)], args.work / f"c{seed}" / "study.log")
+        marker = args.work / f"c{seed}" / "fit-settings.json"
+        if not (args.reuse_fits and marker.is_file()
+                and json.loads(marker.read_text(encoding="utf-8")) == fitting):
+            marker.unlink(missing_ok=True)
+            _run([_rigtwin(), "identify", str(dataset), "--out", str(fit), "--quiet",
+                  "--holdout-conditions", args.holdout, "--structure", args.structure,
+                  "--workers", str(args.workers)], args.work / f"c{seed}" / "study.log")
+            marker.write_text(json.dumps(fitting), encoding="utf-8")
         doc = json.loads((fit / "identification.json").read_text(encoding="utf-8"))
         per_seed[seed] = tally(doc, truth)
         t = per_seed[seed]

@@ -200,6 +200,7 @@ def prediction_check(result: FitResult, predictive: dict[str, Any],
             value = values[stat]
             lo, hi = float(row["pi95_low"]), float(row["pi95_high"])
             stats[stat] = {"predicted": float(row["predicted"]), "pi95": [lo, hi],
+                           "twin_predicted": float(row["twin_predicted"]),
                            "twin_pi95": [float(row["twin_pi95_low"]),
                                          float(row["twin_pi95_high"])],
                            "measured": value,
