@@ -156,7 +156,9 @@ def predict(identified: str | Path, campaign: str | Path, out: str | Path | None
 
     Returns the :class:`~rigtwin.pipeline.predict.run.PredictOutcome`: ``rows`` (one per
     condition and statistic: ``predicted``, the 95 % prediction interval ``pi95_low``,
-    ``pi95_high``, and ``measured`` where the identified dataset, or ``dataset``, has the
+    ``pi95_high`` (the twin's uncertainty and its structural misfit on the conditions it was
+    fitted to; ``twin_predicted``, ``twin_pi95_low``, ``twin_pi95_high`` without the misfit),
+    and ``measured`` where the identified dataset, or ``dataset``, has the
     condition). ``out``: ``predictions.csv`` and ``index.html`` there. The work runs in
     ``workers`` local processes or on the Dask scheduler at ``cluster``.
 

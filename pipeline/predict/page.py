@@ -95,7 +95,9 @@ predicted on the twin identified in <code>{esc(identified)}</code> for the {sour
 variation's standard deviations from their intervals), {prediction.n_strikes} strikes each drawn
 from the identified variation. The interval is a 95 % <b>prediction</b> interval for the
 statistic of {prediction.n_strikes} new strikes: it holds the parameters' uncertainty, the
-variation and the sampling of {prediction.n_strikes} strikes. Measured: what the dataset
+variation, the sampling of {prediction.n_strikes} strikes and the twin's structural misfit on the
+conditions it was fitted to (identification.json's "discrepancy": the prediction corrected by its
+common part, the interval widened by its scatter; docs/rig.md). Measured: what the dataset
 <code>{esc(dataset) if dataset is not None else 'none'}</code> holds for the condition
 ({n_meas} of {len(rows)} rows), by the same definitions (docs/metrics.md); its number of
 strikes may differ from {prediction.n_strikes}.</p>
