@@ -98,8 +98,8 @@ def tally(doc: dict[str, Any], truth: dict[str, float]) -> dict[str, Any]:
                  for name, short in TERMS.items()}
     disc = doc.get("discrepancy", {}).get("statistics", {})
     return {"selected": doc.get("selected"), "rows": rows, "variation": variation,
-            "discrepancy": {k: disc[k]["rel_std"] for k in ("peak_force_mean_n", "cvr")
-                            if k in disc}}
+            "discrepancy": {k: {"bias": disc[k]["bias"], "rel_std": disc[k]["rel_std"]}
+                            for k in ("peak_force_mean_n", "cvr") if k in disc}}
 
 
 def summarise(per_seed: dict[int, dict[str, Any]]) -> dict[str, Any]:
@@ -158,8 +158,9 @@ def main(argv: list[str] | None = None) -> int:
         doc = json.loads((fit / "identification.json").read_text(encoding="utf-8"))
         per_seed[seed] = tally(doc, truth)
         t = per_seed[seed]
-        print(f"seed {seed}: structure {t['selected']}, discrepancy "
-              + ", ".join(f"{k} {v:.3f}" for k, v in t["discrepancy"].items()), flush=True)
+        print(f"seed {seed}: structure {t['selected']}; the twin's misfit on the training "
+              "conditions: " + ", ".join(f"{k} common {v['bias']:+.3f} scatter {v['rel_std']:.3f}"
+                                         for k, v in t["discrepancy"].items()), flush=True)
         for r in t["rows"]:
             print(f"  {r['condition']:24s} {r['statistic']:18s} measured {r['measured']:.4g} "
                   f"predicted {r['predicted']:.4g} ±{100 * r['half']:.0f} % "

@@ -26,7 +26,8 @@ misfit is modelled as a discrepancy common to the conditions plus one of each co
 corrected by ``b`` (× ``1 + b`` for a mean, × ``e^b`` for a spread) and its interval adds
 ``τ² + se(b)²`` (× the centre² for a mean) to the twin's own variance, with the
 Welch–Satterthwaite degrees of freedom of the sum, ``(v + a)² / (v²/(M − 1) + a²/(K − 1))``,
-``a = τ² + se(b)²``: an estimate from a few conditions widens it more. With a single training
+``a = τ² + se(b)²``: an estimate from a few conditions widens it more (and never is it narrower
+than the twin's own interval, which more degrees of freedom than the twin's could make it). With a single training
 condition there is no spread to tell ``b`` from ``δ``: ``b = 0`` and ``τ² = max(0, d² − v)``
 with one degree of freedom.
 identification.json holds the terms under ``"discrepancy"`` (docs/rig.md, "Predictions and their
@@ -105,12 +106,12 @@ def combined_interval(centre: float, twin_variance: float, twin_df: int,
     else:
         centre, twin_variance = centre * (1.0 + bias), twin_variance * (1.0 + bias) ** 2
         added = (tau * tau + se * se) * centre * centre
-    if added <= 0 or k <= 0:
-        total, df = twin_variance, float(twin_df)
-    else:
+    half = float(stats.t.ppf(0.975, twin_df)) * math.sqrt(max(twin_variance, 0.0))
+    if added > 0 and k > 0:
         total = twin_variance + added
         df = total * total / (twin_variance ** 2 / max(twin_df, 1) + added ** 2 / k)
-    half = float(stats.t.ppf(0.975, df)) * math.sqrt(max(total, 0.0))
+        # more degrees of freedom than the twin's own may give a smaller t: never narrower
+        half = max(half, float(stats.t.ppf(0.975, df)) * math.sqrt(total))
     lo, hi = centre - half, centre + half
     if log:
         return math.exp(centre), math.exp(lo), math.exp(hi)

@@ -104,3 +104,14 @@ def test_the_interval_covers_a_biased_twin_at_about_the_nominal_rate() -> None:
         inside_without += lo <= measured <= hi
     assert inside_with / trials == pytest.approx(0.95, abs=0.035)
     assert inside_without / trials < 0.5
+
+
+def test_a_term_never_narrows_the_twins_own_interval() -> None:
+    # four draws (t(0.975, 3) = 3.18) and a small, well-determined term: the sum's degrees of
+    # freedom would give a smaller t than the twin's own, and the interval would shrink
+    term = {"bias": 0.0, "bias_se": 0.0, "rel_std": 0.02, "df": 200}
+    _, lo, hi = combined_interval(math.log(0.4), 0.3 ** 2, 3, term, log=True)
+    _, own_lo, own_hi = combined_interval(math.log(0.4), 0.3 ** 2, 3, None, log=True)
+    assert (lo, hi) == pytest.approx((own_lo, own_hi))
+    df = (0.3 ** 2 + 0.02 ** 2) ** 2 / (0.3 ** 4 / 3 + 0.02 ** 4 / 200)
+    assert float(stats.t.ppf(0.975, df)) * math.hypot(0.3, 0.02) < math.log(own_hi / 0.4)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -105,3 +106,35 @@ def test_a_missing_folder_and_too_few_collisions_are_refused(tmp_path: Path) -> 
         predict(tmp_path / "nothing", tmp_path / "campaign.toml", collisions=3, workers=1)
     with pytest.raises(PredictError, match="at least 2 strikes"):
         predict(fit, tmp_path / "campaign.toml", collisions=1, workers=1)
+
+
+def test_the_training_conditions_misfit_corrects_and_widens_the_prediction(
+        tmp_path: Path) -> None:
+    fit = _identified(tmp_path)
+    doc = json.loads((fit / "identification.json").read_text())
+    doc["discrepancy"] = {"statistics": {
+        "peak_force_mean_n": {"bias": 0.1, "bias_se": 0.01, "rel_std": 0.05, "df": 5},
+        "cvr": {"bias": -0.2, "bias_se": 0.05, "rel_std": 1.0, "df": 5}}}
+    (fit / "identification.json").write_text(json.dumps(doc))
+    rows = predict(fit, tmp_path / "campaign.toml", collisions=4, draws=5,
+                   workers=1).rows.set_index(["profile", "statistic"])
+    force = rows.loc[("hyperbolic", "peak_force_mean_n")]
+    assert force["predicted"] == pytest.approx(1.1 * force["twin_predicted"], rel=1e-12)
+    assert force["pi95_high"] - force["pi95_low"] > force["twin_pi95_high"] - force["twin_pi95_low"]
+    cvr = rows.loc[("hyperbolic", "cvr")]
+    assert cvr["predicted"] == pytest.approx(math.exp(-0.2) * cvr["twin_predicted"], rel=1e-12)
+    assert cvr["pi95_high"] / cvr["pi95_low"] > cvr["twin_pi95_high"] / cvr["twin_pi95_low"]
+    # a statistic without a term keeps the twin's own prediction and interval
+    std = rows.loc[("hyperbolic", "peak_force_std_n")]
+    assert (std["predicted"], std["pi95_low"], std["pi95_high"]) == (
+        std["twin_predicted"], std["twin_pi95_low"], std["twin_pi95_high"])
+
+
+def test_a_malformed_discrepancy_is_refused(tmp_path: Path) -> None:
+    fit = _identified(tmp_path)
+    doc = json.loads((fit / "identification.json").read_text())
+    doc["discrepancy"] = {"statistics": [0.1]}
+    (fit / "identification.json").write_text(json.dumps(doc))
+    with pytest.raises(PredictError, match=r"identification.json: \"discrepancy\" is not the "
+                                           r"object rigtwin identify writes"):
+        predict(fit, tmp_path / "campaign.toml", collisions=4, draws=5, workers=1)
