@@ -26,10 +26,10 @@ misfit is modelled as a discrepancy common to the conditions plus one of each co
 corrected by ``b`` (× ``1 + b`` for a mean, × ``e^b`` for a spread) and its interval adds
 ``τ² + se(b)²`` (× the centre² for a mean) to the twin's own variance, with the
 Welch–Satterthwaite degrees of freedom of the sum, ``(v + a)² / (v²/(M − 1) + a²/(K − 1))``,
-``a = τ² + se(b)²``: an estimate from a few conditions widens it more (and never is it narrower
-than the twin's own interval, which more degrees of freedom than the twin's could make it). With a single training
-condition there is no spread to tell ``b`` from ``δ``: ``b = 0`` and ``τ² = max(0, d² − v)``
-with one degree of freedom.
+``a = τ² + se(b)²``: an estimate from a few conditions widens it more (and it is never
+narrower than the twin's own interval, which more degrees of freedom than the twin's could make
+it). With a single training condition there is no spread to tell ``b`` from ``δ``: ``b = 0``
+and ``τ² = max(0, d² − v)`` with one degree of freedom.
 identification.json holds the terms under ``"discrepancy"`` (docs/rig.md, "Predictions and their
 check").
 """
