@@ -2,9 +2,12 @@
 
 ``identified.toml``'s ``[rig]`` gives the identified parameters, ``identification.json`` their
 covariance (``parameter_covariance``) and the strike-to-strike ``variation``
-(docs/rig.md, "The variation identified"); a test run on the identified rig takes from the
-campaign's manifest what is the test's rather than the rig's (the trajectory, ``c0``,
-``cmax``), the controller's feed-forward, and the nominal ``kr``, ``cir`` of the RMS power.
+(docs/rig.md, "The variation identified") and the twin's structural misfit on the conditions it
+was fitted to (``discrepancy``: it corrects every prediction and widens its interval; a folder
+without it, from an older rigtwin identify, predicts with the twin's own uncertainty only); a
+test run on the identified rig takes from the campaign's manifest what is the test's rather than
+the rig's (the trajectory, ``c0``, ``cmax``), the controller's feed-forward, and the nominal
+``kr``, ``cir`` of the RMS power.
 ``rigtwin predict`` and ``rigtwin sweep --identified`` read the folder here.
 """
 
@@ -72,12 +75,17 @@ def load_twin(identified: Path, rig: RigParams, thresholds: Any) -> tuple[Identi
     if not isinstance(doc["variation"], dict):
         raise PredictError(f"{folder / 'identification.json'}: \"variation\" is not an object "
                            "of terms; run rigtwin identify again")
+    discrepancy = doc.get("discrepancy") or {}
+    if not isinstance(discrepancy, dict) or not isinstance(discrepancy.get("statistics", {}),
+                                                           dict):
+        raise PredictError(f"{folder / 'identification.json'}: \"discrepancy\" is not the "
+                           "object rigtwin identify writes; run rigtwin identify again")
     twin = IdentifiedTwin(params=params, keys=keys, covariance=matrix,
                           variation=doc["variation"],
+                          discrepancy=discrepancy.get("statistics", {}),
                           metric_kr_nm_per_rad=rig.kr_nm_per_rad,
                           metric_cir_nms_per_rad=rig.cir_nms_per_rad, thresholds=thresholds)
     return twin, doc
-
 
 
 def _covariance(doc: dict[str, Any], path: Path,
