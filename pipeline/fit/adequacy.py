@@ -29,7 +29,12 @@ The verdict judges, from evidence the fit has or gets cheaply, whether that happ
    whose model is right, with means of several noise levels either way, so those phases do not
    decide. Before contact it does not act: the robot rests under its controller, and a mean θr
    residual beyond :data:`BIAS_LIMIT` encoder noise levels there is a robot at rest the twin
-   does not explain (friction, compliance, the loop);
+   does not explain (friction, compliance, the loop). After the strike, once the robot has
+   settled (the rest phase), a mean θr residual beyond :data:`REST_LIMIT`, the offset the fit's
+   own diagnostics note (:mod:`rigtwin.pipeline.fit.diagnostics`), that lies on the same side
+   strike after strike (:data:`REST_CONFIDENCE`) is a robot the twin lets settle elsewhere than
+   the rig does (measured: a compliant drive with backlash fitted as ``viscous``, +26.7 noise
+   levels, t = 8.4 over 9 collisions; Model 2 fitted by its own structure, −5.7 and t = −0.9);
 5. **the PyBullet confirmation against the batch**: the twin's own replays at the optimum must
    score as the batched inner loop did (:data:`CONFIRMATION_PP` percentage points of peak force,
    :data:`CONFIRMATION_REL` of NRMSE(F)).
@@ -51,13 +56,17 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from scipy.stats import t as student_t
 
 from rigtwin.pipeline.fit.decisions import KnifeEdges, at_most
+from rigtwin.pipeline.fit.diagnostics import OFFSET_SIGMA
 
 __all__ = [
     "BIAS_LIMIT",
     "CONFIRMATION_PP",
     "CONFIRMATION_REL",
+    "REST_CONFIDENCE",
+    "REST_LIMIT",
     "SUBSET_NFEV",
     "SUBSET_RELEVANT",
     "WIDEN_RULE",
@@ -71,6 +80,15 @@ SUBSET_NFEV = 4
 BIAS_LIMIT = 3.0
 """A mean θr residual of the approach phase beyond this many encoder noise levels is a
 structured misfit of the robot at rest."""
+REST_LIMIT = OFFSET_SIGMA
+"""A mean θr residual of the rest phase (after the strike, the robot settled) beyond this many
+encoder noise levels is a structured misfit of where the robot settles: the limit of the fit's
+own diagnostic note (:data:`rigtwin.pipeline.fit.diagnostics.OFFSET_SIGMA`)."""
+REST_CONFIDENCE = 0.99
+"""... and only when the collisions' own mean offsets lie on one side beyond what their scatter
+allows: the t statistic of their mean beyond Student's two-sided 99 % quantile (``n − 1``
+degrees of freedom). The strike-to-strike variation moves where a right model's robot settles
+too (Model 2 fitted by its own structure: −5.7 noise levels, t = −0.9), but not to one side."""
 SUBSET_RELEVANT = 0.05
 """Subset refits that differ by less than this fraction of the value do not disagree, whatever
 their intervals (a few strikes a side make the intervals narrow, and a difference below the
@@ -219,7 +237,9 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
             level = phase_row.get(sig) or {}
             if level.get("mean") is not None:
                 residuals[f"{phase}/{sig}"] = {"mean": level["mean"], "rms": level["rms"],
-                                               "n_samples": phase_row.get("n_samples", 0)}
+                                               "n_samples": phase_row.get("n_samples", 0),
+                                               "n_collisions": level.get("n_collisions"),
+                                               "t": level.get("t")}
     figures["residuals"] = {"unit": "residual ÷ the log's noise level", "phases": residuals}
     resting = residuals.get("approach/theta_r")
     if resting and not at_most(abs(resting["mean"]), BIAS_LIMIT,
@@ -230,6 +250,22 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
             f"variation acts, the twin holds it {resting['mean']:+.1f} encoder noise levels off "
             "where the logs have it (mean θr residual of the approach phase): its robot at "
             "rest lacks a term (friction, compliance, the loop)")
+    settled = residuals.get("rest/theta_r")
+    if settled and settled.get("t") is not None and not at_most(
+            abs(settled["mean"]), REST_LIMIT,
+            what=f"rest θr mean residual <= {REST_LIMIT:g} noise levels", edges=local):
+        n = int(settled["n_collisions"])
+        critical = float(student_t.ppf(0.5 + REST_CONFIDENCE / 2, n - 1))
+        if not at_most(abs(settled["t"]), critical, what="rest θr offset's t statistic across "
+                       f"the collisions <= Student's {0.5 + REST_CONFIDENCE / 2:.1%} quantile",
+                       edges=local):
+            reasons.append(
+                "after the strike, where the robot has settled under its controller, the twin "
+                f"holds it {settled['mean']:+.1f} encoder noise levels off where the logs have "
+                f"it (mean θr residual of the rest phase), on the same side in strike after "
+                f"strike (t = {settled['t']:+.1f} over {n} collisions, beyond {critical:.2f}): "
+                "it lacks a term that decides where the robot settles (friction, compliance, "
+                "the loop)")
 
     fit_held = confirmation.get("held_out") or {}
     if fit_held and validation.get("n_collisions"):
@@ -265,8 +301,11 @@ def verdict(*, validation: Mapping[str, Any], confirmation: Mapping[str, Any],
                      "against higher η) disagree beyond their 95 % intervals and by more than "
                      f"{SUBSET_RELEVANT:.0%}, when the robot at rest before contact is held off "
                      f"the logs by more than {BIAS_LIMIT:g} encoder noise levels (mean θr "
-                     "residual of the approach phase), or when the PyBullet confirmation "
-                     "departs from the batch")}
+                     "residual of the approach phase), when the robot settled after the strike "
+                     f"is held off them by more than {REST_LIMIT:g} (the rest phase's) on the "
+                     "same side strike after strike (its t statistic across the collisions "
+                     f"beyond Student's two-sided {REST_CONFIDENCE:.0%} quantile), or when "
+                     "the PyBullet confirmation departs from the batch")}
 
 
 WIDEN_RULE = ("adequate: ci95 is the hull over the candidates within noise of the best; "

@@ -5,7 +5,10 @@ force first exceeds the contact level, ``rigtwin.pipeline.analysis.align.CONTACT
 *contact* (the recorded force above it), *rebound* (after the last contact sample, the robot
 still moving: ``|θ̇r| ≥`` :data:`REST_RAD_S`) and *free swing at rest* (after contact, the robot
 settled: ``|θ̇r| <`` :data:`REST_RAD_S`). Reported per phase: the mean and RMS of the θr and F
-residuals divided by the log's noise levels (dimensionless).
+residuals divided by the log's noise levels (dimensionless), and how consistently the
+collisions' own means lie on one side (``n_collisions``, and ``t``: their mean over its
+standard error). Strike-to-strike variation scatters a right model's per-collision offsets both
+ways; a term the model lacks puts them on one side strike after strike.
 
 Notes name the likely missing term when the residuals are structured:
 
@@ -39,6 +42,7 @@ def phase_diagnostics(result: FitResult) -> dict[str, Any]:
     """The phase split of ``result``'s training residuals and the notes (module docstring)."""
     ev, vals = result.evaluator, result.values
     acc: dict[str, dict[str, list[float]]] = {p: {"theta_r": [], "force": []} for p in PHASES}
+    per: dict[str, dict[str, list[float]]] = {p: {"theta_r": [], "force": []} for p in PHASES}
     for log in ev.problem.logs:
         outs = ev.robot_outputs(log, vals)
         for w, out in zip(ev.selected(log, held_out=False), outs, strict=True):
@@ -58,15 +62,29 @@ def phase_diagnostics(result: FitResult) -> dict[str, Any]:
                 sel = (phase == p) & np.isfinite(r_th) & np.isfinite(r_f)
                 acc[p]["theta_r"] += r_th[sel].tolist()
                 acc[p]["force"] += r_f[sel].tolist()
+                if sel.any():
+                    per[p]["theta_r"].append(float(r_th[sel].mean()))
+                    per[p]["force"].append(float(r_f[sel].mean()))
     phases: dict[str, Any] = {}
     for p in PHASES:
         phases[p] = {"n_samples": len(acc[p]["theta_r"])}
         for sig in ("theta_r", "force"):
             v = np.array(acc[p][sig], dtype=float)
-            phases[p][sig] = ({"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v * v)))}
+            phases[p][sig] = ({"mean": float(v.mean()), "rms": float(np.sqrt(np.mean(v * v))),
+                               **_across(per[p][sig])}
                               if v.size else {"mean": None, "rms": None})
     return {"phases": phases, "notes": _notes(phases, result.alignment),
             "unit": "residual ÷ the log's noise level"}
+
+
+def _across(means: list[float]) -> dict[str, Any]:
+    """How consistently the collisions' own mean residuals of a phase lie on one side: their
+    number and the t statistic of their mean (``mean / (sd / √n)``; ``None`` with fewer than two
+    collisions or no scatter)."""
+    m = np.asarray(means, dtype=float)
+    sd = float(m.std(ddof=1)) if m.size > 1 else 0.0
+    t = float(m.mean() / (sd / np.sqrt(m.size))) if sd > 0 else None
+    return {"n_collisions": int(m.size), "t": t}
 
 
 def _notes(phases: Mapping[str, Any], alignment: Mapping[str, Any]) -> list[str]:

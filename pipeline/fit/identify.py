@@ -52,12 +52,13 @@ so one long log keeps every worker busy; results are cached by parameter values.
 variance, and — since the residuals of one strike are correlated (unseen strike-to-strike
 variation) — the cluster-robust ("sandwich", one cluster per collision) estimate; the wider of
 the two is reported, widened by the alignment's own uncertainty (each strike's ε is estimated,
-not fitted: :func:`rigtwin.pipeline.fit.intervals.alignment_covariance`). A parameter whose
-column is negligible, which lies in a near-null direction of ``J``, or whose interval spans more
-than ±50 % of its value is flagged ``"identifiable": false`` with no interval, held at its
-initial value, and the others are refitted without it. Held-out collisions (``--holdout``, a
-seeded split per log) validate the fit: NRMSE of θr, θ̇r, θe and F, and the peak-force error,
-before and after.
+not fitted: :func:`rigtwin.pipeline.fit.intervals.alignment_covariance`), times Student's t
+quantile with ``G − 1`` degrees of freedom for ``G`` clusters (a small-sample correction). A
+parameter whose column is negligible, which lies in a near-null direction of ``J``, or whose
+interval spans more than ±50 % of its value is flagged ``"identifiable": false`` with no
+interval, held at its initial value, and the others are refitted without it. Held-out
+collisions (``--holdout``, a seeded split per log) validate the fit: NRMSE of θr, θ̇r, θe and
+F, and the peak-force error, before and after.
 
 Speed: one structure's fit of the shipped campaign (12 logs, 132 collisions, kr, cir, cie and
 the nuisance kc, dc) takes about 12 evaluations and 8 Jacobians; a Jacobian's base and perturbed

@@ -1,16 +1,40 @@
 """95 % intervals and identifiability of the fitted parameters, from the Jacobian at the optimum.
 
 The covariance is ``(JᵀJ)⁻¹`` scaled by the residual variance and, since the residuals of one
-strike are correlated (unseen strike-to-strike variation), the cluster-robust ("sandwich", one
-cluster per collision) estimate; the wider of the two is reported, widened by the alignment's own
-uncertainty (each strike's ε is estimated, not fitted: :func:`alignment_covariance`). A parameter
-whose column is negligible, which lies in a near-null direction of ``J``, or whose interval spans
-more than ±50 % of its value is flagged ``"identifiable": false`` with no interval.
+strike are correlated (unseen strike-to-strike variation), the cluster-robust ("sandwich", CR1,
+one cluster per collision: :func:`cluster_covariance`) estimate; the wider of the two is
+reported, widened by the alignment's own uncertainty (each strike's ε is estimated, not fitted:
+:func:`alignment_covariance`). The interval is ``value ± q·SE`` with ``q`` Student's t quantile
+with ``G − 1`` degrees of freedom, ``G`` the clusters (:func:`cluster_quantile`; the normal
+1.96 when there are too few clusters for the sandwich and the classical estimate stands alone).
 
-These intervals are conditional on the fitted structure; ``rigtwin identify --structure``
-reports the selected structure's widened over the candidates within noise of the best
+Why t(G − 1) and not 1.96: the sandwich estimates the covariance from ``G`` cluster scores, and
+with a campaign of a few logs of a few strikes ``G`` is ten or twenty (three logs of four
+strikes, a fifth held out: nine training strikes and each log's plate motion outside them,
+twelve clusters), so the standard error is itself uncertain and the normal quantile undercovers;
+the t(G − 1) reference is the standard small-sample correction of cluster-robust inference
+(Cameron & Miller, "A practitioner's guide to cluster-robust inference", J. Human Resources
+50(2), 2015, §VI; Stata's default). It widens the interval by 12 % at G = 12, by 5 % at G = 30
+and by about 1 % on the shipped campaign (some 120 clusters). Measured against the
+alternatives on plants outside every candidate (docs/actuator.md, "Intervals that hold when the
+structure is wrong"): CR3 (the delete-one-cluster jackknife) widened the standard errors of
+``kr`` and ``cir`` by a further 30–35 % (of ``cie`` by 2 %), but a loop structure has ten fitted
+parameters against twelve clusters, where deleting one cluster leaves the jackknife's refits
+ill-conditioned: it turned parameters unidentifiable, changing which are held and so the fits
+themselves. One cluster per log (the strikes of one log share its clock offset and load-cell
+delay) leaves three clusters for six or more parameters, too few for any sandwich; that shared
+timing is :func:`alignment_covariance`'s fully correlated part instead.
+
+A parameter whose column is negligible, which lies in a near-null direction of ``J``, or whose
+interval spans more than ±50 % of its value is flagged ``"identifiable": false`` with no
+interval.
+
+These intervals are conditional on the fitted structure and cover sampling error only, not the
+bias of a structure that lacks the plant's law; ``rigtwin identify --structure`` reports the
+selected structure's widened over the candidates within noise of the best
 (:func:`rigtwin.pipeline.fit.structures.across_structures`) and keeps these as
-``ci95_within_structure``.
+``ci95_within_structure``; when the adequacy verdict finds the twin does not explain the logs,
+further (:func:`rigtwin.pipeline.fit.adequacy.widen`).
 """
 
 from __future__ import annotations
@@ -21,12 +45,21 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from scipy.stats import t as student_t
 
 from rigtwin.pipeline.fit.decisions import KnifeEdges, at_most
 from rigtwin.pipeline.fit.evaluator import EPS_SHIFT, Evaluator
 from rigtwin.pipeline.fit.parameters import RIG_KEYS, ParamSpec, Side
 
-__all__ = ["REL_LIMIT", "alignment_covariance", "intervals", "too_wide"]
+__all__ = [
+    "REL_LIMIT",
+    "Z95",
+    "alignment_covariance",
+    "cluster_covariance",
+    "cluster_quantile",
+    "intervals",
+    "too_wide",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -77,6 +110,35 @@ def alignment_covariance(
         cov += np.outer(timing, timing)
         row += int(np.count_nonzero(log.cycle_mask(held_out=False)))
     return np.asarray(cov, dtype=float)
+
+
+Z95 = 1.959964
+"""The normal distribution's 97.5 % quantile."""
+
+
+def cluster_covariance(J: FloatArray, r: FloatArray, groups: FloatArray
+                       ) -> tuple[FloatArray, int]:
+    """The cluster-robust covariance of a least-squares estimate (Jacobian ``J``, residuals
+    ``r`` at the optimum, ``groups`` each residual's cluster) and the number of clusters ``G``:
+    CR1, the sandwich ``A⁻¹·(Σ_g s_g s_gᵀ)·A⁻¹·G/(G − 1)`` with ``A = JᵀJ`` and
+    ``s_g = J_gᵀ·r_g`` the cluster's score."""
+    bread = np.linalg.pinv(J.T @ J)
+    order = np.argsort(groups, kind="stable")
+    bounds = np.flatnonzero(np.diff(groups[order])) + 1
+    chunks = np.split(order, bounds)
+    meat = np.zeros((J.shape[1], J.shape[1]))
+    for chunk in chunks:
+        score = J[chunk].T @ r[chunk]
+        meat += np.outer(score, score)
+    g = len(chunks)
+    return np.asarray(bread @ meat @ bread * g / (g - 1), dtype=float), g
+
+
+def cluster_quantile(n_clusters: int) -> float:
+    """The 97.5 % quantile a cluster-robust standard error of ``n_clusters`` clusters is
+    multiplied by for a 95 % interval: Student's t with ``G − 1`` degrees of freedom (module
+    docstring)."""
+    return float(student_t.ppf(0.975, n_clusters - 1))
 
 
 REL_LIMIT = 0.5
@@ -134,22 +196,15 @@ def intervals(
     s2 = float(r @ r) / dof
     se_classic = np.full(n, math.nan)
     se_cluster = np.full(n, math.nan)
+    quantile = Z95
     if keep:
         Jk = J[:, keep]
         bread = np.linalg.pinv(Jk.T @ Jk)
         se_classic[keep] = np.sqrt(np.maximum(np.diag(bread) * s2, 0.0))
-        ids = np.unique(groups)
-        if len(ids) > len(keep) + 1:
-            meat = np.zeros((len(keep), len(keep)))
-            order = np.argsort(groups, kind="stable")
-            sorted_g = groups[order]
-            bounds = np.flatnonzero(np.diff(sorted_g)) + 1
-            for chunk in np.split(order, bounds):
-                score = Jk[chunk].T @ r[chunk]
-                meat += np.outer(score, score)
-            g = len(ids)
-            cov = bread @ meat @ bread * g / (g - 1)
+        if len(np.unique(groups)) > len(keep) + 1:
+            cov, g = cluster_covariance(Jk, r, groups)
             se_cluster[keep] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+            quantile = cluster_quantile(g)
     vals = ev.values(x)
     se_align = np.full(n, math.nan)
     if keep and any(s.side == Side.ROBOT for s in specs):
@@ -167,13 +222,13 @@ def intervals(
             align = 0.0 if math.isnan(se_align[i]) else float(se_align[i])
             se = math.hypot(stat, align) * scale
         if i in keep:
-            wide = too_wide(spec, value, 1.959964 * se, rel_limit=rel_limit, edges=edges[i])
+            wide = too_wide(spec, value, quantile * se, rel_limit=rel_limit, edges=edges[i])
             if wide:
                 reasons[i] = f"95 % interval {wide}"
         if i in reasons:
             entry.update({"ci95": None, "identifiable": False, "reason": reasons[i]})
         else:
-            entry.update({"ci95": [float(value - 1.959964 * se), float(value + 1.959964 * se)],
+            entry.update({"ci95": [float(value - quantile * se), float(value + quantile * se)],
                           "identifiable": True})
         if edges[i]:
             entry["knife_edges"] = edges[i]
@@ -182,6 +237,7 @@ def intervals(
                                       else float(se_classic[i] * scale))
         entry["std_error_cluster"] = (None if math.isnan(se_cluster[i])
                                       else float(se_cluster[i] * scale))
+        entry["ci95_quantile"] = quantile
         entry["std_error_alignment"] = (None if math.isnan(se_align[i])
                                         else float(se_align[i] * scale))
         out[spec.key] = entry

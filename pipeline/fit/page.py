@@ -639,7 +639,10 @@ def write_fit_page(result: FitResult, out: Path, *, executor: Executor | None = 
         parts.append(table(_parameter_header(result.nuisance),
                            _parameter_rows(result, result.nuisance), cls="num"))
     parts.append("<p>Intervals: the wider of the classical <code>s²(JᵀJ)⁻¹</code> and the "
-                 "cluster-robust (one cluster per collision) estimate at the optimum. A parameter "
+                 "cluster-robust (one cluster per collision) estimate at the optimum, times "
+                 "Student's t quantile with one degree of freedom fewer than the clusters (a "
+                 "small-sample correction: few strikes estimate the error only roughly). A "
+                 "parameter "
                  "is flagged not identifiable, with no interval, when its Jacobian column "
                  "vanishes, it lies in a near-null direction of J, or its interval exceeds ±50 % "
                  "of its value."

@@ -46,7 +46,11 @@ shipped campaign's ``coulomb`` has no EPOS loop) its parameters take up the miss
 interval misses the truth however narrow the noise. The selected structure's reported ``ci95``
 is therefore the hull of the within-structure 95 % intervals of every candidate within noise of
 the best that fits the parameter (and identifies it); the conditional one stays as
-``ci95_within_structure``. This follows the selection rule: the held-out collisions cannot tell
+``ci95_within_structure``. A candidate within noise that fits the parameter but finds its
+interval too wide to identify it (a richer one, whose loop or Stribeck terms trade off against
+the Coulomb level) leaves the parameter not identifiable: the held-out collisions cannot say
+whether those terms are there, and with them the parameter is not determined. This follows the
+selection rule: the held-out collisions cannot tell
 those candidates apart, so the parameter is known only as well as they agree. Model-averaged
 "unconditional" standard errors (Burnham & Anderson 2002, §4.3, Akaike weights) were not taken:
 with some 10⁵ residuals the candidates' AIC differ by hundreds or more, so the weights are 0 or 1
@@ -434,7 +438,11 @@ def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mappi
     (the fitted parameters by key), the identifiability rule applies to the widened interval
     too: one reaching further from the value than the rule allows
     (:func:`rigtwin.pipeline.fit.intervals.too_wide`) leaves the parameter not identifiable,
-    its ``ci95`` ``None`` and the reason naming the structures that disagree."""
+    its ``ci95`` ``None`` and the reason naming the structures that disagree; so does another
+    candidate in ``within`` that fits the parameter but measured a within-structure interval
+    too wide to identify it (it has a standard error; a column the residuals do not depend on
+    has none): the data cannot tell it from the selected one, and it leaves the parameter
+    undetermined."""
     out: dict[str, dict[str, Any]] = {}
     for key, entry in parameters[selected].items():
         own = entry["ci95"]
@@ -450,12 +458,29 @@ def across_structures(selected: str, parameters: Mapping[str, Mapping[str, Mappi
             value = float(entry["value"])
             wide = spec and too_wide(spec, value, max(value - new["ci95"][0],
                                                       new["ci95"][1] - value), edges=edges)
+            # a candidate within noise that fits the parameter and measured an interval too
+            # wide to identify it says the structures the data cannot tell apart leave it
+            # undetermined (its value is held, its width is a measurement)
+            vague = [n for n in parameters if n != selected and n in within
+                     and _too_wide_to_identify(parameters[n].get(key))]
             if wide:
                 new.update({"ci95": None, "identifiable": False, "reason": (
                     f"95 % interval across the structures within noise of the best "
                     f"({', '.join(names)}) {wide}")})
+            elif spec and vague:
+                new.update({"ci95": None, "identifiable": False, "reason": (
+                    f"within noise of the best, {', '.join(vague)} cannot identify it: "
+                    + "; ".join(f"{n}: {parameters[n][key]['reason']}" for n in vague))})
         out[key] = new
     return out
+
+
+def _too_wide_to_identify(entry: Mapping[str, Any] | None) -> bool:
+    """Whether a candidate's entry is not identifiable for its interval's width: it has a
+    standard error (a column the residuals do not depend on, or a rank-deficient one, has
+    none)."""
+    return (entry is not None and not entry["identifiable"]
+            and entry.get("std_error") is not None)
 
 
 def structure_entry(st: Structure, result: FitResult, crit: Mapping[str, float],

@@ -95,10 +95,6 @@ def test_the_verdict_has_its_keys_and_its_evidence(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "known: with the plate drive's Coulomb friction fitted, this plant (smooth gearhead "
-    "friction and the EPOS loop, 4 strikes a log) can come out adequate with a cir interval "
-    "ending a hair above the truth (0.9203 against 0.92): too narrow an interval, still open"))
 def test_the_cli_says_the_twin_does_not_explain_the_logs(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Smooth gearhead friction with the EPOS loop, the whole command with its page: stderr and
@@ -231,3 +227,25 @@ def test_inadequate_intervals_span_the_evidence_widened_by_half_its_width() -> N
     assert kr["ci95_evidence"] == ["profile: constant", "selected", "viscous"]
     assert out["cir_nms_per_rad"]["ci95"] is None
     assert entries["kr_nm_per_rad"]["ci95"] == [8.9, 9.1]  # not modified
+
+
+def test_a_robot_settled_off_to_one_side_strike_after_strike_is_inadequate() -> None:
+    """The rest phase (after the strike, the robot settled) held off the logs by more than the
+    fit's own diagnostic note allows, on the same side in every strike: inadequate. As far off
+    but scattered both ways (the strike-to-strike variation), or consistent but within the
+    note's limit: adequate."""
+    def judged(mean: float, t: float) -> dict[str, Any]:
+        phases = _phases(0.0)
+        phases["phases"]["rest"] = {"n_samples": 100, "theta_r": {
+            "mean": mean, "rms": 20.0, "n_collisions": 9, "t": t},
+            "force": {"mean": 0.1, "rms": 1.0, "n_collisions": 9, "t": 0.5}}
+        return verdict(validation=_validation(0.1, 0.05), confirmation={},
+                       diagnostics=phases, subsets={}, keys=KEYS, before=_before(0.1))
+
+    out = judged(26.7, 8.4)
+    assert out["adequate"] is False
+    assert "after the strike" in out["reasons"][0]
+    assert "+26.7 encoder noise levels" in out["reasons"][0]
+    assert "t = +8.4 over 9 collisions, beyond 3.36" in out["reasons"][0]
+    assert judged(-5.7, -0.9)["adequate"] is True
+    assert judged(1.9, 8.4)["adequate"] is True

@@ -107,6 +107,36 @@ def test_a_parameter_the_structures_disagree_on_beyond_the_rule_is_not_identifia
         "robot_coulomb_nm"]["identifiable"] is True
 
 
+def test_a_candidate_within_noise_too_vague_on_a_parameter_leaves_it_not_identifiable() -> None:
+    """``coulomb`` identifies the Coulomb level; ``full``, within noise of it, fits the level
+    too but measured an interval wider than the rule allows (its loop trades off against it):
+    the level is not identifiable across the structures, and the reason names ``full``. A
+    candidate whose column is negligible (no standard error) says nothing of the sort; ``kr``,
+    which both identify, keeps its hull."""
+    specs = {s.key: s for s in (PARAMETERS["kr"], PARAMETERS["fc"])}
+    vague = {"value": 0.054, "ci95": None, "identifiable": False, "std_error": 0.022,
+             "reason": "95 % interval ±0.0433 N·m is wider than ±50% of its value"}
+    parameters = {
+        "coulomb": {"kr_nm_per_rad": _entry(7.72, 0.15),
+                    "robot_coulomb_nm": _entry(0.054, 0.003)},
+        "full": {"kr_nm_per_rad": _entry(7.69, 0.39), "robot_coulomb_nm": vague},
+    }
+    out = across_structures("coulomb", parameters, ["coulomb", "full"], specs)
+    assert out["kr_nm_per_rad"]["ci95"] == pytest.approx([7.30, 8.08])
+    fc = out["robot_coulomb_nm"]
+    assert fc["identifiable"] is False
+    assert fc["ci95"] is None
+    assert fc["ci95_within_structure"] == pytest.approx([0.051, 0.057])
+    assert "full cannot identify it" in fc["reason"]
+    assert "±0.0433 N·m" in fc["reason"]
+    unseen = {**vague, "std_error": None,
+              "reason": "the residuals do not depend on it (zero Jacobian column)"}
+    parameters["full"]["robot_coulomb_nm"] = unseen
+    out = across_structures("coulomb", parameters, ["coulomb", "full"], specs)
+    assert out["robot_coulomb_nm"]["identifiable"] is True
+    assert out["robot_coulomb_nm"]["ci95"] == pytest.approx([0.051, 0.057])
+
+
 def test_the_selected_structure_beats_the_nominal_model_on_held_out_collisions(
         friction_fit: dict) -> None:
     v = friction_fit["validation"]
@@ -191,10 +221,6 @@ def _campaign_identified(root: Path, seed: int, plant: tuple[str, ...]) -> tuple
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "known: on this unseen plant (no plate-drive friction, two periods' loop delay) the fit "
-    "can be judged adequate while the Coulomb level's or kr's interval ends just short of the "
-    "truth (0.0514 against 0.05; 7.546 against 7.52): too narrow an interval, still open"))
 def test_identify_recovers_an_unseen_campaign_with_friction_and_the_loop(
         tmp_path: Path) -> None:
     """Recovered within tolerance with intervals that cover the truth, or said to be beyond
