@@ -112,7 +112,11 @@ def subset_disagreement(split: str, sides: Mapping[str, Mapping[str, Mapping[str
                         ) -> dict[str, dict[str, Any]]:
     """Per requested key, the two sides' refitted values and intervals, and whether they
     disagree (95 % intervals that do not overlap; a gap within a relative 1e-9 of the values is
-    an overlap). ``sides``: per side's name, its parameter entries."""
+    an overlap). ``sides``: per side's name, its parameter entries. A side with too few
+    collisions for the cluster-robust estimate (its ``std_error_cluster`` is ``None``: its
+    interval is the classical one, some ten times narrower than the strike-to-strike variation
+    makes it) is not judged: Model 2 refitted on one log of three training strikes gave ``cie``
+    ±0.4 % and "disagreed" with its other side."""
     (a, ea), (b, eb) = list(sides.items())
     out: dict[str, dict[str, Any]] = {}
     for key in keys:
@@ -121,7 +125,14 @@ def subset_disagreement(split: str, sides: Mapping[str, Mapping[str, Mapping[str
             continue
         row: dict[str, Any] = {a: {"value": pa["value"], "ci95": pa.get("ci95")},
                                b: {"value": pb["value"], "ci95": pb.get("ci95")}}
-        if pa.get("ci95") and pb.get("ci95"):
+        classical = [side for side, e in ((a, pa), (b, pb))
+                     if "std_error_cluster" in e and e["std_error_cluster"] is None]
+        if classical:
+            row["disagree"] = False
+            row["note"] = (f"too few collisions on the {classical[0]} side for a cluster-robust "
+                           "interval: its classical one ignores the correlation within a strike "
+                           "and is too narrow to judge by")
+        elif pa.get("ci95") and pb.get("ci95"):
             (alo, ahi), (blo, bhi) = pa["ci95"], pb["ci95"]
             gap = max(blo - ahi, alo - bhi)
             scale = max(abs(pa["value"]), abs(pb["value"]))

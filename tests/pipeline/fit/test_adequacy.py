@@ -249,3 +249,15 @@ def test_a_robot_settled_off_to_one_side_strike_after_strike_is_inadequate() -> 
     assert "t = +8.4 over 9 collisions, beyond 3.36" in out["reasons"][0]
     assert judged(-5.7, -0.9)["adequate"] is True
     assert judged(1.9, 8.4)["adequate"] is True
+
+
+def test_a_side_too_small_for_a_cluster_robust_interval_is_not_judged() -> None:
+    """One side's interval is the classical one (too few collisions for the cluster-robust
+    estimate): far apart as they are, the sides are not said to disagree, and the note says
+    why."""
+    narrow = _side(10.0, 0.01)
+    narrow["kr_nm_per_rad"]["std_error_cluster"] = None
+    out = subset_disagreement("profile", {"hyperbolic": _side(9.0, 0.1), "constant": narrow},
+                              KEYS)
+    assert out["kr_nm_per_rad"]["disagree"] is False
+    assert "too few collisions on the constant side" in out["kr_nm_per_rad"]["note"]
