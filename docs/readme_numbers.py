@@ -464,7 +464,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if unknown:
             parser.error(f"--only: unknown groups {', '.join(unknown)}; choose from "
                          + ", ".join(GROUPS))
-        values = {**values, **produce(names)}
+        values = derived({**values, **produce(names)})  # the words of the new runs' figures
         _atomic_write(NUMBERS, json.dumps(values, indent=1, sort_keys=True, default=str) + "\n")
         readme = README.read_text(encoding="utf-8")  # as it is now, after the runs
     _atomic_write(README, render(readme, values))
