@@ -72,8 +72,8 @@ def campaign(work: Path, seed: int, settings: dict[str, Any]) -> Path:
 
 
 def _half(stat: dict[str, Any], key: str, log: bool) -> float:
-    lo, hi = stat[key]
-    p = stat["twin_predicted" if key == "twin_pi95" else "predicted"]
+    lo, hi = (float(v) for v in stat[key])
+    p = float(stat["twin_predicted" if key == "twin_pi95" else "predicted"])
     return (max(hi - p, p - lo) if log else (hi - lo) / 2) / p
 
 
@@ -102,6 +102,10 @@ def tally(doc: dict[str, Any], truth: dict[str, float]) -> dict[str, Any]:
                             for k in ("peak_force_mean_n", "cvr") if k in disc}}
 
 
+USEFUL_HALF = {"peak_force_mean_n": 0.15, "cvr": 0.60}
+"""The half-widths (relative to the prediction) within which an interval is still useful."""
+
+
 def summarise(per_seed: dict[int, dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for stat in ("peak_force_mean_n", "cvr"):
@@ -112,6 +116,8 @@ def summarise(per_seed: dict[int, dict[str, Any]]) -> dict[str, Any]:
             "inside_twin": sum(r["inside_twin"] for r in rows),
             "median_half": statistics.median(r["half"] for r in rows) if rows else None,
             "max_half": max((r["half"] for r in rows), default=None),
+            "useful_half": USEFUL_HALF[stat],
+            "within_useful_half": sum(r["half"] <= USEFUL_HALF[stat] for r in rows),
             "median_half_twin": (statistics.median(r["half_twin"] for r in rows) if rows
                                  else None),
             "max_abs_error": max((abs(r["measured"] / r["predicted"] - 1) for r in rows),
@@ -124,15 +130,27 @@ def summarise(per_seed: dict[int, dict[str, Any]]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", required=True, help="comma-separated campaign seeds")
-    parser.add_argument("--work", type=Path, default=Path("build/prediction-coverage"))
-    parser.add_argument("--collisions", type=int, default=20)
-    parser.add_argument("--etas", default="0,0.75,1.5")
-    parser.add_argument("--holdout", default="eta=0.75")
-    parser.add_argument("--variation", default="stiffness=0.08,drag=0.05,offset=0.03")
-    parser.add_argument("--plant", action="append", default=None, metavar="KEY=VALUE")
-    parser.add_argument("--structure", default="auto")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--work", type=Path, default=Path("build/prediction-coverage"),
+                        help="folder for the campaigns, datasets and fits (default "
+                             "build/prediction-coverage)")
+    parser.add_argument("--collisions", type=int, default=20,
+                        help="strikes a log (default 20)")
+    parser.add_argument("--etas", default="0,0.75,1.5",
+                        help="the campaign's eta values (default 0,0.75,1.5)")
+    parser.add_argument("--holdout", default="eta=0.75",
+                        help="rigtwin identify --holdout-conditions (default eta=0.75)")
+    parser.add_argument("--variation", default="stiffness=0.08,drag=0.05,offset=0.03",
+                        help="the emulated strike-to-strike variation (make_campaign.py "
+                             "--variation; default stiffness=0.08,drag=0.05,offset=0.03)")
+    parser.add_argument("--plant", action="append", default=None, metavar="KEY=VALUE",
+                        help="a plant term of make_campaign.py, repeatable (default "
+                             "environment_coulomb_nm=none)")
+    parser.add_argument("--structure", default="auto",
+                        help="rigtwin identify --structure (default auto)")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="rigtwin identify --workers (default 2)")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="also write the per-seed rows and the summary to this file")
     parser.add_argument("--reuse-fits", action="store_true",
                         help="take the fits this script already made in WORK (same holdout "
                              "and structure) instead of identifying again")
@@ -175,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label:16s} inside {s['inside']}/{s['n']} (the twin's own interval "
               f"{s['inside_twin']}/{s['n']}); half-width median {100 * s['median_half']:.1f} %, "
               f"largest {100 * s['max_half']:.1f} % of the prediction (twin's own median "
-              f"{100 * s['median_half_twin']:.1f} %); largest error "
+              f"{100 * s['median_half_twin']:.1f} %), {s['within_useful_half']}/{s['n']} "
+              f"within ±{100 * s['useful_half']:.0f} %; largest error "
               f"{100 * s['max_abs_error']:.1f} %")
     v = summary["variation"]
     print(f"variation        {v['inside']}/{v['n']} truths inside their 95 % intervals")
