@@ -40,7 +40,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--structure", default="auto", metavar="auto|all|NAME,...",
                         help="actuator structures to fit and compare: auto (viscous, "
                              "coulomb, stribeck, loop, full; the simplest within noise of the "
-                             "best on the held-out collisions is selected), all (those and "
+                             "best on the held-out collisions is selected, the best-scoring one "
+                             "when those disagree on kr, cir or cie), all (those and "
                              "smooth, dahl, smooth_loop: the smooth and dynamic friction laws) or "
                              "NAME[,NAME...] (default: auto; docs/actuator.md)")
     parser.add_argument("--holdout", type=number(0.0, 0.9), default=0.2, metavar="F",
