@@ -275,11 +275,12 @@ def training_discrepancy(twin: IdentifiedTwin, trained: Sequence[LogRecord], *,
     return {"statistics": terms, "conditions": entries,
             "method": ("each training condition predicted on the identified twin for as many "
                        "strikes as its logs hold (its own uncertainty only); per statistic the "
-                       "misfit (measured/predicted - 1 for the means, ln(measured/predicted) "
-                       "for the spreads) and rel_std = sqrt(max(0, mean(misfit^2) - "
-                       "mean(twin_rel_std^2))) over the df conditions, the structural misfit "
-                       "the twin's own uncertainty does not explain; added in quadrature to "
-                       "every prediction interval, with its t factor (docs/rig.md)")}
+                       "misfit d (measured/predicted - 1 for the means, ln(measured/predicted) "
+                       "for the spreads) over the K conditions: bias = mean(d), which corrects "
+                       "every prediction, bias_se = sqrt(var(d)/K) and rel_std = sqrt(max(0, "
+                       "var(d) - mean(twin_rel_std^2))), the scatter the twin's own uncertainty "
+                       "does not explain, both added to every prediction interval's variance, "
+                       "with Welch-Satterthwaite degrees of freedom (docs/rig.md)")}
 
 
 def attach(result: FitResult, *, held: Sequence[LogRecord] = (),
