@@ -50,9 +50,10 @@ __all__ = ["Selector", "attach", "parse_holdout_conditions", "split_conditions"]
 
 _KEYS = ("damping", "eta", "profile")
 
-_TRAINING_STRIKES = 4000
-"""The strikes the training conditions' predictions may take (all their draws): 20 draws up to
-200 training strikes, fewer beyond (at least :data:`_MIN_DRAWS`)."""
+_TRAINING_STRIKES = 12000
+"""The strikes the training conditions' predictions may take (all their draws): as many draws as
+a prediction's (:data:`~rigtwin.pipeline.fit.prediction.DEFAULT_DRAWS`, 60) up to 200 training
+strikes, fewer beyond (at least :data:`_MIN_DRAWS`)."""
 _MIN_DRAWS = 5
 
 

@@ -35,6 +35,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "predictions (default: the one identify fitted, if it is there)")
     parser.add_argument("--seed", type=count(0, SEED_MAX), default=0, metavar="S",
                         help="seed of the drawn twins and strikes (default 0)")
+    parser.add_argument("--draws", type=count(3, 100_000), default=None, metavar="M",
+                        help="twins drawn per condition (default 60); the interval's own "
+                             "estimate scatters by about 1/sqrt(2(M-1)), so fewer draws give "
+                             "wider and less steady intervals")
     add_workers_or_cluster(parser)
     add_quiet(parser)
 
@@ -46,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
         raise PredictError(f"--workers {args.workers}: must be >= 1")
     options = {"collisions": args.collisions, "out": args.out, "grid": args.grid,
                "seed": args.seed, "dataset": args.dataset, "progress": not args.quiet}
+    if args.draws is not None:
+        options["draws"] = args.draws
     if args.cluster is None:
         outcome = predict(args.identified, args.campaign, workers=args.workers,
                           **options)

@@ -4,7 +4,7 @@
                   [--campaign MANIFEST] [--model twin|physical|paper] [--seed S]
                   [--workers N | --cluster tcp://HOST:8786] [--chunk-size N]
                   [--variation stiffness=0.05,drag=0.1,offset=0.02] [--independent]
-                  [--max-force-n N] [--identified DIR [--pi-designs N]] [--quiet]
+                  [--max-force-n N] [--identified DIR [--pi-designs N] [--pi-draws M]] [--quiet]
 
 Every candidate of the grid (``rigtwin.pipeline.sweep.grid``) is evaluated over ``--collisions``
 strikes with seeded strike-to-strike variation, for the hyperbolic profile and its derived constants
@@ -96,7 +96,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="with --identified: the most designs, besides the recommendation, "
                              "that get prediction intervals: those indistinguishable from it, "
                              "then those on the Pareto front, by Cvr (default 24; each costs "
-                             "about 20 times its simulated strikes)")
+                             "about --pi-draws times its simulated strikes)")
+    parser.add_argument("--pi-draws", type=count(3, 100_000), default=None, metavar="M",
+                        help="with --identified: twins drawn per design for its prediction "
+                             "intervals (default 60, as rigtwin predict); fewer give wider and "
+                             "less steady intervals")
     parser.add_argument("--replace", action="store_true",
                         help="replace the results of an earlier sweep with other settings "
                              "(grid, model, strikes, seed…) in --out; without it such a folder "
@@ -127,9 +131,10 @@ def run(args: argparse.Namespace) -> int:
     from rigtwin.pipeline.sweep.runner import run_sweep
 
     settings: dict[str, object] = {}
-    if args.identified is None and args.pi_designs is not None:
-        raise SweepError("--pi-designs: only with --identified DIR (the prediction intervals "
-                         "are of the identified rig); drop it or add --identified")
+    for flag, value in (("--pi-designs", args.pi_designs), ("--pi-draws", args.pi_draws)):
+        if args.identified is None and value is not None:
+            raise SweepError(f"{flag}: only with --identified DIR (the prediction intervals "
+                             "are of the identified rig); drop it or add --identified")
     if args.identified is not None and args.variation:
         raise SweepError(f"--variation {args.variation!r} with --identified: the sweep runs on "
                          "the variation identified in "
@@ -150,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
         from rigtwin.pipeline.sweep.identified import load_identified
 
         identified = load_identified(args.identified, manifest if args.campaign else None)
+        if args.pi_draws is not None:
+            identified = replace(identified, draws=args.pi_draws)
         config = replace(config, rig=identified.rig, variation=identified.variation)
         settings["identified"] = str(args.identified)
         settings["variation (identified)"] = ", ".join(

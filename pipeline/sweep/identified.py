@@ -18,12 +18,12 @@ only when, besides its simulated strikes, the upper end of the 95 % prediction i
 mean peak force of each of its three profiles is below the force limit (testing it means running
 its constants too).
 
-An interval costs about twenty times the sweep's own strikes of the design, so not every design
-gets one (:func:`check_designs`). The recommendation always does: the feasible design of smallest
-``Cvr`` is checked, and where its interval fails it turns infeasible and the next takes its place,
-until one passes or none is left, so the recommendation is the design of smallest ``Cvr`` whose
-interval is within the limit. Then the designs the sweep cannot tell from it (the paired
-bootstrap) and those on the Pareto front are checked too, by ``Cvr``, up to
+An interval costs about sixty times the sweep's own strikes of the design (``--pi-draws``, 60 drawn
+twins), so not every design gets one (:func:`check_designs`). The recommendation always does: the
+feasible design of smallest ``Cvr`` is checked, and where its interval fails it turns infeasible
+and the next takes its place, until one passes or none is left, so the recommendation is the design
+of smallest ``Cvr`` whose interval is within the limit. Then the designs the sweep cannot tell from
+it (the paired bootstrap) and those on the Pareto front are checked too, by ``Cvr``, up to
 :data:`PI_DESIGNS` of them (``--pi-designs``); each round re-analyses, since a design that fails
 changes the sets. The other designs, with larger ``Cvr`` and on no verdict, keep the verdict of
 their simulated strikes (``pi_checked`` false in ``designs.csv``; the page counts them). Which

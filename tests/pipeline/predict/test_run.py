@@ -80,9 +80,15 @@ def test_the_command_line_writes_the_same_files(tmp_path: Path,
     fit = _identified(tmp_path)
     assert main(["predict", "--identified", str(fit), "--campaign",
                  str(tmp_path / "campaign.toml"), "--collisions", "2", "--out",
-                 str(tmp_path / "out"), "--workers", "1", "--quiet"]) == 0
+                 str(tmp_path / "out"), "--workers", "1", "--draws", "7", "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "predict: 2 conditions x 2 strikes x 20 drawn twins" in out
+    assert "predict: 2 conditions x 2 strikes x 7 drawn twins" in out
+    assert json.loads((tmp_path / "out" / "predict.json").read_text())["draws"] == 7
+    with pytest.raises(SystemExit) as refused:  # fewer than 3 draws have no spread to speak of
+        main(["predict", "--identified", str(fit), "--campaign", str(tmp_path / "campaign.toml"),
+              "--out", str(tmp_path / "out2"), "--draws", "2", "--quiet"])
+    assert refused.value.code == 2
+    assert "--draws" in capsys.readouterr().err
     assert (tmp_path / "out" / "predictions.csv").is_file()
 
 
