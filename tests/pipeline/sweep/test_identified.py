@@ -48,9 +48,11 @@ def _identified(root: Path, *, variation: dict[str, Any] | None = None,
 
 
 def _sweep(root: Path, fit: Path, *extra: str) -> int:
+    # 20 drawn twins a design rather than the default 60: what these tests check does not
+    # depend on how steady the interval's own estimate is, and a third of the draws is faster
     return main(["sweep", "--campaign", str(root / "campaign.toml"), "--identified", str(fit),
                  "--collisions", "4", "--workers", "1", "--quiet", "--out", str(root / "out"),
-                 *extra])
+                 "--pi-draws", "20", *extra])
 
 
 def test_the_recommendation_carries_its_prediction_intervals(
@@ -183,6 +185,9 @@ def test_settings_that_contradict_the_identified_rig_are_refused(
     err = _error(capsys, main(["sweep", "--grid", "eta=1", "--out", str(tmp_path / "out"),
                                "--pi-designs", "3", "--quiet"]))
     assert "--pi-designs: only with --identified DIR" in err
+    err = _error(capsys, main(["sweep", "--grid", "eta=1", "--out", str(tmp_path / "out"),
+                               "--pi-draws", "30", "--quiet"]))
+    assert "--pi-draws: only with --identified DIR" in err
     assert not (tmp_path / "out").exists()
 
 
@@ -240,6 +245,7 @@ def test_the_recommendation_is_checked_first_and_the_rest_within_the_budget(
     assert sorted(checked["candidate"]) == sorted(by_cvr[:4])
     assert designs[~designs["pi_checked"]]["pi_feasible"].isna().all()
     assert doc["prediction"]["budget"] == 0
+    assert doc["prediction"]["draws"] == 20
     assert doc["prediction"]["unchecked_feasible"] == 2
     page = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
     assert "(at most 0 of those, --pi-designs)" in page
@@ -269,7 +275,7 @@ def test_the_intervals_on_a_dask_cluster_are_those_of_this_process(
                                   dashboard_address=None) as cluster:
         assert main(["sweep", "--campaign", str(tmp_path / "campaign.toml"), "--identified",
                      str(fit), *grid, "--cluster", cluster.scheduler_address, "--quiet",
-                     "--out", str(tmp_path / "dask")]) == 0
+                     "--pi-draws", "20", "--out", str(tmp_path / "dask")]) == 0
     there = pd.read_csv(tmp_path / "dask" / "designs.csv")
     assert there["pi_checked"].tolist() == here["pi_checked"].tolist()
     for column in ("cvr_pi95_low", "cvr_pi95_high", "peak_force_pi95_low",
