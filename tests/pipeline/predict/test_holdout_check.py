@@ -13,6 +13,7 @@ from scipy import stats
 
 import rigtwin
 from rigtwin.pipeline.fit.discrepancy import combined_interval, discrepancy_term
+from rigtwin.pipeline.fit.prediction import DEFAULT_DRAWS
 from rigtwin.twin.variation import StrikeVariation
 from tests.pipeline.emulated_logs import emulate_dataset
 
@@ -45,21 +46,23 @@ def test_a_held_out_eta_is_predicted_within_useful_intervals(tmp_path: Path) -> 
     check = fit.predictive["prediction_check"]
     assert [(c["profile"], c["eta"]) for c in check["conditions"]] == [
         ("hyperbolic", 0.75), ("peak_constant", 0.75)]
-    t19 = float(stats.t.ppf(0.975, 19))
+    df = DEFAULT_DRAWS - 1
+    t_own = float(stats.t.ppf(0.975, df))
     for cond in check["conditions"]:
         assert cond["n_strikes"] >= 18
+        assert cond["draws"] == DEFAULT_DRAWS
         force, cvr = cond["statistics"]["peak_force_mean_n"], cond["statistics"]["cvr"]
         for name, stat in (("peak_force_mean_n", force), ("cvr", cvr)):
             lo, hi = stat["pi95"]
             assert lo <= stat["measured"] <= hi, (cond["profile"], name, stat)
             assert stat["inside"]
-            # the interval is the twin's own one (its 20 draws) with the training conditions'
+            # the interval is the twin's own one (its drawn twins) with the training conditions'
             # discrepancy added, as documented: rebuilt from the two, it is the same
             own_lo, own_hi = stat["twin_pi95"]
             log = name == "cvr"
             centre = math.log(stat["twin_predicted"]) if log else stat["twin_predicted"]
             half = (math.log(own_hi / own_lo) if log else own_hi - own_lo) / 2
-            rebuilt = combined_interval(centre, (half / t19) ** 2, 19,
+            rebuilt = combined_interval(centre, (half / t_own) ** 2, df,
                                         discrepancy["statistics"][name], log=log)
             assert rebuilt == pytest.approx((stat["predicted"], lo, hi), rel=1e-6)
             assert math.log(hi / lo) >= math.log(own_hi / own_lo) * (1 - 1e-9)
