@@ -301,7 +301,9 @@ def _series_of(twin: IdentifiedTwin, conditions: Sequence[Condition], n_strikes:
         sigma = twin.draw_variation(rng)
         for ci, cond in enumerate(conditions):
             p = params.with_overrides(**dict(cond.overrides)) if cond.overrides else params
-            if dampings is not None and (ci, m) in dampings:
+            if dampings is not None and (ci, m) not in dampings:
+                continue  # no constant to run: this draw's hyperbolic strikes gave none
+            if dampings is not None:
                 cond = Condition(profile=cond.profile, eta=cond.eta,
                                  damping_nms_per_rad=dampings[(ci, m)], overrides=cond.overrides)
             var = StrikeVariation(**sigma, seed=derive_seed("prediction strikes", seed, m,
@@ -366,7 +368,10 @@ def predict_conditions(
     ``derive_constants``: ``peak_constant`` / ``medium_constant`` conditions get their damping
     from each draw's hyperbolic strikes of the same η and overrides by the Table I procedure
     (``cp`` the mean damping at the peak displacement, ``cm = (cp + c0)/2``), as the rig's
-    protocol derives them; otherwise their ``damping_nms_per_rad`` is used."""
+    protocol derives them; otherwise their ``damping_nms_per_rad`` is used. A draw none of whose
+    hyperbolic strikes completes has no constants to derive: it gives those conditions no value
+    (an interval needs two draws that have one; without them it is NaN, which a sweep counts as
+    reaching the force limit)."""
     if n_strikes < 2:
         raise ValueError("a prediction needs at least 2 strikes per condition (a spread)")
     if draws < 3:
@@ -393,7 +398,10 @@ def predict_conditions(
                                  f"{cond.eta:g} to derive its constant from")
             for m in range(draws):
                 sel = done[(done["log"] == str(match[0])) & (done["source"] == str(m))]
-                cp = round(float(sel["damping_at_peak_nms_per_rad"].mean()), CONSTANT_DECIMALS)
+                cp = float(sel["damping_at_peak_nms_per_rad"].mean()) if len(sel) else math.nan
+                if not math.isfinite(cp):
+                    continue  # no complete strike: the draw has no value of the constants
+                cp = round(cp, CONSTANT_DECIMALS)
                 c0 = twin.params.with_overrides(**dict(cond.overrides)).c0_nms_per_rad
                 dampings[(i, m)] = (cp if cond.profile == "peak_constant"
                                     else round((cp + c0) / 2, CONSTANT_DECIMALS))

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
@@ -144,3 +145,25 @@ def test_a_malformed_discrepancy_is_refused(tmp_path: Path) -> None:
     with pytest.raises(PredictError, match=r"identification.json: \"discrepancy\" is not the "
                                            r"object rigtwin identify writes"):
         predict(fit, tmp_path / "campaign.toml", collisions=4, draws=5, workers=1)
+
+
+def test_a_drawn_twin_that_never_strikes_leaves_its_constants_without_a_value() -> None:
+    """A design whose drawn twins' hyperbolic strikes never complete has no constants to derive
+    (Table I takes them from those strikes): its intervals are NaN, and the prediction of the
+    designs beside it goes on."""
+    from rigtwin.pipeline.fit.prediction import Condition, IdentifiedTwin, predict_conditions
+    from rigtwin.twin.params import RigParams
+
+    twin = IdentifiedTwin(
+        params=RigParams(), keys=(), covariance=np.zeros((0, 0)),
+        variation={"contact_stiffness_rel_std": {"value": 0.05, "ci95": [0.04, 0.06]},
+                   "friction_rel_std": {"value": 0.05, "ci95": [0.04, 0.06]},
+                   "contact_offset_std_rad": {"value": 0.02, "ci95": [0.018, 0.022]}},
+        metric_kr_nm_per_rad=8.6, metric_cir_nms_per_rad=0.68)
+    short = (("trajectory", {"amplitude_rad": 0.5}),)  # the plate never reaches the robot
+    conditions = [Condition(profile=p, eta=1.0, overrides=o)
+                  for o in ((), short) for p in ("hyperbolic", "peak_constant")]
+    made = predict_conditions(twin, conditions, n_strikes=3, draws=3, derive_constants=True)
+    cvr = made.rows[made.rows["statistic"] == "cvr"].reset_index(drop=True)
+    assert np.isfinite(cvr.loc[:1, ["predicted", "pi95_low", "pi95_high"]].to_numpy()).all()
+    assert np.isnan(cvr.loc[2:, ["predicted", "pi95_low", "pi95_high"]].to_numpy()).all()
