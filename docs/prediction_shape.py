@@ -13,9 +13,10 @@ wrong scale misses more on one side than on the other.
 
 ``WORK`` is the folder of ``docs/prediction_coverage.py`` (its campaigns ``c<seed>`` with their
 ``fit``); every condition of each campaign's manifest is predicted on its identified twin for as
-many strikes a condition as its logs hold (about a minute a campaign at 100 draws on 2 cores).
-Prints, per statistic, profile and scale, the rates below and above (docs/rig.md, "Predictions
-and their check", quotes them).
+many strikes a condition as its logs hold (about two minutes a campaign at 100 draws on 2 cores).
+Prints, per statistic, profile and scale, the rates below and above, and how much of the draws'
+spread is the sampling of the strikes alone (the same twin with its parameters and variation
+fixed at their identified values): docs/rig.md, "Predictions and their check", quotes them.
 """
 
 from __future__ import annotations
@@ -23,7 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import statistics as st
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -56,26 +59,42 @@ def misses(values: np.ndarray, log: bool) -> tuple[int, int, int]:
     return m, below, above
 
 
+def _spread(values: np.ndarray, log: bool) -> float:
+    v = values[np.isfinite(values) & ((values > 0) if log else True)]
+    return float(np.std(np.log(v) if log else v / np.mean(v), ddof=1)) if len(v) > 2 else math.nan
+
+
 def campaign_counts(folder: Path, draws: int) -> list[dict[str, Any]]:
-    """Per condition of ``folder``'s campaign, statistic and scale: the leave-one-out misses."""
+    """Per condition of ``folder``'s campaign, statistic and scale: the leave-one-out misses,
+    and the draws' spread (log-scale, or relative, standard deviation) with the parameters and
+    the variation drawn and with both fixed at their identified values (the sampling of the
+    strikes alone)."""
     manifest = load_manifest(folder / "campaign.toml", require_paths=False)
     twin, doc = load_twin(folder / "fit", manifest.rig, manifest.thresholds)
+    fixed = replace(twin, keys=(), variation={k: {"value": v.get("value"), "ci95": None}
+                                              for k, v in twin.variation.items()})
     strikes = [c["n_strikes"] for part in ("discrepancy", "prediction_check")
                for c in doc.get(part, {}).get("conditions", [])]
     conditions = [Condition(profile=p, eta=e, damping_nms_per_rad=d)
                   for p, e, d in manifest.conditions()]
-    pred = predict_conditions(twin, conditions, n_strikes=max(set(strikes), key=strikes.count),
-                              draws=draws, discrepancy=False)
+    n = max(set(strikes), key=strikes.count)
+    pred = predict_conditions(twin, conditions, n_strikes=n, draws=draws, discrepancy=False)
+    alone = predict_conditions(fixed, conditions, n_strikes=n, draws=draws, discrepancy=False)
     rows = []
     for ci, cond in enumerate(conditions):
         sel = pred.draws[pred.draws["condition"] == ci]
+        sel_alone = alone.draws[alone.draws["condition"] == ci]
         for stat, column in STATISTICS.items():
             for scale in ("log", "natural"):
-                n, below, above = misses(sel[column].to_numpy(float), scale == "log")
+                values = sel[column].to_numpy(float)
+                n_, below, above = misses(values, scale == "log")
                 rows.append({"campaign": folder.name, "profile": cond.profile, "eta": cond.eta,
                              "statistic": stat, "scale": scale, "interval_scale":
                              "log" if stat in LOG_SCALE else "natural",
-                             "n": n, "below": below, "above": above})
+                             "n": n_, "below": below, "above": above,
+                             "spread": _spread(values, scale == "log"),
+                             "spread_sampling_only": _spread(sel_alone[column].to_numpy(float),
+                                                             scale == "log")})
     return rows
 
 
@@ -112,6 +131,15 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{stat:18s} {profile:16s} {scale:7s}{mark} {n:6d} "
                       f"{100 * sum(r['below'] for r in sel) / n:6.2f}% "
                       f"{100 * sum(r['above'] for r in sel) / n:6.2f}%")
+    print(f"\n{'statistic':18s} {'profile':16s} spread of the draws on the interval's scale, "
+          "median over the conditions: all drawn / the strikes' sampling alone")
+    for stat in ("peak_force_mean_n", "cvr"):
+        for profile in sorted({r["profile"] for r in rows}):
+            sel = [r for r in rows if r["statistic"] == stat and r["profile"] == profile
+                   and r["scale"] == r["interval_scale"] and math.isfinite(r["spread"])]
+            if sel:
+                print(f"{stat:18s} {profile:16s} {st.median(r['spread'] for r in sel):.3f} / "
+                      f"{st.median(r['spread_sampling_only'] for r in sel):.3f}")
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1), encoding="utf-8")
     return 0
