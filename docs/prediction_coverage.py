@@ -102,6 +102,55 @@ def tally(doc: dict[str, Any], truth: dict[str, float]) -> dict[str, Any]:
                             for k in ("peak_force_mean_n", "cvr") if k in disc}}
 
 
+ESTIMATES = {"contact_stiffness_rel_std": ("contact_stiffness_factor", "contact_stiffness_factor"),
+             "friction_rel_std": ("friction_factor", "friction_factor"),
+             "contact_offset_std_rad": ("contact_offset_rad", "contact_offset_rad")}
+"""Per variation term: the per-strike estimate in ``variation_strikes`` and the emulator's draw."""
+
+
+def strike_estimates(doc: dict[str, Any], folder: Path, truth: dict[str, float]
+                     ) -> dict[str, dict[str, float]]:
+    """How the per-strike estimates identify's variation is made of follow the strikes' true
+    values (the emulator's draws, regenerated from TRUTH.toml's seeds), per term: the least-squares
+    slope on the strike's own value and on the strike before's (each log's mean removed), and the
+    standard deviation of what is left."""
+    import tomllib
+
+    import numpy as np
+
+    from rigtwin.twin.variation import StrikeVariation
+
+    seeds = {log["path"]: int(log["variation_seed"]) for log in
+             tomllib.loads((folder / "TRUTH.toml").read_text(encoding="utf-8"))["log"]}
+    strikes = doc.get("variation_strikes", [])
+    out: dict[str, dict[str, float]] = {}
+    for term, (column, drawn) in ESTIMATES.items():
+        est, own, before = [], [], []
+        for name in sorted({s["log"] for s in strikes}):
+            rows = [s for s in strikes if s["log"] == name and s[column] is not None
+                    and np.isfinite(s[column])]
+            if len(rows) < 3 or name not in seeds:
+                continue
+            n = max(r["collision"] for r in rows)
+            draws = StrikeVariation(contact_stiffness_rel_std=truth["stiffness"],
+                                    friction_rel_std=truth["drag"],
+                                    contact_offset_std_rad=truth["offset"],
+                                    seed=seeds[name]).draw(n)
+            true = getattr(draws, drawn)
+            k = np.array([r["collision"] for r in rows])
+            for values, into in ((np.array([r[column] for r in rows]), est), (true[k], own),
+                                 (true[k - 1], before)):
+                into.extend((values - values.mean()).tolist())
+        if len(est) < 5:
+            continue
+        A = np.column_stack([own, before])
+        coef, *_ = np.linalg.lstsq(A, np.array(est), rcond=None)
+        left = np.array(est) - A @ coef
+        out[term] = {"slope": float(coef[0]), "slope_before": float(coef[1]),
+                     "left_std": float(np.std(left, ddof=2)), "n": len(est)}
+    return out
+
+
 USEFUL_HALF = {"peak_force_mean_n": 0.15, "cvr": 0.60}
 """The half-widths (relative to the prediction) within which an interval is still useful."""
 
@@ -176,6 +225,7 @@ def main(argv: list[str] | None = None) -> int:
         doc = json.loads((fit / "identification.json").read_text(encoding="utf-8"))
         per_seed[seed] = tally(doc, truth)
         t = per_seed[seed]
+        t["strike_estimates"] = strike_estimates(doc, args.work / f"c{seed}", truth)
         print(f"seed {seed}: structure {t['selected']}; the twin's misfit on the training "
               "conditions: " + ", ".join(f"{k} common {v['bias']:+.3f} scatter {v['rel_std']:.3f}"
                                          for k, v in t["discrepancy"].items()), flush=True)
@@ -198,6 +248,15 @@ def main(argv: list[str] | None = None) -> int:
               f"{100 * s['max_abs_error']:.1f} %")
     v = summary["variation"]
     print(f"variation        {v['inside']}/{v['n']} truths inside their 95 % intervals")
+    for term in ESTIMATES:
+        fits = [t["strike_estimates"][term] for t in per_seed.values()
+                if term in t.get("strike_estimates", {})]
+        if fits:
+            print(f"  per-strike estimates of {term}: slope on the strike's true value "
+                  f"{min(f['slope'] for f in fits):.3f}-{max(f['slope'] for f in fits):.3f}, on "
+                  f"the strike before's {min(f['slope_before'] for f in fits):+.3f} to "
+                  f"{max(f['slope_before'] for f in fits):+.3f}, left "
+                  f"{statistics.median(f['left_std'] for f in fits):.4f} (median std)")
     if args.json is not None:
         args.json.write_text(json.dumps({"settings": settings, "seeds": seeds,
                                          "per_seed": per_seed, "summary": summary}, indent=1),
