@@ -41,8 +41,10 @@ demo: setup
 browser:
 	-bash tests/setup_browser.sh
 
+# --dist loadgroup: the tests of one xdist_group (those sharing an expensive module fixture, such
+# as the demo's one run) go to one worker, which runs the fixture once; the rest are balanced.
 test: setup browser
-	$(BIN)/python -m pytest -n 2 tests
+	$(BIN)/python -m pytest -n 2 --dist loadgroup tests
 
 # The golden and determinism tests (marker `determinism`) once more with numpy's highest SIMD
 # dispatch level on this machine switched off (NPY_DISABLE_CPU_FEATURES): numpy's kernels then
@@ -53,11 +55,11 @@ test-simd: setup
 	  echo "test-simd: numpy dispatches no level above its baseline here; nothing to lower"; \
 	else \
 	  echo "test-simd: NPY_DISABLE_CPU_FEATURES=$$level"; \
-	  NPY_DISABLE_CPU_FEATURES=$$level $(BIN)/python -m pytest -n 2 -m determinism tests; \
+	  NPY_DISABLE_CPU_FEATURES=$$level $(BIN)/python -m pytest -n 2 --dist loadgroup -m determinism tests; \
 	fi
 
 test-fast: setup
-	$(BIN)/python -m pytest -n 2 -m "not slow" tests
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -m "not slow" tests
 
 # mypy, import-linter and pdoc read the package as it is installed (rigtwin/, rigtwin/twin/,
 # rigtwin/pipeline/); build/lint/rigtwin links the repository's folders into that shape.

@@ -18,6 +18,8 @@ from tests.readme import REPOSITORY, readme_numbers
 
 pytestmark = pytest.mark.determinism
 
+pytestmark = pytest.mark.xdist_group("demo")  # one worker runs the demo, once, for every check
+
 REL_TOL = {"kr_nm_per_rad": 0.03, "cir_nms_per_rad": 0.10, "cie_nms_per_rad": 0.10,
            "robot_coulomb_nm": 0.20}
 """The shipped campaign's truth (TRUTH.toml) against what the demo identifies."""

@@ -21,6 +21,9 @@ from rigtwin.pipeline.sweep.cluster import DaskCluster
 from rigtwin.pipeline.sweep.executors import InProcess
 from rigtwin.twin.params import RigParams
 
+# one worker holds the module's fixtures (the truth targets, the recovered calibration), once
+pytestmark = pytest.mark.xdist_group("calibrate")
+
 # Model 1 through its batched integrator at a coarse step: an evaluation (2 η × 3 profiles ×
 # 3 strikes) takes a fraction of a second, so a whole calibration runs in seconds.
 SETTINGS = Settings(model="paper", strikes=3, seed=5, paper_dt_s=2e-3)
