@@ -126,6 +126,7 @@ def strike_estimates(doc: dict[str, Any], folder: Path, truth: dict[str, float]
     out: dict[str, dict[str, float]] = {}
     for term, (column, drawn) in ESTIMATES.items():
         est, own, before = [], [], []
+        logs = 0
         for name in sorted({s["log"] for s in strikes}):
             rows = [s for s in strikes if s["log"] == name and s[column] is not None
                     and np.isfinite(s[column])]
@@ -138,6 +139,7 @@ def strike_estimates(doc: dict[str, Any], folder: Path, truth: dict[str, float]
                                     seed=seeds[name]).draw(n)
             true = getattr(draws, drawn)
             k = np.array([r["collision"] for r in rows])
+            logs += 1
             for values, into in ((np.array([r[column] for r in rows]), est), (true[k], own),
                                  (true[k - 1], before)):
                 into.extend((values - values.mean()).tolist())
@@ -147,7 +149,9 @@ def strike_estimates(doc: dict[str, Any], folder: Path, truth: dict[str, float]
         coef, *_ = np.linalg.lstsq(A, np.array(est), rcond=None)
         left = np.array(est) - A @ coef
         out[term] = {"slope": float(coef[0]), "slope_before": float(coef[1]),
-                     "left_std": float(np.std(left, ddof=2)), "n": len(est)}
+                     "left_std": float(np.std(left, ddof=2)), "n": len(est),
+                     # what the campaign's own strikes spread by, as the estimate sees them
+                     "drawn_std": float(np.sqrt(np.sum(np.square(own)) / (len(own) - logs)))}
     return out
 
 
@@ -248,6 +252,13 @@ def main(argv: list[str] | None = None) -> int:
               f"{100 * s['max_abs_error']:.1f} %")
     v = summary["variation"]
     print(f"variation        {v['inside']}/{v['n']} truths inside their 95 % intervals")
+    for seed, t in per_seed.items():
+        for term, entry in t["variation"].items():
+            if not entry["inside"]:
+                drawn = t.get("strike_estimates", {}).get(term, {}).get("drawn_std")
+                print(f"  seed {seed}: {term} {entry['value']:.4g} {entry['ci95']} misses the "
+                      f"truth {entry['truth']:g}" + ("" if drawn is None else
+                                                     f" (its strikes' draws spread {drawn:.4g})"))
     for term in ESTIMATES:
         fits = [t["strike_estimates"][term] for t in per_seed.values()
                 if term in t.get("strike_estimates", {})]
