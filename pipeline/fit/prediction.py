@@ -90,8 +90,8 @@ DEFAULT_DRAWS = 60
 """Twins drawn per prediction. The interval's half-width is ``t(0.975, M − 1)·s`` with ``s``
 estimated from the ``M`` draws: at 20 draws ``t`` is 2.09 and ``s`` itself scatters by ±16 %
 (``1/√(2(M − 1))``), so the same condition's interval came out 16 % wider or narrower from one
-set of draws to another; at 60, 2.00 and ±9 % (docs/rig.md, "Predictions and their check"). The shipped campaign's 12 conditions of 20 strikes: 14 400 strikes, about 25 s on 2
-cores."""
+set of draws to another; at 60, 2.00 and ±9 % (docs/rig.md, "Predictions and their check").
+The shipped campaign's 12 conditions of 20 strikes: 14 400 strikes, about 20 s on 2 cores."""
 
 VARIATION_TERMS = ("contact_stiffness_rel_std", "friction_rel_std", "contact_offset_std_rad")
 

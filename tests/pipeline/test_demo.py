@@ -16,9 +16,8 @@ from rigtwin.pipeline.cli import main
 from rigtwin.pipeline.demo import find_campaign, write_pairs
 from tests.readme import REPOSITORY, readme_numbers
 
-pytestmark = pytest.mark.determinism
-
-pytestmark = pytest.mark.xdist_group("demo")  # one worker runs the demo, once, for every check
+# one worker runs the demo, once, for every check (make test: --dist loadgroup)
+pytestmark = [pytest.mark.determinism, pytest.mark.xdist_group("demo")]
 
 REL_TOL = {"kr_nm_per_rad": 0.03, "cir_nms_per_rad": 0.10, "cie_nms_per_rad": 0.10,
            "robot_coulomb_nm": 0.20}
