@@ -186,14 +186,26 @@ class InterruptAfter(InProcess):
             yield item
 
 
+SMALL = {"budget": 14, "restarts": 1, "polish": 1, "bootstrap_replicates": 2, "progress": False}
+"""A short calibration, for the tests that compare two runs of it."""
+
+
+@pytest.fixture(scope="module")
+def small_run(truth_file: Path, tmp_path_factory: pytest.TempPathFactory):
+    """The short calibration run once in this process: the reference the resumed run and the
+    Dask cluster's run are held to."""
+    targets = parse_targets(truth_file.read_text(encoding="utf-8"), truth_file)
+    out = tmp_path_factory.mktemp("small") / "here"
+    return out, run_calibration(targets, parse_params(SPEC), SETTINGS, out,
+                                executor=InProcess(), page=False, **SMALL)
+
+
 @pytest.mark.slow
-def test_an_interrupted_calibration_resumes_where_it_stopped(truth_file: Path,
+def test_an_interrupted_calibration_resumes_where_it_stopped(truth_file: Path, small_run,
                                                              tmp_path: Path) -> None:
     targets = parse_targets(truth_file.read_text(encoding="utf-8"), truth_file)
-    kwargs = {"budget": 14, "restarts": 1, "polish": 1, "bootstrap_replicates": 2,
-              "progress": False}
-    reference = run_calibration(targets, parse_params(SPEC), SETTINGS, tmp_path / "ref",
-                                executor=InProcess(), page=False, **kwargs)
+    kwargs = SMALL
+    _, reference = small_run
     out = tmp_path / "C"
     with pytest.raises(KeyboardInterrupt):
         run_calibration(targets, parse_params(SPEC), SETTINGS, out, executor=InterruptAfter(9),
@@ -277,13 +289,12 @@ def test_the_twin_on_the_local_pool(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_a_dask_cluster_gives_the_same_calibration(truth_file: Path, tmp_path: Path) -> None:
+def test_a_dask_cluster_gives_the_same_calibration(truth_file: Path, small_run,
+                                                   tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     targets = parse_targets(truth_file.read_text(encoding="utf-8"), truth_file)
-    kwargs = {"budget": 14, "restarts": 1, "polish": 1, "bootstrap_replicates": 2,
-              "progress": False, "page": False}
-    here = run_calibration(targets, parse_params(SPEC), SETTINGS, tmp_path / "here",
-                           executor=InProcess(), **kwargs)
+    kwargs = {**SMALL, "page": False}
+    folder, here = small_run
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         executor = DaskCluster(cluster.scheduler_address)
@@ -295,4 +306,4 @@ def test_a_dask_cluster_gives_the_same_calibration(truth_file: Path, tmp_path: P
     assert there.best.values == here.best.values
     np.testing.assert_array_equal(there.bootstrap.statistics, here.bootstrap.statistics)
     assert sorted(p.name for p in (tmp_path / "there" / "results").iterdir()) == sorted(
-        p.name for p in (tmp_path / "here" / "results").iterdir())
+        p.name for p in (folder / "results").iterdir())
