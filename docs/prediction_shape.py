@@ -35,28 +35,32 @@ from scipy import stats
 
 from rigtwin.pipeline.fit.discrepancy import LOG_SCALE
 from rigtwin.pipeline.fit.identified import load_twin
-from rigtwin.pipeline.fit.prediction import STATISTICS, Condition, predict_conditions
+from rigtwin.pipeline.fit.prediction import (
+    STATISTICS,
+    Condition,
+    predict_conditions,
+    predictive_moments,
+)
 from rigtwin.pipeline.storage.manifest import load_manifest
 
 
 def misses(values: np.ndarray, log: bool) -> tuple[int, int, int]:
     """``(n, below, above)``: of ``values``' draws, how many fall below and above the 95 %
-    prediction interval of the others (on the log scale for ``log``)."""
+    prediction interval that :func:`predictive_moments` makes of the others (on the log scale
+    for ``log``), as a prediction's own interval is made."""
     v = values[np.isfinite(values)]
     if log:
         v = v[v > 0]
-    x = np.log(v) if log else v
-    m = len(x)
-    if m < 4:
+    if len(v) < 4:
         return 0, 0, 0
-    t = float(stats.t.ppf(0.975, m - 2)) * math.sqrt(1 + 1 / (m - 1))
     below = above = 0
-    for k in range(m):
-        rest = np.delete(x, k)
-        centre, half = float(rest.mean()), t * float(rest.std(ddof=1))
-        below += int(x[k] < centre - half)
-        above += int(x[k] > centre + half)
-    return m, below, above
+    for k in range(len(v)):
+        centre, variance, df = predictive_moments(np.delete(v, k), log)
+        half = float(stats.t.ppf(0.975, df)) * math.sqrt(variance)
+        x = math.log(v[k]) if log else float(v[k])
+        below += int(x < centre - half)
+        above += int(x > centre + half)
+    return len(v), below, above
 
 
 def _spread(values: np.ndarray, log: bool) -> float:

@@ -300,9 +300,9 @@ def _series_of(twin: IdentifiedTwin, conditions: Sequence[Condition], n_strikes:
         sigma = twin.draw_variation(rng)
         for ci, cond in enumerate(conditions):
             p = params.with_overrides(**dict(cond.overrides)) if cond.overrides else params
-            if dampings is not None and (ci, m) not in dampings:
-                continue  # no constant to run: this draw's hyperbolic strikes gave none
             if dampings is not None:
+                if (ci, m) not in dampings:
+                    continue  # no constant to run: this draw's hyperbolic strikes gave none
                 cond = Condition(profile=cond.profile, eta=cond.eta,
                                  damping_nms_per_rad=dampings[(ci, m)], overrides=cond.overrides)
             var = StrikeVariation(**sigma, seed=derive_seed("prediction strikes", seed, m,
